@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The whole test suite. GPU tests run on Mesa lavapipe (software Vulkan) when there is no
+# GPU, so the driver is installed here when it is missing and we are root. With CI=true a
+# missing adapter fails the GPU tests instead of skipping them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+have_vulkan() {
+    ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' && ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1
+}
+
+if ! have_vulkan; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        echo "installing the software Vulkan driver (mesa-vulkan-drivers, libvulkan1)" >&2
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
+    else
+        echo "warning: no Vulkan driver; GPU tests will skip (or fail with CI=true)." \
+             "Install mesa-vulkan-drivers and libvulkan1." >&2
+    fi
+fi
+
+exec cargo test --locked "$@"

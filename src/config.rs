@@ -1,0 +1,614 @@
+//! The typed configuration schema (TOML) of the wing model, its documented defaults
+//! (model.md section 6, the calibrated set), and its validation.
+//!
+//! Every section has `deny_unknown_fields`, so a misspelt key or a key in the wrong unit
+//! (say `hinge_deg` for `hinge_m`) is an error naming the key. Missing keys take the
+//! defaults below, which equal `configs/default.toml` (a test keeps the two in step).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The embedded default configuration (the calibrated parameter set).
+pub const DEFAULT_TOML: &str = include_str!("../configs/default.toml");
+
+/// The whole model configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WingConfig {
+    pub geometry: GeometryConfig,
+    pub plate: PlateConfig,
+    pub springs: SpringsConfig,
+    pub damping: DampingConfig,
+    pub flow: FlowConfig,
+    pub aero: AeroConfig,
+    pub hinge: HingeConfig,
+}
+
+/// Planform: a rectangle from the root (y = 0) to the tip (y = s), leading edge x = 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeometryConfig {
+    /// Semi-span s.
+    pub semi_span_m: f64,
+    /// Chord c.
+    pub chord_m: f64,
+    /// Flexural axis x_f, measured from the leading edge.
+    pub flexural_axis_m: f64,
+    /// Control-surface hinge line x_h (the paper's x_c), measured from the leading edge.
+    pub hinge_m: f64,
+}
+
+/// The plate's material and the panel grid used for inertia (and, later, temperature).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlateConfig {
+    pub density_kg_m3: f64,
+    pub thickness_m: f64,
+    /// Thickness of the control-surface panels when it differs from the wing's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub control_surface_thickness_m: Option<f64>,
+    /// N_s: panels along the span.
+    pub spanwise_panels: usize,
+    /// N_c: panels along the chord; one chordwise panel edge must lie on the hinge line.
+    pub chordwise_panels: usize,
+}
+
+/// One root spring: give either its uncoupled frequency or its stiffness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpringSpec {
+    /// Uncoupled frequency f_i; the stiffness is (2 pi f_i)^2 A_ii with the cold inertia.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frequency_hz: Option<f64>,
+    /// Stiffness K_i in N m/rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness_n_m_rad: Option<f64>,
+}
+
+impl SpringSpec {
+    pub fn frequency(frequency_hz: f64) -> Self {
+        SpringSpec { frequency_hz: Some(frequency_hz), stiffness_n_m_rad: None }
+    }
+}
+
+/// The three root springs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpringsConfig {
+    pub flap: SpringSpec,
+    pub pitch: SpringSpec,
+    pub control: SpringSpec,
+    /// Multiplies all three stiffnesses (1 = as given).
+    pub stiffness_scale: f64,
+}
+
+/// How structural damping B is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DampingKind {
+    /// B = 0 (the paper).
+    None,
+    /// B = diag(diagonal_n_m_s_rad).
+    Diagonal,
+    /// B gives every in-vacuo mode of (D, A) the damping ratio `modal_ratio`.
+    Modal,
+}
+
+/// Structural damping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DampingConfig {
+    pub kind: DampingKind,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagonal_n_m_s_rad: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modal_ratio: Option<f64>,
+}
+
+/// How Mach number follows airspeed in a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SweepMode {
+    /// Fixed altitude: density and speed of sound fixed, M = U / a_inf.
+    Matched,
+    /// M held at `fixed_mach` while U varies (density and a_inf as given).
+    FixedMach,
+}
+
+/// Free-stream conditions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlowConfig {
+    pub density_kg_m3: f64,
+    pub speed_of_sound_m_s: f64,
+    /// Ratio of specific heats gamma_c (dimensionless).
+    pub gamma_c: f64,
+    pub sweep_mode: SweepMode,
+    /// The Mach number held when `sweep_mode = "fixed_mach"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fixed_mach: Option<f64>,
+}
+
+/// Piston-theory options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeroConfig {
+    /// `false` switches all aerodynamic forces off (in-vacuo structure).
+    pub enabled: bool,
+    /// Piston-theory order: 1 (linear) or 3 (adds the cubic term).
+    pub order: u8,
+}
+
+/// Which restoring-moment law the control hinge follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HingeKind {
+    Linear,
+    Freeplay,
+    Bilinear,
+    Cubic,
+}
+
+/// The two readings of the paper's free-play law (model.md section 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FreeplayLaw {
+    /// Continuous: K_h (beta - delta) above delta, zero inside, K_h (beta + delta) below.
+    Standard,
+    /// The paper's Eq 24 literally: K_h beta + K_h delta above delta (jumps at +-delta).
+    AsPrinted,
+}
+
+/// Sign of the cubic term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CubicSign {
+    Hardening,
+    Softening,
+}
+
+/// Whether the cubic term adds to the linear spring or replaces it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CubicMode {
+    Added,
+    Replaces,
+}
+
+/// The hinge nonlinearity. Only the keys of the chosen `kind` may be given.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HingeConfig {
+    pub kind: HingeKind,
+    /// Half-width of the free-play dead zone, or the bilinear switch angle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delta_rad: Option<f64>,
+    /// Free-play only; default `standard`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub freeplay_law: Option<FreeplayLaw>,
+    /// Outer slope over K_beta: K_h / K_beta (free-play) or K_h1 / K_beta (bilinear).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outer_stiffness_ratio: Option<f64>,
+    /// Bilinear only: inner slope over K_beta, K_h2 / K_beta.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inner_stiffness_ratio: Option<f64>,
+    /// Cubic only: K_c.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cubic_stiffness_n_m_rad3: Option<f64>,
+    /// Cubic only; default `hardening`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cubic_sign: Option<CubicSign>,
+    /// Cubic only; default `added`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cubic_mode: Option<CubicMode>,
+}
+
+impl Default for GeometryConfig {
+    fn default() -> Self {
+        GeometryConfig { semi_span_m: 7.5, chord_m: 2.0, flexural_axis_m: 0.96, hinge_m: 1.6 }
+    }
+}
+
+impl Default for PlateConfig {
+    fn default() -> Self {
+        PlateConfig {
+            density_kg_m3: 2700.0,
+            thickness_m: 0.0314565,
+            control_surface_thickness_m: None,
+            spanwise_panels: 20,
+            chordwise_panels: 20,
+        }
+    }
+}
+
+impl Default for SpringsConfig {
+    fn default() -> Self {
+        SpringsConfig {
+            flap: SpringSpec::frequency(53.0),
+            pitch: SpringSpec::frequency(70.0),
+            control: SpringSpec::frequency(25.0),
+            stiffness_scale: 1.0,
+        }
+    }
+}
+
+impl Default for DampingConfig {
+    fn default() -> Self {
+        DampingConfig { kind: DampingKind::None, diagonal_n_m_s_rad: None, modal_ratio: None }
+    }
+}
+
+impl Default for FlowConfig {
+    fn default() -> Self {
+        FlowConfig {
+            density_kg_m3: 1.225,
+            speed_of_sound_m_s: 340.29,
+            gamma_c: 1.4,
+            sweep_mode: SweepMode::Matched,
+            fixed_mach: None,
+        }
+    }
+}
+
+impl Default for AeroConfig {
+    fn default() -> Self {
+        AeroConfig { enabled: true, order: 1 }
+    }
+}
+
+impl Default for HingeConfig {
+    fn default() -> Self {
+        HingeConfig {
+            kind: HingeKind::Linear,
+            delta_rad: None,
+            freeplay_law: None,
+            outer_stiffness_ratio: None,
+            inner_stiffness_ratio: None,
+            cubic_stiffness_n_m_rad3: None,
+            cubic_sign: None,
+            cubic_mode: None,
+        }
+    }
+}
+
+impl Default for WingConfig {
+    fn default() -> Self {
+        WingConfig {
+            geometry: GeometryConfig::default(),
+            plate: PlateConfig::default(),
+            springs: SpringsConfig::default(),
+            damping: DampingConfig::default(),
+            flow: FlowConfig::default(),
+            aero: AeroConfig::default(),
+            hinge: HingeConfig::default(),
+        }
+    }
+}
+
+/// Turns a TOML parse error into one line: where it is and what is wrong.
+pub(crate) fn toml_error_line(source_name: &str, text: &str, err: &toml::de::Error) -> Error {
+    let mut message = err.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    if let Some(span) = err.span() {
+        let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+        message = format!("line {line}: {message}");
+    }
+    Error::ConfigSyntax { source_name: source_name.to_string(), message }
+}
+
+impl WingConfig {
+    /// Parses and validates a TOML text; `source_name` is used in error messages.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self> {
+        let config: WingConfig =
+            toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a TOML file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            action: "cannot read config",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The embedded default (calibrated) configuration.
+    pub fn embedded_default() -> Self {
+        Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)")
+            .expect("the embedded default configuration is valid")
+    }
+
+    /// Checks every value; the error names the first offending key.
+    pub fn validate(&self) -> Result<()> {
+        let g = &self.geometry;
+        positive("geometry.semi_span_m", g.semi_span_m)?;
+        positive("geometry.chord_m", g.chord_m)?;
+        finite("geometry.flexural_axis_m", g.flexural_axis_m)?;
+        finite("geometry.hinge_m", g.hinge_m)?;
+        if !(g.flexural_axis_m >= 0.0 && g.flexural_axis_m <= g.chord_m) {
+            return Err(Error::invalid(
+                "geometry.flexural_axis_m",
+                format!("{} m lies outside the chord [0, {}] m", g.flexural_axis_m, g.chord_m),
+            ));
+        }
+        if !(g.hinge_m > 0.0 && g.hinge_m < g.chord_m) {
+            return Err(Error::invalid(
+                "geometry.hinge_m",
+                format!("{} m lies outside the chord (0, {}) m", g.hinge_m, g.chord_m),
+            ));
+        }
+
+        let p = &self.plate;
+        positive("plate.density_kg_m3", p.density_kg_m3)?;
+        positive("plate.thickness_m", p.thickness_m)?;
+        if let Some(t) = p.control_surface_thickness_m {
+            positive("plate.control_surface_thickness_m", t)?;
+        }
+        if p.spanwise_panels == 0 {
+            return Err(Error::invalid("plate.spanwise_panels", "must be at least 1"));
+        }
+        if p.chordwise_panels < 2 {
+            return Err(Error::invalid(
+                "plate.chordwise_panels",
+                "must be at least 2 (one edge must lie on the hinge line)",
+            ));
+        }
+        hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
+
+        let s = &self.springs;
+        for (key, spec) in
+            [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)]
+        {
+            match (spec.frequency_hz, spec.stiffness_n_m_rad) {
+                (Some(f), None) => positive(&format!("{key}.frequency_hz"), f)?,
+                (None, Some(k)) => positive(&format!("{key}.stiffness_n_m_rad"), k)?,
+                (Some(_), Some(_)) => {
+                    return Err(Error::invalid(
+                        key,
+                        "give either frequency_hz or stiffness_n_m_rad, not both",
+                    ))
+                }
+                (None, None) => {
+                    return Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad"))
+                }
+            }
+        }
+        positive("springs.stiffness_scale", s.stiffness_scale)?;
+
+        let d = &self.damping;
+        match d.kind {
+            DampingKind::None => {
+                unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "none")?;
+                unused("damping.modal_ratio", d.modal_ratio.is_some(), "none")?;
+            }
+            DampingKind::Diagonal => {
+                let b = d.diagonal_n_m_s_rad.ok_or_else(|| {
+                    Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\"")
+                })?;
+                for v in b {
+                    non_negative("damping.diagonal_n_m_s_rad", v)?;
+                }
+                unused("damping.modal_ratio", d.modal_ratio.is_some(), "diagonal")?;
+            }
+            DampingKind::Modal => {
+                let z = d.modal_ratio.ok_or_else(|| {
+                    Error::invalid("damping.modal_ratio", "required by kind = \"modal\"")
+                })?;
+                non_negative("damping.modal_ratio", z)?;
+                unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "modal")?;
+            }
+        }
+
+        let f = &self.flow;
+        positive("flow.density_kg_m3", f.density_kg_m3)?;
+        positive("flow.speed_of_sound_m_s", f.speed_of_sound_m_s)?;
+        finite("flow.gamma_c", f.gamma_c)?;
+        if f.gamma_c <= 1.0 {
+            return Err(Error::invalid("flow.gamma_c", format!("{} must exceed 1", f.gamma_c)));
+        }
+        match (f.sweep_mode, f.fixed_mach) {
+            (SweepMode::FixedMach, None) => {
+                return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\""))
+            }
+            (SweepMode::FixedMach, Some(m)) => {
+                finite("flow.fixed_mach", m)?;
+                if m <= 1.0 {
+                    return Err(Error::invalid(
+                        "flow.fixed_mach",
+                        format!("{m} is not supersonic; piston theory needs M > 1"),
+                    ));
+                }
+            }
+            (SweepMode::Matched, Some(_)) => {
+                return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\""))
+            }
+            (SweepMode::Matched, None) => {}
+        }
+
+        if self.aero.order != 1 && self.aero.order != 3 {
+            return Err(Error::invalid("aero.order", format!("{} is not 1 or 3", self.aero.order)));
+        }
+
+        self.validate_hinge()
+    }
+
+    fn validate_hinge(&self) -> Result<()> {
+        let h = &self.hinge;
+        let kind = match h.kind {
+            HingeKind::Linear => "linear",
+            HingeKind::Freeplay => "freeplay",
+            HingeKind::Bilinear => "bilinear",
+            HingeKind::Cubic => "cubic",
+        };
+        let needs_delta = matches!(h.kind, HingeKind::Freeplay | HingeKind::Bilinear);
+        let needs_outer = needs_delta;
+        let is_cubic = h.kind == HingeKind::Cubic;
+        match h.delta_rad {
+            Some(d) if needs_delta => positive("hinge.delta_rad", d)?,
+            Some(_) => unused("hinge.delta_rad", true, kind)?,
+            None if needs_delta => {
+                return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\"")))
+            }
+            None => {}
+        }
+        match h.outer_stiffness_ratio {
+            Some(r) if needs_outer => positive("hinge.outer_stiffness_ratio", r)?,
+            Some(_) => unused("hinge.outer_stiffness_ratio", true, kind)?,
+            None if needs_outer => {
+                return Err(Error::invalid(
+                    "hinge.outer_stiffness_ratio",
+                    format!("required by kind = \"{kind}\""),
+                ))
+            }
+            None => {}
+        }
+        unused("hinge.freeplay_law", h.freeplay_law.is_some() && h.kind != HingeKind::Freeplay, kind)?;
+        match h.inner_stiffness_ratio {
+            Some(r) if h.kind == HingeKind::Bilinear => non_negative("hinge.inner_stiffness_ratio", r)?,
+            Some(_) => unused("hinge.inner_stiffness_ratio", true, kind)?,
+            None if h.kind == HingeKind::Bilinear => {
+                return Err(Error::invalid(
+                    "hinge.inner_stiffness_ratio",
+                    "required by kind = \"bilinear\"",
+                ))
+            }
+            None => {}
+        }
+        match h.cubic_stiffness_n_m_rad3 {
+            Some(k) if is_cubic => non_negative("hinge.cubic_stiffness_n_m_rad3", k)?,
+            Some(_) => unused("hinge.cubic_stiffness_n_m_rad3", true, kind)?,
+            None if is_cubic => {
+                return Err(Error::invalid(
+                    "hinge.cubic_stiffness_n_m_rad3",
+                    "required by kind = \"cubic\"",
+                ))
+            }
+            None => {}
+        }
+        unused("hinge.cubic_sign", h.cubic_sign.is_some() && !is_cubic, kind)?;
+        unused("hinge.cubic_mode", h.cubic_mode.is_some() && !is_cubic, kind)?;
+        Ok(())
+    }
+}
+
+/// Index of the chordwise panel edge that lies on the hinge line, or the error that says
+/// there is none.
+pub fn hinge_edge_index(chord_m: f64, hinge_m: f64, chordwise_panels: usize) -> Result<usize> {
+    let position = hinge_m / chord_m * chordwise_panels as f64;
+    let index = position.round();
+    if (position - index).abs() > 1e-9 || index < 1.0 || index >= chordwise_panels as f64 {
+        return Err(Error::invalid(
+            "plate.chordwise_panels",
+            format!(
+                "{chordwise_panels} uniform panels put no edge on the hinge line x_h = {hinge_m} m \
+                 (x_h / c * N_c = {position:.6} must be a whole number)"
+            ),
+        ));
+    }
+    Ok(index as usize)
+}
+
+pub(crate) fn finite(key: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("{v} is not a finite number")))
+    }
+}
+
+pub(crate) fn positive(key: &str, v: f64) -> Result<()> {
+    finite(key, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("{v} must be positive")))
+    }
+}
+
+pub(crate) fn non_negative(key: &str, v: f64) -> Result<()> {
+    finite(key, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("{v} must not be negative")))
+    }
+}
+
+fn unused(key: &str, given: bool, kind: &str) -> Result<()> {
+    if given {
+        Err(Error::invalid(key, format!("is not used by kind = \"{kind}\"; remove it")))
+    } else {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(toml: &str) -> String {
+        WingConfig::from_toml_str(toml, "test.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn default_file_equals_the_documented_defaults() {
+        assert_eq!(WingConfig::embedded_default(), WingConfig::default());
+        assert_eq!(WingConfig::from_toml_str("", "empty").unwrap(), WingConfig::default());
+    }
+
+    #[test]
+    fn every_error_is_one_line_and_names_the_problem() {
+        let cases: &[(&str, &[&str])] = &[
+            ("[geometry]\nchord = 2.0\n", &["line 2", "unknown field `chord`"]),
+            ("[geometry]\nhinge_deg = 10.0\n", &["unknown field `hinge_deg`"]),
+            ("[wing]\nx = 1\n", &["unknown field `wing`"]),
+            ("[geometry]\nsemi_span_m = -1.0\n", &["geometry.semi_span_m", "must be positive"]),
+            ("[geometry]\nchord_m = 0.0\n", &["geometry.chord_m", "must be positive"]),
+            ("[plate]\nthickness_m = 0.0\n", &["plate.thickness_m", "must be positive"]),
+            ("[plate]\ndensity_kg_m3 = -2700.0\n", &["plate.density_kg_m3"]),
+            ("[geometry]\nflexural_axis_m = 2.5\n", &["geometry.flexural_axis_m", "outside the chord"]),
+            ("[geometry]\nhinge_m = 2.0\n", &["geometry.hinge_m", "outside the chord"]),
+            ("[geometry]\nhinge_m = -0.1\n", &["geometry.hinge_m", "outside the chord"]),
+            ("[plate]\nchordwise_panels = 7\n", &["plate.chordwise_panels", "no edge on the hinge line"]),
+            ("[geometry]\nsemi_span_m = nan\n", &["geometry.semi_span_m", "not a finite number"]),
+            ("[flow]\ndensity_kg_m3 = inf\n", &["flow.density_kg_m3", "not a finite number"]),
+            ("[springs]\nflap = { frequency_hz = 53.0, stiffness_n_m_rad = 1.0 }\n", &["springs.flap", "not both"]),
+            ("[springs]\npitch = {}\n", &["springs.pitch", "needs frequency_hz"]),
+            ("[springs]\ncontrol = { frequency_hz = nan }\n", &["springs.control.frequency_hz", "not a finite"]),
+            ("[flow]\nsweep_mode = \"fixed_mach\"\n", &["flow.fixed_mach", "required"]),
+            ("[flow]\nsweep_mode = \"fixed_mach\"\nfixed_mach = 0.9\n", &["flow.fixed_mach", "M > 1"]),
+            ("[flow]\nsweep_mode = \"sideways\"\n", &["unknown variant `sideways`"]),
+            ("[aero]\norder = 2\n", &["aero.order", "not 1 or 3"]),
+            ("[hinge]\nkind = \"freeplay\"\nouter_stiffness_ratio = 2.0\n", &["hinge.delta_rad", "required"]),
+            ("[hinge]\nkind = \"linear\"\ndelta_rad = 1e-4\n", &["hinge.delta_rad", "not used"]),
+            ("[hinge]\nkind = \"cubic\"\n", &["hinge.cubic_stiffness_n_m_rad3", "required"]),
+            ("[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\n", &["hinge.inner_stiffness_ratio"]),
+            ("[damping]\nkind = \"modal\"\n", &["damping.modal_ratio", "required"]),
+            ("[geometry]\nchord_m = \"two\"\n", &["invalid type"]),
+        ];
+        for (toml, needles) in cases {
+            let e = err(toml);
+            assert!(!e.contains('\n'), "multi-line error for {toml:?}: {e}");
+            for n in *needles {
+                assert!(e.contains(n), "error for {toml:?} lacks {n:?}: {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn valid_nonlinearities_parse() {
+        for toml in [
+            "[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\nfreeplay_law = \"as_printed\"\n",
+            "[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n",
+            "[hinge]\nkind = \"cubic\"\ncubic_stiffness_n_m_rad3 = 1e6\ncubic_sign = \"softening\"\ncubic_mode = \"replaces\"\n",
+            "[springs]\nflap = { stiffness_n_m_rad = 2.6e9 }\n",
+            "[flow]\nsweep_mode = \"fixed_mach\"\nfixed_mach = 6.0\n",
+            "[damping]\nkind = \"diagonal\"\ndiagonal_n_m_s_rad = [1.0, 2.0, 0.0]\n",
+        ] {
+            WingConfig::from_toml_str(toml, "t").unwrap_or_else(|e| panic!("{toml}: {e}"));
+        }
+    }
+}

@@ -1,0 +1,47 @@
+//! The library's error type: every failure a user can cause or meet, each rendered as one
+//! line that names the problem (the binary prints it and exits non-zero).
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in wingsweep.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The TOML text could not be parsed or has keys the schema does not know.
+    #[error("config {source_name}: {message}")]
+    ConfigSyntax { source_name: String, message: String },
+
+    /// A value parsed but is not acceptable (names the dotted key).
+    #[error("invalid `{key}`: {reason}")]
+    Invalid { key: String, reason: String },
+
+    /// A file could not be read or written.
+    #[error("{action} {path}: {source}")]
+    Io {
+        action: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// An output could not be produced (plotting, serialisation).
+    #[error("cannot write {path}: {reason}")]
+    Output { path: PathBuf, reason: String },
+
+    /// No usable GPU adapter, or a GPU operation failed.
+    #[error("gpu: {0}")]
+    Gpu(String),
+
+    /// A numerical procedure failed (singular matrix, no convergence).
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+impl Error {
+    /// Shorthand for a validation failure on a dotted config key.
+    pub fn invalid(key: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::Invalid { key: key.into(), reason: reason.into() }
+    }
+}
+
+/// Result alias used throughout the library.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,120 @@
+//! Choosing and opening the adapter. `WGPU_BACKEND` (e.g. `vulkan`, `gl`) limits the
+//! backends searched, `WGPU_ADAPTER_NAME` picks an adapter by a case-insensitive part of
+//! its name; otherwise a discrete GPU is preferred over an integrated one, then a virtual
+//! one, then a software rasteriser such as Mesa lavapipe.
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+/// What `wingsweep info` and the summaries report about an adapter.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+}
+
+impl From<&wgpu::AdapterInfo> for AdapterSummary {
+    fn from(i: &wgpu::AdapterInfo) -> Self {
+        AdapterSummary {
+            name: i.name.clone(),
+            backend: format!("{:?}", i.backend).to_lowercase(),
+            device_type: format!("{:?}", i.device_type),
+            driver: i.driver.clone(),
+            driver_info: i.driver_info.clone(),
+        }
+    }
+}
+
+impl std::fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {}, driver {} {})", self.name, self.backend, self.device_type, self.driver, self.driver_info)
+    }
+}
+
+/// The one GPU context of a run.
+pub struct GpuContext {
+    pub adapter: wgpu::Adapter,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub summary: AdapterSummary,
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
+    desc.flags = wgpu::InstanceFlags::from_build_config().with_env();
+    wgpu::Instance::new(desc)
+}
+
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let by_type = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    };
+    let by_backend = if info.backend == wgpu::Backend::Vulkan { 0 } else { 1 };
+    (by_type, by_backend)
+}
+
+/// Every adapter the environment's backends expose.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let instance = instance();
+    let adapters = pollster::block_on(instance.enumerate_adapters(instance_backends()));
+    adapters.iter().map(|a| AdapterSummary::from(&a.get_info())).collect()
+}
+
+fn instance_backends() -> wgpu::Backends {
+    wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY)
+}
+
+impl GpuContext {
+    /// Opens the adapter the environment asks for (see the module doc) with its full limits.
+    pub fn new() -> Result<Self> {
+        let instance = instance();
+        let adapters = pollster::block_on(instance.enumerate_adapters(instance_backends()));
+        if adapters.is_empty() {
+            return Err(Error::Gpu(
+                "no GPU adapter found (install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for lavapipe)".into(),
+            ));
+        }
+        let wanted = std::env::var("WGPU_ADAPTER_NAME").ok().map(|s| s.to_lowercase());
+        let adapter = match &wanted {
+            Some(name) => adapters
+                .into_iter()
+                .find(|a| a.get_info().name.to_lowercase().contains(name.as_str()))
+                .ok_or_else(|| Error::Gpu(format!("no adapter whose name contains WGPU_ADAPTER_NAME = {name:?}")))?,
+            None => adapters.into_iter().min_by_key(|a| rank(&a.get_info())).expect("non-empty"),
+        };
+        let info = adapter.get_info();
+        let summary = AdapterSummary::from(&info);
+        log::info!("adapter: {summary}");
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("wingsweep"),
+            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
+            required_limits: adapter.limits(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
+        Ok(GpuContext { adapter, device, queue, summary })
+    }
+
+    /// Blocks until all submitted work is done.
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| Error::Gpu(format!("device poll failed: {e}")))
+    }
+}
+
+/// Whether a missing adapter must fail a test: in CI (CI=true) GPU tests never skip.
+pub fn gpu_required_by_environment() -> bool {
+    std::env::var("CI").map(|v| !v.is_empty() && v != "0" && v.to_lowercase() != "false").unwrap_or(false)
+}

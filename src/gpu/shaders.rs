@@ -1,0 +1,27 @@
+//! The WGSL sources, embedded from `shaders/`, and the constants they share with Rust.
+
+/// `shaders/smoke.wgsl`.
+pub const SMOKE_WGSL: &str = include_str!("../../shaders/smoke.wgsl");
+/// Must equal `WORKGROUP_SIZE` in `shaders/smoke.wgsl` (a test checks it against naga).
+pub const SMOKE_WORKGROUP_SIZE: u32 = 64;
+
+/// Parses and validates WGSL with naga, as wgpu would, without a GPU.
+pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
+    let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .map_err(|e| e.emit_to_string(source))?;
+    Ok((module, info))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoke_shader_validates_and_workgroup_size_matches() {
+        let (module, _) = validate_wgsl(SMOKE_WGSL).expect("smoke.wgsl is valid");
+        let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
+        assert_eq!(ep.workgroup_size, [SMOKE_WORKGROUP_SIZE, 1, 1]);
+    }
+}

@@ -1,0 +1,102 @@
+//! A tiny compute dispatch whose result is known, to prove the adapter really computes.
+
+use wgpu::util::DeviceExt;
+
+use super::shaders::{SMOKE_WGSL, SMOKE_WORKGROUP_SIZE};
+use super::GpuContext;
+use crate::error::{Error, Result};
+
+/// Runs `shaders/smoke.wgsl` on `n` values and checks every result; returns `n`.
+pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
+    let input: Vec<f32> = (0..n).map(|i| i as f32 * 0.25 - 3.0).collect();
+    let device = &ctx.device;
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("smoke.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()),
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("smoke"),
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let bytes = (n as u64) * 4;
+    let input_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("smoke input"),
+        contents: bytemuck::cast_slice(&input),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let output_buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("smoke output"),
+        size: bytes,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("smoke readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("smoke"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: input_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: output_buf.as_entire_binding() },
+        ],
+    });
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("smoke") });
+    {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("smoke"), timestamp_writes: None });
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(n.div_ceil(SMOKE_WORKGROUP_SIZE), 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&output_buf, 0, &readback, 0, bytes);
+    ctx.queue.submit([encoder.finish()]);
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(Error::Gpu(format!("smoke shader rejected: {e}")));
+    }
+    let (tx, rx) = std::sync::mpsc::channel();
+    readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.wait()?;
+    rx.recv()
+        .map_err(|_| Error::Gpu("readback callback never ran".into()))?
+        .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+    let view = readback.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
+    let got: Vec<f32> = bytemuck::cast_slice(&view).to_vec();
+    drop(view);
+    for (i, (&x, &y)) in input.iter().zip(&got).enumerate() {
+        if y != 2.0 * x + 1.0 {
+            return Err(Error::Gpu(format!("smoke result wrong at {i}: got {y}, expected {}", 2.0 * x + 1.0)));
+        }
+    }
+    Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::context::gpu_required_by_environment;
+
+    /// On lavapipe in CI; a missing adapter fails there and is reported loudly elsewhere.
+    #[test]
+    fn smoke_dispatch_computes_on_an_adapter() {
+        let ctx = match GpuContext::new() {
+            Ok(c) => c,
+            Err(e) if !gpu_required_by_environment() => {
+                eprintln!("SKIPPED (no adapter, CI not set): {e}");
+                return;
+            }
+            Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),
+        };
+        // Not a multiple of the workgroup size, so the bounds check is exercised.
+        assert_eq!(run_smoke(&ctx, 1000).unwrap(), 1000);
+    }
+}

@@ -1,0 +1,17 @@
+//! wingsweep: the nonlinear aeroelastic response of a hypersonic 3-DOF wing with a control
+//! surface (flap, pitch, control rotation), from linear flutter analysis to GPU ensembles.
+//!
+//! `config` is the TOML schema, `model` the one home of the physics, `linear` the flutter
+//! analysis, `gpu` the wgpu engine, `output` and `plot` the files a run writes, and `app`
+//! the commands the binary runs.
+
+pub mod app;
+pub mod config;
+pub mod error;
+pub mod gpu;
+pub mod linear;
+pub mod model;
+pub mod output;
+pub mod plot;
+
+pub use error::{Error, Result};

@@ -1,0 +1,208 @@
+//! The one Rust home of the wing's physics: the assembled model (inertia, springs, damping,
+//! piston-theory shape matrices, flow) built from a validated config, and the first-order
+//! state matrix at a given airspeed. Every integrator and the GPU coefficient block are
+//! built from this.
+
+pub mod flow;
+pub mod panels;
+
+use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
+
+use crate::config::{DampingKind, HingeConfig, WingConfig};
+use crate::error::{Error, Result};
+pub use flow::Flow;
+pub use panels::PanelGrid;
+
+/// The assembled linear model: `A q'' + (B + 2 rho a lambda Ct) q' + (D + 2 rho a lambda U Kt) q = Q_nl`.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// A (kg m^2 and kg m^2-equivalents), rows gamma, theta, beta.
+    pub inertia: Matrix3<f64>,
+    /// D = diag(K_gamma, K_theta, K_beta), N m/rad.
+    pub stiffness: Matrix3<f64>,
+    /// B, N m s/rad.
+    pub damping: Matrix3<f64>,
+    /// Ct = int phi_i phi_j dA, m^4.
+    pub aero_damping_shape: Matrix3<f64>,
+    /// Kt = int phi_i d(phi_j)/dx dA, m^3.
+    pub aero_stiffness_shape: Matrix3<f64>,
+    pub flow: Flow,
+    pub aero_enabled: bool,
+    pub aero_order: u8,
+    pub hinge: HingeConfig,
+    /// The inertia grid the model was assembled from.
+    pub grid: PanelGrid,
+    inertia_inverse: Matrix3<f64>,
+}
+
+/// Generalised symmetric eigenproblem `D v = w^2 A v`: returns (w^2 ascending, mass-normalised
+/// modes as columns).
+pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Result<(Vector3<f64>, Matrix3<f64>)> {
+    let chol = inertia
+        .cholesky()
+        .ok_or_else(|| Error::Numerical("inertia matrix is not positive definite".into()))?;
+    let l_inv = chol
+        .l()
+        .try_inverse()
+        .ok_or_else(|| Error::Numerical("inertia factor is singular".into()))?;
+    let s = &l_inv * stiffness * l_inv.transpose();
+    let s = (s + s.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(s);
+    let mut order: Vec<usize> = (0..3).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let w2 = Vector3::from_iterator(order.iter().map(|&k| eig.eigenvalues[k]));
+    let v = Matrix3::from_columns(&order.iter().map(|&k| eig.eigenvectors.column(k).into_owned()).collect::<Vec<_>>());
+    Ok((w2, l_inv.transpose() * v))
+}
+
+impl Model {
+    /// Assembles the model from a validated config.
+    pub fn from_config(config: &WingConfig) -> Result<Self> {
+        config.validate()?;
+        let grid = PanelGrid::from_config(&config.geometry, &config.plate)?;
+        let inertia = grid.inertia(config.geometry.flexural_axis_m);
+        let s = &config.springs;
+        let mut k = [0.0; 3];
+        for (d, spec) in [&s.flap, &s.pitch, &s.control].into_iter().enumerate() {
+            k[d] = match (spec.frequency_hz, spec.stiffness_n_m_rad) {
+                (Some(f), _) => (2.0 * std::f64::consts::PI * f).powi(2) * inertia[(d, d)],
+                (None, Some(k)) => k,
+                (None, None) => unreachable!("validated"),
+            } * s.stiffness_scale;
+        }
+        let stiffness = Matrix3::from_diagonal(&Vector3::from(k));
+        Self::assemble(config, grid, inertia, stiffness)
+    }
+
+    /// Assembles a model from an inertia grid and springs computed elsewhere (the heated
+    /// model); flow, aerodynamics and hinge come from the config.
+    pub fn assemble(config: &WingConfig, grid: PanelGrid, inertia: Matrix3<f64>, stiffness: Matrix3<f64>) -> Result<Self> {
+        let damping = match config.damping.kind {
+            DampingKind::None => Matrix3::zeros(),
+            DampingKind::Diagonal => {
+                Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated")))
+            }
+            DampingKind::Modal => {
+                let zeta = config.damping.modal_ratio.expect("validated");
+                let (w2, phi) = generalized_modes(&stiffness, &inertia)?;
+                let diag = Matrix3::from_diagonal(&w2.map(|w2| 2.0 * zeta * w2.max(0.0).sqrt()));
+                inertia * phi * diag * phi.transpose() * inertia
+            }
+        };
+        let planform = PanelGrid::planform(&config.geometry);
+        let inertia_inverse = inertia
+            .try_inverse()
+            .ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
+        Ok(Model {
+            inertia,
+            stiffness,
+            damping,
+            aero_damping_shape: planform.inertia(config.geometry.flexural_axis_m),
+            aero_stiffness_shape: panels::aero_stiffness_shape(&config.geometry),
+            flow: Flow::from(&config.flow),
+            aero_enabled: config.aero.enabled,
+            aero_order: config.aero.order,
+            hinge: config.hinge.clone(),
+            grid,
+            inertia_inverse,
+        })
+    }
+
+    /// A^-1.
+    pub fn inertia_inverse(&self) -> &Matrix3<f64> {
+        &self.inertia_inverse
+    }
+
+    /// Effective linear damping and stiffness at an airspeed, aerodynamics included:
+    /// `(B + 2 rho a lambda Ct, D + 2 rho a lambda U Kt)`.
+    pub fn linear_matrices(&self, airspeed_m_s: f64) -> Result<(Matrix3<f64>, Matrix3<f64>)> {
+        self.flow.check_airspeed(airspeed_m_s)?;
+        if !self.aero_enabled {
+            return Ok((self.damping, self.stiffness));
+        }
+        let q = self.flow.linear_pressure_coefficient(airspeed_m_s)?;
+        Ok((
+            self.damping + self.aero_damping_shape * q,
+            self.stiffness + self.aero_stiffness_shape * (q * airspeed_m_s),
+        ))
+    }
+
+    /// The first-order state matrix of `x = [q, q']` at an airspeed (linear hinge).
+    pub fn state_matrix(&self, airspeed_m_s: f64) -> Result<Matrix6<f64>> {
+        let (b, k) = self.linear_matrices(airspeed_m_s)?;
+        let mut m = Matrix6::zeros();
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-self.inertia_inverse * k));
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-self.inertia_inverse * b));
+        Ok(m)
+    }
+
+    /// In-vacuo natural frequencies of (D, A) in Hz, ascending.
+    pub fn in_vacuo_frequencies_hz(&self) -> Result<[f64; 3]> {
+        let (w2, _) = generalized_modes(&self.stiffness, &self.inertia)?;
+        Ok([0, 1, 2].map(|k| w2[k].max(0.0).sqrt() / (2.0 * std::f64::consts::PI)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn springs_from_frequencies_use_cold_diagonal_inertia() {
+        let m = Model::from_config(&WingConfig::default()).unwrap();
+        for (d, f) in [53.0, 70.0, 25.0].into_iter().enumerate() {
+            let k = (2.0 * std::f64::consts::PI * f).powi(2) * m.inertia[(d, d)];
+            assert_relative_eq!(m.stiffness[(d, d)], k, max_relative = 1e-14);
+        }
+    }
+
+    #[test]
+    fn aero_off_eigenfrequencies_are_the_generalized_eigenvalues_of_d_and_a() {
+        let mut c = WingConfig::default();
+        c.aero.enabled = false;
+        let m = Model::from_config(&c).unwrap();
+        // Independent route: roots of det(D - w^2 A) = 0 via the eigenvalues of A^-1 D.
+        let ad = m.inertia.try_inverse().unwrap() * m.stiffness;
+        let mut w2: Vec<f64> = ad.complex_eigenvalues().iter().map(|l| l.re).collect();
+        w2.sort_by(f64::total_cmp);
+        let f_expected: Vec<f64> = w2.iter().map(|w| w.sqrt() / (2.0 * std::f64::consts::PI)).collect();
+        let mut f_state: Vec<f64> = m
+            .state_matrix(1000.0)
+            .unwrap()
+            .complex_eigenvalues()
+            .iter()
+            .filter(|l| l.im > 0.0)
+            .map(|l| {
+                assert!(l.re.abs() < 1e-9 * l.im, "undamped without aero");
+                l.im / (2.0 * std::f64::consts::PI)
+            })
+            .collect();
+        f_state.sort_by(f64::total_cmp);
+        let f_model = m.in_vacuo_frequencies_hz().unwrap();
+        for k in 0..3 {
+            assert_relative_eq!(f_state[k], f_expected[k], max_relative = 1e-10);
+            assert_relative_eq!(f_model[k], f_expected[k], max_relative = 1e-10);
+        }
+    }
+
+    #[test]
+    fn modal_damping_gives_each_mode_its_ratio() {
+        let mut c = WingConfig::default();
+        c.damping = crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) };
+        c.aero.enabled = false;
+        let m = Model::from_config(&c).unwrap();
+        for l in m.state_matrix(1000.0).unwrap().complex_eigenvalues().iter() {
+            assert_relative_eq!(-l.re / l.norm(), 0.02, max_relative = 1e-9);
+        }
+    }
+
+    #[test]
+    fn state_matrix_rejects_subsonic_speed() {
+        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let e = m.state_matrix(340.29).unwrap_err().to_string();
+        assert!(e.contains("at or below the speed of sound"), "{e}");
+        assert!(m.state_matrix(f64::NAN).is_err());
+    }
+}

@@ -1,0 +1,85 @@
+//! Output folders where nothing half-written ever appears: every file of a run is rendered
+//! in memory, written to a temporary file beside its destination, and renamed into place
+//! only when all of them have been written. The folder is checked for writability before
+//! any work starts.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+
+/// A run's output folder and the files staged for it.
+#[derive(Debug)]
+pub struct OutputSet {
+    dir: PathBuf,
+    files: Vec<(String, Vec<u8>)>,
+}
+
+impl OutputSet {
+    /// Creates the folder if needed and proves it writable with a probe file.
+    pub fn prepare(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+            action: "cannot create output folder",
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        tempfile::Builder::new()
+            .prefix(".wingsweep-probe")
+            .tempfile_in(dir)
+            .map_err(|source| Error::Io { action: "output folder is not writable:", path: dir.to_path_buf(), source })?;
+        Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new() })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Stages a file (name relative to the folder).
+    pub fn add(&mut self, name: &str, bytes: Vec<u8>) {
+        self.files.push((name.to_string(), bytes));
+    }
+
+    /// Stages a value as pretty JSON.
+    pub fn add_json<T: serde::Serialize>(&mut self, name: &str, value: &T) -> Result<()> {
+        let mut bytes = serde_json::to_vec_pretty(value)
+            .map_err(|e| Error::Output { path: self.dir.join(name), reason: e.to_string() })?;
+        bytes.push(b'\n');
+        self.add(name, bytes);
+        Ok(())
+    }
+
+    /// Stages rows as CSV with a header.
+    pub fn add_csv<T: serde::Serialize>(&mut self, name: &str, rows: impl IntoIterator<Item = T>) -> Result<()> {
+        let path = self.dir.join(name);
+        let mut w = csv::Writer::from_writer(Vec::new());
+        for row in rows {
+            w.serialize(row).map_err(|e| Error::Output { path: path.clone(), reason: e.to_string() })?;
+        }
+        let bytes = w.into_inner().map_err(|e| Error::Output { path, reason: e.to_string() })?;
+        self.add(name, bytes);
+        Ok(())
+    }
+
+    /// Writes every staged file to a temporary name, then renames them all into place.
+    /// On any failure the temporaries are removed and no destination is touched.
+    pub fn commit(self) -> Result<Vec<PathBuf>> {
+        let mut staged = Vec::with_capacity(self.files.len());
+        for (name, bytes) in &self.files {
+            let dest = self.dir.join(name);
+            let parent = dest.parent().unwrap_or(&self.dir).to_path_buf();
+            let io = |source| Error::Io { action: "cannot write", path: dest.clone(), source };
+            std::fs::create_dir_all(&parent).map_err(io)?;
+            let mut tmp = tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(&parent).map_err(io)?;
+            tmp.write_all(bytes).map_err(io)?;
+            tmp.as_file().sync_all().map_err(io)?;
+            staged.push((tmp, dest));
+        }
+        let mut written = Vec::with_capacity(staged.len());
+        for (tmp, dest) in staged {
+            tmp.persist(&dest)
+                .map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), source: e.error })?;
+            written.push(dest);
+        }
+        Ok(written)
+    }
+}

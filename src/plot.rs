@@ -1,0 +1,164 @@
+//! Figures for people: line and scatter panels stacked in one PNG, each with a title,
+//! axis labels with units and a legend, rendered by plotters into memory (so the output
+//! set can write it atomically) and encoded with the png crate.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mark {
+    Line,
+    Dots,
+}
+
+/// One labelled data series.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub mark: Mark,
+}
+
+/// One set of axes.
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Vertical marker lines, each with its legend label.
+    pub markers_x: Vec<(f64, String)>,
+    /// A horizontal reference line (e.g. zero damping).
+    pub reference_y: Option<f64>,
+}
+
+/// A colour per series index, distinct for the first ten.
+pub fn series_colour(k: usize) -> RGBColor {
+    const C: [RGBColor; 10] = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    C[k % C.len()]
+}
+
+fn plot_error(e: impl std::fmt::Display) -> Error {
+    Error::Output { path: "figure".into(), reason: e.to_string() }
+}
+
+fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo <= f64::EPSILON * hi.abs().max(1.0) {
+        let pad = 0.5 * hi.abs().max(1e-12);
+        return (lo - pad, hi + pad);
+    }
+    let pad = 0.05 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Result<()> {
+    let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+    let (x0, x1) = padded_range(xs.chain(panel.markers_x.iter().map(|m| m.0)));
+    let ys = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+    let (y0, y1) = padded_range(ys.chain(panel.reference_y));
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(plot_error)?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()
+        .map_err(plot_error)?;
+    if let Some(y) = panel.reference_y {
+        chart
+            .draw_series(LineSeries::new([(x0, y), (x1, y)], BLACK.mix(0.5).stroke_width(1)))
+            .map_err(plot_error)?;
+    }
+    for (k, s) in panel.series.iter().enumerate() {
+        let colour = series_colour(k);
+        let drawn = match s.mark {
+            Mark::Line => chart
+                .draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2)))
+                .map_err(plot_error)?,
+            Mark::Dots => chart
+                .draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
+                .map_err(plot_error)?,
+        };
+        drawn.label(s.label.as_str()).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+        });
+    }
+    for (x, label) in &panel.markers_x {
+        let style = BLACK.mix(0.7).stroke_width(1);
+        chart
+            .draw_series(DashedLineSeries::new([(*x, y0), (*x, y1)], 6, 4, style))
+            .map_err(plot_error)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.7)));
+    }
+    if !panel.series.is_empty() {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(plot_error)?;
+    }
+    Ok(())
+}
+
+/// Renders panels stacked vertically under a figure title; returns PNG bytes.
+pub fn render_panels(title: &str, panels: &[Panel], width: u32, panel_height: u32) -> Result<Vec<u8>> {
+    let height = panel_height * panels.len().max(1) as u32 + 40;
+    let mut rgb = vec![0u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let root = root.titled(title, ("sans-serif", 26)).map_err(plot_error)?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, panel) in areas.iter().zip(panels) {
+            draw_panel(area, panel)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    encode_png(&rgb, width, height)
+}
+
+/// Encodes an RGB8 buffer as PNG.
+pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(plot_error)?;
+        w.write_image_data(rgb).map_err(plot_error)?;
+    }
+    Ok(out)
+}
