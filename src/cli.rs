@@ -24,13 +24,13 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
         /// First airspeed, m/s (must exceed the speed of sound).
-        #[arg(long, default_value_t = app::DEFAULT_SCAN.from_m_s)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = app::DEFAULT_SCAN.from_m_s)]
         from: f64,
         /// Last airspeed, m/s.
-        #[arg(long, default_value_t = app::DEFAULT_SCAN.to_m_s)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = app::DEFAULT_SCAN.to_m_s)]
         to: f64,
         /// Airspeed step, m/s.
-        #[arg(long, default_value_t = app::DEFAULT_SCAN.step_m_s)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = app::DEFAULT_SCAN.step_m_s)]
         step: f64,
         /// Output folder.
         #[arg(long, default_value = "out")]
@@ -44,6 +44,41 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// One trajectory with the f64 Dormand-Prince reference: time history, phase plots,
+    /// spectrum and the analysis summary.
+    Simulate {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Airspeed, m/s (must exceed the speed of sound).
+        #[arg(long, allow_negative_numbers = true)]
+        speed: f64,
+        /// Initial control deflection in degrees (other states zero).
+        #[arg(long, conflicts_with = "initial_state", allow_negative_numbers = true, default_value_t = 1.0)]
+        beta0_deg: f64,
+        /// Initial state gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s).
+        #[arg(long, value_delimiter = ',', num_args = 6, allow_negative_numbers = true)]
+        initial_state: Option<Vec<f64>>,
+        /// Simulated time, s.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 10.0)]
+        duration_s: f64,
+        /// Transient excluded from the analysis, s (default: half the duration).
+        #[arg(long, allow_negative_numbers = true)]
+        transient_s: Option<f64>,
+        /// Sampling/analysis grid, s.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1e-4)]
+        dt_s: f64,
+        /// Relative tolerance of Dormand-Prince.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1e-9)]
+        rtol: f64,
+        /// Absolute tolerance of Dormand-Prince.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1e-12)]
+        atol: f64,
+        /// Largest step, s.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1e-3)]
+        max_step_s: f64,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -52,6 +87,7 @@ enum Command {
 pub enum Job {
     Flutter(FlutterJob),
     Model { source: ConfigSource, json: bool },
+    Simulate(app::SimulateJob),
     Info,
 }
 
@@ -74,6 +110,26 @@ impl Cli {
                 source.load()?;
                 Job::Model { source, json }
             }
+            Command::Simulate { config, speed, beta0_deg, initial_state, duration_s, transient_s, dt_s, rtol, atol, max_step_s, out } => {
+                let source = source(config);
+                let model = wingsweep::model::Model::from_config(&source.load()?)?;
+                let initial_state = match initial_state {
+                    Some(v) => [v[0], v[1], v[2], v[3], v[4], v[5]],
+                    None => [0.0, 0.0, beta0_deg.to_radians(), 0.0, 0.0, 0.0],
+                };
+                let job = app::SimulateJob {
+                    source,
+                    airspeed_m_s: speed,
+                    initial_state,
+                    duration_s,
+                    transient_s: transient_s.unwrap_or(0.5 * duration_s),
+                    sample_dt_s: dt_s,
+                    dopri: wingsweep::reference::DopriOptions { rtol, atol, max_step_s, ..Default::default() },
+                    out_dir: out,
+                };
+                job.validate(&model)?;
+                Job::Simulate(job)
+            }
             Command::Info => Job::Info,
         })
     }
@@ -84,6 +140,7 @@ impl Job {
         Ok(match self {
             Job::Flutter(job) => app::run_flutter(&job)?,
             Job::Model { source, json } => app::run_model(&source, json)?,
+            Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Info => app::run_info()?,
         })
     }

@@ -43,5 +43,15 @@ impl Error {
     }
 }
 
+impl Error {
+    /// The same validation failure reported under another key (e.g. a CLI flag name).
+    pub fn rekey(self, key: &str) -> Self {
+        match self {
+            Error::Invalid { reason, .. } => Error::Invalid { key: key.to_string(), reason },
+            other => other,
+        }
+    }
+}
+
 /// Result alias used throughout the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -5,6 +5,7 @@
 //! analysis, `gpu` the wgpu engine, `output` and `plot` the files a run writes, and `app`
 //! the commands the binary runs.
 
+pub mod analysis;
 pub mod app;
 pub mod config;
 pub mod error;
@@ -13,5 +14,6 @@ pub mod linear;
 pub mod model;
 pub mod output;
 pub mod plot;
+pub mod reference;
 
 pub use error::{Error, Result};

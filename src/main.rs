@@ -7,7 +7,21 @@ use clap::Parser;
 
 fn main() {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
-    let args = cli::Cli::parse();
+    let args = match cli::Cli::try_parse() {
+        Ok(a) => a,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version
+            let _ = e.print();
+            return;
+        }
+        Err(e) => {
+            // clap's message is several lines; the paragraph before the usage says what is wrong.
+            let text = e.to_string();
+            let what: Vec<&str> = text.lines().map(str::trim).take_while(|l| !l.is_empty() && !l.starts_with("Usage:")).collect();
+            eprintln!("error: {} (see --help)", what.join(" ").trim_start_matches("error: "));
+            std::process::exit(2);
+        }
+    };
     match args.into_job().and_then(|job| job.run()) {
         Ok(summary) => println!("{summary}"),
         Err(e) => {

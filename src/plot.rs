@@ -73,6 +73,20 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A tick label with as many digits as the axis span needs; scientific notation for very
+/// small or very large spans.
+pub fn tick_label(v: f64, span: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let mag = v.abs().max(span.abs());
+    if !(1e-3..1e6).contains(&mag) {
+        return format!("{v:.2e}");
+    }
+    let decimals = (-(span.abs() / 5.0).log10().floor()).clamp(0.0, 6.0) as usize;
+    format!("{v:.decimals$}")
+}
+
 fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Result<()> {
     let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let (x0, x1) = padded_range(xs.chain(panel.markers_x.iter().map(|m| m.0)));
@@ -85,8 +99,13 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         .y_label_area_size(80)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(plot_error)?;
+    let (xspan, yspan) = (x1 - x0, y1 - y0);
+    let fx = move |v: &f64| tick_label(*v, xspan);
+    let fy = move |v: &f64| tick_label(*v, yspan);
     chart
         .configure_mesh()
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .label_style(("sans-serif", 15))

@@ -15,9 +15,9 @@ fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// A failure: exit code 1 and exactly one line on stderr that contains every needle.
+/// A failure: exit code 1 (bad input) or 2 (bad usage) and exactly one line on stderr that contains every needle.
 fn assert_one_line_error(o: &Output, needles: &[&str]) {
-    assert_eq!(o.status.code(), Some(1), "stdout {} stderr {}", stdout(o), stderr(o));
+    assert!(matches!(o.status.code(), Some(1) | Some(2)), "stdout {} stderr {}", stdout(o), stderr(o));
     let e = stderr(o);
     let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "one line expected: {e}");
@@ -109,4 +109,69 @@ fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
     assert!(o.status.success(), "CI=true requires a GPU adapter (lavapipe): {}", stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("chosen: ") && s.contains("values computed and checked on the GPU"), "{s}");
+}
+
+#[test]
+fn simulate_writes_every_file_and_a_summary_with_the_required_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("fp.toml"),
+        "[springs]\nstiffness_scale = 0.88284\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n",
+    )
+    .unwrap();
+    let o = wingsweep(dir.path(), &["simulate", "--config", "fp.toml", "--speed", "2000", "--beta0-deg", "0.02", "--duration-s", "2", "--out", "sim"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).starts_with("lco at 2000 m/s"), "{}", stdout(&o));
+    let out = dir.path().join("sim");
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for key in ["class", "beta_min_rad", "beta_max_rad", "fundamental_hz", "poincare_beta_rad", "steps_accepted", "steps_rejected", "events"] {
+        assert!(!s[key].is_null(), "summary lacks {key}");
+    }
+    assert_eq!(s["class"], "lco");
+    assert!(s["events"].as_u64().unwrap() > 0);
+    let f = s["fundamental_hz"].as_f64().unwrap();
+    assert!(f > 45.0 && f < 60.0, "{f}");
+    assert!(!s["poincare_beta_rad"].as_array().unwrap().is_empty());
+    let rows = csv::Reader::from_path(out.join("timeseries.csv")).unwrap().records().count();
+    assert!(rows > 1000 && rows <= 20_001, "{rows}");
+    assert!(csv::Reader::from_path(out.join("spectrum.csv")).unwrap().records().count() > 100);
+    for png in ["response.png", "phase.png", "spectrum.png"] {
+        assert_eq!(&std::fs::read(out.join(png)).unwrap()[1..4], b"PNG", "{png}");
+    }
+}
+
+#[test]
+fn simulate_rejects_bad_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "300"]), &["speed", "speed of sound"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--duration-s", "1", "--transient-s", "2"]), &["transient-s"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--dt-s", "-1"]), &["dt-s"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "NaN"]), &["speed"]);
+    assert!(!dir.path().join("out").exists());
+}
+
+#[test]
+fn model_json_reports_the_nonlinearity() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("b.toml"), "[aero]\norder = 3\n[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n").unwrap();
+    let o = wingsweep(dir.path(), &["model", "--json", "--config", "b.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let n = &v["nonlinearity"];
+    assert_eq!(n["kind"], "bilinear");
+    assert_eq!(n["aero_order"], 3);
+    let k_beta = v["stiffness"][2][2].as_f64().unwrap();
+    assert!((n["inner_stiffness_n_m_rad"].as_f64().unwrap() - 2.0 * k_beta).abs() < 1e-9 * k_beta);
+    assert!((n["outer_stiffness_n_m_rad"].as_f64().unwrap() - k_beta).abs() < 1e-9 * k_beta);
+    assert_eq!(n["delta_rad"].as_f64().unwrap(), 1e-4);
+}
+
+#[test]
+fn usage_errors_are_one_line_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = wingsweep(dir.path(), &["flutter", "--frm", "500"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_one_line_error(&o, &["--frm"]);
+    let o = wingsweep(dir.path(), &["simulate"]);
+    assert_one_line_error(&o, &["--speed"]);
 }

@@ -31,7 +31,7 @@ impl ScanRange {
                 return Err(Error::invalid(key, format!("{v} is not a finite number")));
             }
         }
-        model.flow.check_airspeed(self.from_m_s).map_err(|e| Error::invalid("from", e.to_string()))?;
+        model.flow.check_airspeed(self.from_m_s).map_err(|e| e.rekey("from"))?;
         if self.to_m_s <= self.from_m_s {
             return Err(Error::invalid(
                 "to",

@@ -5,10 +5,11 @@
 
 pub mod flow;
 pub mod panels;
+pub mod rhs;
 
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 
-use crate::config::{DampingKind, HingeConfig, WingConfig};
+use crate::config::{DampingKind, GeometryConfig, HingeConfig, WingConfig};
 use crate::error::{Error, Result};
 pub use flow::Flow;
 pub use panels::PanelGrid;
@@ -32,6 +33,8 @@ pub struct Model {
     pub hinge: HingeConfig,
     /// The inertia grid the model was assembled from.
     pub grid: PanelGrid,
+    /// The cold planform the aerodynamics act on (heating does not change it).
+    pub aero_geometry: GeometryConfig,
     inertia_inverse: Matrix3<f64>,
 }
 
@@ -104,6 +107,7 @@ impl Model {
             aero_order: config.aero.order,
             hinge: config.hinge.clone(),
             grid,
+            aero_geometry: config.geometry.clone(),
             inertia_inverse,
         })
     }

@@ -1,0 +1,396 @@
+//! Trajectory analysis, defined once: the on-line reduction every integrator feeds (the
+//! GPU kernel performs the same steps in WGSL) and the classification of its result.
+//!
+//! Windows: steps `1..=transient_steps` are the transient (only divergence is watched);
+//! the `record_steps` after them are the record window, split into an early and a late
+//! half. Over the record window: min, max and RMS of each DOF; Poincare points (beta
+//! where beta' changes sign, maxima and minima, located by linear interpolation of beta'
+//! and evaluated on the cubic Hermite interpolant of beta); the fundamental frequency
+//! from upward crossings, in the late half, of the early half's mid-level of beta.
+
+pub mod spectrum;
+
+use num_traits::Float;
+use serde::Serialize;
+
+/// Classification thresholds (named so every report can quote them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClassifyThresholds {
+    /// |beta| above this, or a non-finite state, is divergence.
+    pub divergence_bound_rad: f64,
+    /// A late-half beta amplitude below this is decay.
+    pub amplitude_floor_rad: f64,
+    /// Late/early amplitude below this is decay.
+    pub decay_ratio: f64,
+    /// Late/early amplitude above this is unbounded growth (divergent).
+    pub growth_ratio: f64,
+    /// Poincare values closer than this fraction of the amplitude count as one.
+    pub periodicity_tolerance: f64,
+}
+
+impl Default for ClassifyThresholds {
+    fn default() -> Self {
+        ClassifyThresholds {
+            divergence_bound_rad: 1.5,
+            amplitude_floor_rad: 1e-8,
+            decay_ratio: 0.95,
+            growth_ratio: 1.5,
+            periodicity_tolerance: 1e-3,
+        }
+    }
+}
+
+/// Windows and limits of the reduction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReducerOptions {
+    pub dt_s: f64,
+    pub transient_steps: u64,
+    pub record_steps: u64,
+    /// How many of the latest Poincare points are kept.
+    pub poincare_capacity: usize,
+    pub thresholds: ClassifyThresholds,
+}
+
+impl ReducerOptions {
+    /// Windows from durations in seconds (rounded to whole steps).
+    pub fn from_durations(dt_s: f64, transient_s: f64, record_s: f64, poincare_capacity: usize) -> Self {
+        ReducerOptions {
+            dt_s,
+            transient_steps: (transient_s / dt_s).round() as u64,
+            record_steps: ((record_s / dt_s).round() as u64).max(2),
+            poincare_capacity,
+            thresholds: ClassifyThresholds::default(),
+        }
+    }
+
+    pub fn total_steps(&self) -> u64 {
+        self.transient_steps + self.record_steps
+    }
+}
+
+/// Response class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Class {
+    Decay,
+    Lco,
+    Divergent,
+}
+
+impl Class {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Class::Decay => "decay",
+            Class::Lco => "lco",
+            Class::Divergent => "divergent",
+        }
+    }
+
+    /// Numeric code shared with the shader.
+    pub fn code(&self) -> u32 {
+        match self {
+            Class::Decay => 0,
+            Class::Lco => 1,
+            Class::Divergent => 2,
+        }
+    }
+}
+
+/// One Poincare point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PoincarePoint {
+    pub t_s: f64,
+    pub beta_rad: f64,
+    /// true for a maximum of beta (beta' from + to -), false for a minimum.
+    pub maximum: bool,
+}
+
+/// What the reduction says about one trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrajectorySummary {
+    pub class: Class,
+    pub diverged_at_s: Option<f64>,
+    /// Min, max, RMS over the record window, [gamma, theta, beta] in rad.
+    pub q_min_rad: [f64; 3],
+    pub q_max_rad: [f64; 3],
+    pub q_rms_rad: [f64; 3],
+    pub beta_early_amplitude_rad: f64,
+    pub beta_late_amplitude_rad: f64,
+    /// The latest Poincare points (at most the capacity), oldest first.
+    pub poincare: Vec<PoincarePoint>,
+    /// All Poincare points seen in the record window.
+    pub poincare_count: u64,
+    pub fundamental_hz: Option<f64>,
+    /// Distinct Poincare values (maxima and minima); 2 means a periodic one-loop LCO.
+    pub poincare_distinct: usize,
+}
+
+/// The on-line reduction of one trajectory.
+#[derive(Debug, Clone)]
+pub struct Reducer<T> {
+    opts: ReducerOptions,
+    prev: [T; 6],
+    min: [T; 3],
+    max: [T; 3],
+    sumsq: [T; 3],
+    count: u64,
+    early: (T, T),
+    late: (T, T),
+    ring: Vec<PoincarePoint>,
+    ring_next: usize,
+    poincare_count: u64,
+    crossings: (u64, f64, f64),
+    diverged_at_step: Option<u64>,
+}
+
+impl<T: Float> Reducer<T> {
+    pub fn new(opts: &ReducerOptions, x0: &[T; 6]) -> Self {
+        let inf = T::infinity();
+        Reducer {
+            opts: *opts,
+            prev: *x0,
+            min: [inf; 3],
+            max: [-inf; 3],
+            sumsq: [T::zero(); 3],
+            count: 0,
+            early: (inf, -inf),
+            late: (inf, -inf),
+            ring: Vec::with_capacity(opts.poincare_capacity),
+            ring_next: 0,
+            poincare_count: 0,
+            crossings: (0, 0.0, 0.0),
+            diverged_at_step: None,
+        }
+    }
+
+    /// Feeds the state after step `n` (1-based); returns false once the run may stop.
+    pub fn push(&mut self, n: u64, x: &[T; 6]) -> bool {
+        let bound = T::from(self.opts.thresholds.divergence_bound_rad).unwrap();
+        if x.iter().any(|v| !v.is_finite()) || x[2].abs() > bound {
+            self.diverged_at_step = Some(n);
+            return false;
+        }
+        if n > self.opts.transient_steps {
+            let k = n - self.opts.transient_steps;
+            self.record(k, n, x);
+        }
+        self.prev = *x;
+        true
+    }
+
+    fn record(&mut self, k: u64, n: u64, x: &[T; 6]) {
+        for i in 0..3 {
+            self.min[i] = self.min[i].min(x[i]);
+            self.max[i] = self.max[i].max(x[i]);
+            self.sumsq[i] = self.sumsq[i] + x[i] * x[i];
+        }
+        self.count += 1;
+        let beta = x[2];
+        let early = k <= self.opts.record_steps / 2;
+        if early {
+            self.early = (self.early.0.min(beta), self.early.1.max(beta));
+        } else {
+            self.late = (self.late.0.min(beta), self.late.1.max(beta));
+        }
+        let dt = T::from(self.opts.dt_s).unwrap();
+        let (b0, v0, v1) = (self.prev[2], self.prev[5], x[5]);
+        let turned_down = v0 > T::zero() && v1 <= T::zero();
+        let turned_up = v0 < T::zero() && v1 >= T::zero();
+        if turned_down || turned_up {
+            let s = v0 / (v0 - v1);
+            let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
+            let t = (T::from(n - 1).unwrap() + s) * dt;
+            self.push_poincare(PoincarePoint { t_s: t.to_f64().unwrap(), beta_rad: value.to_f64().unwrap(), maximum: turned_down });
+        }
+        if !early {
+            let two = T::from(2.0).unwrap();
+            let level = (self.early.0 + self.early.1) / two;
+            if b0 < level && beta >= level {
+                let s = (level - b0) / (beta - b0);
+                let t = ((T::from(n - 1).unwrap() + s) * dt).to_f64().unwrap();
+                let (count, first, _) = self.crossings;
+                self.crossings = (count + 1, if count == 0 { t } else { first }, t);
+            }
+        }
+    }
+
+    fn push_poincare(&mut self, p: PoincarePoint) {
+        self.poincare_count += 1;
+        let cap = self.opts.poincare_capacity;
+        if cap == 0 {
+            return;
+        }
+        if self.ring.len() < cap {
+            self.ring.push(p);
+        } else {
+            self.ring[self.ring_next] = p;
+        }
+        self.ring_next = (self.ring_next + 1) % cap;
+    }
+
+    /// The summary, classified.
+    pub fn finish(self) -> TrajectorySummary {
+        let f = |v: T| v.to_f64().unwrap();
+        let mut poincare = self.ring.clone();
+        if self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0 {
+            poincare.rotate_left(self.ring_next);
+        }
+        let raw = RawSummary {
+            diverged_at_s: self.diverged_at_step.map(|n| n as f64 * self.opts.dt_s),
+            q_min_rad: self.min.map(f),
+            q_max_rad: self.max.map(f),
+            q_rms_rad: self.sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
+            early: (f(self.early.0), f(self.early.1)),
+            late: (f(self.late.0), f(self.late.1)),
+            poincare,
+            poincare_count: self.poincare_count,
+            crossings: self.crossings,
+        };
+        raw.classify(&self.opts.thresholds)
+    }
+}
+
+/// A reduction's raw accumulators, as the GPU reads them back.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawSummary {
+    pub diverged_at_s: Option<f64>,
+    pub q_min_rad: [f64; 3],
+    pub q_max_rad: [f64; 3],
+    pub q_rms_rad: [f64; 3],
+    /// (min, max) of beta in the early and late halves.
+    pub early: (f64, f64),
+    pub late: (f64, f64),
+    pub poincare: Vec<PoincarePoint>,
+    pub poincare_count: u64,
+    /// (count, first time, last time) of the level crossings.
+    pub crossings: (u64, f64, f64),
+}
+
+/// The cubic Hermite interpolant on [0, 1] with end values y0, y1 and end slopes m0, m1
+/// (per unit s).
+pub fn hermite<T: Float>(y0: T, m0: T, y1: T, m1: T, s: T) -> T {
+    let one = T::one();
+    let two = T::from(2.0).unwrap();
+    let three = T::from(3.0).unwrap();
+    let s2 = s * s;
+    let s3 = s2 * s;
+    let h00 = two * s3 - three * s2 + one;
+    let h10 = s3 - two * s2 + s;
+    let h01 = three * s2 - two * s3;
+    let h11 = s3 - s2;
+    h00 * y0 + h10 * m0 + h01 * y1 + h11 * m1
+}
+
+/// Number of distinct values among `values`, clustering those closer than `tol`.
+pub fn distinct_count(values: &mut [f64], tol: f64) -> usize {
+    values.sort_by(f64::total_cmp);
+    let mut n = 0;
+    let mut last = f64::NEG_INFINITY;
+    for &v in values.iter() {
+        if v - last > tol {
+            n += 1;
+            last = v;
+        }
+    }
+    n
+}
+
+impl RawSummary {
+    /// Applies the class definitions.
+    pub fn classify(self, th: &ClassifyThresholds) -> TrajectorySummary {
+        let amp_early = 0.5 * (self.early.1 - self.early.0);
+        let amp_late = 0.5 * (self.late.1 - self.late.0);
+        let class = if self.diverged_at_s.is_some() {
+            Class::Divergent
+        } else if !(amp_late >= th.amplitude_floor_rad) {
+            Class::Decay
+        } else if amp_late < th.decay_ratio * amp_early {
+            Class::Decay
+        } else if amp_late > th.growth_ratio * amp_early {
+            Class::Divergent
+        } else {
+            Class::Lco
+        };
+        let tol = th.periodicity_tolerance * amp_late.max(th.amplitude_floor_rad);
+        let mut maxima: Vec<f64> = self.poincare.iter().filter(|p| p.maximum).map(|p| p.beta_rad).collect();
+        let mut minima: Vec<f64> = self.poincare.iter().filter(|p| !p.maximum).map(|p| p.beta_rad).collect();
+        let poincare_distinct = distinct_count(&mut maxima, tol) + distinct_count(&mut minima, tol);
+        let (count, first, last) = self.crossings;
+        let fundamental_hz = (count >= 2 && last > first).then(|| (count - 1) as f64 / (last - first));
+        TrajectorySummary {
+            class,
+            diverged_at_s: self.diverged_at_s,
+            q_min_rad: self.q_min_rad,
+            q_max_rad: self.q_max_rad,
+            q_rms_rad: self.q_rms_rad,
+            beta_early_amplitude_rad: amp_early,
+            beta_late_amplitude_rad: amp_late,
+            poincare: self.poincare,
+            poincare_count: self.poincare_count,
+            fundamental_hz,
+            poincare_distinct,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts() -> ReducerOptions {
+        ReducerOptions { dt_s: 1e-3, transient_steps: 100, record_steps: 2000, poincare_capacity: 16, thresholds: ClassifyThresholds::default() }
+    }
+
+    fn feed(f: impl Fn(f64) -> (f64, f64)) -> TrajectorySummary {
+        let o = opts();
+        let x0 = [0.0, 0.0, f(0.0).0, 0.0, 0.0, f(0.0).1];
+        let mut r = Reducer::<f64>::new(&o, &x0);
+        for n in 1..=o.total_steps() {
+            let (b, v) = f(n as f64 * o.dt_s);
+            if !r.push(n, &[0.0, 0.0, b, 0.0, 0.0, v]) {
+                break;
+            }
+        }
+        r.finish()
+    }
+
+    #[test]
+    fn a_sine_is_a_periodic_lco_with_its_frequency_and_extrema() {
+        let w = 2.0 * std::f64::consts::PI * 7.0;
+        let s = feed(|t| (0.3 * (w * t).sin() + 0.05, 0.3 * w * (w * t).cos()));
+        assert_eq!(s.class, Class::Lco);
+        assert!((s.fundamental_hz.unwrap() - 7.0).abs() < 1e-3, "{:?}", s.fundamental_hz);
+        for p in &s.poincare {
+            let expected = if p.maximum { 0.35 } else { -0.25 };
+            assert!((p.beta_rad - expected).abs() < 1e-7, "{p:?}");
+            assert!(((w * p.t_s).cos()).abs() < 1e-3, "extremum time {p:?}");
+        }
+        assert_eq!(s.poincare.len(), 16);
+        assert_eq!(s.poincare_distinct, 2);
+        assert!((s.q_rms_rad[2] - (0.045f64 + 0.0025).sqrt()).abs() < 2e-3);
+        assert!(s.poincare.windows(2).all(|w| w[1].t_s > w[0].t_s), "ring is oldest first");
+    }
+
+    #[test]
+    fn decay_growth_and_divergence_are_told_apart() {
+        let w = 2.0 * std::f64::consts::PI * 5.0;
+        let decay = feed(|t| ((-3.0 * t).exp() * (w * t).sin(), (-3.0 * t).exp() * w * (w * t).cos()));
+        assert_eq!(decay.class, Class::Decay);
+        let grow = feed(|t| (1e-3 * (3.0 * t).exp() * (w * t).sin(), 1e-3 * (3.0 * t).exp() * w * (w * t).cos()));
+        assert_eq!(grow.class, Class::Divergent);
+        assert_eq!(grow.diverged_at_s, None);
+        let blow = feed(|t| (t * t, 2.0 * t));
+        assert_eq!(blow.class, Class::Divergent);
+        let t = blow.diverged_at_s.unwrap();
+        assert!((t - 1.5f64.sqrt()).abs() < 2e-3, "{t}");
+        let nan = feed(|t| if t > 0.5 { (f64::NAN, 0.0) } else { (0.0, 0.0) });
+        assert_eq!(nan.class, Class::Divergent);
+    }
+
+    #[test]
+    fn two_tone_signal_has_many_distinct_poincare_values() {
+        let (w1, w2) = (2.0 * std::f64::consts::PI * 5.0, 2.0 * std::f64::consts::PI * 5.0 * 2f64.sqrt());
+        let s = feed(|t| ((w1 * t).sin() + 0.5 * (w2 * t).sin(), w1 * (w1 * t).cos() + 0.5 * w2 * (w2 * t).cos()));
+        assert!(s.poincare_distinct > 4, "{}", s.poincare_distinct);
+    }
+}

@@ -1,0 +1,429 @@
+//! The nonlinear right-hand side shared by every integrator (f64 Dormand-Prince, the f32 RK4
+//! mirror, and the WGSL shader, which follows `acceleration` operation by operation).
+//!
+//! Everything that depends on the airspeed or the structure is precomputed once into a
+//! plain `#[repr(C)]` coefficient block, so evaluating the RHS is a few dot products, the
+//! hinge law, and (third-order aero only) 18 Gauss-point evaluations:
+//!
+//! `q'' = -A^-1 (D' + 2 rho a lambda U Kt) q - A^-1 (B + 2 rho a lambda Ct) q'
+//!        - A^-1 e_beta M(beta) - c3 sum_p g_p w_p^3`
+//!
+//! where D' is D without K_beta (the hinge law M carries the whole control spring),
+//! `c3 = ((gamma_c + 1)/6) rho lambda^3 / a`, `w_p` the downwash at Gauss point p and
+//! `g_p = weight_p A^-1 phi(p)`.
+
+use num_traits::Float;
+
+use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeKind};
+use crate::error::Result;
+use crate::model::Model;
+
+/// Hinge-law codes, shared with the shader.
+pub mod hinge_code {
+    pub const LINEAR: u32 = 0;
+    pub const FREEPLAY_STANDARD: u32 = 1;
+    pub const FREEPLAY_AS_PRINTED: u32 = 2;
+    pub const BILINEAR: u32 = 3;
+    pub const CUBIC: u32 = 4;
+}
+
+/// Number of Gauss points of the third-order aerodynamic quadrature (3 x 3 per region).
+pub const GAUSS_POINTS: usize = 18;
+
+/// The restoring-moment law M(beta) of the control hinge, in N m.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HingeLaw<T> {
+    /// One of `hinge_code`.
+    pub kind: u32,
+    /// Dead-zone half-width / switch angle delta (rad); 0 for smooth laws.
+    pub delta_rad: T,
+    /// Linear slope (linear law, and the cubic law in `added` mode), N m/rad.
+    pub linear_n_m_rad: T,
+    /// Outer slope: K_h (free-play) or K_h1 (bilinear), N m/rad.
+    pub outer_n_m_rad: T,
+    /// Inner slope: K_h2 (bilinear), N m/rad.
+    pub inner_n_m_rad: T,
+    /// Signed cubic coefficient: +K_c hardening, -K_c softening, N m/rad^3.
+    pub cubic_n_m_rad3: T,
+}
+
+/// Which piece of a piecewise law applies: -1 below -delta, 0 inside, +1 above +delta.
+pub type Region = i8;
+
+impl<T: Float> HingeLaw<T> {
+    /// Whether the law has kinks (switching surfaces at beta = +-delta).
+    pub fn is_piecewise(&self) -> bool {
+        matches!(self.kind, hinge_code::FREEPLAY_STANDARD | hinge_code::FREEPLAY_AS_PRINTED | hinge_code::BILINEAR)
+    }
+
+    /// The region a deflection lies in (inside includes the boundaries).
+    pub fn region_of(&self, beta: T) -> Region {
+        if !self.is_piecewise() {
+            0
+        } else if beta > self.delta_rad {
+            1
+        } else if beta < -self.delta_rad {
+            -1
+        } else {
+            0
+        }
+    }
+
+    /// M(beta) using the formula of `region` (extended smoothly past its boundaries, so an
+    /// integrator can hold the region fixed across a step that ends on a kink).
+    pub fn moment_in_region(&self, beta: T, region: Region) -> T {
+        let d = self.delta_rad;
+        let s = T::from(region).expect("small integer");
+        match self.kind {
+            hinge_code::FREEPLAY_STANDARD => {
+                if region == 0 { T::zero() } else { self.outer_n_m_rad * (beta - s * d) }
+            }
+            hinge_code::FREEPLAY_AS_PRINTED => {
+                if region == 0 { T::zero() } else { self.outer_n_m_rad * (beta + s * d) }
+            }
+            hinge_code::BILINEAR => {
+                if region == 0 {
+                    self.inner_n_m_rad * beta
+                } else {
+                    self.outer_n_m_rad * beta + s * (self.inner_n_m_rad - self.outer_n_m_rad) * d
+                }
+            }
+            hinge_code::CUBIC => self.linear_n_m_rad * beta + self.cubic_n_m_rad3 * beta * beta * beta,
+            _ => self.linear_n_m_rad * beta,
+        }
+    }
+
+    /// M(beta) with the region taken from beta itself (what a fixed-step integrator uses).
+    pub fn moment(&self, beta: T) -> T {
+        self.moment_in_region(beta, self.region_of(beta))
+    }
+
+    /// The potential energy stored in the hinge for the continuous laws (for energy checks).
+    pub fn potential(&self, beta: T) -> Option<T> {
+        let half = T::from(0.5).unwrap();
+        let d = self.delta_rad;
+        Some(match self.kind {
+            hinge_code::LINEAR => half * self.linear_n_m_rad * beta * beta,
+            hinge_code::FREEPLAY_STANDARD => {
+                let e = (beta.abs() - d).max(T::zero());
+                half * self.outer_n_m_rad * e * e
+            }
+            hinge_code::BILINEAR => {
+                let a = beta.abs();
+                if a <= d {
+                    half * self.inner_n_m_rad * a * a
+                } else {
+                    half * self.inner_n_m_rad * d * d + half * self.outer_n_m_rad * (a * a - d * d)
+                        + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
+                }
+            }
+            hinge_code::CUBIC => {
+                half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4)
+            }
+            _ => return None,
+        })
+    }
+}
+
+/// One Gauss point of the cubic-aero quadrature.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussPoint<T> {
+    /// Downwash per unit of the states: w = U (theta + ctrl beta) + y gamma' + (x - x_f) theta'
+    /// + (x - x_h) ctrl beta'; stored as [y, x - x_f, ctrl, (x - x_h) ctrl].
+    pub downwash: [T; 4],
+    /// weight * A^-1 phi(p): the acceleration per unit of w^3 (before -c3).
+    pub force: [T; 3],
+}
+
+/// The coefficient block of one airspeed (and one structure).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RhsCoefficients<T> {
+    pub airspeed_m_s: T,
+    /// c3 of the cubic piston term; 0 when `aero_order` is 1 or aerodynamics are off.
+    pub cubic_pressure: T,
+    /// A^-1 (D' + 2 rho a lambda U Kt), rows gamma, theta, beta.
+    pub minv_stiffness: [[T; 3]; 3],
+    /// A^-1 (B + 2 rho a lambda Ct).
+    pub minv_damping: [[T; 3]; 3],
+    /// A^-1 e_beta: the acceleration per N m of hinge moment.
+    pub minv_hinge: [T; 3],
+    pub hinge: HingeLaw<T>,
+    /// 1 or 3.
+    pub aero_order: u32,
+    pub gauss: [GaussPoint<T>; GAUSS_POINTS],
+}
+
+/// Gauss-Legendre 3-point nodes and weights on [-1, 1].
+const GL3: [(f64, f64); 3] = [(-0.774_596_669_241_483_4, 5.0 / 9.0), (0.0, 8.0 / 9.0), (0.774_596_669_241_483_4, 5.0 / 9.0)];
+
+/// The hinge law of a model, slopes in N m/rad.
+pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
+    let h = &model.hinge;
+    let k_beta = model.stiffness[(2, 2)];
+    let mut law = HingeLaw {
+        kind: hinge_code::LINEAR,
+        delta_rad: 0.0,
+        linear_n_m_rad: k_beta,
+        outer_n_m_rad: 0.0,
+        inner_n_m_rad: 0.0,
+        cubic_n_m_rad3: 0.0,
+    };
+    match h.kind {
+        HingeKind::Linear => {}
+        HingeKind::Freeplay => {
+            law.kind = match h.freeplay_law.unwrap_or(FreeplayLaw::Standard) {
+                FreeplayLaw::Standard => hinge_code::FREEPLAY_STANDARD,
+                FreeplayLaw::AsPrinted => hinge_code::FREEPLAY_AS_PRINTED,
+            };
+            law.delta_rad = h.delta_rad.expect("validated");
+            law.outer_n_m_rad = h.outer_stiffness_ratio.expect("validated") * k_beta;
+            law.linear_n_m_rad = 0.0;
+        }
+        HingeKind::Bilinear => {
+            law.kind = hinge_code::BILINEAR;
+            law.delta_rad = h.delta_rad.expect("validated");
+            law.outer_n_m_rad = h.outer_stiffness_ratio.expect("validated") * k_beta;
+            law.inner_n_m_rad = h.inner_stiffness_ratio.expect("validated") * k_beta;
+            law.linear_n_m_rad = 0.0;
+        }
+        HingeKind::Cubic => {
+            law.kind = hinge_code::CUBIC;
+            let k_c = h.cubic_stiffness_n_m_rad3.expect("validated");
+            law.cubic_n_m_rad3 = match h.cubic_sign.unwrap_or(CubicSign::Hardening) {
+                CubicSign::Hardening => k_c,
+                CubicSign::Softening => -k_c,
+            };
+            if h.cubic_mode.unwrap_or(CubicMode::Added) == CubicMode::Replaces {
+                law.linear_n_m_rad = 0.0;
+            }
+        }
+    }
+    law
+}
+
+impl RhsCoefficients<f64> {
+    /// Computes the block at one airspeed (f64; cast for f32 integrators).
+    pub fn from_model(model: &Model, airspeed_m_s: f64) -> Result<Self> {
+        let (b, k) = model.linear_matrices(airspeed_m_s)?;
+        let mut k = k;
+        k[(2, 2)] -= model.stiffness[(2, 2)];
+        let minv = model.inertia_inverse();
+        let mk = minv * k;
+        let mc = minv * b;
+        let rows = |m: &nalgebra::Matrix3<f64>| [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]);
+        let cubic_pressure = if model.aero_enabled && model.aero_order == 3 {
+            model.flow.cubic_pressure_coefficient(airspeed_m_s)?
+        } else {
+            0.0
+        };
+        let g = &model.aero_geometry;
+        let (s, c, x_f, x_h) = (g.semi_span_m, g.chord_m, g.flexural_axis_m, g.hinge_m);
+        let mut gauss = [GaussPoint { downwash: [0.0; 4], force: [0.0; 3] }; GAUSS_POINTS];
+        let mut n = 0;
+        for (x0, x1, ctrl) in [(0.0, x_h, 0.0), (x_h, c, 1.0)] {
+            for &(ex, wx) in &GL3 {
+                // x is measured from the region's start so nothing large cancels.
+                let half_x = 0.5 * (x1 - x0);
+                let local_x = half_x * (1.0 + ex);
+                let x_minus_xf = (x0 - x_f) + local_x;
+                let x_minus_xh = if ctrl > 0.0 { local_x } else { 0.0 };
+                for &(ey, wy) in &GL3 {
+                    let y = 0.5 * s * (1.0 + ey);
+                    let weight = wx * half_x * wy * 0.5 * s;
+                    let phi = nalgebra::Vector3::new(y, x_minus_xf, x_minus_xh);
+                    let f = minv * phi * weight;
+                    gauss[n] = GaussPoint { downwash: [y, x_minus_xf, ctrl, x_minus_xh], force: [f[0], f[1], f[2]] };
+                    n += 1;
+                }
+            }
+        }
+        Ok(RhsCoefficients {
+            airspeed_m_s,
+            cubic_pressure,
+            minv_stiffness: rows(&mk),
+            minv_damping: rows(&mc),
+            minv_hinge: [minv[(0, 2)], minv[(1, 2)], minv[(2, 2)]],
+            hinge: hinge_law(model),
+            aero_order: if model.aero_enabled { u32::from(model.aero_order) } else { 1 },
+            gauss,
+        })
+    }
+}
+
+impl<T: Float> RhsCoefficients<T> {
+    /// The same block in another float type (f64 -> f32 rounds each coefficient once).
+    pub fn cast<U: Float>(&self) -> RhsCoefficients<U> {
+        let c = |v: T| U::from(v).expect("finite coefficient");
+        let c3 = |v: [T; 3]| v.map(c);
+        RhsCoefficients {
+            airspeed_m_s: c(self.airspeed_m_s),
+            cubic_pressure: c(self.cubic_pressure),
+            minv_stiffness: self.minv_stiffness.map(c3),
+            minv_damping: self.minv_damping.map(c3),
+            minv_hinge: c3(self.minv_hinge),
+            hinge: HingeLaw {
+                kind: self.hinge.kind,
+                delta_rad: c(self.hinge.delta_rad),
+                linear_n_m_rad: c(self.hinge.linear_n_m_rad),
+                outer_n_m_rad: c(self.hinge.outer_n_m_rad),
+                inner_n_m_rad: c(self.hinge.inner_n_m_rad),
+                cubic_n_m_rad3: c(self.hinge.cubic_n_m_rad3),
+            },
+            aero_order: self.aero_order,
+            gauss: self.gauss.map(|p| GaussPoint { downwash: p.downwash.map(c), force: c3(p.force) }),
+        }
+    }
+
+    /// The generalised cubic-aero acceleration `-c3 sum_p g_p w_p^3` (zero for order 1).
+    pub fn cubic_aero_acceleration(&self, x: &[T; 6]) -> [T; 3] {
+        let mut a = [T::zero(); 3];
+        if self.aero_order != 3 {
+            return a;
+        }
+        let u = self.airspeed_m_s;
+        for p in &self.gauss {
+            let d = p.downwash;
+            let w = u * (x[1] + d[2] * x[2]) + d[0] * x[3] + d[1] * x[4] + d[3] * x[5];
+            let w3 = w * w * w;
+            for i in 0..3 {
+                a[i] = a[i] - self.cubic_pressure * w3 * p.force[i];
+            }
+        }
+        a
+    }
+
+    /// q'' for state `x = [q, q']`, with the hinge law evaluated in `region`.
+    pub fn acceleration_in_region(&self, x: &[T; 6], region: Region) -> [T; 3] {
+        let m = self.hinge.moment_in_region(x[2], region);
+        let aero3 = self.cubic_aero_acceleration(x);
+        let mut a = [T::zero(); 3];
+        for i in 0..3 {
+            let k = self.minv_stiffness[i];
+            let c = self.minv_damping[i];
+            let stiff = k[0] * x[0] + k[1] * x[1] + k[2] * x[2];
+            let damp = c[0] * x[3] + c[1] * x[4] + c[2] * x[5];
+            a[i] = aero3[i] - stiff - damp - self.minv_hinge[i] * m;
+        }
+        a
+    }
+
+    /// The state derivative with the region taken from the state (fixed-step integrators).
+    pub fn derivative(&self, x: &[T; 6]) -> [T; 6] {
+        let a = self.acceleration_in_region(x, self.hinge.region_of(x[2]));
+        [x[3], x[4], x[5], a[0], a[1], a[2]]
+    }
+
+    /// The state derivative with the region held fixed (event-locating integrators).
+    pub fn derivative_in_region(&self, x: &[T; 6], region: Region) -> [T; 6] {
+        let a = self.acceleration_in_region(x, region);
+        [x[3], x[4], x[5], a[0], a[1], a[2]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WingConfig;
+    use proptest::prelude::*;
+
+    /// int_0^s int_a^b f(x, y) dx dy by composite Simpson on n and 2n intervals each way,
+    /// Richardson-extrapolated (Simpson's h^4 error term removed).
+    fn fine2(a: f64, b: f64, s: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> f64 {
+        let coarse = simpson2(a, b, s, n, &f);
+        let fine = simpson2(a, b, s, 2 * n, &f);
+        (16.0 * fine - coarse) / 15.0
+    }
+
+    /// int_0^s int_a^b f(x, y) dx dy by composite Simpson with n intervals each way.
+    fn simpson2(a: f64, b: f64, s: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> f64 {
+        let w = |k: usize| if k == 0 || k == n { 1.0 } else if k % 2 == 1 { 4.0 } else { 2.0 };
+        let (hx, hy) = ((b - a) / n as f64, s / n as f64);
+        let mut sum = 0.0;
+        for i in 0..=n {
+            for j in 0..=n {
+                sum += w(i) * w(j) * f(a + i as f64 * hx, j as f64 * hy);
+            }
+        }
+        sum * hx * hy / 9.0
+    }
+
+    fn third_order_model() -> Model {
+        let mut cfg = WingConfig::default();
+        cfg.aero.order = 3;
+        Model::from_config(&cfg).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(6))]
+        #[test]
+        fn gauss_rule_equals_fine_quadrature_of_the_cubic_pressure(
+            x in proptest::array::uniform6(-1.0f64..1.0)
+        ) {
+            let m = third_order_model();
+            let u = 2000.0;
+            let c = RhsCoefficients::from_model(&m, u).unwrap();
+            let x = [x[0] * 0.01, x[1] * 0.02, x[2] * 0.1, x[3], x[4] * 2.0, x[5] * 20.0];
+            // Generalised force by the Gauss rule: A times the block's acceleration.
+            let acc = nalgebra::Vector3::from(c.cubic_aero_acceleration(&x));
+            let gauss = m.inertia * acc;
+            let g = &m.aero_geometry;
+            let (xf, xh, s, ch) = (g.flexural_axis_m, g.hinge_m, g.semi_span_m, g.chord_m);
+            // Each region with its own law: the integrand jumps at the hinge line.
+            let w = |ctrl: f64, px: f64, py: f64| {
+                u * (x[1] + ctrl * x[2]) + py * x[3] + (px - xf) * x[4] + ctrl * (px - xh) * x[5]
+            };
+            let c3 = m.flow.cubic_pressure_coefficient(u).unwrap();
+            let phi = |i: usize, ctrl: f64, px: f64, py: f64| match i { 0 => py, 1 => px - xf, _ => ctrl * (px - xh) };
+            for i in 0..3 {
+                let brute = -c3 * (fine2(0.0, xh, s, 200, |px, py| phi(i, 0.0, px, py) * w(0.0, px, py).powi(3))
+                    + fine2(xh, ch, s, 200, |px, py| phi(i, 1.0, px, py) * w(1.0, px, py).powi(3)));
+                let scale = brute.abs().max(1e-300);
+                prop_assert!((gauss[i] - brute).abs() <= 1e-12 * scale, "component {}: gauss {} brute {}", i, gauss[i], brute);
+            }
+        }
+    }
+
+    #[test]
+    fn hinge_laws_have_the_specified_shapes() {
+        let k = 100.0;
+        let d = 0.01;
+        let law = |kind, inner| HingeLaw { kind, delta_rad: d, linear_n_m_rad: 0.0, outer_n_m_rad: 2.0 * k, inner_n_m_rad: inner, cubic_n_m_rad3: 0.0 };
+        let std = law(hinge_code::FREEPLAY_STANDARD, 0.0);
+        assert_eq!(std.moment(0.005), 0.0);
+        assert!((std.moment(0.03) - 2.0 * k * 0.02).abs() < 1e-12);
+        assert!((std.moment(-0.03) + 2.0 * k * 0.02).abs() < 1e-12);
+        let printed = law(hinge_code::FREEPLAY_AS_PRINTED, 0.0);
+        assert!((printed.moment(0.03) - 2.0 * k * 0.04).abs() < 1e-12);
+        assert!((printed.moment_in_region(d, 1) - 4.0 * k * d).abs() < 1e-12, "jump of 2 K_h delta at the kink");
+        let bil = law(hinge_code::BILINEAR, 2.0 * k);
+        assert!((bil.moment(0.005) - 2.0 * k * 0.005).abs() < 1e-12);
+        for b in [d, -d] {
+            let gap = bil.moment_in_region(b, 0) - bil.moment_in_region(b, if b > 0.0 { 1 } else { -1 });
+            assert!(gap.abs() < 1e-12, "bilinear is continuous");
+        }
+        let mut cfg = WingConfig::default();
+        cfg.hinge = crate::config::HingeConfig { kind: crate::config::HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(5.0), cubic_sign: Some(crate::config::CubicSign::Softening), ..Default::default() };
+        let m = Model::from_config(&cfg).unwrap();
+        let cubic = hinge_law(&m);
+        let kb = m.stiffness[(2, 2)];
+        assert!((cubic.moment(0.5) - (kb * 0.5 - 5.0 * 0.125)).abs() < 1e-9 * kb);
+    }
+
+    #[test]
+    fn linear_hinge_block_reproduces_the_state_matrix() {
+        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let c = RhsCoefficients::from_model(&m, 2100.0).unwrap();
+        let a = m.state_matrix(2100.0).unwrap();
+        for j in 0..6 {
+            let mut x = [0.0; 6];
+            x[j] = 1.0;
+            let d = c.derivative(&x);
+            for i in 0..6 {
+                assert!((d[i] - a[(i, j)]).abs() <= 1e-12 * a.abs().max(), "entry ({i}, {j})");
+            }
+        }
+    }
+}

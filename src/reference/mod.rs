@@ -1,0 +1,112 @@
+//! The CPU integrators: the f64 Dormand-Prince 5(4) reference with kink events, and the
+//! fixed-step RK4 mirror of the GPU kernel. `run_reference` marches one instance with the
+//! reference and reduces it exactly as the GPU does, on the same uniform time grid.
+
+pub mod dopri;
+pub mod rk4;
+
+use crate::analysis::{Reducer, ReducerOptions, TrajectorySummary};
+use crate::error::Result;
+use crate::model::rhs::RhsCoefficients;
+pub use dopri::{DopriOptions, DopriStats, State};
+
+/// A reference run: the reduction and the integrator's counters.
+#[derive(Debug, Clone)]
+pub struct ReferenceRun {
+    pub summary: TrajectorySummary,
+    pub stats: DopriStats,
+}
+
+/// Marches one instance with Dormand-Prince and feeds the reducer the dense-output state at
+/// every grid time `n * dt` (so the reduction is the GPU's, on an accurate trajectory);
+/// `on_sample(n, t, x)` sees every grid state too.
+pub fn run_reference(
+    c: &RhsCoefficients<f64>,
+    x0: [f64; 6],
+    reducer: &ReducerOptions,
+    dopri: &DopriOptions,
+    mut on_sample: impl FnMut(u64, f64, &[f64; 6]),
+) -> Result<ReferenceRun> {
+    let mut red = Reducer::<f64>::new(reducer, &x0);
+    on_sample(0, 0.0, &x0);
+    let dt = reducer.dt_s;
+    let total = reducer.total_steps();
+    let t_end = total as f64 * dt;
+    let mut n: u64 = 1;
+    let result = dopri::integrate(c, State::from(x0), t_end, dopri, |d| {
+        // The last step ends on t_end up to rounding; allow that much.
+        while n <= total && n as f64 * dt <= d.t1() + 1e-9 * dt {
+            let t = n as f64 * dt;
+            let x: [f64; 6] = d.eval(t).into();
+            on_sample(n, t, &x);
+            if !red.push(n, &x) {
+                return dopri::Flow::Stop;
+            }
+            n += 1;
+        }
+        dopri::Flow::Continue
+    });
+    let stats = match result {
+        Ok(s) => s,
+        // A blow-up to non-finite values is divergence, as on the GPU.
+        Err(crate::Error::Numerical(m)) if m.contains("non-finite") => {
+            red.push(n, &[f64::NAN; 6]);
+            DopriStats::default()
+        }
+        Err(e) => return Err(e),
+    };
+    Ok(ReferenceRun { summary: red.finish(), stats })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::{Class, ReducerOptions};
+    use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+    use crate::model::Model;
+
+    fn freeplay_block(delta: f64, law: FreeplayLaw, u: f64) -> RhsCoefficients<f64> {
+        let mut cfg = WingConfig::default();
+        cfg.springs.stiffness_scale = 0.88284;
+        cfg.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(delta), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        RhsCoefficients::from_model(&Model::from_config(&cfg).unwrap(), u).unwrap()
+    }
+
+    #[test]
+    fn freeplay_lco_amplitude_scales_linearly_with_delta() {
+        // With first-order aero the system is piecewise linear and homogeneous in
+        // (delta, state): doubling delta and the initial state doubles the motion.
+        let red = ReducerOptions::from_durations(1e-4, 3.0, 1.0, 64);
+        let opts = DopriOptions { rtol: 1e-10, atol: 1e-18, ..Default::default() };
+        for law in [FreeplayLaw::Standard, FreeplayLaw::AsPrinted] {
+            let mut amps = Vec::new();
+            for scale in [1.0, 2.0, 5.0] {
+                let delta = 1e-4 * scale;
+                let c = freeplay_block(delta, law, 2000.0);
+                let x0 = [0.0, 0.0, 3.0 * delta, 0.0, 0.0, 0.0];
+                let run = run_reference(&c, x0, &red, &opts, |_, _, _| {}).unwrap();
+                assert_eq!(run.summary.class, Class::Lco, "{law:?} at delta = {delta}");
+                assert!(run.stats.events > 100);
+                amps.push((scale, run.summary.q_max_rad[2]));
+            }
+            for &(scale, a) in &amps[1..] {
+                let ratio = a / amps[0].1;
+                assert!((ratio - scale).abs() < 1e-5 * scale, "{law:?}: amplitude ratio {ratio} for delta ratio {scale}");
+            }
+        }
+    }
+
+    #[test]
+    fn reference_reduction_matches_the_f32_mirror_on_an_lco() {
+        let c = freeplay_block(1e-4, FreeplayLaw::Standard, 2000.0);
+        let red = ReducerOptions::from_durations(1e-4, 3.0, 1.0, 64);
+        let x0 = [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0];
+        let r = run_reference(&c, x0, &red, &DopriOptions::default(), |_, _, _| {}).unwrap().summary;
+        let m = rk4::simulate_instance(&c.cast::<f32>(), x0.map(|v| v as f32), &red);
+        assert_eq!(r.class, m.class);
+        let rel = (r.q_max_rad[2] - m.q_max_rad[2]).abs() / r.q_max_rad[2];
+        assert!(rel < 1e-2, "LCO amplitude: reference {} mirror {} ({rel:e})", r.q_max_rad[2], m.q_max_rad[2]);
+        let df = (r.fundamental_hz.unwrap() - m.fundamental_hz.unwrap()).abs();
+        assert!(df < 0.05, "fundamental differs by {df} Hz");
+    }
+}

@@ -1,0 +1,93 @@
+//! The fixed-step RK4 CPU mirror of the GPU kernel: generic over the float type (f32 is
+//! the shader's arithmetic, f64 measures what f32 costs), the same RHS block, the same
+//! operation order as `shaders/ensemble.wgsl`, and the same on-line reduction.
+
+use num_traits::Float;
+
+use crate::analysis::{Reducer, ReducerOptions, TrajectorySummary};
+use crate::model::rhs::RhsCoefficients;
+
+/// One classical RK4 step of `dt`.
+#[inline]
+pub fn rk4_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
+    let half = dt * T::from(0.5).unwrap();
+    let sixth = dt / T::from(6.0).unwrap();
+    let two = T::from(2.0).unwrap();
+    let k1 = c.derivative(x);
+    let x2: [T; 6] = std::array::from_fn(|i| x[i] + half * k1[i]);
+    let k2 = c.derivative(&x2);
+    let x3: [T; 6] = std::array::from_fn(|i| x[i] + half * k2[i]);
+    let k3 = c.derivative(&x3);
+    let x4: [T; 6] = std::array::from_fn(|i| x[i] + dt * k3[i]);
+    let k4 = c.derivative(&x4);
+    std::array::from_fn(|i| x[i] + sixth * (k1[i] + two * (k2[i] + k3[i]) + k4[i]))
+}
+
+/// Marches `steps` fixed steps from `x0`; the state after each step goes to `observe`
+/// with its step index (time = index * dt, never a running sum). Stops early when the
+/// observer returns false.
+pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+    let mut x = x0;
+    for n in 1..=steps {
+        x = rk4_step(c, &x, dt);
+        if !observe(n, &x) {
+            break;
+        }
+    }
+    x
+}
+
+/// One instance through the mirror with the on-line reduction the GPU performs.
+pub fn simulate_instance<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &ReducerOptions) -> TrajectorySummary {
+    let dt = T::from(opts.dt_s).unwrap();
+    let mut reducer = Reducer::<T>::new(opts, &x0);
+    march(c, x0, dt, opts.total_steps(), |n, x| reducer.push(n, x));
+    reducer.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WingConfig;
+    use crate::model::Model;
+
+    fn block(order: u8) -> (Model, RhsCoefficients<f64>) {
+        let mut cfg = WingConfig::default();
+        cfg.aero.order = order;
+        let m = Model::from_config(&cfg).unwrap();
+        let c = RhsCoefficients::from_model(&m, 2100.0).unwrap();
+        (m, c)
+    }
+
+    fn run<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: f64, t_end: f64) -> [T; 6] {
+        let steps = (t_end / dt).round() as u64;
+        march(c, x0, T::from(dt).unwrap(), steps, |_, _| true)
+    }
+
+    #[test]
+    fn rk4_error_falls_sixteen_fold_when_dt_halves() {
+        let (m, c) = block(1);
+        let x0 = [0.001, 0.002, 0.01, 0.0, 0.0, 0.0];
+        let t = 0.08;
+        let exact = (m.state_matrix(2100.0).unwrap() * t).exp() * crate::reference::State::from(x0);
+        let err = |dt: f64| {
+            let x = run(&c, x0, dt, t);
+            (crate::reference::State::from(x) - exact).norm()
+        };
+        let (e1, e2, e3) = (err(2e-4), err(1e-4), err(5e-5));
+        for ratio in [e1 / e2, e2 / e3] {
+            assert!((ratio - 16.0).abs() < 1.0, "ratio {ratio} (errors {e1:e} {e2:e} {e3:e})");
+        }
+    }
+
+    #[test]
+    fn f32_mirror_tracks_f64_on_a_smooth_nonlinear_case() {
+        let (_, c) = block(3);
+        let x0 = [0.0, 0.01, 0.05, 0.0, 0.0, 0.0];
+        let a = run(&c, x0, 1e-4, 0.05);
+        let b = run(&c.cast::<f32>(), x0.map(|v| v as f32), 1e-4, 0.05);
+        let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let diff = a.iter().zip(&b).map(|(p, q)| (p - *q as f64).powi(2)).sum::<f64>().sqrt();
+        assert!(diff / norm < 1e-4, "f32 vs f64 relative difference {:e}", diff / norm);
+    }
+}
