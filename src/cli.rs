@@ -7,6 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 use wingsweep::app::{self, ConfigSource, FlutterJob};
+use wingsweep::config::FieldName;
 use wingsweep::linear::ScanRange;
 
 #[derive(Debug, Parser)]
@@ -32,6 +33,10 @@ enum Command {
         /// Airspeed step, m/s.
         #[arg(long, allow_negative_numbers = true, default_value_t = app::DEFAULT_SCAN.step_m_s)]
         step: f64,
+        /// Temperature field (none, hot1, hot2, spike1, spike2, uniform, blend, table);
+        /// overrides `thermal.field`. Cold and hot are then reported side by side.
+        #[arg(long)]
+        thermal: Option<String>,
         /// Output folder.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -40,6 +45,9 @@ enum Command {
     Model {
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Temperature field; overrides `thermal.field`.
+        #[arg(long)]
+        thermal: Option<String>,
         /// Machine-readable JSON.
         #[arg(long)]
         json: bool,
@@ -79,6 +87,42 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Linear flutter speed over a blend of two temperature fields (the paper's Fig 8).
+    ThermalScan {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Field at weight 0.
+        #[arg(long, default_value = "hot1")]
+        from: String,
+        /// Field at weight 1.
+        #[arg(long, default_value = "spike1")]
+        to: String,
+        /// Number of blend weights from 0 to 1.
+        #[arg(long, default_value_t = 11)]
+        steps: usize,
+        /// Airspeed scan: first, last and step, m/s.
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0)]
+        speed_from: f64,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 3000.0)]
+        speed_to: f64,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 5.0)]
+        speed_step: f64,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// The temperature field over the planform with the expanded outline.
+    Field {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Temperature field; overrides `thermal.field`.
+        #[arg(long)]
+        thermal: Option<String>,
+        /// Magnification of the drawn thermal displacement (automatic when absent).
+        #[arg(long)]
+        magnification: Option<f64>,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -86,9 +130,15 @@ enum Command {
 /// A validated job.
 pub enum Job {
     Flutter(FlutterJob),
-    Model { source: ConfigSource, json: bool },
+    Model { source: ConfigSource, thermal: Option<FieldName>, json: bool },
+    ThermalScan(app::ThermalScanJob),
+    Field(app::FieldJob),
     Simulate(app::SimulateJob),
     Info,
+}
+
+fn field(name: Option<String>) -> Result<Option<FieldName>> {
+    Ok(name.map(|n| FieldName::parse(&n)).transpose()?)
 }
 
 fn source(config: Option<PathBuf>) -> ConfigSource {
@@ -98,17 +148,42 @@ fn source(config: Option<PathBuf>) -> ConfigSource {
 impl Cli {
     pub fn into_job(self) -> Result<Job> {
         Ok(match self.command {
-            Command::Flutter { config, from, to, step, out } => {
+            Command::Flutter { config, from, to, step, thermal, out } => {
                 let source = source(config);
-                let model = wingsweep::model::Model::from_config(&source.load()?)?;
+                let thermal = field(thermal)?;
+                let model = wingsweep::model::Model::from_config(&source.load_with_thermal(thermal)?)?;
                 let range = ScanRange { from_m_s: from, to_m_s: to, step_m_s: step };
                 range.validate(&model)?;
-                Job::Flutter(FlutterJob { source, range, out_dir: out })
+                Job::Flutter(FlutterJob { source, thermal, range, out_dir: out })
             }
-            Command::Model { config, json } => {
+            Command::Model { config, thermal, json } => {
                 let source = source(config);
-                source.load()?;
-                Job::Model { source, json }
+                let thermal = field(thermal)?;
+                source.load_with_thermal(thermal)?;
+                Job::Model { source, thermal, json }
+            }
+            Command::ThermalScan { config, from, to, steps, speed_from, speed_to, speed_step, out } => {
+                let source = source(config);
+                let model = wingsweep::model::Model::cold(&source.load()?)?;
+                let range = ScanRange { from_m_s: speed_from, to_m_s: speed_to, step_m_s: speed_step };
+                range.validate(&model).map_err(|e| match e {
+                    wingsweep::Error::Invalid { key, reason } => wingsweep::Error::invalid(format!("speed-{key}"), reason),
+                    e => e,
+                })?;
+                let job = app::ThermalScanJob { source, from: FieldName::parse(&from)?, to: FieldName::parse(&to)?, steps, range, out_dir: out };
+                job.validate()?;
+                Job::ThermalScan(job)
+            }
+            Command::Field { config, thermal, magnification, out } => {
+                let source = source(config);
+                let thermal = field(thermal)?;
+                source.load_with_thermal(thermal)?;
+                if let Some(m) = magnification {
+                    if !(m.is_finite() && m > 0.0) {
+                        return Err(wingsweep::Error::invalid("magnification", format!("{m} must be a positive number")).into());
+                    }
+                }
+                Job::Field(app::FieldJob { source, thermal, magnification, out_dir: out })
             }
             Command::Simulate { config, speed, beta0_deg, initial_state, duration_s, transient_s, dt_s, rtol, atol, max_step_s, out } => {
                 let source = source(config);
@@ -139,7 +214,9 @@ impl Job {
     pub fn run(self) -> Result<String> {
         Ok(match self {
             Job::Flutter(job) => app::run_flutter(&job)?,
-            Job::Model { source, json } => app::run_model(&source, json)?,
+            Job::Model { source, thermal, json } => app::run_model(&source, thermal, json)?,
+            Job::ThermalScan(job) => app::run_thermal_scan(&job)?,
+            Job::Field(job) => app::run_field(&job)?,
             Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Info => app::run_info()?,
         })

@@ -15,5 +15,6 @@ pub mod model;
 pub mod output;
 pub mod plot;
 pub mod reference;
+pub mod thermal;
 
 pub use error::{Error, Result};

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mark {
     Line,
+    Dashed,
     Dots,
 }
 
@@ -20,6 +21,8 @@ pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub mark: Mark,
+    /// Colour index (`series_colour`); the series' own index when absent.
+    pub colour: Option<usize>,
 }
 
 /// One set of axes.
@@ -118,10 +121,13 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             .map_err(plot_error)?;
     }
     for (k, s) in panel.series.iter().enumerate() {
-        let colour = series_colour(k);
+        let colour = series_colour(s.colour.unwrap_or(k));
         let drawn = match s.mark {
             Mark::Line => chart
                 .draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2)))
+                .map_err(plot_error)?,
+            Mark::Dashed => chart
+                .draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 5, colour.stroke_width(2)))
                 .map_err(plot_error)?,
             Mark::Dots => chart
                 .draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled())))

@@ -175,3 +175,41 @@ fn usage_errors_are_one_line_too() {
     let o = wingsweep(dir.path(), &["simulate"]);
     assert_one_line_error(&o, &["--speed"]);
 }
+
+#[test]
+fn thermal_commands_report_cold_and_hot_and_write_their_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = wingsweep(dir.path(), &["flutter", "--thermal", "spike1", "--from", "1500", "--to", "2500", "--out", "fl"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = stdout(&o);
+    assert!(s.starts_with("spike1: flutter at 1901.") && s.contains("cold: flutter at 2157.70") && s.contains("drop 256."), "{s}");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("fl/flutter.json")).unwrap()).unwrap();
+    assert!((j["cold"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
+    assert!((j["hot"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 1901.6).abs() < 0.5);
+    assert_eq!(j["crossings"][0]["kind"], "flutter");
+    let structures: std::collections::BTreeSet<String> = csv::Reader::from_path(dir.path().join("fl/modes.csv")).unwrap().records().map(|r| r.unwrap()[6].to_string()).collect();
+    assert_eq!(structures.into_iter().collect::<Vec<_>>(), ["cold", "hot"]);
+
+    let o = wingsweep(dir.path(), &["thermal-scan", "--steps", "3", "--speed-from", "1500", "--speed-to", "2500", "--out", "ts"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: Vec<csv::StringRecord> = csv::Reader::from_path(dir.path().join("ts/thermal_scan.csv")).unwrap().records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 3);
+    let speeds: Vec<f64> = rows.iter().map(|r| r[3].parse().unwrap()).collect();
+    assert!((speeds[2] - 1901.6).abs() < 0.5 && speeds[0] > speeds[2], "{speeds:?}");
+    assert_eq!(&std::fs::read(dir.path().join("ts/thermal_scan.png")).unwrap()[1..4], b"PNG");
+
+    let o = wingsweep(dir.path(), &["field", "--thermal", "spike1", "--out", "fd"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(&std::fs::read(dir.path().join("fd/field.png")).unwrap()[1..4], b"PNG");
+    assert_eq!(csv::Reader::from_path(dir.path().join("fd/field.csv")).unwrap().records().count(), 800);
+
+    let cold: serde_json::Value = serde_json::from_slice(&wingsweep(dir.path(), &["model", "--json"]).stdout).unwrap();
+    let hot: serde_json::Value = serde_json::from_slice(&wingsweep(dir.path(), &["model", "--json", "--thermal", "spike1"]).stdout).unwrap();
+    assert_eq!(hot["thermal_field"], "spike1");
+    assert!(hot["inertia"][0][0].as_f64().unwrap() > cold["inertia"][0][0].as_f64().unwrap());
+    assert!(hot["stiffness"][1][1].as_f64().unwrap() < cold["stiffness"][1][1].as_f64().unwrap());
+    assert_eq!(hot["aero_damping_shape"], cold["aero_damping_shape"]);
+
+    assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "spike9"]), &["spike9"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "uniform"]), &["thermal.uniform_rise_k", "required"]);
+}

@@ -12,7 +12,7 @@ use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 use crate::config::{DampingKind, GeometryConfig, HingeConfig, WingConfig};
 use crate::error::{Error, Result};
 pub use flow::Flow;
-pub use panels::PanelGrid;
+pub use panels::{Panel, PanelGrid};
 
 /// The assembled linear model: `A q'' + (B + 2 rho a lambda Ct) q' + (D + 2 rho a lambda U Kt) q = Q_nl`.
 #[derive(Debug, Clone)]
@@ -35,6 +35,8 @@ pub struct Model {
     pub grid: PanelGrid,
     /// The cold planform the aerodynamics act on (heating does not change it).
     pub aero_geometry: GeometryConfig,
+    /// The temperature field the structure was heated with (`none` when cold).
+    pub thermal_field: crate::config::FieldName,
     inertia_inverse: Matrix3<f64>,
 }
 
@@ -59,8 +61,27 @@ pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Re
 }
 
 impl Model {
-    /// Assembles the model from a validated config.
+    /// Assembles the model of a validated config, heated by `thermal.field` unless that
+    /// is `none`.
     pub fn from_config(config: &WingConfig) -> Result<Self> {
+        let cold = Self::cold(config)?;
+        if config.thermal.field == crate::config::FieldName::None {
+            return Ok(cold);
+        }
+        Self::heated(config, &cold, config.thermal.field)
+    }
+
+    /// The model heated by `field` (the cold model's springs scaled, its inertia
+    /// recomputed from the expanded panels).
+    pub fn heated(config: &WingConfig, cold: &Model, field: crate::config::FieldName) -> Result<Self> {
+        let h = crate::thermal::heat(config, cold, field)?;
+        let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness)?;
+        model.thermal_field = field;
+        Ok(model)
+    }
+
+    /// The cold model, whatever `thermal.field` says.
+    pub fn cold(config: &WingConfig) -> Result<Self> {
         config.validate()?;
         let grid = PanelGrid::from_config(&config.geometry, &config.plate)?;
         let inertia = grid.inertia(config.geometry.flexural_axis_m);
@@ -108,6 +129,7 @@ impl Model {
             hinge: config.hinge.clone(),
             grid,
             aero_geometry: config.geometry.clone(),
+            thermal_field: crate::config::FieldName::None,
             inertia_inverse,
         })
     }

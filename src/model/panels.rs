@@ -8,19 +8,38 @@ use nalgebra::Matrix3;
 use crate::config::{hinge_edge_index, GeometryConfig, PlateConfig};
 use crate::error::Result;
 
-/// A rectangular panel grid over the planform. Panel (i, j) spans
-/// `span_edges_m[i]..span_edges_m[i + 1]` and `chord_edges_m[j]..chord_edges_m[j + 1]`;
-/// panels with `j >= hinge_edge` belong to the control surface.
+/// One rectangular panel: `x0..x1` along the chord, `y0..y1` along the span.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Panel {
+    pub x0_m: f64,
+    pub x1_m: f64,
+    pub y0_m: f64,
+    pub y1_m: f64,
+    pub thickness_m: f64,
+    pub density_kg_m3: f64,
+    /// Whether the panel belongs to the control surface.
+    pub control: bool,
+    /// The hinge line of this panel's chordwise row (heating can move it row by row).
+    pub hinge_m: f64,
+}
+
+impl Panel {
+    pub fn area_m2(&self) -> f64 {
+        (self.x1_m - self.x0_m) * (self.y1_m - self.y0_m)
+    }
+}
+
+/// Panels over the planform, row-major: panel (i, j) is row i (spanwise index, root to
+/// tip), column j (chordwise, leading to trailing edge), at index `i * n_chord + j`. A cold
+/// grid is a tensor grid; a heated one has each panel expanded on its own, so its edges
+/// need not line up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PanelGrid {
-    pub span_edges_m: Vec<f64>,
-    pub chord_edges_m: Vec<f64>,
-    /// Index into `chord_edges_m` of the edge on the hinge line.
-    pub hinge_edge: usize,
-    /// Per-panel thickness, row-major: index `i * n_chord + j`.
-    pub thickness_m: Vec<f64>,
-    /// Per-panel material density, same indexing.
-    pub density_kg_m3: Vec<f64>,
+    pub n_span: usize,
+    pub n_chord: usize,
+    /// Index of the first control-surface column (its leading edge lies on the hinge line).
+    pub hinge_column: usize,
+    pub panels: Vec<Panel>,
 }
 
 /// `int_a^b (x - p)^k dx`, written about `p` so no large terms cancel.
@@ -39,85 +58,75 @@ impl PanelGrid {
     pub fn from_config(geometry: &GeometryConfig, plate: &PlateConfig) -> Result<Self> {
         let n_s = plate.spanwise_panels;
         let n_c = plate.chordwise_panels;
-        let hinge_edge = hinge_edge_index(geometry.chord_m, geometry.hinge_m, n_c)?;
-        let span_edges_m = (0..=n_s).map(|i| geometry.semi_span_m * i as f64 / n_s as f64).collect();
-        let mut chord_edges_m: Vec<f64> =
-            (0..=n_c).map(|j| geometry.chord_m * j as f64 / n_c as f64).collect();
+        let hinge_column = hinge_edge_index(geometry.chord_m, geometry.hinge_m, n_c)?;
+        let mut x_edges: Vec<f64> = (0..=n_c).map(|j| geometry.chord_m * j as f64 / n_c as f64).collect();
         // The hinge edge is the exact configured value, not its rounded grid multiple.
-        chord_edges_m[hinge_edge] = geometry.hinge_m;
+        x_edges[hinge_column] = geometry.hinge_m;
+        let y_edges: Vec<f64> = (0..=n_s).map(|i| geometry.semi_span_m * i as f64 / n_s as f64).collect();
         let control_t = plate.control_surface_thickness_m.unwrap_or(plate.thickness_m);
-        let thickness_m = (0..n_s)
-            .flat_map(|_| (0..n_c).map(move |j| if j >= hinge_edge { control_t } else { plate.thickness_m }))
-            .collect();
-        Ok(PanelGrid {
-            span_edges_m,
-            chord_edges_m,
-            hinge_edge,
-            thickness_m,
-            density_kg_m3: vec![plate.density_kg_m3; n_s * n_c],
-        })
+        let mut panels = Vec::with_capacity(n_s * n_c);
+        for i in 0..n_s {
+            for j in 0..n_c {
+                let control = j >= hinge_column;
+                panels.push(Panel {
+                    x0_m: x_edges[j],
+                    x1_m: x_edges[j + 1],
+                    y0_m: y_edges[i],
+                    y1_m: y_edges[i + 1],
+                    thickness_m: if control { control_t } else { plate.thickness_m },
+                    density_kg_m3: plate.density_kg_m3,
+                    control,
+                    hinge_m: geometry.hinge_m,
+                });
+            }
+        }
+        Ok(PanelGrid { n_span: n_s, n_chord: n_c, hinge_column, panels })
     }
 
-    /// A grid of unit weight with one panel for the wing and one for the control surface:
-    /// integrating over it gives the pure shape integrals of the cold planform.
+    /// Unit-weight panels, one for the wing and one for the control surface: integrating
+    /// over them gives the pure shape integrals of the cold planform.
     pub fn planform(geometry: &GeometryConfig) -> Self {
+        let p = |x0, x1, control| Panel {
+            x0_m: x0,
+            x1_m: x1,
+            y0_m: 0.0,
+            y1_m: geometry.semi_span_m,
+            thickness_m: 1.0,
+            density_kg_m3: 1.0,
+            control,
+            hinge_m: geometry.hinge_m,
+        };
         PanelGrid {
-            span_edges_m: vec![0.0, geometry.semi_span_m],
-            chord_edges_m: vec![0.0, geometry.hinge_m, geometry.chord_m],
-            hinge_edge: 1,
-            thickness_m: vec![1.0; 2],
-            density_kg_m3: vec![1.0; 2],
+            n_span: 1,
+            n_chord: 2,
+            hinge_column: 1,
+            panels: vec![p(0.0, geometry.hinge_m, false), p(geometry.hinge_m, geometry.chord_m, true)],
         }
     }
 
-    pub fn n_span(&self) -> usize {
-        self.span_edges_m.len() - 1
-    }
-
-    pub fn n_chord(&self) -> usize {
-        self.chord_edges_m.len() - 1
-    }
-
-    /// Position of the hinge line.
-    pub fn hinge_m(&self) -> f64 {
-        self.chord_edges_m[self.hinge_edge]
-    }
-
-    /// Whether chordwise column `j` lies on the control surface.
-    pub fn is_control(&self, j: usize) -> bool {
-        j >= self.hinge_edge
-    }
-
-    /// Panel area, row-major like the thickness.
-    pub fn area_m2(&self, i: usize, j: usize) -> f64 {
-        (self.span_edges_m[i + 1] - self.span_edges_m[i])
-            * (self.chord_edges_m[j + 1] - self.chord_edges_m[j])
+    pub fn panel(&self, i: usize, j: usize) -> &Panel {
+        &self.panels[i * self.n_chord + j]
     }
 
     /// `sum over panels of rho_m t int phi_i phi_j dA` with `phi = [y, x - x_f,
     /// (x - x_h) H(x - x_h)]`: the inertia matrix A (rows/columns gamma, theta, beta).
     pub fn inertia(&self, flexural_axis_m: f64) -> Matrix3<f64> {
         let x_f = flexural_axis_m;
-        let x_h = self.hinge_m();
-        let n_c = self.n_chord();
         let mut a = Matrix3::zeros();
-        for i in 0..self.n_span() {
-            let (y0, y1) = (self.span_edges_m[i], self.span_edges_m[i + 1]);
+        for p in &self.panels {
+            let (x0, x1, y0, y1) = (p.x0_m, p.x1_m, p.y0_m, p.y1_m);
+            let w = p.density_kg_m3 * p.thickness_m;
             let sy0 = y1 - y0;
             let sy1 = moment(y0, y1, 0.0, 1);
             let sy2 = moment(y0, y1, 0.0, 2);
-            for j in 0..n_c {
-                let (x0, x1) = (self.chord_edges_m[j], self.chord_edges_m[j + 1]);
-                let w = self.density_kg_m3[i * n_c + j] * self.thickness_m[i * n_c + j];
-                let sx0 = x1 - x0;
-                a[(0, 0)] += w * sy2 * sx0;
-                a[(1, 1)] += w * sy0 * moment(x0, x1, x_f, 2);
-                a[(0, 1)] += w * sy1 * moment(x0, x1, x_f, 1);
-                if self.is_control(j) {
-                    a[(2, 2)] += w * sy0 * moment(x0, x1, x_h, 2);
-                    a[(0, 2)] += w * sy1 * moment(x0, x1, x_h, 1);
-                    a[(1, 2)] += w * sy0 * cross_moment(x0, x1, x_f, x_h);
-                }
+            a[(0, 0)] += w * sy2 * (x1 - x0);
+            a[(1, 1)] += w * sy0 * moment(x0, x1, x_f, 2);
+            a[(0, 1)] += w * sy1 * moment(x0, x1, x_f, 1);
+            if p.control {
+                let x_h = p.hinge_m;
+                a[(2, 2)] += w * sy0 * moment(x0, x1, x_h, 2);
+                a[(0, 2)] += w * sy1 * moment(x0, x1, x_h, 1);
+                a[(1, 2)] += w * sy0 * cross_moment(x0, x1, x_f, x_h);
             }
         }
         a[(1, 0)] = a[(0, 1)];
@@ -129,17 +138,13 @@ impl PanelGrid {
     /// Area-weighted mean of a per-panel quantity, over all panels or over the control
     /// surface only.
     pub fn area_weighted_mean(&self, values: &[f64], control_only: bool) -> f64 {
-        let n_c = self.n_chord();
         let (mut sum, mut area) = (0.0, 0.0);
-        for i in 0..self.n_span() {
-            for j in 0..n_c {
-                if control_only && !self.is_control(j) {
-                    continue;
-                }
-                let a = self.area_m2(i, j);
-                sum += a * values[i * n_c + j];
-                area += a;
+        for (p, v) in self.panels.iter().zip(values) {
+            if control_only && !p.control {
+                continue;
             }
+            sum += p.area_m2() * v;
+            area += p.area_m2();
         }
         sum / area
     }

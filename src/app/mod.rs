@@ -1,0 +1,155 @@
+//! The commands the binary runs, as library functions over validated inputs: each returns
+//! the one-line summary the binary prints, and writes its files through an `OutputSet`.
+
+pub mod flutter;
+pub mod simulate;
+pub mod thermal;
+
+use std::path::PathBuf;
+
+use nalgebra::Matrix3;
+use serde_json::json;
+
+use crate::config::{FieldName, WingConfig};
+use crate::error::Result;
+use crate::gpu::{self, GpuContext};
+use crate::model::Model;
+
+pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
+pub use simulate::{run_simulate, SimulateJob};
+pub use thermal::{run_field, run_thermal_scan, FieldJob, ThermalScanJob};
+
+/// Where the model config comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConfigSource {
+    Embedded,
+    File(PathBuf),
+}
+
+impl ConfigSource {
+    pub fn load(&self) -> Result<WingConfig> {
+        match self {
+            ConfigSource::Embedded => Ok(WingConfig::embedded_default()),
+            ConfigSource::File(p) => WingConfig::from_file(p),
+        }
+    }
+
+    /// Loads the config with `thermal.field` replaced by a command-line `--thermal`.
+    pub fn load_with_thermal(&self, thermal: Option<FieldName>) -> Result<WingConfig> {
+        let mut config = self.load()?;
+        if let Some(field) = thermal {
+            config.thermal.field = field;
+            config.validate()?;
+        }
+        Ok(config)
+    }
+
+    pub fn describe(&self) -> String {
+        match self {
+            ConfigSource::Embedded => "configs/default.toml (embedded)".into(),
+            ConfigSource::File(p) => p.display().to_string(),
+        }
+    }
+}
+
+/// 3x3 as nested arrays, rows gamma, theta, beta.
+pub fn matrix_rows(m: &Matrix3<f64>) -> Vec<Vec<f64>> {
+    (0..3).map(|i| (0..3).map(|j| m[(i, j)]).collect()).collect()
+}
+
+/// The assembled model as JSON, for other tools to check.
+pub fn model_json(model: &Model) -> Result<serde_json::Value> {
+    Ok(json!({
+        "inertia": matrix_rows(&model.inertia),
+        "stiffness": matrix_rows(&model.stiffness),
+        "damping": matrix_rows(&model.damping),
+        "aero_damping_shape": matrix_rows(&model.aero_damping_shape),
+        "aero_stiffness_shape": matrix_rows(&model.aero_stiffness_shape),
+        "density_kg_m3": model.flow.density_kg_m3,
+        "speed_of_sound_m_s": model.flow.speed_of_sound_m_s,
+        "gamma_c": model.flow.gamma_c,
+        "sweep_mode": model.flow.sweep_mode,
+        "fixed_mach": model.flow.fixed_mach,
+        "aero_enabled": model.aero_enabled,
+        "aero_order": model.aero_order,
+        "in_vacuo_frequencies_hz": model.in_vacuo_frequencies_hz()?,
+        "panels": {"spanwise": model.grid.n_span, "chordwise": model.grid.n_chord},
+        "nonlinearity": nonlinearity_json(model),
+        "aero_order": model.aero_order,
+        "thermal_field": config_field(model),
+    }))
+}
+
+fn config_field(model: &Model) -> &'static str {
+    model.thermal_field.as_str()
+}
+
+/// The hinge law as `model --json` reports it: kind, law or mode, delta and slopes.
+pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
+    use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeKind};
+    let h = &model.hinge;
+    let law = crate::model::rhs::hinge_law(model);
+    match h.kind {
+        HingeKind::Linear => json!({"kind": "linear", "stiffness_n_m_rad": law.linear_n_m_rad, "aero_order": model.aero_order}),
+        HingeKind::Freeplay => json!({
+            "kind": "freeplay",
+            "law": h.freeplay_law.unwrap_or(FreeplayLaw::Standard),
+            "delta_rad": law.delta_rad,
+            "outer_stiffness_n_m_rad": law.outer_n_m_rad,
+            "aero_order": model.aero_order,
+        }),
+        HingeKind::Bilinear => json!({
+            "kind": "bilinear",
+            "delta_rad": law.delta_rad,
+            "inner_stiffness_n_m_rad": law.inner_n_m_rad,
+            "outer_stiffness_n_m_rad": law.outer_n_m_rad,
+            "aero_order": model.aero_order,
+        }),
+        HingeKind::Cubic => json!({
+            "kind": "cubic",
+            "mode": h.cubic_mode.unwrap_or(CubicMode::Added),
+            "sign": h.cubic_sign.unwrap_or(CubicSign::Hardening),
+            "delta_rad": 0.0,
+            "linear_stiffness_n_m_rad": law.linear_n_m_rad,
+            "cubic_stiffness_n_m_rad3": law.cubic_n_m_rad3.abs(),
+            "aero_order": model.aero_order,
+        }),
+    }
+}
+
+/// `wingsweep model`: the JSON (when asked) or a readable summary.
+pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: bool) -> Result<String> {
+    let config = source.load_with_thermal(thermal)?;
+    let model = Model::from_config(&config)?;
+    let value = model_json(&model)?;
+    if as_json {
+        return Ok(serde_json::to_string_pretty(&value).expect("JSON of numbers"));
+    }
+    let f = model.in_vacuo_frequencies_hz()?;
+    let mut s = format!("model from {} (thermal field {})\n", source.describe(), config.thermal.field.as_str());
+    for (name, m) in [("inertia A", &model.inertia), ("stiffness D", &model.stiffness), ("Ct", &model.aero_damping_shape), ("Kt", &model.aero_stiffness_shape)] {
+        s += &format!("{name}:\n");
+        for i in 0..3 {
+            s += &format!("  [{:>14.6e} {:>14.6e} {:>14.6e}]\n", m[(i, 0)], m[(i, 1)], m[(i, 2)]);
+        }
+    }
+    s += &format!("in-vacuo frequencies: {:.3} Hz, {:.3} Hz, {:.3} Hz", f[0], f[1], f[2]);
+    Ok(s)
+}
+
+/// Options of `wingsweep flutter`.
+
+pub fn run_info() -> Result<String> {
+    let mut s = String::from("adapters:\n");
+    let all = gpu::context::list_adapters();
+    if all.is_empty() {
+        s += "  (none)\n";
+    }
+    for a in &all {
+        s += &format!("  {a}\n");
+    }
+    let ctx = GpuContext::new()?;
+    let n = gpu::smoke::run_smoke(&ctx, 4099)?;
+    s += &format!("chosen: {}\nsmoke test: {n} values computed and checked on the GPU", ctx.summary);
+    Ok(s)
+}
