@@ -15,6 +15,7 @@ pub mod model;
 pub mod output;
 pub mod plot;
 pub mod reference;
+pub mod sweep;
 pub mod thermal;
 
 pub use error::{Error, Result};

@@ -48,8 +48,15 @@ pub struct ReducerOptions {
     pub record_steps: u64,
     /// How many of the latest Poincare points are kept.
     pub poincare_capacity: usize,
+    /// Squares are summed in blocks of this many record steps, then added to the total
+    /// (keeps f32 RMS accurate over long records; fixed so that splitting a run into
+    /// dispatches cannot change the result).
+    pub flush_interval: u64,
     pub thresholds: ClassifyThresholds,
 }
+
+/// Default `flush_interval`.
+pub const FLUSH_INTERVAL: u64 = 1024;
 
 impl ReducerOptions {
     /// Windows from durations in seconds (rounded to whole steps).
@@ -59,6 +66,7 @@ impl ReducerOptions {
             transient_steps: (transient_s / dt_s).round() as u64,
             record_steps: ((record_s / dt_s).round() as u64).max(2),
             poincare_capacity,
+            flush_interval: FLUSH_INTERVAL,
             thresholds: ClassifyThresholds::default(),
         }
     }
@@ -126,13 +134,14 @@ pub struct TrajectorySummary {
 }
 
 /// The on-line reduction of one trajectory.
-#[derive(Debug, Clone)]
-pub struct Reducer<T> {
+#[derive(Debug)]
+pub struct Reducer<'d, T> {
     opts: ReducerOptions,
     prev: [T; 6],
     min: [T; 3],
     max: [T; 3],
     sumsq: [T; 3],
+    sumsq_block: [T; 3],
     count: u64,
     early: (T, T),
     late: (T, T),
@@ -141,9 +150,11 @@ pub struct Reducer<T> {
     poincare_count: u64,
     crossings: (u64, f64, f64),
     diverged_at_step: Option<u64>,
+    /// Bifurcation-density row: (beta lo, bins per rad, counts).
+    density: Option<(T, T, &'d mut [u32])>,
 }
 
-impl<T: Float> Reducer<T> {
+impl<'d, T: Float> Reducer<'d, T> {
     pub fn new(opts: &ReducerOptions, x0: &[T; 6]) -> Self {
         let inf = T::infinity();
         Reducer {
@@ -152,6 +163,7 @@ impl<T: Float> Reducer<T> {
             min: [inf; 3],
             max: [-inf; 3],
             sumsq: [T::zero(); 3],
+            sumsq_block: [T::zero(); 3],
             count: 0,
             early: (inf, -inf),
             late: (inf, -inf),
@@ -160,7 +172,14 @@ impl<T: Float> Reducer<T> {
             poincare_count: 0,
             crossings: (0, 0.0, 0.0),
             diverged_at_step: None,
+            density: None,
         }
+    }
+
+    /// Also bins every Poincare value into a density row, as the shader does.
+    pub fn with_density(mut self, density: (T, T, &'d mut [u32])) -> Self {
+        self.density = Some(density);
+        self
     }
 
     /// Feeds the state after step `n` (1-based); returns false once the run may stop.
@@ -182,7 +201,13 @@ impl<T: Float> Reducer<T> {
         for i in 0..3 {
             self.min[i] = self.min[i].min(x[i]);
             self.max[i] = self.max[i].max(x[i]);
-            self.sumsq[i] = self.sumsq[i] + x[i] * x[i];
+            self.sumsq_block[i] = self.sumsq_block[i] + x[i] * x[i];
+        }
+        if k % self.opts.flush_interval == 0 {
+            for i in 0..3 {
+                self.sumsq[i] = self.sumsq[i] + self.sumsq_block[i];
+                self.sumsq_block[i] = T::zero();
+            }
         }
         self.count += 1;
         let beta = x[2];
@@ -201,6 +226,12 @@ impl<T: Float> Reducer<T> {
             let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
             let t = (T::from(n - 1).unwrap() + s) * dt;
             self.push_poincare(PoincarePoint { t_s: t.to_f64().unwrap(), beta_rad: value.to_f64().unwrap(), maximum: turned_down });
+            if let Some((lo, scale, counts)) = self.density.as_mut() {
+                let bin = (value - *lo) * *scale;
+                if bin >= T::zero() && bin < T::from(counts.len()).unwrap() {
+                    counts[bin.to_usize().unwrap()] += 1;
+                }
+            }
         }
         if !early {
             let two = T::from(2.0).unwrap();
@@ -230,7 +261,14 @@ impl<T: Float> Reducer<T> {
 
     /// The summary, classified.
     pub fn finish(self) -> TrajectorySummary {
+        let th = self.opts.thresholds;
+        self.finish_raw().classify(&th)
+    }
+
+    /// The raw accumulators, as the GPU reads them back.
+    pub fn finish_raw(self) -> RawSummary {
         let f = |v: T| v.to_f64().unwrap();
+        let sumsq: [T; 3] = std::array::from_fn(|i| self.sumsq[i] + self.sumsq_block[i]);
         let mut poincare = self.ring.clone();
         if self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0 {
             poincare.rotate_left(self.ring_next);
@@ -239,14 +277,14 @@ impl<T: Float> Reducer<T> {
             diverged_at_s: self.diverged_at_step.map(|n| n as f64 * self.opts.dt_s),
             q_min_rad: self.min.map(f),
             q_max_rad: self.max.map(f),
-            q_rms_rad: self.sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
+            q_rms_rad: sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
             early: (f(self.early.0), f(self.early.1)),
             late: (f(self.late.0), f(self.late.1)),
             poincare,
             poincare_count: self.poincare_count,
             crossings: self.crossings,
         };
-        raw.classify(&self.opts.thresholds)
+        raw
     }
 }
 
@@ -338,7 +376,7 @@ mod tests {
     use super::*;
 
     fn opts() -> ReducerOptions {
-        ReducerOptions { dt_s: 1e-3, transient_steps: 100, record_steps: 2000, poincare_capacity: 16, thresholds: ClassifyThresholds::default() }
+        ReducerOptions { dt_s: 1e-3, transient_steps: 100, record_steps: 2000, poincare_capacity: 16, flush_interval: 64, thresholds: ClassifyThresholds::default() }
     }
 
     fn feed(f: impl Fn(f64) -> (f64, f64)) -> TrajectorySummary {

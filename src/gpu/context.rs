@@ -118,3 +118,19 @@ impl GpuContext {
 pub fn gpu_required_by_environment() -> bool {
     std::env::var("CI").map(|v| !v.is_empty() && v != "0" && v.to_lowercase() != "false").unwrap_or(false)
 }
+
+/// One context shared by the tests of this crate: `None` (after saying so) when there is no
+/// adapter outside CI; a panic when CI requires one.
+#[cfg(test)]
+pub fn test_context() -> Option<&'static GpuContext> {
+    static CTX: std::sync::OnceLock<Option<GpuContext>> = std::sync::OnceLock::new();
+    CTX.get_or_init(|| match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) if !gpu_required_by_environment() => {
+            eprintln!("SKIPPED GPU test (no adapter, CI not set): {e}");
+            None
+        }
+        Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),
+    })
+    .as_ref()
+}

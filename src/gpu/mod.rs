@@ -2,6 +2,8 @@
 //! environment, the list of adapters, and the compute smoke test.
 
 pub mod context;
+pub mod ensemble;
+pub mod layout;
 pub mod shaders;
 pub mod smoke;
 

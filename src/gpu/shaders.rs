@@ -5,6 +5,11 @@ pub const SMOKE_WGSL: &str = include_str!("../../shaders/smoke.wgsl");
 /// Must equal `WORKGROUP_SIZE` in `shaders/smoke.wgsl` (a test checks it against naga).
 pub const SMOKE_WORKGROUP_SIZE: u32 = 64;
 
+/// `shaders/ensemble.wgsl`.
+pub const ENSEMBLE_WGSL: &str = include_str!("../../shaders/ensemble.wgsl");
+/// Must equal `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked against naga).
+pub const ENSEMBLE_WORKGROUP_SIZE: u32 = 64;
+
 /// Parses and validates WGSL with naga, as wgpu would, without a GPU.
 pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
     let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;

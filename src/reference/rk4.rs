@@ -4,7 +4,7 @@
 
 use num_traits::Float;
 
-use crate::analysis::{Reducer, ReducerOptions, TrajectorySummary};
+use crate::analysis::{RawSummary, Reducer, ReducerOptions, TrajectorySummary};
 use crate::model::rhs::RhsCoefficients;
 
 /// One classical RK4 step of `dt`.
@@ -39,10 +39,31 @@ pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mu
 
 /// One instance through the mirror with the on-line reduction the GPU performs.
 pub fn simulate_instance<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &ReducerOptions) -> TrajectorySummary {
+    simulate_instance_raw(c, x0, opts, None).1.classify(&opts.thresholds)
+}
+
+/// The mirror's final state and raw reduction; Poincare points are also binned into
+/// `density` (lo, scale, bins, counts) exactly as the shader bins them.
+pub fn simulate_instance_raw<T: Float>(
+    c: &RhsCoefficients<T>,
+    x0: [T; 6],
+    opts: &ReducerOptions,
+    density: Option<(T, T, &mut [u32])>,
+) -> ([T; 6], RawSummary) {
     let dt = T::from(opts.dt_s).unwrap();
     let mut reducer = Reducer::<T>::new(opts, &x0);
-    march(c, x0, dt, opts.total_steps(), |n, x| reducer.push(n, x));
-    reducer.finish()
+    if let Some(d) = density {
+        reducer = reducer.with_density(d);
+    }
+    let mut last = x0;
+    march(c, x0, dt, opts.total_steps(), |n, x| {
+        let go = reducer.push(n, x);
+        if go {
+            last = *x;
+        }
+        go
+    });
+    (last, reducer.finish_raw())
 }
 
 #[cfg(test)]

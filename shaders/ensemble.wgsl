@@ -1,0 +1,284 @@
+// The ensemble kernel: one invocation = one wing instance, marched with fixed-step RK4 in
+// f32 and reduced on line. It follows `RhsCoefficients::acceleration_in_region`,
+// `rk4_step` and `Reducer::push` (src/model/rhs.rs, src/reference/rk4.rs,
+// src/analysis/mod.rs) operation by operation, so the CPU f32 mirror can check it tightly.
+//
+// The coefficients are computed on the CPU in f64 (one block per airspeed and structure)
+// and rounded to f32 once; the shader only evaluates them. Simulated time is always the
+// step index times dt, never a running sum.
+//
+// Every loop is bounded: the step loop by `params.steps` (a uniform), the quadrature loop
+// by the constant GAUSS_POINTS; so the module may be created without loop bounding.
+
+const WORKGROUP_SIZE: u32 = 64u;
+const GAUSS_POINTS: u32 = 18u;
+
+const HINGE_LINEAR: u32 = 0u;
+const HINGE_FREEPLAY_STANDARD: u32 = 1u;
+const HINGE_FREEPLAY_AS_PRINTED: u32 = 2u;
+const HINGE_BILINEAR: u32 = 3u;
+const HINGE_CUBIC: u32 = 4u;
+
+const CLASS_DECAY: u32 = 0u;
+const CLASS_LCO: u32 = 1u;
+const CLASS_DIVERGENT: u32 = 2u;
+const CLASS_RUNNING: u32 = 3u;
+
+// Mirrors `GpuCoefficients` (src/gpu/layout.rs).
+struct Coefficients {
+    // Rows of A^-1 (D' + 2 rho a lambda U Kt); w unused.
+    stiffness: array<vec4<f32>, 3>,
+    // Rows of A^-1 (B + 2 rho a lambda Ct); w unused.
+    damping: array<vec4<f32>, 3>,
+    // A^-1 e_beta in xyz; w = airspeed (m/s).
+    hinge_vector: vec4<f32>,
+    // delta (rad), linear slope, outer slope, inner slope (N m/rad).
+    hinge_params: vec4<f32>,
+    // x: signed cubic hinge coefficient (N m/rad^3), y: cubic pressure coefficient c3.
+    extra: vec4<f32>,
+    // x: hinge law code, y: aerodynamic order (1 or 3).
+    modes: vec4<u32>,
+    // Per Gauss point: y, x - x_f, ctrl, (x - x_h) ctrl.
+    gauss_downwash: array<vec4<f32>, 18>,
+    // Per Gauss point: weight A^-1 phi in xyz.
+    gauss_force: array<vec4<f32>, 18>,
+}
+
+// Mirrors `GpuParams` (src/gpu/layout.rs). One per dispatch, at a dynamic offset.
+struct Params {
+    dt: f32,
+    divergence_bound: f32,
+    density_beta_lo: f32,
+    density_beta_scale: f32,
+    step_offset: u32,
+    steps: u32,
+    transient_steps: u32,
+    record_steps: u32,
+    n_instances: u32,
+    poincare_capacity: u32,
+    density_beta_bins: u32,
+    flush_interval: u32,
+    amplitude_floor: f32,
+    decay_ratio: f32,
+    growth_ratio: f32,
+    finalize: u32,
+}
+
+// Mirrors `GpuInstance` (src/gpu/layout.rs).
+struct Instance {
+    q: vec4<f32>,
+    v: vec4<f32>,
+    q_min: vec4<f32>,
+    q_max: vec4<f32>,
+    sumsq: vec4<f32>,
+    sumsq_block: vec4<f32>,
+    // early min, early max, late min, late max of beta
+    windows: vec4<f32>,
+    // first and last level-crossing time (s)
+    crossing: vec4<f32>,
+    // coefficient index, diverged step (0 = none), Poincare count, crossing count
+    counters: vec4<u32>,
+    // density row (airspeed bin), class, unused, unused
+    extra: vec4<u32>,
+}
+
+@group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
+@group(0) @binding(1) var<storage, read_write> instances: array<Instance>;
+// (t, beta) per point, t negative for a minimum; capacity per instance.
+@group(0) @binding(2) var<storage, read_write> poincare: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read_write> density: array<atomic<u32>>;
+@group(0) @binding(4) var<uniform> params: Params;
+
+fn hinge_moment(c: Coefficients, beta: f32) -> f32 {
+    let kind = c.modes.x;
+    let d = c.hinge_params.x;
+    if (kind == HINGE_CUBIC) {
+        return c.hinge_params.y * beta + c.extra.x * beta * beta * beta;
+    }
+    if (kind == HINGE_LINEAR) {
+        return c.hinge_params.y * beta;
+    }
+    var s = 0.0;
+    if (beta > d) {
+        s = 1.0;
+    } else if (beta < -d) {
+        s = -1.0;
+    }
+    if (kind == HINGE_BILINEAR) {
+        if (s == 0.0) {
+            return c.hinge_params.w * beta;
+        }
+        return c.hinge_params.z * beta + s * (c.hinge_params.w - c.hinge_params.z) * d;
+    }
+    if (s == 0.0) {
+        return 0.0;
+    }
+    if (kind == HINGE_FREEPLAY_AS_PRINTED) {
+        return c.hinge_params.z * (beta + s * d);
+    }
+    return c.hinge_params.z * (beta - s * d);
+}
+
+fn acceleration(c: Coefficients, q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    let m = hinge_moment(c, q.z);
+    var aero3 = vec3<f32>(0.0, 0.0, 0.0);
+    if (c.modes.y == 3u) {
+        let u = c.hinge_vector.w;
+        let c3 = c.extra.y;
+        for (var p = 0u; p < GAUSS_POINTS; p = p + 1u) {
+            let d = c.gauss_downwash[p];
+            let w = u * (q.y + d.z * q.z) + d.x * v.x + d.y * v.y + d.w * v.z;
+            let w3 = w * w * w;
+            aero3 = aero3 - c3 * w3 * c.gauss_force[p].xyz;
+        }
+    }
+    var a: vec3<f32>;
+    for (var i = 0u; i < 3u; i = i + 1u) {
+        let k = c.stiffness[i];
+        let b = c.damping[i];
+        let stiff = k.x * q.x + k.y * q.y + k.z * q.z;
+        let damp = b.x * v.x + b.y * v.y + b.z * v.z;
+        a[i] = aero3[i] - stiff - damp - c.hinge_vector[i] * m;
+    }
+    return a;
+}
+
+// IEEE exponent all ones: infinity or NaN (WGSL may assume neither exists, so no x != x).
+fn non_finite(x: vec3<f32>) -> bool {
+    let e = vec3<u32>(0x7f800000u);
+    return any((bitcast<vec3<u32>>(x) & e) == e);
+}
+
+fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
+    let s2 = s * s;
+    let s3 = s2 * s;
+    let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+    let h10 = s3 - 2.0 * s2 + s;
+    let h01 = 3.0 * s2 - 2.0 * s3;
+    let h11 = s3 - s2;
+    return h00 * y0 + h10 * m0 + h01 * y1 + h11 * m1;
+}
+
+fn classify(st: Instance) -> u32 {
+    if (st.counters.y != 0u) {
+        return CLASS_DIVERGENT;
+    }
+    let amp_early = 0.5 * (st.windows.y - st.windows.x);
+    let amp_late = 0.5 * (st.windows.w - st.windows.z);
+    if (!(amp_late >= params.amplitude_floor)) {
+        return CLASS_DECAY;
+    }
+    if (amp_late < params.decay_ratio * amp_early) {
+        return CLASS_DECAY;
+    }
+    if (amp_late > params.growth_ratio * amp_early) {
+        return CLASS_DIVERGENT;
+    }
+    return CLASS_LCO;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let index = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+    if (index >= params.n_instances) {
+        return;
+    }
+    var st = instances[index];
+    if (st.counters.y != 0u) {
+        return; // diverged earlier: frozen
+    }
+    let c = coefficients[st.counters.x];
+    let dt = params.dt;
+    let half = dt * 0.5;
+    let sixth = dt / 6.0;
+    var q = st.q.xyz;
+    var v = st.v.xyz;
+    for (var k = 0u; k < params.steps; k = k + 1u) {
+        let n = params.step_offset + k + 1u;
+        // RK4, as rk4_step.
+        let a1 = acceleration(c, q, v);
+        let q2 = q + half * v;
+        let v2 = v + half * a1;
+        let a2 = acceleration(c, q2, v2);
+        let q3 = q + half * v2;
+        let v3 = v + half * a2;
+        let a3 = acceleration(c, q3, v3);
+        let q4 = q + dt * v3;
+        let v4 = v + dt * a3;
+        let a4 = acceleration(c, q4, v4);
+        let qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
+        let vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
+        if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
+            st.counters.y = n;
+            break;
+        }
+        if (n > params.transient_steps) {
+            let kk = n - params.transient_steps;
+            st.q_min = vec4<f32>(min(st.q_min.xyz, qn), 0.0);
+            st.q_max = vec4<f32>(max(st.q_max.xyz, qn), 0.0);
+            st.sumsq_block = vec4<f32>(st.sumsq_block.xyz + qn * qn, 0.0);
+            if (kk % params.flush_interval == 0u) {
+                st.sumsq = st.sumsq + st.sumsq_block;
+                st.sumsq_block = vec4<f32>(0.0);
+            }
+            let beta = qn.z;
+            let early = kk <= params.record_steps / 2u;
+            if (early) {
+                st.windows.x = min(st.windows.x, beta);
+                st.windows.y = max(st.windows.y, beta);
+            } else {
+                st.windows.z = min(st.windows.z, beta);
+                st.windows.w = max(st.windows.w, beta);
+            }
+            let b0 = q.z;
+            let v0 = v.z;
+            let v1 = vn.z;
+            let turned_down = v0 > 0.0 && v1 <= 0.0;
+            let turned_up = v0 < 0.0 && v1 >= 0.0;
+            if (turned_down || turned_up) {
+                let s = v0 / (v0 - v1);
+                let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
+                let t = (f32(n - 1u) + s) * dt;
+                if (params.poincare_capacity > 0u) {
+                    let slot = st.counters.z % params.poincare_capacity;
+                    var tt = t;
+                    if (!turned_down) {
+                        tt = -t;
+                    }
+                    poincare[index * params.poincare_capacity + slot] = vec2<f32>(tt, value);
+                }
+                st.counters.z = st.counters.z + 1u;
+                if (params.density_beta_bins > 0u) {
+                    let bin = (value - params.density_beta_lo) * params.density_beta_scale;
+                    if (bin >= 0.0 && bin < f32(params.density_beta_bins)) {
+                        atomicAdd(&density[st.extra.x * params.density_beta_bins + u32(bin)], 1u);
+                    }
+                }
+            }
+            if (!early) {
+                let level = (st.windows.x + st.windows.y) / 2.0;
+                if (b0 < level && beta >= level) {
+                    let s = (level - b0) / (beta - b0);
+                    let t = (f32(n - 1u) + s) * dt;
+                    if (st.counters.w == 0u) {
+                        st.crossing.x = t;
+                    }
+                    st.crossing.y = t;
+                    st.counters.w = st.counters.w + 1u;
+                }
+            }
+        }
+        q = qn;
+        v = vn;
+    }
+    st.q = vec4<f32>(q, 0.0);
+    st.v = vec4<f32>(v, 0.0);
+    if (params.finalize != 0u || st.counters.y != 0u) {
+        st.sumsq = st.sumsq + st.sumsq_block;
+        st.sumsq_block = vec4<f32>(0.0);
+        st.extra.y = classify(st);
+    } else {
+        st.extra.y = CLASS_RUNNING;
+    }
+    instances[index] = st;
+}

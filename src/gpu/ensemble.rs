@@ -1,0 +1,561 @@
+//! The GPU ensemble engine: uploads one coefficient block per airspeed/structure and one
+//! state per instance, advances every instance a bounded number of steps per dispatch
+//! (desktop drivers kill long dispatches), and reads back only the reductions (and the
+//! bifurcation density, accumulated on the GPU with atomics).
+//!
+//! Instances are split into batches that fit the adapter's storage-binding and buffer
+//! limits; each batch's dispatches read their step window from one uniform buffer at
+//! dynamic offsets, so a whole group of dispatches goes in one submission.
+
+use std::time::Instant;
+
+use wgpu::util::DeviceExt;
+
+use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
+use super::shaders::{ENSEMBLE_WGSL, ENSEMBLE_WORKGROUP_SIZE};
+use super::GpuContext;
+use crate::analysis::{PoincarePoint, RawSummary, ReducerOptions};
+use crate::error::{Error, Result};
+use crate::model::rhs::RhsCoefficients;
+
+/// One instance to march.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnsembleInstance {
+    pub coefficient_index: u32,
+    pub x0: [f64; 6],
+    /// Row of the bifurcation density this instance counts into.
+    pub density_row: u32,
+}
+
+/// The bifurcation-density histogram: `rows` (one per airspeed) x `beta_bins` bins of
+/// Poincare beta over `[beta_lo_rad, beta_hi_rad)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DensitySpec {
+    pub rows: u32,
+    pub beta_bins: u32,
+    pub beta_lo_rad: f64,
+    pub beta_hi_rad: f64,
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct EnsembleSpec<'a> {
+    pub coefficients: &'a [RhsCoefficients<f64>],
+    pub instances: &'a [EnsembleInstance],
+    pub reducer: ReducerOptions,
+    pub density: Option<DensitySpec>,
+    /// Steps each dispatch advances (bounded so no dispatch runs long).
+    pub steps_per_dispatch: u32,
+    /// Caps the instances per batch (the adapter's limits cap it anyway).
+    pub max_batch_instances: Option<usize>,
+}
+
+/// Timing of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct EnsembleTiming {
+    /// Wall time of the whole run, uploads and readbacks included.
+    pub wall_s: f64,
+    /// GPU time of the compute passes (timestamp queries), or the wall time spent waiting
+    /// for them where the adapter has no timestamps.
+    pub kernel_s: f64,
+    pub kernel_time_from_timestamps: bool,
+    pub batches: u32,
+    pub dispatches: u32,
+    pub instance_steps: f64,
+}
+
+/// The reductions read back.
+#[derive(Debug, Clone)]
+pub struct EnsembleOutput {
+    pub raw: Vec<RawSummary>,
+    /// The class code the shader computed for each instance.
+    pub gpu_class: Vec<u32>,
+    /// The final states (for checks against the CPU mirror).
+    pub final_states: Vec<[f32; 6]>,
+    pub density: Option<Vec<u32>>,
+    pub timing: EnsembleTiming,
+}
+
+/// The compiled kernel and its bind-group layout, built once per context.
+pub struct EnsembleEngine {
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+/// How many submissions a batch's dispatches are grouped into (progress updates between).
+const SUBMISSIONS_PER_BATCH: u32 = 20;
+
+impl EnsembleEngine {
+    /// Compiles `shaders/ensemble.wgsl`. Its loops are bounded by a uniform and a
+    /// constant, so wgpu's forced loop bounding is switched off (measured faster on
+    /// lavapipe); array bounds checks stay on.
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut checks = wgpu::ShaderRuntimeChecks::checked();
+        checks.force_loop_bounding = false;
+        // SAFETY: every loop in ensemble.wgsl has a finite bound (`params.steps`, a
+        // uniform, and the constant GAUSS_POINTS), which is what dropping the forced
+        // loop bounding requires; bounds checks are kept.
+        let module = unsafe {
+            device.create_shader_module_trusted(
+                wgpu::ShaderModuleDescriptor { label: Some("ensemble.wgsl"), source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()) },
+                checks,
+            )
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("ensemble"),
+            entries: &[
+                storage_entry(0, true),
+                storage_entry(1, false),
+                storage_entry(2, false),
+                storage_entry(3, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 4,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: true,
+                        min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ensemble"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("ensemble"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
+        }
+        Ok(EnsembleEngine { pipeline, layout })
+    }
+
+    /// The largest batch the adapter's limits allow.
+    pub fn max_batch(ctx: &GpuContext, poincare_capacity: usize) -> usize {
+        let limits = ctx.device.limits();
+        let binding = u64::from(limits.max_storage_buffer_binding_size).min(limits.max_buffer_size);
+        let per_state = std::mem::size_of::<GpuInstance>() as u64;
+        let per_ring = 8 * poincare_capacity.max(1) as u64;
+        let by_memory = (binding / per_state).min(binding / per_ring);
+        let by_dispatch = u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(ENSEMBLE_WORKGROUP_SIZE);
+        by_memory.min(by_dispatch).max(1) as usize
+    }
+
+    /// Runs the ensemble; `progress(instance_steps_done, instance_steps_total)` is called
+    /// between submissions.
+    pub fn run(&self, ctx: &GpuContext, spec: &EnsembleSpec<'_>, mut progress: impl FnMut(f64, f64)) -> Result<EnsembleOutput> {
+        let start = Instant::now();
+        let device = &ctx.device;
+        let r = &spec.reducer;
+        let total_steps = r.total_steps();
+        if total_steps > u64::from(u32::MAX - 1) {
+            return Err(Error::invalid("sweep.duration", "more than 4e9 steps per instance"));
+        }
+        if spec.steps_per_dispatch == 0 {
+            return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
+        }
+        if spec.coefficients.is_empty() || spec.instances.is_empty() {
+            return Err(Error::invalid("sweep", "nothing to run: no instances"));
+        }
+        let k = r.poincare_capacity;
+        let mut batch = Self::max_batch(ctx, k);
+        if let Some(m) = spec.max_batch_instances {
+            batch = batch.min(m.max(1));
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let coefficients: Vec<GpuCoefficients> = spec.coefficients.iter().map(GpuCoefficients::from_block).collect();
+        let coef_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("coefficients"),
+            contents: bytemuck::cast_slice(&coefficients),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let density_len = spec.density.map(|d| (d.rows * d.beta_bins) as usize).unwrap_or(0).max(1);
+        let density_buf = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("density"),
+            size: (density_len * 4) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let density = spec.density.map(|d| (d.beta_lo_rad, d.beta_hi_rad, d.beta_bins));
+        let dispatches = total_steps.div_ceil(u64::from(spec.steps_per_dispatch)) as u32;
+        let align = u64::from(device.limits().min_uniform_buffer_offset_alignment);
+        let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
+        let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let period_ns = f64::from(ctx.queue.get_timestamp_period());
+        let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
+        let mut out = EnsembleOutput { raw: Vec::with_capacity(spec.instances.len()), gpu_class: Vec::new(), final_states: Vec::new(), density: None, timing };
+        let total_work = spec.instances.len() as f64 * total_steps as f64;
+        let mut done_work = 0.0;
+        for chunk in spec.instances.chunks(batch) {
+            let n = chunk.len() as u32;
+            let states: Vec<GpuInstance> = chunk
+                .iter()
+                .map(|i| GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row))
+                .collect();
+            let state_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("instances"),
+                contents: bytemuck::cast_slice(&states),
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            });
+            let ring_bytes = (n as u64) * (k.max(1) as u64) * 8;
+            let ring_buf = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("poincare"),
+                size: ring_bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let base = GpuParams::for_run(r, n, density);
+            let mut params_bytes = vec![0u8; (stride * u64::from(dispatches)) as usize];
+            for d in 0..dispatches {
+                let offset = u64::from(d) * u64::from(spec.steps_per_dispatch);
+                let steps = (total_steps - offset).min(u64::from(spec.steps_per_dispatch));
+                let p = GpuParams { step_offset: offset as u32, steps: steps as u32, finalize: u32::from(d + 1 == dispatches), ..base };
+                let at = (stride * u64::from(d)) as usize;
+                params_bytes[at..at + std::mem::size_of::<GpuParams>()].copy_from_slice(bytemuck::bytes_of(&p));
+            }
+            let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("params"),
+                contents: &params_bytes,
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("ensemble"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: coef_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: state_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: ring_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: density_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &params_buf,
+                            offset: 0,
+                            size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
+                        }),
+                    },
+                ],
+            });
+            let groups = n.div_ceil(ENSEMBLE_WORKGROUP_SIZE);
+            let max_dim = device.limits().max_compute_workgroups_per_dimension;
+            let gx = groups.min(max_dim);
+            let gy = groups.div_ceil(gx);
+            let per_submission = dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
+            let submissions = dispatches.div_ceil(per_submission);
+            let query = timestamps.then(|| {
+                device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("ensemble"), ty: wgpu::QueryType::Timestamp, count: 2 * submissions })
+            });
+            let query_bytes = u64::from(2 * submissions) * 8;
+            let query_resolve = query.as_ref().map(|_| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("timestamps"),
+                    size: query_bytes,
+                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                })
+            });
+            for s in 0..submissions {
+                let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
+                {
+                    let timestamp_writes = query.as_ref().map(|q| wgpu::ComputePassTimestampWrites {
+                        query_set: q,
+                        beginning_of_pass_write_index: Some(2 * s),
+                        end_of_pass_write_index: Some(2 * s + 1),
+                    });
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("ensemble"), timestamp_writes });
+                    pass.set_pipeline(&self.pipeline);
+                    let first = s * per_submission;
+                    let last = ((s + 1) * per_submission).min(dispatches);
+                    for d in first..last {
+                        pass.set_bind_group(0, &bind, &[(stride * u64::from(d)) as u32]);
+                        pass.dispatch_workgroups(gx, gy, 1);
+                        timing.dispatches += 1;
+                    }
+                }
+                let t0 = Instant::now();
+                ctx.queue.submit([encoder.finish()]);
+                ctx.wait()?;
+                if !timestamps {
+                    timing.kernel_s += t0.elapsed().as_secs_f64();
+                }
+                let first = u64::from(s * per_submission) * u64::from(spec.steps_per_dispatch);
+                let last = (u64::from((s + 1) * per_submission) * u64::from(spec.steps_per_dispatch)).min(total_steps);
+                done_work += f64::from(n) * (last - first) as f64;
+                progress(done_work, total_work);
+            }
+            // Read back the reductions (and timestamps).
+            let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+            let state_rb = readback_buffer(device, state_bytes);
+            let ring_rb = readback_buffer(device, ring_bytes);
+            encoder.copy_buffer_to_buffer(&state_buf, 0, &state_rb, 0, state_bytes);
+            encoder.copy_buffer_to_buffer(&ring_buf, 0, &ring_rb, 0, ring_bytes);
+            let ts_rb = match (&query, &query_resolve) {
+                (Some(q), Some(resolve)) => {
+                    encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
+                    let rb = readback_buffer(device, query_bytes);
+                    encoder.copy_buffer_to_buffer(resolve, 0, &rb, 0, query_bytes);
+                    Some(rb)
+                }
+                _ => None,
+            };
+            ctx.queue.submit([encoder.finish()]);
+            let states: Vec<GpuInstance> = read_buffer(ctx, &state_rb)?;
+            let ring: Vec<[f32; 2]> = read_buffer(ctx, &ring_rb)?;
+            if let Some(rb) = ts_rb {
+                let ts: Vec<u64> = read_buffer(ctx, &rb)?;
+                for pair in ts.chunks(2) {
+                    timing.kernel_s += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-9;
+                }
+            }
+            for (j, st) in states.iter().enumerate() {
+                out.raw.push(decode(st, &ring[j * k.max(1)..(j + 1) * k.max(1)], r));
+                out.gpu_class.push(st.extra[1]);
+                out.final_states.push([st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]);
+            }
+            timing.batches += 1;
+        }
+        if spec.density.is_some() {
+            let bytes = (density_len * 4) as u64;
+            let rb = readback_buffer(device, bytes);
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("density") });
+            encoder.copy_buffer_to_buffer(&density_buf, 0, &rb, 0, bytes);
+            ctx.queue.submit([encoder.finish()]);
+            out.density = Some(read_buffer(ctx, &rb)?);
+        }
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("ensemble run failed: {e}")));
+        }
+        timing.wall_s = start.elapsed().as_secs_f64();
+        timing.instance_steps = total_work;
+        out.timing = timing;
+        Ok(out)
+    }
+}
+
+fn readback_buffer(device: &wgpu::Device, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+fn read_buffer<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer) -> Result<Vec<T>> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.wait()?;
+    rx.recv()
+        .map_err(|_| Error::Gpu("readback callback never ran".into()))?
+        .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+    let view = buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
+    let v = bytemuck::cast_slice(&view).to_vec();
+    drop(view);
+    buffer.unmap();
+    Ok(v)
+}
+
+/// The raw reduction of one GPU instance, in the reducer's terms.
+pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSummary {
+    let diverged_step = u64::from(st.counters[1]);
+    let last_step = if diverged_step > 0 { diverged_step - 1 } else { r.total_steps() };
+    let count = last_step.saturating_sub(r.transient_steps);
+    let rms = |i: usize| if count > 0 { ((f64::from(st.sumsq[i]) + f64::from(st.sumsq_block[i])) / count as f64).sqrt() } else { f64::NAN };
+    let total = u64::from(st.counters[2]);
+    let cap = r.poincare_capacity as u64;
+    let kept = total.min(cap);
+    let poincare = (0..kept)
+        .map(|m| {
+            let slot = if total > cap { ((total + m) % cap) as usize } else { m as usize };
+            let [t, b] = ring[slot];
+            PoincarePoint { t_s: f64::from(t.abs()), beta_rad: f64::from(b), maximum: t > 0.0 }
+        })
+        .collect();
+    RawSummary {
+        diverged_at_s: (diverged_step > 0).then(|| diverged_step as f64 * r.dt_s),
+        q_min_rad: [0, 1, 2].map(|i| f64::from(st.q_min[i])),
+        q_max_rad: [0, 1, 2].map(|i| f64::from(st.q_max[i])),
+        q_rms_rad: [rms(0), rms(1), rms(2)],
+        early: (f64::from(st.windows[0]), f64::from(st.windows[1])),
+        late: (f64::from(st.windows[2]), f64::from(st.windows[3])),
+        poincare,
+        poincare_count: total,
+        crossings: (u64::from(st.counters[3]), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::{Class, ReducerOptions};
+    use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+    use crate::gpu::context::test_context;
+    use crate::model::Model;
+    use crate::reference::{self, rk4, DopriOptions};
+
+    fn engine() -> Option<(&'static GpuContext, EnsembleEngine)> {
+        let ctx = test_context()?;
+        Some((ctx, EnsembleEngine::new(ctx).expect("kernel compiles")))
+    }
+
+    fn hot_freeplay(law: FreeplayLaw) -> WingConfig {
+        let mut c = WingConfig::default();
+        c.springs.stiffness_scale = 0.88284;
+        c.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        c
+    }
+
+    /// Blocks for several speeds and hinge laws (linear, free-play, cubic with third-order aero).
+    fn blocks() -> Vec<RhsCoefficients<f64>> {
+        let mut out = Vec::new();
+        let mut cubic = WingConfig::default();
+        cubic.aero.order = 3;
+        cubic.hinge = HingeConfig { kind: HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(1e6), ..Default::default() };
+        for cfg in [WingConfig::default(), hot_freeplay(FreeplayLaw::Standard), cubic] {
+            let m = Model::from_config(&cfg).unwrap();
+            for u in [1900.0, 2000.0, 2150.0] {
+                out.push(RhsCoefficients::from_model(&m, u).unwrap());
+            }
+        }
+        out
+    }
+
+    fn instances(n: usize, n_blocks: usize) -> Vec<EnsembleInstance> {
+        (0..n)
+            .map(|i| EnsembleInstance {
+                coefficient_index: (i % n_blocks) as u32,
+                x0: [0.0, 0.001 * ((i % 7) as f64 - 3.0), 0.01 * ((i % 5) as f64 - 2.0) + 0.003, 0.0, 0.0, 0.0],
+                density_row: (i % n_blocks) as u32,
+            })
+            .collect()
+    }
+
+    fn spec<'a>(c: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], r: ReducerOptions) -> EnsembleSpec<'a> {
+        EnsembleSpec {
+            coefficients: c,
+            instances: inst,
+            reducer: r,
+            density: Some(DensitySpec { rows: c.len() as u32, beta_bins: 64, beta_lo_rad: -0.05, beta_hi_rad: 0.05 }),
+            steps_per_dispatch: 700,
+            max_batch_instances: None,
+        }
+    }
+
+    #[test]
+    fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let inst = instances(100, c.len()); // not a multiple of the workgroup size
+        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
+        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let mut density = vec![0u32; c.len() * 64];
+        for (i, inst) in inst.iter().enumerate() {
+            let block = c[inst.coefficient_index as usize].cast::<f32>();
+            let row = &mut density[inst.density_row as usize * 64..][..64];
+            let (x, raw) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, Some((-0.05f32, (64.0 / 0.1) as f32, row)));
+            let g = out.final_states[i];
+            let norm = x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+            let diff = x.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            assert!(diff <= 1e-5 * norm, "instance {i}: relative state error {:e}", diff / norm);
+            let (gr, mr) = (&out.raw[i], &raw);
+            assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
+            assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i} Poincare count");
+            let class = raw.clone().classify(&r.thresholds).class;
+            assert_eq!(out.gpu_class[i], class.code(), "instance {i}: GPU class vs mirror class");
+        }
+        let gpu_density = out.density.unwrap();
+        let diff: i64 = gpu_density.iter().zip(&density).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
+        let total: u64 = density.iter().map(|&v| u64::from(v)).sum();
+        assert!(total > 0 && diff as f64 <= 0.01 * total as f64, "density differs in {diff} of {total} counts");
+    }
+
+    #[test]
+    fn batching_and_dispatch_splitting_are_bit_identical_and_runs_repeat() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let inst = instances(150, c.len());
+        let r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 8);
+        let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let split = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let again = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        assert!(split.timing.batches == 5 && split.timing.dispatches > one.timing.dispatches);
+        for other in [&split, &again] {
+            assert_eq!(one.final_states, other.final_states);
+            assert_eq!(one.raw, other.raw);
+            assert_eq!(one.gpu_class, other.gpu_class);
+            assert_eq!(one.density, other.density);
+        }
+    }
+
+    #[test]
+    fn a_diverging_instance_is_flagged_and_leaves_its_neighbours_alone() {
+        let Some((ctx, eng)) = engine() else { return };
+        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
+        let mk = |k: u32| EnsembleInstance { coefficient_index: k, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: k };
+        let inst = vec![mk(0), mk(1), mk(0)];
+        let r = ReducerOptions::from_durations(1e-4, 0.5, 1.5, 8);
+        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let t = out.raw[1].diverged_at_s.expect("linear flutter at 2600 m/s diverges");
+        assert_eq!(out.gpu_class[1], Class::Divergent.code());
+        let mirror = rk4::simulate_instance(&c[1].cast::<f32>(), [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], &r);
+        assert_eq!(mirror.diverged_at_s, Some(t), "divergence time matches the mirror");
+        let solo = eng.run(ctx, &spec(&c, &inst[..1], r), |_, _| {}).unwrap();
+        assert_eq!(out.raw[0], solo.raw[0]);
+        assert_eq!(out.raw[2], solo.raw[0]);
+        assert_eq!(out.gpu_class[0], Class::Decay.code());
+    }
+
+    #[test]
+    fn gpu_agrees_with_the_f64_reference_on_lco_and_decay_and_converges_with_dt() {
+        let Some((ctx, eng)) = engine() else { return };
+        let m = Model::from_config(&hot_freeplay(FreeplayLaw::Standard)).unwrap();
+        let lin = Model::from_config(&WingConfig::default()).unwrap();
+        let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&lin, 2000.0).unwrap()];
+        let inst = vec![
+            EnsembleInstance { coefficient_index: 0, x0: [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0], density_row: 0 },
+            EnsembleInstance { coefficient_index: 1, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: 1 },
+        ];
+        let mut errors = Vec::new();
+        for dt in [crate::sweep::DEFAULT_DT_S * 2.0, crate::sweep::DEFAULT_DT_S] {
+            let r = ReducerOptions::from_durations(dt, 3.0, 1.0, 16);
+            let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+            let reference: Vec<_> = (0..2)
+                .map(|i| reference::run_reference(&c[i], inst[i].x0, &r, &DopriOptions { rtol: 1e-10, atol: 1e-16, ..Default::default() }, |_, _, _| {}).unwrap().summary)
+                .collect();
+            assert_eq!(reference[0].class, Class::Lco);
+            assert_eq!(reference[1].class, Class::Decay);
+            for i in 0..2 {
+                assert_eq!(out.gpu_class[i], reference[i].class.code(), "dt {dt}: instance {i} class");
+            }
+            let gpu_amp = out.raw[0].q_max_rad[2];
+            let err = (gpu_amp - reference[0].q_max_rad[2]).abs() / reference[0].q_max_rad[2];
+            errors.push(err);
+        }
+        assert!(errors[1] <= 1e-3, "LCO amplitude error at the default dt: {:e}", errors[1]);
+        assert!(errors[1] < errors[0], "error shrinks when dt halves: {errors:?}");
+    }
+}

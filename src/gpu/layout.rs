@@ -1,0 +1,183 @@
+//! Rust mirrors of the GPU memory the ensemble kernel reads and writes. Each is
+//! `#[repr(C)]` + `bytemuck::Pod`, and a test checks its size and member offsets against
+//! naga's layout of the WGSL struct it names.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::analysis::ReducerOptions;
+use crate::model::rhs::{RhsCoefficients, GAUSS_POINTS};
+
+/// Matches WGSL `struct Coefficients` in `shaders/ensemble.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuCoefficients {
+    pub stiffness: [[f32; 4]; 3],
+    pub damping: [[f32; 4]; 3],
+    /// A^-1 e_beta, w = airspeed.
+    pub hinge_vector: [f32; 4],
+    /// delta, linear, outer, inner.
+    pub hinge_params: [f32; 4],
+    /// cubic hinge coefficient, cubic pressure coefficient, unused, unused.
+    pub extra: [f32; 4],
+    /// hinge law code, aero order, unused, unused.
+    pub modes: [u32; 4],
+    pub gauss_downwash: [[f32; 4]; GAUSS_POINTS],
+    pub gauss_force: [[f32; 4]; GAUSS_POINTS],
+}
+
+impl GpuCoefficients {
+    /// Rounds the f64 block to f32 once (the same rounding as `RhsCoefficients::cast`).
+    pub fn from_block(c: &RhsCoefficients<f64>) -> Self {
+        let c = c.cast::<f32>();
+        let row = |r: [f32; 3]| [r[0], r[1], r[2], 0.0];
+        GpuCoefficients {
+            stiffness: c.minv_stiffness.map(row),
+            damping: c.minv_damping.map(row),
+            hinge_vector: [c.minv_hinge[0], c.minv_hinge[1], c.minv_hinge[2], c.airspeed_m_s],
+            hinge_params: [c.hinge.delta_rad, c.hinge.linear_n_m_rad, c.hinge.outer_n_m_rad, c.hinge.inner_n_m_rad],
+            extra: [c.hinge.cubic_n_m_rad3, c.cubic_pressure, 0.0, 0.0],
+            modes: [c.hinge.kind, c.aero_order, 0, 0],
+            gauss_downwash: c.gauss.map(|p| p.downwash),
+            gauss_force: c.gauss.map(|p| row(p.force)),
+        }
+    }
+}
+
+/// Matches WGSL `struct Params` in `shaders/ensemble.wgsl` (one per dispatch).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuParams {
+    pub dt: f32,
+    pub divergence_bound: f32,
+    pub density_beta_lo: f32,
+    pub density_beta_scale: f32,
+    pub step_offset: u32,
+    pub steps: u32,
+    pub transient_steps: u32,
+    pub record_steps: u32,
+    pub n_instances: u32,
+    pub poincare_capacity: u32,
+    pub density_beta_bins: u32,
+    pub flush_interval: u32,
+    pub amplitude_floor: f32,
+    pub decay_ratio: f32,
+    pub growth_ratio: f32,
+    pub finalize: u32,
+}
+
+impl GpuParams {
+    /// The parameters shared by every dispatch of a run (step window left zero).
+    pub fn for_run(r: &ReducerOptions, n_instances: u32, density: Option<(f64, f64, u32)>) -> Self {
+        let (lo, hi, bins) = density.unwrap_or((0.0, 1.0, 0));
+        GpuParams {
+            dt: r.dt_s as f32,
+            divergence_bound: r.thresholds.divergence_bound_rad as f32,
+            density_beta_lo: lo as f32,
+            density_beta_scale: if bins > 0 { (f64::from(bins) / (hi - lo)) as f32 } else { 0.0 },
+            step_offset: 0,
+            steps: 0,
+            transient_steps: r.transient_steps as u32,
+            record_steps: r.record_steps as u32,
+            n_instances,
+            poincare_capacity: r.poincare_capacity as u32,
+            density_beta_bins: bins,
+            flush_interval: r.flush_interval as u32,
+            amplitude_floor: r.thresholds.amplitude_floor_rad as f32,
+            decay_ratio: r.thresholds.decay_ratio as f32,
+            growth_ratio: r.thresholds.growth_ratio as f32,
+            finalize: 0,
+        }
+    }
+}
+
+/// Matches WGSL `struct Instance` in `shaders/ensemble.wgsl`: one wing's state and its
+/// running reduction.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuInstance {
+    pub q: [f32; 4],
+    pub v: [f32; 4],
+    pub q_min: [f32; 4],
+    pub q_max: [f32; 4],
+    pub sumsq: [f32; 4],
+    pub sumsq_block: [f32; 4],
+    /// early min, early max, late min, late max of beta.
+    pub windows: [f32; 4],
+    /// first and last level-crossing time.
+    pub crossing: [f32; 4],
+    /// coefficient index, diverged step (0 = none), Poincare count, crossing count.
+    pub counters: [u32; 4],
+    /// density row, class code, unused, unused.
+    pub extra: [u32; 4],
+}
+
+impl GpuInstance {
+    /// A fresh instance at `x0` using coefficient block `coefficient_index`.
+    pub fn new(x0: [f32; 6], coefficient_index: u32, density_row: u32) -> Self {
+        let inf = f32::INFINITY;
+        GpuInstance {
+            q: [x0[0], x0[1], x0[2], 0.0],
+            v: [x0[3], x0[4], x0[5], 0.0],
+            q_min: [inf, inf, inf, 0.0],
+            q_max: [-inf, -inf, -inf, 0.0],
+            sumsq: [0.0; 4],
+            sumsq_block: [0.0; 4],
+            windows: [inf, -inf, inf, -inf],
+            crossing: [0.0; 4],
+            counters: [coefficient_index, 0, 0, 0],
+            extra: [density_row, 3, 0, 0],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::shaders::{validate_wgsl, ENSEMBLE_WGSL, ENSEMBLE_WORKGROUP_SIZE};
+
+    /// (size, [(member name, offset)]) of a WGSL struct as naga lays it out.
+    fn naga_layout(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
+        let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("struct {name}"));
+        match &ty.inner {
+            naga::TypeInner::Struct { members, span } => {
+                (*span, members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect())
+            }
+            _ => panic!("{name} is not a struct"),
+        }
+    }
+
+    macro_rules! check_layout {
+        ($module:expr, $wgsl:literal, $rust:ty, [$($field:ident),* $(,)?]) => {{
+            let (size, members) = naga_layout($module, $wgsl);
+            assert_eq!(size as usize, std::mem::size_of::<$rust>(), "size of {}", $wgsl);
+            let rust: Vec<(String, u32)> = vec![$((stringify!($field).to_string(), std::mem::offset_of!($rust, $field) as u32)),*];
+            assert_eq!(members, rust, "members of {}", $wgsl);
+        }};
+    }
+
+    #[test]
+    fn gpu_structs_match_naga_layout_and_workgroup_size() {
+        let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
+        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, gauss_downwash, gauss_force]);
+        check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize]);
+        check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
+        let ep = module.entry_points.iter().find(|e| e.name == "main").unwrap();
+        assert_eq!(ep.workgroup_size, [ENSEMBLE_WORKGROUP_SIZE, 1, 1]);
+        // The shader's own constants agree with Rust's.
+        for (name, value) in [("WORKGROUP_SIZE", ENSEMBLE_WORKGROUP_SIZE), ("GAUSS_POINTS", GAUSS_POINTS as u32)] {
+            assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
+        }
+        for (name, value) in [
+            ("HINGE_LINEAR", crate::model::rhs::hinge_code::LINEAR),
+            ("HINGE_FREEPLAY_STANDARD", crate::model::rhs::hinge_code::FREEPLAY_STANDARD),
+            ("HINGE_FREEPLAY_AS_PRINTED", crate::model::rhs::hinge_code::FREEPLAY_AS_PRINTED),
+            ("HINGE_BILINEAR", crate::model::rhs::hinge_code::BILINEAR),
+            ("HINGE_CUBIC", crate::model::rhs::hinge_code::CUBIC),
+            ("CLASS_DECAY", crate::analysis::Class::Decay.code()),
+            ("CLASS_LCO", crate::analysis::Class::Lco.code()),
+            ("CLASS_DIVERGENT", crate::analysis::Class::Divergent.code()),
+        ] {
+            assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
+        }
+    }
+}
