@@ -26,9 +26,10 @@ const CLASS_RUNNING: u32 = 3u;
 
 // Mirrors `GpuCoefficients` (src/gpu/layout.rs).
 struct Coefficients {
-    // Rows of A^-1 (D' + 2 rho a lambda U Kt); w unused.
+    // Columns of A^-1 (D' + 2 rho a lambda U Kt); w unused. (Column form gives each
+    // component the same operation order as the row-wise CPU mirror.)
     stiffness: array<vec4<f32>, 3>,
-    // Rows of A^-1 (B + 2 rho a lambda Ct); w unused.
+    // Columns of A^-1 (B + 2 rho a lambda Ct); w unused.
     damping: array<vec4<f32>, 3>,
     // A^-1 e_beta in xyz; w = airspeed (m/s).
     hinge_vector: vec4<f32>,
@@ -62,6 +63,10 @@ struct Params {
     decay_ratio: f32,
     growth_ratio: f32,
     finalize: u32,
+    trace_every: u32,
+    trace_len: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // Mirrors `GpuInstance` (src/gpu/layout.rs).
@@ -78,7 +83,7 @@ struct Instance {
     crossing: vec4<f32>,
     // coefficient index, diverged step (0 = none), Poincare count, crossing count
     counters: vec4<u32>,
-    // density row (airspeed bin), class, unused, unused
+    // density row (airspeed bin), class, trace slot + 1 (0 = no trace), unused
     extra: vec4<u32>,
 }
 
@@ -88,8 +93,13 @@ struct Instance {
 @group(0) @binding(2) var<storage, read_write> poincare: array<vec2<f32>>;
 @group(0) @binding(3) var<storage, read_write> density: array<atomic<u32>>;
 @group(0) @binding(4) var<uniform> params: Params;
+// Decimated trajectories of the traced instances: per sample (q, t) then (v, 0).
+@group(0) @binding(5) var<storage, read_write> traces: array<vec4<f32>>;
 
-fn hinge_moment(c: Coefficients, beta: f32) -> f32 {
+// This invocation's coefficient block, loaded once per dispatch.
+var<private> c: Coefficients;
+
+fn hinge_moment(beta: f32) -> f32 {
     let kind = c.modes.x;
     let d = c.hinge_params.x;
     if (kind == HINGE_CUBIC) {
@@ -119,8 +129,8 @@ fn hinge_moment(c: Coefficients, beta: f32) -> f32 {
     return c.hinge_params.z * (beta - s * d);
 }
 
-fn acceleration(c: Coefficients, q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
-    let m = hinge_moment(c, q.z);
+fn acceleration(q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
+    let m = hinge_moment(q.z);
     var aero3 = vec3<f32>(0.0, 0.0, 0.0);
     if (c.modes.y == 3u) {
         let u = c.hinge_vector.w;
@@ -132,15 +142,9 @@ fn acceleration(c: Coefficients, q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
             aero3 = aero3 - c3 * w3 * c.gauss_force[p].xyz;
         }
     }
-    var a: vec3<f32>;
-    for (var i = 0u; i < 3u; i = i + 1u) {
-        let k = c.stiffness[i];
-        let b = c.damping[i];
-        let stiff = k.x * q.x + k.y * q.y + k.z * q.z;
-        let damp = b.x * v.x + b.y * v.y + b.z * v.z;
-        a[i] = aero3[i] - stiff - damp - c.hinge_vector[i] * m;
-    }
-    return a;
+    let stiff = c.stiffness[0].xyz * q.x + c.stiffness[1].xyz * q.y + c.stiffness[2].xyz * q.z;
+    let damp = c.damping[0].xyz * v.x + c.damping[1].xyz * v.y + c.damping[2].xyz * v.z;
+    return aero3 - stiff - damp - c.hinge_vector.xyz * m;
 }
 
 // IEEE exponent all ones: infinity or NaN (WGSL may assume neither exists, so no x != x).
@@ -187,7 +191,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if (st.counters.y != 0u) {
         return; // diverged earlier: frozen
     }
-    let c = coefficients[st.counters.x];
+    c = coefficients[st.counters.x];
     let dt = params.dt;
     let half = dt * 0.5;
     let sixth = dt / 6.0;
@@ -196,16 +200,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     for (var k = 0u; k < params.steps; k = k + 1u) {
         let n = params.step_offset + k + 1u;
         // RK4, as rk4_step.
-        let a1 = acceleration(c, q, v);
+        let a1 = acceleration(q, v);
         let q2 = q + half * v;
         let v2 = v + half * a1;
-        let a2 = acceleration(c, q2, v2);
+        let a2 = acceleration(q2, v2);
         let q3 = q + half * v2;
         let v3 = v + half * a2;
-        let a3 = acceleration(c, q3, v3);
+        let a3 = acceleration(q3, v3);
         let q4 = q + dt * v3;
         let v4 = v + dt * a3;
-        let a4 = acceleration(c, q4, v4);
+        let a4 = acceleration(q4, v4);
         let qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
         let vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
         if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
@@ -266,6 +270,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
                     st.crossing.y = t;
                     st.counters.w = st.counters.w + 1u;
                 }
+            }
+        }
+        if (st.extra.z != 0u && n % params.trace_every == 0u) {
+            let sample = n / params.trace_every;
+            if (sample < params.trace_len) {
+                let at = 2u * ((st.extra.z - 1u) * params.trace_len + sample);
+                traces[at] = vec4<f32>(qn, f32(n) * dt);
+                traces[at + 1u] = vec4<f32>(vn, 0.0);
             }
         }
         q = qn;

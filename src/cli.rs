@@ -19,6 +19,23 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: an ensemble sweep over airspeed x initial control deflection on the GPU,
+    /// verified against the f64 reference (default: the embedded configs/sweep_default.toml).
+    Sweep {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Temperature field; overrides `thermal.field`.
+        #[arg(long)]
+        thermal: Option<String>,
+        /// auto, gpu or cpu; overrides `sweep.backend`.
+        #[arg(long)]
+        backend: Option<String>,
+        /// Exit non-zero when the verification exceeds its tolerances.
+        #[arg(long)]
+        strict: bool,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// Linear flutter analysis: eigenvalues, frequency and damping versus airspeed.
     Flutter {
         /// Model config (TOML); the embedded configs/default.toml when absent.
@@ -134,6 +151,7 @@ pub enum Job {
     ThermalScan(app::ThermalScanJob),
     Field(app::FieldJob),
     Simulate(app::SimulateJob),
+    Sweep(app::SweepJob),
     Info,
 }
 
@@ -205,6 +223,20 @@ impl Cli {
                 job.validate(&model)?;
                 Job::Simulate(job)
             }
+            Command::Sweep { config, thermal, backend, strict, out } => {
+                let source = config.map(ConfigSource::File).unwrap_or(ConfigSource::EmbeddedSweep);
+                let thermal = field(thermal)?;
+                let backend = backend
+                    .map(|b| match b.as_str() {
+                        "auto" => Ok(wingsweep::config::Backend::Auto),
+                        "gpu" => Ok(wingsweep::config::Backend::Gpu),
+                        "cpu" => Ok(wingsweep::config::Backend::Cpu),
+                        other => Err(wingsweep::Error::invalid("backend", format!("{other:?} is not auto, gpu or cpu"))),
+                    })
+                    .transpose()?;
+                wingsweep::sweep::plan(&source.load_with_thermal(thermal)?)?;
+                Job::Sweep(app::SweepJob { source, thermal, backend, strict, out_dir: out })
+            }
             Command::Info => Job::Info,
         })
     }
@@ -218,6 +250,7 @@ impl Job {
             Job::ThermalScan(job) => app::run_thermal_scan(&job)?,
             Job::Field(job) => app::run_field(&job)?,
             Job::Simulate(job) => app::run_simulate(&job)?,
+            Job::Sweep(job) => app::run_sweep(&job)?,
             Job::Info => app::run_info()?,
         })
     }

@@ -187,3 +187,144 @@ pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     }
     Ok(out)
 }
+
+/// How heat-map cells get their colour.
+#[derive(Debug, Clone)]
+pub enum CellColours {
+    /// Continuous values, blue (low) to red (high), with a colour bar named `label`.
+    Continuous { label: String },
+    /// Integer categories with their legend names and colours.
+    Categories(Vec<(String, RGBColor)>),
+}
+
+/// One heat map: cells between `x_edges` and `y_edges`, `values[iy][ix]` (NaN = empty).
+#[derive(Debug, Clone)]
+pub struct HeatMap {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub x_edges: Vec<f64>,
+    pub y_edges: Vec<f64>,
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Blue through green and yellow to red for f in [0, 1].
+pub fn ramp(f: f64) -> RGBColor {
+    let c = HSLColor((1.0 - f.clamp(0.0, 1.0)) * 240.0 / 360.0, 0.85, 0.5).to_backend_color();
+    RGBColor(c.rgb.0, c.rgb.1, c.rgb.2)
+}
+
+/// Edges around cell centres (midpoints, extended by half a cell at the ends).
+pub fn edges_from_centres(c: &[f64]) -> Vec<f64> {
+    if c.len() == 1 {
+        let h = 0.5 * c[0].abs().max(1e-9) * 0.01;
+        return vec![c[0] - h, c[0] + h];
+    }
+    let mut e = Vec::with_capacity(c.len() + 1);
+    e.push(c[0] - 0.5 * (c[1] - c[0]));
+    for w in c.windows(2) {
+        e.push(0.5 * (w[0] + w[1]));
+    }
+    e.push(c[c.len() - 1] + 0.5 * (c[c.len() - 1] - c[c.len() - 2]));
+    e
+}
+
+/// Renders heat maps stacked vertically, sharing one colour scheme; returns PNG bytes.
+pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, width: u32, map_height: u32) -> Result<Vec<u8>> {
+    let height = map_height * maps.len().max(1) as u32 + 40;
+    let mut rgb = vec![0u8; (width * height * 3) as usize];
+    let (vmin, vmax) = maps
+        .iter()
+        .flat_map(|m| m.values.iter().flatten())
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let span = if vmax > vmin { vmax - vmin } else { 1.0 };
+    let colour_of = |v: f64| -> Option<RGBColor> {
+        if !v.is_finite() {
+            return None;
+        }
+        match colours {
+            CellColours::Continuous { .. } => Some(ramp((v - vmin) / span)),
+            CellColours::Categories(c) => c.get(v as usize).map(|c| c.1),
+        }
+    };
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let root = root.titled(title, ("sans-serif", 24)).map_err(plot_error)?;
+        let bar_w = if matches!(colours, CellColours::Continuous { .. }) { 130 } else { 0 };
+        let (main, bar) = root.split_horizontally(width - bar_w);
+        for (area, m) in main.split_evenly((maps.len().max(1), 1)).iter().zip(maps) {
+            let (x0, x1) = (m.x_edges[0], m.x_edges[m.x_edges.len() - 1]);
+            let (y0, y1) = (m.y_edges[0], m.y_edges[m.y_edges.len() - 1]);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&m.title, ("sans-serif", 19))
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(80)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(plot_error)?;
+            let (xs, ys) = (x1 - x0, y1 - y0);
+            let fx = move |v: &f64| tick_label(*v, xs);
+            let fy = move |v: &f64| tick_label(*v, ys);
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_label_formatter(&fx)
+                .y_label_formatter(&fy)
+                .x_desc(m.x_label.as_str())
+                .y_desc(m.y_label.as_str())
+                .label_style(("sans-serif", 15))
+                .axis_desc_style(("sans-serif", 17))
+                .draw()
+                .map_err(plot_error)?;
+            let mut cells = Vec::new();
+            for (iy, row) in m.values.iter().enumerate() {
+                for (ix, &v) in row.iter().enumerate() {
+                    if let Some(c) = colour_of(v) {
+                        cells.push(Rectangle::new([(m.x_edges[ix], m.y_edges[iy]), (m.x_edges[ix + 1], m.y_edges[iy + 1])], c.filled()));
+                    }
+                }
+            }
+            chart.draw_series(cells).map_err(plot_error)?;
+            if let CellColours::Categories(cats) = colours {
+                for (name, c) in cats {
+                    let c = *c;
+                    chart
+                        .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+                        .map_err(plot_error)?
+                        .label(name.as_str())
+                        .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], c.filled()));
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 15))
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .draw()
+                    .map_err(plot_error)?;
+            }
+        }
+        if let CellColours::Continuous { label } = colours {
+            let mut cb = ChartBuilder::on(&bar)
+                .margin_top(40)
+                .margin_bottom(60)
+                .margin_right(10)
+                .y_label_area_size(70)
+                .caption(label.as_str(), ("sans-serif", 15))
+                .build_cartesian_2d(0.0..1.0, vmin..vmin + span)
+                .map_err(plot_error)?;
+            let fy = move |v: &f64| tick_label(*v, span);
+            cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&fy).label_style(("sans-serif", 13)).draw().map_err(plot_error)?;
+            let n = 100;
+            cb.draw_series((0..n).map(|k| {
+                let (a, b) = (vmin + span * k as f64 / n as f64, vmin + span * (k + 1) as f64 / n as f64);
+                Rectangle::new([(0.0, a), (1.0, b)], ramp(k as f64 / n as f64).filled())
+            }))
+            .map_err(plot_error)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    encode_png(&rgb, width, height)
+}

@@ -213,3 +213,90 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "spike9"]), &["spike9"]);
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "uniform"]), &["thermal.uniform_rise_k", "required"]);
 }
+
+const TINY_SWEEP: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1860.0\nspeed_to_m_s = 2000.0\nspeed_count = 8\nbeta0_from_deg = -1.0\nbeta0_to_deg = 1.0\nbeta0_count = 3\ntransient_s = 1.0\nduration_s = 1.5\nverify_samples = 4\nrecord_traces = [5]\ntrace_every = 100\n";
+
+fn sweep_in(dir: &Path, toml: &str, extra: &[&str]) -> Output {
+    std::fs::write(dir.join("sweep.toml"), toml).unwrap();
+    let mut args = vec!["sweep", "--config", "sweep.toml"];
+    args.extend_from_slice(extra);
+    wingsweep(dir, &args)
+}
+
+#[test]
+fn sweep_writes_every_file_with_valid_contents() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "sw"]);
+    if !o.status.success() && stderr(&o).contains("no GPU adapter") && !wingsweep::gpu::context::gpu_required_by_environment() {
+        eprintln!("SKIPPED (no adapter, CI not set)");
+        return;
+    }
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = stdout(&o);
+    assert!(s.contains("verification against f64 Dormand-Prince") && s.contains("24 instances on "), "{s}");
+    let out = dir.path().join("sw");
+    let mut rdr = csv::Reader::from_path(out.join("instances.csv")).unwrap();
+    let headers: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    for h in ["speed_m_s", "beta0_rad", "class", "beta_min_rad", "beta_max_rad", "beta_rms_rad", "fundamental_hz", "poincare_count", "diverged_at_s"] {
+        assert!(headers.contains(&h.to_string()), "instances.csv lacks {h}");
+    }
+    let class_col = headers.iter().position(|h| h == "class").unwrap();
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 24);
+    assert!(rows.iter().all(|r| ["decay", "lco", "divergent"].contains(&&r[class_col])));
+    assert!(rows.iter().any(|r| &r[class_col] == "lco") && rows.iter().any(|r| &r[class_col] == "decay"), "both classes in the tiny sweep");
+    let bif = csv::Reader::from_path(out.join("bifurcation.csv")).unwrap().records().count();
+    assert!(bif > 24, "{bif} Poincare points");
+    assert!(csv::Reader::from_path(out.join("density.csv")).unwrap().records().count() > 0);
+    assert_eq!(csv::Reader::from_path(out.join("traces.csv")).unwrap().records().count(), 151);
+    for png in ["bifurcation.png", "sensitivity.png", "amplitude_map.png"] {
+        assert_eq!(&std::fs::read(out.join(png)).unwrap()[1..4], b"PNG", "{png}");
+    }
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for key in ["device", "driver", "instances", "dt_s", "transient_s", "duration_s", "steps", "wall_time_s", "kernel_time_s", "instance_steps_per_s", "lco_ranges", "verification"] {
+        assert!(!j[key].is_null(), "summary.json lacks {key}");
+    }
+    assert_eq!(j["instances"], 24);
+    assert_eq!(j["duration_s"].as_f64().unwrap(), 1.5);
+    assert_eq!(j["verification"]["passed"], true, "{}", j["verification"]);
+    assert!(j["verification"]["samples"].as_u64().unwrap() >= 4);
+    assert_eq!(j["lco_ranges"].as_array().unwrap().len(), 3);
+
+    // The CPU mirror gives the same classes.
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--backend", "cpu", "--out", "cpu"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let classes = |p: &Path| -> Vec<String> { csv::Reader::from_path(p).unwrap().records().map(|r| r.unwrap()[class_col].to_string()).collect() };
+    assert_eq!(classes(&out.join("instances.csv")), classes(&dir.path().join("cpu/instances.csv")));
+}
+
+#[test]
+fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let with = |extra: &str| format!("{TINY_SWEEP}{extra}");
+    let cases: &[(&str, &[&str])] = &[
+        ("speed_count = 0\n", &["sweep.speed_count", "empty"]),
+        ("beta0_count = 0\n", &["sweep.beta0_count", "empty"]),
+        ("speed_from_m_s = 2100.0\n", &["sweep.speed_to", "inverted"]),
+        ("dt_s = 0.0\n", &["sweep.dt_s", "positive"]),
+        ("dt_s = -1e-4\n", &["sweep.dt_s"]),
+        ("transient_s = 2.0\n", &["sweep.transient_s", "longer than the run"]),
+        ("speed_from_m_s = 300.0\n", &["sweep.speed_from_m_s", "speed of sound"]),
+        ("dt_s = nan\n", &["sweep.dt_s"]),
+        ("record_traces = [99]\n", &["sweep.record_traces", "does not exist"]),
+        ("speeds = 3\n", &["unknown field `speeds`"]),
+    ];
+    for (extra, needles) in cases {
+        // Later keys override: TOML forbids duplicates, so replace the key's line instead.
+        let key = extra.split(" = ").next().unwrap();
+        let base: String = TINY_SWEEP.lines().filter(|l| !l.starts_with(&format!("{key} ="))).map(|l| format!("{l}\n")).collect();
+        let toml = if base.len() == TINY_SWEEP.len() { with(extra) } else { format!("{base}{extra}") };
+        let o = sweep_in(dir.path(), &toml, &["--out", "never"]);
+        assert_one_line_error(&o, needles);
+    }
+    assert!(!dir.path().join("never").exists());
+    std::fs::write(dir.path().join("blocker"), "x").unwrap();
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "blocker/out"]);
+    assert_one_line_error(&o, &["output folder"]);
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names.len(), 2, "only the config and the blocker: {names:?}");
+}

@@ -3,6 +3,7 @@
 
 pub mod flutter;
 pub mod simulate;
+pub mod sweep;
 pub mod thermal;
 
 use std::path::PathBuf;
@@ -17,12 +18,15 @@ use crate::model::Model;
 
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
 pub use simulate::{run_simulate, SimulateJob};
+pub use sweep::{run_sweep, SweepJob};
 pub use thermal::{run_field, run_thermal_scan, FieldJob, ThermalScanJob};
 
 /// Where the model config comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ConfigSource {
     Embedded,
+    /// `configs/sweep_default.toml`, embedded.
+    EmbeddedSweep,
     File(PathBuf),
 }
 
@@ -30,6 +34,7 @@ impl ConfigSource {
     pub fn load(&self) -> Result<WingConfig> {
         match self {
             ConfigSource::Embedded => Ok(WingConfig::embedded_default()),
+            ConfigSource::EmbeddedSweep => Ok(WingConfig::embedded_sweep_default()),
             ConfigSource::File(p) => WingConfig::from_file(p),
         }
     }
@@ -47,6 +52,7 @@ impl ConfigSource {
     pub fn describe(&self) -> String {
         match self {
             ConfigSource::Embedded => "configs/default.toml (embedded)".into(),
+            ConfigSource::EmbeddedSweep => "configs/sweep_default.toml (embedded)".into(),
             ConfigSource::File(p) => p.display().to_string(),
         }
     }

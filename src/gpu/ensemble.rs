@@ -25,6 +25,8 @@ pub struct EnsembleInstance {
     pub x0: [f64; 6],
     /// Row of the bifurcation density this instance counts into.
     pub density_row: u32,
+    /// Slot of its decimated trace, if it is traced.
+    pub trace_slot: Option<u32>,
 }
 
 /// The bifurcation-density histogram: `rows` (one per airspeed) x `beta_bins` bins of
@@ -48,7 +50,12 @@ pub struct EnsembleSpec<'a> {
     pub steps_per_dispatch: u32,
     /// Caps the instances per batch (the adapter's limits cap it anyway).
     pub max_batch_instances: Option<usize>,
+    /// Traced instances keep every `trace_every`-th step.
+    pub trace_every: u32,
 }
+
+/// One sample of a trace: time and state.
+pub type TraceSample = (f64, [f32; 6]);
 
 /// Timing of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -73,6 +80,8 @@ pub struct EnsembleOutput {
     /// The final states (for checks against the CPU mirror).
     pub final_states: Vec<[f32; 6]>,
     pub density: Option<Vec<u32>>,
+    /// Decimated trajectories, by trace slot (the initial state first).
+    pub traces: Vec<Vec<TraceSample>>,
     pub timing: EnsembleTiming,
 }
 
@@ -119,6 +128,7 @@ impl EnsembleEngine {
                 storage_entry(1, false),
                 storage_entry(2, false),
                 storage_entry(3, false),
+                storage_entry(5, false),
                 wgpu::BindGroupLayoutEntry {
                     binding: 4,
                     visibility: wgpu::ShaderStages::COMPUTE,
@@ -197,20 +207,35 @@ impl EnsembleEngine {
             mapped_at_creation: false,
         });
         let density = spec.density.map(|d| (d.beta_lo_rad, d.beta_hi_rad, d.beta_bins));
+        let trace_every = spec.trace_every.max(1);
+        let trace_len = (total_steps / u64::from(trace_every) + 1) as u32;
+        let traced: Vec<(u32, [f64; 6])> = spec.instances.iter().filter_map(|i| i.trace_slot.map(|s| (s, i.x0))).collect();
+        let n_traces = traced.iter().map(|t| t.0 + 1).max().unwrap_or(0);
+        let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
+        for (slot, x0) in &traced {
+            let at = 2 * (*slot * trace_len) as usize;
+            trace_init[at] = [x0[0] as f32, x0[1] as f32, x0[2] as f32, 0.0];
+            trace_init[at + 1] = [x0[3] as f32, x0[4] as f32, x0[5] as f32, 0.0];
+        }
+        let trace_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("traces"),
+            contents: bytemuck::cast_slice(&trace_init),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
         let dispatches = total_steps.div_ceil(u64::from(spec.steps_per_dispatch)) as u32;
         let align = u64::from(device.limits().min_uniform_buffer_offset_alignment);
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let period_ns = f64::from(ctx.queue.get_timestamp_period());
         let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
-        let mut out = EnsembleOutput { raw: Vec::with_capacity(spec.instances.len()), gpu_class: Vec::new(), final_states: Vec::new(), density: None, timing };
+        let mut out = EnsembleOutput { raw: Vec::with_capacity(spec.instances.len()), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
         for chunk in spec.instances.chunks(batch) {
             let n = chunk.len() as u32;
             let states: Vec<GpuInstance> = chunk
                 .iter()
-                .map(|i| GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row))
+                .map(|i| GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot))
                 .collect();
             let state_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("instances"),
@@ -224,7 +249,7 @@ impl EnsembleEngine {
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             });
-            let base = GpuParams::for_run(r, n, density);
+            let base = GpuParams { trace_every, trace_len: if n_traces > 0 { trace_len } else { 0 }, ..GpuParams::for_run(r, n, density) };
             let mut params_bytes = vec![0u8; (stride * u64::from(dispatches)) as usize];
             for d in 0..dispatches {
                 let offset = u64::from(d) * u64::from(spec.steps_per_dispatch);
@@ -246,6 +271,7 @@ impl EnsembleEngine {
                     wgpu::BindGroupEntry { binding: 1, resource: state_buf.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 2, resource: ring_buf.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: density_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: trace_buf.as_entire_binding() },
                     wgpu::BindGroupEntry {
                         binding: 4,
                         resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
@@ -342,6 +368,29 @@ impl EnsembleEngine {
             encoder.copy_buffer_to_buffer(&density_buf, 0, &rb, 0, bytes);
             ctx.queue.submit([encoder.finish()]);
             out.density = Some(read_buffer(ctx, &rb)?);
+        }
+        if n_traces > 0 {
+            let bytes = (trace_init.len() * 16) as u64;
+            let rb = readback_buffer(device, bytes);
+            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("traces") });
+            encoder.copy_buffer_to_buffer(&trace_buf, 0, &rb, 0, bytes);
+            ctx.queue.submit([encoder.finish()]);
+            let raw: Vec<[f32; 4]> = read_buffer(ctx, &rb)?;
+            let last_step = |slot: u32| {
+                spec.instances.iter().zip(&out.raw).find(|(i, _)| i.trace_slot == Some(slot)).and_then(|(_, r)| r.diverged_at_s).map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
+            };
+            for slot in 0..n_traces {
+                let samples = (last_step(slot) / u64::from(trace_every) + 1).min(u64::from(trace_len)) as usize;
+                out.traces.push(
+                    (0..samples)
+                        .map(|m| {
+                            let at = 2 * (slot as usize * trace_len as usize + m);
+                            let (a, b) = (raw[at], raw[at + 1]);
+                            ((m as u64 * u64::from(trace_every)) as f64 * r.dt_s, [a[0], a[1], a[2], b[0], b[1], b[2]])
+                        })
+                        .collect(),
+                );
+            }
         }
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble run failed: {e}")));
@@ -449,6 +498,7 @@ mod tests {
                 coefficient_index: (i % n_blocks) as u32,
                 x0: [0.0, 0.001 * ((i % 7) as f64 - 3.0), 0.01 * ((i % 5) as f64 - 2.0) + 0.003, 0.0, 0.0, 0.0],
                 density_row: (i % n_blocks) as u32,
+                trace_slot: None,
             })
             .collect()
     }
@@ -461,6 +511,7 @@ mod tests {
             density: Some(DensitySpec { rows: c.len() as u32, beta_bins: 64, beta_lo_rad: -0.05, beta_hi_rad: 0.05 }),
             steps_per_dispatch: 700,
             max_batch_instances: None,
+            trace_every: 1,
         }
     }
 
@@ -515,7 +566,7 @@ mod tests {
         let Some((ctx, eng)) = engine() else { return };
         let m = Model::from_config(&WingConfig::default()).unwrap();
         let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
-        let mk = |k: u32| EnsembleInstance { coefficient_index: k, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: k };
+        let mk = |k: u32| EnsembleInstance { coefficient_index: k, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: k, trace_slot: None };
         let inst = vec![mk(0), mk(1), mk(0)];
         let r = ReducerOptions::from_durations(1e-4, 0.5, 1.5, 8);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
@@ -536,8 +587,8 @@ mod tests {
         let lin = Model::from_config(&WingConfig::default()).unwrap();
         let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&lin, 2000.0).unwrap()];
         let inst = vec![
-            EnsembleInstance { coefficient_index: 0, x0: [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0], density_row: 0 },
-            EnsembleInstance { coefficient_index: 1, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: 1 },
+            EnsembleInstance { coefficient_index: 0, x0: [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0], density_row: 0, trace_slot: Some(0) },
+            EnsembleInstance { coefficient_index: 1, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: 1, trace_slot: None },
         ];
         let mut errors = Vec::new();
         for dt in [crate::sweep::DEFAULT_DT_S * 2.0, crate::sweep::DEFAULT_DT_S] {
@@ -557,5 +608,36 @@ mod tests {
         }
         assert!(errors[1] <= 1e-3, "LCO amplitude error at the default dt: {:e}", errors[1]);
         assert!(errors[1] < errors[0], "error shrinks when dt halves: {errors:?}");
+    }
+
+    #[test]
+    fn traced_instances_keep_their_decimated_trajectory() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let mut inst = instances(70, c.len());
+        inst[3].trace_slot = Some(1);
+        inst[65].trace_slot = Some(0);
+        let r = ReducerOptions::from_durations(1e-4, 0.01, 0.03, 8);
+        let out = eng.run(ctx, &EnsembleSpec { trace_every: 50, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        assert_eq!(out.traces.len(), 2);
+        for (slot, i) in [(1usize, 3usize), (0, 65)] {
+            let block = c[inst[i].coefficient_index as usize].cast::<f32>();
+            let mut expected = vec![(0.0, inst[i].x0.map(|v| v as f32))];
+            rk4::march(&block, inst[i].x0.map(|v| v as f32), 1e-4f32, r.total_steps(), |n, x| {
+                if n % 50 == 0 {
+                    expected.push((n as f64 * 1e-4, *x));
+                }
+                true
+            });
+            let got = &out.traces[slot];
+            assert_eq!(got.len(), expected.len());
+            for ((tg, xg), (te, xe)) in got.iter().zip(&expected) {
+                assert!((tg - te).abs() < 1e-12);
+                let norm = xe.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-12);
+                for k in 0..6 {
+                    assert!((xg[k] - xe[k]).abs() <= 1e-5 * norm, "slot {slot} t {tg}: {xg:?} vs {xe:?}");
+                }
+            }
+        }
     }
 }

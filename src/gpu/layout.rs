@@ -11,7 +11,9 @@ use crate::model::rhs::{RhsCoefficients, GAUSS_POINTS};
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuCoefficients {
+    /// Columns of A^-1 K' (w unused).
     pub stiffness: [[f32; 4]; 3],
+    /// Columns of A^-1 B_eff (w unused).
     pub damping: [[f32; 4]; 3],
     /// A^-1 e_beta, w = airspeed.
     pub hinge_vector: [f32; 4],
@@ -30,9 +32,10 @@ impl GpuCoefficients {
     pub fn from_block(c: &RhsCoefficients<f64>) -> Self {
         let c = c.cast::<f32>();
         let row = |r: [f32; 3]| [r[0], r[1], r[2], 0.0];
+        let columns = |m: [[f32; 3]; 3]| [0, 1, 2].map(|j| [m[0][j], m[1][j], m[2][j], 0.0]);
         GpuCoefficients {
-            stiffness: c.minv_stiffness.map(row),
-            damping: c.minv_damping.map(row),
+            stiffness: columns(c.minv_stiffness),
+            damping: columns(c.minv_damping),
             hinge_vector: [c.minv_hinge[0], c.minv_hinge[1], c.minv_hinge[2], c.airspeed_m_s],
             hinge_params: [c.hinge.delta_rad, c.hinge.linear_n_m_rad, c.hinge.outer_n_m_rad, c.hinge.inner_n_m_rad],
             extra: [c.hinge.cubic_n_m_rad3, c.cubic_pressure, 0.0, 0.0],
@@ -63,6 +66,10 @@ pub struct GpuParams {
     pub decay_ratio: f32,
     pub growth_ratio: f32,
     pub finalize: u32,
+    pub trace_every: u32,
+    pub trace_len: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
 }
 
 impl GpuParams {
@@ -86,6 +93,10 @@ impl GpuParams {
             decay_ratio: r.thresholds.decay_ratio as f32,
             growth_ratio: r.thresholds.growth_ratio as f32,
             finalize: 0,
+            trace_every: 1,
+            trace_len: 0,
+            _pad0: 0,
+            _pad1: 0,
         }
     }
 }
@@ -107,13 +118,13 @@ pub struct GpuInstance {
     pub crossing: [f32; 4],
     /// coefficient index, diverged step (0 = none), Poincare count, crossing count.
     pub counters: [u32; 4],
-    /// density row, class code, unused, unused.
+    /// density row, class code, trace slot + 1 (0 = none), unused.
     pub extra: [u32; 4],
 }
 
 impl GpuInstance {
     /// A fresh instance at `x0` using coefficient block `coefficient_index`.
-    pub fn new(x0: [f32; 6], coefficient_index: u32, density_row: u32) -> Self {
+    pub fn new(x0: [f32; 6], coefficient_index: u32, density_row: u32, trace_slot: Option<u32>) -> Self {
         let inf = f32::INFINITY;
         GpuInstance {
             q: [x0[0], x0[1], x0[2], 0.0],
@@ -125,7 +136,7 @@ impl GpuInstance {
             windows: [inf, -inf, inf, -inf],
             crossing: [0.0; 4],
             counters: [coefficient_index, 0, 0, 0],
-            extra: [density_row, 3, 0, 0],
+            extra: [density_row, 3, trace_slot.map_or(0, |s| s + 1), 0],
         }
     }
 }
@@ -159,7 +170,7 @@ mod tests {
     fn gpu_structs_match_naga_layout_and_workgroup_size() {
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
         check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, gauss_downwash, gauss_force]);
-        check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize]);
+        check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize, trace_every, trace_len, _pad0, _pad1]);
         check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
         let ep = module.entry_points.iter().find(|e| e.name == "main").unwrap();
         assert_eq!(ep.workgroup_size, [ENSEMBLE_WORKGROUP_SIZE, 1, 1]);

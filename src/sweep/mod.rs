@@ -1,6 +1,393 @@
-//! Sweeps: grids of airspeed x initial control deflection (x an optional parameter), run
-//! on the GPU engine or the CPU mirror, verified against the f64 reference, and written
-//! out as tables and maps.
+//! Sweeps: grids of airspeed x initial control deflection (x an optional model parameter),
+//! planned into coefficient blocks and instances, run on the GPU engine or on the CPU f32
+//! mirror, and verified against the f64 reference (`verify`). `figures` draws the maps.
 
-/// Default RK4 step.
+pub mod figures;
+pub mod verify;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
+use crate::config::{Backend, FieldName, SweepParameter, WingConfig};
+use crate::error::{Error, Result};
+use crate::gpu::ensemble::{DensitySpec, EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample};
+use crate::gpu::{AdapterSummary, GpuContext};
+use crate::model::rhs::RhsCoefficients;
+use crate::model::Model;
+use crate::reference::rk4;
+
+/// Default RK4 step (the `accuracy` command measures what it costs and buys).
 pub const DEFAULT_DT_S: f64 = 1e-4;
+
+/// Where one instance sits in the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct InstanceMeta {
+    pub speed_m_s: f64,
+    pub beta0_rad: f64,
+    pub parameter: Option<f64>,
+    pub speed_index: usize,
+    pub beta_index: usize,
+    pub parameter_index: usize,
+}
+
+/// A validated sweep, ready to run.
+#[derive(Debug, Clone)]
+pub struct SweepPlan {
+    pub config: WingConfig,
+    pub speeds_m_s: Vec<f64>,
+    pub beta0_rad: Vec<f64>,
+    pub parameter_values: Vec<Option<f64>>,
+    pub coefficients: Vec<RhsCoefficients<f64>>,
+    pub instances: Vec<EnsembleInstance>,
+    pub meta: Vec<InstanceMeta>,
+    pub reducer: ReducerOptions,
+    pub density: Option<DensitySpec>,
+}
+
+fn linspace(key: &str, from: f64, to: f64, count: usize) -> Result<Vec<f64>> {
+    for (k, v) in [("from", from), ("to", to)] {
+        if !v.is_finite() {
+            return Err(Error::invalid(format!("sweep.{key}_{k}"), format!("{v} is not a finite number")));
+        }
+    }
+    if count == 0 {
+        return Err(Error::invalid(format!("sweep.{key}_count"), "the grid is empty (count = 0)"));
+    }
+    if to < from {
+        return Err(Error::invalid(format!("sweep.{key}_to"), format!("range is inverted: to = {to} is below from = {from}")));
+    }
+    if count == 1 {
+        return Ok(vec![from]);
+    }
+    Ok((0..count).map(|k| from + (to - from) * k as f64 / (count - 1) as f64).collect())
+}
+
+/// The model of one parameter value.
+fn model_for(config: &WingConfig, parameter: Option<(SweepParameter, f64)>) -> Result<Model> {
+    let mut c = config.clone();
+    match parameter {
+        None => {}
+        Some((SweepParameter::HingeDelta, v)) => {
+            if c.hinge.delta_rad.is_none() {
+                return Err(Error::invalid("sweep.parameter", "hinge.delta_rad can only be swept for a free-play or bilinear hinge"));
+            }
+            c.hinge.delta_rad = Some(v);
+        }
+        Some((SweepParameter::BlendWeight, v)) => {
+            let b = c.thermal.blend.as_mut().filter(|_| c.thermal.field == FieldName::Blend).ok_or_else(|| {
+                Error::invalid("sweep.parameter", "thermal.blend.weight can only be swept with thermal.field = \"blend\"")
+            })?;
+            b.weight = v;
+        }
+        Some((SweepParameter::StiffnessScale, v)) => c.springs.stiffness_scale = v,
+    }
+    c.validate().map_err(|e| match e {
+        Error::Invalid { key, reason } => Error::invalid("sweep.parameter", format!("value makes `{key}` invalid: {reason}")),
+        e => e,
+    })?;
+    Model::from_config(&c)
+}
+
+/// Validates `[sweep]` and builds the coefficient blocks and instances.
+pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
+    let s = &config.sweep;
+    let speeds_m_s = linspace("speed", s.speed_from_m_s, s.speed_to_m_s, s.speed_count)?;
+    let beta0_deg = linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, s.beta0_count)?;
+    let beta0_rad: Vec<f64> = beta0_deg.iter().map(|d| d.to_radians()).collect();
+    let a = config.flow.speed_of_sound_m_s;
+    if speeds_m_s[0] <= a {
+        return Err(Error::invalid("sweep.speed_from_m_s", format!("{} m/s is at or below the speed of sound ({a} m/s)", speeds_m_s[0])));
+    }
+    if !(s.dt_s.is_finite() && s.dt_s > 0.0) {
+        return Err(Error::invalid("sweep.dt_s", format!("{} must be a positive number", s.dt_s)));
+    }
+    if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
+        return Err(Error::invalid("sweep.duration_s", format!("{} must be a positive number", s.duration_s)));
+    }
+    if !(s.transient_s.is_finite() && s.transient_s >= 0.0 && s.transient_s < s.duration_s) {
+        return Err(Error::invalid("sweep.transient_s", format!("{} s must lie in [0, duration_s = {} s): the transient is longer than the run", s.transient_s, s.duration_s)));
+    }
+    if (s.duration_s - s.transient_s) < 4.0 * s.dt_s {
+        return Err(Error::invalid("sweep.duration_s", "the record window (duration_s - transient_s) holds fewer than 4 steps"));
+    }
+    if s.duration_s / s.dt_s > 4.0e9 {
+        return Err(Error::invalid("sweep.dt_s", "more than 4e9 steps per instance"));
+    }
+    if s.initial_state.iter().any(|v| !v.is_finite()) {
+        return Err(Error::invalid("sweep.initial_state", "every component must be a finite number"));
+    }
+    if s.poincare_capacity == 0 || s.poincare_capacity > 4096 {
+        return Err(Error::invalid("sweep.poincare_capacity", format!("{} must lie in 1..=4096", s.poincare_capacity)));
+    }
+    if s.steps_per_dispatch == 0 {
+        return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
+    }
+    if s.trace_every == 0 {
+        return Err(Error::invalid("sweep.trace_every", "must be at least 1"));
+    }
+    if !(s.density_beta_limit_rad.is_finite() && s.density_beta_limit_rad > 0.0) {
+        return Err(Error::invalid("sweep.density_beta_limit_rad", format!("{} must be a positive number", s.density_beta_limit_rad)));
+    }
+    for (key, v) in [("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol), ("sweep.verify.poincare_rtol", s.verify.poincare_rtol)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(key, format!("{v} must be a positive number")));
+        }
+    }
+    let parameter_values: Vec<Option<f64>> = match &s.parameter {
+        None => vec![None],
+        Some(axis) => {
+            if axis.values.is_empty() {
+                return Err(Error::invalid("sweep.parameter.values", "the parameter axis is empty"));
+            }
+            if let Some(v) = axis.values.iter().find(|v| !v.is_finite()) {
+                return Err(Error::invalid("sweep.parameter.values", format!("{v} is not a finite number")));
+            }
+            axis.values.iter().map(|&v| Some(v)).collect()
+        }
+    };
+    let n_instances = speeds_m_s.len() * beta0_rad.len() * parameter_values.len();
+    if n_instances > u32::MAX as usize / 2 {
+        return Err(Error::invalid("sweep", format!("{n_instances} instances is too many")));
+    }
+    if let Some(&i) = s.record_traces.iter().find(|&&i| i >= n_instances) {
+        return Err(Error::invalid("sweep.record_traces", format!("instance {i} does not exist (the sweep has {n_instances})")));
+    }
+    let mut coefficients = Vec::with_capacity(speeds_m_s.len() * parameter_values.len());
+    for p in &parameter_values {
+        let model = model_for(config, p.map(|v| (s.parameter.as_ref().expect("axis").name, v)))?;
+        for &u in &speeds_m_s {
+            coefficients.push(RhsCoefficients::from_model(&model, u)?);
+        }
+    }
+    let mut instances = Vec::with_capacity(n_instances);
+    let mut meta = Vec::with_capacity(n_instances);
+    for (pi, p) in parameter_values.iter().enumerate() {
+        for (si, &u) in speeds_m_s.iter().enumerate() {
+            for (bi, &b) in beta0_rad.iter().enumerate() {
+                let mut x0 = s.initial_state;
+                x0[2] = b;
+                let row = (pi * speeds_m_s.len() + si) as u32;
+                let index = instances.len();
+                let trace_slot = s.record_traces.iter().position(|&t| t == index).map(|k| k as u32);
+                instances.push(EnsembleInstance { coefficient_index: row, x0, density_row: row, trace_slot });
+                meta.push(InstanceMeta { speed_m_s: u, beta0_rad: b, parameter: *p, speed_index: si, beta_index: bi, parameter_index: pi });
+            }
+        }
+    }
+    let reducer = ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity);
+    let density = (s.density_beta_bins > 0).then(|| DensitySpec {
+        rows: coefficients.len() as u32,
+        beta_bins: s.density_beta_bins,
+        beta_lo_rad: -s.density_beta_limit_rad,
+        beta_hi_rad: s.density_beta_limit_rad,
+    });
+    Ok(SweepPlan { config: config.clone(), speeds_m_s, beta0_rad, parameter_values, coefficients, instances, meta, reducer, density })
+}
+
+/// Which engine ran.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum BackendUsed {
+    Gpu { adapter: AdapterSummary },
+    Cpu { threads: usize, fallback_reason: Option<String> },
+}
+
+/// A finished sweep.
+#[derive(Debug, Clone)]
+pub struct SweepRun {
+    pub plan: SweepPlan,
+    pub summaries: Vec<TrajectorySummary>,
+    pub density: Option<Vec<u32>>,
+    pub traces: Vec<Vec<TraceSample>>,
+    pub timing: EnsembleTiming,
+    pub backend: BackendUsed,
+}
+
+impl SweepPlan {
+    pub fn ensemble_spec(&self) -> EnsembleSpec<'_> {
+        EnsembleSpec {
+            coefficients: &self.coefficients,
+            instances: &self.instances,
+            reducer: self.reducer,
+            density: self.density,
+            steps_per_dispatch: self.config.sweep.steps_per_dispatch,
+            max_batch_instances: None,
+            trace_every: self.config.sweep.trace_every,
+        }
+    }
+}
+
+/// Runs the plan on the GPU (`ctx` given) or on the CPU mirror.
+pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Option<String>, mut progress: impl FnMut(f64, f64) + Send) -> Result<SweepRun> {
+    let th = plan.reducer.thresholds;
+    match ctx {
+        Some(ctx) => {
+            let engine = EnsembleEngine::new(ctx)?;
+            let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
+            let summaries = out.raw.into_iter().map(|r| r.classify(&th)).collect();
+            Ok(SweepRun { summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone() }, plan })
+        }
+        None => {
+            let start = std::time::Instant::now();
+            let r = plan.reducer;
+            let bins = plan.density.map(|d| d.beta_bins as usize).unwrap_or(0);
+            let lo = plan.density.map(|d| d.beta_lo_rad as f32).unwrap_or(0.0);
+            let scale = plan.density.map(|d| (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32).unwrap_or(0.0);
+            let blocks: Vec<RhsCoefficients<f32>> = plan.coefficients.iter().map(|c| c.cast::<f32>()).collect();
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let total = plan.instances.len();
+            let progress = std::sync::Mutex::new(&mut progress);
+            let per_instance = r.total_steps() as f64;
+            let results: Vec<(RawSummary, Vec<u32>, Option<Vec<TraceSample>>)> = plan
+                .instances
+                .par_iter()
+                .map(|inst| {
+                    let mut counts = vec![0u32; bins];
+                    let block = &blocks[inst.coefficient_index as usize];
+                    let x0 = inst.x0.map(|v| v as f32);
+                    let (raw, trace) = if inst.trace_slot.is_some() {
+                        let every = u64::from(plan.config.sweep.trace_every);
+                        let mut trace = vec![(0.0, x0)];
+                        let mut red = crate::analysis::Reducer::<f32>::new(&r, &x0);
+                        if bins > 0 {
+                            red = red.with_density((lo, scale, &mut counts));
+                        }
+                        rk4::march(block, x0, r.dt_s as f32, r.total_steps(), |n, x| {
+                            let go = red.push(n, x);
+                            if go && n % every == 0 {
+                                trace.push((n as f64 * r.dt_s, *x));
+                            }
+                            go
+                        });
+                        (red.finish_raw(), Some(trace))
+                    } else {
+                        let density = (bins > 0).then(|| (lo, scale, counts.as_mut_slice()));
+                        (rk4::simulate_instance_raw(block, x0, &r, density).1, None)
+                    };
+                    let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                    if k % 64 == 0 || k == total {
+                        if let Ok(mut p) = progress.lock() {
+                            (*p)(k as f64 * per_instance, total as f64 * per_instance);
+                        }
+                    }
+                    (raw, counts, trace)
+                })
+                .collect();
+            let mut density = plan.density.map(|d| vec![0u32; (d.rows * d.beta_bins) as usize]);
+            let mut traces: Vec<(u32, Vec<TraceSample>)> = Vec::new();
+            let mut summaries = Vec::with_capacity(results.len());
+            for (inst, (raw, counts, trace)) in plan.instances.iter().zip(results) {
+                if let Some(d) = density.as_mut() {
+                    let row = &mut d[inst.density_row as usize * bins..][..bins];
+                    for (a, b) in row.iter_mut().zip(&counts) {
+                        *a += b;
+                    }
+                }
+                if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
+                    traces.push((slot, t));
+                }
+                summaries.push(raw.classify(&th));
+            }
+            traces.sort_by_key(|t| t.0);
+            let wall = start.elapsed().as_secs_f64();
+            let timing = EnsembleTiming { wall_s: wall, kernel_s: wall, kernel_time_from_timestamps: false, batches: 1, dispatches: 0, instance_steps: total as f64 * per_instance };
+            Ok(SweepRun {
+                summaries,
+                density,
+                traces: traces.into_iter().map(|t| t.1).collect(),
+                timing,
+                backend: BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason },
+                plan,
+            })
+        }
+    }
+}
+
+/// Opens the GPU the backend asks for: `Ok(None)` means run on the CPU (with the reason
+/// when it is a fallback).
+pub fn open_backend(backend: Backend) -> Result<(Option<GpuContext>, Option<String>)> {
+    match backend {
+        Backend::Cpu => Ok((None, None)),
+        Backend::Gpu => Ok((Some(GpuContext::new()?), None)),
+        Backend::Auto => match GpuContext::new() {
+            Ok(c) => Ok((Some(c), None)),
+            Err(e) => Ok((None, Some(e.to_string()))),
+        },
+    }
+}
+
+/// LCO onset (lowest LCO speed) and end (highest LCO speed) for one beta0 row.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LcoRange {
+    pub beta0_rad: f64,
+    pub parameter: Option<f64>,
+    pub onset_m_s: Option<f64>,
+    pub end_m_s: Option<f64>,
+    /// Speeds above the onset that decay again (pockets of decay).
+    pub decay_pockets: usize,
+}
+
+impl SweepRun {
+    /// LCO onset and end per beta0 (and parameter value).
+    pub fn lco_ranges(&self) -> Vec<LcoRange> {
+        let p = &self.plan;
+        let mut out = Vec::new();
+        for (pi, pv) in p.parameter_values.iter().enumerate() {
+            for (bi, &b) in p.beta0_rad.iter().enumerate() {
+                let classes: Vec<(f64, crate::analysis::Class)> = self
+                    .plan
+                    .meta
+                    .iter()
+                    .zip(&self.summaries)
+                    .filter(|(m, _)| m.parameter_index == pi && m.beta_index == bi)
+                    .map(|(m, s)| (m.speed_m_s, s.class))
+                    .collect();
+                let lco: Vec<f64> = classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
+                let onset = lco.first().copied();
+                let end = lco.last().copied();
+                let pockets = match (onset, end) {
+                    (Some(a), Some(z)) => classes.iter().filter(|c| c.0 > a && c.0 < z && c.1 == crate::analysis::Class::Decay).count(),
+                    _ => 0,
+                };
+                out.push(LcoRange { beta0_rad: b, parameter: *pv, onset_m_s: onset, end_m_s: end, decay_pockets: pockets });
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_default_sweep_is_the_hot_freeplay_map_of_the_issue() {
+        let c = WingConfig::embedded_sweep_default();
+        assert_eq!(c.thermal.field, FieldName::Spike1);
+        assert_eq!(c.hinge.kind, crate::config::HingeKind::Freeplay);
+        let p = plan(&c).unwrap();
+        assert_eq!((p.speeds_m_s[0], *p.speeds_m_s.last().unwrap()), (1850.0, 2100.0));
+        assert!((p.beta0_rad[0] + 5f64.to_radians()).abs() < 1e-15 && (p.beta0_rad.last().unwrap() - 5f64.to_radians()).abs() < 1e-15);
+        assert_eq!(p.instances.len(), p.speeds_m_s.len() * p.beta0_rad.len());
+        // Instances are ordered (parameter, speed, beta0), as `verify::select` assumes.
+        assert_eq!(p.meta[1].beta_index, 1);
+        assert_eq!(p.meta[p.beta0_rad.len()].speed_index, 1);
+    }
+
+    #[test]
+    fn a_parameter_axis_multiplies_the_grid() {
+        let mut c = WingConfig::embedded_sweep_default();
+        c.sweep.speed_count = 3;
+        c.sweep.beta0_count = 2;
+        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
+        let p = plan(&c).unwrap();
+        assert_eq!(p.instances.len(), 12);
+        assert_eq!(p.coefficients.len(), 6);
+        assert_eq!(p.coefficients[3].hinge.delta_rad, 2e-4);
+        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::BlendWeight, values: vec![0.5] });
+        assert!(plan(&c).unwrap_err().to_string().contains("thermal.field = \"blend\""));
+        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![-1.0] });
+        assert!(plan(&c).unwrap_err().to_string().contains("hinge.delta_rad"));
+    }
+}

@@ -1,0 +1,119 @@
+//! The figures of a sweep: the bifurcation diagram (Poincare beta versus airspeed, one
+//! colour per beta0, or the on-GPU density when dense), the sensitivity map (class over
+//! airspeed x beta0) and the amplitude map.
+
+use plotters::style::RGBColor;
+
+use super::SweepRun;
+use crate::analysis::Class;
+use crate::error::Result;
+use crate::plot::{self, CellColours, HeatMap, Mark, Panel, Series};
+
+/// Class colours of the sensitivity map: decay, LCO, divergent.
+pub const CLASS_COLOURS: [(Class, RGBColor); 3] =
+    [(Class::Decay, RGBColor(70, 130, 200)), (Class::Lco, RGBColor(250, 160, 30)), (Class::Divergent, RGBColor(200, 30, 40))];
+
+/// Most instances drawn as scatter points; denser sweeps use the density map.
+const SCATTER_LIMIT: usize = 20_000;
+
+fn parameter_title(run: &SweepRun, pi: usize) -> String {
+    match (&run.plan.config.sweep.parameter, run.plan.parameter_values[pi]) {
+        (Some(axis), Some(v)) => format!(", {} = {v}", axis.name.as_str()),
+        _ => String::new(),
+    }
+}
+
+/// `bifurcation.png`.
+pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
+    let p = &run.plan;
+    let scatter = p.instances.len() <= SCATTER_LIMIT && p.beta0_rad.len() <= 12;
+    let head = format!("Bifurcation diagram: beta at beta_dot = 0 after {} s", p.reducer.transient_steps as f64 * p.reducer.dt_s);
+    if scatter || run.density.is_none() {
+        let panels: Vec<Panel> = (0..p.parameter_values.len())
+            .map(|pi| {
+                let series = p
+                    .beta0_rad
+                    .iter()
+                    .enumerate()
+                    .map(|(bi, b)| Series {
+                        label: format!("beta0 = {:.2} deg", b.to_degrees()),
+                        points: p
+                            .meta
+                            .iter()
+                            .zip(&run.summaries)
+                            .filter(|(m, _)| m.beta_index == bi && m.parameter_index == pi)
+                            .flat_map(|(m, s)| s.poincare.iter().map(move |q| (m.speed_m_s, q.beta_rad)))
+                            .collect(),
+                        mark: Mark::Dots,
+                        colour: None,
+                    })
+                    .collect();
+                Panel { title: format!("Poincare points{}", parameter_title(run, pi)), x_label: "Airspeed (m/s)".into(), y_label: "beta (rad)".into(), series, markers_x: vec![], reference_y: None }
+            })
+            .collect();
+        return plot::render_panels(&head, &panels, 1200, 600);
+    }
+    let d = p.density.expect("density on");
+    let counts = run.density.as_ref().expect("density read back");
+    let bins = d.beta_bins as usize;
+    let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
+    let y_edges: Vec<f64> = (0..=bins).map(|k| d.beta_lo_rad + k as f64 * bw).collect();
+    let x_edges = plot::edges_from_centres(&p.speeds_m_s);
+    let n_s = p.speeds_m_s.len();
+    let maps: Vec<HeatMap> = (0..p.parameter_values.len())
+        .map(|pi| HeatMap {
+            title: format!("Poincare-point density (all beta0){}", parameter_title(run, pi)),
+            x_label: "Airspeed (m/s)".into(),
+            y_label: "beta (rad)".into(),
+            x_edges: x_edges.clone(),
+            y_edges: y_edges.clone(),
+            values: (0..bins)
+                .map(|b| (0..n_s).map(|s| {
+                    let c = counts[(pi * n_s + s) * bins + b];
+                    if c > 0 { f64::from(c).log10() } else { f64::NAN }
+                }).collect())
+                .collect(),
+        })
+        .collect();
+    plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
+}
+
+fn grid_map(run: &SweepRun, pi: usize, title: &str, value: impl Fn(&crate::analysis::TrajectorySummary) -> f64) -> HeatMap {
+    let p = &run.plan;
+    let mut values = vec![vec![f64::NAN; p.speeds_m_s.len()]; p.beta0_rad.len()];
+    for (m, s) in p.meta.iter().zip(&run.summaries) {
+        if m.parameter_index == pi {
+            values[m.beta_index][m.speed_index] = value(s);
+        }
+    }
+    let beta_deg: Vec<f64> = p.beta0_rad.iter().map(|b| b.to_degrees()).collect();
+    HeatMap {
+        title: format!("{title}{}", parameter_title(run, pi)),
+        x_label: "Airspeed (m/s)".into(),
+        y_label: "Initial control deflection beta0 (deg)".into(),
+        x_edges: plot::edges_from_centres(&p.speeds_m_s),
+        y_edges: plot::edges_from_centres(&beta_deg),
+        values,
+    }
+}
+
+/// `sensitivity.png`: the class of every instance.
+pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
+    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
+        .map(|pi| grid_map(run, pi, "Response class", |s| CLASS_COLOURS.iter().position(|c| c.0 == s.class).unwrap() as f64))
+        .collect();
+    let cats = CellColours::Categories(CLASS_COLOURS.iter().map(|(c, col)| (c.as_str().to_string(), *col)).collect());
+    plot::render_heatmaps("Sensitivity to the initial control deflection", &maps, &cats, 1200, 560)
+}
+
+/// `amplitude_map.png`: log10 of the late-window beta amplitude (divergent left blank).
+pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
+    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
+        .map(|pi| {
+            grid_map(run, pi, "Late-window amplitude of beta (divergent instances blank)", |s| {
+                if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) { f64::NAN } else { s.beta_late_amplitude_rad.log10() }
+            })
+        })
+        .collect();
+    plot::render_heatmaps("LCO amplitude map", &maps, &CellColours::Continuous { label: "log10 amp (rad)".into() }, 1200, 560)
+}
