@@ -140,6 +140,30 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Benchmarks: GPU kernel, end to end, CPU mirror (1 thread, all cores), f64 reference,
+    /// and the FMA-probe ceiling; writes bench.json and bench.md.
+    Bench {
+        /// Instance counts, comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1_000usize, 10_000, 100_000])]
+        instances: Vec<usize>,
+        /// RK4 steps per instance.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Accuracy against cost: LCO and decay cases at several RK4 steps (f32 and f64 mirror)
+    /// against the f64 Dormand-Prince reference; writes accuracy.csv and accuracy.png.
+    Accuracy {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 3.0)]
+        transient_s: f64,
+        #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
+        record_s: f64,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -152,6 +176,8 @@ pub enum Job {
     Field(app::FieldJob),
     Simulate(app::SimulateJob),
     Sweep(app::SweepJob),
+    Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
+    Accuracy { source: ConfigSource, transient_s: f64, record_s: f64, out: PathBuf },
     Info,
 }
 
@@ -237,6 +263,26 @@ impl Cli {
                 wingsweep::sweep::plan(&source.load_with_thermal(thermal)?)?;
                 Job::Sweep(app::SweepJob { source, thermal, backend, strict, out_dir: out })
             }
+            Command::Bench { instances, steps, out } => {
+                if instances.is_empty() || instances.contains(&0) {
+                    return Err(wingsweep::Error::invalid("instances", "give one or more positive instance counts").into());
+                }
+                if steps < 4 {
+                    return Err(wingsweep::Error::invalid("steps", format!("{steps} is fewer than 4")).into());
+                }
+                Job::Bench { options: wingsweep::bench::BenchOptions { instance_counts: instances, steps, ..Default::default() }, out }
+            }
+            Command::Accuracy { config, transient_s, record_s, out } => {
+                let source = source(config);
+                source.load()?;
+                if !(transient_s.is_finite() && transient_s >= 0.0) {
+                    return Err(wingsweep::Error::invalid("transient-s", format!("{transient_s} must be a non-negative number")).into());
+                }
+                if !(record_s.is_finite() && record_s >= 0.01) {
+                    return Err(wingsweep::Error::invalid("record-s", format!("{record_s} must be at least 0.01 s")).into());
+                }
+                Job::Accuracy { source, transient_s, record_s, out }
+            }
             Command::Info => Job::Info,
         })
     }
@@ -251,6 +297,8 @@ impl Job {
             Job::Field(job) => app::run_field(&job)?,
             Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Sweep(job) => app::run_sweep(&job)?,
+            Job::Bench { options, out } => app::run_bench(&options, &out)?,
+            Job::Accuracy { source, transient_s, record_s, out } => app::run_accuracy(&source, transient_s, record_s, &out)?,
             Job::Info => app::run_info()?,
         })
     }

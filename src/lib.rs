@@ -6,7 +6,9 @@
 //! the commands the binary runs.
 
 pub mod analysis;
+pub mod accuracy;
 pub mod app;
+pub mod bench;
 pub mod config;
 pub mod error;
 pub mod gpu;

@@ -300,3 +300,32 @@ fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
     let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names.len(), 2, "only the config and the blocker: {names:?}");
 }
+
+#[test]
+fn bench_writes_its_report_with_the_required_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = wingsweep(dir.path(), &["bench", "--instances", "64,130", "--steps", "40", "--out", "b"]);
+    if !o.status.success() && !wingsweep::gpu::context::gpu_required_by_environment() {
+        eprintln!("SKIPPED (no adapter, CI not set): {}", stderr(&o));
+        return;
+    }
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("b/bench.json")).unwrap()).unwrap();
+    for key in ["adapter", "gpu_instance_steps_per_s", "cpu_single_instance_steps_per_s", "cpu_rayon_instance_steps_per_s", "fma_probe_flop_per_s", "kernel_flop_per_step", "kernel_fraction_of_fma_peak"] {
+        assert!(j[key].as_f64().map_or(j[key].is_string(), |v| v > 0.0), "bench.json: {key} = {}", j[key]);
+    }
+    assert_eq!(j["cases"].as_array().unwrap().len(), 2);
+    let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
+    assert!(md.contains("| first_order_aero_freeplay | 130 |") && md.contains("third_order_aero_freeplay"), "{md}");
+    assert_one_line_error(&wingsweep(dir.path(), &["bench", "--instances", "0"]), &["instances"]);
+}
+
+#[test]
+fn accuracy_reports_every_case_and_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = wingsweep(dir.path(), &["accuracy", "--transient-s", "0.5", "--record-s", "0.2", "--out", "a"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: Vec<csv::StringRecord> = csv::Reader::from_path(dir.path().join("a/accuracy.csv")).unwrap().records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 5 * 5 * 2);
+    assert_eq!(&std::fs::read(dir.path().join("a/accuracy.png")).unwrap()[1..4], b"PNG");
+}

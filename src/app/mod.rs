@@ -159,3 +159,60 @@ pub fn run_info() -> Result<String> {
     s += &format!("chosen: {}\nsmoke test: {n} values computed and checked on the GPU", ctx.summary);
     Ok(s)
 }
+
+/// `wingsweep bench`: writes `bench.json` and `bench.md`, prints the table.
+pub fn run_bench(options: &crate::bench::BenchOptions, out_dir: &std::path::Path) -> Result<String> {
+    let mut out = crate::output::OutputSet::prepare(out_dir)?;
+    let ctx = GpuContext::new()?;
+    let report = crate::bench::run(&ctx, options, |line| eprintln!("{line}"))?;
+    let md = report.markdown();
+    out.add_json("bench.json", &report)?;
+    out.add("bench.md", md.clone().into_bytes());
+    out.commit()?;
+    Ok(format!("{md}\nwrote {}", out_dir.display()))
+}
+
+/// `wingsweep accuracy`: writes `accuracy.csv` and `accuracy.png`, prints a table.
+pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_dir: &std::path::Path) -> Result<String> {
+    use crate::plot::{Mark, Panel, Series};
+    let config = source.load()?;
+    let mut out = crate::output::OutputSet::prepare(out_dir)?;
+    let cases = crate::accuracy::default_cases(&config)?;
+    let rows = crate::accuracy::run(&cases, transient_s, record_s)?;
+    let mut series = Vec::new();
+    for (k, case) in cases.iter().enumerate() {
+        for (precision, mark) in [("f32", Mark::Line), ("f64", Mark::Dashed)] {
+            let points: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.case == case.name && r.precision == precision && r.beta_max_rel_err > 0.0)
+                .map(|r| (r.dt_s.log10(), r.beta_max_rel_err.log10()))
+                .collect();
+            series.push(Series { label: format!("{} {precision}", case.name), points, mark, colour: Some(k) });
+        }
+    }
+    let png = crate::plot::render_panels(
+        "RK4 mirror against f64 Dormand-Prince: error of the beta bound versus step",
+        &[Panel { title: "f32 (solid) and f64 (dashed)".into(), x_label: "log10 dt (s)".into(), y_label: "log10 relative error of max beta".into(), series, markers_x: vec![], reference_y: Some(-3.0) }],
+        1100,
+        600,
+    )?;
+    let mut table = String::from("case                 dt_s      prec  class  ref    beta_max_err  beta_min_err  fundamental_err  inst-steps/s\n");
+    for r in &rows {
+        table += &format!(
+            "{:<20} {:<9.2e} {}   {:<6} {:<6} {:>12.2e}  {:>12.2e}  {:>15}  {:.3e}\n",
+            r.case,
+            r.dt_s,
+            r.precision,
+            r.class.as_str(),
+            r.reference_class.as_str(),
+            r.beta_max_rel_err,
+            r.beta_min_rel_err,
+            r.fundamental_rel_err.map(|e| format!("{e:.2e}")).unwrap_or_else(|| "-".into()),
+            r.instance_steps_per_s
+        );
+    }
+    out.add_csv("accuracy.csv", rows.iter())?;
+    out.add("accuracy.png", png);
+    out.commit()?;
+    Ok(format!("{table}wrote {}", out_dir.display()))
+}

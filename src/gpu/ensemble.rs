@@ -640,4 +640,27 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn third_order_aero_is_computed_on_the_gpu() {
+        let Some((ctx, eng)) = engine() else { return };
+        // Large motion, where the cubic piston term is far above f32 rounding.
+        let mk = |order: u8| {
+            let mut cfg = WingConfig::default();
+            cfg.aero.order = order;
+            RhsCoefficients::from_model(&Model::from_config(&cfg).unwrap(), 2500.0).unwrap()
+        };
+        let c = vec![mk(1), mk(3)];
+        let x0 = [0.0, 0.05, 0.3, 0.0, 0.0, 0.0];
+        let inst: Vec<EnsembleInstance> = (0..2).map(|k| EnsembleInstance { coefficient_index: k, x0, density_row: k, trace_slot: None }).collect();
+        let r = ReducerOptions::from_durations(1e-4, 0.0, 0.02, 8);
+        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let (x1, _) = rk4::simulate_instance_raw(&c[1].cast::<f32>(), x0.map(|v| v as f32), &r, None);
+        let (x_lin, _) = rk4::simulate_instance_raw(&c[0].cast::<f32>(), x0.map(|v| v as f32), &r, None);
+        let d = |a: &[f32; 6], b: &[f32; 6]| a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+        let scale = x1.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+        assert!(d(&x1, &x_lin) > 1e-3 * scale, "the cubic term matters here");
+        assert!(d(&out.final_states[1], &x1) <= 1e-5 * scale, "GPU third order {:?} vs mirror {:?}", out.final_states[1], x1);
+        assert!(d(&out.final_states[0], &x_lin) <= 1e-5 * scale);
+    }
 }

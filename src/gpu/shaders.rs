@@ -10,6 +10,13 @@ pub const ENSEMBLE_WGSL: &str = include_str!("../../shaders/ensemble.wgsl");
 /// Must equal `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked against naga).
 pub const ENSEMBLE_WORKGROUP_SIZE: u32 = 64;
 
+/// `shaders/fma_probe.wgsl`.
+pub const FMA_PROBE_WGSL: &str = include_str!("../../shaders/fma_probe.wgsl");
+/// Must equal `WORKGROUP_SIZE` in `shaders/fma_probe.wgsl`.
+pub const FMA_PROBE_WORKGROUP_SIZE: u32 = 64;
+/// Must equal `CHAINS` in `shaders/fma_probe.wgsl`: FMAs per invocation per iteration.
+pub const FMA_PROBE_CHAINS: u32 = 16;
+
 /// Parses and validates WGSL with naga, as wgpu would, without a GPU.
 pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
     let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
@@ -28,5 +35,14 @@ mod tests {
         let (module, _) = validate_wgsl(SMOKE_WGSL).expect("smoke.wgsl is valid");
         let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
         assert_eq!(ep.workgroup_size, [SMOKE_WORKGROUP_SIZE, 1, 1]);
+    }
+
+    #[test]
+    fn fma_probe_validates_and_its_constants_match() {
+        let (module, _) = validate_wgsl(FMA_PROBE_WGSL).expect("fma_probe.wgsl is valid");
+        let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
+        assert_eq!(ep.workgroup_size, [FMA_PROBE_WORKGROUP_SIZE, 1, 1]);
+        assert!(FMA_PROBE_WGSL.contains(&format!("const CHAINS: u32 = {FMA_PROBE_CHAINS}u;")));
+        assert_eq!(FMA_PROBE_WGSL.matches("= fma(").count() as u32, FMA_PROBE_CHAINS);
     }
 }

@@ -1,0 +1,121 @@
+//! Accuracy against cost: LCO and decay cases marched by the RK4 mirror (f32, the GPU's
+//! arithmetic, and f64) at several steps, compared with the f64 Dormand-Prince reference:
+//! error of the LCO bounds and fundamental, class agreement, and the mirror's speed at
+//! each step.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
+use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+use crate::error::Result;
+use crate::model::rhs::RhsCoefficients;
+use crate::model::Model;
+use crate::reference::{rk4, run_reference, DopriOptions};
+
+/// The steps tried, s.
+pub const STEPS_S: [f64; 5] = [4e-4, 2e-4, 1e-4, 5e-5, 2.5e-5];
+
+/// One case of the study.
+#[derive(Debug, Clone)]
+pub struct Case {
+    pub name: String,
+    pub coefficients: RhsCoefficients<f64>,
+    pub x0: [f64; 6],
+}
+
+/// The default cases: hot (spike1) free-play LCOs at three speeds, a hot free-play decay
+/// below the onset, and a cold linear decay.
+pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
+    let mut fp = base.clone();
+    fp.thermal.field = crate::config::FieldName::Spike1;
+    fp.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(FreeplayLaw::Standard), ..Default::default() };
+    let hot = Model::from_config(&fp)?;
+    let mut lin = base.clone();
+    lin.hinge = HingeConfig::default();
+    lin.thermal.field = crate::config::FieldName::None;
+    let cold = Model::from_config(&lin)?;
+    let x0 = [0.0, 0.0, 5e-4, 0.0, 0.0, 0.0];
+    let mut cases = Vec::new();
+    for u in [1920.0, 2000.0, 2080.0] {
+        cases.push(Case { name: format!("freeplay_lco_{u:.0}"), coefficients: RhsCoefficients::from_model(&hot, u)?, x0 });
+    }
+    cases.push(Case { name: "freeplay_decay_1860".into(), coefficients: RhsCoefficients::from_model(&hot, 1860.0)?, x0 });
+    cases.push(Case { name: "linear_decay_2000".into(), coefficients: RhsCoefficients::from_model(&cold, 2000.0)?, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0] });
+    Ok(cases)
+}
+
+/// One (case, dt, precision) result.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyRow {
+    pub case: String,
+    pub dt_s: f64,
+    pub precision: &'static str,
+    pub class: Class,
+    pub reference_class: Class,
+    pub beta_max_rel_err: f64,
+    pub beta_min_rel_err: f64,
+    pub fundamental_rel_err: Option<f64>,
+    /// The CPU mirror's speed (the GPU runs the same arithmetic).
+    pub instance_steps_per_s: f64,
+    /// Simulated seconds per wall second per instance at that speed.
+    pub simulated_s_per_s: f64,
+}
+
+fn compare(case: &str, dt: f64, precision: &'static str, s: &TrajectorySummary, r: &TrajectorySummary, rate: f64) -> AccuracyRow {
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+    AccuracyRow {
+        case: case.into(),
+        dt_s: dt,
+        precision,
+        class: s.class,
+        reference_class: r.class,
+        beta_max_rel_err: rel(s.q_max_rad[2], r.q_max_rad[2]),
+        beta_min_rel_err: rel(s.q_min_rad[2], r.q_min_rad[2]),
+        fundamental_rel_err: match (s.fundamental_hz, r.fundamental_hz) {
+            (Some(a), Some(b)) if r.class == Class::Lco => Some(rel(a, b)),
+            _ => None,
+        },
+        instance_steps_per_s: rate,
+        simulated_s_per_s: rate * dt,
+    }
+}
+
+/// Runs the study: transient and record in seconds.
+pub fn run(cases: &[Case], transient_s: f64, record_s: f64) -> Result<Vec<AccuracyRow>> {
+    let mut rows = Vec::new();
+    for case in cases {
+        for &dt in &STEPS_S {
+            let red = ReducerOptions::from_durations(dt, transient_s, record_s, 256);
+            // The reference is sampled on the same grid, so only integration error remains.
+            let reference = run_reference(&case.coefficients, case.x0, &red, &DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() }, |_, _, _| {})?.summary;
+            let work = red.total_steps() as f64;
+            let t = Instant::now();
+            let s32 = rk4::simulate_instance(&case.coefficients.cast::<f32>(), case.x0.map(|v| v as f32), &red);
+            let r32 = work / t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let s64 = rk4::simulate_instance(&case.coefficients, case.x0, &red);
+            let r64 = work / t.elapsed().as_secs_f64();
+            rows.push(compare(&case.name, dt, "f32", &s32, &reference, r32));
+            rows.push(compare(&case.name, dt, "f64", &s64, &reference, r64));
+        }
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lco_bounds_converge_with_dt_and_classes_agree() {
+        let cases = default_cases(&WingConfig::default()).unwrap();
+        let rows = run(&cases[1..2], 2.0, 0.5).unwrap();
+        let f64_rows: Vec<&AccuracyRow> = rows.iter().filter(|r| r.precision == "f64").collect();
+        assert!(f64_rows.iter().all(|r| r.class == r.reference_class && r.class == Class::Lco));
+        // The error at the finest step is well below the coarsest one's.
+        assert!(f64_rows.last().unwrap().beta_max_rel_err < 0.1 * f64_rows[0].beta_max_rel_err, "{f64_rows:?}");
+        assert!(f64_rows[2].beta_max_rel_err < 1e-3, "default dt error {}", f64_rows[2].beta_max_rel_err);
+    }
+}

@@ -1,0 +1,293 @@
+//! Benchmarks, measured in one run on the same work: the GPU kernel alone (timestamp
+//! queries where the adapter has them), the whole ensemble end to end, the CPU f32 mirror
+//! on one thread and on all cores, and the f64 Dormand-Prince reference; for first-order
+//! aero with free-play and for third-order aero with free-play; over instance counts. An
+//! FMA-chain probe measures the adapter's attainable f32 rate so the kernel's rate can be
+//! stated as a fraction of it.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+use wgpu::util::DeviceExt;
+
+use crate::analysis::ReducerOptions;
+use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+use crate::error::{Error, Result};
+use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
+use crate::gpu::shaders::{FMA_PROBE_CHAINS, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
+use crate::gpu::GpuContext;
+use crate::model::rhs::RhsCoefficients;
+use crate::model::Model;
+use crate::reference::{rk4, run_reference, DopriOptions};
+
+/// FLOPs of one RK4 step of `shaders/ensemble.wgsl`, first-order aero with free-play,
+/// counted from its code (a multiply, add or subtract is 1, so an FMA-able pair is 2;
+/// comparisons, selects and the occasional Poincare interpolation are not counted):
+/// each of the 4 accelerations is 45 (hinge law 3, stiffness 15, damping 15, combination
+/// 12), the stage states 36, the update 36, the record-window sums of squares 6.
+pub const KERNEL_FLOP_PER_STEP_FIRST_ORDER: f64 = 4.0 * 45.0 + 36.0 + 36.0 + 6.0;
+/// The same with third-order aero: each acceleration adds 18 Gauss points x 18
+/// (downwash 9, cube 2, scale 1, force 3, accumulate 3).
+pub const KERNEL_FLOP_PER_STEP_THIRD_ORDER: f64 = KERNEL_FLOP_PER_STEP_FIRST_ORDER + 4.0 * 18.0 * 18.0;
+
+/// What to measure.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchOptions {
+    pub instance_counts: Vec<usize>,
+    pub steps: u64,
+    /// Instances timed on one CPU thread.
+    pub cpu_single_instances: usize,
+    /// Instances timed on all cores.
+    pub cpu_rayon_instances: usize,
+    /// Instances timed with the f64 reference.
+    pub reference_instances: usize,
+    pub dt_s: f64,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions { instance_counts: vec![1_000, 10_000, 100_000], steps: 2_000, cpu_single_instances: 32, cpu_rayon_instances: 1024, reference_instances: 4, dt_s: 1e-4 }
+    }
+}
+
+/// GPU rates at one instance count.
+#[derive(Debug, Clone, Serialize)]
+pub struct GpuRow {
+    pub instances: usize,
+    pub kernel_s: f64,
+    pub end_to_end_s: f64,
+    pub gpu_instance_steps_per_s: f64,
+    pub end_to_end_instance_steps_per_s: f64,
+    pub end_to_end_over_kernel: f64,
+    pub kernel_flop_per_s: f64,
+}
+
+/// One case (aero order and hinge).
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseResult {
+    pub case: String,
+    pub kernel_flop_per_step: f64,
+    pub gpu: Vec<GpuRow>,
+    pub cpu_single_instance_steps_per_s: f64,
+    pub cpu_rayon_instance_steps_per_s: f64,
+    pub reference_instance_steps_per_s: f64,
+    /// At the largest instance count.
+    pub gpu_over_cpu_single: f64,
+    pub gpu_over_cpu_rayon: f64,
+    pub gpu_over_reference: f64,
+    pub kernel_fraction_of_fma_peak: f64,
+}
+
+/// The whole benchmark.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub adapter: String,
+    pub driver: String,
+    pub cpu_threads: usize,
+    pub kernel_time_from_timestamps: bool,
+    pub options: BenchOptions,
+    pub fma_probe_flop_per_s: f64,
+    // The first-order free-play case, flat, for scripts:
+    pub gpu_instance_steps_per_s: f64,
+    pub cpu_single_instance_steps_per_s: f64,
+    pub cpu_rayon_instance_steps_per_s: f64,
+    pub kernel_flop_per_step: f64,
+    pub kernel_fraction_of_fma_peak: f64,
+    /// Third-order over first-order time per step at the largest instance count.
+    pub third_order_cost_ratio: f64,
+    pub cases: Vec<CaseResult>,
+}
+
+fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
+    let mut c = WingConfig::default();
+    c.thermal.field = crate::config::FieldName::Spike1;
+    c.aero.order = order;
+    c.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(FreeplayLaw::Standard), ..Default::default() };
+    let m = Model::from_config(&c)?;
+    (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
+}
+
+fn instances(n: usize, blocks: usize) -> Vec<EnsembleInstance> {
+    (0..n)
+        .map(|i| EnsembleInstance {
+            coefficient_index: (i % blocks) as u32,
+            // Small deflections (near delta): every instance runs its whole length in both
+            // cases, so the rates compare equal work (a diverged instance stops computing).
+            x0: [0.0, 0.0, (1.0 + ((i / blocks) % 21) as f64) * 1e-4, 0.0, 0.0, 0.0],
+            density_row: (i % blocks) as u32,
+            trace_slot: None,
+        })
+        .collect()
+}
+
+/// Measures the FMA probe: the best of a few runs, in FLOP/s.
+pub fn fma_probe(ctx: &GpuContext) -> Result<f64> {
+    let device = &ctx.device;
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("fma_probe"),
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let n: u32 = 1 << 16;
+    let iterations: u32 = 4096;
+    let sink = device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(n) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
+    let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("probe"),
+        contents: bytemuck::cast_slice(&[iterations, n, 0, 0]),
+        usage: wgpu::BufferUsages::UNIFORM,
+    });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("fma_probe"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[wgpu::BindGroupEntry { binding: 0, resource: sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
+    });
+    let mut best = 0.0f64;
+    for _ in 0..3 {
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("fma_probe") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fma_probe"), timestamp_writes: None });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(n / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
+        }
+        let t = Instant::now();
+        ctx.queue.submit([enc.finish()]);
+        ctx.wait()?;
+        let s = t.elapsed().as_secs_f64();
+        best = best.max(f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_CHAINS) * 2.0 / s);
+    }
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(Error::Gpu(format!("fma probe rejected: {e}")));
+    }
+    Ok(best)
+}
+
+fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: f64, mut log: impl FnMut(&str)) -> Result<CaseResult> {
+    let blocks = case_blocks(order)?;
+    let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
+    let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
+    let mut gpu = Vec::new();
+    for &n in &opts.instance_counts {
+        let inst = instances(n, blocks.len());
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        let t = Instant::now();
+        let out = engine.run(ctx, &spec, |_, _| {})?;
+        let summaries: Vec<_> = out.raw.into_iter().map(|r| r.classify(&reducer.thresholds)).collect();
+        let end_to_end_s = t.elapsed().as_secs_f64();
+        std::hint::black_box(&summaries);
+        let work = n as f64 * reducer.total_steps() as f64;
+        let row = GpuRow {
+            instances: n,
+            kernel_s: out.timing.kernel_s,
+            end_to_end_s,
+            gpu_instance_steps_per_s: work / out.timing.kernel_s,
+            end_to_end_instance_steps_per_s: work / end_to_end_s,
+            end_to_end_over_kernel: end_to_end_s / out.timing.kernel_s,
+            kernel_flop_per_s: work / out.timing.kernel_s * flop,
+        };
+        log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
+        gpu.push(row);
+    }
+    let cpu_blocks: Vec<RhsCoefficients<f32>> = blocks.iter().map(|b| b.cast::<f32>()).collect();
+    let single = instances(opts.cpu_single_instances, blocks.len());
+    let t = Instant::now();
+    for i in &single {
+        std::hint::black_box(rk4::simulate_instance_raw(&cpu_blocks[i.coefficient_index as usize], i.x0.map(|v| v as f32), &reducer, None));
+    }
+    let cpu_single = single.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
+    let many = instances(opts.cpu_rayon_instances, blocks.len());
+    let t = Instant::now();
+    many.par_iter().for_each(|i| {
+        std::hint::black_box(rk4::simulate_instance_raw(&cpu_blocks[i.coefficient_index as usize], i.x0.map(|v| v as f32), &reducer, None));
+    });
+    let cpu_rayon = many.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
+    let refs = instances(opts.reference_instances, blocks.len());
+    let t = Instant::now();
+    for i in &refs {
+        std::hint::black_box(run_reference(&blocks[i.coefficient_index as usize], i.x0, &reducer, &DopriOptions::default(), |_, _, _| {})?);
+    }
+    let reference = refs.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
+    log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); f64 reference {reference:.3e} instance-steps/s"));
+    let top = gpu.last().map(|r| r.gpu_instance_steps_per_s).unwrap_or(f64::NAN);
+    Ok(CaseResult {
+        case: if order == 3 { "third_order_aero_freeplay".into() } else { "first_order_aero_freeplay".into() },
+        kernel_flop_per_step: flop,
+        gpu,
+        cpu_single_instance_steps_per_s: cpu_single,
+        cpu_rayon_instance_steps_per_s: cpu_rayon,
+        reference_instance_steps_per_s: reference,
+        gpu_over_cpu_single: top / cpu_single,
+        gpu_over_cpu_rayon: top / cpu_rayon,
+        gpu_over_reference: top / reference,
+        kernel_fraction_of_fma_peak: top * flop / probe,
+    })
+}
+
+/// Runs every measurement.
+pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<BenchReport> {
+    if opts.instance_counts.is_empty() || opts.instance_counts.contains(&0) {
+        return Err(Error::invalid("instances", "give one or more positive instance counts"));
+    }
+    if opts.steps < 4 {
+        return Err(Error::invalid("steps", "at least 4 steps"));
+    }
+    let engine = EnsembleEngine::new(ctx)?;
+    let probe = fma_probe(ctx)?;
+    log(&format!("FMA probe on {}: {probe:.3e} FLOP/s", ctx.summary.name));
+    let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;
+    let third = run_case(ctx, &engine, 3, opts, probe, &mut log)?;
+    let ratio = first.gpu.last().unwrap().gpu_instance_steps_per_s / third.gpu.last().unwrap().gpu_instance_steps_per_s;
+    Ok(BenchReport {
+        adapter: ctx.summary.name.clone(),
+        driver: format!("{} {}", ctx.summary.driver, ctx.summary.driver_info),
+        cpu_threads: rayon::current_num_threads(),
+        kernel_time_from_timestamps: ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
+        options: opts.clone(),
+        fma_probe_flop_per_s: probe,
+        gpu_instance_steps_per_s: first.gpu.last().unwrap().gpu_instance_steps_per_s,
+        cpu_single_instance_steps_per_s: first.cpu_single_instance_steps_per_s,
+        cpu_rayon_instance_steps_per_s: first.cpu_rayon_instance_steps_per_s,
+        kernel_flop_per_step: first.kernel_flop_per_step,
+        kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
+        third_order_cost_ratio: ratio,
+        cases: vec![first, third],
+    })
+}
+
+impl BenchReport {
+    /// The markdown table of the report.
+    pub fn markdown(&self) -> String {
+        let mut s = format!(
+            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s; kernel time from {}.\n\n",
+            self.adapter,
+            self.driver,
+            self.cpu_threads,
+            self.fma_probe_flop_per_s,
+            if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" }
+        );
+        s += "| case | instances | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|\n";
+        for c in &self.cases {
+            for r in &c.gpu {
+                s += &format!(
+                    "| {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3e} | {:.3} |\n",
+                    c.case, r.instances, r.gpu_instance_steps_per_s, r.end_to_end_instance_steps_per_s, r.end_to_end_over_kernel, r.kernel_flop_per_s, r.kernel_flop_per_s / self.fma_probe_flop_per_s
+                );
+            }
+        }
+        s += "\n| case | CPU mirror 1 thread | CPU mirror all cores | f64 reference | GPU / CPU 1 thread | GPU / CPU all cores | GPU / reference |\n|---|---|---|---|---|---|---|\n";
+        for c in &self.cases {
+            s += &format!(
+                "| {} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {:.1} |\n",
+                c.case, c.cpu_single_instance_steps_per_s, c.cpu_rayon_instance_steps_per_s, c.reference_instance_steps_per_s, c.gpu_over_cpu_single, c.gpu_over_cpu_rayon, c.gpu_over_reference
+            );
+        }
+        s += &format!("\nThird-order aero costs {:.2}x first-order per step (kernel time, largest instance count).\n", self.third_order_cost_ratio);
+        s
+    }
+}
