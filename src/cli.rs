@@ -164,6 +164,15 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Reruns every result of the paper from configs/paper/ and writes REPRODUCTION.md
+    /// (paper, ours, difference, why) with the figures.
+    Reproduce {
+        /// Reduced grids and durations (for CI).
+        #[arg(long)]
+        quick: bool,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -178,6 +187,7 @@ pub enum Job {
     Sweep(app::SweepJob),
     Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
     Accuracy { source: ConfigSource, transient_s: f64, record_s: f64, out: PathBuf },
+    Reproduce { quick: bool, out: PathBuf },
     Info,
 }
 
@@ -283,6 +293,7 @@ impl Cli {
                 }
                 Job::Accuracy { source, transient_s, record_s, out }
             }
+            Command::Reproduce { quick, out } => Job::Reproduce { quick, out },
             Command::Info => Job::Info,
         })
     }
@@ -299,6 +310,7 @@ impl Job {
             Job::Sweep(job) => app::run_sweep(&job)?,
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
             Job::Accuracy { source, transient_s, record_s, out } => app::run_accuracy(&source, transient_s, record_s, &out)?,
+            Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
             Job::Info => app::run_info()?,
         })
     }

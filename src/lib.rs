@@ -17,6 +17,7 @@ pub mod model;
 pub mod output;
 pub mod plot;
 pub mod reference;
+pub mod reproduce;
 pub mod sweep;
 pub mod thermal;
 

@@ -329,3 +329,17 @@ fn accuracy_reports_every_case_and_step() {
     assert_eq!(rows.len(), 5 * 5 * 2);
     assert_eq!(&std::fs::read(dir.path().join("a/accuracy.png")).unwrap()[1..4], b"PNG");
 }
+
+#[test]
+fn reproduce_quick_writes_the_report_and_its_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = wingsweep(dir.path(), &["reproduce", "--quick", "--out", "r"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(dir.path().join("r/REPRODUCTION.md")).unwrap();
+    assert!(md.contains("| Fig | item | paper | ours | difference | why |"));
+    assert!(!md.contains("does NOT hold"), "{md}");
+    for line in md.lines().filter(|l| l.starts_with("![")) {
+        let name = line.split('(').nth(1).unwrap().trim_end_matches(')');
+        assert_eq!(&std::fs::read(dir.path().join("r").join(name)).unwrap()[1..4], b"PNG", "{name}");
+    }
+}

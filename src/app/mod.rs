@@ -216,3 +216,21 @@ pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_
     out.commit()?;
     Ok(format!("{table}wrote {}", out_dir.display()))
 }
+
+/// `wingsweep reproduce`: every paper result into `REPRODUCTION.md` and its figures.
+pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
+    let mut out = crate::output::OutputSet::prepare(out_dir)?;
+    let (ctx, fallback) = crate::sweep::open_backend(crate::config::Backend::Auto)?;
+    if let Some(reason) = &fallback {
+        eprintln!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror");
+    }
+    let report = crate::reproduce::run(quick, ctx.as_ref(), &mut |line| eprintln!("{line}"))?;
+    let date = std::process::Command::new("date").arg("-u").arg("+%Y-%m-%d").output().ok().and_then(|o| String::from_utf8(o.stdout).ok()).map(|s| s.trim().to_string()).unwrap_or_else(|| "(date unknown)".into());
+    out.add("REPRODUCTION.md", report.markdown(&date).into_bytes());
+    out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
+    for (name, png) in report.figures {
+        out.add(&name, png);
+    }
+    out.commit()?;
+    Ok(format!("{} rows; wrote {}", report.rows.len(), out_dir.join("REPRODUCTION.md").display()))
+}
