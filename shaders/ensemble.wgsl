@@ -108,25 +108,16 @@ fn hinge_moment(beta: f32) -> f32 {
     if (kind == HINGE_LINEAR) {
         return c.hinge_params.y * beta;
     }
-    var s = 0.0;
-    if (beta > d) {
-        s = 1.0;
-    } else if (beta < -d) {
-        s = -1.0;
-    }
+    // Region: +1 above delta, -1 below -delta, 0 inside (selects, no divergent branches).
+    let s = select(0.0, 1.0, beta > d) - select(0.0, 1.0, beta < -d);
+    let outside = s != 0.0;
     if (kind == HINGE_BILINEAR) {
-        if (s == 0.0) {
-            return c.hinge_params.w * beta;
-        }
-        return c.hinge_params.z * beta + s * (c.hinge_params.w - c.hinge_params.z) * d;
-    }
-    if (s == 0.0) {
-        return 0.0;
+        return select(c.hinge_params.w * beta, c.hinge_params.z * beta + s * (c.hinge_params.w - c.hinge_params.z) * d, outside);
     }
     if (kind == HINGE_FREEPLAY_AS_PRINTED) {
-        return c.hinge_params.z * (beta + s * d);
+        return select(0.0, c.hinge_params.z * (beta + s * d), outside);
     }
-    return c.hinge_params.z * (beta - s * d);
+    return select(0.0, c.hinge_params.z * (beta - s * d), outside);
 }
 
 fn acceleration(q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
@@ -195,8 +186,23 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let dt = params.dt;
     let half = dt * 0.5;
     let sixth = dt / 6.0;
+    // Everything the step loop touches lives in registers until the loop ends.
+    let transient = params.transient_steps;
+    let half_record = params.record_steps / 2u;
+    let flush = params.flush_interval;
+    let capacity = params.poincare_capacity;
+    let bins = params.density_beta_bins;
+    let bound = params.divergence_bound;
+    let trace_slot = st.extra.z;
     var q = st.q.xyz;
     var v = st.v.xyz;
+    var q_min = st.q_min.xyz;
+    var q_max = st.q_max.xyz;
+    var sumsq = st.sumsq.xyz;
+    var sumsq_block = st.sumsq_block.xyz;
+    var windows = st.windows;
+    var crossing = st.crossing.xy;
+    var counters = st.counters;
     for (var k = 0u; k < params.steps; k = k + 1u) {
         let n = params.step_offset + k + 1u;
         // RK4, as rk4_step.
@@ -212,27 +218,27 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         let a4 = acceleration(q4, v4);
         let qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
         let vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
-        if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
-            st.counters.y = n;
+        if (non_finite(qn) || non_finite(vn) || abs(qn.z) > bound) {
+            counters.y = n;
             break;
         }
-        if (n > params.transient_steps) {
-            let kk = n - params.transient_steps;
-            st.q_min = vec4<f32>(min(st.q_min.xyz, qn), 0.0);
-            st.q_max = vec4<f32>(max(st.q_max.xyz, qn), 0.0);
-            st.sumsq_block = vec4<f32>(st.sumsq_block.xyz + qn * qn, 0.0);
-            if (kk % params.flush_interval == 0u) {
-                st.sumsq = st.sumsq + st.sumsq_block;
-                st.sumsq_block = vec4<f32>(0.0);
+        if (n > transient) {
+            let kk = n - transient;
+            q_min = min(q_min, qn);
+            q_max = max(q_max, qn);
+            sumsq_block = sumsq_block + qn * qn;
+            if (kk % flush == 0u) {
+                sumsq = sumsq + sumsq_block;
+                sumsq_block = vec3<f32>(0.0);
             }
             let beta = qn.z;
-            let early = kk <= params.record_steps / 2u;
+            let early = kk <= half_record;
             if (early) {
-                st.windows.x = min(st.windows.x, beta);
-                st.windows.y = max(st.windows.y, beta);
+                windows.x = min(windows.x, beta);
+                windows.y = max(windows.y, beta);
             } else {
-                st.windows.z = min(st.windows.z, beta);
-                st.windows.w = max(st.windows.w, beta);
+                windows.z = min(windows.z, beta);
+                windows.w = max(windows.w, beta);
             }
             let b0 = q.z;
             let v0 = v.z;
@@ -243,39 +249,39 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
                 let s = v0 / (v0 - v1);
                 let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
                 let t = (f32(n - 1u) + s) * dt;
-                if (params.poincare_capacity > 0u) {
-                    let slot = st.counters.z % params.poincare_capacity;
+                if (capacity > 0u) {
+                    let slot = counters.z % capacity;
                     var tt = t;
                     if (!turned_down) {
                         tt = -t;
                     }
-                    poincare[index * params.poincare_capacity + slot] = vec2<f32>(tt, value);
+                    poincare[index * capacity + slot] = vec2<f32>(tt, value);
                 }
-                st.counters.z = st.counters.z + 1u;
-                if (params.density_beta_bins > 0u) {
+                counters.z = counters.z + 1u;
+                if (bins > 0u) {
                     let bin = (value - params.density_beta_lo) * params.density_beta_scale;
-                    if (bin >= 0.0 && bin < f32(params.density_beta_bins)) {
-                        atomicAdd(&density[st.extra.x * params.density_beta_bins + u32(bin)], 1u);
+                    if (bin >= 0.0 && bin < f32(bins)) {
+                        atomicAdd(&density[st.extra.x * bins + u32(bin)], 1u);
                     }
                 }
             }
             if (!early) {
-                let level = (st.windows.x + st.windows.y) / 2.0;
+                let level = (windows.x + windows.y) / 2.0;
                 if (b0 < level && beta >= level) {
                     let s = (level - b0) / (beta - b0);
                     let t = (f32(n - 1u) + s) * dt;
-                    if (st.counters.w == 0u) {
-                        st.crossing.x = t;
+                    if (counters.w == 0u) {
+                        crossing.x = t;
                     }
-                    st.crossing.y = t;
-                    st.counters.w = st.counters.w + 1u;
+                    crossing.y = t;
+                    counters.w = counters.w + 1u;
                 }
             }
         }
-        if (st.extra.z != 0u && n % params.trace_every == 0u) {
+        if (trace_slot != 0u && n % params.trace_every == 0u) {
             let sample = n / params.trace_every;
             if (sample < params.trace_len) {
-                let at = 2u * ((st.extra.z - 1u) * params.trace_len + sample);
+                let at = 2u * ((trace_slot - 1u) * params.trace_len + sample);
                 traces[at] = vec4<f32>(qn, f32(n) * dt);
                 traces[at + 1u] = vec4<f32>(vn, 0.0);
             }
@@ -285,6 +291,13 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     st.q = vec4<f32>(q, 0.0);
     st.v = vec4<f32>(v, 0.0);
+    st.q_min = vec4<f32>(q_min, 0.0);
+    st.q_max = vec4<f32>(q_max, 0.0);
+    st.sumsq = vec4<f32>(sumsq, 0.0);
+    st.sumsq_block = vec4<f32>(sumsq_block, 0.0);
+    st.windows = windows;
+    st.crossing = vec4<f32>(crossing, 0.0, 0.0);
+    st.counters = counters;
     if (params.finalize != 0u || st.counters.y != 0u) {
         st.sumsq = st.sumsq + st.sumsq_block;
         st.sumsq_block = vec4<f32>(0.0);

@@ -15,7 +15,7 @@ use crate::analysis::ReducerOptions;
 use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
-use crate::gpu::shaders::{FMA_PROBE_CHAINS, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
+use crate::gpu::shaders::{FMA_PROBE_CHAINS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -160,7 +160,7 @@ pub fn fma_probe(ctx: &GpuContext) -> Result<f64> {
         ctx.queue.submit([enc.finish()]);
         ctx.wait()?;
         let s = t.elapsed().as_secs_f64();
-        best = best.max(f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_CHAINS) * 2.0 / s);
+        best = best.max(f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * FMA_PROBE_CHAINS) * 2.0 / s);
     }
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(Error::Gpu(format!("fma probe rejected: {e}")));
@@ -238,6 +238,11 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         return Err(Error::invalid("steps", "at least 4 steps"));
     }
     let engine = EnsembleEngine::new(ctx)?;
+    // Warm-up: drivers compile pipelines lazily (lavapipe at the first dispatch).
+    let warm = case_blocks(1)?;
+    let warm_inst = instances(64, warm.len());
+    let warm_red = ReducerOptions::from_durations(opts.dt_s, 2.0 * opts.dt_s, 2.0 * opts.dt_s, 16);
+    engine.run(ctx, &EnsembleSpec { coefficients: &warm, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 }, |_, _| {})?;
     let probe = fma_probe(ctx)?;
     log(&format!("FMA probe on {}: {probe:.3e} FLOP/s", ctx.summary.name));
     let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;

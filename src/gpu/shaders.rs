@@ -16,6 +16,8 @@ pub const FMA_PROBE_WGSL: &str = include_str!("../../shaders/fma_probe.wgsl");
 pub const FMA_PROBE_WORKGROUP_SIZE: u32 = 64;
 /// Must equal `CHAINS` in `shaders/fma_probe.wgsl`: FMAs per invocation per iteration.
 pub const FMA_PROBE_CHAINS: u32 = 16;
+/// Must equal `UNROLL` in `shaders/fma_probe.wgsl`: repeats of the chains per iteration.
+pub const FMA_PROBE_UNROLL: u32 = 8;
 
 /// Parses and validates WGSL with naga, as wgpu would, without a GPU.
 pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
@@ -43,6 +45,7 @@ mod tests {
         let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
         assert_eq!(ep.workgroup_size, [FMA_PROBE_WORKGROUP_SIZE, 1, 1]);
         assert!(FMA_PROBE_WGSL.contains(&format!("const CHAINS: u32 = {FMA_PROBE_CHAINS}u;")));
-        assert_eq!(FMA_PROBE_WGSL.matches("= fma(").count() as u32, FMA_PROBE_CHAINS);
+        assert!(FMA_PROBE_WGSL.contains(&format!("const UNROLL: u32 = {FMA_PROBE_UNROLL}u;")));
+        assert_eq!(FMA_PROBE_WGSL.matches("= fma(").count() as u32, FMA_PROBE_CHAINS * FMA_PROBE_UNROLL);
     }
 }
