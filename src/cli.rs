@@ -270,8 +270,7 @@ impl Cli {
                         other => Err(wingsweep::Error::invalid("backend", format!("{other:?} is not auto, gpu or cpu"))),
                     })
                     .transpose()?;
-                wingsweep::sweep::plan(&source.load_with_thermal(thermal)?)?;
-                Job::Sweep(app::SweepJob { source, thermal, backend, strict, out_dir: out })
+                Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
             }
             Command::Bench { instances, steps, out } => {
                 if instances.is_empty() || instances.contains(&0) {
@@ -307,7 +306,7 @@ impl Job {
             Job::ThermalScan(job) => app::run_thermal_scan(&job)?,
             Job::Field(job) => app::run_field(&job)?,
             Job::Simulate(job) => app::run_simulate(&job)?,
-            Job::Sweep(job) => app::run_sweep(&job)?,
+            Job::Sweep(job) => app::run_sweep(job)?,
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
             Job::Accuracy { source, transient_s, record_s, out } => app::run_accuracy(&source, transient_s, record_s, &out)?,
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,

@@ -229,6 +229,27 @@ pub fn edges_from_centres(c: &[f64]) -> Vec<f64> {
     e
 }
 
+/// A vertical colour bar of `ramp` from `vmin` to `vmin + span`, captioned `label`.
+pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, span: f64, label: &str) -> Result<()> {
+    let mut cb = ChartBuilder::on(area)
+        .margin_top(40)
+        .margin_bottom(60)
+        .margin_right(10)
+        .y_label_area_size(70)
+        .caption(label, ("sans-serif", 15))
+        .build_cartesian_2d(0.0..1.0, vmin..vmin + span)
+        .map_err(plot_error)?;
+    let fy = move |v: &f64| tick_label(*v, span);
+    cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&fy).label_style(("sans-serif", 13)).draw().map_err(plot_error)?;
+    let n = 100;
+    cb.draw_series((0..n).map(|k| {
+        let (a, b) = (vmin + span * k as f64 / n as f64, vmin + span * (k + 1) as f64 / n as f64);
+        Rectangle::new([(0.0, a), (1.0, b)], ramp(k as f64 / n as f64).filled())
+    }))
+    .map_err(plot_error)?;
+    Ok(())
+}
+
 /// Renders heat maps stacked vertically, sharing one colour scheme; returns PNG bytes.
 pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, width: u32, map_height: u32) -> Result<Vec<u8>> {
     let height = map_height * maps.len().max(1) as u32 + 40;
@@ -307,22 +328,7 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
             }
         }
         if let CellColours::Continuous { label } = colours {
-            let mut cb = ChartBuilder::on(&bar)
-                .margin_top(40)
-                .margin_bottom(60)
-                .margin_right(10)
-                .y_label_area_size(70)
-                .caption(label.as_str(), ("sans-serif", 15))
-                .build_cartesian_2d(0.0..1.0, vmin..vmin + span)
-                .map_err(plot_error)?;
-            let fy = move |v: &f64| tick_label(*v, span);
-            cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&fy).label_style(("sans-serif", 13)).draw().map_err(plot_error)?;
-            let n = 100;
-            cb.draw_series((0..n).map(|k| {
-                let (a, b) = (vmin + span * k as f64 / n as f64, vmin + span * (k + 1) as f64 / n as f64);
-                Rectangle::new([(0.0, a), (1.0, b)], ramp(k as f64 / n as f64).filled())
-            }))
-            .map_err(plot_error)?;
+            draw_colour_bar(&bar, vmin, span, label)?;
         }
         root.present().map_err(plot_error)?;
     }

@@ -8,20 +8,29 @@ use serde_json::json;
 use super::simulate::progress_bar;
 use super::ConfigSource;
 use crate::config::{Backend, FieldName};
+
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
 use crate::sweep::{self, figures, verify, BackendUsed};
 
-/// Options of `wingsweep sweep`.
+/// Options of `wingsweep sweep`, with the validated plan.
 #[derive(Debug, Clone)]
 pub struct SweepJob {
     pub source: ConfigSource,
-    pub thermal: Option<FieldName>,
+    pub plan: sweep::SweepPlan,
     /// Overrides `sweep.backend`.
     pub backend: Option<Backend>,
     /// Exit non-zero when the verification exceeds its tolerances.
     pub strict: bool,
     pub out_dir: PathBuf,
+}
+
+impl SweepJob {
+    /// Loads the config (with `--thermal` applied) and plans the sweep: every check before any work.
+    pub fn new(source: ConfigSource, thermal: Option<FieldName>, backend: Option<Backend>, strict: bool, out_dir: PathBuf) -> Result<Self> {
+        let plan = sweep::plan(&source.load_with_thermal(thermal)?)?;
+        Ok(SweepJob { source, plan, backend, strict, out_dir })
+    }
 }
 
 #[derive(serde::Serialize)]
@@ -71,9 +80,9 @@ struct TraceRow {
 }
 
 /// Runs the sweep; returns the verification table and the summary line.
-pub fn run_sweep(job: &SweepJob) -> Result<String> {
-    let config = job.source.load_with_thermal(job.thermal)?;
-    let plan = sweep::plan(&config)?;
+pub fn run_sweep(job: SweepJob) -> Result<String> {
+    let plan = job.plan;
+    let config = plan.config.clone();
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let backend = job.backend.unwrap_or(config.sweep.backend);
     let (ctx, fallback) = sweep::open_backend(backend)?;

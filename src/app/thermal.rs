@@ -124,16 +124,6 @@ struct FieldRow {
     expanded_thickness_m: f64,
 }
 
-fn temperature_colour(f: f64) -> RGBColor {
-    // Blue (cold) through green and yellow to red (hot).
-    let hue = (1.0 - f.clamp(0.0, 1.0)) * 240.0 / 360.0;
-    let (r, g, b) = {
-        let c = HSLColor(hue, 0.85, 0.5).to_backend_color();
-        c.rgb
-    };
-    RGBColor(r, g, b)
-}
-
 fn plot_err(e: impl std::fmt::Display) -> Error {
     Error::Output { path: "field.png".into(), reason: e.to_string() }
 }
@@ -183,7 +173,7 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
             .map_err(plot_err)?;
         chart
             .draw_series(h.cold_grid.panels.iter().zip(&h.temperatures_k).map(|(p, &t)| {
-                Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], temperature_colour((t - t_min) / span).filled())
+                Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], plot::ramp((t - t_min) / span).filled())
             }))
             .map_err(plot_err)?;
         let m = |c: f64, e: f64| c + mag * (e - c);
@@ -235,21 +225,7 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
             .position(SeriesLabelPosition::LowerRight)
             .draw()
             .map_err(plot_err)?;
-        let mut cb = ChartBuilder::on(&bar)
-            .margin_top(40)
-            .margin_bottom(60)
-            .margin_right(10)
-            .y_label_area_size(70)
-            .caption("T (K)", ("sans-serif", 17))
-            .build_cartesian_2d(0.0..1.0, t_min..t_min + span)
-            .map_err(plot_err)?;
-        cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&|v| format!("{v:.1}")).label_style(("sans-serif", 14)).draw().map_err(plot_err)?;
-        let n = 100;
-        cb.draw_series((0..n).map(|k| {
-            let (a, b) = (t_min + span * k as f64 / n as f64, t_min + span * (k + 1) as f64 / n as f64);
-            Rectangle::new([(0.0, a), (1.0, b)], temperature_colour(k as f64 / n as f64).filled())
-        }))
-        .map_err(plot_err)?;
+        plot::draw_colour_bar(&bar, t_min, span, "T (K)")?;
         root.present().map_err(plot_err)?;
     }
     let rows: Vec<FieldRow> = (0..h.cold_grid.panels.len())

@@ -105,6 +105,34 @@ impl GpuContext {
         Ok(GpuContext { adapter, device, queue, summary })
     }
 
+    /// A buffer the CPU can map to read results back.
+    pub fn readback_buffer(&self, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Maps a readback buffer (after the copies into it were submitted) and returns its
+    /// contents.
+    pub fn read_buffer<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer) -> Result<Vec<T>> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|_| Error::Gpu("readback callback never ran".into()))?
+            .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+        let view = buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
+        let v = bytemuck::cast_slice(&view).to_vec();
+        drop(view);
+        buffer.unmap();
+        Ok(v)
+    }
+
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<()> {
         self.device

@@ -332,24 +332,24 @@ impl EnsembleEngine {
             // Read back the reductions (and timestamps).
             let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
             let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-            let state_rb = readback_buffer(device, state_bytes);
-            let ring_rb = readback_buffer(device, ring_bytes);
+            let state_rb = ctx.readback_buffer(state_bytes);
+            let ring_rb = ctx.readback_buffer(ring_bytes);
             encoder.copy_buffer_to_buffer(&state_buf, 0, &state_rb, 0, state_bytes);
             encoder.copy_buffer_to_buffer(&ring_buf, 0, &ring_rb, 0, ring_bytes);
             let ts_rb = match (&query, &query_resolve) {
                 (Some(q), Some(resolve)) => {
                     encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
-                    let rb = readback_buffer(device, query_bytes);
+                    let rb = ctx.readback_buffer(query_bytes);
                     encoder.copy_buffer_to_buffer(resolve, 0, &rb, 0, query_bytes);
                     Some(rb)
                 }
                 _ => None,
             };
             ctx.queue.submit([encoder.finish()]);
-            let states: Vec<GpuInstance> = read_buffer(ctx, &state_rb)?;
-            let ring: Vec<[f32; 2]> = read_buffer(ctx, &ring_rb)?;
+            let states: Vec<GpuInstance> = ctx.read_buffer(&state_rb)?;
+            let ring: Vec<[f32; 2]> = ctx.read_buffer(&ring_rb)?;
             if let Some(rb) = ts_rb {
-                let ts: Vec<u64> = read_buffer(ctx, &rb)?;
+                let ts: Vec<u64> = ctx.read_buffer(&rb)?;
                 for pair in ts.chunks(2) {
                     timing.kernel_s += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-9;
                 }
@@ -363,19 +363,19 @@ impl EnsembleEngine {
         }
         if spec.density.is_some() {
             let bytes = (density_len * 4) as u64;
-            let rb = readback_buffer(device, bytes);
+            let rb = ctx.readback_buffer(bytes);
             let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("density") });
             encoder.copy_buffer_to_buffer(&density_buf, 0, &rb, 0, bytes);
             ctx.queue.submit([encoder.finish()]);
-            out.density = Some(read_buffer(ctx, &rb)?);
+            out.density = Some(ctx.read_buffer(&rb)?);
         }
         if n_traces > 0 {
             let bytes = (trace_init.len() * 16) as u64;
-            let rb = readback_buffer(device, bytes);
+            let rb = ctx.readback_buffer(bytes);
             let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("traces") });
             encoder.copy_buffer_to_buffer(&trace_buf, 0, &rb, 0, bytes);
             ctx.queue.submit([encoder.finish()]);
-            let raw: Vec<[f32; 4]> = read_buffer(ctx, &rb)?;
+            let raw: Vec<[f32; 4]> = ctx.read_buffer(&rb)?;
             let last_step = |slot: u32| {
                 spec.instances.iter().zip(&out.raw).find(|(i, _)| i.trace_slot == Some(slot)).and_then(|(_, r)| r.diverged_at_s).map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
             };
@@ -400,31 +400,6 @@ impl EnsembleEngine {
         out.timing = timing;
         Ok(out)
     }
-}
-
-fn readback_buffer(device: &wgpu::Device, size: u64) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("readback"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    })
-}
-
-fn read_buffer<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer) -> Result<Vec<T>> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    ctx.wait()?;
-    rx.recv()
-        .map_err(|_| Error::Gpu("readback callback never ran".into()))?
-        .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
-    let view = buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
-    let v = bytemuck::cast_slice(&view).to_vec();
-    drop(view);
-    buffer.unmap();
-    Ok(v)
 }
 
 /// The raw reduction of one GPU instance, in the reducer's terms.

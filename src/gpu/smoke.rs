@@ -35,12 +35,7 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         mapped_at_creation: false,
     });
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("smoke readback"),
-        size: bytes,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let readback = ctx.readback_buffer(bytes);
     let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("smoke"),
         layout: &pipeline.get_bind_group_layout(0),
@@ -61,17 +56,7 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(Error::Gpu(format!("smoke shader rejected: {e}")));
     }
-    let (tx, rx) = std::sync::mpsc::channel();
-    readback.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    ctx.wait()?;
-    rx.recv()
-        .map_err(|_| Error::Gpu("readback callback never ran".into()))?
-        .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
-    let view = readback.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
-    let got: Vec<f32> = bytemuck::cast_slice(&view).to_vec();
-    drop(view);
+    let got: Vec<f32> = ctx.read_buffer(&readback)?;
     for (i, (&x, &y)) in input.iter().zip(&got).enumerate() {
         if y != 2.0 * x + 1.0 {
             return Err(Error::Gpu(format!("smoke result wrong at {i}: got {y}, expected {}", 2.0 * x + 1.0)));
