@@ -273,7 +273,7 @@ impl<'d, T: Float> Reducer<'d, T> {
         if self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0 {
             poincare.rotate_left(self.ring_next);
         }
-        let raw = RawSummary {
+        RawSummary {
             diverged_at_s: self.diverged_at_step.map(|n| n as f64 * self.opts.dt_s),
             q_min_rad: self.min.map(f),
             q_max_rad: self.max.map(f),
@@ -283,8 +283,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             poincare,
             poincare_count: self.poincare_count,
             crossings: self.crossings,
-        };
-        raw
+        }
     }
 }
 
@@ -340,9 +339,7 @@ impl RawSummary {
         let amp_late = 0.5 * (self.late.1 - self.late.0);
         let class = if self.diverged_at_s.is_some() {
             Class::Divergent
-        } else if !(amp_late >= th.amplitude_floor_rad) {
-            Class::Decay
-        } else if amp_late < th.decay_ratio * amp_early {
+        } else if !(amp_late >= th.amplitude_floor_rad) || amp_late < th.decay_ratio * amp_early {
             Class::Decay
         } else if amp_late > th.growth_ratio * amp_early {
             Class::Divergent

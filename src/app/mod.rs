@@ -143,8 +143,7 @@ pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: boo
     Ok(s)
 }
 
-/// Options of `wingsweep flutter`.
-
+/// `wingsweep info`: the adapters found, and the checked smoke dispatch on the chosen one.
 pub fn run_info() -> Result<String> {
     let mut s = String::from("adapters:\n");
     let all = gpu::context::list_adapters();

@@ -8,7 +8,6 @@ use serde_json::json;
 use super::simulate::progress_bar;
 use super::ConfigSource;
 use crate::config::{Backend, FieldName};
-
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
 use crate::sweep::{self, figures, verify, BackendUsed};
