@@ -123,6 +123,37 @@ fn simulate(config: &WingConfig, u: f64, x0: [f64; 6], duration_s: f64, transien
     Ok((run.summary, beta))
 }
 
+/// The record-window states of a reference run, at most `keep` of them evenly spaced.
+fn record_states(config: &WingConfig, u: f64, x0: [f64; 6], duration_s: f64, transient_s: f64, keep: usize) -> Result<Vec<[f64; 6]>> {
+    let model = Model::from_config(config)?;
+    let c = RhsCoefficients::from_model(&model, u)?;
+    let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 16);
+    let every = (red.record_steps as usize / keep.max(1)).max(1) as u64;
+    let mut out = Vec::new();
+    run_reference(&c, x0, &red, &DopriOptions::default(), |n, _, x| {
+        if n > red.transient_steps && n % every == 0 {
+            out.push(*x);
+        }
+    })?;
+    Ok(out)
+}
+
+/// Three phase plots (each DOF against its rate), like the paper's Figs 11 and 14.
+fn phase_panels(states: &[[f64; 6]], what: &str) -> Vec<Panel> {
+    ["gamma", "theta", "beta"]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| Panel {
+            title: format!("{what}: {n}"),
+            x_label: format!("{n} (rad)"),
+            y_label: format!("d{n}/dt (rad/s)"),
+            series: vec![Series { label: "record window".into(), points: states.iter().map(|x| (x[i], x[i + 3])).collect(), mark: Mark::Line, colour: Some(i) }],
+            markers_x: vec![],
+            reference_y: None,
+        })
+        .collect()
+}
+
 fn lco_amplitude_ratio(name: &str, u: f64) -> Result<f64> {
     let mut amps = Vec::new();
     for scale in [1.0, 2.0] {
@@ -264,6 +295,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         Panel { title: "spectrum of beta (record window)".into(), x_label: "Frequency (Hz)".into(), y_label: "log10 amplitude (rad)".into(), series: vec![Series { label: "beta".into(), points: spec.iter().skip(1).filter(|p| p.frequency_hz < 600.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10())).collect(), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None },
     ], 1100, 420)?));
 
+    let states11 = record_states(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.8 * d10, 4000)?;
+    figures.push(("fig11_freeplay_phase.png".into(), plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330)?));
+
     // Figs 13-14: bilinear.
     (cx.log)("Figs 13-14: bilinear");
     let mut c13 = paper_config("fig13_14_bilinear")?;
@@ -277,6 +311,11 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("13", "bilinear LCO onset (hot)", "1901 m/s", opt(on_b, "m/s"), diff(on_b, 1901.0, "m/s"), "from beta0 = 0.5 deg; the stiffer inner slope keeps small motions stable"));
     rows.push(row("13", "bilinear LCO end (hot)", "1912 m/s, abrupt", format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")), diff(last_lco, 1912.0, "m/s"), "beyond it the outer slope K_beta is linearly unstable"));
     rows.push(row("13-14", "bilinear peak amplitude, periodicity", "0.002 rad, quasi-periodic", peak.map(|(a, d)| format!("{a:.2e} rad, {d} distinct Poincare values")).unwrap_or_else(|| "no LCO".into()), peak.map(|p| format!("{:+.0} %", (p.0 / 0.002 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()), "more than 2 distinct values means not a single loop"));
+    if let Some((u_peak, _)) = bil.plan.meta.iter().zip(&bil.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).min_by(|a, b| (a.0 - 1905.0).abs().total_cmp(&(b.0 - 1905.0).abs())) {
+        let d = cx.seconds(10.0);
+        let st = record_states(&bil.plan.config, u_peak, [0.0, 0.0, 0.5f64.to_radians(), 0.0, 0.0, 0.0], d, 0.7 * d, 4000)?;
+        figures.push(("fig14_bilinear_phase.png".into(), plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330)?));
+    }
     figures.push(("fig13_bilinear_bifurcation.png".into(), plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480)?));
 
     // Figs 15-16: cubic hardening, long transient.
@@ -298,6 +337,28 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("15-16", "cubic hardening LCO amplitude", "~1 rad", format!("{amp15:.3} rad ({})", s15.class.as_str()), format!("{:+.0} %", (amp15 - 1.0) * 100.0), "K_c = 4e5 N m/rad^3 chosen for ~1 rad (configs/paper/fig15_16_cubic_hardening.toml)"));
     figures.push(("fig15_cubic_hardening_response.png".into(), plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[Panel { title: "beta".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "hardening".into(), points: thin(&beta15), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None }], 1100, 450)?));
 
+    // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
+    let mut c16 = c15.clone();
+    c16.sweep.speed_from_m_s = 1890.0;
+    c16.sweep.speed_to_m_s = 2010.0;
+    c16.sweep.speed_count = 25;
+    c16.sweep.beta0_from_deg = 0.573;
+    c16.sweep.beta0_to_deg = 0.573;
+    c16.sweep.beta0_count = 1;
+    c16.sweep.transient_s = if quick { 20.0 } else { 60.0 };
+    c16.sweep.duration_s = c16.sweep.transient_s + 2.0;
+    c16.sweep.density_beta_limit_rad = 1.5;
+    let hot16 = cx.sweep(c16.clone())?;
+    let mut c16c = c16.clone();
+    c16c.thermal.field = FieldName::None;
+    c16c.sweep.speed_from_m_s = 2140.0;
+    c16c.sweep.speed_to_m_s = 2260.0;
+    let cold16 = cx.sweep(c16c)?;
+    let (on16h, _) = lco_band(&hot16, 0);
+    let (on16c, _) = lco_band(&cold16, 0);
+    rows.push(row("16", "cubic hardening LCO onset, hot and cold", "hot below cold (heat lowers the boundary)", format!("{} hot, {} cold", opt(on16h, "m/s"), opt(on16c, "m/s")), on16h.zip(on16c).map(|(h, c)| format!("{:+.1} m/s", h - c)).unwrap_or_else(|| "-".into()), "the hardening LCO starts at each structure's linear flutter speed"));
+    figures.push(("fig16_cubic_hardening_bifurcation.png".into(), plot::render_panels("Fig 16: cubic hardening bifurcation, hot (top) and cold (bottom)", &[bifurcation_panel(&hot16, "hot (spike1)"), bifurcation_panel(&cold16, "cold")], 1100, 420)?));
+
     // Figs 17-18: cubic softening.
     (cx.log)("Figs 17-18: cubic softening");
     let soft = cx.sweep(paper_config("fig17_18_cubic_softening")?)?;
@@ -308,12 +369,26 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("17-18", "softening: two coexisting branches above 1998 m/s", "bounds 0.5/0.6 to -0.4/-0.3 rad and mirror", format!("largest asymmetry of max and -min: {:.1} %", asym * 100.0), "-".into(), "our model's laws are odd in beta, so a branch and its mirror coexist; asymmetric bounds did not appear"));
     figures.push(("fig17_softening_bifurcation.png".into(), plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480)?));
 
+    let mut resp18 = Vec::new();
+    for u in [2015.0, 2013.0] {
+        let d = cx.seconds(10.0);
+        let (_, b) = simulate(&soft.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
+        resp18.push(Panel { title: format!("{u:.0} m/s"), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "beta".into(), points: thin(&b), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None });
+    }
+    figures.push(("fig18_softening_response.png".into(), plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380)?));
+
     // Figs 20-21: third-order aero.
     (cx.log)("Figs 20-21: third-order aero");
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
     let a3: Vec<(f64, f64)> = aero3.plan.meta.iter().zip(&aero3.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).collect();
     rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading, not checked further)"));
     figures.push(("fig20_third_order_bifurcation.png".into(), plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480)?));
+
+    {
+        let d = cx.seconds(10.0);
+        let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
+        figures.push(("fig21_third_order_response.png".into(), plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[Panel { title: "beta".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "beta".into(), points: thin(&b), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None }], 1100, 420)?));
+    }
 
     // Fig 22: third-order aero with free-play.
     (cx.log)("Fig 22: third-order aero with free-play");
@@ -413,7 +488,7 @@ mod tests {
             "free-play LCO onset", "free-play LCO region end", "free-play LCO amplitude bound", "free-play fundamental", "harmonics",
             "bilinear LCO onset", "bilinear LCO end", "bilinear peak amplitude", "cubic hardening: time to the LCO", "cubic hardening LCO amplitude",
             "softening: LCO branch", "softening: two coexisting branches", "third-order aero: amplitude versus speed", "onset shift with third-order aero",
-            "sensitivity (cubic)", "sensitivity (freeplay)", "sensitivity (bilinear)",
+            "sensitivity (cubic)", "sensitivity (freeplay)", "sensitivity (bilinear)", "cubic hardening LCO onset, hot and cold",
         ] {
             assert!(md.contains(item), "report lacks {item}");
         }
@@ -424,6 +499,6 @@ mod tests {
         assert!(t.bilinear_amplitude_proportional_to_delta, "bilinear amplitude proportional to delta");
         assert!(t.softening_amplitude_grows_with_speed, "softening amplitude grows with speed");
         assert!(t.cubic_lco_later_than_linear_settles, "cubic hardening reaches its LCO later than linear settles");
-        assert!(report.figures.len() >= 12);
+        assert!(report.figures.len() >= 17, "{} figures", report.figures.len());
     }
 }
