@@ -79,14 +79,15 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// A tick label with as many digits as the axis span needs; scientific notation for very
 /// small or very large spans.
 pub fn tick_label(v: f64, span: f64) -> String {
-    if v == 0.0 {
+    // A tick a rounding error away from zero is zero.
+    if v == 0.0 || v.abs() < 1e-9 * span.abs() {
         return "0".into();
     }
     let mag = v.abs().max(span.abs());
     if !(1e-3..1e6).contains(&mag) {
         return format!("{v:.2e}");
     }
-    let decimals = (-(span.abs() / 5.0).log10().floor()).clamp(0.0, 6.0) as usize;
+    let decimals = (-(span.abs() / 20.0).log10().floor()).clamp(0.0, 6.0) as usize;
     format!("{v:.decimals$}")
 }
 
