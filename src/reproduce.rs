@@ -104,6 +104,15 @@ impl Ctx<'_> {
         sweep::execute(plan, self.gpu, None, |_, _| {})
     }
 
+    /// The same sweep hot (as configured) and cold (no heating) over `cold_speeds_m_s`.
+    fn hot_and_cold(&mut self, config: &WingConfig, cold_speeds_m_s: (f64, f64)) -> Result<(SweepRun, SweepRun)> {
+        let hot = self.sweep(config.clone())?;
+        let mut cold = config.clone();
+        cold.thermal.field = FieldName::None;
+        (cold.sweep.speed_from_m_s, cold.sweep.speed_to_m_s) = cold_speeds_m_s;
+        Ok((hot, self.sweep(cold)?))
+    }
+
     fn seconds(&self, full: f64) -> f64 {
         if self.quick { full * 0.3 } else { full }
     }
@@ -121,6 +130,23 @@ fn simulate(config: &WingConfig, u: f64, x0: [f64; 6], duration_s: f64, transien
     let mut beta = Vec::with_capacity(red.total_steps() as usize + 1);
     let run = run_reference(&c, x0, &red, &DopriOptions::default(), |_, t, x| beta.push((t, x[2])))?;
     Ok((run.summary, beta))
+}
+
+/// At most ~4000 evenly spaced points of a long series, for plotting.
+fn thin(v: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    v.iter().step_by((v.len() / 4000).max(1)).copied().collect()
+}
+
+/// beta versus time, one line per (label, samples).
+fn beta_time_panel(title: &str, lines: &[(&str, &[(f64, f64)])]) -> Panel {
+    Panel {
+        title: title.into(),
+        x_label: "Time (s)".into(),
+        y_label: "beta (rad)".into(),
+        series: lines.iter().enumerate().map(|(k, (label, b))| Series { label: (*label).into(), points: thin(b), mark: Mark::Line, colour: Some(k) }).collect(),
+        markers_x: vec![],
+        reference_y: None,
+    }
 }
 
 /// The record-window states of a reference run, at most `keep` of them evenly spaced.
@@ -255,18 +281,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let ratio = |s: &TrajectorySummary| s.beta_late_amplitude_rad / s.beta_early_amplitude_rad;
     rows.push(row("7", "hot structure at its flutter speed", "neutral oscillation", format!("{} (late/early amplitude {:.3})", hot7.class.as_str(), ratio(&hot7)), "-".into(), "at the located crossing the flutter mode has zero damping"));
     rows.push(row("7", "cold structure at the hot flutter speed", "decays", format!("{} (late/early amplitude {:.3})", cold7.class.as_str(), ratio(&cold7)), "-".into(), "the cold flutter speed is 256 m/s higher"));
-    let thin = |v: &[(f64, f64)]| v.iter().step_by((v.len() / 4000).max(1)).copied().collect::<Vec<_>>();
-    figures.push(("fig07_linear_response.png".into(), plot::render_panels(&format!("Fig 7: linear response at {u7:.1} m/s"), &[Panel { title: "beta, hot and cold".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "hot (spike1)".into(), points: thin(&hot_beta), mark: Mark::Line, colour: Some(1) }, Series { label: "cold".into(), points: thin(&cold_beta), mark: Mark::Line, colour: Some(0) }], markers_x: vec![], reference_y: None }], 1100, 450)?));
+    figures.push(("fig07_linear_response.png".into(), plot::render_panels(&format!("Fig 7: linear response at {u7:.1} m/s"), &[beta_time_panel("beta, hot and cold", &[("hot (spike1)", &hot_beta), ("cold", &cold_beta)])], 1100, 450)?));
 
     // Fig 9: free-play bifurcation, hot and cold.
     (cx.log)("Fig 9: free-play bifurcation");
     let c9 = paper_config("fig09_freeplay_bifurcation")?;
-    let hot9 = cx.sweep(c9.clone())?;
-    let mut c9c = c9.clone();
-    c9c.thermal.field = FieldName::None;
-    c9c.sweep.speed_from_m_s = 2140.0;
-    c9c.sweep.speed_to_m_s = 2400.0;
-    let cold9 = cx.sweep(c9c)?;
+    let (hot9, cold9) = cx.hot_and_cold(&c9, (2140.0, 2400.0))?;
     let (on_h, end_h) = lco_band(&hot9, 0);
     let (on_c, end_c) = lco_band(&cold9, 0);
     let bound = hot9.summaries.iter().filter(|s| s.class == Class::Lco).map(|s| s.q_max_rad[2]).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
@@ -291,7 +311,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("10-12", "free-play fundamental (hot)", "49.4-49.6 Hz", format!("{} at {u10:.0} m/s ({})", opt(s10.fundamental_hz, "Hz"), s10.class.as_str()), s10.fundamental_hz.map(|f| format!("{:+.2} Hz", f - 49.5)).unwrap_or_else(|| "-".into()), "run where our LCO region sits (our onset is later), so at 1920 m/s + the onset shift"));
     rows.push(row("10-12", "harmonics", "odd: ~150, 250, 350, 450 Hz", pk.iter().map(|f| format!("{f:.0}")).collect::<Vec<_>>().join(", ") + " Hz", "-".into(), "a symmetric clipped oscillation has odd harmonics only"));
     figures.push(("fig10_12_freeplay_response.png".into(), plot::render_panels(&format!("Figs 10-12: hot free-play at {u10:.0} m/s"), &[
-        Panel { title: "beta versus time".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "beta".into(), points: thin(&beta10), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None },
+        beta_time_panel("beta versus time", &[("beta", &beta10)]),
         Panel { title: "spectrum of beta (record window)".into(), x_label: "Frequency (Hz)".into(), y_label: "log10 amplitude (rad)".into(), series: vec![Series { label: "beta".into(), points: spec.iter().skip(1).filter(|p| p.frequency_hz < 600.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10())).collect(), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None },
     ], 1100, 420)?));
 
@@ -335,7 +355,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("15", "cubic hardening: time to the LCO", "~220 s", opt(t_lco, "s"), diff(t_lco, 220.0, "s"), "K_c is not given; growth time depends on the speed above flutter and beta0"));
     rows.push(row("15", "linear settling time", "within 50 s", opt(t_settle, "s"), "-".into(), "cold linear structure at the same speed, beta within 5 % of beta0"));
     rows.push(row("15-16", "cubic hardening LCO amplitude", "~1 rad", format!("{amp15:.3} rad ({})", s15.class.as_str()), format!("{:+.0} %", (amp15 - 1.0) * 100.0), "K_c = 4e5 N m/rad^3 chosen for ~1 rad (configs/paper/fig15_16_cubic_hardening.toml)"));
-    figures.push(("fig15_cubic_hardening_response.png".into(), plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[Panel { title: "beta".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "hardening".into(), points: thin(&beta15), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None }], 1100, 450)?));
+    figures.push(("fig15_cubic_hardening_response.png".into(), plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450)?));
 
     // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
     let mut c16 = c15.clone();
@@ -348,12 +368,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     c16.sweep.transient_s = if quick { 20.0 } else { 60.0 };
     c16.sweep.duration_s = c16.sweep.transient_s + 2.0;
     c16.sweep.density_beta_limit_rad = 1.5;
-    let hot16 = cx.sweep(c16.clone())?;
-    let mut c16c = c16.clone();
-    c16c.thermal.field = FieldName::None;
-    c16c.sweep.speed_from_m_s = 2140.0;
-    c16c.sweep.speed_to_m_s = 2260.0;
-    let cold16 = cx.sweep(c16c)?;
+    let (hot16, cold16) = cx.hot_and_cold(&c16, (2140.0, 2260.0))?;
     let (on16h, _) = lco_band(&hot16, 0);
     let (on16c, _) = lco_band(&cold16, 0);
     rows.push(row("16", "cubic hardening LCO onset, hot and cold", "hot below cold (heat lowers the boundary)", format!("{} hot, {} cold", opt(on16h, "m/s"), opt(on16c, "m/s")), on16h.zip(on16c).map(|(h, c)| format!("{:+.1} m/s", h - c)).unwrap_or_else(|| "-".into()), "the hardening LCO starts at each structure's linear flutter speed"));
@@ -373,7 +388,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     for u in [2015.0, 2013.0] {
         let d = cx.seconds(10.0);
         let (_, b) = simulate(&soft.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
-        resp18.push(Panel { title: format!("{u:.0} m/s"), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "beta".into(), points: thin(&b), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None });
+        resp18.push(beta_time_panel(&format!("{u:.0} m/s"), &[("beta", &b)]));
     }
     figures.push(("fig18_softening_response.png".into(), plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380)?));
 
@@ -387,7 +402,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     {
         let d = cx.seconds(10.0);
         let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
-        figures.push(("fig21_third_order_response.png".into(), plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[Panel { title: "beta".into(), x_label: "Time (s)".into(), y_label: "beta (rad)".into(), series: vec![Series { label: "beta".into(), points: thin(&b), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None }], 1100, 420)?));
+        figures.push(("fig21_third_order_response.png".into(), plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420)?));
     }
 
     // Fig 22: third-order aero with free-play.
