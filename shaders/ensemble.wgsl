@@ -7,8 +7,19 @@
 // and rounded to f32 once; the shader only evaluates them. Simulated time is always the
 // step index times dt, never a running sum.
 //
-// Every loop is bounded: the step loop by `params.steps` (a uniform), the quadrature loop
-// by the constant GAUSS_POINTS; so the module may be created without loop bounding.
+// The hinge law, the aerodynamic order and the optional outputs (traces, density) are
+// pipeline-overridable constants, so each pipeline holds only the code its instances run:
+// a software rasteriser such as lavapipe executes both sides of every branch under a lane
+// mask, so a branch that no lane takes still costs its whole body there.
+//
+// The step loop is split into segments (transient, early record window, late record
+// window, each cut at the sum-of-squares flush boundaries). Every lane of a dispatch
+// shares the segment boundaries, since they come from the uniform params, so no lane
+// waits on another; and the per-step work is only what that segment needs.
+//
+// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform),
+// the segment loop advances at least one step per pass, and the quadrature loop runs the
+// constant GAUSS_POINTS; so the module may be created without loop bounding.
 
 const WORKGROUP_SIZE: u32 = 64u;
 const GAUSS_POINTS: u32 = 18u;
@@ -18,6 +29,12 @@ const HINGE_FREEPLAY_STANDARD: u32 = 1u;
 const HINGE_FREEPLAY_AS_PRINTED: u32 = 2u;
 const HINGE_BILINEAR: u32 = 3u;
 const HINGE_CUBIC: u32 = 4u;
+
+// Set per pipeline by the engine (src/gpu/ensemble.rs, `KernelVariant`).
+override HINGE_KIND: u32 = HINGE_FREEPLAY_STANDARD;
+override AERO_ORDER: u32 = 1u;
+override TRACES: bool = false;
+override DENSITY: bool = false;
 
 const CLASS_DECAY: u32 = 0u;
 const CLASS_LCO: u32 = 1u;
@@ -37,7 +54,8 @@ struct Coefficients {
     hinge_params: vec4<f32>,
     // x: signed cubic hinge coefficient (N m/rad^3), y: cubic pressure coefficient c3.
     extra: vec4<f32>,
-    // x: hinge law code, y: aerodynamic order (1 or 3).
+    // x: hinge law code, y: aerodynamic order (1 or 3); the engine picks the pipeline
+    // whose HINGE_KIND and AERO_ORDER equal these, so the shader does not read them.
     modes: vec4<u32>,
     // Per Gauss point: y, x - x_f, ctrl, (x - x_h) ctrl.
     gauss_downwash: array<vec4<f32>, 18>,
@@ -79,7 +97,7 @@ struct Instance {
     sumsq_block: vec4<f32>,
     // early min, early max, late min, late max of beta
     windows: vec4<f32>,
-    // first and last level-crossing time (s)
+    // first and last level-crossing time (s), unused, unused
     crossing: vec4<f32>,
     // coefficient index, diverged step (0 = none), Poincare count, crossing count
     counters: vec4<u32>,
@@ -96,45 +114,66 @@ struct Instance {
 // Decimated trajectories of the traced instances: per sample (q, t) then (v, 0).
 @group(0) @binding(5) var<storage, read_write> traces: array<vec4<f32>>;
 
-// This invocation's coefficient block, loaded once per dispatch.
+// This invocation's coefficient block and state, in registers for the whole dispatch.
 var<private> c: Coefficients;
+var<private> dt: f32;
+var<private> q: vec3<f32>;
+var<private> v: vec3<f32>;
+var<private> qn: vec3<f32>;
+var<private> vn: vec3<f32>;
+var<private> q_min: vec3<f32>;
+var<private> q_max: vec3<f32>;
+var<private> sumsq: vec3<f32>;
+var<private> sumsq_block: vec3<f32>;
+var<private> windows: vec4<f32>;
+var<private> crossing: vec2<f32>;
+var<private> counters: vec4<u32>;
+// Level crossings of this dispatch, kept as (step, numerator, denominator) and turned into
+// times once at its end: the same operations as at the crossing, without a division in
+// every step (a masked division is paid by every lane on every step on a CPU rasteriser).
+var<private> first_cross: vec3<f32>;
+var<private> first_cross_step: u32;
+var<private> last_cross: vec3<f32>;
+var<private> last_cross_step: u32;
+var<private> index: u32;
+var<private> density_row: u32;
+var<private> trace_slot: u32;
 
 fn hinge_moment(beta: f32) -> f32 {
-    let kind = c.modes.x;
     let d = c.hinge_params.x;
-    if (kind == HINGE_CUBIC) {
+    if (HINGE_KIND == HINGE_CUBIC) {
         return c.hinge_params.y * beta + c.extra.x * beta * beta * beta;
     }
-    if (kind == HINGE_LINEAR) {
+    if (HINGE_KIND == HINGE_LINEAR) {
         return c.hinge_params.y * beta;
     }
     // Region: +1 above delta, -1 below -delta, 0 inside (selects, no divergent branches).
     let s = select(0.0, 1.0, beta > d) - select(0.0, 1.0, beta < -d);
     let outside = s != 0.0;
-    if (kind == HINGE_BILINEAR) {
+    if (HINGE_KIND == HINGE_BILINEAR) {
         return select(c.hinge_params.w * beta, c.hinge_params.z * beta + s * (c.hinge_params.w - c.hinge_params.z) * d, outside);
     }
-    if (kind == HINGE_FREEPLAY_AS_PRINTED) {
+    if (HINGE_KIND == HINGE_FREEPLAY_AS_PRINTED) {
         return select(0.0, c.hinge_params.z * (beta + s * d), outside);
     }
     return select(0.0, c.hinge_params.z * (beta - s * d), outside);
 }
 
-fn acceleration(q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
-    let m = hinge_moment(q.z);
+fn acceleration(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
+    let m = hinge_moment(x.z);
     var aero3 = vec3<f32>(0.0, 0.0, 0.0);
-    if (c.modes.y == 3u) {
+    if (AERO_ORDER == 3u) {
         let u = c.hinge_vector.w;
         let c3 = c.extra.y;
         for (var p = 0u; p < GAUSS_POINTS; p = p + 1u) {
             let d = c.gauss_downwash[p];
-            let w = u * (q.y + d.z * q.z) + d.x * v.x + d.y * v.y + d.w * v.z;
+            let w = u * (x.y + d.z * x.z) + d.x * y.x + d.y * y.y + d.w * y.z;
             let w3 = w * w * w;
             aero3 = aero3 - c3 * w3 * c.gauss_force[p].xyz;
         }
     }
-    let stiff = c.stiffness[0].xyz * q.x + c.stiffness[1].xyz * q.y + c.stiffness[2].xyz * q.z;
-    let damp = c.damping[0].xyz * v.x + c.damping[1].xyz * v.y + c.damping[2].xyz * v.z;
+    let stiff = c.stiffness[0].xyz * x.x + c.stiffness[1].xyz * x.y + c.stiffness[2].xyz * x.z;
+    let damp = c.damping[0].xyz * y.x + c.damping[1].xyz * y.y + c.damping[2].xyz * y.z;
     return aero3 - stiff - damp - c.hinge_vector.xyz * m;
 }
 
@@ -142,6 +181,30 @@ fn acceleration(q: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
 fn non_finite(x: vec3<f32>) -> bool {
     let e = vec3<u32>(0x7f800000u);
     return any((bitcast<vec3<u32>>(x) & e) == e);
+}
+
+// One RK4 step (as rk4_step) from (q, v) into (qn, vn); step n is the 1-based index of the
+// step. False, with the step recorded, when the new state is not finite or beyond the bound.
+fn advance(n: u32) -> bool {
+    let half = dt * 0.5;
+    let sixth = dt / 6.0;
+    let a1 = acceleration(q, v);
+    let q2 = q + half * v;
+    let v2 = v + half * a1;
+    let a2 = acceleration(q2, v2);
+    let q3 = q + half * v2;
+    let v3 = v + half * a2;
+    let a3 = acceleration(q3, v3);
+    let q4 = q + dt * v3;
+    let v4 = v + dt * a3;
+    let a4 = acceleration(q4, v4);
+    qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
+    vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
+    if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
+        counters.y = n;
+        return false;
+    }
+    return true;
 }
 
 fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
@@ -152,6 +215,110 @@ fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
     let h01 = 3.0 * s2 - 2.0 * s3;
     let h11 = s3 - s2;
     return h00 * y0 + h10 * m0 + h01 * y1 + h11 * m1;
+}
+
+// The reductions every recorded step makes: bounds, sums of squares, and the Poincare
+// section beta_dot = 0 (maxima and minima of beta, interpolated within the step).
+fn record(n: u32) {
+    q_min = min(q_min, qn);
+    q_max = max(q_max, qn);
+    sumsq_block = sumsq_block + qn * qn;
+    let v0 = v.z;
+    let v1 = vn.z;
+    let turned_down = v0 > 0.0 && v1 <= 0.0;
+    let turned_up = v0 < 0.0 && v1 >= 0.0;
+    if (turned_down || turned_up) {
+        let s = v0 / (v0 - v1);
+        let value = hermite(q.z, v0 * dt, qn.z, v1 * dt, s);
+        let t = (f32(n - 1u) + s) * dt;
+        let capacity = params.poincare_capacity;
+        if (capacity > 0u) {
+            let slot = counters.z % capacity;
+            var tt = t;
+            if (!turned_down) {
+                tt = -t;
+            }
+            poincare[index * capacity + slot] = vec2<f32>(tt, value);
+        }
+        counters.z = counters.z + 1u;
+        if (DENSITY) {
+            let bins = params.density_beta_bins;
+            let bin = (value - params.density_beta_lo) * params.density_beta_scale;
+            if (bin >= 0.0 && bin < f32(bins)) {
+                atomicAdd(&density[density_row * bins + u32(bin)], 1u);
+            }
+        }
+    }
+}
+
+fn trace(n: u32) {
+    if (TRACES) {
+        if (trace_slot != 0u && n % params.trace_every == 0u) {
+            let sample = n / params.trace_every;
+            if (sample < params.trace_len) {
+                let at = 2u * ((trace_slot - 1u) * params.trace_len + sample);
+                traces[at] = vec4<f32>(qn, f32(n) * dt);
+                traces[at + 1u] = vec4<f32>(vn, 0.0);
+            }
+        }
+    }
+}
+
+// Steps `first + 1 ..= last`, all in the transient.
+fn transient_segment(first: u32, last: u32) {
+    for (var n = first + 1u; n <= last; n = n + 1u) {
+        if (!advance(n)) {
+            break;
+        }
+        trace(n);
+        q = qn;
+        v = vn;
+    }
+}
+
+// Steps `first + 1 ..= last`, all in the first half of the record window.
+fn early_segment(first: u32, last: u32) {
+    for (var n = first + 1u; n <= last; n = n + 1u) {
+        if (!advance(n)) {
+            break;
+        }
+        record(n);
+        windows.x = min(windows.x, qn.z);
+        windows.y = max(windows.y, qn.z);
+        trace(n);
+        q = qn;
+        v = vn;
+    }
+}
+
+// Steps `first + 1 ..= last`, all in the second half of the record window, where the upward
+// crossings of the early window's mid level are counted (the early window is complete).
+fn late_segment(first: u32, last: u32) {
+    let level = (windows.x + windows.y) / 2.0;
+    for (var n = first + 1u; n <= last; n = n + 1u) {
+        if (!advance(n)) {
+            break;
+        }
+        record(n);
+        windows.z = min(windows.z, qn.z);
+        windows.w = max(windows.w, qn.z);
+        let crossed = q.z < level && qn.z >= level;
+        let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
+        let first = crossed && counters.w == 0u;
+        first_cross = select(first_cross, at, first);
+        first_cross_step = select(first_cross_step, n, first);
+        last_cross = select(last_cross, at, crossed);
+        last_cross_step = select(last_cross_step, n, crossed);
+        counters.w = counters.w + select(0u, 1u, crossed);
+        trace(n);
+        q = qn;
+        v = vn;
+    }
+}
+
+fn crossing_time(at: vec3<f32>) -> f32 {
+    let s = at.y / at.z;
+    return (at.x + s) * dt;
 }
 
 fn classify(st: Instance) -> u32 {
@@ -174,7 +341,7 @@ fn classify(st: Instance) -> u32 {
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let index = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+    index = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
     if (index >= params.n_instances) {
         return;
     }
@@ -183,111 +350,55 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return; // diverged earlier: frozen
     }
     c = coefficients[st.counters.x];
-    let dt = params.dt;
-    let half = dt * 0.5;
-    let sixth = dt / 6.0;
-    // Everything the step loop touches lives in registers until the loop ends.
+    dt = params.dt;
+    density_row = st.extra.x;
+    trace_slot = st.extra.z;
+    q = st.q.xyz;
+    v = st.v.xyz;
+    q_min = st.q_min.xyz;
+    q_max = st.q_max.xyz;
+    sumsq = st.sumsq.xyz;
+    sumsq_block = st.sumsq_block.xyz;
+    windows = st.windows;
+    crossing = st.crossing.xy;
+    counters = st.counters;
+    first_cross_step = 0u;
+    last_cross_step = 0u;
     let transient = params.transient_steps;
     let half_record = params.record_steps / 2u;
     let flush = params.flush_interval;
-    let capacity = params.poincare_capacity;
-    let bins = params.density_beta_bins;
-    let bound = params.divergence_bound;
-    let trace_slot = st.extra.z;
-    var q = st.q.xyz;
-    var v = st.v.xyz;
-    var q_min = st.q_min.xyz;
-    var q_max = st.q_max.xyz;
-    var sumsq = st.sumsq.xyz;
-    var sumsq_block = st.sumsq_block.xyz;
-    var windows = st.windows;
-    var crossing = st.crossing.xy;
-    var counters = st.counters;
-    for (var k = 0u; k < params.steps; k = k + 1u) {
-        let n = params.step_offset + k + 1u;
-        // RK4, as rk4_step.
-        let a1 = acceleration(q, v);
-        let q2 = q + half * v;
-        let v2 = v + half * a1;
-        let a2 = acceleration(q2, v2);
-        let q3 = q + half * v2;
-        let v3 = v + half * a2;
-        let a3 = acceleration(q3, v3);
-        let q4 = q + dt * v3;
-        let v4 = v + dt * a3;
-        let a4 = acceleration(q4, v4);
-        let qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
-        let vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
-        if (non_finite(qn) || non_finite(vn) || abs(qn.z) > bound) {
-            counters.y = n;
+    let end = params.step_offset + params.steps;
+    var done = params.step_offset;
+    // Each pass ends a segment strictly after `done` (see the bounds argument at the top).
+    loop {
+        if (done >= end || counters.y != 0u) {
             break;
         }
-        if (n > transient) {
-            let kk = n - transient;
-            q_min = min(q_min, qn);
-            q_max = max(q_max, qn);
-            sumsq_block = sumsq_block + qn * qn;
-            if (kk % flush == 0u) {
+        if (done < transient) {
+            let to = min(end, transient);
+            transient_segment(done, to);
+            done = to;
+        } else {
+            let kk = done - transient;
+            var to = min(end, transient + (kk / flush + 1u) * flush);
+            if (kk < half_record) {
+                to = min(to, transient + half_record);
+                early_segment(done, to);
+            } else {
+                late_segment(done, to);
+            }
+            done = to;
+            if (counters.y == 0u && (done - transient) % flush == 0u) {
                 sumsq = sumsq + sumsq_block;
                 sumsq_block = vec3<f32>(0.0);
             }
-            let beta = qn.z;
-            let early = kk <= half_record;
-            if (early) {
-                windows.x = min(windows.x, beta);
-                windows.y = max(windows.y, beta);
-            } else {
-                windows.z = min(windows.z, beta);
-                windows.w = max(windows.w, beta);
-            }
-            let b0 = q.z;
-            let v0 = v.z;
-            let v1 = vn.z;
-            let turned_down = v0 > 0.0 && v1 <= 0.0;
-            let turned_up = v0 < 0.0 && v1 >= 0.0;
-            if (turned_down || turned_up) {
-                let s = v0 / (v0 - v1);
-                let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
-                let t = (f32(n - 1u) + s) * dt;
-                if (capacity > 0u) {
-                    let slot = counters.z % capacity;
-                    var tt = t;
-                    if (!turned_down) {
-                        tt = -t;
-                    }
-                    poincare[index * capacity + slot] = vec2<f32>(tt, value);
-                }
-                counters.z = counters.z + 1u;
-                if (bins > 0u) {
-                    let bin = (value - params.density_beta_lo) * params.density_beta_scale;
-                    if (bin >= 0.0 && bin < f32(bins)) {
-                        atomicAdd(&density[st.extra.x * bins + u32(bin)], 1u);
-                    }
-                }
-            }
-            if (!early) {
-                let level = (windows.x + windows.y) / 2.0;
-                if (b0 < level && beta >= level) {
-                    let s = (level - b0) / (beta - b0);
-                    let t = (f32(n - 1u) + s) * dt;
-                    if (counters.w == 0u) {
-                        crossing.x = t;
-                    }
-                    crossing.y = t;
-                    counters.w = counters.w + 1u;
-                }
-            }
         }
-        if (trace_slot != 0u && n % params.trace_every == 0u) {
-            let sample = n / params.trace_every;
-            if (sample < params.trace_len) {
-                let at = 2u * ((trace_slot - 1u) * params.trace_len + sample);
-                traces[at] = vec4<f32>(qn, f32(n) * dt);
-                traces[at + 1u] = vec4<f32>(vn, 0.0);
-            }
-        }
-        q = qn;
-        v = vn;
+    }
+    if (first_cross_step != 0u) {
+        crossing.x = crossing_time(first_cross);
+    }
+    if (last_cross_step != 0u) {
+        crossing.y = crossing_time(last_cross);
     }
     st.q = vec4<f32>(q, 0.0);
     st.v = vec4<f32>(v, 0.0);

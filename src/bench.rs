@@ -172,13 +172,18 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     let blocks = case_blocks(order)?;
     let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
     let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
+    // Warm-up: each case runs its own pipeline variant, which wgpu builds on first use and
+    // drivers compile lazily (lavapipe at the first dispatch); a one-time cost, not timed.
+    let warm_inst = instances(64, blocks.len());
+    let warm_red = ReducerOptions::from_durations(opts.dt_s, 2.0 * opts.dt_s, 2.0 * opts.dt_s, 16);
+    engine.run(ctx, &EnsembleSpec { coefficients: &blocks, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 }, |_, _| {})?;
     let mut gpu = Vec::new();
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
         let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
         let t = Instant::now();
         let out = engine.run(ctx, &spec, |_, _| {})?;
-        let summaries: Vec<_> = out.raw.into_iter().map(|r| r.classify(&reducer.thresholds)).collect();
+        let summaries: Vec<_> = out.raw.into_par_iter().map(|r| r.classify(&reducer.thresholds)).collect();
         let end_to_end_s = t.elapsed().as_secs_f64();
         std::hint::black_box(&summaries);
         let work = n as f64 * reducer.total_steps() as f64;
@@ -238,11 +243,6 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         return Err(Error::invalid("steps", "at least 4 steps"));
     }
     let engine = EnsembleEngine::new(ctx)?;
-    // Warm-up: drivers compile pipelines lazily (lavapipe at the first dispatch).
-    let warm = case_blocks(1)?;
-    let warm_inst = instances(64, warm.len());
-    let warm_red = ReducerOptions::from_durations(opts.dt_s, 2.0 * opts.dt_s, 2.0 * opts.dt_s, 16);
-    engine.run(ctx, &EnsembleSpec { coefficients: &warm, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 }, |_, _| {})?;
     let probe = fma_probe(ctx)?;
     log(&format!("FMA probe on {}: {probe:.3e} FLOP/s", ctx.summary.name));
     let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;

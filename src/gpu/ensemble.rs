@@ -3,12 +3,18 @@
 //! (desktop drivers kill long dispatches), and reads back only the reductions (and the
 //! bifurcation density, accumulated on the GPU with atomics).
 //!
-//! Instances are split into batches that fit the adapter's storage-binding and buffer
-//! limits; each batch's dispatches read their step window from one uniform buffer at
-//! dynamic offsets, so a whole group of dispatches goes in one submission.
+//! Instances are grouped by kernel variant (hinge law, aerodynamic order, traced or not:
+//! one pipeline each, specialised through WGSL override constants) and split into batches
+//! that fit the adapter's storage-binding and buffer limits; each batch's dispatches read
+//! their step window from one uniform buffer at dynamic offsets, so a whole group of
+//! dispatches goes in one submission. Traced instances run in their own batches, so the
+//! trace stores cost nothing to the rest.
 
+use std::collections::HashMap;
+use std::sync::Mutex;
 use std::time::Instant;
 
+use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
@@ -85,10 +91,43 @@ pub struct EnsembleOutput {
     pub timing: EnsembleTiming,
 }
 
-/// The compiled kernel and its bind-group layout, built once per context.
+/// What a pipeline is specialised for: the values of the override constants of
+/// `shaders/ensemble.wgsl`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct KernelVariant {
+    /// `HINGE_KIND`: one of `model::rhs::hinge_code`.
+    pub hinge_kind: u32,
+    /// `AERO_ORDER`: 1 or 3.
+    pub aero_order: u32,
+    /// `TRACES`: the batch holds traced instances.
+    pub traces: bool,
+    /// `DENSITY`: the run accumulates the bifurcation density.
+    pub density: bool,
+}
+
+impl KernelVariant {
+    /// The variant an instance of coefficient block `c` needs.
+    pub fn for_block(c: &RhsCoefficients<f64>, traced: bool, density: bool) -> Self {
+        KernelVariant { hinge_kind: c.hinge.kind, aero_order: c.aero_order, traces: traced, density }
+    }
+
+    fn constants(&self) -> [(&'static str, f64); 4] {
+        [
+            ("HINGE_KIND", f64::from(self.hinge_kind)),
+            ("AERO_ORDER", f64::from(self.aero_order)),
+            ("TRACES", if self.traces { 1.0 } else { 0.0 }),
+            ("DENSITY", if self.density { 1.0 } else { 0.0 }),
+        ]
+    }
+}
+
+/// The compiled kernel module, its bind-group layout, and one pipeline per variant used so
+/// far (built on first use: compiling a variant costs a fraction of a second on lavapipe).
 pub struct EnsembleEngine {
-    pipeline: wgpu::ComputePipeline,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
+    pipelines: Mutex<HashMap<KernelVariant, wgpu::ComputePipeline>>,
 }
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
@@ -112,9 +151,10 @@ impl EnsembleEngine {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut checks = wgpu::ShaderRuntimeChecks::checked();
         checks.force_loop_bounding = false;
-        // SAFETY: every loop in ensemble.wgsl has a finite bound (`params.steps`, a
-        // uniform, and the constant GAUSS_POINTS), which is what dropping the forced
-        // loop bounding requires; bounds checks are kept.
+        // SAFETY: every loop in ensemble.wgsl has a finite bound (each segment loop runs
+        // at most `params.steps` steps, a uniform, the segment loop advances at least one
+        // step per pass, and the quadrature loop runs the constant GAUSS_POINTS), which is
+        // what dropping the forced loop bounding requires; bounds checks are kept.
         let module = unsafe {
             device.create_shader_module_trusted(
                 wgpu::ShaderModuleDescriptor { label: Some("ensemble.wgsl"), source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()) },
@@ -146,18 +186,36 @@ impl EnsembleEngine {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("ensemble"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
-        Ok(EnsembleEngine { pipeline, layout })
+        let engine = EnsembleEngine { module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
+        // The common variant is compiled now, so a broken shader fails here, before any work.
+        engine.pipeline(ctx, KernelVariant { hinge_kind: crate::model::rhs::hinge_code::FREEPLAY_STANDARD, aero_order: 1, traces: false, density: false })?;
+        Ok(engine)
+    }
+
+    /// The pipeline of `variant`, compiled on first use.
+    pub fn pipeline(&self, ctx: &GpuContext, variant: KernelVariant) -> Result<wgpu::ComputePipeline> {
+        let mut cache = self.pipelines.lock().map_err(|_| Error::Gpu("ensemble pipeline cache poisoned".into()))?;
+        if let Some(p) = cache.get(&variant) {
+            return Ok(p.clone());
+        }
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let constants = variant.constants();
+        let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("ensemble"),
+            layout: Some(&self.pipeline_layout),
+            module: &self.module,
+            entry_point: Some("main"),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("ensemble pipeline {variant:?} rejected: {e}")));
+        }
+        cache.insert(variant, pipeline.clone());
+        Ok(pipeline)
     }
 
     /// The largest batch the adapter's limits allow.
@@ -231,11 +289,30 @@ impl EnsembleEngine {
         let mut out = EnsembleOutput { raw: Vec::with_capacity(spec.instances.len()), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
-        for chunk in spec.instances.chunks(batch) {
+        if let Some(bad) = spec.instances.iter().find(|i| i.coefficient_index as usize >= spec.coefficients.len()) {
+            return Err(Error::invalid("sweep", format!("instance refers to coefficient block {} of {}", bad.coefficient_index, spec.coefficients.len())));
+        }
+        // Instances grouped by variant, in their original order within a group; results go
+        // back to their original positions.
+        let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
+        for (i, inst) in spec.instances.iter().enumerate() {
+            let v = KernelVariant::for_block(&spec.coefficients[inst.coefficient_index as usize], inst.trace_slot.is_some(), spec.density.is_some());
+            match groups.iter_mut().find(|g| g.0 == v) {
+                Some(g) => g.1.push(i),
+                None => groups.push((v, vec![i])),
+            }
+        }
+        let mut results: Vec<(usize, RawSummary, u32, [f32; 6])> = Vec::with_capacity(spec.instances.len());
+        let batches: Vec<(KernelVariant, &[usize])> = groups.iter().flat_map(|(v, idx)| idx.chunks(batch).map(move |c| (*v, c))).collect();
+        for (variant, chunk) in batches {
+            let pipeline = self.pipeline(ctx, variant)?;
             let n = chunk.len() as u32;
             let states: Vec<GpuInstance> = chunk
                 .iter()
-                .map(|i| GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot))
+                .map(|&j| {
+                    let i = &spec.instances[j];
+                    GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot)
+                })
                 .collect();
             let state_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("instances"),
@@ -309,7 +386,7 @@ impl EnsembleEngine {
                         end_of_pass_write_index: Some(2 * s + 1),
                     });
                     let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("ensemble"), timestamp_writes });
-                    pass.set_pipeline(&self.pipeline);
+                    pass.set_pipeline(&pipeline);
                     let first = s * per_submission;
                     let last = ((s + 1) * per_submission).min(dispatches);
                     for d in first..last {
@@ -354,12 +431,24 @@ impl EnsembleEngine {
                     timing.kernel_s += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-9;
                 }
             }
-            for (j, st) in states.iter().enumerate() {
-                out.raw.push(decode(st, &ring[j * k.max(1)..(j + 1) * k.max(1)], r));
-                out.gpu_class.push(st.extra[1]);
-                out.final_states.push([st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]);
-            }
+            let kk = k.max(1);
+            let decoded: Vec<_> = states
+                .par_iter()
+                .zip(ring.par_chunks(kk))
+                .zip(chunk.par_iter())
+                .map(|((st, ring), &j)| (j, decode(st, ring, r), st.extra[1], [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]))
+                .collect();
+            results.extend(decoded);
             timing.batches += 1;
+        }
+        if groups.len() > 1 {
+            results.sort_unstable_by_key(|r| r.0);
+        }
+        debug_assert!(results.iter().enumerate().all(|(i, r)| r.0 == i));
+        for (_, summary, class, state) in results {
+            out.raw.push(summary);
+            out.gpu_class.push(class);
+            out.final_states.push(state);
         }
         if spec.density.is_some() {
             let bytes = (density_len * 4) as u64;
@@ -498,6 +587,7 @@ mod tests {
         let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
         let mut density = vec![0u32; c.len() * 64];
+        let mut with_crossings = 0;
         for (i, inst) in inst.iter().enumerate() {
             let block = c[inst.coefficient_index as usize].cast::<f32>();
             let row = &mut density[inst.density_row as usize * 64..][..64];
@@ -509,9 +599,24 @@ mod tests {
             let (gr, mr) = (&out.raw[i], &raw);
             assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
             assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i} Poincare count");
+            let close = |a: f64, b: f64, what: &str| assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}");
+            for (what, a, b) in [("early window", gr.early, mr.early), ("late window", gr.late, mr.late)] {
+                close(a.0, b.0, what);
+                close(a.1, b.1, what);
+            }
+            for j in 0..3 {
+                close(gr.q_rms_rad[j], mr.q_rms_rad[j], "rms");
+            }
+            assert_eq!(gr.crossings.0, mr.crossings.0, "instance {i} level crossings");
+            if mr.crossings.0 > 0 {
+                with_crossings += 1;
+                close(gr.crossings.1, mr.crossings.1, "first crossing");
+                close(gr.crossings.2, mr.crossings.2, "last crossing");
+            }
             let class = raw.clone().classify(&r.thresholds).class;
             assert_eq!(out.gpu_class[i], class.code(), "instance {i}: GPU class vs mirror class");
         }
+        assert!(with_crossings >= inst.len() / 2, "only {with_crossings} instances cross their mid level");
         let gpu_density = out.density.unwrap();
         let diff: i64 = gpu_density.iter().zip(&density).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
         let total: u64 = density.iter().map(|&v| u64::from(v)).sum();
@@ -527,7 +632,10 @@ mod tests {
         let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
         let split = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
         let again = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
-        assert!(split.timing.batches == 5 && split.timing.dispatches > one.timing.dispatches);
+        // Three kernel variants (linear, free-play, cubic + third order) of ~50 instances,
+        // 37 per batch: two batches each.
+        assert_eq!((one.timing.batches, split.timing.batches), (3, 6));
+        assert!(split.timing.dispatches > one.timing.dispatches);
         for other in [&split, &again] {
             assert_eq!(one.final_states, other.final_states);
             assert_eq!(one.raw, other.raw);

@@ -225,7 +225,7 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
         Some(ctx) => {
             let engine = EnsembleEngine::new(ctx)?;
             let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
-            let summaries = out.raw.into_iter().map(|r| r.classify(&th)).collect();
+            let summaries = out.raw.into_par_iter().map(|r| r.classify(&th)).collect();
             Ok(SweepRun { summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone() }, plan })
         }
         None => {
