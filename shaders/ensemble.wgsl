@@ -17,12 +17,12 @@
 // shares the segment boundaries, since they come from the uniform params, so no lane
 // waits on another; and the per-step work is only what that segment needs.
 //
-// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform),
-// the segment loop advances at least one step per pass, and the quadrature loop runs the
-// constant GAUSS_POINTS; so the module may be created without loop bounding.
+// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform)
+// and the segment loop advances at least one step per pass; so the module may be created
+// without loop bounding.
 
 const WORKGROUP_SIZE: u32 = 64u;
-const GAUSS_POINTS: u32 = 18u;
+const CUBIC_MONOMIALS: u32 = 10u;
 
 const HINGE_LINEAR: u32 = 0u;
 const HINGE_FREEPLAY_STANDARD: u32 = 1u;
@@ -57,10 +57,10 @@ struct Coefficients {
     // x: hinge law code, y: aerodynamic order (1 or 3); the engine picks the pipeline
     // whose HINGE_KIND and AERO_ORDER equal these, so the shader does not read them.
     modes: vec4<u32>,
-    // Per Gauss point: y, x - x_f, ctrl, (x - x_h) ctrl.
-    gauss_downwash: array<vec4<f32>, 18>,
-    // Per Gauss point: weight A^-1 phi in xyz.
-    gauss_force: array<vec4<f32>, 18>,
+    // Per cubic-aero region (wing, control surface): ctrl, x0 - x_f, unused, unused.
+    cubic_region: array<vec4<f32>, 2>,
+    // Region r, monomial m at r * CUBIC_MONOMIALS + m: the moment (-c3 included) in xyz.
+    cubic_moments: array<vec4<f32>, 20>,
 }
 
 // Mirrors `GpuParams` (src/gpu/layout.rs). One per dispatch, at a dynamic offset.
@@ -159,18 +159,39 @@ fn hinge_moment(beta: f32) -> f32 {
     return select(0.0, c.hinge_params.z * (beta - s * d), outside);
 }
 
+// One region's cubic form of the third-order piston term, as
+// `RhsCoefficients::cubic_aero_acceleration` (src/model/rhs.rs): the downwash there is
+// c0 + c1 xi + c2 y. `r` is a literal at both call sites, so every index is a constant.
+fn cubic_region(r: u32, x: vec3<f32>, y: vec3<f32>, c2: f32, c22: f32, c222: f32) -> vec3<f32> {
+    let g = c.cubic_region[r];
+    let c0 = c.hinge_vector.w * (x.y + g.x * x.z) + g.y * y.y;
+    let c1 = y.y + g.x * y.z;
+    let c00 = c0 * c0;
+    let c01 = c0 * c1;
+    let c11 = c1 * c1;
+    let m = r * CUBIC_MONOMIALS;
+    var a = c.cubic_moments[m].xyz * (c00 * c0);
+    a = a + c.cubic_moments[m + 1u].xyz * (c00 * c1);
+    a = a + c.cubic_moments[m + 2u].xyz * (c00 * c2);
+    a = a + c.cubic_moments[m + 3u].xyz * (c01 * c1);
+    a = a + c.cubic_moments[m + 4u].xyz * (c01 * c2);
+    a = a + c.cubic_moments[m + 5u].xyz * (c0 * c22);
+    a = a + c.cubic_moments[m + 6u].xyz * (c11 * c1);
+    a = a + c.cubic_moments[m + 7u].xyz * (c11 * c2);
+    a = a + c.cubic_moments[m + 8u].xyz * (c1 * c22);
+    a = a + c.cubic_moments[m + 9u].xyz * c222;
+    return a;
+}
+
 fn acceleration(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
     let m = hinge_moment(x.z);
     var aero3 = vec3<f32>(0.0, 0.0, 0.0);
     if (AERO_ORDER == 3u) {
-        let u = c.hinge_vector.w;
-        let c3 = c.extra.y;
-        for (var p = 0u; p < GAUSS_POINTS; p = p + 1u) {
-            let d = c.gauss_downwash[p];
-            let w = u * (x.y + d.z * x.z) + d.x * y.x + d.y * y.y + d.w * y.z;
-            let w3 = w * w * w;
-            aero3 = aero3 - c3 * w3 * c.gauss_force[p].xyz;
-        }
+        let c2 = y.x;
+        let c22 = c2 * c2;
+        let c222 = c22 * c2;
+        aero3 = cubic_region(0u, x, y, c2, c22, c222);
+        aero3 = aero3 + cubic_region(1u, x, y, c2, c22, c222);
     }
     let stiff = c.stiffness[0].xyz * x.x + c.stiffness[1].xyz * x.y + c.stiffness[2].xyz * x.z;
     let damp = c.damping[0].xyz * y.x + c.damping[1].xyz * y.y + c.damping[2].xyz * y.z;

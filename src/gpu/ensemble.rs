@@ -143,18 +143,18 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 const SUBMISSIONS_PER_BATCH: u32 = 20;
 
 impl EnsembleEngine {
-    /// Compiles `shaders/ensemble.wgsl`. Its loops are bounded by a uniform and a
-    /// constant, so wgpu's forced loop bounding is switched off (measured faster on
-    /// lavapipe); array bounds checks stay on.
+    /// Compiles `shaders/ensemble.wgsl`. Its loops are bounded by a uniform, so wgpu's
+    /// forced loop bounding is switched off (measured faster on lavapipe); array bounds
+    /// checks stay on.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut checks = wgpu::ShaderRuntimeChecks::checked();
         checks.force_loop_bounding = false;
         // SAFETY: every loop in ensemble.wgsl has a finite bound (each segment loop runs
-        // at most `params.steps` steps, a uniform, the segment loop advances at least one
-        // step per pass, and the quadrature loop runs the constant GAUSS_POINTS), which is
-        // what dropping the forced loop bounding requires; bounds checks are kept.
+        // at most `params.steps` steps, a uniform, and the segment loop advances at least
+        // one step per pass), which is what dropping the forced loop bounding requires;
+        // bounds checks are kept.
         let module = unsafe {
             device.create_shader_module_trusted(
                 wgpu::ShaderModuleDescriptor { label: Some("ensemble.wgsl"), source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()) },

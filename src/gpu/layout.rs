@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::analysis::ReducerOptions;
-use crate::model::rhs::{RhsCoefficients, GAUSS_POINTS};
+use crate::model::rhs::{RhsCoefficients, CUBIC_MONOMIALS, CUBIC_REGIONS};
 
 /// Matches WGSL `struct Coefficients` in `shaders/ensemble.wgsl`.
 #[repr(C)]
@@ -23,8 +23,10 @@ pub struct GpuCoefficients {
     pub extra: [f32; 4],
     /// hinge law code, aero order, unused, unused.
     pub modes: [u32; 4],
-    pub gauss_downwash: [[f32; 4]; GAUSS_POINTS],
-    pub gauss_force: [[f32; 4]; GAUSS_POINTS],
+    /// Per cubic-aero region: ctrl, x0 - x_f, unused, unused.
+    pub cubic_region: [[f32; 4]; CUBIC_REGIONS],
+    /// Region r, monomial m at `r * CUBIC_MONOMIALS + m`: the moment in xyz, w unused.
+    pub cubic_moments: [[f32; 4]; CUBIC_REGIONS * CUBIC_MONOMIALS],
 }
 
 impl GpuCoefficients {
@@ -40,8 +42,8 @@ impl GpuCoefficients {
             hinge_params: [c.hinge.delta_rad, c.hinge.linear_n_m_rad, c.hinge.outer_n_m_rad, c.hinge.inner_n_m_rad],
             extra: [c.hinge.cubic_n_m_rad3, c.cubic_pressure, 0.0, 0.0],
             modes: [c.hinge.kind, c.aero_order, 0, 0],
-            gauss_downwash: c.gauss.map(|p| p.downwash),
-            gauss_force: c.gauss.map(|p| row(p.force)),
+            cubic_region: c.cubic.map(|r| [r.ctrl, r.offset_m, 0.0, 0.0]),
+            cubic_moments: std::array::from_fn(|k| row(c.cubic[k / CUBIC_MONOMIALS].moments[k % CUBIC_MONOMIALS])),
         }
     }
 }
@@ -169,13 +171,13 @@ mod tests {
     #[test]
     fn gpu_structs_match_naga_layout_and_workgroup_size() {
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
-        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, gauss_downwash, gauss_force]);
+        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_region, cubic_moments]);
         check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize, trace_every, trace_len, _pad0, _pad1]);
         check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
         let ep = module.entry_points.iter().find(|e| e.name == "main").unwrap();
         assert_eq!(ep.workgroup_size, [ENSEMBLE_WORKGROUP_SIZE, 1, 1]);
         // The shader's own constants agree with Rust's.
-        for (name, value) in [("WORKGROUP_SIZE", ENSEMBLE_WORKGROUP_SIZE), ("GAUSS_POINTS", GAUSS_POINTS as u32)] {
+        for (name, value) in [("WORKGROUP_SIZE", ENSEMBLE_WORKGROUP_SIZE), ("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32)] {
             assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in [

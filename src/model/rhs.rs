@@ -3,14 +3,23 @@
 //!
 //! Everything that depends on the airspeed or the structure is precomputed once into a
 //! plain `#[repr(C)]` coefficient block, so evaluating the RHS is a few dot products, the
-//! hinge law, and (third-order aero only) 18 Gauss-point evaluations:
+//! hinge law, and (third-order aero only) two cubic forms:
 //!
 //! `q'' = -A^-1 (D' + 2 rho a lambda U Kt) q - A^-1 (B + 2 rho a lambda Ct) q'
 //!        - A^-1 e_beta M(beta) - c3 sum_p g_p w_p^3`
 //!
 //! where D' is D without K_beta (the hinge law M carries the whole control spring),
 //! `c3 = ((gamma_c + 1)/6) rho lambda^3 / a`, `w_p` the downwash at Gauss point p and
-//! `g_p = weight_p A^-1 phi(p)`.
+//! `g_p = weight_p A^-1 phi(p)` (18 points, 3 x 3 Gauss-Legendre per region, exact for the
+//! degree-4 integrand).
+//!
+//! On each region (wing ahead of the hinge, control surface) the downwash is affine in the
+//! region's local chordwise coordinate xi and the span y: `w = c0 + c1 xi + c2 y` with
+//! `c0 = U (theta + ctrl beta) + (x0 - x_f) theta'`, `c1 = theta' + ctrl beta'`,
+//! `c2 = gamma'`. So the Gauss sum is, exactly, a cubic form in (c0, c1, c2): ten
+//! monomials per region, each with a 3-vector moment `-c3 multinomial sum_p g_p xi^b y^c`
+//! computed here once. That is half the arithmetic of the 18-point sum per evaluation;
+//! the point sum stays as the definition the moments are tested against.
 
 use num_traits::Float;
 
@@ -29,6 +38,24 @@ pub mod hinge_code {
 
 /// Number of Gauss points of the third-order aerodynamic quadrature (3 x 3 per region).
 pub const GAUSS_POINTS: usize = 18;
+/// Regions of the cubic-aero form: the wing ahead of the hinge line, the control surface.
+pub const CUBIC_REGIONS: usize = 2;
+/// Monomials c0^a c1^b c2^c with a + b + c = 3, in the order of `CUBIC_EXPONENTS`.
+pub const CUBIC_MONOMIALS: usize = 10;
+/// Exponents (a, b, c) and multinomial coefficient of each monomial; the shader and
+/// `cubic_aero_acceleration` evaluate them in this order.
+pub const CUBIC_EXPONENTS: [(i32, i32, i32, f64); CUBIC_MONOMIALS] = [
+    (3, 0, 0, 1.0),
+    (2, 1, 0, 3.0),
+    (2, 0, 1, 3.0),
+    (1, 2, 0, 3.0),
+    (1, 1, 1, 6.0),
+    (1, 0, 2, 3.0),
+    (0, 3, 0, 1.0),
+    (0, 2, 1, 3.0),
+    (0, 1, 2, 3.0),
+    (0, 0, 3, 1.0),
+];
 
 /// The restoring-moment law M(beta) of the control hinge, in N m.
 #[repr(C)]
@@ -137,6 +164,18 @@ pub struct GaussPoint<T> {
     pub force: [T; 3],
 }
 
+/// One region of the cubic-aero form.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CubicRegion<T> {
+    /// 1 on the control surface, 0 ahead of the hinge.
+    pub ctrl: T,
+    /// x0 - x_f: the region's leading edge behind the flexural axis (m).
+    pub offset_m: T,
+    /// Acceleration per unit of each monomial, `-c3` included.
+    pub moments: [[T; 3]; CUBIC_MONOMIALS],
+}
+
 /// The coefficient block of one airspeed (and one structure).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,7 +192,10 @@ pub struct RhsCoefficients<T> {
     pub hinge: HingeLaw<T>,
     /// 1 or 3.
     pub aero_order: u32,
+    /// The quadrature points (the definition of the cubic term; `cubic` is evaluated).
     pub gauss: [GaussPoint<T>; GAUSS_POINTS],
+    /// The cubic term as two cubic forms (zero moments for order 1).
+    pub cubic: [CubicRegion<T>; CUBIC_REGIONS],
 }
 
 /// Gauss-Legendre 3-point nodes and weights on [-1, 1].
@@ -222,8 +264,11 @@ impl RhsCoefficients<f64> {
         let g = &model.aero_geometry;
         let (s, c, x_f, x_h) = (g.semi_span_m, g.chord_m, g.flexural_axis_m, g.hinge_m);
         let mut gauss = [GaussPoint { downwash: [0.0; 4], force: [0.0; 3] }; GAUSS_POINTS];
+        let mut cubic = [CubicRegion { ctrl: 0.0, offset_m: 0.0, moments: [[0.0; 3]; CUBIC_MONOMIALS] }; CUBIC_REGIONS];
         let mut n = 0;
-        for (x0, x1, ctrl) in [(0.0, x_h, 0.0), (x_h, c, 1.0)] {
+        for (r, (x0, x1, ctrl)) in [(0.0, x_h, 0.0), (x_h, c, 1.0)].into_iter().enumerate() {
+            cubic[r].ctrl = ctrl;
+            cubic[r].offset_m = x0 - x_f;
             for &(ex, wx) in &GL3 {
                 // x is measured from the region's start so nothing large cancels.
                 let half_x = 0.5 * (x1 - x0);
@@ -237,6 +282,12 @@ impl RhsCoefficients<f64> {
                     let f = minv * phi * weight;
                     gauss[n] = GaussPoint { downwash: [y, x_minus_xf, ctrl, x_minus_xh], force: [f[0], f[1], f[2]] };
                     n += 1;
+                    for (m, &(_, b, e, multinomial)) in CUBIC_EXPONENTS.iter().enumerate() {
+                        let scale = -cubic_pressure * multinomial * local_x.powi(b) * y.powi(e);
+                        for i in 0..3 {
+                            cubic[r].moments[m][i] += scale * f[i];
+                        }
+                    }
                 }
             }
         }
@@ -249,6 +300,7 @@ impl RhsCoefficients<f64> {
             hinge: hinge_law(model),
             aero_order: if model.aero_enabled { u32::from(model.aero_order) } else { 1 },
             gauss,
+            cubic,
         })
     }
 }
@@ -274,11 +326,43 @@ impl<T: Float> RhsCoefficients<T> {
             },
             aero_order: self.aero_order,
             gauss: self.gauss.map(|p| GaussPoint { downwash: p.downwash.map(c), force: c3(p.force) }),
+            cubic: self.cubic.map(|r| CubicRegion { ctrl: c(r.ctrl), offset_m: c(r.offset_m), moments: r.moments.map(c3) }),
         }
     }
 
-    /// The generalised cubic-aero acceleration `-c3 sum_p g_p w_p^3` (zero for order 1).
+    /// The generalised cubic-aero acceleration `-c3 sum_p g_p w_p^3` (zero for order 1),
+    /// evaluated as the two cubic forms (the shader follows this operation by operation).
     pub fn cubic_aero_acceleration(&self, x: &[T; 6]) -> [T; 3] {
+        let mut a = [T::zero(); 3];
+        if self.aero_order != 3 {
+            return a;
+        }
+        let u = self.airspeed_m_s;
+        let c2 = x[3];
+        let c22 = c2 * c2;
+        let c222 = c22 * c2;
+        for r in &self.cubic {
+            let c0 = u * (x[1] + r.ctrl * x[2]) + r.offset_m * x[4];
+            let c1 = x[4] + r.ctrl * x[5];
+            let c00 = c0 * c0;
+            let c01 = c0 * c1;
+            let c11 = c1 * c1;
+            let mono = [c00 * c0, c00 * c1, c00 * c2, c01 * c1, c01 * c2, c0 * c22, c11 * c1, c11 * c2, c1 * c22, c222];
+            let mut region = [T::zero(); 3];
+            for (m, v) in mono.iter().enumerate() {
+                for i in 0..3 {
+                    region[i] = region[i] + r.moments[m][i] * *v;
+                }
+            }
+            for i in 0..3 {
+                a[i] = a[i] + region[i];
+            }
+        }
+        a
+    }
+
+    /// The same term as the Gauss-point sum it is defined by (for tests and checks).
+    pub fn cubic_aero_acceleration_by_quadrature(&self, x: &[T; 6]) -> [T; 3] {
         let mut a = [T::zero(); 3];
         if self.aero_order != 3 {
             return a;
@@ -359,16 +443,17 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(6))]
         #[test]
-        fn gauss_rule_equals_fine_quadrature_of_the_cubic_pressure(
+        fn gauss_rule_and_cubic_forms_equal_fine_quadrature_of_the_cubic_pressure(
             x in proptest::array::uniform6(-1.0f64..1.0)
         ) {
             let m = third_order_model();
             let u = 2000.0;
             let c = RhsCoefficients::from_model(&m, u).unwrap();
             let x = [x[0] * 0.01, x[1] * 0.02, x[2] * 0.1, x[3], x[4] * 2.0, x[5] * 20.0];
-            // Generalised force by the Gauss rule: A times the block's acceleration.
-            let acc = nalgebra::Vector3::from(c.cubic_aero_acceleration(&x));
-            let gauss = m.inertia * acc;
+            // Generalised force by the Gauss rule and by the cubic forms the integrators
+            // evaluate: A times the block's acceleration.
+            let gauss = m.inertia * nalgebra::Vector3::from(c.cubic_aero_acceleration_by_quadrature(&x));
+            let forms = m.inertia * nalgebra::Vector3::from(c.cubic_aero_acceleration(&x));
             let g = &m.aero_geometry;
             let (xf, xh, s, ch) = (g.flexural_axis_m, g.hinge_m, g.semi_span_m, g.chord_m);
             // Each region with its own law: the integrand jumps at the hinge line.
@@ -382,6 +467,7 @@ mod tests {
                     + fine2(xh, ch, s, 200, |px, py| phi(i, 1.0, px, py) * w(1.0, px, py).powi(3)));
                 let scale = brute.abs().max(1e-300);
                 prop_assert!((gauss[i] - brute).abs() <= 1e-12 * scale, "component {}: gauss {} brute {}", i, gauss[i], brute);
+                prop_assert!((forms[i] - brute).abs() <= 1e-12 * scale, "component {}: cubic forms {} brute {}", i, forms[i], brute);
             }
         }
     }
