@@ -21,7 +21,9 @@
 // and the segment loop advances at least one step per pass; so the module may be created
 // without loop bounding.
 
-const WORKGROUP_SIZE: u32 = 64u;
+// Set per adapter by the engine (`EnsembleEngine::with_workgroup_size`); this default is
+// `ENSEMBLE_WORKGROUP_SIZE` in src/gpu/shaders.rs.
+override WORKGROUP_SIZE: u32 = 64u;
 const CUBIC_MONOMIALS: u32 = 10u;
 
 const HINGE_LINEAR: u32 = 0u;

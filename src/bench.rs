@@ -15,7 +15,7 @@ use crate::analysis::ReducerOptions;
 use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
-use crate::gpu::shaders::{FMA_PROBE_CHAINS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
+use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_CHAINS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -44,11 +44,13 @@ pub struct BenchOptions {
     /// Instances timed with the f64 reference.
     pub reference_instances: usize,
     pub dt_s: f64,
+    /// Runs of each GPU measurement; the fastest is reported.
+    pub repeats: u32,
 }
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        BenchOptions { instance_counts: vec![1_000, 10_000, 100_000], steps: 2_000, cpu_single_instances: 32, cpu_rayon_instances: 1024, reference_instances: 4, dt_s: 1e-4 }
+        BenchOptions { instance_counts: vec![1_000, 10_000, 100_000], steps: 2_000, cpu_single_instances: 32, cpu_rayon_instances: 1024, reference_instances: 4, dt_s: 1e-4, repeats: 3 }
     }
 }
 
@@ -97,7 +99,48 @@ pub struct BenchReport {
     pub kernel_fraction_of_fma_peak: f64,
     /// Third-order over first-order time per step at the largest instance count.
     pub third_order_cost_ratio: f64,
+    /// The workgroup size the cases ran with (`WINGSWEEP_WORKGROUP_SIZE` or the default).
+    pub workgroup_size: u32,
+    /// The first-order kernel at each candidate workgroup size the adapter allows.
+    pub workgroup_scan: Vec<WorkgroupRow>,
+    /// The fastest of the scan: the value to put in `WINGSWEEP_WORKGROUP_SIZE`.
+    pub best_workgroup_size: u32,
     pub cases: Vec<CaseResult>,
+}
+
+/// The first-order kernel rate at one workgroup size.
+#[derive(Debug, Clone, Serialize)]
+pub struct WorkgroupRow {
+    pub workgroup_size: u32,
+    pub instances: usize,
+    pub steps: u64,
+    pub gpu_instance_steps_per_s: f64,
+}
+
+/// Times the first-order free-play kernel at every candidate workgroup size the adapter
+/// allows, on the largest instance count (and at most 1000 steps, so the scan stays short).
+fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<Vec<WorkgroupRow>> {
+    let limits = ctx.device.limits();
+    let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let blocks = case_blocks(1)?;
+    let n = *opts.instance_counts.iter().max().expect("validated non-empty");
+    let steps = opts.steps.min(1000);
+    let inst = instances(n, blocks.len());
+    let reducer = ReducerOptions::from_durations(opts.dt_s, steps as f64 * opts.dt_s * 0.5, steps as f64 * opts.dt_s * 0.5, 16);
+    let mut rows = Vec::new();
+    for size in ENSEMBLE_WORKGROUP_CANDIDATES.into_iter().filter(|&s| s <= max) {
+        let engine = EnsembleEngine::with_workgroup_size(ctx, size)?;
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        engine.run(ctx, &EnsembleSpec { instances: &inst[..inst.len().min(64)], ..spec.clone() }, |_, _| {})?; // compile
+        let mut kernel_s = f64::INFINITY;
+        for _ in 0..opts.repeats.max(1) {
+            kernel_s = kernel_s.min(engine.run(ctx, &spec, |_, _| {})?.timing.kernel_s);
+        }
+        let rate = n as f64 * reducer.total_steps() as f64 / kernel_s;
+        log(&format!("  workgroup size {size}: kernel {rate:.3e} instance-steps/s ({n} instances x {} steps)", reducer.total_steps()));
+        rows.push(WorkgroupRow { workgroup_size: size, instances: n, steps: reducer.total_steps(), gpu_instance_steps_per_s: rate });
+    }
+    Ok(rows)
 }
 
 fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
@@ -182,20 +225,26 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
         let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
-        let t = Instant::now();
-        let out = engine.run(ctx, &spec, |_, _| {})?;
-        let summaries: Vec<_> = out.raw.into_par_iter().map(|r| r.classify(&reducer.thresholds)).collect();
-        let end_to_end_s = t.elapsed().as_secs_f64();
-        std::hint::black_box(&summaries);
+        // The best of the repeats, for the kernel and end to end each: on a shared machine
+        // the fastest run is the one least disturbed by other load.
+        let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..opts.repeats.max(1) {
+            let t = Instant::now();
+            let out = engine.run(ctx, &spec, |_, _| {})?;
+            let summaries: Vec<_> = out.raw.into_par_iter().map(|r| r.classify(&reducer.thresholds)).collect();
+            end_to_end_s = end_to_end_s.min(t.elapsed().as_secs_f64());
+            kernel_s = kernel_s.min(out.timing.kernel_s);
+            std::hint::black_box(&summaries);
+        }
         let work = n as f64 * reducer.total_steps() as f64;
         let row = GpuRow {
             instances: n,
-            kernel_s: out.timing.kernel_s,
+            kernel_s,
             end_to_end_s,
-            gpu_instance_steps_per_s: work / out.timing.kernel_s,
+            gpu_instance_steps_per_s: work / kernel_s,
             end_to_end_instance_steps_per_s: work / end_to_end_s,
-            end_to_end_over_kernel: end_to_end_s / out.timing.kernel_s,
-            kernel_flop_per_s: work / out.timing.kernel_s * flop,
+            end_to_end_over_kernel: end_to_end_s / kernel_s,
+            kernel_flop_per_s: work / kernel_s * flop,
         };
         log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
         gpu.push(row);
@@ -248,6 +297,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     log(&format!("FMA probe on {}: {probe:.3e} FLOP/s", ctx.summary.name));
     let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;
     let third = run_case(ctx, &engine, 3, opts, probe, &mut log)?;
+    let scan = workgroup_scan(ctx, opts, &mut log)?;
+    let best = scan.iter().max_by(|a, b| a.gpu_instance_steps_per_s.total_cmp(&b.gpu_instance_steps_per_s)).map_or(engine.workgroup_size(), |r| r.workgroup_size);
     let ratio = first.gpu.last().unwrap().gpu_instance_steps_per_s / third.gpu.last().unwrap().gpu_instance_steps_per_s;
     Ok(BenchReport {
         adapter: ctx.summary.name.clone(),
@@ -262,6 +313,9 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
+        workgroup_size: engine.workgroup_size(),
+        workgroup_scan: scan,
+        best_workgroup_size: best,
         cases: vec![first, third],
     })
 }
@@ -294,6 +348,11 @@ impl BenchReport {
             );
         }
         s += &format!("\nThird-order aero costs {:.2}x first-order per step (kernel time, largest instance count).\n", self.third_order_cost_ratio);
+        s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size);
+        for r in &self.workgroup_scan {
+            s += &format!("| {} | {} x {} | {:.3e} |\n", r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s);
+        }
+        s += &format!("\nFastest here: {} (set WINGSWEEP_WORKGROUP_SIZE={} to use it).\n", self.best_workgroup_size, self.best_workgroup_size);
         s
     }
 }

@@ -149,6 +149,9 @@ enum Command {
         /// RK4 steps per instance.
         #[arg(long, default_value_t = 2000)]
         steps: u64,
+        /// Runs of each GPU measurement (the fastest is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
@@ -201,6 +204,10 @@ fn source(config: Option<PathBuf>) -> ConfigSource {
 
 impl Cli {
     pub fn into_job(self) -> Result<Job> {
+        if matches!(self.command, Command::Sweep { .. } | Command::Bench { .. } | Command::Reproduce { .. }) {
+            // The kernel's workgroup size, read from the environment: refused before any work.
+            wingsweep::gpu::ensemble::workgroup_size_from_environment()?;
+        }
         Ok(match self.command {
             Command::Flutter { config, from, to, step, thermal, out } => {
                 let source = source(config);
@@ -272,14 +279,17 @@ impl Cli {
                     .transpose()?;
                 Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
             }
-            Command::Bench { instances, steps, out } => {
+            Command::Bench { instances, steps, repeats, out } => {
                 if instances.is_empty() || instances.contains(&0) {
                     return Err(wingsweep::Error::invalid("instances", "give one or more positive instance counts").into());
                 }
                 if steps < 4 {
                     return Err(wingsweep::Error::invalid("steps", format!("{steps} is fewer than 4")).into());
                 }
-                Job::Bench { options: wingsweep::bench::BenchOptions { instance_counts: instances, steps, ..Default::default() }, out }
+                if repeats == 0 {
+                    return Err(wingsweep::Error::invalid("repeats", "must be at least 1").into());
+                }
+                Job::Bench { options: wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() }, out }
             }
             Command::Accuracy { config, transient_s, record_s, out } => {
                 let source = source(config);

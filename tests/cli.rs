@@ -315,9 +315,17 @@ fn bench_writes_its_report_with_the_required_keys() {
         assert!(j[key].as_f64().map_or(j[key].is_string(), |v| v > 0.0), "bench.json: {key} = {}", j[key]);
     }
     assert_eq!(j["cases"].as_array().unwrap().len(), 2);
+    let scan = j["workgroup_scan"].as_array().unwrap();
+    assert!(scan.len() >= 2 && scan.iter().all(|r| r["gpu_instance_steps_per_s"].as_f64().unwrap() > 0.0), "{scan:?}");
+    let best = j["best_workgroup_size"].as_u64().unwrap();
+    assert!(scan.iter().any(|r| r["workgroup_size"].as_u64() == Some(best)));
     let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
     assert!(md.contains("| first_order_aero_freeplay | 130 |") && md.contains("third_order_aero_freeplay"), "{md}");
+    assert!(md.contains(&format!("WINGSWEEP_WORKGROUP_SIZE={best}")), "{md}");
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--instances", "0"]), &["instances"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["bench", "--repeats", "0"]), &["repeats"]);
+    let o = Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(["sweep", "--out", "c"]).current_dir(dir.path()).env("WINGSWEEP_WORKGROUP_SIZE", "sixty").output().unwrap();
+    assert_one_line_error(&o, &["WINGSWEEP_WORKGROUP_SIZE", "sixty"]);
 }
 
 #[test]

@@ -118,6 +118,12 @@ impl GpuContext {
     /// Maps a readback buffer (after the copies into it were submitted) and returns its
     /// contents.
     pub fn read_buffer<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer) -> Result<Vec<T>> {
+        self.map_read(buffer, |bytes| bytemuck::pod_collect_to_vec(bytes))
+    }
+
+    /// Maps a `readback_buffer` (after the copies into it were submitted), hands its bytes
+    /// to `f`, and unmaps it.
+    pub fn map_read<R>(&self, buffer: &wgpu::Buffer, f: impl FnOnce(&[u8]) -> R) -> Result<R> {
         let (tx, rx) = std::sync::mpsc::channel();
         buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -127,10 +133,10 @@ impl GpuContext {
             .map_err(|_| Error::Gpu("readback callback never ran".into()))?
             .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
         let view = buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
-        let v = bytemuck::cast_slice(&view).to_vec();
+        let r = f(&view);
         drop(view);
         buffer.unmap();
-        Ok(v)
+        Ok(r)
     }
 
     /// Blocks until all submitted work is done.

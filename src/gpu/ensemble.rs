@@ -69,7 +69,8 @@ pub struct EnsembleTiming {
     /// Wall time of the whole run, uploads and readbacks included.
     pub wall_s: f64,
     /// GPU time of the compute passes (timestamp queries), or the wall time spent waiting
-    /// for them where the adapter has no timestamps.
+    /// for them where the adapter has no timestamps (the last wait then includes the
+    /// read-back copies, which ride in the last submission).
     pub kernel_s: f64,
     pub kernel_time_from_timestamps: bool,
     pub batches: u32,
@@ -111,8 +112,9 @@ impl KernelVariant {
         KernelVariant { hinge_kind: c.hinge.kind, aero_order: c.aero_order, traces: traced, density }
     }
 
-    fn constants(&self) -> [(&'static str, f64); 4] {
+    fn constants(&self, workgroup_size: u32) -> [(&'static str, f64); 5] {
         [
+            ("WORKGROUP_SIZE", f64::from(workgroup_size)),
             ("HINGE_KIND", f64::from(self.hinge_kind)),
             ("AERO_ORDER", f64::from(self.aero_order)),
             ("TRACES", if self.traces { 1.0 } else { 0.0 }),
@@ -124,6 +126,7 @@ impl KernelVariant {
 /// The compiled kernel module, its bind-group layout, and one pipeline per variant used so
 /// far (built on first use: compiling a variant costs a fraction of a second on lavapipe).
 pub struct EnsembleEngine {
+    workgroup_size: u32,
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
@@ -147,6 +150,16 @@ impl EnsembleEngine {
     /// forced loop bounding is switched off (measured faster on lavapipe); array bounds
     /// checks stay on.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
+        Self::with_workgroup_size(ctx, workgroup_size_from_environment()?.unwrap_or(ENSEMBLE_WORKGROUP_SIZE))
+    }
+
+    /// The same with a given workgroup size (`bench` measures which is fastest).
+    pub fn with_workgroup_size(ctx: &GpuContext, workgroup_size: u32) -> Result<Self> {
+        let limits = ctx.device.limits();
+        let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+        if workgroup_size == 0 || workgroup_size > max {
+            return Err(Error::invalid("workgroup size", format!("{workgroup_size} is outside 1..={max}, the range of {}", ctx.summary.name)));
+        }
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut checks = wgpu::ShaderRuntimeChecks::checked();
@@ -189,7 +202,7 @@ impl EnsembleEngine {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
-        let engine = EnsembleEngine { module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
+        let engine = EnsembleEngine { workgroup_size, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
         // The common variant is compiled now, so a broken shader fails here, before any work.
         engine.pipeline(ctx, KernelVariant { hinge_kind: crate::model::rhs::hinge_code::FREEPLAY_STANDARD, aero_order: 1, traces: false, density: false })?;
         Ok(engine)
@@ -202,7 +215,7 @@ impl EnsembleEngine {
             return Ok(p.clone());
         }
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let constants = variant.constants();
+        let constants = variant.constants(self.workgroup_size);
         let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("ensemble"),
             layout: Some(&self.pipeline_layout),
@@ -218,14 +231,19 @@ impl EnsembleEngine {
         Ok(pipeline)
     }
 
+    /// Invocations per workgroup of this engine's pipelines.
+    pub fn workgroup_size(&self) -> u32 {
+        self.workgroup_size
+    }
+
     /// The largest batch the adapter's limits allow.
-    pub fn max_batch(ctx: &GpuContext, poincare_capacity: usize) -> usize {
+    pub fn max_batch(&self, ctx: &GpuContext, poincare_capacity: usize) -> usize {
         let limits = ctx.device.limits();
         let binding = u64::from(limits.max_storage_buffer_binding_size).min(limits.max_buffer_size);
         let per_state = std::mem::size_of::<GpuInstance>() as u64;
         let per_ring = 8 * poincare_capacity.max(1) as u64;
         let by_memory = (binding / per_state).min(binding / per_ring);
-        let by_dispatch = u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(ENSEMBLE_WORKGROUP_SIZE);
+        let by_dispatch = u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(self.workgroup_size);
         by_memory.min(by_dispatch).max(1) as usize
     }
 
@@ -246,7 +264,7 @@ impl EnsembleEngine {
             return Err(Error::invalid("sweep", "nothing to run: no instances"));
         }
         let k = r.poincare_capacity;
-        let mut batch = Self::max_batch(ctx, k);
+        let mut batch = self.max_batch(ctx, k);
         if let Some(m) = spec.max_batch_instances {
             batch = batch.min(m.max(1));
         }
@@ -359,7 +377,7 @@ impl EnsembleEngine {
                     },
                 ],
             });
-            let groups = n.div_ceil(ENSEMBLE_WORKGROUP_SIZE);
+            let groups = n.div_ceil(self.workgroup_size);
             let max_dim = device.limits().max_compute_workgroups_per_dimension;
             let gx = groups.min(max_dim);
             let gy = groups.div_ceil(gx);
@@ -377,6 +395,12 @@ impl EnsembleEngine {
                     mapped_at_creation: false,
                 })
             });
+            // The read-back copies ride in the last submission, saving a round trip.
+            // One staging buffer, mapped once: states, then the rings, then the timestamps
+            // (each region's offset a multiple of 8).
+            let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
+            let ts_at = state_bytes + ring_bytes;
+            let rb = ctx.readback_buffer(ts_at + if query.is_some() { query_bytes } else { 0 });
             for s in 0..submissions {
                 let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
                 {
@@ -395,6 +419,14 @@ impl EnsembleEngine {
                         timing.dispatches += 1;
                     }
                 }
+                if s + 1 == submissions {
+                    encoder.copy_buffer_to_buffer(&state_buf, 0, &rb, 0, state_bytes);
+                    encoder.copy_buffer_to_buffer(&ring_buf, 0, &rb, state_bytes, ring_bytes);
+                    if let (Some(q), Some(resolve)) = (&query, &query_resolve) {
+                        encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
+                        encoder.copy_buffer_to_buffer(resolve, 0, &rb, ts_at, query_bytes);
+                    }
+                }
                 let t0 = Instant::now();
                 ctx.queue.submit([encoder.finish()]);
                 ctx.wait()?;
@@ -406,38 +438,29 @@ impl EnsembleEngine {
                 done_work += f64::from(n) * (last - first) as f64;
                 progress(done_work, total_work);
             }
-            // Read back the reductions (and timestamps).
-            let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
-            let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-            let state_rb = ctx.readback_buffer(state_bytes);
-            let ring_rb = ctx.readback_buffer(ring_bytes);
-            encoder.copy_buffer_to_buffer(&state_buf, 0, &state_rb, 0, state_bytes);
-            encoder.copy_buffer_to_buffer(&ring_buf, 0, &ring_rb, 0, ring_bytes);
-            let ts_rb = match (&query, &query_resolve) {
-                (Some(q), Some(resolve)) => {
-                    encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
-                    let rb = ctx.readback_buffer(query_bytes);
-                    encoder.copy_buffer_to_buffer(resolve, 0, &rb, 0, query_bytes);
-                    Some(rb)
-                }
-                _ => None,
-            };
-            ctx.queue.submit([encoder.finish()]);
-            let states: Vec<GpuInstance> = ctx.read_buffer(&state_rb)?;
-            let ring: Vec<[f32; 2]> = ctx.read_buffer(&ring_rb)?;
-            if let Some(rb) = ts_rb {
-                let ts: Vec<u64> = ctx.read_buffer(&rb)?;
-                for pair in ts.chunks(2) {
-                    timing.kernel_s += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-9;
-                }
-            }
             let kk = k.max(1);
-            let decoded: Vec<_> = states
-                .par_iter()
-                .zip(ring.par_chunks(kk))
-                .zip(chunk.par_iter())
-                .map(|((st, ring), &j)| (j, decode(st, ring, r), st.extra[1], [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]))
-                .collect();
+            let with_timestamps = query.is_some();
+            // Decoded straight from the mapped memory (no copy of the whole read-back).
+            let (decoded, gpu_s) = ctx.map_read(&rb, |bytes| {
+                let (head, ts) = bytes.split_at(ts_at as usize);
+                let (states, ring) = head.split_at(state_bytes as usize);
+                let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
+                let ring: &[[f32; 2]] = bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
+                let gpu_s: f64 = if with_timestamps {
+                    let ts: Vec<u64> = bytemuck::pod_collect_to_vec(ts);
+                    ts.chunks(2).map(|p| p[1].saturating_sub(p[0]) as f64 * period_ns * 1e-9).sum()
+                } else {
+                    0.0
+                };
+                let decoded: Vec<_> = states
+                    .par_iter()
+                    .zip(ring.par_chunks(kk))
+                    .zip(chunk.par_iter())
+                    .map(|((st, ring), &j)| (j, decode(st, ring, r), st.extra[1], [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]))
+                    .collect();
+                Ok((decoded, gpu_s))
+            })??;
+            timing.kernel_s += gpu_s;
             results.extend(decoded);
             timing.batches += 1;
         }
@@ -488,6 +511,20 @@ impl EnsembleEngine {
         timing.instance_steps = total_work;
         out.timing = timing;
         Ok(out)
+    }
+}
+
+/// `WINGSWEEP_WORKGROUP_SIZE`, if set: the ensemble kernel's workgroup size for this adapter.
+pub fn workgroup_size_from_environment() -> Result<Option<u32>> {
+    match std::env::var("WINGSWEEP_WORKGROUP_SIZE") {
+        Err(_) => Ok(None),
+        Ok(v) => v
+            .trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|&n| n > 0)
+            .map(Some)
+            .ok_or_else(|| Error::invalid("WINGSWEEP_WORKGROUP_SIZE", format!("'{v}' is not a positive integer"))),
     }
 }
 
@@ -641,6 +678,27 @@ mod tests {
             assert_eq!(one.raw, other.raw);
             assert_eq!(one.gpu_class, other.gpu_class);
             assert_eq!(one.density, other.density);
+        }
+    }
+
+    #[test]
+    fn every_workgroup_size_gives_the_same_bits_and_bad_sizes_are_refused() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let inst = instances(150, c.len());
+        let r = ReducerOptions::from_durations(1e-4, 0.01, 0.02, 8);
+        let base = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        for size in [1, 32, 256] {
+            let other = EnsembleEngine::with_workgroup_size(ctx, size).unwrap();
+            assert_eq!(other.workgroup_size(), size);
+            let out = other.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+            assert_eq!(out.final_states, base.final_states, "workgroup size {size}");
+            assert_eq!(out.raw, base.raw, "workgroup size {size}");
+            assert_eq!(out.density, base.density, "workgroup size {size}");
+        }
+        for bad in [0, 1 << 20] {
+            let e = EnsembleEngine::with_workgroup_size(ctx, bad).err().expect("refused").to_string();
+            assert!(e.contains("workgroup size") && e.contains(&bad.to_string()), "{e}");
         }
     }
 

@@ -174,10 +174,17 @@ mod tests {
         check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_region, cubic_moments]);
         check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize, trace_every, trace_len, _pad0, _pad1]);
         check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
-        let ep = module.entry_points.iter().find(|e| e.name == "main").unwrap();
-        assert_eq!(ep.workgroup_size, [ENSEMBLE_WORKGROUP_SIZE, 1, 1]);
+        // The workgroup size is an override: its default is the Rust constant, and a
+        // pipeline constant replaces it.
+        let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all()).validate(&module).unwrap();
+        for (constants, size) in [(vec![], ENSEMBLE_WORKGROUP_SIZE), (vec![("WORKGROUP_SIZE", 256.0)], 256)] {
+            let constants: naga::back::PipelineConstants = constants.into_iter().map(|(k, v): (&str, f64)| (k.to_string(), v)).collect();
+            let (m, _) = naga::back::pipeline_constants::process_overrides(&module, &info, Some((naga::ShaderStage::Compute, "main")), &constants).unwrap();
+            let ep = m.entry_points.iter().find(|e| e.name == "main").unwrap();
+            assert_eq!(ep.workgroup_size, [size, 1, 1]);
+        }
         // The shader's own constants agree with Rust's.
-        for (name, value) in [("WORKGROUP_SIZE", ENSEMBLE_WORKGROUP_SIZE), ("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32)] {
+        for (name, value) in [("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32)] {
             assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in [

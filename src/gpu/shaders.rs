@@ -7,8 +7,12 @@ pub const SMOKE_WORKGROUP_SIZE: u32 = 64;
 
 /// `shaders/ensemble.wgsl`.
 pub const ENSEMBLE_WGSL: &str = include_str!("../../shaders/ensemble.wgsl");
-/// Must equal `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked against naga).
+/// The default of the override `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked
+/// against naga); `WINGSWEEP_WORKGROUP_SIZE` or `EnsembleEngine::with_workgroup_size`
+/// choose another per adapter.
 pub const ENSEMBLE_WORKGROUP_SIZE: u32 = 64;
+/// The workgroup sizes `bench` measures.
+pub const ENSEMBLE_WORKGROUP_CANDIDATES: [u32; 5] = [32, 64, 128, 256, 512];
 
 /// `shaders/fma_probe.wgsl`.
 pub const FMA_PROBE_WGSL: &str = include_str!("../../shaders/fma_probe.wgsl");
