@@ -320,7 +320,12 @@ impl EnsembleEngine {
                 None => groups.push((v, vec![i])),
             }
         }
-        let mut results: Vec<(usize, RawSummary, u32, [f32; 6])> = Vec::with_capacity(spec.instances.len());
+        let in_order = groups.len() == 1;
+        let mut results: Vec<(usize, RawSummary, u32, [f32; 6])> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
+        if in_order {
+            out.gpu_class.reserve(spec.instances.len());
+            out.final_states.reserve(spec.instances.len());
+        }
         let batches: Vec<(KernelVariant, &[usize])> = groups.iter().flat_map(|(v, idx)| idx.chunks(batch).map(move |c| (*v, c))).collect();
         for (variant, chunk) in batches {
             let pipeline = self.pipeline(ctx, variant)?;
@@ -441,7 +446,7 @@ impl EnsembleEngine {
             let kk = k.max(1);
             let with_timestamps = query.is_some();
             // Decoded straight from the mapped memory (no copy of the whole read-back).
-            let (decoded, gpu_s) = ctx.map_read(&rb, |bytes| {
+            let gpu_s = ctx.map_read(&rb, |bytes| {
                 let (head, ts) = bytes.split_at(ts_at as usize);
                 let (states, ring) = head.split_at(state_bytes as usize);
                 let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
@@ -452,26 +457,29 @@ impl EnsembleEngine {
                 } else {
                     0.0
                 };
-                let decoded: Vec<_> = states
-                    .par_iter()
-                    .zip(ring.par_chunks(kk))
-                    .zip(chunk.par_iter())
-                    .map(|((st, ring), &j)| (j, decode(st, ring, r), st.extra[1], [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]))
-                    .collect();
-                Ok((decoded, gpu_s))
+                let decoded = states.par_iter().zip(ring.par_chunks(kk)).zip(chunk.par_iter()).map(|((st, ring), &j)| (j, decode(st, ring, r), st));
+                if in_order {
+                    // One group: the batches come in the instances' order, so decode straight
+                    // into the output (each extra pass over a million summaries costs).
+                    out.raw.par_extend(decoded.map(|d| d.1));
+                    out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
+                    out.final_states.extend(states.iter().map(final_state));
+                } else {
+                    results.par_extend(decoded.map(|(j, raw, st)| (j, raw, st.extra[1], final_state(st))));
+                }
+                Ok(gpu_s)
             })??;
             timing.kernel_s += gpu_s;
-            results.extend(decoded);
             timing.batches += 1;
         }
-        if groups.len() > 1 {
+        if !in_order {
             results.sort_unstable_by_key(|r| r.0);
-        }
-        debug_assert!(results.iter().enumerate().all(|(i, r)| r.0 == i));
-        for (_, summary, class, state) in results {
-            out.raw.push(summary);
-            out.gpu_class.push(class);
-            out.final_states.push(state);
+            debug_assert!(results.iter().enumerate().all(|(i, r)| r.0 == i));
+            for (_, summary, class, state) in results {
+                out.raw.push(summary);
+                out.gpu_class.push(class);
+                out.final_states.push(state);
+            }
         }
         if spec.density.is_some() {
             let bytes = (density_len * 4) as u64;
@@ -526,6 +534,10 @@ pub fn workgroup_size_from_environment() -> Result<Option<u32>> {
             .map(Some)
             .ok_or_else(|| Error::invalid("WINGSWEEP_WORKGROUP_SIZE", format!("'{v}' is not a positive integer"))),
     }
+}
+
+fn final_state(st: &GpuInstance) -> [f32; 6] {
+    [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]
 }
 
 /// The raw reduction of one GPU instance, in the reducer's terms.
