@@ -143,7 +143,9 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
     Ok(rows)
 }
 
-fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
+/// The benchmark's coefficient blocks: the hot (spike1) wing with free-play, 32 airspeeds
+/// across the flutter boundary, first- or third-order aero (also used by `benches/`).
+pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     let mut c = WingConfig::default();
     c.thermal.field = crate::config::FieldName::Spike1;
     c.aero.order = order;
@@ -152,7 +154,8 @@ fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
 }
 
-fn instances(n: usize, blocks: usize) -> Vec<EnsembleInstance> {
+/// `n` benchmark instances spread over `blocks` coefficient blocks.
+pub fn instances(n: usize, blocks: usize) -> Vec<EnsembleInstance> {
     (0..n)
         .map(|i| EnsembleInstance {
             coefficient_index: (i % blocks) as u32,

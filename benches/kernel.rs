@@ -1,0 +1,68 @@
+//! Criterion micro-benchmarks of the integrators on the `bench` command's work (the hot
+//! free-play wing, first- and third-order aero): one RK4 step of the f32 mirror, a short
+//! f64 Dormand-Prince run, and the GPU ensemble end to end on a small batch. The `bench`
+//! command is the full benchmark (instance counts up to 1e6, kernel-only time, the FMA
+//! ceiling); this one gives criterion's statistics on the pieces. `cargo test` runs each
+//! benchmark once, untimed.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use wingsweep::analysis::ReducerOptions;
+use wingsweep::bench::{case_blocks, instances};
+use wingsweep::gpu::ensemble::{EnsembleEngine, EnsembleSpec};
+use wingsweep::gpu::GpuContext;
+use wingsweep::reference::{rk4, run_reference, DopriOptions};
+
+const DT_S: f64 = 1e-4;
+const STEPS: u64 = 2000;
+
+fn reducer() -> ReducerOptions {
+    let half = STEPS as f64 * DT_S * 0.5;
+    ReducerOptions::from_durations(DT_S, half, half, 16)
+}
+
+fn cpu(c: &mut Criterion) {
+    let r = reducer();
+    for order in [1u8, 3] {
+        let blocks = case_blocks(order).expect("benchmark model");
+        let b32 = blocks[blocks.len() / 2].cast::<f32>();
+        let x0 = instances(1, blocks.len())[0].x0;
+        let mut g = c.benchmark_group(format!("order{order}"));
+        g.throughput(Throughput::Elements(STEPS));
+        g.bench_function("f32_mirror_2000_steps", |b| b.iter(|| rk4::simulate_instance_raw(&b32, x0.map(|v| v as f32), &r, None)));
+        g.sample_size(10);
+        g.bench_function("f64_dopri_2000_samples", |b| {
+            b.iter(|| run_reference(&blocks[blocks.len() / 2], x0, &r, &DopriOptions::default(), |_, _, _| {}).expect("reference runs"))
+        });
+        g.finish();
+    }
+}
+
+fn gpu(c: &mut Criterion) {
+    let ctx = match GpuContext::new() {
+        Ok(ctx) => ctx,
+        Err(e) if !wingsweep::gpu::context::gpu_required_by_environment() => {
+            eprintln!("gpu benchmarks skipped (no adapter, CI not set): {e}");
+            return;
+        }
+        Err(e) => panic!("CI=true and no GPU adapter: {e}"),
+    };
+    let engine = EnsembleEngine::new(&ctx).expect("kernel compiles");
+    let r = reducer();
+    let n = 4096;
+    for order in [1u8, 3] {
+        let blocks = case_blocks(order).expect("benchmark model");
+        let inst = instances(n, blocks.len());
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer: r, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        engine.run(&ctx, &spec, |_, _| {}).expect("warm-up run");
+        let mut g = c.benchmark_group(format!("order{order}"));
+        g.sample_size(10);
+        g.throughput(Throughput::Elements(n as u64 * STEPS));
+        g.bench_function(format!("gpu_ensemble_{n}x2000_on_{}", ctx.summary.name.split_whitespace().next().unwrap_or("gpu")), |b| {
+            b.iter_batched(|| (), |_| engine.run(&ctx, &spec, |_, _| {}).expect("ensemble runs"), BatchSize::PerIteration)
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(benches, cpu, gpu);
+criterion_main!(benches);
