@@ -588,10 +588,10 @@ impl WingConfig {
 
     /// Reads, parses and validates a TOML file.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
             action: "cannot read config",
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         let mut config = Self::from_toml_str(&text, &path.display().to_string())?;
         config.base_dir = path.parent().map(|p| p.to_path_buf());

@@ -15,12 +15,13 @@ pub enum Error {
     Invalid { key: String, reason: String },
 
     /// A file could not be read or written.
-    #[error("{action} {path}: {source}")]
+    // The cause is in the message, not a `source()`: `main` prints the whole chain, which
+    // would repeat it.
+    #[error("{action} {path}: {cause}")]
     Io {
         action: &'static str,
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 
     /// An output could not be produced (plotting, serialisation).

@@ -18,15 +18,15 @@ pub struct OutputSet {
 impl OutputSet {
     /// Creates the folder if needed and proves it writable with a probe file.
     pub fn prepare(dir: &Path) -> Result<Self> {
-        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
+        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
             action: "cannot create output folder",
             path: dir.to_path_buf(),
-            source,
+            cause,
         })?;
         tempfile::Builder::new()
             .prefix(".wingsweep-probe")
             .tempfile_in(dir)
-            .map_err(|source| Error::Io { action: "output folder is not writable:", path: dir.to_path_buf(), source })?;
+            .map_err(|cause| Error::Io { action: "output folder is not writable:", path: dir.to_path_buf(), cause })?;
         Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new() })
     }
 
@@ -67,7 +67,7 @@ impl OutputSet {
         for (name, bytes) in &self.files {
             let dest = self.dir.join(name);
             let parent = dest.parent().unwrap_or(&self.dir).to_path_buf();
-            let io = |source| Error::Io { action: "cannot write", path: dest.clone(), source };
+            let io = |cause| Error::Io { action: "cannot write", path: dest.clone(), cause };
             std::fs::create_dir_all(&parent).map_err(io)?;
             let mut tmp = tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(&parent).map_err(io)?;
             tmp.write_all(bytes).map_err(io)?;
@@ -77,7 +77,7 @@ impl OutputSet {
         let mut written = Vec::with_capacity(staged.len());
         for (tmp, dest) in staged {
             tmp.persist(&dest)
-                .map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), source: e.error })?;
+                .map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), cause: e.error })?;
             written.push(dest);
         }
         Ok(written)

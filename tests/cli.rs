@@ -83,7 +83,9 @@ fn bad_input_gets_a_one_line_error_and_exit_code_1() {
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--config", &hinge]), &["plate.chordwise_panels", "hinge line"]);
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--from", "340.29"]), &["speed of sound"]);
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--from", "500", "--to", "400"]), &["`to`"]);
-    assert_one_line_error(&wingsweep(dir.path(), &["model", "--config", "does-not-exist.toml"]), &["cannot read config", "does-not-exist.toml"]);
+    let missing = wingsweep(dir.path(), &["model", "--config", "does-not-exist.toml"]);
+    assert_one_line_error(&missing, &["cannot read config", "does-not-exist.toml"]);
+    assert_eq!(stderr(&missing).matches("os error").count(), 1, "the cause once: {}", stderr(&missing));
     // None of these runs may leave an output folder behind.
     assert!(!dir.path().join("out").exists());
 }
