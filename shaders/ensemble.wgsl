@@ -17,14 +17,17 @@
 // shares the segment boundaries, since they come from the uniform params, so no lane
 // waits on another; and the per-step work is only what that segment needs.
 //
-// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform)
-// and the segment loop advances at least one step per pass; so the module may be created
-// without loop bounding.
+// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform),
+// the segment loop advances at least one step per pass, and the kink-splitting loop runs
+// at most the constant MAX_KINK_SPLITS passes; so the module may be created without loop
+// bounding.
 
 // Set per adapter by the engine (`EnsembleEngine::with_workgroup_size`); this default is
 // `ENSEMBLE_WORKGROUP_SIZE` in src/gpu/shaders.rs.
 override WORKGROUP_SIZE: u32 = 64u;
 const CUBIC_MONOMIALS: u32 = 10u;
+// Boundaries one step may cross in `kink_split_step`: `MAX_KINK_SPLITS` in src/reference/rk4.rs.
+const MAX_KINK_SPLITS: u32 = 2u;
 
 const HINGE_LINEAR: u32 = 0u;
 const HINGE_FREEPLAY_STANDARD: u32 = 1u;
@@ -141,7 +144,14 @@ var<private> index: u32;
 var<private> density_row: u32;
 var<private> trace_slot: u32;
 
-fn hinge_moment(beta: f32) -> f32 {
+// Region of a deflection: +1 above delta, -1 below -delta, 0 inside (selects, no branches).
+fn region_of(beta: f32) -> f32 {
+    let d = c.hinge_params.x;
+    return select(0.0, 1.0, beta > d) - select(0.0, 1.0, beta < -d);
+}
+
+// M(beta) with the formula of region s (as `HingeLaw::moment_in_region`).
+fn hinge_moment_in_region(beta: f32, s: f32) -> f32 {
     let d = c.hinge_params.x;
     if (HINGE_KIND == HINGE_CUBIC) {
         return c.hinge_params.y * beta + c.extra.x * beta * beta * beta;
@@ -149,8 +159,6 @@ fn hinge_moment(beta: f32) -> f32 {
     if (HINGE_KIND == HINGE_LINEAR) {
         return c.hinge_params.y * beta;
     }
-    // Region: +1 above delta, -1 below -delta, 0 inside (selects, no divergent branches).
-    let s = select(0.0, 1.0, beta > d) - select(0.0, 1.0, beta < -d);
     let outside = s != 0.0;
     if (HINGE_KIND == HINGE_BILINEAR) {
         return select(c.hinge_params.w * beta, c.hinge_params.z * beta + s * (c.hinge_params.w - c.hinge_params.z) * d, outside);
@@ -185,8 +193,8 @@ fn cubic_region(r: u32, x: vec3<f32>, y: vec3<f32>, c2: f32, c22: f32, c222: f32
     return a;
 }
 
-fn acceleration(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
-    let m = hinge_moment(x.z);
+// q'' with hinge moment m.
+fn acceleration_with(x: vec3<f32>, y: vec3<f32>, m: f32) -> vec3<f32> {
     var aero3 = vec3<f32>(0.0, 0.0, 0.0);
     if (AERO_ORDER == 3u) {
         let c2 = y.x;
@@ -200,29 +208,101 @@ fn acceleration(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
     return aero3 - stiff - damp - c.hinge_vector.xyz * m;
 }
 
+// q'' with the hinge region taken from the state.
+fn acceleration(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
+    return acceleration_with(x, y, hinge_moment_in_region(x.z, region_of(x.z)));
+}
+
+struct State {
+    q: vec3<f32>,
+    v: vec3<f32>,
+}
+
+// One RK4 step of h with the hinge region held at s (as `rk4_step_in_region`).
+fn rk4_held(x: vec3<f32>, y: vec3<f32>, h: f32, s: f32) -> State {
+    let half = h * 0.5;
+    let sixth = h / 6.0;
+    let a1 = acceleration_with(x, y, hinge_moment_in_region(x.z, s));
+    let q2 = x + half * y;
+    let v2 = y + half * a1;
+    let a2 = acceleration_with(q2, v2, hinge_moment_in_region(q2.z, s));
+    let q3 = x + half * v2;
+    let v3 = y + half * a2;
+    let a3 = acceleration_with(q3, v3, hinge_moment_in_region(q3.z, s));
+    let q4 = x + h * v3;
+    let v4 = y + h * a3;
+    let a4 = acceleration_with(q4, v4, hinge_moment_in_region(q4.z, s));
+    return State(x + sixth * (y + 2.0 * (v2 + v3) + v4), y + sixth * (a1 + 2.0 * (a2 + a3) + a4));
+}
+
+// The step of a law whose moment jumps at +-delta, split where beta crosses a boundary,
+// as `kink_split_step` (src/reference/rk4.rs), operation by operation.
+fn kink_split_step() {
+    let d = c.hinge_params.x;
+    var x = q;
+    var y = v;
+    var left = dt;
+    var region = region_of(q.z);
+    for (var split = 0u; split < MAX_KINK_SPLITS; split = split + 1u) {
+        let p = rk4_held(x, y, left, region);
+        let landed = region_of(p.q.z);
+        if (landed == region) {
+            qn = p.q;
+            vn = p.v;
+            return;
+        }
+        var boundary = select(-d, d, region > 0.0);
+        var next = 0.0;
+        if (region == 0.0) {
+            boundary = select(-d, d, landed > 0.0);
+            next = landed;
+        }
+        let h0 = left * ((boundary - x.z) / (p.q.z - x.z));
+        let m0 = rk4_held(x, y, h0, region);
+        let newton = h0 - (m0.q.z - boundary) / m0.v.z;
+        let h = select(clamp(newton, 0.0, left), 0.0, non_finite1(newton));
+        let m = rk4_held(x, y, h, region);
+        x = m.q;
+        y = m.v;
+        left = left - h;
+        region = next;
+    }
+    let p = rk4_held(x, y, left, region);
+    qn = p.q;
+    vn = p.v;
+}
+
 // IEEE exponent all ones: infinity or NaN (WGSL may assume neither exists, so no x != x).
 fn non_finite(x: vec3<f32>) -> bool {
     let e = vec3<u32>(0x7f800000u);
     return any((bitcast<vec3<u32>>(x) & e) == e);
 }
 
-// One RK4 step (as rk4_step) from (q, v) into (qn, vn); step n is the 1-based index of the
-// step. False, with the step recorded, when the new state is not finite or beyond the bound.
+fn non_finite1(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7f800000u) == 0x7f800000u;
+}
+
+// One RK4 step (as rk4_step; split at the jumps of the printed free-play law, as
+// kink_split_step) from (q, v) into (qn, vn); step n is the 1-based index of the step. False, with the step recorded, when the new state is not finite or beyond the bound.
 fn advance(n: u32) -> bool {
-    let half = dt * 0.5;
-    let sixth = dt / 6.0;
-    let a1 = acceleration(q, v);
-    let q2 = q + half * v;
-    let v2 = v + half * a1;
-    let a2 = acceleration(q2, v2);
-    let q3 = q + half * v2;
-    let v3 = v + half * a2;
-    let a3 = acceleration(q3, v3);
-    let q4 = q + dt * v3;
-    let v4 = v + dt * a3;
-    let a4 = acceleration(q4, v4);
-    qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
-    vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
+    if (HINGE_KIND == HINGE_FREEPLAY_AS_PRINTED) {
+        kink_split_step();
+    } else {
+        let half = dt * 0.5;
+        let sixth = dt / 6.0;
+        let a1 = acceleration(q, v);
+        let q2 = q + half * v;
+        let v2 = v + half * a1;
+        let a2 = acceleration(q2, v2);
+        let q3 = q + half * v2;
+        let v3 = v + half * a2;
+        let a3 = acceleration(q3, v3);
+        let q4 = q + dt * v3;
+        let v4 = v + dt * a3;
+        let a4 = acceleration(q4, v4);
+        qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
+        vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
+    }
     if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
         counters.y = n;
         return false;

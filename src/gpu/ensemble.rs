@@ -694,6 +694,37 @@ mod tests {
     }
 
     #[test]
+    fn printed_law_steps_are_split_at_its_jumps_as_in_the_mirror() {
+        let Some((ctx, eng)) = engine() else { return };
+        let m = Model::from_config(&hot_freeplay(FreeplayLaw::AsPrinted)).unwrap();
+        let c: Vec<_> = [1950.0, 2000.0, 2080.0].iter().map(|&u| RhsCoefficients::from_model(&m, u).unwrap()).collect();
+        let inst = instances(60, c.len());
+        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
+        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let mut split_steps = 0;
+        for (i, inst) in inst.iter().enumerate() {
+            let block = c[inst.coefficient_index as usize].cast::<f32>();
+            let (x, raw) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, None);
+            let g = out.final_states[i];
+            let norm = x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+            let diff = x.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            // Looser than the smooth laws' 1e-5: a boundary decision that rounding flips
+            // (fused multiply-adds on the GPU) moves the split, and the jump amplifies it.
+            assert!(diff <= 1e-4 * norm, "instance {i}: relative state error {:e}", diff / norm);
+            assert_eq!(out.raw[i].poincare_count, raw.poincare_count, "instance {i}");
+            assert!((out.raw[i].q_max_rad[2] - raw.q_max_rad[2]).abs() <= 1e-5 * raw.q_max_rad[2].abs(), "instance {i} beta max");
+            // The plain RK4 march ends elsewhere (beyond the agreement tolerance): the
+            // split steps were really taken.
+            let plain = rk4::march_plain(&block, inst.x0.map(|v| v as f32), 1e-4, r.total_steps(), |_, _| true);
+            let off = plain.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            if off > 1e-4 * norm {
+                split_steps += 1;
+            }
+        }
+        assert!(split_steps >= inst.len() / 2, "only {split_steps} instances differ from plain RK4");
+    }
+
+    #[test]
     fn every_workgroup_size_gives_the_same_bits_and_bad_sizes_are_refused() {
         let Some((ctx, eng)) = engine() else { return };
         let c = blocks();

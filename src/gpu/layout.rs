@@ -184,7 +184,7 @@ mod tests {
             assert_eq!(ep.workgroup_size, [size, 1, 1]);
         }
         // The shader's own constants agree with Rust's.
-        for (name, value) in [("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32)] {
+        for (name, value) in [("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32), ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32)] {
             assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in [

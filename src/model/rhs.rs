@@ -84,6 +84,12 @@ impl<T: Float> HingeLaw<T> {
         matches!(self.kind, hinge_code::FREEPLAY_STANDARD | hinge_code::FREEPLAY_AS_PRINTED | hinge_code::BILINEAR)
     }
 
+    /// Whether M(beta) itself jumps at +-delta (the printed free-play law), so that
+    /// fixed-step integrators split their steps there (`reference::rk4::kink_split_step`).
+    pub fn has_jumps(&self) -> bool {
+        self.kind == hinge_code::FREEPLAY_AS_PRINTED
+    }
+
     /// The region a deflection lies in (inside includes the boundaries).
     pub fn region_of(&self, beta: T) -> Region {
         if !self.is_piecewise() {

@@ -97,6 +97,37 @@ mod tests {
     }
 
     #[test]
+    fn splitting_steps_at_the_printed_laws_jumps_restores_rk4_accuracy() {
+        // The printed law's moment jumps by 2 K delta at +-delta: plain RK4 across the jump
+        // is first order; the mirror's split step lands on the jump and is not.
+        let c = freeplay_block(1e-4, FreeplayLaw::AsPrinted, 2000.0);
+        let red = ReducerOptions::from_durations(1e-4, 1.0, 0.5, 64);
+        let x0 = [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0];
+        let opts = DopriOptions { rtol: 1e-11, atol: 1e-18, ..Default::default() };
+        // The bound is the largest sample, so each dt has its reference on its own grid.
+        let reference = |red: &ReducerOptions| run_reference(&c, x0, red, &opts, |_, _, _| {}).unwrap().summary;
+        let r = reference(&red);
+        assert_eq!(r.class, Class::Lco);
+        let rel = |amp: f64, r: f64| (amp - r).abs() / r;
+        let split = |dt: f64| {
+            let red = ReducerOptions::from_durations(dt, 1.0, 0.5, 64);
+            rel(rk4::simulate_instance(&c, x0, &red).q_max_rad[2], reference(&red).q_max_rad[2])
+        };
+        let plain = {
+            let mut m = crate::analysis::Reducer::<f64>::new(&red, &x0);
+            rk4::march_plain(&c, x0, 1e-4, red.total_steps(), |n, x| m.push(n, x));
+            rel(m.finish().q_max_rad[2], r.q_max_rad[2])
+        };
+        let (e1, e2) = (split(1e-4), split(5e-5));
+        assert!(e1 < 1e-5 && plain > 100.0 * e1, "LCO bound error: split {e1:e}, plain RK4 {plain:e}");
+        assert!(e2 < e1 || e2 < 1e-7, "no convergence: {e1:e} at 1e-4 s, {e2:e} at 5e-5 s");
+        // f32 (the GPU's arithmetic) keeps it.
+        let f = rk4::simulate_instance(&c.cast::<f32>(), x0.map(|v| v as f32), &red);
+        let ef = rel(f.q_max_rad[2], r.q_max_rad[2]);
+        assert!(ef < 1e-4, "f32 split step: {ef:e}");
+    }
+
+    #[test]
     fn reference_reduction_matches_the_f32_mirror_on_an_lco() {
         let c = freeplay_block(1e-4, FreeplayLaw::Standard, 2000.0);
         let red = ReducerOptions::from_durations(1e-4, 3.0, 1.0, 64);

@@ -5,7 +5,7 @@
 use num_traits::Float;
 
 use crate::analysis::{RawSummary, Reducer, ReducerOptions, TrajectorySummary};
-use crate::model::rhs::RhsCoefficients;
+use crate::model::rhs::{Region, RhsCoefficients};
 
 /// One classical RK4 step of `dt`.
 #[inline]
@@ -23,13 +23,89 @@ pub fn rk4_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
     std::array::from_fn(|i| x[i] + sixth * (k1[i] + two * (k2[i] + k3[i]) + k4[i]))
 }
 
+/// One classical RK4 step of `dt` with the hinge law held in `region` at every stage.
+#[inline]
+pub fn rk4_step_in_region<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T, region: Region) -> [T; 6] {
+    let half = dt * T::from(0.5).unwrap();
+    let sixth = dt / T::from(6.0).unwrap();
+    let two = T::from(2.0).unwrap();
+    let k1 = c.derivative_in_region(x, region);
+    let x2: [T; 6] = std::array::from_fn(|i| x[i] + half * k1[i]);
+    let k2 = c.derivative_in_region(&x2, region);
+    let x3: [T; 6] = std::array::from_fn(|i| x[i] + half * k2[i]);
+    let k3 = c.derivative_in_region(&x3, region);
+    let x4: [T; 6] = std::array::from_fn(|i| x[i] + dt * k3[i]);
+    let k4 = c.derivative_in_region(&x4, region);
+    std::array::from_fn(|i| x[i] + sixth * (k1[i] + two * (k2[i] + k3[i]) + k4[i]))
+}
+
+/// Boundaries one step may cross (outer region -> gap -> other outer region).
+pub const MAX_KINK_SPLITS: usize = 2;
+
+/// One step of a law whose moment jumps at +-delta (the printed free-play law): a plain
+/// RK4 step across the jump is only first-order accurate, so the step is split where
+/// beta crosses a boundary. Each piece is an RK4 step with the region held; a piece that
+/// would leave its region is shortened to end on the boundary (a linear first guess and
+/// one Newton update on beta(h) = boundary, with beta' as the slope), and the rest of the
+/// step continues in the next region. The shader does the same, in the same order.
+pub fn kink_split_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
+    let d = c.hinge.delta_rad;
+    let mut x = *x;
+    let mut left = dt;
+    let mut region = c.hinge.region_of(x[2]);
+    for _ in 0..MAX_KINK_SPLITS {
+        let y = rk4_step_in_region(c, &x, left, region);
+        let landed = c.hinge.region_of(y[2]);
+        if landed == region {
+            return y;
+        }
+        // Out of the gap through the boundary on y's side, or from outside into the gap.
+        let (boundary, next): (T, Region) = if region == 0 {
+            (if landed > 0 { d } else { -d }, landed)
+        } else {
+            (if region > 0 { d } else { -d }, 0)
+        };
+        let h0 = left * ((boundary - x[2]) / (y[2] - x[2]));
+        let m0 = rk4_step_in_region(c, &x, h0, region);
+        let newton = h0 - (m0[2] - boundary) / m0[5];
+        // A grazing crossing (beta' = 0) gives no Newton update: the piece is then empty.
+        let h = if newton.is_finite() { newton.max(T::zero()).min(left) } else { T::zero() };
+        x = rk4_step_in_region(c, &x, h, region);
+        left = left - h;
+        region = next;
+    }
+    rk4_step_in_region(c, &x, left, region)
+}
+
+/// The mirror's step: `kink_split_step` for a law with jumps, `rk4_step` otherwise.
+#[inline]
+pub fn step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
+    if c.hinge.has_jumps() {
+        kink_split_step(c, x, dt)
+    } else {
+        rk4_step(c, x, dt)
+    }
+}
+
+/// `march` with plain RK4 steps whatever the law (to measure what the splitting buys).
+pub fn march_plain<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+    let mut x = x0;
+    for n in 1..=steps {
+        x = rk4_step(c, &x, dt);
+        if !observe(n, &x) {
+            break;
+        }
+    }
+    x
+}
+
 /// Marches `steps` fixed steps from `x0`; the state after each step goes to `observe`
 /// with its step index (time = index * dt, never a running sum). Stops early when the
 /// observer returns false.
 pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
     let mut x = x0;
     for n in 1..=steps {
-        x = rk4_step(c, &x, dt);
+        x = step(c, &x, dt);
         if !observe(n, &x) {
             break;
         }
