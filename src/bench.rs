@@ -103,8 +103,12 @@ pub struct BenchReport {
     pub workgroup_size: u32,
     /// The first-order kernel at each candidate workgroup size the adapter allows.
     pub workgroup_scan: Vec<WorkgroupRow>,
-    /// The fastest of the scan: the value to put in `WINGSWEEP_WORKGROUP_SIZE`.
+    /// Where `workgroup_size` came from (environment, an earlier bench's record, default).
+    pub workgroup_source: String,
+    /// The fastest of the scan, recorded for this adapter in `tuning_file`.
     pub best_workgroup_size: u32,
+    /// The tuning file the scan was recorded in (none when disabled or homeless).
+    pub tuning_file: Option<String>,
     pub cases: Vec<CaseResult>,
 }
 
@@ -302,6 +306,15 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let third = run_case(ctx, &engine, 3, opts, probe, &mut log)?;
     let scan = workgroup_scan(ctx, opts, &mut log)?;
     let best = scan.iter().max_by(|a, b| a.gpu_instance_steps_per_s.total_cmp(&b.gpu_instance_steps_per_s)).map_or(engine.workgroup_size(), |r| r.workgroup_size);
+    let tuning_file = match crate::gpu::tuning::tuning_path() {
+        Some(path) if !scan.is_empty() => {
+            let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
+            crate::gpu::tuning::record(&path, &ctx.summary, &rates)?;
+            log(&format!("recorded workgroup size {best} for {} in {}", ctx.summary.name, path.display()));
+            Some(path.display().to_string())
+        }
+        _ => None,
+    };
     let ratio = first.gpu.last().unwrap().gpu_instance_steps_per_s / third.gpu.last().unwrap().gpu_instance_steps_per_s;
     Ok(BenchReport {
         adapter: ctx.summary.name.clone(),
@@ -317,8 +330,10 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
         workgroup_size: engine.workgroup_size(),
+        workgroup_source: engine.workgroup_source().to_string(),
         workgroup_scan: scan,
         best_workgroup_size: best,
+        tuning_file,
         cases: vec![first, third],
     })
 }
@@ -351,11 +366,14 @@ impl BenchReport {
             );
         }
         s += &format!("\nThird-order aero costs {:.2}x first-order per step (kernel time, largest instance count).\n", self.third_order_cost_ratio);
-        s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size);
+        s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {
             s += &format!("| {} | {} x {} | {:.3e} |\n", r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s);
         }
-        s += &format!("\nFastest here: {} (set WINGSWEEP_WORKGROUP_SIZE={} to use it).\n", self.best_workgroup_size, self.best_workgroup_size);
+        s += &match &self.tuning_file {
+            Some(f) => format!("\nFastest here: {}; recorded for this adapter in {f}, which later runs on it use (WINGSWEEP_WORKGROUP_SIZE={} sets it by hand).\n", self.best_workgroup_size, self.best_workgroup_size),
+            None => format!("\nFastest here: {} (no tuning file; set WINGSWEEP_WORKGROUP_SIZE={} to use it).\n", self.best_workgroup_size, self.best_workgroup_size),
+        };
         s
     }
 }

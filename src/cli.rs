@@ -206,7 +206,7 @@ impl Cli {
     pub fn into_job(self) -> Result<Job> {
         if matches!(self.command, Command::Sweep { .. } | Command::Bench { .. } | Command::Reproduce { .. }) {
             // The kernel's workgroup size, read from the environment: refused before any work.
-            wingsweep::gpu::ensemble::workgroup_size_from_environment()?;
+            wingsweep::gpu::tuning::workgroup_size_from_environment()?;
         }
         Ok(match self.command {
             Command::Flutter { config, from, to, step, thermal, out } => {

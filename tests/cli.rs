@@ -3,8 +3,10 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// Runs the binary in `dir`, with the workgroup tuning file there too (tests never touch
+/// the user's cache).
 fn wingsweep(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(args).current_dir(dir).output().expect("binary runs")
+    Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(args).current_dir(dir).env("WINGSWEEP_TUNING_FILE", dir.join("tuning.json")).output().expect("binary runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -260,6 +262,10 @@ fn sweep_writes_every_file_with_valid_contents() {
     }
     assert_eq!(j["instances"], 24);
     assert_eq!(j["duration_s"].as_f64().unwrap(), 1.5);
+    if j["backend"]["kind"] == "gpu" {
+        // No tuning file in the test folder: the default size.
+        assert_eq!((j["backend"]["workgroup_size"].as_u64(), j["backend"]["workgroup_source"]["source"].as_str()), (Some(64), Some("default")), "{}", j["backend"]);
+    }
     assert_eq!(j["verification"]["passed"], true, "{}", j["verification"]);
     assert!(j["verification"]["samples"].as_u64().unwrap() >= 4);
     assert_eq!(j["lco_ranges"].as_array().unwrap().len(), 3);
@@ -324,6 +330,18 @@ fn bench_writes_its_report_with_the_required_keys() {
     let md = std::fs::read_to_string(dir.path().join("b/bench.md")).unwrap();
     assert!(md.contains("| first_order_aero_freeplay | 130 |") && md.contains("third_order_aero_freeplay"), "{md}");
     assert!(md.contains(&format!("WINGSWEEP_WORKGROUP_SIZE={best}")), "{md}");
+    // The scan is recorded for this adapter, and a sweep on it then uses that size.
+    let tuning: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("tuning.json")).unwrap()).unwrap();
+    let entries = tuning["adapters"].as_object().unwrap();
+    assert_eq!(entries.len(), 1, "{tuning}");
+    let (key, entry) = entries.iter().next().unwrap();
+    assert!(key.starts_with(j["adapter"].as_str().unwrap()), "{key}");
+    assert_eq!(entry["workgroup_size"].as_u64(), Some(best));
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "tuned"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("tuned/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["backend"]["workgroup_size"].as_u64(), Some(best), "{}", summary["backend"]);
+    assert_eq!(summary["backend"]["workgroup_source"]["source"], "tuned", "{}", summary["backend"]);
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--instances", "0"]), &["instances"]);
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--repeats", "0"]), &["repeats"]);
     let o = Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(["sweep", "--out", "c"]).current_dir(dir.path()).env("WINGSWEEP_WORKGROUP_SIZE", "sixty").output().unwrap();

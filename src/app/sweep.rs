@@ -160,7 +160,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let t = &run.timing;
     let counts = |c: crate::analysis::Class| run.summaries.iter().filter(|s| s.class == c).count();
     let (device, driver) = match &run.backend {
-        BackendUsed::Gpu { adapter } => (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info)),
+        BackendUsed::Gpu { adapter, .. } => (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info)),
         BackendUsed::Cpu { threads, .. } => (format!("CPU f32 mirror ({threads} threads)"), String::new()),
     };
     out.add_json(

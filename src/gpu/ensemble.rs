@@ -18,7 +18,8 @@ use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
-use super::shaders::{ENSEMBLE_WGSL, ENSEMBLE_WORKGROUP_SIZE};
+use super::shaders::ENSEMBLE_WGSL;
+use super::tuning::WorkgroupSource;
 use super::GpuContext;
 use crate::analysis::{PoincarePoint, RawSummary, ReducerOptions};
 use crate::error::{Error, Result};
@@ -127,6 +128,7 @@ impl KernelVariant {
 /// far (built on first use: compiling a variant costs a fraction of a second on lavapipe).
 pub struct EnsembleEngine {
     workgroup_size: u32,
+    workgroup_source: WorkgroupSource,
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
@@ -149,8 +151,21 @@ impl EnsembleEngine {
     /// Compiles `shaders/ensemble.wgsl`. Its loops are bounded by a uniform, so wgpu's
     /// forced loop bounding is switched off (measured faster on lavapipe); array bounds
     /// checks stay on.
+    /// The workgroup size comes from `tuning::choose_workgroup_size` (environment, then
+    /// the size `bench` recorded for this adapter, then the default).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        Self::with_workgroup_size(ctx, workgroup_size_from_environment()?.unwrap_or(ENSEMBLE_WORKGROUP_SIZE))
+        let limits = ctx.device.limits();
+        let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+        let (size, source) = super::tuning::choose_workgroup_size(&ctx.summary, max)?;
+        log::info!("ensemble workgroup size {size} ({source})");
+        let mut engine = Self::with_workgroup_size(ctx, size)?;
+        engine.workgroup_source = source;
+        Ok(engine)
+    }
+
+    /// Where this engine's workgroup size came from.
+    pub fn workgroup_source(&self) -> &WorkgroupSource {
+        &self.workgroup_source
     }
 
     /// The same with a given workgroup size (`bench` measures which is fastest).
@@ -202,7 +217,7 @@ impl EnsembleEngine {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
-        let engine = EnsembleEngine { workgroup_size, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
+        let engine = EnsembleEngine { workgroup_size, workgroup_source: WorkgroupSource::Given, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
         // The common variant is compiled now, so a broken shader fails here, before any work.
         engine.pipeline(ctx, KernelVariant { hinge_kind: crate::model::rhs::hinge_code::FREEPLAY_STANDARD, aero_order: 1, traces: false, density: false })?;
         Ok(engine)
@@ -522,20 +537,6 @@ impl EnsembleEngine {
     }
 }
 
-/// `WINGSWEEP_WORKGROUP_SIZE`, if set: the ensemble kernel's workgroup size for this adapter.
-pub fn workgroup_size_from_environment() -> Result<Option<u32>> {
-    match std::env::var("WINGSWEEP_WORKGROUP_SIZE") {
-        Err(_) => Ok(None),
-        Ok(v) => v
-            .trim()
-            .parse::<u32>()
-            .ok()
-            .filter(|&n| n > 0)
-            .map(Some)
-            .ok_or_else(|| Error::invalid("WINGSWEEP_WORKGROUP_SIZE", format!("'{v}' is not a positive integer"))),
-    }
-}
-
 fn final_state(st: &GpuInstance) -> [f32; 6] {
     [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]
 }
@@ -580,7 +581,8 @@ mod tests {
 
     fn engine() -> Option<(&'static GpuContext, EnsembleEngine)> {
         let ctx = test_context()?;
-        Some((ctx, EnsembleEngine::new(ctx).expect("kernel compiles")))
+        // A fixed size, not `new`: the user's tuning file must not steer tests.
+        Some((ctx, EnsembleEngine::with_workgroup_size(ctx, crate::gpu::shaders::ENSEMBLE_WORKGROUP_SIZE).expect("kernel compiles")))
     }
 
     fn hot_freeplay(law: FreeplayLaw) -> WingConfig {

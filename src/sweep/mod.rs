@@ -189,7 +189,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum BackendUsed {
-    Gpu { adapter: AdapterSummary },
+    Gpu { adapter: AdapterSummary, workgroup_size: u32, workgroup_source: crate::gpu::tuning::WorkgroupSource },
     Cpu { threads: usize, fallback_reason: Option<String> },
 }
 
@@ -226,7 +226,7 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
             let engine = EnsembleEngine::new(ctx)?;
             let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
             let summaries = out.raw.into_par_iter().map(|r| r.classify(&th)).collect();
-            Ok(SweepRun { summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone() }, plan })
+            Ok(SweepRun { summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone(), workgroup_size: engine.workgroup_size(), workgroup_source: engine.workgroup_source().clone() }, plan })
         }
         None => {
             let start = std::time::Instant::now();
