@@ -1,7 +1,8 @@
 //! Output folders where nothing half-written ever appears: every file of a run is rendered
 //! in memory, written to a temporary file beside its destination, and renamed into place
 //! only when all of them have been written. The folder is checked for writability before
-//! any work starts.
+//! any work starts; a folder created for a run that then fails (and stays empty) is
+//! removed again.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -13,11 +14,15 @@ use crate::error::{Error, Result};
 pub struct OutputSet {
     dir: PathBuf,
     files: Vec<(String, Vec<u8>)>,
+    /// The folders `prepare` created, deepest first (removed if the run never commits).
+    created: Vec<PathBuf>,
+    committed: bool,
 }
 
 impl OutputSet {
     /// Creates the folder if needed and proves it writable with a probe file.
     pub fn prepare(dir: &Path) -> Result<Self> {
+        let created: Vec<PathBuf> = dir.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).map(Path::to_path_buf).collect();
         std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
             action: "cannot create output folder",
             path: dir.to_path_buf(),
@@ -27,7 +32,7 @@ impl OutputSet {
             .prefix(".wingsweep-probe")
             .tempfile_in(dir)
             .map_err(|cause| Error::Io { action: "output folder is not writable:", path: dir.to_path_buf(), cause })?;
-        Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new() })
+        Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new(), created, committed: false })
     }
 
     pub fn dir(&self) -> &Path {
@@ -62,7 +67,8 @@ impl OutputSet {
 
     /// Writes every staged file to a temporary name, then renames them all into place.
     /// On any failure the temporaries are removed and no destination is touched.
-    pub fn commit(self) -> Result<Vec<PathBuf>> {
+    pub fn commit(mut self) -> Result<Vec<PathBuf>> {
+        self.committed = true;
         let mut staged = Vec::with_capacity(self.files.len());
         for (name, bytes) in &self.files {
             let dest = self.dir.join(name);
@@ -81,5 +87,38 @@ impl OutputSet {
             written.push(dest);
         }
         Ok(written)
+    }
+}
+
+impl Drop for OutputSet {
+    fn drop(&mut self) {
+        if !self.committed {
+            // Only empty folders go (remove_dir refuses others), deepest first.
+            for d in &self.created {
+                if std::fs::remove_dir(d).is_err() {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_folder_made_for_a_run_that_never_commits_is_removed_and_others_stay() {
+        let root = tempfile::tempdir().unwrap();
+        drop(OutputSet::prepare(&root.path().join("a/b/c")).unwrap());
+        assert!(!root.path().join("a").exists(), "the created folders stay behind");
+        let existing = root.path().join("keep");
+        std::fs::create_dir(&existing).unwrap();
+        drop(OutputSet::prepare(&existing).unwrap());
+        assert!(existing.is_dir());
+        let mut out = OutputSet::prepare(&root.path().join("x/y")).unwrap();
+        out.add("f.txt", b"hi".to_vec());
+        out.commit().unwrap();
+        assert_eq!(std::fs::read(root.path().join("x/y/f.txt")).unwrap(), b"hi");
     }
 }
