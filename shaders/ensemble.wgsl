@@ -246,7 +246,8 @@ fn kink_split_step() {
     for (var split = 0u; split < MAX_KINK_SPLITS; split = split + 1u) {
         let p = rk4_held(x, y, left, region);
         let landed = region_of(p.q.z);
-        if (landed == region) {
+        // A non-finite piece ends the step as it is, so the divergence is flagged.
+        if (landed == region || non_finite(p.q) || non_finite(p.v)) {
             qn = p.q;
             vn = p.v;
             return;
@@ -283,7 +284,8 @@ fn non_finite1(x: f32) -> bool {
 }
 
 // One RK4 step (as rk4_step; split at the jumps of the printed free-play law, as
-// kink_split_step) from (q, v) into (qn, vn); step n is the 1-based index of the step. False, with the step recorded, when the new state is not finite or beyond the bound.
+// kink_split_step) from (q, v) into (qn, vn); step n is the 1-based index of the step.
+// False, with the step recorded, when the new state is not finite or beyond the bound.
 fn advance(n: u32) -> bool {
     if (HINGE_KIND == HINGE_FREEPLAY_AS_PRINTED) {
         kink_split_step();

@@ -56,7 +56,8 @@ pub fn kink_split_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [
     for _ in 0..MAX_KINK_SPLITS {
         let y = rk4_step_in_region(c, &x, left, region);
         let landed = c.hinge.region_of(y[2]);
-        if landed == region {
+        // A non-finite piece ends the step as it is, so the divergence is flagged.
+        if landed == region || y.iter().any(|v| !v.is_finite()) {
             return y;
         }
         // Out of the gap through the boundary on y's side, or from outside into the gap.
