@@ -143,6 +143,9 @@ var<private> last_cross_step: u32;
 var<private> index: u32;
 var<private> density_row: u32;
 var<private> trace_slot: u32;
+// This instance's Poincare ring: first element, and the slot of the next point.
+var<private> ring_base: u32;
+var<private> ring_slot: u32;
 
 // Region of a deflection: +1 above delta, -1 below -delta, 0 inside (selects, no branches).
 fn region_of(beta: f32) -> f32 {
@@ -338,12 +341,15 @@ fn record(n: u32) {
         let t = (f32(n - 1u) + s) * dt;
         let capacity = params.poincare_capacity;
         if (capacity > 0u) {
-            let slot = counters.z % capacity;
             var tt = t;
             if (!turned_down) {
                 tt = -t;
             }
-            poincare[index * capacity + slot] = vec2<f32>(tt, value);
+            poincare[ring_base + ring_slot] = vec2<f32>(tt, value);
+            // The ring position wraps by a compare, not `%`: a CPU rasteriser runs this
+            // block under a mask on every recorded step, and 8 scalar divisions per step
+            // were a measurable share of it.
+            ring_slot = select(ring_slot + 1u, 0u, ring_slot + 1u == capacity);
         }
         counters.z = counters.z + 1u;
         if (DENSITY) {
@@ -467,6 +473,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     windows = st.windows;
     crossing = st.crossing.xy;
     counters = st.counters;
+    ring_base = index * params.poincare_capacity;
+    ring_slot = counters.z % max(params.poincare_capacity, 1u);
     first_cross_step = 0u;
     last_cross_step = 0u;
     let transient = params.transient_steps;

@@ -635,7 +635,8 @@ mod tests {
         let Some((ctx, eng)) = engine() else { return };
         let c = blocks();
         let inst = instances(100, c.len()); // not a multiple of the workgroup size
-        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
+        // A ring of 4 for ~10 points per instance: it wraps, across dispatches too.
+        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 4);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
         let mut density = vec![0u32; c.len() * 64];
         let mut with_crossings = 0;
@@ -650,6 +651,13 @@ mod tests {
             let (gr, mr) = (&out.raw[i], &raw);
             assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
             assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i} Poincare count");
+            // The ring holds the same last points in the same order.
+            assert_eq!(gr.poincare.len(), mr.poincare.len(), "instance {i} ring");
+            let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
+            for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
+                assert_eq!(a.maximum, b.maximum, "instance {i} ring order");
+                assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
+            }
             let close = |a: f64, b: f64, what: &str| assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}");
             for (what, a, b) in [("early window", gr.early, mr.early), ("late window", gr.late, mr.late)] {
                 close(a.0, b.0, what);
@@ -668,6 +676,7 @@ mod tests {
             assert_eq!(out.gpu_class[i], class.code(), "instance {i}: GPU class vs mirror class");
         }
         assert!(with_crossings >= inst.len() / 2, "only {with_crossings} instances cross their mid level");
+        assert!(out.raw.iter().filter(|s| s.poincare_count > 4).count() >= inst.len() / 2, "the rings should wrap");
         let gpu_density = out.density.unwrap();
         let diff: i64 = gpu_density.iter().zip(&density).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
         let total: u64 = density.iter().map(|&v| u64::from(v)).sum();
