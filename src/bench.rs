@@ -99,7 +99,7 @@ pub struct BenchReport {
     pub kernel_fraction_of_fma_peak: f64,
     /// Third-order over first-order time per step at the largest instance count.
     pub third_order_cost_ratio: f64,
-    /// The workgroup size the cases ran with (`WINGSWEEP_WORKGROUP_SIZE` or the default).
+    /// The workgroup size the cases ran with (see `workgroup_source`).
     pub workgroup_size: u32,
     /// The first-order kernel at each candidate workgroup size the adapter allows.
     pub workgroup_scan: Vec<WorkgroupRow>,
