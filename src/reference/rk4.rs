@@ -7,36 +7,32 @@ use num_traits::Float;
 use crate::analysis::{RawSummary, Reducer, ReducerOptions, TrajectorySummary};
 use crate::model::rhs::{Region, RhsCoefficients};
 
-/// One classical RK4 step of `dt`.
+/// One classical RK4 step of `dt` of the state derivative `f`.
 #[inline]
-pub fn rk4_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
+fn rk4_with<T: Float>(f: impl Fn(&[T; 6]) -> [T; 6], x: &[T; 6], dt: T) -> [T; 6] {
     let half = dt * T::from(0.5).unwrap();
     let sixth = dt / T::from(6.0).unwrap();
     let two = T::from(2.0).unwrap();
-    let k1 = c.derivative(x);
+    let k1 = f(x);
     let x2: [T; 6] = std::array::from_fn(|i| x[i] + half * k1[i]);
-    let k2 = c.derivative(&x2);
+    let k2 = f(&x2);
     let x3: [T; 6] = std::array::from_fn(|i| x[i] + half * k2[i]);
-    let k3 = c.derivative(&x3);
+    let k3 = f(&x3);
     let x4: [T; 6] = std::array::from_fn(|i| x[i] + dt * k3[i]);
-    let k4 = c.derivative(&x4);
+    let k4 = f(&x4);
     std::array::from_fn(|i| x[i] + sixth * (k1[i] + two * (k2[i] + k3[i]) + k4[i]))
+}
+
+/// One classical RK4 step of `dt`, the hinge region taken from each stage's state.
+#[inline]
+pub fn rk4_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
+    rk4_with(|y| c.derivative(y), x, dt)
 }
 
 /// One classical RK4 step of `dt` with the hinge law held in `region` at every stage.
 #[inline]
 pub fn rk4_step_in_region<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T, region: Region) -> [T; 6] {
-    let half = dt * T::from(0.5).unwrap();
-    let sixth = dt / T::from(6.0).unwrap();
-    let two = T::from(2.0).unwrap();
-    let k1 = c.derivative_in_region(x, region);
-    let x2: [T; 6] = std::array::from_fn(|i| x[i] + half * k1[i]);
-    let k2 = c.derivative_in_region(&x2, region);
-    let x3: [T; 6] = std::array::from_fn(|i| x[i] + half * k2[i]);
-    let k3 = c.derivative_in_region(&x3, region);
-    let x4: [T; 6] = std::array::from_fn(|i| x[i] + dt * k3[i]);
-    let k4 = c.derivative_in_region(&x4, region);
-    std::array::from_fn(|i| x[i] + sixth * (k1[i] + two * (k2[i] + k3[i]) + k4[i]))
+    rk4_with(|y| c.derivative_in_region(y, region), x, dt)
 }
 
 /// Boundaries one step may cross (outer region -> gap -> other outer region).
@@ -88,11 +84,13 @@ pub fn step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
     }
 }
 
-/// `march` with plain RK4 steps whatever the law (to measure what the splitting buys).
-pub fn march_plain<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+/// Marches `steps` fixed steps of `step` from `x0`; the state after each step goes to
+/// `observe` with its step index (time = index * dt, never a running sum). Stops early
+/// when the observer returns false.
+fn march_with<T: Float>(step: impl Fn(&[T; 6]) -> [T; 6], x0: [T; 6], steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
     let mut x = x0;
     for n in 1..=steps {
-        x = rk4_step(c, &x, dt);
+        x = step(&x);
         if !observe(n, &x) {
             break;
         }
@@ -100,18 +98,14 @@ pub fn march_plain<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u
     x
 }
 
-/// Marches `steps` fixed steps from `x0`; the state after each step goes to `observe`
-/// with its step index (time = index * dt, never a running sum). Stops early when the
-/// observer returns false.
-pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
-    let mut x = x0;
-    for n in 1..=steps {
-        x = step(c, &x, dt);
-        if !observe(n, &x) {
-            break;
-        }
-    }
-    x
+/// `march` with plain RK4 steps whatever the law (to measure what the splitting buys).
+pub fn march_plain<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+    march_with(|x| rk4_step(c, x, dt), x0, steps, observe)
+}
+
+/// The mirror's march: `step` (split at the printed law's jumps), as the shader.
+pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+    march_with(|x| step(c, x, dt), x0, steps, observe)
 }
 
 /// One instance through the mirror with the on-line reduction the GPU performs.
