@@ -124,8 +124,7 @@ pub struct WorkgroupRow {
 /// Times the first-order free-play kernel at every candidate workgroup size the adapter
 /// allows, on the largest instance count (and at most 1000 steps, so the scan stays short).
 fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<Vec<WorkgroupRow>> {
-    let limits = ctx.device.limits();
-    let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let max = EnsembleEngine::max_workgroup_size(ctx);
     let blocks = case_blocks(1)?;
     let n = *opts.instance_counts.iter().max().expect("validated non-empty");
     let steps = opts.steps.min(1000);
@@ -305,10 +304,10 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;
     let third = run_case(ctx, &engine, 3, opts, probe, &mut log)?;
     let scan = workgroup_scan(ctx, opts, &mut log)?;
-    let best = scan.iter().max_by(|a, b| a.gpu_instance_steps_per_s.total_cmp(&b.gpu_instance_steps_per_s)).map_or(engine.workgroup_size(), |r| r.workgroup_size);
+    let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
+    let best = crate::gpu::tuning::fastest(&rates).unwrap_or(engine.workgroup_size());
     let tuning_file = match crate::gpu::tuning::tuning_path() {
         Some(path) if !scan.is_empty() => {
-            let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
             crate::gpu::tuning::record(&path, &ctx.summary, &rates)?;
             log(&format!("recorded workgroup size {best} for {} in {}", ctx.summary.name, path.display()));
             Some(path.display().to_string())

@@ -148,19 +148,24 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 const SUBMISSIONS_PER_BATCH: u32 = 20;
 
 impl EnsembleEngine {
-    /// Compiles `shaders/ensemble.wgsl`. Its loops are bounded by a uniform, so wgpu's
-    /// forced loop bounding is switched off (measured faster on lavapipe); array bounds
-    /// checks stay on.
-    /// The workgroup size comes from `tuning::choose_workgroup_size` (environment, then
-    /// the size `bench` recorded for this adapter, then the default).
+    /// Compiles `shaders/ensemble.wgsl` with the workgroup size from
+    /// `tuning::choose_workgroup_size` (environment, then the size `bench` recorded for
+    /// this adapter, then the default).
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let limits = ctx.device.limits();
-        let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
-        let (size, source) = super::tuning::choose_workgroup_size(&ctx.summary, max)?;
+        let (size, source) = super::tuning::choose_workgroup_size(&ctx.summary, Self::max_workgroup_size(ctx))?;
         log::info!("ensemble workgroup size {size} ({source})");
-        let mut engine = Self::with_workgroup_size(ctx, size)?;
-        engine.workgroup_source = source;
-        Ok(engine)
+        Self::build(ctx, size, source)
+    }
+
+    /// The same with a given workgroup size (`bench` measures which is fastest).
+    pub fn with_workgroup_size(ctx: &GpuContext, workgroup_size: u32) -> Result<Self> {
+        Self::build(ctx, workgroup_size, WorkgroupSource::Given)
+    }
+
+    /// The largest workgroup size the adapter allows for this one-dimensional kernel.
+    pub fn max_workgroup_size(ctx: &GpuContext) -> u32 {
+        let limits = ctx.device.limits();
+        limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x)
     }
 
     /// Where this engine's workgroup size came from.
@@ -168,10 +173,10 @@ impl EnsembleEngine {
         &self.workgroup_source
     }
 
-    /// The same with a given workgroup size (`bench` measures which is fastest).
-    pub fn with_workgroup_size(ctx: &GpuContext, workgroup_size: u32) -> Result<Self> {
-        let limits = ctx.device.limits();
-        let max = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    /// Its loops are bounded by a uniform, so wgpu's forced loop bounding is switched off
+    /// (measured faster on lavapipe); array bounds checks stay on.
+    fn build(ctx: &GpuContext, workgroup_size: u32, workgroup_source: WorkgroupSource) -> Result<Self> {
+        let max = Self::max_workgroup_size(ctx);
         if workgroup_size == 0 || workgroup_size > max {
             return Err(Error::invalid("workgroup size", format!("{workgroup_size} is outside 1..={max}, the range of {}", ctx.summary.name)));
         }
@@ -217,10 +222,9 @@ impl EnsembleEngine {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
-        let engine = EnsembleEngine { workgroup_size, workgroup_source: WorkgroupSource::Given, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) };
-        // The common variant is compiled now, so a broken shader fails here, before any work.
-        engine.pipeline(ctx, KernelVariant { hinge_kind: crate::model::rhs::hinge_code::FREEPLAY_STANDARD, aero_order: 1, traces: false, density: false })?;
-        Ok(engine)
+        // Pipelines are built per variant on first use (the module was validated above), so
+        // no engine compiles a variant its instances do not run.
+        Ok(EnsembleEngine { workgroup_size, workgroup_source, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) })
     }
 
     /// The pipeline of `variant`, compiled on first use.
@@ -585,6 +589,11 @@ mod tests {
         Some((ctx, EnsembleEngine::with_workgroup_size(ctx, crate::gpu::shaders::ENSEMBLE_WORKGROUP_SIZE).expect("kernel compiles")))
     }
 
+    /// Euclidean distance of two states, in f64.
+    fn distance(a: &[f32; 6], b: &[f32; 6]) -> f64 {
+        a.iter().zip(b).map(|(p, q)| (*p as f64 - *q as f64).powi(2)).sum::<f64>().sqrt()
+    }
+
     fn hot_freeplay(law: FreeplayLaw) -> WingConfig {
         let mut c = WingConfig::default();
         c.springs.stiffness_scale = 0.88284;
@@ -645,8 +654,7 @@ mod tests {
             let row = &mut density[inst.density_row as usize * 64..][..64];
             let (x, raw) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, Some((-0.05f32, (64.0 / 0.1) as f32, row)));
             let g = out.final_states[i];
-            let norm = x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
-            let diff = x.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            let (norm, diff) = (distance(&x, &[0.0; 6]), distance(&x, &g));
             assert!(diff <= 1e-5 * norm, "instance {i}: relative state error {:e}", diff / norm);
             let (gr, mr) = (&out.raw[i], &raw);
             assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
@@ -717,8 +725,7 @@ mod tests {
             let block = c[inst.coefficient_index as usize].cast::<f32>();
             let (x, raw) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, None);
             let g = out.final_states[i];
-            let norm = x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
-            let diff = x.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            let (norm, diff) = (distance(&x, &[0.0; 6]), distance(&x, &g));
             // Looser than the smooth laws' 1e-5: a boundary decision that rounding flips
             // (fused multiply-adds on the GPU) moves the split, and the jump amplifies it.
             assert!(diff <= 1e-4 * norm, "instance {i}: relative state error {:e}", diff / norm);
@@ -727,7 +734,7 @@ mod tests {
             // The plain RK4 march ends elsewhere (beyond the agreement tolerance): the
             // split steps were really taken.
             let plain = rk4::march_plain(&block, inst.x0.map(|v| v as f32), 1e-4, r.total_steps(), |_, _| true);
-            let off = plain.iter().zip(&g).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>().sqrt();
+            let off = distance(&plain, &g);
             if off > 1e-4 * norm {
                 split_steps += 1;
             }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::shaders::ENSEMBLE_WORKGROUP_SIZE;
 use super::AdapterSummary;
 use crate::error::{Error, Result};
+use crate::output::OutputSet;
 
 /// What `bench` measured on one adapter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,14 +62,13 @@ impl TuningFile {
         }
     }
 
-    /// Writes the file through a temporary name and a rename (never half-written).
+    /// Writes the file through a temporary name and a rename (never half-written), as
+    /// every output is (`OutputSet`).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let dir = path.parent().unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io { action: "cannot create", path: dir.to_path_buf(), cause })?;
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Output { path: path.to_path_buf(), reason: e.to_string() })?;
-        let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|cause| Error::Io { action: "cannot write into", path: dir.to_path_buf(), cause })?;
-        std::io::Write::write_all(&mut tmp, text.as_bytes()).map_err(|cause| Error::Io { action: "cannot write", path: tmp.path().to_path_buf(), cause })?;
-        tmp.persist(path).map_err(|e| Error::Io { action: "cannot rename into", path: path.to_path_buf(), cause: e.error })?;
+        let name = path.file_name().and_then(|n| n.to_str()).ok_or_else(|| Error::invalid(path.display().to_string(), "not a file name"))?;
+        let mut out = OutputSet::prepare(path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new(".")))?;
+        out.add_json(name, self)?;
+        out.commit()?;
         Ok(())
     }
 }
@@ -132,9 +132,14 @@ pub fn choose_workgroup_size(adapter: &AdapterSummary, max: u32) -> Result<(u32,
     Ok((ENSEMBLE_WORKGROUP_SIZE, WorkgroupSource::Default))
 }
 
+/// The size with the highest rate of a scan of (size, rate).
+pub fn fastest(rates: &[(u32, f64)]) -> Option<u32> {
+    rates.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|r| r.0)
+}
+
 /// Records the scan of `bench` for `adapter` in the tuning file (other adapters kept).
 pub fn record(path: &Path, adapter: &AdapterSummary, rates: &[(u32, f64)]) -> Result<u32> {
-    let best = rates.iter().max_by(|a, b| a.1.total_cmp(&b.1)).map(|r| r.0).ok_or_else(|| Error::invalid("workgroup scan", "no sizes measured"))?;
+    let best = fastest(rates).ok_or_else(|| Error::invalid("workgroup scan", "no sizes measured"))?;
     let mut file = TuningFile::load(path)?;
     file.adapters.insert(adapter_key(adapter), TunedAdapter { workgroup_size: best, rates: rates.iter().copied().collect() });
     file.save(path)?;
