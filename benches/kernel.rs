@@ -52,7 +52,7 @@ fn gpu(c: &mut Criterion) {
     for order in [1u8, 3] {
         let blocks = case_blocks(order).expect("benchmark model");
         let inst = instances(n, blocks.len());
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer: r, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer: r, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
         engine.run(&ctx, &spec, |_, _| {}).expect("warm-up run");
         let mut g = c.benchmark_group(format!("order{order}"));
         g.sample_size(10);

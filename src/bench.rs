@@ -62,6 +62,9 @@ pub struct GpuRow {
     pub end_to_end_s: f64,
     pub gpu_instance_steps_per_s: f64,
     pub end_to_end_instance_steps_per_s: f64,
+    /// The median over the repeats of each run's end-to-end time over its own kernel time
+    /// (a run's host work and its kernel share that run's machine load; the fastest
+    /// kernel and the fastest end-to-end run need not be the same run).
     pub end_to_end_over_kernel: f64,
     pub kernel_flop_per_s: f64,
 }
@@ -89,6 +92,8 @@ pub struct BenchReport {
     pub driver: String,
     pub cpu_threads: usize,
     pub kernel_time_from_timestamps: bool,
+    /// Instance states and results mapped directly (unified memory) instead of staged.
+    pub direct_mapping: bool,
     pub options: BenchOptions,
     pub fma_probe_flop_per_s: f64,
     // The first-order free-play case, flat, for scripts:
@@ -133,7 +138,7 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
     let mut rows = Vec::new();
     for size in ENSEMBLE_WORKGROUP_CANDIDATES.into_iter().filter(|&s| s <= max) {
         let engine = EnsembleEngine::with_workgroup_size(ctx, size)?;
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
         engine.run(ctx, &EnsembleSpec { instances: &inst[..inst.len().min(64)], ..spec.clone() }, |_, _| {})?; // compile
         let mut kernel_s = f64::INFINITY;
         for _ in 0..opts.repeats.max(1) {
@@ -226,22 +231,25 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     // drivers compile lazily (lavapipe at the first dispatch); a one-time cost, not timed.
     let warm_inst = instances(64, blocks.len());
     let warm_red = ReducerOptions::from_durations(opts.dt_s, 2.0 * opts.dt_s, 2.0 * opts.dt_s, 16);
-    engine.run(ctx, &EnsembleSpec { coefficients: &blocks, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 }, |_, _| {})?;
+    engine.run(ctx, &EnsembleSpec { coefficients: &blocks, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false }, |_, _| {})?;
     let mut gpu = Vec::new();
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1 };
+        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
         // The best of the repeats, for the kernel and end to end each: on a shared machine
         // the fastest run is the one least disturbed by other load.
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
+        let mut ratios = Vec::new();
         for _ in 0..opts.repeats.max(1) {
             let t = Instant::now();
             let out = engine.run(ctx, &spec, |_, _| {})?;
-            let summaries: Vec<_> = out.raw.into_par_iter().map(|r| r.classify(&reducer.thresholds)).collect();
-            end_to_end_s = end_to_end_s.min(t.elapsed().as_secs_f64());
+            let wall = t.elapsed().as_secs_f64();
+            end_to_end_s = end_to_end_s.min(wall);
             kernel_s = kernel_s.min(out.timing.kernel_s);
-            std::hint::black_box(&summaries);
+            ratios.push(wall / out.timing.kernel_s);
+            std::hint::black_box(&out.summaries);
         }
+        ratios.sort_by(f64::total_cmp);
         let work = n as f64 * reducer.total_steps() as f64;
         let row = GpuRow {
             instances: n,
@@ -249,7 +257,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             end_to_end_s,
             gpu_instance_steps_per_s: work / kernel_s,
             end_to_end_instance_steps_per_s: work / end_to_end_s,
-            end_to_end_over_kernel: end_to_end_s / kernel_s,
+            end_to_end_over_kernel: ratios[ratios.len() / 2],
             kernel_flop_per_s: work / kernel_s * flop,
         };
         log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
@@ -320,6 +328,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         driver: format!("{} {}", ctx.summary.driver, ctx.summary.driver_info),
         cpu_threads: rayon::current_num_threads(),
         kernel_time_from_timestamps: ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
+        direct_mapping: engine.direct_mapping(),
         options: opts.clone(),
         fma_probe_flop_per_s: probe,
         gpu_instance_steps_per_s: first.gpu.last().unwrap().gpu_instance_steps_per_s,
@@ -341,12 +350,13 @@ impl BenchReport {
     /// The markdown table of the report.
     pub fn markdown(&self) -> String {
         let mut s = format!(
-            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s; kernel time from {}.\n\n",
+            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s; kernel time from {}; states and results {}.\n\n",
             self.adapter,
             self.driver,
             self.cpu_threads,
             self.fma_probe_flop_per_s,
-            if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" }
+            if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },
+            if self.direct_mapping { "mapped directly (unified memory)" } else { "through staging copies" }
         );
         s += "| case | instances | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|\n";
         for c in &self.cases {

@@ -332,6 +332,26 @@ pub fn distinct_count(values: &mut [f64], tol: f64) -> usize {
     n
 }
 
+/// Points sorted on the stack up to this many (a million summaries are classified after
+/// each GPU run; a heap buffer each would cost more than the classification).
+const DISTINCT_ON_STACK: usize = 64;
+
+/// `distinct_count` of the maxima (or minima) among `points`.
+fn distinct_among(points: &[PoincarePoint], maxima: bool, tol: f64) -> usize {
+    let values = points.iter().filter(|p| p.maximum == maxima).map(|p| p.beta_rad);
+    if points.len() <= DISTINCT_ON_STACK {
+        let mut buf = [0.0; DISTINCT_ON_STACK];
+        let mut n = 0;
+        for v in values {
+            buf[n] = v;
+            n += 1;
+        }
+        distinct_count(&mut buf[..n], tol)
+    } else {
+        distinct_count(&mut values.collect::<Vec<_>>(), tol)
+    }
+}
+
 impl RawSummary {
     /// Applies the class definitions.
     pub fn classify(self, th: &ClassifyThresholds) -> TrajectorySummary {
@@ -347,9 +367,7 @@ impl RawSummary {
             Class::Lco
         };
         let tol = th.periodicity_tolerance * amp_late.max(th.amplitude_floor_rad);
-        let mut maxima: Vec<f64> = self.poincare.iter().filter(|p| p.maximum).map(|p| p.beta_rad).collect();
-        let mut minima: Vec<f64> = self.poincare.iter().filter(|p| !p.maximum).map(|p| p.beta_rad).collect();
-        let poincare_distinct = distinct_count(&mut maxima, tol) + distinct_count(&mut minima, tol);
+        let poincare_distinct = distinct_among(&self.poincare, true, tol) + distinct_among(&self.poincare, false, tol);
         let (count, first, last) = self.crossings;
         let fundamental_hz = (count >= 2 && last > first).then(|| (count - 1) as f64 / (last - first));
         TrajectorySummary {
@@ -420,6 +438,27 @@ mod tests {
         assert!((t - 1.5f64.sqrt()).abs() < 2e-3, "{t}");
         let nan = feed(|t| if t > 0.5 { (f64::NAN, 0.0) } else { (0.0, 0.0) });
         assert_eq!(nan.class, Class::Divergent);
+    }
+
+    #[test]
+    fn distinct_extrema_count_the_same_on_the_stack_and_on_the_heap() {
+        // Three maxima levels and two minima levels, repeated with tiny jitter; the longer
+        // list takes the heap path, the shorter the stack path.
+        let point = |k: usize| {
+            let jitter = 1e-9 * ((k * 7919) % 13) as f64;
+            let maximum = k % 2 == 0;
+            let level = if maximum { [0.3, 0.5, 0.9][k % 3] } else { [-0.2, -0.6][k % 5 % 2] };
+            PoincarePoint { t_s: k as f64, beta_rad: level + jitter, maximum }
+        };
+        for len in [10, DISTINCT_ON_STACK, DISTINCT_ON_STACK + 1, 3 * DISTINCT_ON_STACK] {
+            let points: Vec<_> = (0..len).map(point).collect();
+            for maxima in [true, false] {
+                let mut naive: Vec<f64> = points.iter().filter(|p| p.maximum == maxima).map(|p| p.beta_rad).collect();
+                assert_eq!(distinct_among(&points, maxima, 1e-6), distinct_count(&mut naive, 1e-6), "len {len}");
+            }
+            assert_eq!(distinct_among(&points, true, 1e-6), 3, "len {len}");
+            assert_eq!(distinct_among(&points, false, 1e-6), 2, "len {len}");
+        }
     }
 
     #[test]

@@ -155,7 +155,9 @@ pub fn run_info() -> Result<String> {
     }
     let ctx = GpuContext::new()?;
     let n = gpu::smoke::run_smoke(&ctx, 4099)?;
-    s += &format!("chosen: {}\nsmoke test: {n} values computed and checked on the GPU", ctx.summary);
+    s += &format!("chosen: {}\n", ctx.summary);
+    s += if ctx.unified_memory { "memory: shared with the CPU (storage buffers mapped directly)\n" } else { "memory: separate (staging copies)\n" };
+    s += &format!("smoke test: {n} values computed and checked on the GPU");
     Ok(s)
 }
 

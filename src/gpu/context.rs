@@ -41,6 +41,10 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub summary: AdapterSummary,
+    /// The adapter shares memory with the CPU (a software rasteriser or an integrated GPU)
+    /// and the device was opened with `MAPPABLE_PRIMARY_BUFFERS`: storage buffers can be
+    /// mapped directly, so uploads and read-backs need no staging copies.
+    pub unified_memory: bool,
 }
 
 fn instance() -> wgpu::Instance {
@@ -94,15 +98,24 @@ impl GpuContext {
         let info = adapter.get_info();
         let summary = AdapterSummary::from(&info);
         log::info!("adapter: {summary}");
+        // Mapping a storage buffer directly only pays where CPU and GPU share memory; on a
+        // discrete GPU it would put the buffer in slow host-visible memory.
+        let shared = matches!(info.device_type, wgpu::DeviceType::Cpu | wgpu::DeviceType::IntegratedGpu);
+        let unified_memory = shared && adapter.features().contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS);
+        let mut features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        if unified_memory {
+            features |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
+        }
         let desc = wgpu::DeviceDescriptor {
             label: Some("wingsweep"),
-            required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
+            required_features: features,
             required_limits: adapter.limits(),
             ..Default::default()
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
-        Ok(GpuContext { adapter, device, queue, summary })
+        log::info!("{}", if unified_memory { "unified memory: storage buffers mapped directly" } else { "separate memory: staging copies" });
+        Ok(GpuContext { adapter, device, queue, summary, unified_memory })
     }
 
     /// A buffer the CPU can map to read results back.
@@ -124,19 +137,46 @@ impl GpuContext {
     /// Maps a `readback_buffer` (after the copies into it were submitted), hands its bytes
     /// to `f`, and unmaps it.
     pub fn map_read<R>(&self, buffer: &wgpu::Buffer, f: impl FnOnce(&[u8]) -> R) -> Result<R> {
+        self.map_read_all(&[buffer], |views| f(views[0]))
+    }
+
+    /// Maps several buffers for reading at once (one wait for all of them), hands their
+    /// bytes to `f` in the same order, and unmaps them.
+    pub fn map_read_all<R>(&self, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
         let (tx, rx) = std::sync::mpsc::channel();
-        buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+        for b in buffers {
+            let tx = tx.clone();
+            b.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        }
+        drop(tx);
         self.wait()?;
-        rx.recv()
-            .map_err(|_| Error::Gpu("readback callback never ran".into()))?
-            .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
-        let view = buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))?;
-        let r = f(&view);
-        drop(view);
-        buffer.unmap();
+        for _ in buffers {
+            rx.recv()
+                .map_err(|_| Error::Gpu("readback callback never ran".into()))?
+                .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+        }
+        let views = buffers
+            .iter()
+            .map(|b| b.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}"))))
+            .collect::<Result<Vec<_>>>()?;
+        let bytes: Vec<&[u8]> = views.iter().map(|v| &v[..]).collect();
+        let r = f(&bytes);
+        drop(bytes);
+        drop(views);
+        for b in buffers {
+            b.unmap();
+        }
         Ok(r)
+    }
+
+    /// Blocks until the submission `index` (and every one before it) is done.
+    pub fn wait_for(&self, index: wgpu::SubmissionIndex) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .map(|_| ())
+            .map_err(|e| Error::Gpu(format!("device poll failed: {e}")))
     }
 
     /// Blocks until all submitted work is done.

@@ -21,7 +21,7 @@ use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
-use crate::analysis::{PoincarePoint, RawSummary, ReducerOptions};
+use crate::analysis::{PoincarePoint, RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::{Error, Result};
 use crate::model::rhs::RhsCoefficients;
 
@@ -59,6 +59,8 @@ pub struct EnsembleSpec<'a> {
     pub max_batch_instances: Option<usize>,
     /// Traced instances keep every `trace_every`-th step.
     pub trace_every: u32,
+    /// Also return the raw accumulators (to compare them with the CPU mirror's).
+    pub keep_raw: bool,
 }
 
 /// One sample of a trace: time and state.
@@ -82,6 +84,9 @@ pub struct EnsembleTiming {
 /// The reductions read back.
 #[derive(Debug, Clone)]
 pub struct EnsembleOutput {
+    /// Each instance's classified summary, in the instances' order.
+    pub summaries: Vec<TrajectorySummary>,
+    /// The raw accumulators behind them, only when the spec asks (`keep_raw`).
     pub raw: Vec<RawSummary>,
     /// The class code the shader computed for each instance.
     pub gpu_class: Vec<u32>,
@@ -133,6 +138,9 @@ pub struct EnsembleEngine {
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
     pipelines: Mutex<HashMap<KernelVariant, wgpu::ComputePipeline>>,
+    /// States and rings live in buffers the CPU maps directly (unified memory), instead
+    /// of going through staging copies.
+    direct_mapping: bool,
 }
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
@@ -166,6 +174,22 @@ impl EnsembleEngine {
     pub fn max_workgroup_size(ctx: &GpuContext) -> u32 {
         let limits = ctx.device.limits();
         limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x)
+    }
+
+    /// Whether states and rings are mapped directly instead of copied through staging
+    /// buffers (the default on unified-memory adapters).
+    pub fn direct_mapping(&self) -> bool {
+        self.direct_mapping
+    }
+
+    /// Chooses the staging path (`false`) or direct mapping (`true`, unified memory only);
+    /// both give the same bits.
+    pub fn set_direct_mapping(&mut self, ctx: &GpuContext, on: bool) -> Result<()> {
+        if on && !ctx.unified_memory {
+            return Err(Error::Gpu(format!("{} does not share memory with the CPU: no direct mapping", ctx.summary.name)));
+        }
+        self.direct_mapping = on;
+        Ok(())
     }
 
     /// Where this engine's workgroup size came from.
@@ -224,7 +248,15 @@ impl EnsembleEngine {
         }
         // Pipelines are built per variant on first use (the module was validated above), so
         // no engine compiles a variant its instances do not run.
-        Ok(EnsembleEngine { workgroup_size, workgroup_source, module, pipeline_layout, layout, pipelines: Mutex::new(HashMap::new()) })
+        Ok(EnsembleEngine {
+            workgroup_size,
+            workgroup_source,
+            module,
+            pipeline_layout,
+            layout,
+            pipelines: Mutex::new(HashMap::new()),
+            direct_mapping: ctx.unified_memory,
+        })
     }
 
     /// The pipeline of `variant`, compiled on first use.
@@ -323,7 +355,7 @@ impl EnsembleEngine {
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let period_ns = f64::from(ctx.queue.get_timestamp_period());
         let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
-        let mut out = EnsembleOutput { raw: Vec::with_capacity(spec.instances.len()), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
+        let mut out = EnsembleOutput { summaries: Vec::new(), raw: Vec::new(), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
         if let Some(bad) = spec.instances.iter().find(|i| i.coefficient_index as usize >= spec.coefficients.len()) {
@@ -331,17 +363,30 @@ impl EnsembleEngine {
         }
         // Instances grouped by variant, in their original order within a group; results go
         // back to their original positions.
+        let block_variants: Vec<[KernelVariant; 2]> =
+            spec.coefficients.iter().map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some()))).collect();
         let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
         for (i, inst) in spec.instances.iter().enumerate() {
-            let v = KernelVariant::for_block(&spec.coefficients[inst.coefficient_index as usize], inst.trace_slot.is_some(), spec.density.is_some());
+            let v = block_variants[inst.coefficient_index as usize][usize::from(inst.trace_slot.is_some())];
+            if let Some(g) = groups.last_mut().filter(|g| g.0 == v) {
+                g.1.push(i);
+                continue;
+            }
             match groups.iter_mut().find(|g| g.0 == v) {
                 Some(g) => g.1.push(i),
-                None => groups.push((v, vec![i])),
+                None => {
+                    // Reserved, not touched: most runs have one group that takes them all.
+                    let mut idx = Vec::with_capacity(spec.instances.len());
+                    idx.push(i);
+                    groups.push((v, idx));
+                }
             }
         }
         let in_order = groups.len() == 1;
-        let mut results: Vec<(usize, RawSummary, u32, [f32; 6])> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
+        let mut results: Vec<(usize, Option<RawSummary>, TrajectorySummary, u32, [f32; 6])> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
+        let th = &r.thresholds;
         if in_order {
+            out.summaries.reserve(spec.instances.len());
             out.gpu_class.reserve(spec.instances.len());
             out.final_states.reserve(spec.instances.len());
         }
@@ -349,23 +394,28 @@ impl EnsembleEngine {
         for (variant, chunk) in batches {
             let pipeline = self.pipeline(ctx, variant)?;
             let n = chunk.len() as u32;
-            let states: Vec<GpuInstance> = chunk
-                .iter()
-                .map(|&j| {
-                    let i = &spec.instances[j];
-                    GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot)
-                })
-                .collect();
-            let state_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            let direct = self.direct_mapping;
+            // Mapped directly (unified memory) the GPU reads the states where they are
+            // written and the CPU reads the results where the GPU left them; otherwise
+            // wgpu stages the upload and the results are copied to a read-back buffer.
+            let mappable = if direct { wgpu::BufferUsages::MAP_READ } else { wgpu::BufferUsages::COPY_SRC };
+            let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
+            let state_buf = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("instances"),
-                contents: bytemuck::cast_slice(&states),
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                size: state_bytes,
+                usage: wgpu::BufferUsages::STORAGE | mappable | if direct { wgpu::BufferUsages::MAP_WRITE } else { wgpu::BufferUsages::empty() },
+                mapped_at_creation: true,
             });
+            {
+                let mut view = state_buf.slice(..).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("cannot map the instance buffer: {e}")))?;
+                write_states(view.slice(..), chunk, spec.instances);
+            }
+            state_buf.unmap();
             let ring_bytes = (n as u64) * (k.max(1) as u64) * 8;
             let ring_buf = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("poincare"),
                 size: ring_bytes,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                usage: wgpu::BufferUsages::STORAGE | mappable,
                 mapped_at_creation: false,
             });
             let base = GpuParams { trace_every, trace_len: if n_traces > 0 { trace_len } else { 0 }, ..GpuParams::for_run(r, n, density) };
@@ -420,11 +470,15 @@ impl EnsembleEngine {
                 })
             });
             // The read-back copies ride in the last submission, saving a round trip.
-            // One staging buffer, mapped once: states, then the rings, then the timestamps
-            // (each region's offset a multiple of 8).
-            let state_bytes = (n as u64) * std::mem::size_of::<GpuInstance>() as u64;
-            let ts_at = state_bytes + ring_bytes;
-            let rb = ctx.readback_buffer(ts_at + if query.is_some() { query_bytes } else { 0 });
+            // One staging buffer, mapped once: states, then the rings (staging path only),
+            // then the timestamps (each region's offset a multiple of 8).
+            let ts_at = if direct { 0 } else { state_bytes + ring_bytes };
+            let rb_bytes = ts_at + if query.is_some() { query_bytes } else { 0 };
+            let rb = (rb_bytes > 0).then(|| ctx.readback_buffer(rb_bytes));
+            // One submission stays queued behind the one being waited for, so the GPU never
+            // idles while the host reports progress; the last is waited for by the mapping.
+            let mut pending: Option<(wgpu::SubmissionIndex, f64)> = None;
+            let first_submit = Instant::now();
             for s in 0..submissions {
                 let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
                 {
@@ -443,31 +497,41 @@ impl EnsembleEngine {
                         timing.dispatches += 1;
                     }
                 }
-                if s + 1 == submissions {
-                    encoder.copy_buffer_to_buffer(&state_buf, 0, &rb, 0, state_bytes);
-                    encoder.copy_buffer_to_buffer(&ring_buf, 0, &rb, state_bytes, ring_bytes);
+                if let (true, Some(rb)) = (s + 1 == submissions, &rb) {
+                    if !direct {
+                        encoder.copy_buffer_to_buffer(&state_buf, 0, rb, 0, state_bytes);
+                        encoder.copy_buffer_to_buffer(&ring_buf, 0, rb, state_bytes, ring_bytes);
+                    }
                     if let (Some(q), Some(resolve)) = (&query, &query_resolve) {
                         encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
-                        encoder.copy_buffer_to_buffer(resolve, 0, &rb, ts_at, query_bytes);
+                        encoder.copy_buffer_to_buffer(resolve, 0, rb, ts_at, query_bytes);
                     }
                 }
-                let t0 = Instant::now();
-                ctx.queue.submit([encoder.finish()]);
-                ctx.wait()?;
-                if !timestamps {
-                    timing.kernel_s += t0.elapsed().as_secs_f64();
-                }
+                let index = ctx.queue.submit([encoder.finish()]);
                 let first = u64::from(s * per_submission) * u64::from(spec.steps_per_dispatch);
                 let last = (u64::from((s + 1) * per_submission) * u64::from(spec.steps_per_dispatch)).min(total_steps);
-                done_work += f64::from(n) * (last - first) as f64;
-                progress(done_work, total_work);
+                if let Some((before, work)) = pending.replace((index, f64::from(n) * (last - first) as f64)) {
+                    ctx.wait_for(before)?;
+                    done_work += work;
+                    progress(done_work, total_work);
+                }
             }
             let kk = k.max(1);
             let with_timestamps = query.is_some();
             // Decoded straight from the mapped memory (no copy of the whole read-back).
-            let gpu_s = ctx.map_read(&rb, |bytes| {
-                let (head, ts) = bytes.split_at(ts_at as usize);
-                let (states, ring) = head.split_at(state_bytes as usize);
+            let mut mapped: Vec<&wgpu::Buffer> = if direct { vec![&state_buf, &ring_buf] } else { Vec::new() };
+            mapped.extend(rb.as_ref());
+            let gpu_s = ctx.map_read_all(&mapped, |views| {
+                if !timestamps {
+                    timing.kernel_s += first_submit.elapsed().as_secs_f64();
+                }
+                let (states, ring, ts) = if direct {
+                    (views[0], views[1], views.get(2).map_or(&[][..], |v| &v[..]))
+                } else {
+                    let (head, ts) = views[0].split_at(ts_at as usize);
+                    let (states, ring) = head.split_at(state_bytes as usize);
+                    (states, ring, ts)
+                };
                 let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
                 let ring: &[[f32; 2]] = bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
                 let gpu_s: f64 = if with_timestamps {
@@ -476,26 +540,49 @@ impl EnsembleEngine {
                 } else {
                     0.0
                 };
-                let decoded = states.par_iter().zip(ring.par_chunks(kk)).zip(chunk.par_iter()).map(|((st, ring), &j)| (j, decode(st, ring, r), st));
+                // Decoded and classified in one pass; on all cores only where that pays for
+                // waking them (a small batch finishes before the thread pool is up).
+                let summary = |(st, ring): (&GpuInstance, &[[f32; 2]])| decode(st, ring, r).classify(th);
+                let parallel = states.len() >= PARALLEL_DECODE_MIN;
                 if in_order {
                     // One group: the batches come in the instances' order, so decode straight
                     // into the output (each extra pass over a million summaries costs).
-                    out.raw.par_extend(decoded.map(|d| d.1));
+                    if parallel {
+                        out.summaries.par_extend(states.par_iter().zip(ring.par_chunks(kk)).map(summary));
+                    } else {
+                        out.summaries.extend(states.iter().zip(ring.chunks(kk)).map(summary));
+                    }
+                    if spec.keep_raw {
+                        out.raw.extend(states.iter().zip(ring.chunks(kk)).map(|(st, ring)| decode(st, ring, r)));
+                    }
                     out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
                     out.final_states.extend(states.iter().map(final_state));
                 } else {
-                    results.par_extend(decoded.map(|(j, raw, st)| (j, raw, st.extra[1], final_state(st))));
+                    let full = |((st, ring), &j): ((&GpuInstance, &[[f32; 2]]), &usize)| {
+                        let raw = decode(st, ring, r);
+                        (j, spec.keep_raw.then(|| raw.clone()), raw.classify(th), st.extra[1], final_state(st))
+                    };
+                    if parallel {
+                        results.par_extend(states.par_iter().zip(ring.par_chunks(kk)).zip(chunk.par_iter()).map(full));
+                    } else {
+                        results.extend(states.iter().zip(ring.chunks(kk)).zip(chunk.iter()).map(full));
+                    }
                 }
                 Ok(gpu_s)
             })??;
             timing.kernel_s += gpu_s;
             timing.batches += 1;
+            if let Some((_, work)) = pending {
+                done_work += work;
+                progress(done_work, total_work);
+            }
         }
         if !in_order {
             results.sort_unstable_by_key(|r| r.0);
             debug_assert!(results.iter().enumerate().all(|(i, r)| r.0 == i));
-            for (_, summary, class, state) in results {
-                out.raw.push(summary);
+            for (_, raw, summary, class, state) in results {
+                out.raw.extend(raw);
+                out.summaries.push(summary);
                 out.gpu_class.push(class);
                 out.final_states.push(state);
             }
@@ -516,7 +603,7 @@ impl EnsembleEngine {
             ctx.queue.submit([encoder.finish()]);
             let raw: Vec<[f32; 4]> = ctx.read_buffer(&rb)?;
             let last_step = |slot: u32| {
-                spec.instances.iter().zip(&out.raw).find(|(i, _)| i.trace_slot == Some(slot)).and_then(|(_, r)| r.diverged_at_s).map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
+                spec.instances.iter().zip(&out.summaries).find(|(i, _)| i.trace_slot == Some(slot)).and_then(|(_, r)| r.diverged_at_s).map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
             };
             for slot in 0..n_traces {
                 let samples = (last_step(slot) / u64::from(trace_every) + 1).min(u64::from(trace_len)) as usize;
@@ -538,6 +625,31 @@ impl EnsembleEngine {
         timing.instance_steps = total_work;
         out.timing = timing;
         Ok(out)
+    }
+}
+
+/// Below this many instances a batch is written and decoded on the calling thread (waking
+/// the thread pool would cost more, and its spinning workers would compete with a software
+/// rasteriser's threads).
+const PARALLEL_DECODE_MIN: usize = 4096;
+
+const INSTANCE_BYTES: usize = std::mem::size_of::<GpuInstance>();
+
+/// Writes the initial GPU state of the instances `chunk` (indices into `instances`) into
+/// `out`, a mapped buffer of exactly that many `GpuInstance`s.
+fn write_states(out: wgpu::WriteOnly<'_, [u8]>, chunk: &[usize], instances: &[EnsembleInstance]) {
+    let (slots, rest) = out.into_chunks::<INSTANCE_BYTES>();
+    debug_assert!(rest.is_empty() && slots.len() == chunk.len());
+    // One write-only slot per instance (a slot can move to another thread; a slice cannot).
+    let write = |(slot, &j): (wgpu::WriteOnly<'_, [u8; INSTANCE_BYTES]>, &usize)| {
+        let i = &instances[j];
+        slot.write(bytemuck::cast(GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot)));
+    };
+    if chunk.len() >= PARALLEL_DECODE_MIN {
+        let slots: Vec<_> = slots.into_iter().collect();
+        slots.into_par_iter().zip(chunk.par_iter()).for_each(write);
+    } else {
+        slots.into_iter().zip(chunk).for_each(write);
     }
 }
 
@@ -636,6 +748,7 @@ mod tests {
             steps_per_dispatch: 700,
             max_batch_instances: None,
             trace_every: 1,
+            keep_raw: true,
         }
     }
 
@@ -698,7 +811,12 @@ mod tests {
         let inst = instances(150, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 8);
         let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
-        let split = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let mut reports: Vec<(f64, f64)> = Vec::new();
+        let split = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |done, total| reports.push((done, total))).unwrap();
+        // Progress (reported one submission behind the queue) rises to the total.
+        let total = 150.0 * r.total_steps() as f64;
+        assert!(reports.len() >= 6 && reports.windows(2).all(|w| w[1].0 > w[0].0) && reports.iter().all(|p| p.1 == total), "{reports:?}");
+        assert_eq!(reports.last().unwrap().0, total);
         let again = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
         // Three kernel variants (linear, free-play, cubic + third order) of ~50 instances,
         // 37 per batch: two batches each.
@@ -707,8 +825,49 @@ mod tests {
         for other in [&split, &again] {
             assert_eq!(one.final_states, other.final_states);
             assert_eq!(one.raw, other.raw);
+            assert_eq!(one.summaries, other.summaries);
             assert_eq!(one.gpu_class, other.gpu_class);
             assert_eq!(one.density, other.density);
+        }
+    }
+
+    #[test]
+    fn staging_and_direct_mapping_and_parallel_decoding_give_the_same_results() {
+        let Some((ctx, mut eng)) = engine() else { return };
+        // A software rasteriser shares the CPU's memory: CI (lavapipe) runs both paths.
+        assert!(ctx.unified_memory || ctx.summary.device_type != "Cpu", "{} should map storage buffers directly", ctx.summary.name);
+        assert_eq!(eng.direct_mapping(), ctx.unified_memory);
+        let c = blocks();
+        let r = ReducerOptions::from_durations(1e-4, 0.005, 0.01, 8);
+        // One variant in the instances' order, and three interleaved; both with batches
+        // above and below the size that is decoded in parallel.
+        let single: Vec<_> = instances(PARALLEL_DECODE_MIN + 300, 1);
+        let mixed = instances(3 * PARALLEL_DECODE_MIN + 30, c.len());
+        for inst in [&single, &mixed] {
+            let paths: Vec<bool> = if ctx.unified_memory { vec![false, true] } else { vec![false] };
+            let mut runs = Vec::new();
+            for direct in paths {
+                eng.set_direct_mapping(ctx, direct).unwrap();
+                runs.push(eng.run(ctx, &spec(&c, inst, r), |_, _| {}).unwrap());
+            }
+            eng.set_direct_mapping(ctx, false).unwrap();
+            let small = eng.run(ctx, &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let base = &runs[0];
+            assert_eq!(base.summaries.len(), inst.len());
+            for other in runs.iter().skip(1).chain([&small]) {
+                assert_eq!(base.final_states, other.final_states);
+                assert_eq!(base.raw, other.raw);
+                assert_eq!(base.summaries, other.summaries);
+                assert_eq!(base.gpu_class, other.gpu_class);
+                assert_eq!(base.density, other.density);
+            }
+            // The summaries are the classified raw accumulators, each in its place.
+            for (raw, summary) in base.raw.iter().zip(&base.summaries) {
+                assert_eq!(&raw.clone().classify(&r.thresholds), summary);
+            }
+        }
+        if !ctx.unified_memory {
+            assert!(eng.set_direct_mapping(ctx, true).is_err(), "direct mapping needs unified memory");
         }
     }
 

@@ -214,6 +214,7 @@ impl SweepPlan {
             steps_per_dispatch: self.config.sweep.steps_per_dispatch,
             max_batch_instances: None,
             trace_every: self.config.sweep.trace_every,
+            keep_raw: false,
         }
     }
 }
@@ -225,8 +226,7 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
         Some(ctx) => {
             let engine = EnsembleEngine::new(ctx)?;
             let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
-            let summaries = out.raw.into_par_iter().map(|r| r.classify(&th)).collect();
-            Ok(SweepRun { summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone(), workgroup_size: engine.workgroup_size(), workgroup_source: engine.workgroup_source().clone() }, plan })
+            Ok(SweepRun { summaries: out.summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone(), workgroup_size: engine.workgroup_size(), workgroup_source: engine.workgroup_source().clone() }, plan })
         }
         None => {
             let start = std::time::Instant::now();
