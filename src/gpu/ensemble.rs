@@ -9,6 +9,11 @@
 //! their step window from one uniform buffer at dynamic offsets, so a whole group of
 //! dispatches goes in one submission. Traced instances run in their own batches, so the
 //! trace stores cost nothing to the rest.
+//!
+//! Host work is kept off the kernel's critical path: one submission is always queued
+//! behind the one being waited for; where the adapter shares the CPU's memory the states
+//! are written into, and the results read from, the storage buffers themselves; the
+//! results are decoded and classified in one pass straight from the mapped memory.
 
 use std::collections::HashMap;
 use std::sync::Mutex;
@@ -71,9 +76,9 @@ pub type TraceSample = (f64, [f32; 6]);
 pub struct EnsembleTiming {
     /// Wall time of the whole run, uploads and readbacks included.
     pub wall_s: f64,
-    /// GPU time of the compute passes (timestamp queries), or the wall time spent waiting
-    /// for them where the adapter has no timestamps (the last wait then includes the
-    /// read-back copies, which ride in the last submission).
+    /// GPU time of the compute passes (timestamp queries), or, where the adapter has no
+    /// timestamps, the wall time from each batch's first submission until its results are
+    /// mapped (which includes the read-back copies riding in its last submission).
     pub kernel_s: f64,
     pub kernel_time_from_timestamps: bool,
     pub batches: u32,
