@@ -102,8 +102,10 @@ pub struct BenchReport {
     pub cpu_rayon_instance_steps_per_s: f64,
     pub kernel_flop_per_step: f64,
     pub kernel_fraction_of_fma_peak: f64,
-    /// Third-order over first-order time per step at the largest instance count.
+    /// Third-order over first-order kernel time per step (see `paired_cost_ratio`).
     pub third_order_cost_ratio: f64,
+    /// The instance count `third_order_cost_ratio` was measured at.
+    pub third_order_cost_ratio_instances: usize,
     /// The workgroup size the cases ran with (see `workgroup_source`).
     pub workgroup_size: u32,
     /// The first-order kernel at each candidate workgroup size the adapter allows.
@@ -298,6 +300,28 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     })
 }
 
+/// The paired cost-ratio runs stop at this many instances (enough to fill any adapter, and
+/// short enough to repeat).
+const COST_RATIO_MAX_INSTANCES: usize = 100_000;
+
+/// Third-order over first-order kernel time per step: the median of `repeats` pairs of
+/// back-to-back runs on the same instances, so a slow spell of a shared machine falls on
+/// both halves of a pair instead of on one case's whole measurement.
+fn paired_cost_ratio(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<f64> {
+    let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
+    let (first, third) = (case_blocks(1)?, case_blocks(3)?);
+    let inst = instances(n, first.len());
+    let spec = |blocks| EnsembleSpec { coefficients: blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
+    let mut ratios = Vec::new();
+    for _ in 0..opts.repeats.max(1) {
+        let t1 = engine.run(ctx, &spec(&first), |_, _| {})?.timing.kernel_s;
+        let t3 = engine.run(ctx, &spec(&third), |_, _| {})?.timing.kernel_s;
+        ratios.push(t3 / t1);
+    }
+    ratios.sort_by(f64::total_cmp);
+    Ok(ratios[ratios.len() / 2])
+}
+
 /// Runs every measurement.
 pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<BenchReport> {
     if opts.instance_counts.is_empty() || opts.instance_counts.contains(&0) {
@@ -322,7 +346,9 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         }
         _ => None,
     };
-    let ratio = first.gpu.last().unwrap().gpu_instance_steps_per_s / third.gpu.last().unwrap().gpu_instance_steps_per_s;
+    let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
+    let ratio = paired_cost_ratio(ctx, &engine, ratio_instances, opts)?;
+    log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
     Ok(BenchReport {
         adapter: ctx.summary.name.clone(),
         driver: format!("{} {}", ctx.summary.driver, ctx.summary.driver_info),
@@ -337,6 +363,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
+        third_order_cost_ratio_instances: ratio_instances,
         workgroup_size: engine.workgroup_size(),
         workgroup_source: engine.workgroup_source().to_string(),
         workgroup_scan: scan,
@@ -374,7 +401,12 @@ impl BenchReport {
                 c.case, c.cpu_single_instance_steps_per_s, c.cpu_rayon_instance_steps_per_s, c.reference_instance_steps_per_s, c.gpu_over_cpu_single, c.gpu_over_cpu_rayon, c.gpu_over_reference
             );
         }
-        s += &format!("\nThird-order aero costs {:.2}x first-order per step (kernel time, largest instance count).\n", self.third_order_cost_ratio);
+        s += &format!(
+            "\nThird-order aero costs {:.2}x first-order per step (kernel time; median of {} paired runs, first then third order, at {} instances).\n",
+            self.third_order_cost_ratio,
+            self.options.repeats.max(1),
+            self.third_order_cost_ratio_instances
+        );
         s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {
             s += &format!("| {} | {} x {} | {:.3e} |\n", r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s);

@@ -323,6 +323,13 @@ fn bench_writes_its_report_with_the_required_keys() {
         assert!(j[key].as_f64().map_or(j[key].is_string(), |v| v > 0.0), "bench.json: {key} = {}", j[key]);
     }
     assert_eq!(j["cases"].as_array().unwrap().len(), 2);
+    assert!(j["third_order_cost_ratio"].as_f64().unwrap() > 0.0 && j["third_order_cost_ratio_instances"].as_u64() == Some(130), "{j}");
+    // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
+    let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
+    assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
+    for row in j["cases"][0]["gpu"].as_array().unwrap() {
+        assert!(row["end_to_end_over_kernel"].as_f64().unwrap() > 0.0, "{row}");
+    }
     let scan = j["workgroup_scan"].as_array().unwrap();
     assert!(scan.len() >= 2 && scan.iter().all(|r| r["gpu_instance_steps_per_s"].as_f64().unwrap() > 0.0), "{scan:?}");
     let best = j["best_workgroup_size"].as_u64().unwrap();
