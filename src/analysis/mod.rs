@@ -446,7 +446,7 @@ mod tests {
         // list takes the heap path, the shorter the stack path.
         let point = |k: usize| {
             let jitter = 1e-9 * ((k * 7919) % 13) as f64;
-            let maximum = k % 2 == 0;
+            let maximum = k.is_multiple_of(2);
             let level = if maximum { [0.3, 0.5, 0.9][k % 3] } else { [-0.2, -0.6][k % 5 % 2] };
             PoincarePoint { t_s: k as f64, beta_rad: level + jitter, maximum }
         };

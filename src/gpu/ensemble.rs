@@ -388,7 +388,7 @@ impl EnsembleEngine {
             }
         }
         let in_order = groups.len() == 1;
-        let mut results: Vec<(usize, Option<RawSummary>, TrajectorySummary, u32, [f32; 6])> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
+        let mut results: Vec<Placed> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
         let th = &r.thresholds;
         if in_order {
             out.summaries.reserve(spec.instances.len());
@@ -632,6 +632,10 @@ impl EnsembleEngine {
         Ok(out)
     }
 }
+
+/// One instance's results with its position among the spec's instances: (position, raw
+/// accumulators if kept, summary, GPU class code, final state).
+type Placed = (usize, Option<RawSummary>, TrajectorySummary, u32, [f32; 6]);
 
 /// Below this many instances a batch is written and decoded on the calling thread (waking
 /// the thread pool would cost more, and its spinning workers would compete with a software
