@@ -143,6 +143,16 @@ impl GpuContext {
     /// Maps several buffers for reading at once (one wait for all of them), hands their
     /// bytes to `f` in the same order, and unmaps them.
     pub fn map_read_all<R>(&self, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
+        self.map_read_inner(None, buffers, f)
+    }
+
+    /// The same, waiting only for submission `index` (the buffers' last use), not for
+    /// later submissions.
+    pub fn map_read_all_after<R>(&self, index: wgpu::SubmissionIndex, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
+        self.map_read_inner(Some(index), buffers, f)
+    }
+
+    fn map_read_inner<R>(&self, index: Option<wgpu::SubmissionIndex>, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
         let (tx, rx) = std::sync::mpsc::channel();
         for b in buffers {
             let tx = tx.clone();
@@ -151,11 +161,20 @@ impl GpuContext {
             });
         }
         drop(tx);
-        self.wait()?;
+        match index {
+            Some(i) => self.wait_for(i)?,
+            None => self.wait()?,
+        }
         for _ in buffers {
-            rx.recv()
-                .map_err(|_| Error::Gpu("readback callback never ran".into()))?
-                .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+            let mapped = match rx.try_recv() {
+                Ok(r) => r,
+                // A callback still pending after its submission: wait for all work.
+                Err(_) => {
+                    self.wait()?;
+                    rx.recv().map_err(|_| Error::Gpu("readback callback never ran".into()))?
+                }
+            };
+            mapped.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
         }
         let views = buffers
             .iter()

@@ -474,12 +474,13 @@ impl EnsembleEngine {
                     mapped_at_creation: false,
                 })
             });
-            // The read-back copies ride in the last submission, saving a round trip.
-            // One staging buffer, mapped once: states, then the rings (staging path only),
-            // then the timestamps (each region's offset a multiple of 8).
-            let ts_at = if direct { 0 } else { state_bytes + ring_bytes };
-            let rb_bytes = ts_at + if query.is_some() { query_bytes } else { 0 };
-            let rb = (rb_bytes > 0).then(|| ctx.readback_buffer(rb_bytes));
+            // On the staging path the read-back copies ride in the last submission, saving a
+            // round trip: one staging buffer, mapped once, the states then the rings.
+            let rb = (!direct).then(|| ctx.readback_buffer(state_bytes + ring_bytes));
+            // The timestamps are resolved in a submission of their own, queued behind the
+            // last one, so the driver resolves them while the host decodes the results
+            // (lavapipe takes a few tenths of a millisecond to resolve).
+            let ts_rb = query.as_ref().map(|_| ctx.readback_buffer(query_bytes));
             // One submission stays queued behind the one being waited for, so the GPU never
             // idles while the host reports progress; the last is waited for by the mapping.
             let mut pending: Option<(wgpu::SubmissionIndex, f64)> = None;
@@ -503,14 +504,8 @@ impl EnsembleEngine {
                     }
                 }
                 if let (true, Some(rb)) = (s + 1 == submissions, &rb) {
-                    if !direct {
-                        encoder.copy_buffer_to_buffer(&state_buf, 0, rb, 0, state_bytes);
-                        encoder.copy_buffer_to_buffer(&ring_buf, 0, rb, state_bytes, ring_bytes);
-                    }
-                    if let (Some(q), Some(resolve)) = (&query, &query_resolve) {
-                        encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
-                        encoder.copy_buffer_to_buffer(resolve, 0, rb, ts_at, query_bytes);
-                    }
+                    encoder.copy_buffer_to_buffer(&state_buf, 0, rb, 0, state_bytes);
+                    encoder.copy_buffer_to_buffer(&ring_buf, 0, rb, state_bytes, ring_bytes);
                 }
                 let index = ctx.queue.submit([encoder.finish()]);
                 let first = u64::from(s * per_submission) * u64::from(spec.steps_per_dispatch);
@@ -522,29 +517,25 @@ impl EnsembleEngine {
                 }
             }
             let kk = k.max(1);
-            let with_timestamps = query.is_some();
             // Decoded straight from the mapped memory (no copy of the whole read-back).
-            let mut mapped: Vec<&wgpu::Buffer> = if direct { vec![&state_buf, &ring_buf] } else { Vec::new() };
-            mapped.extend(rb.as_ref());
-            let gpu_s = ctx.map_read_all(&mapped, |views| {
+            let (last_index, _) = pending.clone().expect("a batch has at least one submission");
+            let ts_index = query.as_ref().zip(query_resolve.as_ref()).zip(ts_rb.as_ref()).map(|((q, resolve), ts_rb)| {
+                let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("timestamps") });
+                encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
+                encoder.copy_buffer_to_buffer(resolve, 0, ts_rb, 0, query_bytes);
+                ctx.queue.submit([encoder.finish()])
+            });
+            let mapped: Vec<&wgpu::Buffer> = match &rb {
+                Some(rb) => vec![rb],
+                None => vec![&state_buf, &ring_buf],
+            };
+            ctx.map_read_all_after(last_index, &mapped, |views| {
                 if !timestamps {
                     timing.kernel_s += first_submit.elapsed().as_secs_f64();
                 }
-                let (states, ring, ts) = if direct {
-                    (views[0], views[1], views.get(2).map_or(&[][..], |v| &v[..]))
-                } else {
-                    let (head, ts) = views[0].split_at(ts_at as usize);
-                    let (states, ring) = head.split_at(state_bytes as usize);
-                    (states, ring, ts)
-                };
+                let (states, ring) = if direct { (views[0], views[1]) } else { views[0].split_at(state_bytes as usize) };
                 let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
                 let ring: &[[f32; 2]] = bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
-                let gpu_s: f64 = if with_timestamps {
-                    let ts: Vec<u64> = bytemuck::pod_collect_to_vec(ts);
-                    ts.chunks(2).map(|p| p[1].saturating_sub(p[0]) as f64 * period_ns * 1e-9).sum()
-                } else {
-                    0.0
-                };
                 // Decoded and classified in one pass; on all cores only where that pays for
                 // waking them (a small batch finishes before the thread pool is up).
                 let summary = |(st, ring): (&GpuInstance, &[[f32; 2]])| decode(st, ring, r).classify(th);
@@ -573,9 +564,12 @@ impl EnsembleEngine {
                         results.extend(states.iter().zip(ring.chunks(kk)).zip(chunk.iter()).map(full));
                     }
                 }
-                Ok(gpu_s)
+                Ok(())
             })??;
-            timing.kernel_s += gpu_s;
+            if let (Some(index), Some(ts_rb)) = (ts_index, &ts_rb) {
+                let ts: Vec<u64> = ctx.map_read_all_after(index, &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
+                timing.kernel_s += ts.chunks(2).map(|p| p[1].saturating_sub(p[0]) as f64 * period_ns * 1e-9).sum::<f64>();
+            }
             timing.batches += 1;
             if let Some((_, work)) = pending {
                 done_work += work;
