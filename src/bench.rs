@@ -44,7 +44,8 @@ pub struct BenchOptions {
     /// Instances timed with the f64 reference.
     pub reference_instances: usize,
     pub dt_s: f64,
-    /// Runs of each GPU measurement; the fastest is reported.
+    /// Runs of each GPU measurement; the fastest is reported (short cases run more, see
+    /// `SHORT_CASE_S`).
     pub repeats: u32,
 }
 
@@ -62,6 +63,9 @@ pub struct GpuRow {
     pub end_to_end_s: f64,
     pub gpu_instance_steps_per_s: f64,
     pub end_to_end_instance_steps_per_s: f64,
+    /// How many runs the row is the best (and the median ratio) of: `repeats`, or more for
+    /// a short case.
+    pub runs: u32,
     /// The median over the repeats of each run's end-to-end time over its own kernel time
     /// (a run's host work and its kernel share that run's machine load; the fastest
     /// kernel and the fastest end-to-end run need not be the same run).
@@ -225,6 +229,10 @@ pub fn fma_probe(ctx: &GpuContext) -> Result<f64> {
     Ok(best)
 }
 
+/// A GPU case shorter than this repeats until it has run this long (at most `MAX_REPEATS`).
+const SHORT_CASE_S: f64 = 0.5;
+const MAX_REPEATS: u32 = 50;
+
 fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: f64, mut log: impl FnMut(&str)) -> Result<CaseResult> {
     let blocks = case_blocks(order)?;
     let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
@@ -239,10 +247,15 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         let inst = instances(n, blocks.len());
         let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
         // The best of the repeats, for the kernel and end to end each: on a shared machine
-        // the fastest run is the one least disturbed by other load.
+        // the fastest run is the one least disturbed by other load. A short case repeats
+        // until it has run for `SHORT_CASE_S` (a millisecond of scheduler noise is a tenth
+        // of a 1000-instance run).
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
         let mut ratios = Vec::new();
-        for _ in 0..opts.repeats.max(1) {
+        let mut runs = opts.repeats.max(1);
+        let mut k = 0;
+        while k < runs {
+            k += 1;
             let t = Instant::now();
             let out = engine.run(ctx, &spec, |_, _| {})?;
             let wall = t.elapsed().as_secs_f64();
@@ -250,6 +263,9 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             kernel_s = kernel_s.min(out.timing.kernel_s);
             ratios.push(wall / out.timing.kernel_s);
             std::hint::black_box(&out.summaries);
+            if k == 1 {
+                runs = runs.max(((SHORT_CASE_S / wall).ceil() as u32).min(MAX_REPEATS));
+            }
         }
         ratios.sort_by(f64::total_cmp);
         let work = n as f64 * reducer.total_steps() as f64;
@@ -260,6 +276,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             gpu_instance_steps_per_s: work / kernel_s,
             end_to_end_instance_steps_per_s: work / end_to_end_s,
             end_to_end_over_kernel: ratios[ratios.len() / 2],
+            runs,
             kernel_flop_per_s: work / kernel_s * flop,
         };
         log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
@@ -385,12 +402,12 @@ impl BenchReport {
             if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },
             if self.direct_mapping { "mapped directly (unified memory)" } else { "through staging copies" }
         );
-        s += "| case | instances | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|\n";
+        s += "| case | instances | runs | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|---|\n";
         for c in &self.cases {
             for r in &c.gpu {
                 s += &format!(
-                    "| {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3e} | {:.3} |\n",
-                    c.case, r.instances, r.gpu_instance_steps_per_s, r.end_to_end_instance_steps_per_s, r.end_to_end_over_kernel, r.kernel_flop_per_s, r.kernel_flop_per_s / self.fma_probe_flop_per_s
+                    "| {} | {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3e} | {:.3} |\n",
+                    c.case, r.instances, r.runs, r.gpu_instance_steps_per_s, r.end_to_end_instance_steps_per_s, r.end_to_end_over_kernel, r.kernel_flop_per_s, r.kernel_flop_per_s / self.fma_probe_flop_per_s
                 );
             }
         }

@@ -149,7 +149,8 @@ enum Command {
         /// RK4 steps per instance.
         #[arg(long, default_value_t = 2000)]
         steps: u64,
-        /// Runs of each GPU measurement (the fastest is reported).
+        /// Runs of each GPU measurement (the fastest is reported; a case shorter than 0.5 s
+        /// repeats until it has run 0.5 s, at most 50 times).
         #[arg(long, default_value_t = 3)]
         repeats: u32,
         #[arg(long, default_value = "out")]

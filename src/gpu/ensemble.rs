@@ -669,9 +669,11 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
     let total = u64::from(st.counters[2]);
     let cap = r.poincare_capacity as u64;
     let kept = total.min(cap);
-    let poincare = (0..kept)
+    // Oldest first: a ring that wrapped starts at the slot the next point would take.
+    let start = if total > cap { (total % cap) as usize } else { 0 };
+    let poincare = (0..kept as usize)
         .map(|m| {
-            let slot = if total > cap { ((total + m) % cap) as usize } else { m as usize };
+            let slot = if start + m >= cap as usize { start + m - cap as usize } else { start + m };
             let [t, b] = ring[slot];
             PoincarePoint { t_s: f64::from(t.abs()), beta_rad: f64::from(b), maximum: t > 0.0 }
         })
