@@ -670,7 +670,7 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
     let cap = r.poincare_capacity as u64;
     let kept = total.min(cap);
     // Oldest first: a ring that wrapped starts at the slot the next point would take.
-    let start = if total > cap { (total % cap) as usize } else { 0 };
+    let start = if total > cap && cap > 0 { (total % cap) as usize } else { 0 };
     let poincare = (0..kept as usize)
         .map(|m| {
             let slot = if start + m >= cap as usize { start + m - cap as usize } else { start + m };
