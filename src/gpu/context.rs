@@ -227,3 +227,36 @@ pub fn test_context() -> Option<&'static GpuContext> {
     })
     .as_ref()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wgpu::util::DeviceExt;
+
+    /// Fills a read-back buffer from `value` in a submission of its own; returns its index.
+    fn copy_into(ctx: &GpuContext, target: &wgpu::Buffer, value: u32) -> wgpu::SubmissionIndex {
+        let source = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("source"),
+            contents: bytemuck::cast_slice(&[value; 64]),
+            usage: wgpu::BufferUsages::COPY_SRC,
+        });
+        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy") });
+        encoder.copy_buffer_to_buffer(&source, 0, target, 0, 256);
+        ctx.queue.submit([encoder.finish()])
+    }
+
+    #[test]
+    fn mapping_after_a_submission_reads_what_the_last_use_left() {
+        let Some(ctx) = test_context() else { return };
+        let (a, b) = (ctx.readback_buffer(256), ctx.readback_buffer(256));
+        let first = copy_into(ctx, &a, 1);
+        copy_into(ctx, &b, 2);
+        // Waiting for the first submission is enough for `a` ...
+        let got: Vec<u32> = ctx.map_read_all_after(first.clone(), &[&a], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
+        assert_eq!(got, vec![1; 64]);
+        // ... but not for `b`, written later: the mapping then waits for all work.
+        let got: Vec<u32> = ctx.map_read_all_after(first, &[&b], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
+        assert_eq!(got, vec![2; 64]);
+        assert_eq!(ctx.read_buffer::<u32>(&a).unwrap(), vec![1; 64]);
+    }
+}
