@@ -7,8 +7,8 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use wingsweep::analysis::ReducerOptions;
-use wingsweep::bench::{case_blocks, instances};
-use wingsweep::gpu::ensemble::{EnsembleEngine, EnsembleSpec};
+use wingsweep::bench::{case_blocks, ensemble_spec, instances};
+use wingsweep::gpu::ensemble::EnsembleEngine;
 use wingsweep::gpu::GpuContext;
 use wingsweep::reference::{rk4, run_reference, DopriOptions};
 
@@ -16,8 +16,7 @@ const DT_S: f64 = 1e-4;
 const STEPS: u64 = 2000;
 
 fn reducer() -> ReducerOptions {
-    let half = STEPS as f64 * DT_S * 0.5;
-    ReducerOptions::from_durations(DT_S, half, half, 16)
+    wingsweep::bench::reducer_for(DT_S, STEPS)
 }
 
 fn cpu(c: &mut Criterion) {
@@ -52,7 +51,7 @@ fn gpu(c: &mut Criterion) {
     for order in [1u8, 3] {
         let blocks = case_blocks(order).expect("benchmark model");
         let inst = instances(n, blocks.len());
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer: r, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
+        let spec = ensemble_spec(&blocks, &inst, r);
         engine.run(&ctx, &spec, |_, _| {}).expect("warm-up run");
         let mut g = c.benchmark_group(format!("order{order}"));
         g.sample_size(10);

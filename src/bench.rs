@@ -140,12 +140,12 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
     let n = *opts.instance_counts.iter().max().expect("validated non-empty");
     let steps = opts.steps.min(1000);
     let inst = instances(n, blocks.len());
-    let reducer = ReducerOptions::from_durations(opts.dt_s, steps as f64 * opts.dt_s * 0.5, steps as f64 * opts.dt_s * 0.5, 16);
+    let reducer = reducer_for(opts.dt_s, steps);
     let mut rows = Vec::new();
     for size in ENSEMBLE_WORKGROUP_CANDIDATES.into_iter().filter(|&s| s <= max) {
         let engine = EnsembleEngine::with_workgroup_size(ctx, size)?;
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
-        engine.run(ctx, &EnsembleSpec { instances: &inst[..inst.len().min(64)], ..spec.clone() }, |_, _| {})?; // compile
+        let spec = ensemble_spec(&blocks, &inst, reducer);
+        engine.run(ctx, &ensemble_spec(&blocks, &inst[..inst.len().min(64)], reducer), |_, _| {})?; // compile
         let mut kernel_s = f64::INFINITY;
         for _ in 0..opts.repeats.max(1) {
             kernel_s = kernel_s.min(engine.run(ctx, &spec, |_, _| {})?.timing.kernel_s);
@@ -166,6 +166,19 @@ pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     c.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(FreeplayLaw::Standard), ..Default::default() };
     let m = Model::from_config(&c)?;
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
+}
+
+/// The benchmark's reduction of `steps` steps of `dt_s`: half transient, half record window,
+/// a Poincare ring of 16 (also used by `benches/`).
+pub fn reducer_for(dt_s: f64, steps: u64) -> ReducerOptions {
+    let half_s = steps as f64 * dt_s * 0.5;
+    ReducerOptions::from_durations(dt_s, half_s, half_s, 16)
+}
+
+/// The benchmark's ensemble: `inst` over `blocks`, no density, no traces, 2000 steps per
+/// dispatch (also used by `benches/`).
+pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
+    EnsembleSpec { coefficients: blocks, instances: inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false }
 }
 
 /// `n` benchmark instances spread over `blocks` coefficient blocks.
@@ -235,17 +248,16 @@ const MAX_REPEATS: u32 = 50;
 
 fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: f64, mut log: impl FnMut(&str)) -> Result<CaseResult> {
     let blocks = case_blocks(order)?;
-    let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
+    let reducer = reducer_for(opts.dt_s, opts.steps);
     let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
     // Warm-up: each case runs its own pipeline variant, which wgpu builds on first use and
     // drivers compile lazily (lavapipe at the first dispatch); a one-time cost, not timed.
     let warm_inst = instances(64, blocks.len());
-    let warm_red = ReducerOptions::from_durations(opts.dt_s, 2.0 * opts.dt_s, 2.0 * opts.dt_s, 16);
-    engine.run(ctx, &EnsembleSpec { coefficients: &blocks, instances: &warm_inst, reducer: warm_red, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false }, |_, _| {})?;
+    engine.run(ctx, &ensemble_spec(&blocks, &warm_inst, reducer_for(opts.dt_s, 4)), |_, _| {})?;
     let mut gpu = Vec::new();
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
-        let spec = EnsembleSpec { coefficients: &blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
+        let spec = ensemble_spec(&blocks, &inst, reducer);
         // The best of the repeats, for the kernel and end to end each: on a shared machine
         // the fastest run is the one least disturbed by other load. A short case repeats
         // until it has run for `SHORT_CASE_S` (a millisecond of scheduler noise is a tenth
@@ -325,14 +337,13 @@ const COST_RATIO_MAX_INSTANCES: usize = 100_000;
 /// back-to-back runs on the same instances, so a slow spell of a shared machine falls on
 /// both halves of a pair instead of on one case's whole measurement.
 fn paired_cost_ratio(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<f64> {
-    let reducer = ReducerOptions::from_durations(opts.dt_s, opts.steps as f64 * opts.dt_s * 0.5, opts.steps as f64 * opts.dt_s * 0.5, 16);
+    let reducer = reducer_for(opts.dt_s, opts.steps);
     let (first, third) = (case_blocks(1)?, case_blocks(3)?);
     let inst = instances(n, first.len());
-    let spec = |blocks| EnsembleSpec { coefficients: blocks, instances: &inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false };
     let mut ratios = Vec::new();
     for _ in 0..opts.repeats.max(1) {
-        let t1 = engine.run(ctx, &spec(&first), |_, _| {})?.timing.kernel_s;
-        let t3 = engine.run(ctx, &spec(&third), |_, _| {})?.timing.kernel_s;
+        let t1 = engine.run(ctx, &ensemble_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
+        let t3 = engine.run(ctx, &ensemble_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
         ratios.push(t3 / t1);
     }
     ratios.sort_by(f64::total_cmp);

@@ -137,22 +137,13 @@ impl GpuContext {
     /// Maps a `readback_buffer` (after the copies into it were submitted), hands its bytes
     /// to `f`, and unmaps it.
     pub fn map_read<R>(&self, buffer: &wgpu::Buffer, f: impl FnOnce(&[u8]) -> R) -> Result<R> {
-        self.map_read_all(&[buffer], |views| f(views[0]))
+        self.map_read_all_after(None, &[buffer], |views| f(views[0]))
     }
 
     /// Maps several buffers for reading at once (one wait for all of them), hands their
-    /// bytes to `f` in the same order, and unmaps them.
-    pub fn map_read_all<R>(&self, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
-        self.map_read_inner(None, buffers, f)
-    }
-
-    /// The same, waiting only for submission `index` (the buffers' last use), not for
-    /// later submissions.
-    pub fn map_read_all_after<R>(&self, index: wgpu::SubmissionIndex, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
-        self.map_read_inner(Some(index), buffers, f)
-    }
-
-    fn map_read_inner<R>(&self, index: Option<wgpu::SubmissionIndex>, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
+    /// bytes to `f` in the same order, and unmaps them. With `index` (the buffers' last
+    /// use) it waits for that submission only, not for later ones.
+    pub fn map_read_all_after<R>(&self, index: Option<wgpu::SubmissionIndex>, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
         let (tx, rx) = std::sync::mpsc::channel();
         for b in buffers {
             let tx = tx.clone();
@@ -161,10 +152,7 @@ impl GpuContext {
             });
         }
         drop(tx);
-        match index {
-            Some(i) => self.wait_for(i)?,
-            None => self.wait()?,
-        }
+        self.wait_for(index)?;
         for _ in buffers {
             let mapped = match rx.try_recv() {
                 Ok(r) => r,
@@ -190,20 +178,18 @@ impl GpuContext {
         Ok(r)
     }
 
-    /// Blocks until the submission `index` (and every one before it) is done.
-    pub fn wait_for(&self, index: wgpu::SubmissionIndex) -> Result<()> {
+    /// Blocks until the submission `index` (and every one before it), or without one all
+    /// submitted work, is done.
+    pub fn wait_for(&self, index: Option<wgpu::SubmissionIndex>) -> Result<()> {
         self.device
-            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .poll(wgpu::PollType::Wait { submission_index: index, timeout: None })
             .map(|_| ())
             .map_err(|e| Error::Gpu(format!("device poll failed: {e}")))
     }
 
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<()> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map(|_| ())
-            .map_err(|e| Error::Gpu(format!("device poll failed: {e}")))
+        self.wait_for(None)
     }
 }
 
@@ -252,10 +238,10 @@ mod tests {
         let first = copy_into(ctx, &a, 1);
         copy_into(ctx, &b, 2);
         // Waiting for the first submission is enough for `a` ...
-        let got: Vec<u32> = ctx.map_read_all_after(first.clone(), &[&a], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
+        let got: Vec<u32> = ctx.map_read_all_after(Some(first.clone()), &[&a], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
         assert_eq!(got, vec![1; 64]);
         // ... but not for `b`, written later: the mapping then waits for all work.
-        let got: Vec<u32> = ctx.map_read_all_after(first, &[&b], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
+        let got: Vec<u32> = ctx.map_read_all_after(Some(first), &[&b], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
         assert_eq!(got, vec![2; 64]);
         assert_eq!(ctx.read_buffer::<u32>(&a).unwrap(), vec![1; 64]);
     }

@@ -511,7 +511,7 @@ impl EnsembleEngine {
                 let first = u64::from(s * per_submission) * u64::from(spec.steps_per_dispatch);
                 let last = (u64::from((s + 1) * per_submission) * u64::from(spec.steps_per_dispatch)).min(total_steps);
                 if let Some((before, work)) = pending.replace((index, f64::from(n) * (last - first) as f64)) {
-                    ctx.wait_for(before)?;
+                    ctx.wait_for(Some(before))?;
                     done_work += work;
                     progress(done_work, total_work);
                 }
@@ -529,7 +529,7 @@ impl EnsembleEngine {
                 Some(rb) => vec![rb],
                 None => vec![&state_buf, &ring_buf],
             };
-            ctx.map_read_all_after(last_index, &mapped, |views| {
+            ctx.map_read_all_after(Some(last_index), &mapped, |views| {
                 if !timestamps {
                     timing.kernel_s += first_submit.elapsed().as_secs_f64();
                 }
@@ -567,7 +567,7 @@ impl EnsembleEngine {
                 Ok(())
             })??;
             if let (Some(index), Some(ts_rb)) = (ts_index, &ts_rb) {
-                let ts: Vec<u64> = ctx.map_read_all_after(index, &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
+                let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
                 timing.kernel_s += ts.chunks(2).map(|p| p[1].saturating_sub(p[0]) as f64 * period_ns * 1e-9).sum::<f64>();
             }
             timing.batches += 1;
