@@ -1,9 +1,12 @@
-// FLOP-rate probe: every invocation runs CHAINS independent fused multiply-add chains for
-// `iterations` rounds, so the adapter's attainable f32 rate can be measured.
-// FLOPs = invocations * iterations * UNROLL * CHAINS * 2.
+// FLOP-rate probe: independent fused multiply-add chains, so the adapter's attainable f32
+// rate can be measured. The entry points differ only in how many chains each invocation
+// carries (8, 12 or 16, as 2, 3 or 4 vec4 accumulators): too few leave the FMA units
+// waiting on latency, too many spill registers, and where the balance lies depends on the
+// adapter, so the bench runs all three and keeps the best. The chains are interleaved
+// round by round: an out-of-order CPU (lavapipe) overlaps only what its scheduling window
+// holds. FLOPs = invocations * iterations * UNROLL * chains * 2.
 
 const WORKGROUP_SIZE: u32 = 64u;
-const CHAINS: u32 = 16u;
 const UNROLL: u32 = 8u;
 
 struct ProbeParams {
@@ -16,161 +19,89 @@ struct ProbeParams {
 @group(0) @binding(0) var<storage, read_write> sink: array<f32>;
 @group(0) @binding(1) var<uniform> probe: ProbeParams;
 
+const M = 0.999999;
+const C = 1e-7;
+
+// One FMA on each lane of `a`: four independent chains.
+fn f(a: vec4<f32>) -> vec4<f32> {
+    return fma(a, vec4<f32>(M), vec4<f32>(C));
+}
+
+fn index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+}
+
+fn seed(i: u32, k: f32) -> vec4<f32> {
+    let s = f32(i % 1024u) * 1e-6;
+    return vec4<f32>(1.0, 1.1, 1.2, 1.3) + vec4<f32>(k * 0.4 + s);
+}
+
+fn total(a: vec4<f32>) -> f32 {
+    return a.x + a.y + a.z + a.w;
+}
+
 @compute @workgroup_size(WORKGROUP_SIZE)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = gid.x + gid.y * groups.x * WORKGROUP_SIZE;
+fn chains8(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
     if (i >= probe.n) {
         return;
     }
-    let seed = f32(i % 1024u) * 1e-6;
-    var a0 = 1.0 + seed;
-    var a1 = 1.1 + seed;
-    var a2 = 1.2 + seed;
-    var a3 = 1.3 + seed;
-    var a4 = 1.4 + seed;
-    var a5 = 1.5 + seed;
-    var a6 = 1.6 + seed;
-    var a7 = 1.7 + seed;
-    var a8 = 1.8 + seed;
-    var a9 = 1.9 + seed;
-    var a10 = 2.0 + seed;
-    var a11 = 2.1 + seed;
-    var a12 = 2.2 + seed;
-    var a13 = 2.3 + seed;
-    var a14 = 2.4 + seed;
-    var a15 = 2.5 + seed;
-    let m = 0.999999;
-    let c = 1e-7;
+    var a0 = seed(i, 0.0);
+    var a1 = seed(i, 1.0);
     for (var k = 0u; k < probe.iterations; k = k + 1u) {
-        // UNROLL repeats of the CHAINS independent FMAs: the loop's own cost is amortised.
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
-        a0 = fma(a0, m, c);
-        a1 = fma(a1, m, c);
-        a2 = fma(a2, m, c);
-        a3 = fma(a3, m, c);
-        a4 = fma(a4, m, c);
-        a5 = fma(a5, m, c);
-        a6 = fma(a6, m, c);
-        a7 = fma(a7, m, c);
-        a8 = fma(a8, m, c);
-        a9 = fma(a9, m, c);
-        a10 = fma(a10, m, c);
-        a11 = fma(a11, m, c);
-        a12 = fma(a12, m, c);
-        a13 = fma(a13, m, c);
-        a14 = fma(a14, m, c);
-        a15 = fma(a15, m, c);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
+        a0 = f(a0); a1 = f(a1);
     }
-    sink[i] = a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7 + a8 + a9 + a10 + a11 + a12 + a13 + a14 + a15;
+    sink[i] = total(a0 + a1);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn chains12(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if (i >= probe.n) {
+        return;
+    }
+    var a0 = seed(i, 0.0);
+    var a1 = seed(i, 1.0);
+    var a2 = seed(i, 2.0);
+    for (var k = 0u; k < probe.iterations; k = k + 1u) {
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2);
+    }
+    sink[i] = total(a0 + a1 + a2);
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn chains16(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = index(gid, groups);
+    if (i >= probe.n) {
+        return;
+    }
+    var a0 = seed(i, 0.0);
+    var a1 = seed(i, 1.0);
+    var a2 = seed(i, 2.0);
+    var a3 = seed(i, 3.0);
+    for (var k = 0u; k < probe.iterations; k = k + 1u) {
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+        a0 = f(a0); a1 = f(a1); a2 = f(a2); a3 = f(a3);
+    }
+    sink[i] = total(a0 + a1 + a2 + a3);
 }

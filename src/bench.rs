@@ -15,7 +15,7 @@ use crate::analysis::ReducerOptions;
 use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
-use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_CHAINS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
+use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_ENTRY_POINTS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -99,7 +99,11 @@ pub struct BenchReport {
     /// Instance states and results mapped directly (unified memory) instead of staged.
     pub direct_mapping: bool,
     pub options: BenchOptions,
+    /// The FMA probe's ceiling: the best of its entry points, before and after the cases.
     pub fma_probe_flop_per_s: f64,
+    /// The chains per invocation of the entry point that set the ceiling.
+    pub fma_probe_chains: u32,
+    pub fma_probe: Vec<ProbeRow>,
     // The first-order free-play case, flat, for scripts:
     pub gpu_instance_steps_per_s: f64,
     pub cpu_single_instance_steps_per_s: f64,
@@ -195,58 +199,124 @@ pub fn instances(n: usize, blocks: usize) -> Vec<EnsembleInstance> {
         .collect()
 }
 
-/// Measures the FMA probe: the best of a few runs, in FLOP/s.
-pub fn fma_probe(ctx: &GpuContext) -> Result<f64> {
+/// One entry point of the FMA probe: its best rate over the probe's runs.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeRow {
+    /// Independent FMA chains per invocation.
+    pub chains: u32,
+    pub flop_per_s: f64,
+    /// Runs the rate is the best of (over both spells of a bench).
+    pub runs: u32,
+    /// Loop iterations per invocation, sized so one run lasts `PROBE_RUN_S`.
+    pub iterations: u32,
+}
+
+/// Invocations of one probe run: enough to fill a large GPU with a few waves.
+const PROBE_INVOCATIONS: u32 = 1 << 16;
+/// A probe run lasts at least this long (iterations double until it does): as short as the
+/// shortest bench case's runs, so the probe gets as many chances at a quiet moment of a
+/// shared machine as the kernel does.
+const PROBE_RUN_S: f64 = 4e-3;
+/// Each entry point runs for this long (at most `MAX_REPEATS` runs) and keeps its best.
+const PROBE_SPELL_S: f64 = 0.5;
+
+/// Measures every entry point of the FMA probe (`FMA_PROBE_ENTRY_POINTS`): the best rate of
+/// each over a spell of short runs, timed with timestamp queries where the adapter has them
+/// (as the kernel is), otherwise by the host around submit and wait.
+pub fn fma_probe(ctx: &GpuContext) -> Result<Vec<ProbeRow>> {
     let device = &ctx.device;
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("fma_probe"),
-        layout: None,
-        module: &module,
-        entry_point: Some("main"),
-        compilation_options: Default::default(),
-        cache: None,
-    });
-    let n: u32 = 1 << 16;
-    let iterations: u32 = 4096;
+    let n = PROBE_INVOCATIONS;
     let sink = device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(n) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
-    let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("probe"),
-        contents: bytemuck::cast_slice(&[iterations, n, 0, 0]),
-        usage: wgpu::BufferUsages::UNIFORM,
+    let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    let period_s = f64::from(ctx.queue.get_timestamp_period()) * 1e-9;
+    let query = timestamps.then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 }));
+    let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("fma_probe timestamps"),
+        size: 16,
+        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
     });
-    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("fma_probe"),
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[wgpu::BindGroupEntry { binding: 0, resource: sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
-    });
-    let mut best = 0.0f64;
-    for _ in 0..3 {
-        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("fma_probe") });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("fma_probe"), timestamp_writes: None });
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(n / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
+    let readback = ctx.readback_buffer(16);
+    let mut rows = Vec::new();
+    for (entry, chains) in FMA_PROBE_ENTRY_POINTS {
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        // One run of `iterations`, in seconds.
+        let run = |iterations: u32| -> Result<f64> {
+            let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("probe"),
+                contents: bytemuck::cast_slice(&[iterations, n, 0, 0]),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(entry),
+                layout: &pipeline.get_bind_group_layout(0),
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
+            });
+            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(entry) });
+            {
+                let timestamp_writes = query.as_ref().map(|q| wgpu::ComputePassTimestampWrites { query_set: q, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
+                pass.set_pipeline(&pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(n / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
+            }
+            if let Some(q) = &query {
+                enc.resolve_query_set(q, 0..2, &resolve, 0);
+                enc.copy_buffer_to_buffer(&resolve, 0, &readback, 0, 16);
+            }
+            let t = Instant::now();
+            let index = ctx.queue.submit([enc.finish()]);
+            if query.is_none() {
+                ctx.wait_for(Some(index))?;
+                return Ok(t.elapsed().as_secs_f64());
+            }
+            let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[&readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
+            Ok(ts[1].saturating_sub(ts[0]) as f64 * period_s)
+        };
+        // The first run also compiles (lavapipe compiles at the first dispatch), so the
+        // length is calibrated on later ones.
+        run(1)?;
+        let mut iterations = 16u32;
+        let mut s = run(iterations)?;
+        while s < PROBE_RUN_S && iterations < 1 << 24 {
+            iterations *= 2;
+            s = run(iterations)?;
         }
-        let t = Instant::now();
-        ctx.queue.submit([enc.finish()]);
-        ctx.wait()?;
-        let s = t.elapsed().as_secs_f64();
-        best = best.max(f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * FMA_PROBE_CHAINS) * 2.0 / s);
+        let flop = f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * chains) * 2.0;
+        let (mut best, mut runs, mut spent) = (flop / s, 1u32, s);
+        while spent < PROBE_SPELL_S && runs < MAX_REPEATS {
+            let s = run(iterations)?;
+            best = best.max(flop / s);
+            runs += 1;
+            spent += s;
+        }
+        rows.push(ProbeRow { chains, flop_per_s: best, runs, iterations });
     }
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(Error::Gpu(format!("fma probe rejected: {e}")));
     }
-    Ok(best)
+    Ok(rows)
+}
+
+/// The probe's ceiling: the best entry point of the best spell.
+fn probe_ceiling(rows: &[ProbeRow]) -> (f64, u32) {
+    rows.iter().map(|r| (r.flop_per_s, r.chains)).fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a })
 }
 
 /// A GPU case shorter than this repeats until it has run this long (at most `MAX_REPEATS`).
 const SHORT_CASE_S: f64 = 0.5;
 const MAX_REPEATS: u32 = 50;
 
-fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: f64, mut log: impl FnMut(&str)) -> Result<CaseResult> {
+fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<CaseResult> {
     let blocks = case_blocks(order)?;
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
@@ -325,7 +395,8 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         gpu_over_cpu_single: top / cpu_single,
         gpu_over_cpu_rayon: top / cpu_rayon,
         gpu_over_reference: top / reference,
-        kernel_fraction_of_fma_peak: top * flop / probe,
+        // Filled in by `run` once the probe's second spell is in.
+        kernel_fraction_of_fma_peak: f64::NAN,
     })
 }
 
@@ -359,10 +430,11 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         return Err(Error::invalid("steps", "at least 4 steps"));
     }
     let engine = EnsembleEngine::new(ctx)?;
-    let probe = fma_probe(ctx)?;
-    log(&format!("FMA probe on {}: {probe:.3e} FLOP/s", ctx.summary.name));
-    let first = run_case(ctx, &engine, 1, opts, probe, &mut log)?;
-    let third = run_case(ctx, &engine, 3, opts, probe, &mut log)?;
+    // The probe runs before and after the cases and keeps each entry point's best: a slow
+    // spell of a shared machine during one of them does not lower the ceiling.
+    let mut probe_rows = fma_probe(ctx)?;
+    let mut first = run_case(ctx, &engine, 1, opts, &mut log)?;
+    let mut third = run_case(ctx, &engine, 3, opts, &mut log)?;
     let scan = workgroup_scan(ctx, opts, &mut log)?;
     let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
     let best = crate::gpu::tuning::fastest(&rates).unwrap_or(engine.workgroup_size());
@@ -377,6 +449,21 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
     let ratio = paired_cost_ratio(ctx, &engine, ratio_instances, opts)?;
     log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
+    for (row, again) in probe_rows.iter_mut().zip(fma_probe(ctx)?) {
+        debug_assert_eq!(row.chains, again.chains);
+        if again.flop_per_s > row.flop_per_s {
+            row.flop_per_s = again.flop_per_s;
+            row.iterations = again.iterations;
+        }
+        row.runs += again.runs;
+    }
+    let (probe, probe_chains) = probe_ceiling(&probe_rows);
+    for r in &probe_rows {
+        log(&format!("FMA probe on {}, {} chains per invocation: {:.3e} FLOP/s (best of {} runs)", ctx.summary.name, r.chains, r.flop_per_s, r.runs));
+    }
+    for c in [&mut first, &mut third] {
+        c.kernel_fraction_of_fma_peak = c.gpu.last().map_or(f64::NAN, |r| r.kernel_flop_per_s) / probe;
+    }
     Ok(BenchReport {
         adapter: ctx.summary.name.clone(),
         driver: format!("{} {}", ctx.summary.driver, ctx.summary.driver_info),
@@ -385,6 +472,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         direct_mapping: engine.direct_mapping(),
         options: opts.clone(),
         fma_probe_flop_per_s: probe,
+        fma_probe_chains: probe_chains,
+        fma_probe: probe_rows,
         gpu_instance_steps_per_s: first.gpu.last().unwrap().gpu_instance_steps_per_s,
         cpu_single_instance_steps_per_s: first.cpu_single_instance_steps_per_s,
         cpu_rayon_instance_steps_per_s: first.cpu_rayon_instance_steps_per_s,
@@ -405,11 +494,12 @@ impl BenchReport {
     /// The markdown table of the report.
     pub fn markdown(&self) -> String {
         let mut s = format!(
-            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s; kernel time from {}; states and results {}.\n\n",
+            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s ({}); kernel time from {}; states and results {}.\n\n",
             self.adapter,
             self.driver,
             self.cpu_threads,
             self.fma_probe_flop_per_s,
+            self.fma_probe.iter().map(|r| format!("{} chains {:.3e}", r.chains, r.flop_per_s)).collect::<Vec<_>>().join(", "),
             if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },
             if self.direct_mapping { "mapped directly (unified memory)" } else { "through staging copies" }
         );

@@ -323,6 +323,13 @@ fn bench_writes_its_report_with_the_required_keys() {
         assert!(j[key].as_f64().map_or(j[key].is_string(), |v| v > 0.0), "bench.json: {key} = {}", j[key]);
     }
     assert_eq!(j["cases"].as_array().unwrap().len(), 2);
+    // The ceiling is the best of the probe's entry points, each measured.
+    let probe = j["fma_probe"].as_array().unwrap();
+    let chains: Vec<u64> = probe.iter().map(|r| r["chains"].as_u64().unwrap()).collect();
+    assert_eq!(chains, [8, 12, 16], "{probe:?}");
+    let ceiling = probe.iter().map(|r| r["flop_per_s"].as_f64().unwrap()).fold(0.0, f64::max);
+    assert_eq!(j["fma_probe_flop_per_s"].as_f64(), Some(ceiling));
+    assert!(probe.iter().any(|r| r["chains"] == j["fma_probe_chains"] && r["flop_per_s"].as_f64() == Some(ceiling)), "{j}");
     assert!(j["third_order_cost_ratio"].as_f64().unwrap() > 0.0 && j["third_order_cost_ratio_instances"].as_u64() == Some(130), "{j}");
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
