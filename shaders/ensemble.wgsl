@@ -308,7 +308,9 @@ fn advance(n: u32) -> bool {
         qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
         vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
     }
-    if (non_finite(qn) || non_finite(vn) || abs(qn.z) > params.divergence_bound) {
+    // One test of the sum instead of six (as `Reducer::push`): a non-finite component
+    // makes the sum non-finite, and finite ones overflow it only far beyond divergence.
+    if (non_finite1(qn.x + qn.y + qn.z + vn.x + vn.y + vn.z) || abs(qn.z) > params.divergence_bound) {
         counters.y = n;
         return false;
     }

@@ -185,7 +185,10 @@ impl<'d, T: Float> Reducer<'d, T> {
     /// Feeds the state after step `n` (1-based); returns false once the run may stop.
     pub fn push(&mut self, n: u64, x: &[T; 6]) -> bool {
         let bound = T::from(self.opts.thresholds.divergence_bound_rad).unwrap();
-        if x.iter().any(|v| !v.is_finite()) || x[2].abs() > bound {
+        // The shader's test, in its order: a non-finite component makes the sum non-finite
+        // (finite ones overflow it only far beyond any divergence bound), and one test of the
+        // sum is cheaper on the GPU than six.
+        if !(x[0] + x[1] + x[2] + x[3] + x[4] + x[5]).is_finite() || x[2].abs() > bound {
             self.diverged_at_step = Some(n);
             return false;
         }
