@@ -17,15 +17,20 @@
 // shares the segment boundaries, since they come from the uniform params, so no lane
 // waits on another; and the per-step work is only what that segment needs.
 //
-// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform),
-// the segment loop advances at least one step per pass, and the kink-splitting loop runs
-// at most the constant MAX_KINK_SPLITS passes; so the module may be created without loop
-// bounding.
+// Every loop is bounded: each segment loop runs at most `params.steps` steps (a uniform);
+// an event block runs at most EVENT_BLOCK steps, and every pass over the blocks of a
+// record segment takes up at least one step of each live lane (the pass starts with no
+// turning point kept, so its first step cannot be turned back) or ends that lane by
+// divergence; the segment loop advances at least one step per pass; and the
+// kink-splitting loop runs at most the constant MAX_KINK_SPLITS passes. So the module may
+// be created without loop bounding.
 
 // Set per adapter by the engine (`EnsembleEngine::with_workgroup_size`); this default is
 // `ENSEMBLE_WORKGROUP_SIZE` in src/gpu/shaders.rs.
 override WORKGROUP_SIZE: u32 = 64u;
 const CUBIC_MONOMIALS: u32 = 10u;
+// Steps per event block of a record segment (`record_segment`).
+const EVENT_BLOCK: u32 = 32u;
 // Boundaries one step may cross in `kink_split_step`: `MAX_KINK_SPLITS` in src/reference/rk4.rs.
 const MAX_KINK_SPLITS: u32 = 2u;
 
@@ -146,6 +151,10 @@ var<private> trace_slot: u32;
 // This instance's Poincare ring: first element, and the slot of the next point.
 var<private> ring_base: u32;
 var<private> ring_slot: u32;
+// The turning point kept in this event block: (beta, beta_dot) before and after its step,
+// and the step (0 = none; steps are 1-based).
+var<private> kept: vec4<f32>;
+var<private> kept_n: u32;
 
 // Region of a deflection: +1 above delta, -1 below -delta, 0 inside (selects, no branches).
 fn region_of(beta: f32) -> f32 {
@@ -327,30 +336,45 @@ fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
     return h00 * y0 + h10 * m0 + h01 * y1 + h11 * m1;
 }
 
-// The reductions every recorded step makes: bounds, sums of squares, and the Poincare
-// section beta_dot = 0 (maxima and minima of beta, interpolated within the step).
-fn record(n: u32) {
+// A turning point of beta (beta_dot changes sign) in the step from (q, v) to (qn, vn): a
+// point of the Poincare section beta_dot = 0.
+fn turned() -> bool {
+    let v0 = v.z;
+    let v1 = vn.z;
+    return (v0 > 0.0 && v1 <= 0.0) || (v0 < 0.0 && v1 >= 0.0);
+}
+
+// The reductions every recorded step makes: bounds and sums of squares; a turning point's
+// bracket is kept for `store_kept`, which interpolates and stores it at the end of the
+// event block (a CPU rasteriser runs a conditional block under a mask on every step;
+// without the interpolation and the scattered store the kernel ran 7-10 % faster).
+fn record(n: u32, event: bool) {
     q_min = min(q_min, qn);
     q_max = max(q_max, qn);
     sumsq_block = sumsq_block + qn * qn;
-    let v0 = v.z;
-    let v1 = vn.z;
-    let turned_down = v0 > 0.0 && v1 <= 0.0;
-    let turned_up = v0 < 0.0 && v1 >= 0.0;
-    if (turned_down || turned_up) {
+    kept = select(kept, vec4<f32>(q.z, v.z, qn.z, vn.z), event);
+    kept_n = select(kept_n, n, event);
+}
+
+// The kept turning point, if any, interpolated within its step (maxima and minima of beta)
+// and stored in the Poincare ring: the same operations `Reducer::record` makes at the step.
+fn store_kept() {
+    if (kept_n != 0u) {
+        let v0 = kept.y;
+        let v1 = kept.w;
         let s = v0 / (v0 - v1);
-        let value = hermite(q.z, v0 * dt, qn.z, v1 * dt, s);
-        let t = (f32(n - 1u) + s) * dt;
+        let value = hermite(kept.x, v0 * dt, kept.z, v1 * dt, s);
+        let t = (f32(kept_n - 1u) + s) * dt;
         let capacity = params.poincare_capacity;
         if (capacity > 0u) {
+            // A maximum (beta_dot turned down) has a positive time, a minimum a negative one.
             var tt = t;
-            if (!turned_down) {
+            if (!(v0 > 0.0)) {
                 tt = -t;
             }
             poincare[ring_base + ring_slot] = vec2<f32>(tt, value);
-            // The ring position wraps by a compare, not `%`: a CPU rasteriser runs this
-            // block under a mask on every recorded step, and 8 scalar divisions per step
-            // were a measurable share of it.
+            // The ring position wraps by a compare, not `%` (integer division is slow on a
+            // CPU rasteriser).
             ring_slot = select(ring_slot + 1u, 0u, ring_slot + 1u == capacity);
         }
         counters.z = counters.z + 1u;
@@ -361,6 +385,7 @@ fn record(n: u32) {
                 atomicAdd(&density[density_row * bins + u32(bin)], 1u);
             }
         }
+        kept_n = 0u;
     }
 }
 
@@ -389,43 +414,57 @@ fn transient_segment(first: u32, last: u32) {
     }
 }
 
-// Steps `first + 1 ..= last`, all in the first half of the record window.
-fn early_segment(first: u32, last: u32) {
-    for (var n = first + 1u; n <= last; n = n + 1u) {
-        if (!advance(n)) {
-            break;
-        }
-        record(n);
-        windows.x = min(windows.x, qn.z);
-        windows.y = max(windows.y, qn.z);
-        trace(n);
-        q = qn;
-        v = vn;
-    }
-}
-
-// Steps `first + 1 ..= last`, all in the second half of the record window, where the upward
-// crossings of the early window's mid level are counted (the early window is complete).
-fn late_segment(first: u32, last: u32) {
+// Steps `first + 1 ..= last`, all in one half of the record window: the first half tracks
+// its bounds of beta; the second half its own bounds and the upward crossings of the first
+// half's mid level (the first half is complete by then). `late` is a literal at both call
+// sites, so each inlined copy holds only its own half's per-step work.
+//
+// The steps run in blocks of at most EVENT_BLOCK, each ending with `store_kept`. A block
+// keeps one turning point; a lane that meets a second one leaves the block before the step
+// is taken up, stores the first, and computes the step again from the same state (the
+// same bits). Turning points of an oscillation are about half a period apart (97 steps
+// in the bench case at 1e-4 s), so that is rare.
+fn record_segment(first: u32, last: u32, late: bool) {
     let level = (windows.x + windows.y) / 2.0;
-    for (var n = first + 1u; n <= last; n = n + 1u) {
-        if (!advance(n)) {
+    var n = first + 1u;
+    loop {
+        if (n > last || counters.y != 0u) {
             break;
         }
-        record(n);
-        windows.z = min(windows.z, qn.z);
-        windows.w = max(windows.w, qn.z);
-        let crossed = q.z < level && qn.z >= level;
-        let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
-        let first = crossed && counters.w == 0u;
-        first_cross = select(first_cross, at, first);
-        first_cross_step = select(first_cross_step, n, first);
-        last_cross = select(last_cross, at, crossed);
-        last_cross_step = select(last_cross_step, n, crossed);
-        counters.w = counters.w + select(0u, 1u, crossed);
-        trace(n);
-        q = qn;
-        v = vn;
+        let block_end = min(last, n + (EVENT_BLOCK - 1u));
+        loop {
+            if (n > block_end) {
+                break;
+            }
+            if (!advance(n)) {
+                break;
+            }
+            let event = turned();
+            if (event && kept_n != 0u) {
+                break;
+            }
+            record(n, event);
+            if (late) {
+                windows.z = min(windows.z, qn.z);
+                windows.w = max(windows.w, qn.z);
+                let crossed = q.z < level && qn.z >= level;
+                let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
+                let first = crossed && counters.w == 0u;
+                first_cross = select(first_cross, at, first);
+                first_cross_step = select(first_cross_step, n, first);
+                last_cross = select(last_cross, at, crossed);
+                last_cross_step = select(last_cross_step, n, crossed);
+                counters.w = counters.w + select(0u, 1u, crossed);
+            } else {
+                windows.x = min(windows.x, qn.z);
+                windows.y = max(windows.y, qn.z);
+            }
+            trace(n);
+            q = qn;
+            v = vn;
+            n = n + 1u;
+        }
+        store_kept();
     }
 }
 
@@ -479,6 +518,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     ring_slot = counters.z % max(params.poincare_capacity, 1u);
     first_cross_step = 0u;
     last_cross_step = 0u;
+    kept_n = 0u;
     let transient = params.transient_steps;
     let half_record = params.record_steps / 2u;
     let flush = params.flush_interval;
@@ -498,9 +538,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             var to = min(end, transient + (kk / flush + 1u) * flush);
             if (kk < half_record) {
                 to = min(to, transient + half_record);
-                early_segment(done, to);
+                record_segment(done, to, false);
             } else {
-                late_segment(done, to);
+                record_segment(done, to, true);
             }
             done = to;
             if (counters.y == 0u && (done - transient) % flush == 0u) {

@@ -810,6 +810,36 @@ mod tests {
     }
 
     #[test]
+    fn turning_points_closer_than_an_event_block_are_all_kept() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let inst = instances(60, c.len());
+        // At 5e-4 s these wings turn beta around within a few steps now and then, so some
+        // event blocks (32 steps) meet a second turning point and take a step again.
+        let dt = 5e-4;
+        let r = ReducerOptions::from_durations(dt, 0.02, 0.3, 64);
+        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let mut close_pairs = 0;
+        for (i, inst) in inst.iter().enumerate() {
+            let block = c[inst.coefficient_index as usize].cast::<f32>();
+            let (x, mr) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, None);
+            let gr = &out.raw[i];
+            // (Six times the default step: the f32 rounding differences grow to ~3e-5 here.)
+            assert!(distance(&x, &out.final_states[i]) <= 1e-4 * distance(&x, &[0.0; 6]), "instance {i}: final state");
+            assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i}: Poincare count");
+            assert!(mr.poincare_count <= 64, "instance {i}: the ring should hold every point");
+            let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
+            for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
+                assert_eq!(a.maximum, b.maximum, "instance {i}: ring order");
+                assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
+            }
+            close_pairs += mr.poincare.windows(2).filter(|w| w[1].t_s - w[0].t_s < 8.0 * dt).count();
+        }
+        // Each pair under 8 steps apart shares a block with probability over 3/4.
+        assert!(close_pairs >= 20, "only {close_pairs} turning points within 8 steps of the previous one");
+    }
+
+    #[test]
     fn batching_and_dispatch_splitting_are_bit_identical_and_runs_repeat() {
         let Some((ctx, eng)) = engine() else { return };
         let c = blocks();
