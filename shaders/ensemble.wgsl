@@ -28,7 +28,8 @@
 // Set per adapter by the engine (`EnsembleEngine::with_workgroup_size`); this default is
 // `ENSEMBLE_WORKGROUP_SIZE` in src/gpu/shaders.rs.
 override WORKGROUP_SIZE: u32 = 64u;
-const CUBIC_MONOMIALS: u32 = 10u;
+// Cubic-aero monomials per region (`REGION_MONOMIALS` in src/model/rhs.rs).
+const REGION_MONOMIALS: u32 = 9u;
 // Steps per event block of a record segment (`record_segment`).
 const EVENT_BLOCK: u32 = 32u;
 // Boundaries one step may cross in `kink_split_step`: `MAX_KINK_SPLITS` in src/reference/rk4.rs.
@@ -67,10 +68,11 @@ struct Coefficients {
     // x: hinge law code, y: aerodynamic order (1 or 3); the engine picks the pipeline
     // whose HINGE_KIND and AERO_ORDER equal these, so the shader does not read them.
     modes: vec4<u32>,
-    // Per cubic-aero region (wing, control surface): ctrl, x0 - x_f, unused, unused.
-    cubic_region: array<vec4<f32>, 2>,
-    // Region r, monomial m at r * CUBIC_MONOMIALS + m: the moment (-c3 included) in xyz.
-    cubic_moments: array<vec4<f32>, 20>,
+    // x0 - x_f of the cubic-aero regions (wing, control surface), unused, unused.
+    cubic_offsets: vec4<f32>,
+    // Region r, monomial m at r * REGION_MONOMIALS + m, then the regions' common c2^3: the
+    // moment (-c3 included) in xyz.
+    cubic_moments: array<vec4<f32>, 19>,
 }
 
 // Mirrors `GpuParams` (src/gpu/layout.rs). One per dispatch, at a dynamic offset.
@@ -181,39 +183,47 @@ fn hinge_moment_in_region(beta: f32, s: f32) -> f32 {
     return select(0.0, c.hinge_params.z * (beta - s * d), outside);
 }
 
-// One region's cubic form of the third-order piston term, as
+// One region's monomials with c0 or c1 of the third-order piston term, added to `a`, as
 // `RhsCoefficients::cubic_aero_acceleration` (src/model/rhs.rs): the downwash there is
 // c0 + c1 xi + c2 y. `r` is a literal at both call sites, so every index is a constant.
-fn cubic_region(r: u32, x: vec3<f32>, y: vec3<f32>, c2: f32, c22: f32, c222: f32) -> vec3<f32> {
-    let g = c.cubic_region[r];
-    let c0 = c.hinge_vector.w * (x.y + g.x * x.z) + g.y * y.y;
-    let c1 = y.y + g.x * y.z;
+fn cubic_region(a: vec3<f32>, r: u32, c0: f32, c1: f32, c2: f32, c22: f32) -> vec3<f32> {
     let c00 = c0 * c0;
     let c01 = c0 * c1;
     let c11 = c1 * c1;
-    let m = r * CUBIC_MONOMIALS;
-    var a = c.cubic_moments[m].xyz * (c00 * c0);
-    a = a + c.cubic_moments[m + 1u].xyz * (c00 * c1);
-    a = a + c.cubic_moments[m + 2u].xyz * (c00 * c2);
-    a = a + c.cubic_moments[m + 3u].xyz * (c01 * c1);
-    a = a + c.cubic_moments[m + 4u].xyz * (c01 * c2);
-    a = a + c.cubic_moments[m + 5u].xyz * (c0 * c22);
-    a = a + c.cubic_moments[m + 6u].xyz * (c11 * c1);
-    a = a + c.cubic_moments[m + 7u].xyz * (c11 * c2);
-    a = a + c.cubic_moments[m + 8u].xyz * (c1 * c22);
-    a = a + c.cubic_moments[m + 9u].xyz * c222;
-    return a;
+    let m = r * REGION_MONOMIALS;
+    var s = c.cubic_moments[m].xyz * (c00 * c0);
+    // The wing's form starts the sum (the mirror's 0 + s is s), so it adds nothing to a.
+    if (r != 0u) {
+        s = a + s;
+    }
+    s = s + c.cubic_moments[m + 1u].xyz * (c00 * c1);
+    s = s + c.cubic_moments[m + 2u].xyz * (c00 * c2);
+    s = s + c.cubic_moments[m + 3u].xyz * (c01 * c1);
+    s = s + c.cubic_moments[m + 4u].xyz * (c01 * c2);
+    s = s + c.cubic_moments[m + 5u].xyz * (c0 * c22);
+    s = s + c.cubic_moments[m + 6u].xyz * (c11 * c1);
+    s = s + c.cubic_moments[m + 7u].xyz * (c11 * c2);
+    s = s + c.cubic_moments[m + 8u].xyz * (c1 * c22);
+    return s;
+}
+
+// The third-order piston term: the wing's form (no control rotation in its downwash), the
+// control surface's, and their common c2^3 term.
+fn cubic_aero(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
+    let u = c.hinge_vector.w;
+    let c2 = y.x;
+    let c22 = c2 * c2;
+    let c222 = c22 * c2;
+    var a = cubic_region(vec3<f32>(0.0), 0u, u * x.y + c.cubic_offsets.x * y.y, y.y, c2, c22);
+    a = cubic_region(a, 1u, u * (x.y + x.z) + c.cubic_offsets.y * y.y, y.y + y.z, c2, c22);
+    return a + c.cubic_moments[2u * REGION_MONOMIALS].xyz * c222;
 }
 
 // q'' with hinge moment m.
 fn acceleration_with(x: vec3<f32>, y: vec3<f32>, m: f32) -> vec3<f32> {
     var aero3 = vec3<f32>(0.0, 0.0, 0.0);
     if (AERO_ORDER == 3u) {
-        let c2 = y.x;
-        let c22 = c2 * c2;
-        let c222 = c22 * c2;
-        aero3 = cubic_region(0u, x, y, c2, c22, c222);
-        aero3 = aero3 + cubic_region(1u, x, y, c2, c22, c222);
+        aero3 = cubic_aero(x, y);
     }
     let stiff = c.stiffness[0].xyz * x.x + c.stiffness[1].xyz * x.y + c.stiffness[2].xyz * x.z;
     let damp = c.damping[0].xyz * y.x + c.damping[1].xyz * y.y + c.damping[2].xyz * y.z;

@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::analysis::ReducerOptions;
-use crate::model::rhs::{RhsCoefficients, CUBIC_MONOMIALS, CUBIC_REGIONS};
+use crate::model::rhs::{RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
 /// Matches WGSL `struct Coefficients` in `shaders/ensemble.wgsl`.
 #[repr(C)]
@@ -23,10 +23,11 @@ pub struct GpuCoefficients {
     pub extra: [f32; 4],
     /// hinge law code, aero order, unused, unused.
     pub modes: [u32; 4],
-    /// Per cubic-aero region: ctrl, x0 - x_f, unused, unused.
-    pub cubic_region: [[f32; 4]; CUBIC_REGIONS],
-    /// Region r, monomial m at `r * CUBIC_MONOMIALS + m`: the moment in xyz, w unused.
-    pub cubic_moments: [[f32; 4]; CUBIC_REGIONS * CUBIC_MONOMIALS],
+    /// x0 - x_f of the wing and of the control surface, unused, unused.
+    pub cubic_offsets: [f32; 4],
+    /// Region r, monomial m at `r * REGION_MONOMIALS + m`, then the shared c2^3: the moment
+    /// in xyz, w unused.
+    pub cubic_moments: [[f32; 4]; CUBIC_REGIONS * REGION_MONOMIALS + 1],
 }
 
 impl GpuCoefficients {
@@ -42,8 +43,14 @@ impl GpuCoefficients {
             hinge_params: [c.hinge.delta_rad, c.hinge.linear_n_m_rad, c.hinge.outer_n_m_rad, c.hinge.inner_n_m_rad],
             extra: [c.hinge.cubic_n_m_rad3, c.cubic_pressure, 0.0, 0.0],
             modes: [c.hinge.kind, c.aero_order, 0, 0],
-            cubic_region: c.cubic.map(|r| [r.ctrl, r.offset_m, 0.0, 0.0]),
-            cubic_moments: std::array::from_fn(|k| row(c.cubic[k / CUBIC_MONOMIALS].moments[k % CUBIC_MONOMIALS])),
+            cubic_offsets: [c.cubic[0].offset_m, c.cubic[1].offset_m, 0.0, 0.0],
+            cubic_moments: std::array::from_fn(|k| {
+                if k < CUBIC_REGIONS * REGION_MONOMIALS {
+                    row(c.cubic[k / REGION_MONOMIALS].moments[k % REGION_MONOMIALS])
+                } else {
+                    row(c.cubic_c2_cubed)
+                }
+            }),
         }
     }
 }
@@ -171,7 +178,7 @@ mod tests {
     #[test]
     fn gpu_structs_match_naga_layout_and_workgroup_size() {
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
-        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_region, cubic_moments]);
+        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_offsets, cubic_moments]);
         check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize, trace_every, trace_len, _pad0, _pad1]);
         check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
         // The workgroup size is an override: its default is the Rust constant, and a
@@ -184,7 +191,7 @@ mod tests {
             assert_eq!(ep.workgroup_size, [size, 1, 1]);
         }
         // The shader's own constants agree with Rust's.
-        for (name, value) in [("CUBIC_MONOMIALS", CUBIC_MONOMIALS as u32), ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32)] {
+        for (name, value) in [("REGION_MONOMIALS", REGION_MONOMIALS as u32), ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32)] {
             assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in [

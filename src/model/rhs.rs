@@ -18,8 +18,9 @@
 //! `c0 = U (theta + ctrl beta) + (x0 - x_f) theta'`, `c1 = theta' + ctrl beta'`,
 //! `c2 = gamma'`. So the Gauss sum is, exactly, a cubic form in (c0, c1, c2): ten
 //! monomials per region, each with a 3-vector moment `-c3 multinomial sum_p g_p xi^b y^c`
-//! computed here once. That is half the arithmetic of the 18-point sum per evaluation;
-//! the point sum stays as the definition the moments are tested against.
+//! computed here once; the c2^3 moments of the two regions are summed into one, as c2 is
+//! the same on both. That is under half the arithmetic of the 18-point sum per
+//! evaluation; the point sum stays as the definition the moments are tested against.
 
 use num_traits::Float;
 
@@ -38,8 +39,13 @@ pub mod hinge_code {
 
 /// Number of Gauss points of the third-order aerodynamic quadrature (3 x 3 per region).
 pub const GAUSS_POINTS: usize = 18;
-/// Regions of the cubic-aero form: the wing ahead of the hinge line, the control surface.
+/// Regions of the cubic-aero form: the wing ahead of the hinge line (where the control
+/// rotation does not enter the downwash), then the control surface (where it does, with
+/// factor 1). The evaluation relies on this order.
 pub const CUBIC_REGIONS: usize = 2;
+/// Monomials of one region: those with c0 or c1 (the first nine of `CUBIC_EXPONENTS`; the
+/// last, c2^3, is shared by the regions).
+pub const REGION_MONOMIALS: usize = 9;
 /// Monomials c0^a c1^b c2^c with a + b + c = 3, in the order of `CUBIC_EXPONENTS`.
 pub const CUBIC_MONOMIALS: usize = 10;
 /// Exponents (a, b, c) and multinomial coefficient of each monomial; the shader and
@@ -174,12 +180,10 @@ pub struct GaussPoint<T> {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CubicRegion<T> {
-    /// 1 on the control surface, 0 ahead of the hinge.
-    pub ctrl: T,
     /// x0 - x_f: the region's leading edge behind the flexural axis (m).
     pub offset_m: T,
-    /// Acceleration per unit of each monomial, `-c3` included.
-    pub moments: [[T; 3]; CUBIC_MONOMIALS],
+    /// Acceleration per unit of each of the region's monomials, `-c3` included.
+    pub moments: [[T; 3]; REGION_MONOMIALS],
 }
 
 /// The coefficient block of one airspeed (and one structure).
@@ -200,8 +204,10 @@ pub struct RhsCoefficients<T> {
     pub aero_order: u32,
     /// The quadrature points (the definition of the cubic term; `cubic` is evaluated).
     pub gauss: [GaussPoint<T>; GAUSS_POINTS],
-    /// The cubic term as two cubic forms (zero moments for order 1).
+    /// The cubic term as two cubic forms (zero moments for order 1)...
     pub cubic: [CubicRegion<T>; CUBIC_REGIONS],
+    /// ... and their common c2^3 moment, both regions' summed.
+    pub cubic_c2_cubed: [T; 3],
 }
 
 /// Gauss-Legendre 3-point nodes and weights on [-1, 1].
@@ -270,10 +276,10 @@ impl RhsCoefficients<f64> {
         let g = &model.aero_geometry;
         let (s, c, x_f, x_h) = (g.semi_span_m, g.chord_m, g.flexural_axis_m, g.hinge_m);
         let mut gauss = [GaussPoint { downwash: [0.0; 4], force: [0.0; 3] }; GAUSS_POINTS];
-        let mut cubic = [CubicRegion { ctrl: 0.0, offset_m: 0.0, moments: [[0.0; 3]; CUBIC_MONOMIALS] }; CUBIC_REGIONS];
+        let mut cubic = [CubicRegion { offset_m: 0.0, moments: [[0.0; 3]; REGION_MONOMIALS] }; CUBIC_REGIONS];
+        let mut cubic_c2_cubed = [0.0; 3];
         let mut n = 0;
         for (r, (x0, x1, ctrl)) in [(0.0, x_h, 0.0), (x_h, c, 1.0)].into_iter().enumerate() {
-            cubic[r].ctrl = ctrl;
             cubic[r].offset_m = x0 - x_f;
             for &(ex, wx) in &GL3 {
                 // x is measured from the region's start so nothing large cancels.
@@ -290,8 +296,9 @@ impl RhsCoefficients<f64> {
                     n += 1;
                     for (m, &(_, b, e, multinomial)) in CUBIC_EXPONENTS.iter().enumerate() {
                         let scale = -cubic_pressure * multinomial * local_x.powi(b) * y.powi(e);
+                        let moment = if m < REGION_MONOMIALS { &mut cubic[r].moments[m] } else { &mut cubic_c2_cubed };
                         for i in 0..3 {
-                            cubic[r].moments[m][i] += scale * f[i];
+                            moment[i] += scale * f[i];
                         }
                     }
                 }
@@ -307,6 +314,7 @@ impl RhsCoefficients<f64> {
             aero_order: if model.aero_enabled { u32::from(model.aero_order) } else { 1 },
             gauss,
             cubic,
+            cubic_c2_cubed,
         })
     }
 }
@@ -332,7 +340,8 @@ impl<T: Float> RhsCoefficients<T> {
             },
             aero_order: self.aero_order,
             gauss: self.gauss.map(|p| GaussPoint { downwash: p.downwash.map(c), force: c3(p.force) }),
-            cubic: self.cubic.map(|r| CubicRegion { ctrl: c(r.ctrl), offset_m: c(r.offset_m), moments: r.moments.map(c3) }),
+            cubic: self.cubic.map(|r| CubicRegion { offset_m: c(r.offset_m), moments: r.moments.map(c3) }),
+            cubic_c2_cubed: c3(self.cubic_c2_cubed),
         }
     }
 
@@ -347,22 +356,22 @@ impl<T: Float> RhsCoefficients<T> {
         let c2 = x[3];
         let c22 = c2 * c2;
         let c222 = c22 * c2;
-        for r in &self.cubic {
-            let c0 = u * (x[1] + r.ctrl * x[2]) + r.offset_m * x[4];
-            let c1 = x[4] + r.ctrl * x[5];
+        let [wing, surface] = &self.cubic;
+        // c0 and c1 of the wing (no control rotation) and of the control surface.
+        let regions = [(wing, u * x[1] + wing.offset_m * x[4], x[4]), (surface, u * (x[1] + x[2]) + surface.offset_m * x[4], x[4] + x[5])];
+        for (r, c0, c1) in regions {
             let c00 = c0 * c0;
             let c01 = c0 * c1;
             let c11 = c1 * c1;
-            let mono = [c00 * c0, c00 * c1, c00 * c2, c01 * c1, c01 * c2, c0 * c22, c11 * c1, c11 * c2, c1 * c22, c222];
-            let mut region = [T::zero(); 3];
+            let mono = [c00 * c0, c00 * c1, c00 * c2, c01 * c1, c01 * c2, c0 * c22, c11 * c1, c11 * c2, c1 * c22];
             for (m, v) in mono.iter().enumerate() {
                 for i in 0..3 {
-                    region[i] = region[i] + r.moments[m][i] * *v;
+                    a[i] = a[i] + r.moments[m][i] * *v;
                 }
             }
-            for i in 0..3 {
-                a[i] = a[i] + region[i];
-            }
+        }
+        for i in 0..3 {
+            a[i] = a[i] + self.cubic_c2_cubed[i] * c222;
         }
         a
     }
