@@ -99,7 +99,7 @@ pub struct BenchReport {
     /// Instance states and results mapped directly (unified memory) instead of staged.
     pub direct_mapping: bool,
     pub options: BenchOptions,
-    /// The FMA probe's ceiling: the best of its entry points, before and after the cases.
+    /// The FMA probe's ceiling: the best of its entry points over the bench's spells.
     pub fma_probe_flop_per_s: f64,
     /// The chains per invocation of the entry point that set the ceiling.
     pub fma_probe_chains: u32,
@@ -205,7 +205,7 @@ pub struct ProbeRow {
     /// Independent FMA chains per invocation.
     pub chains: u32,
     pub flop_per_s: f64,
-    /// Runs the rate is the best of (over both spells of a bench).
+    /// Runs the rate is the best of (over all the bench's spells).
     pub runs: u32,
     /// Loop iterations per invocation, sized so one run lasts `PROBE_RUN_S`.
     pub iterations: u32,
@@ -217,106 +217,161 @@ const PROBE_INVOCATIONS: u32 = 1 << 16;
 /// shortest bench case's runs, so the probe gets as many chances at a quiet moment of a
 /// shared machine as the kernel does.
 const PROBE_RUN_S: f64 = 4e-3;
-/// Each entry point runs for this long (at most `MAX_REPEATS` runs) and keeps its best.
+/// A full spell runs each entry point this long (at most `MAX_REPEATS` runs).
 const PROBE_SPELL_S: f64 = 0.5;
+/// Between the bench's measurements the best entry point runs this long, so the ceiling
+/// is sampled across the whole bench and not only at its two ends.
+const PROBE_TOUCH_S: f64 = 0.2;
 
-/// Measures every entry point of the FMA probe (`FMA_PROBE_ENTRY_POINTS`): the best rate of
-/// each over a spell of short runs, timed with timestamp queries where the adapter has them
-/// (as the kernel is), otherwise by the host around submit and wait.
-pub fn fma_probe(ctx: &GpuContext) -> Result<Vec<ProbeRow>> {
-    let device = &ctx.device;
-    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
-    let n = PROBE_INVOCATIONS;
-    let sink = device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(n) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
-    let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-    let period_s = f64::from(ctx.queue.get_timestamp_period()) * 1e-9;
-    let query = timestamps.then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 }));
-    let resolve = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("fma_probe timestamps"),
-        size: 16,
-        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-        mapped_at_creation: false,
-    });
-    let readback = ctx.readback_buffer(16);
-    let mut rows = Vec::new();
-    for (entry, chains) in FMA_PROBE_ENTRY_POINTS {
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(entry),
-            layout: None,
-            module: &module,
-            entry_point: Some(entry),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        // One run of `iterations`, in seconds.
-        let run = |iterations: u32| -> Result<f64> {
-            let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("probe"),
-                contents: bytemuck::cast_slice(&[iterations, n, 0, 0]),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(entry),
-                layout: &pipeline.get_bind_group_layout(0),
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
-            });
-            let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(entry) });
-            {
-                let timestamp_writes = query.as_ref().map(|q| wgpu::ComputePassTimestampWrites { query_set: q, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
-                pass.set_pipeline(&pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(n / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
-            }
-            if let Some(q) = &query {
-                enc.resolve_query_set(q, 0..2, &resolve, 0);
-                enc.copy_buffer_to_buffer(&resolve, 0, &readback, 0, 16);
-            }
-            let t = Instant::now();
-            let index = ctx.queue.submit([enc.finish()]);
-            if query.is_none() {
-                ctx.wait_for(Some(index))?;
-                return Ok(t.elapsed().as_secs_f64());
-            }
-            let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[&readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
-            Ok(ts[1].saturating_sub(ts[0]) as f64 * period_s)
+/// The FMA probe (`shaders/fma_probe.wgsl`): every entry point's best rate over the spells
+/// run so far, timed with timestamp queries where the adapter has them (as the kernel is),
+/// otherwise by the host around submit and wait.
+pub struct FmaProbe {
+    pipelines: Vec<wgpu::ComputePipeline>,
+    sink: wgpu::Buffer,
+    query: Option<wgpu::QuerySet>,
+    resolve: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    rows: Vec<ProbeRow>,
+}
+
+impl FmaProbe {
+    /// Builds the entry points' pipelines and runs a full spell of each.
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
+        let pipelines = FMA_PROBE_ENTRY_POINTS
+            .iter()
+            .map(|(entry, _)| {
+                device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: None,
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
+            })
+            .collect();
+        let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let mut probe = FmaProbe {
+            pipelines,
+            sink: device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(PROBE_INVOCATIONS) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false }),
+            query: timestamps.then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 })),
+            resolve: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("fma_probe timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+            readback: ctx.readback_buffer(16),
+            rows: FMA_PROBE_ENTRY_POINTS.iter().map(|&(_, chains)| ProbeRow { chains, flop_per_s: 0.0, runs: 0, iterations: 0 }).collect(),
         };
-        // The first run also compiles (lavapipe compiles at the first dispatch), so the
-        // length is calibrated on later ones.
-        run(1)?;
-        let mut iterations = 16u32;
-        let mut s = run(iterations)?;
-        while s < PROBE_RUN_S && iterations < 1 << 24 {
-            iterations *= 2;
-            s = run(iterations)?;
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("fma probe rejected: {e}")));
         }
-        let flop = f64::from(n) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * chains) * 2.0;
-        let (mut best, mut runs, mut spent) = (flop / s, 1u32, s);
-        while spent < PROBE_SPELL_S && runs < MAX_REPEATS {
-            let s = run(iterations)?;
-            best = best.max(flop / s);
+        probe.full_spell(ctx)?;
+        Ok(probe)
+    }
+
+    /// Runs every entry point for `PROBE_SPELL_S`.
+    pub fn full_spell(&mut self, ctx: &GpuContext) -> Result<()> {
+        for k in 0..self.rows.len() {
+            self.spell(ctx, k, PROBE_SPELL_S)?;
+        }
+        Ok(())
+    }
+
+    /// Runs the best entry point so far for `PROBE_TOUCH_S`.
+    pub fn touch(&mut self, ctx: &GpuContext) -> Result<()> {
+        let best = (0..self.rows.len()).max_by(|&a, &b| self.rows[a].flop_per_s.total_cmp(&self.rows[b].flop_per_s)).expect("entry points");
+        self.spell(ctx, best, PROBE_TOUCH_S)
+    }
+
+    /// The rows so far.
+    pub fn rows(&self) -> &[ProbeRow] {
+        &self.rows
+    }
+
+    /// The ceiling: the best entry point's best rate, and its chains per invocation.
+    pub fn ceiling(&self) -> (f64, u32) {
+        self.rows.iter().map(|r| (r.flop_per_s, r.chains)).fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a })
+    }
+
+    /// Runs entry point `k` for about `seconds`, keeping its best rate.
+    fn spell(&mut self, ctx: &GpuContext, k: usize, seconds: f64) -> Result<()> {
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut iterations = self.rows[k].iterations;
+        if iterations == 0 {
+            // The first run also compiles (lavapipe compiles at the first dispatch), so the
+            // length is calibrated on later ones.
+            self.run(ctx, k, 1)?;
+            iterations = 16;
+            while self.run(ctx, k, iterations)? < PROBE_RUN_S && iterations < 1 << 24 {
+                iterations *= 2;
+            }
+            self.rows[k].iterations = iterations;
+        }
+        let flop = f64::from(PROBE_INVOCATIONS) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * self.rows[k].chains) * 2.0;
+        let (mut runs, mut spent) = (0u32, 0.0);
+        while spent < seconds && runs < MAX_REPEATS {
+            let s = self.run(ctx, k, iterations)?;
+            let row = &mut self.rows[k];
+            row.flop_per_s = row.flop_per_s.max(flop / s);
+            row.runs += 1;
             runs += 1;
             spent += s;
         }
-        rows.push(ProbeRow { chains, flop_per_s: best, runs, iterations });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("fma probe rejected: {e}")));
+        }
+        Ok(())
     }
-    if let Some(e) = pollster::block_on(scope.pop()) {
-        return Err(Error::Gpu(format!("fma probe rejected: {e}")));
-    }
-    Ok(rows)
-}
 
-/// The probe's ceiling: the best entry point of the best spell.
-fn probe_ceiling(rows: &[ProbeRow]) -> (f64, u32) {
-    rows.iter().map(|r| (r.flop_per_s, r.chains)).fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a })
+    /// One run of entry point `k` for `iterations`, in seconds.
+    fn run(&self, ctx: &GpuContext, k: usize, iterations: u32) -> Result<f64> {
+        let device = &ctx.device;
+        let (entry, _) = FMA_PROBE_ENTRY_POINTS[k];
+        let pipeline = &self.pipelines[k];
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("probe"),
+            contents: bytemuck::cast_slice(&[iterations, PROBE_INVOCATIONS, 0, 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(entry),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: self.sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
+        });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(entry) });
+        {
+            let timestamp_writes = self.query.as_ref().map(|q| wgpu::ComputePassTimestampWrites { query_set: q, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(PROBE_INVOCATIONS / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
+        }
+        if let Some(q) = &self.query {
+            enc.resolve_query_set(q, 0..2, &self.resolve, 0);
+            enc.copy_buffer_to_buffer(&self.resolve, 0, &self.readback, 0, 16);
+        }
+        let t = Instant::now();
+        let index = ctx.queue.submit([enc.finish()]);
+        if self.query.is_none() {
+            ctx.wait_for(Some(index))?;
+            return Ok(t.elapsed().as_secs_f64());
+        }
+        let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[&self.readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
+        Ok(ts[1].saturating_sub(ts[0]) as f64 * f64::from(ctx.queue.get_timestamp_period()) * 1e-9)
+    }
 }
 
 /// A GPU case shorter than this repeats until it has run this long (at most `MAX_REPEATS`).
 const SHORT_CASE_S: f64 = 0.5;
 const MAX_REPEATS: u32 = 50;
 
-fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<CaseResult> {
+fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: &mut FmaProbe, mut log: impl FnMut(&str)) -> Result<CaseResult> {
     let blocks = case_blocks(order)?;
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
@@ -363,6 +418,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         };
         log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
         gpu.push(row);
+        probe.touch(ctx)?;
     }
     let cpu_blocks: Vec<RhsCoefficients<f32>> = blocks.iter().map(|b| b.cast::<f32>()).collect();
     let single = instances(opts.cpu_single_instances, blocks.len());
@@ -395,7 +451,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         gpu_over_cpu_single: top / cpu_single,
         gpu_over_cpu_rayon: top / cpu_rayon,
         gpu_over_reference: top / reference,
-        // Filled in by `run` once the probe's second spell is in.
+        // Filled in by `run` once the probe's last spell is in.
         kernel_fraction_of_fma_peak: f64::NAN,
     })
 }
@@ -430,11 +486,12 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         return Err(Error::invalid("steps", "at least 4 steps"));
     }
     let engine = EnsembleEngine::new(ctx)?;
-    // The probe runs before and after the cases and keeps each entry point's best: a slow
-    // spell of a shared machine during one of them does not lower the ceiling.
-    let mut probe_rows = fma_probe(ctx)?;
-    let mut first = run_case(ctx, &engine, 1, opts, &mut log)?;
-    let mut third = run_case(ctx, &engine, 3, opts, &mut log)?;
+    // The probe runs before, between and after the measurements and keeps each entry
+    // point's best: a slow spell of a shared machine during some of them does not lower the
+    // ceiling the kernel is compared with.
+    let mut probe = FmaProbe::new(ctx)?;
+    let mut first = run_case(ctx, &engine, 1, opts, &mut probe, &mut log)?;
+    let mut third = run_case(ctx, &engine, 3, opts, &mut probe, &mut log)?;
     let scan = workgroup_scan(ctx, opts, &mut log)?;
     let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
     let best = crate::gpu::tuning::fastest(&rates).unwrap_or(engine.workgroup_size());
@@ -449,20 +506,13 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
     let ratio = paired_cost_ratio(ctx, &engine, ratio_instances, opts)?;
     log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
-    for (row, again) in probe_rows.iter_mut().zip(fma_probe(ctx)?) {
-        debug_assert_eq!(row.chains, again.chains);
-        if again.flop_per_s > row.flop_per_s {
-            row.flop_per_s = again.flop_per_s;
-            row.iterations = again.iterations;
-        }
-        row.runs += again.runs;
-    }
-    let (probe, probe_chains) = probe_ceiling(&probe_rows);
-    for r in &probe_rows {
+    probe.full_spell(ctx)?;
+    let (ceiling, probe_chains) = probe.ceiling();
+    for r in probe.rows() {
         log(&format!("FMA probe on {}, {} chains per invocation: {:.3e} FLOP/s (best of {} runs)", ctx.summary.name, r.chains, r.flop_per_s, r.runs));
     }
     for c in [&mut first, &mut third] {
-        c.kernel_fraction_of_fma_peak = c.gpu.last().map_or(f64::NAN, |r| r.kernel_flop_per_s) / probe;
+        c.kernel_fraction_of_fma_peak = c.gpu.last().map_or(f64::NAN, |r| r.kernel_flop_per_s) / ceiling;
     }
     Ok(BenchReport {
         adapter: ctx.summary.name.clone(),
@@ -471,9 +521,9 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_time_from_timestamps: ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
         direct_mapping: engine.direct_mapping(),
         options: opts.clone(),
-        fma_probe_flop_per_s: probe,
+        fma_probe_flop_per_s: ceiling,
         fma_probe_chains: probe_chains,
-        fma_probe: probe_rows,
+        fma_probe: probe.rows().to_vec(),
         gpu_instance_steps_per_s: first.gpu.last().unwrap().gpu_instance_steps_per_s,
         cpu_single_instance_steps_per_s: first.cpu_single_instance_steps_per_s,
         cpu_rayon_instance_steps_per_s: first.cpu_rayon_instance_steps_per_s,
