@@ -441,7 +441,8 @@ fn record_segment(first: u32, last: u32, late: bool) {
         if (n > last || counters.y != 0u) {
             break;
         }
-        let block_end = min(last, n + (EVENT_BLOCK - 1u));
+        // (n <= last here, so this cannot wrap.)
+        let block_end = n + min(last - n, EVENT_BLOCK - 1u);
         loop {
             if (n > block_end) {
                 break;
@@ -459,9 +460,9 @@ fn record_segment(first: u32, last: u32, late: bool) {
                 windows.w = max(windows.w, qn.z);
                 let crossed = q.z < level && qn.z >= level;
                 let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
-                let first = crossed && counters.w == 0u;
-                first_cross = select(first_cross, at, first);
-                first_cross_step = select(first_cross_step, n, first);
+                let first_time = crossed && counters.w == 0u;
+                first_cross = select(first_cross, at, first_time);
+                first_cross_step = select(first_cross_step, n, first_time);
                 last_cross = select(last_cross, at, crossed);
                 last_cross_step = select(last_cross_step, n, crossed);
                 counters.w = counters.w + select(0u, 1u, crossed);
