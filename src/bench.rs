@@ -211,8 +211,11 @@ pub struct ProbeRow {
     pub iterations: u32,
 }
 
-/// Invocations of one probe run: enough to fill a large GPU with a few waves.
-const PROBE_INVOCATIONS: u32 = 1 << 16;
+/// Invocations of one probe run on a CPU adapter (a few per SIMD lane and thread)...
+const PROBE_INVOCATIONS_CPU: u32 = 1 << 16;
+/// ... and on a GPU: enough to fill a large one (an H100 holds about 270 000 resident
+/// invocations) several times over.
+const PROBE_INVOCATIONS_GPU: u32 = 1 << 20;
 /// A probe run lasts at least this long (iterations double until it does): as short as the
 /// shortest bench case's runs, so the probe gets as many chances at a quiet moment of a
 /// shared machine as the kernel does.
@@ -227,6 +230,7 @@ const PROBE_TOUCH_S: f64 = 0.2;
 /// run so far, timed with timestamp queries where the adapter has them (as the kernel is),
 /// otherwise by the host around submit and wait.
 pub struct FmaProbe {
+    invocations: u32,
     pipelines: Vec<wgpu::ComputePipeline>,
     sink: wgpu::Buffer,
     query: Option<wgpu::QuerySet>,
@@ -255,9 +259,11 @@ impl FmaProbe {
             })
             .collect();
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let invocations = if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu { PROBE_INVOCATIONS_CPU } else { PROBE_INVOCATIONS_GPU };
         let mut probe = FmaProbe {
+            invocations,
             pipelines,
-            sink: device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(PROBE_INVOCATIONS) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false }),
+            sink: device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(invocations) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false }),
             query: timestamps.then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 })),
             resolve: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fma_probe timestamps"),
@@ -313,7 +319,7 @@ impl FmaProbe {
             }
             self.rows[k].iterations = iterations;
         }
-        let flop = f64::from(PROBE_INVOCATIONS) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * self.rows[k].chains) * 2.0;
+        let flop = f64::from(self.invocations) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * self.rows[k].chains) * 2.0;
         let (mut runs, mut spent) = (0u32, 0.0);
         while spent < seconds && runs < MAX_REPEATS {
             let s = self.run(ctx, k, iterations)?;
@@ -336,7 +342,7 @@ impl FmaProbe {
         let pipeline = &self.pipelines[k];
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("probe"),
-            contents: bytemuck::cast_slice(&[iterations, PROBE_INVOCATIONS, 0, 0]),
+            contents: bytemuck::cast_slice(&[iterations, self.invocations, 0, 0]),
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -350,7 +356,7 @@ impl FmaProbe {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(PROBE_INVOCATIONS / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
+            pass.dispatch_workgroups(self.invocations / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
         }
         if let Some(q) = &self.query {
             enc.resolve_query_set(q, 0..2, &self.resolve, 0);
