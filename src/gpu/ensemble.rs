@@ -733,6 +733,18 @@ mod tests {
         out
     }
 
+    /// Instance `i`'s Poincare points on the GPU (`gr`) and in the mirror (`mr`): the same
+    /// count, and the ring holds the same last points in the same order.
+    fn assert_same_ring(i: usize, gr: &RawSummary, mr: &RawSummary) {
+        assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i} Poincare count");
+        assert_eq!(gr.poincare.len(), mr.poincare.len(), "instance {i} ring");
+        let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
+        for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
+            assert_eq!(a.maximum, b.maximum, "instance {i} ring order");
+            assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
+        }
+    }
+
     fn instances(n: usize, n_blocks: usize) -> Vec<EnsembleInstance> {
         (0..n)
             .map(|i| EnsembleInstance {
@@ -776,14 +788,7 @@ mod tests {
             assert!(diff <= 1e-5 * norm, "instance {i}: relative state error {:e}", diff / norm);
             let (gr, mr) = (&out.raw[i], &raw);
             assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
-            assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i} Poincare count");
-            // The ring holds the same last points in the same order.
-            assert_eq!(gr.poincare.len(), mr.poincare.len(), "instance {i} ring");
-            let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
-            for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
-                assert_eq!(a.maximum, b.maximum, "instance {i} ring order");
-                assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
-            }
+            assert_same_ring(i, gr, mr);
             let close = |a: f64, b: f64, what: &str| assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}");
             for (what, a, b) in [("early window", gr.early, mr.early), ("late window", gr.late, mr.late)] {
                 close(a.0, b.0, what);
@@ -826,13 +831,8 @@ mod tests {
             let gr = &out.raw[i];
             // (Six times the default step: the f32 rounding differences grow to ~3e-5 here.)
             assert!(distance(&x, &out.final_states[i]) <= 1e-4 * distance(&x, &[0.0; 6]), "instance {i}: final state");
-            assert_eq!(gr.poincare_count, mr.poincare_count, "instance {i}: Poincare count");
             assert!(mr.poincare_count <= 64, "instance {i}: the ring should hold every point");
-            let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
-            for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
-                assert_eq!(a.maximum, b.maximum, "instance {i}: ring order");
-                assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
-            }
+            assert_same_ring(i, gr, &mr);
             close_pairs += mr.poincare.windows(2).filter(|w| w[1].t_s - w[0].t_s < 8.0 * dt).count();
         }
         // Each pair under 8 steps apart shares a block with probability over 3/4.
