@@ -183,28 +183,42 @@ fn hinge_moment_in_region(beta: f32, s: f32) -> f32 {
     return select(0.0, c.hinge_params.z * (beta - s * d), outside);
 }
 
-// One region's monomials with c0 or c1 of the third-order piston term, added to `a`, as
-// `RhsCoefficients::cubic_aero_acceleration` (src/model/rhs.rs): the downwash there is
-// c0 + c1 xi + c2 y. `r` is a literal at both call sites, so every index is a constant.
-fn cubic_region(a: vec3<f32>, r: u32, c0: f32, c1: f32, c2: f32, c22: f32) -> vec3<f32> {
+// One region's share of the cubic form, added to the three partial sums (p0, p1, p2) of
+// `cubic_aero`, as `RhsCoefficients::cubic_aero_acceleration` (src/model/rhs.rs): the
+// downwash there is c0 + c1 xi + c2 y. `r` is a literal at both call sites, so every
+// index is a constant; the wing's terms start the sums (the mirror's 0 + s is s).
+fn cubic_region(p: CubicSums, r: u32, c0: f32, c1: f32) -> CubicSums {
     let c00 = c0 * c0;
     let c01 = c0 * c1;
     let c11 = c1 * c1;
     let m = r * REGION_MONOMIALS;
-    var s = c.cubic_moments[m].xyz * (c00 * c0);
-    // The wing's form starts the sum (the mirror's 0 + s is s), so it adds nothing to a.
-    if (r != 0u) {
-        s = a + s;
+    var s = p;
+    if (r == 0u) {
+        s.p0 = c.cubic_moments[m].xyz * (c00 * c0);
+        s.p1 = c.cubic_moments[m + 2u].xyz * c00;
+        s.p2 = c.cubic_moments[m + 5u].xyz * c0;
+    } else {
+        s.p0 = s.p0 + c.cubic_moments[m].xyz * (c00 * c0);
+        s.p1 = s.p1 + c.cubic_moments[m + 2u].xyz * c00;
+        s.p2 = s.p2 + c.cubic_moments[m + 5u].xyz * c0;
     }
-    s = s + c.cubic_moments[m + 1u].xyz * (c00 * c1);
-    s = s + c.cubic_moments[m + 2u].xyz * (c00 * c2);
-    s = s + c.cubic_moments[m + 3u].xyz * (c01 * c1);
-    s = s + c.cubic_moments[m + 4u].xyz * (c01 * c2);
-    s = s + c.cubic_moments[m + 5u].xyz * (c0 * c22);
-    s = s + c.cubic_moments[m + 6u].xyz * (c11 * c1);
-    s = s + c.cubic_moments[m + 7u].xyz * (c11 * c2);
-    s = s + c.cubic_moments[m + 8u].xyz * (c1 * c22);
+    s.p0 = s.p0 + c.cubic_moments[m + 1u].xyz * (c00 * c1);
+    s.p0 = s.p0 + c.cubic_moments[m + 3u].xyz * (c01 * c1);
+    s.p0 = s.p0 + c.cubic_moments[m + 6u].xyz * (c11 * c1);
+    s.p1 = s.p1 + c.cubic_moments[m + 4u].xyz * c01;
+    s.p1 = s.p1 + c.cubic_moments[m + 7u].xyz * c11;
+    s.p2 = s.p2 + c.cubic_moments[m + 8u].xyz * c1;
     return s;
+}
+
+// The cubic form by powers of c2 (shared by the regions): p0 + c2 p1 + c2^2 p2, where p0
+// holds the monomials without c2, p1 those with c2 once (divided by c2), p2 those with
+// c2^2 and the regions' common c2^3 moment (divided by c2^2). Three independent sums
+// instead of one chain of 19 terms, and c2 multiplied in once instead of per monomial.
+struct CubicSums {
+    p0: vec3<f32>,
+    p1: vec3<f32>,
+    p2: vec3<f32>,
 }
 
 // The third-order piston term: the wing's form (no control rotation in its downwash), the
@@ -212,11 +226,11 @@ fn cubic_region(a: vec3<f32>, r: u32, c0: f32, c1: f32, c2: f32, c22: f32) -> ve
 fn cubic_aero(x: vec3<f32>, y: vec3<f32>) -> vec3<f32> {
     let u = c.hinge_vector.w;
     let c2 = y.x;
-    let c22 = c2 * c2;
-    let c222 = c22 * c2;
-    var a = cubic_region(vec3<f32>(0.0), 0u, u * x.y + c.cubic_offsets.x * y.y, y.y, c2, c22);
-    a = cubic_region(a, 1u, u * (x.y + x.z) + c.cubic_offsets.y * y.y, y.y + y.z, c2, c22);
-    return a + c.cubic_moments[2u * REGION_MONOMIALS].xyz * c222;
+    let zero = vec3<f32>(0.0);
+    var s = cubic_region(CubicSums(zero, zero, zero), 0u, u * x.y + c.cubic_offsets.x * y.y, y.y);
+    s = cubic_region(s, 1u, u * (x.y + x.z) + c.cubic_offsets.y * y.y, y.y + y.z);
+    let p2 = s.p2 + c.cubic_moments[2u * REGION_MONOMIALS].xyz * c2;
+    return s.p0 + s.p1 * c2 + p2 * (c2 * c2);
 }
 
 // q'' with hinge moment m.

@@ -27,10 +27,11 @@ use crate::reference::{rk4, run_reference, DopriOptions};
 /// each of the 4 accelerations is 45 (hinge law 3, stiffness 15, damping 15, combination
 /// 12), the stage states 36, the update 36, the record-window sums of squares 6.
 pub const KERNEL_FLOP_PER_STEP_FIRST_ORDER: f64 = 4.0 * 45.0 + 36.0 + 36.0 + 6.0;
-/// The same with third-order aero: each acceleration adds the cubic forms, 145: c0 and c1
+/// The same with third-order aero: each acceleration adds the cubic forms, 140: c0 and c1
 /// of the wing 3 and of the control surface 5, three squares and products per region 6,
-/// nine monomials per region 18, c2^2 and c2^3 2, and 19 moment terms, 3 + 18 x 6 = 111.
-pub const KERNEL_FLOP_PER_STEP_THIRD_ORDER: f64 = KERNEL_FLOP_PER_STEP_FIRST_ORDER + 4.0 * 145.0;
+/// four cubes per region 8, c2^2 1, and the three partial sums by powers of c2 (8, 6 and 5
+/// moment terms, each starting with a multiply: 45 + 33 + 27) joined by two FMAs, 12.
+pub const KERNEL_FLOP_PER_STEP_THIRD_ORDER: f64 = KERNEL_FLOP_PER_STEP_FIRST_ORDER + 4.0 * 140.0;
 
 /// What to measure.
 #[derive(Debug, Clone, Serialize)]

@@ -354,24 +354,36 @@ impl<T: Float> RhsCoefficients<T> {
         }
         let u = self.airspeed_m_s;
         let c2 = x[3];
-        let c22 = c2 * c2;
-        let c222 = c22 * c2;
         let [wing, surface] = &self.cubic;
+        // By powers of c2 (the same on both regions): p0 + c2 p1 + c2^2 p2, three
+        // independent sums; see `CUBIC_EXPONENTS` for the monomial of each moment.
+        let mut p0 = [T::zero(); 3];
+        let mut p1 = [T::zero(); 3];
+        let mut p2 = [T::zero(); 3];
         // c0 and c1 of the wing (no control rotation) and of the control surface.
         let regions = [(wing, u * x[1] + wing.offset_m * x[4], x[4]), (surface, u * (x[1] + x[2]) + surface.offset_m * x[4], x[4] + x[5])];
         for (r, c0, c1) in regions {
             let c00 = c0 * c0;
             let c01 = c0 * c1;
             let c11 = c1 * c1;
-            let mono = [c00 * c0, c00 * c1, c00 * c2, c01 * c1, c01 * c2, c0 * c22, c11 * c1, c11 * c2, c1 * c22];
-            for (m, v) in mono.iter().enumerate() {
-                for i in 0..3 {
-                    a[i] = a[i] + r.moments[m][i] * *v;
-                }
+            let (c000, c001, c011, c111) = (c00 * c0, c00 * c1, c01 * c1, c11 * c1);
+            let m = &r.moments;
+            for i in 0..3 {
+                p0[i] = p0[i] + m[0][i] * c000;
+                p1[i] = p1[i] + m[2][i] * c00;
+                p2[i] = p2[i] + m[5][i] * c0;
+                p0[i] = p0[i] + m[1][i] * c001;
+                p0[i] = p0[i] + m[3][i] * c011;
+                p0[i] = p0[i] + m[6][i] * c111;
+                p1[i] = p1[i] + m[4][i] * c01;
+                p1[i] = p1[i] + m[7][i] * c11;
+                p2[i] = p2[i] + m[8][i] * c1;
             }
         }
+        let c22 = c2 * c2;
         for i in 0..3 {
-            a[i] = a[i] + self.cubic_c2_cubed[i] * c222;
+            let q2 = p2[i] + self.cubic_c2_cubed[i] * c2;
+            a[i] = p0[i] + p1[i] * c2 + q2 * c22;
         }
         a
     }
