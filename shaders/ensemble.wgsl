@@ -129,6 +129,12 @@ struct Instance {
 // This invocation's coefficient block and state, in registers for the whole dispatch.
 var<private> c: Coefficients;
 var<private> dt: f32;
+// dt / 2, dt / 6 and the divergence bound, read or computed once per dispatch: a uniform
+// read inside the step loop is a bounds-checked gather on every step on lavapipe, and the
+// division was not hoisted out of the loop there (the same values as at each step).
+var<private> half_dt: f32;
+var<private> sixth_dt: f32;
+var<private> divergence_bound: f32;
 var<private> q: vec3<f32>;
 var<private> v: vec3<f32>;
 var<private> qn: vec3<f32>;
@@ -326,8 +332,8 @@ fn advance(n: u32) -> bool {
     if (HINGE_KIND == HINGE_FREEPLAY_AS_PRINTED) {
         kink_split_step();
     } else {
-        let half = dt * 0.5;
-        let sixth = dt / 6.0;
+        let half = half_dt;
+        let sixth = sixth_dt;
         let a1 = acceleration(q, v);
         let q2 = q + half * v;
         let v2 = v + half * a1;
@@ -343,7 +349,7 @@ fn advance(n: u32) -> bool {
     }
     // One test of the sum instead of six (as `Reducer::push`): a non-finite component
     // makes the sum non-finite, and finite ones overflow it only far beyond divergence.
-    if (non_finite1(qn.x + qn.y + qn.z + vn.x + vn.y + vn.z) || abs(qn.z) > params.divergence_bound) {
+    if (non_finite1(qn.x + qn.y + qn.z + vn.x + vn.y + vn.z) || abs(qn.z) > divergence_bound) {
         counters.y = n;
         return false;
     }
@@ -528,6 +534,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     c = coefficients[st.counters.x];
     dt = params.dt;
+    half_dt = dt * 0.5;
+    sixth_dt = dt / 6.0;
+    divergence_bound = params.divergence_bound;
     density_row = st.extra.x;
     trace_slot = st.extra.z;
     q = st.q.xyz;
