@@ -181,7 +181,8 @@ enum Command {
     Info,
 }
 
-/// A validated job.
+/// A validated job (built once per run, so its size does not matter).
+#[allow(clippy::large_enum_variant)]
 pub enum Job {
     Flutter(FlutterJob),
     Model { source: ConfigSource, thermal: Option<FieldName>, json: bool },

@@ -15,7 +15,7 @@ pub const DEFAULT_TOML: &str = include_str!("../configs/default.toml");
 pub const SWEEP_DEFAULT_TOML: &str = include_str!("../configs/sweep_default.toml");
 
 /// The whole model configuration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WingConfig {
     pub geometry: GeometryConfig,
@@ -545,24 +545,6 @@ impl Default for HingeConfig {
             cubic_stiffness_n_m_rad3: None,
             cubic_sign: None,
             cubic_mode: None,
-        }
-    }
-}
-
-impl Default for WingConfig {
-    fn default() -> Self {
-        WingConfig {
-            geometry: GeometryConfig::default(),
-            plate: PlateConfig::default(),
-            springs: SpringsConfig::default(),
-            damping: DampingConfig::default(),
-            flow: FlowConfig::default(),
-            aero: AeroConfig::default(),
-            hinge: HingeConfig::default(),
-            thermal: ThermalConfig::default(),
-            material: MaterialConfig::default(),
-            sweep: SweepConfig::default(),
-            base_dir: None,
         }
     }
 }

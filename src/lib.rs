@@ -5,6 +5,10 @@
 //! analysis, `gpu` the wgpu engine, `output` and `plot` the files a run writes, and `app`
 //! the commands the binary runs.
 
+// The integrators index small fixed arrays (the three coordinates, the state and its
+// coefficient rows) in lockstep, as the shader does; iterator chains would hide that.
+#![allow(clippy::needless_range_loop)]
+
 pub mod analysis;
 pub mod accuracy;
 pub mod app;

@@ -206,7 +206,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             self.max[i] = self.max[i].max(x[i]);
             self.sumsq_block[i] = self.sumsq_block[i] + x[i] * x[i];
         }
-        if k % self.opts.flush_interval == 0 {
+        if k.is_multiple_of(self.opts.flush_interval) {
             for i in 0..3 {
                 self.sumsq[i] = self.sumsq[i] + self.sumsq_block[i];
                 self.sumsq_block[i] = T::zero();
@@ -357,6 +357,8 @@ fn distinct_among(points: &[PoincarePoint], maxima: bool, tol: f64) -> usize {
 
 impl RawSummary {
     /// Applies the class definitions.
+    // `!(a >= b)` is meant: a NaN amplitude counts as below the floor.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     pub fn classify(self, th: &ClassifyThresholds) -> TrajectorySummary {
         let amp_early = 0.5 * (self.early.1 - self.early.0);
         let amp_late = 0.5 * (self.late.1 - self.late.0);

@@ -295,7 +295,7 @@ impl EnsembleEngine {
     /// The largest batch the adapter's limits allow.
     pub fn max_batch(&self, ctx: &GpuContext, poincare_capacity: usize) -> usize {
         let limits = ctx.device.limits();
-        let binding = u64::from(limits.max_storage_buffer_binding_size).min(limits.max_buffer_size);
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let per_state = std::mem::size_of::<GpuInstance>() as u64;
         let per_ring = 8 * poincare_capacity.max(1) as u64;
         let by_memory = (binding / per_state).min(binding / per_ring);
@@ -679,7 +679,7 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
         })
         .collect();
     RawSummary {
-        diverged_at_s: (diverged_step > 0).then(|| diverged_step as f64 * r.dt_s),
+        diverged_at_s: (diverged_step > 0).then_some(diverged_step as f64 * r.dt_s),
         q_min_rad: [0, 1, 2].map(|i| f64::from(st.q_min[i])),
         q_max_rad: [0, 1, 2].map(|i| f64::from(st.q_max[i])),
         q_rms_rad: [rms(0), rms(1), rms(2)],

@@ -50,7 +50,7 @@ pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Re
         .l()
         .try_inverse()
         .ok_or_else(|| Error::Numerical("inertia factor is singular".into()))?;
-    let s = &l_inv * stiffness * l_inv.transpose();
+    let s = l_inv * stiffness * l_inv.transpose();
     let s = (s + s.transpose()) * 0.5;
     let eig = SymmetricEigen::new(s);
     let mut order: Vec<usize> = (0..3).collect();
@@ -215,8 +215,7 @@ mod tests {
 
     #[test]
     fn modal_damping_gives_each_mode_its_ratio() {
-        let mut c = WingConfig::default();
-        c.damping = crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) };
+        let mut c = WingConfig { damping: crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) }, ..Default::default() };
         c.aero.enabled = false;
         let m = Model::from_config(&c).unwrap();
         for l in m.state_matrix(1000.0).unwrap().complex_eigenvalues().iter() {

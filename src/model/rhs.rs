@@ -517,8 +517,10 @@ mod tests {
             let gap = bil.moment_in_region(b, 0) - bil.moment_in_region(b, if b > 0.0 { 1 } else { -1 });
             assert!(gap.abs() < 1e-12, "bilinear is continuous");
         }
-        let mut cfg = WingConfig::default();
-        cfg.hinge = crate::config::HingeConfig { kind: crate::config::HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(5.0), cubic_sign: Some(crate::config::CubicSign::Softening), ..Default::default() };
+        let cfg = WingConfig {
+            hinge: crate::config::HingeConfig { kind: crate::config::HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(5.0), cubic_sign: Some(crate::config::CubicSign::Softening), ..Default::default() },
+            ..Default::default()
+        };
         let m = Model::from_config(&cfg).unwrap();
         let cubic = hinge_law(&m);
         let kb = m.stiffness[(2, 2)];

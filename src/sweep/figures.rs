@@ -107,6 +107,8 @@ pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
 }
 
 /// `amplitude_map.png`: log10 of the late-window beta amplitude (divergent left blank).
+// `!(a > 0)` is meant: a NaN amplitude is left blank too.
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
     let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
         .map(|pi| {

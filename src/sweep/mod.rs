@@ -262,11 +262,11 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
                         });
                         (red.finish_raw(), Some(trace))
                     } else {
-                        let density = (bins > 0).then(|| (lo, scale, counts.as_mut_slice()));
+                        let density = (bins > 0).then_some((lo, scale, counts.as_mut_slice()));
                         (rk4::simulate_instance_raw(block, x0, &r, density).1, None)
                     };
                     let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                    if k % 64 == 0 || k == total {
+                    if k.is_multiple_of(64) || k == total {
                         if let Ok(mut p) = progress.lock() {
                             (*p)(k as f64 * per_instance, total as f64 * per_instance);
                         }
