@@ -4,7 +4,9 @@
 // waiting on latency, too many spill registers, and where the balance lies depends on the
 // adapter, so the bench runs all three and keeps the best. The chains are interleaved
 // round by round: an out-of-order CPU (lavapipe) overlaps only what its scheduling window
-// holds. FLOPs = invocations * iterations * UNROLL * chains * 2.
+// holds. FLOPs = invocations * iterations * UNROLL * chains * 2. A backend may split each
+// FMA into a multiply and an add: lavapipe 22.3 does (its JIT code has no FMA instruction),
+// as it does in the ensemble kernel, so the two are still counted alike there.
 
 const WORKGROUP_SIZE: u32 = 64u;
 const UNROLL: u32 = 8u;
