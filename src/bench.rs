@@ -111,8 +111,11 @@ pub struct BenchReport {
     pub cpu_rayon_instance_steps_per_s: f64,
     pub kernel_flop_per_step: f64,
     pub kernel_fraction_of_fma_peak: f64,
-    /// Third-order over first-order kernel time per step (see `paired_cost_ratio`).
+    /// Third-order over first-order kernel time per step: the median of
+    /// `third_order_cost_ratio_pairs` (see `paired_cost_ratio`).
     pub third_order_cost_ratio: f64,
+    /// Each pair's ratio, in the order they ran.
+    pub third_order_cost_ratio_pairs: Vec<f64>,
     /// The instance count `third_order_cost_ratio` was measured at.
     pub third_order_cost_ratio_instances: usize,
     /// The workgroup size the cases ran with (see `workgroup_source`).
@@ -411,7 +414,6 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
                 runs = runs.max(((SHORT_CASE_S / wall).ceil() as u32).min(MAX_REPEATS));
             }
         }
-        ratios.sort_by(f64::total_cmp);
         let work = n as f64 * reducer.total_steps() as f64;
         let row = GpuRow {
             instances: n,
@@ -419,7 +421,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             end_to_end_s,
             gpu_instance_steps_per_s: work / kernel_s,
             end_to_end_instance_steps_per_s: work / end_to_end_s,
-            end_to_end_over_kernel: ratios[ratios.len() / 2],
+            end_to_end_over_kernel: median(&ratios),
             runs,
             kernel_flop_per_s: work / kernel_s * flop,
         };
@@ -467,21 +469,30 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
 /// short enough to repeat).
 const COST_RATIO_MAX_INSTANCES: usize = 100_000;
 
-/// Third-order over first-order kernel time per step: the median of `repeats` pairs of
-/// back-to-back runs on the same instances, so a slow spell of a shared machine falls on
-/// both halves of a pair instead of on one case's whole measurement.
-fn paired_cost_ratio(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<f64> {
+/// At least this many cost-ratio pairs (or `repeats` if more): on a shared machine one pair
+/// spreads by about 10 %, and the median of a few is what a reader compares.
+const COST_RATIO_MIN_PAIRS: u32 = 7;
+
+/// Third-order over first-order kernel time per step, one ratio per pair of back-to-back
+/// runs on the same instances (so a slow spell of a shared machine falls on both halves of
+/// a pair instead of on one case's whole measurement), in the order they ran.
+fn paired_cost_ratios(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<Vec<f64>> {
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let (first, third) = (case_blocks(1)?, case_blocks(3)?);
     let inst = instances(n, first.len());
     let mut ratios = Vec::new();
-    for _ in 0..opts.repeats.max(1) {
+    for _ in 0..opts.repeats.max(COST_RATIO_MIN_PAIRS) {
         let t1 = engine.run(ctx, &ensemble_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
         let t3 = engine.run(ctx, &ensemble_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
         ratios.push(t3 / t1);
     }
-    ratios.sort_by(f64::total_cmp);
-    Ok(ratios[ratios.len() / 2])
+    Ok(ratios)
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Runs every measurement.
@@ -511,7 +522,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         _ => None,
     };
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
-    let ratio = paired_cost_ratio(ctx, &engine, ratio_instances, opts)?;
+    let pairs = paired_cost_ratios(ctx, &engine, ratio_instances, opts)?;
+    let ratio = median(&pairs);
     log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
     probe.full_spell(ctx)?;
     let (ceiling, probe_chains) = probe.ceiling();
@@ -537,6 +549,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
+        third_order_cost_ratio_pairs: pairs,
         third_order_cost_ratio_instances: ratio_instances,
         workgroup_size: engine.workgroup_size(),
         workgroup_source: engine.workgroup_source().to_string(),
@@ -577,10 +590,12 @@ impl BenchReport {
             );
         }
         s += &format!(
-            "\nThird-order aero costs {:.2}x first-order per step (kernel time; median of {} paired runs, first then third order, at {} instances).\n",
+            "\nThird-order aero costs {:.2}x first-order per step (kernel time; median of {} paired runs, first then third order, at {} instances; pairs {:.2}-{:.2}).\n",
             self.third_order_cost_ratio,
-            self.options.repeats.max(1),
-            self.third_order_cost_ratio_instances
+            self.third_order_cost_ratio_pairs.len(),
+            self.third_order_cost_ratio_instances,
+            self.third_order_cost_ratio_pairs.iter().copied().fold(f64::INFINITY, f64::min),
+            self.third_order_cost_ratio_pairs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         );
         s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {
