@@ -111,11 +111,13 @@ pub struct BenchReport {
     pub cpu_rayon_instance_steps_per_s: f64,
     pub kernel_flop_per_step: f64,
     pub kernel_fraction_of_fma_peak: f64,
-    /// Third-order over first-order kernel time per step: the median of
-    /// `third_order_cost_ratio_pairs` (see `paired_cost_ratio`).
+    /// Third-order over first-order kernel time per step: the fastest third-order run of
+    /// `third_order_cost_ratio_pairs_s` over the fastest first-order one (see
+    /// `cost_ratio_pairs`).
     pub third_order_cost_ratio: f64,
-    /// Each pair's ratio, in the order they ran.
-    pub third_order_cost_ratio_pairs: Vec<f64>,
+    /// Kernel seconds of each interleaved pair (first order, third order), in the order
+    /// they ran.
+    pub third_order_cost_ratio_pairs_s: Vec<[f64; 2]>,
     /// The instance count `third_order_cost_ratio` was measured at.
     pub third_order_cost_ratio_instances: usize,
     /// The workgroup size the cases ran with (see `workgroup_source`).
@@ -469,24 +471,32 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
 /// short enough to repeat).
 const COST_RATIO_MAX_INSTANCES: usize = 100_000;
 
-/// At least this many cost-ratio pairs (or `repeats` if more): on a shared machine one pair
-/// spreads by about 10 %, and the median of a few is what a reader compares.
+/// At least this many cost-ratio pairs (or `repeats` if more).
 const COST_RATIO_MIN_PAIRS: u32 = 7;
 
-/// Third-order over first-order kernel time per step, one ratio per pair of back-to-back
-/// runs on the same instances (so a slow spell of a shared machine falls on both halves of
-/// a pair instead of on one case's whole measurement), in the order they ran.
-fn paired_cost_ratios(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<Vec<f64>> {
+/// Kernel seconds of interleaved first-order and third-order runs on the same instances,
+/// one pair after another. The ratio taken from them is the fastest of each over the
+/// fastest of the other: a shared machine only ever slows a run, and its slow spells come
+/// in bursts of about a second that can fall on one half of a pair (a single pair's ratio
+/// read 2.2 to 3.4 in one run here), so the least disturbed run of each order is the
+/// estimate, as for the rates in the table.
+fn cost_ratio_pairs(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<Vec<[f64; 2]>> {
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let (first, third) = (case_blocks(1)?, case_blocks(3)?);
     let inst = instances(n, first.len());
-    let mut ratios = Vec::new();
+    let mut pairs = Vec::new();
     for _ in 0..opts.repeats.max(COST_RATIO_MIN_PAIRS) {
         let t1 = engine.run(ctx, &ensemble_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
         let t3 = engine.run(ctx, &ensemble_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
-        ratios.push(t3 / t1);
+        pairs.push([t1, t3]);
     }
-    Ok(ratios)
+    Ok(pairs)
+}
+
+/// The fastest third-order time over the fastest first-order time (see `cost_ratio_pairs`).
+pub fn cost_ratio_of(pairs: &[[f64; 2]]) -> f64 {
+    let best = |k: usize| pairs.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+    best(1) / best(0)
 }
 
 fn median(values: &[f64]) -> f64 {
@@ -522,8 +532,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         _ => None,
     };
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
-    let pairs = paired_cost_ratios(ctx, &engine, ratio_instances, opts)?;
-    let ratio = median(&pairs);
+    let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
+    let ratio = cost_ratio_of(&pairs);
     log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
     probe.full_spell(ctx)?;
     let (ceiling, probe_chains) = probe.ceiling();
@@ -549,7 +559,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
-        third_order_cost_ratio_pairs: pairs,
+        third_order_cost_ratio_pairs_s: pairs,
         third_order_cost_ratio_instances: ratio_instances,
         workgroup_size: engine.workgroup_size(),
         workgroup_source: engine.workgroup_source().to_string(),
@@ -590,12 +600,12 @@ impl BenchReport {
             );
         }
         s += &format!(
-            "\nThird-order aero costs {:.2}x first-order per step (kernel time; median of {} paired runs, first then third order, at {} instances; pairs {:.2}-{:.2}).\n",
+            "\nThird-order aero costs {:.2}x first-order per step (kernel time; the fastest of {} interleaved runs of each, at {} instances; the pairs' own ratios {:.2}-{:.2}).\n",
             self.third_order_cost_ratio,
-            self.third_order_cost_ratio_pairs.len(),
+            self.third_order_cost_ratio_pairs_s.len(),
             self.third_order_cost_ratio_instances,
-            self.third_order_cost_ratio_pairs.iter().copied().fold(f64::INFINITY, f64::min),
-            self.third_order_cost_ratio_pairs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            self.third_order_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::INFINITY, f64::min),
+            self.third_order_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::NEG_INFINITY, f64::max),
         );
         s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {

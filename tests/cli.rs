@@ -331,11 +331,11 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert_eq!(j["fma_probe_flop_per_s"].as_f64(), Some(ceiling));
     assert!(probe.iter().any(|r| r["chains"] == j["fma_probe_chains"] && r["flop_per_s"].as_f64() == Some(ceiling)), "{j}");
     assert!(j["third_order_cost_ratio"].as_f64().unwrap() > 0.0 && j["third_order_cost_ratio_instances"].as_u64() == Some(130), "{j}");
-    // The ratio is the median of its pairs, at least seven of them.
-    let mut pairs: Vec<f64> = j["third_order_cost_ratio_pairs"].as_array().unwrap().iter().map(|r| r.as_f64().unwrap()).collect();
-    assert!(pairs.len() >= 7, "{pairs:?}");
-    pairs.sort_by(f64::total_cmp);
-    assert_eq!(j["third_order_cost_ratio"].as_f64(), Some(pairs[pairs.len() / 2]));
+    // The ratio is the fastest third-order run over the fastest first-order one, of at
+    // least seven interleaved pairs.
+    let pairs: Vec<[f64; 2]> = serde_json::from_value(j["third_order_cost_ratio_pairs_s"].clone()).unwrap();
+    assert!(pairs.len() >= 7 && pairs.iter().flatten().all(|t| *t > 0.0), "{pairs:?}");
+    assert_eq!(j["third_order_cost_ratio"].as_f64(), Some(wingsweep::bench::cost_ratio_of(&pairs)));
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
     assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
