@@ -467,7 +467,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     })
 }
 
-/// The paired cost-ratio runs stop at this many instances (enough to fill any adapter, and
+/// The cost-ratio runs stop at this many instances (enough to fill any adapter, and
 /// short enough to repeat).
 const COST_RATIO_MAX_INSTANCES: usize = 100_000;
 
@@ -534,7 +534,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
     let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
     let ratio = cost_ratio_of(&pairs);
-    log(&format!("third order over first order, paired runs at {ratio_instances} instances: {ratio:.2}x per step"));
+    log(&format!("third order over first order, the fastest of {} interleaved runs of each at {ratio_instances} instances: {ratio:.2}x per step", pairs.len()));
     probe.full_spell(ctx)?;
     let (ceiling, probe_chains) = probe.ceiling();
     for r in probe.rows() {
