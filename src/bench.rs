@@ -375,7 +375,7 @@ impl FmaProbe {
             return Ok(t.elapsed().as_secs_f64());
         }
         let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[&self.readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
-        Ok(ts[1].saturating_sub(ts[0]) as f64 * f64::from(ctx.queue.get_timestamp_period()) * 1e-9)
+        Ok(ctx.timestamp_span_s(&ts))
     }
 }
 

@@ -191,6 +191,11 @@ impl GpuContext {
     pub fn wait(&self) -> Result<()> {
         self.wait_for(None)
     }
+
+    /// Seconds between two resolved timestamp queries, `[begin, end]` in ticks.
+    pub fn timestamp_span_s(&self, pair: &[u64]) -> f64 {
+        pair[1].saturating_sub(pair[0]) as f64 * f64::from(self.queue.get_timestamp_period()) * 1e-9
+    }
 }
 
 /// Whether a missing adapter must fail a test: in CI (CI=true) GPU tests never skip.

@@ -358,7 +358,6 @@ impl EnsembleEngine {
         let align = u64::from(device.limits().min_uniform_buffer_offset_alignment);
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        let period_ns = f64::from(ctx.queue.get_timestamp_period());
         let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
         let mut out = EnsembleOutput { summaries: Vec::new(), raw: Vec::new(), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
@@ -568,7 +567,7 @@ impl EnsembleEngine {
             })??;
             if let (Some(index), Some(ts_rb)) = (ts_index, &ts_rb) {
                 let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
-                timing.kernel_s += ts.chunks(2).map(|p| p[1].saturating_sub(p[0]) as f64 * period_ns * 1e-9).sum::<f64>();
+                timing.kernel_s += ts.chunks(2).map(|p| ctx.timestamp_span_s(p)).sum::<f64>();
             }
             timing.batches += 1;
             if let Some((_, work)) = pending {
