@@ -20,4 +20,11 @@ if ! have_vulkan; then
     fi
 fi
 
+# Formatting first: it takes a second, and a failure names the file.
+if cargo fmt --version >/dev/null 2>&1; then
+    cargo fmt --check
+else
+    echo "note: rustfmt is not installed; the format check is skipped" >&2
+fi
+
 exec cargo test --locked "$@"

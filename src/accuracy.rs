@@ -30,7 +30,13 @@ pub struct Case {
 pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
     let mut fp = base.clone();
     fp.thermal.field = crate::config::FieldName::Spike1;
-    fp.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(FreeplayLaw::Standard), ..Default::default() };
+    fp.hinge = HingeConfig {
+        kind: HingeKind::Freeplay,
+        delta_rad: Some(1e-4),
+        outer_stiffness_ratio: Some(2.0),
+        freeplay_law: Some(FreeplayLaw::Standard),
+        ..Default::default()
+    };
     let hot = Model::from_config(&fp)?;
     let mut lin = base.clone();
     lin.hinge = HingeConfig::default();
@@ -89,7 +95,8 @@ pub fn run(cases: &[Case], transient_s: f64, record_s: f64) -> Result<Vec<Accura
         for &dt in &STEPS_S {
             let red = ReducerOptions::from_durations(dt, transient_s, record_s, 256);
             // The reference is sampled on the same grid, so only integration error remains.
-            let reference = run_reference(&case.coefficients, case.x0, &red, &DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() }, |_, _, _| {})?.summary;
+            let reference =
+                run_reference(&case.coefficients, case.x0, &red, &DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() }, |_, _, _| {})?.summary;
             let work = red.total_steps() as f64;
             let t = Instant::now();
             let s32 = rk4::simulate_instance(&case.coefficients.cast::<f32>(), case.x0.map(|v| v as f32), &red);

@@ -52,7 +52,15 @@ pub struct BenchOptions {
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        BenchOptions { instance_counts: vec![1_000, 10_000, 100_000], steps: 2_000, cpu_single_instances: 32, cpu_rayon_instances: 1024, reference_instances: 4, dt_s: 1e-4, repeats: 3 }
+        BenchOptions {
+            instance_counts: vec![1_000, 10_000, 100_000],
+            steps: 2_000,
+            cpu_single_instances: 32,
+            cpu_rayon_instances: 1024,
+            reference_instances: 4,
+            dt_s: 1e-4,
+            repeats: 3,
+        }
     }
 }
 
@@ -173,7 +181,13 @@ pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     let mut c = WingConfig::default();
     c.thermal.field = crate::config::FieldName::Spike1;
     c.aero.order = order;
-    c.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(FreeplayLaw::Standard), ..Default::default() };
+    c.hinge = HingeConfig {
+        kind: HingeKind::Freeplay,
+        delta_rad: Some(1e-4),
+        outer_stiffness_ratio: Some(2.0),
+        freeplay_law: Some(FreeplayLaw::Standard),
+        ..Default::default()
+    };
     let m = Model::from_config(&c)?;
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
 }
@@ -188,7 +202,16 @@ pub fn reducer_for(dt_s: f64, steps: u64) -> ReducerOptions {
 /// The benchmark's ensemble: `inst` over `blocks`, no density, no traces, 2000 steps per
 /// dispatch (also used by `benches/`).
 pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
-    EnsembleSpec { coefficients: blocks, instances: inst, reducer, density: None, steps_per_dispatch: 2000, max_batch_instances: None, trace_every: 1, keep_raw: false }
+    EnsembleSpec {
+        coefficients: blocks,
+        instances: inst,
+        reducer,
+        density: None,
+        steps_per_dispatch: 2000,
+        max_batch_instances: None,
+        trace_every: 1,
+        keep_raw: false,
+    }
 }
 
 /// `n` benchmark instances spread over `blocks` coefficient blocks.
@@ -250,7 +273,8 @@ impl FmaProbe {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
+        let module =
+            device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
         let pipelines = FMA_PROBE_ENTRY_POINTS
             .iter()
             .map(|(entry, _)| {
@@ -269,8 +293,14 @@ impl FmaProbe {
         let mut probe = FmaProbe {
             invocations,
             pipelines,
-            sink: device.create_buffer(&wgpu::BufferDescriptor { label: Some("sink"), size: u64::from(invocations) * 4, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false }),
-            query: timestamps.then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 })),
+            sink: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("sink"),
+                size: u64::from(invocations) * 4,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            }),
+            query: timestamps
+                .then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 })),
             resolve: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fma_probe timestamps"),
                 size: 16,
@@ -354,11 +384,18 @@ impl FmaProbe {
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(entry),
             layout: &pipeline.get_bind_group_layout(0),
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: self.sink.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() }],
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.sink.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
+            ],
         });
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(entry) });
         {
-            let timestamp_writes = self.query.as_ref().map(|q| wgpu::ComputePassTimestampWrites { query_set: q, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
+            let timestamp_writes = self.query.as_ref().map(|q| wgpu::ComputePassTimestampWrites {
+                query_set: q,
+                beginning_of_pass_write_index: Some(0),
+                end_of_pass_write_index: Some(1),
+            });
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &bind, &[]);
@@ -427,7 +464,10 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             runs,
             kernel_flop_per_s: work / kernel_s * flop,
         };
-        log(&format!("  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)", row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel));
+        log(&format!(
+            "  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)",
+            row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel
+        ));
         gpu.push(row);
         probe.touch(ctx)?;
     }
@@ -588,7 +628,14 @@ impl BenchReport {
             for r in &c.gpu {
                 s += &format!(
                     "| {} | {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3e} | {:.3} |\n",
-                    c.case, r.instances, r.runs, r.gpu_instance_steps_per_s, r.end_to_end_instance_steps_per_s, r.end_to_end_over_kernel, r.kernel_flop_per_s, r.kernel_flop_per_s / self.fma_probe_flop_per_s
+                    c.case,
+                    r.instances,
+                    r.runs,
+                    r.gpu_instance_steps_per_s,
+                    r.end_to_end_instance_steps_per_s,
+                    r.end_to_end_over_kernel,
+                    r.kernel_flop_per_s,
+                    r.kernel_flop_per_s / self.fma_probe_flop_per_s
                 );
             }
         }
@@ -596,7 +643,13 @@ impl BenchReport {
         for c in &self.cases {
             s += &format!(
                 "| {} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {:.1} |\n",
-                c.case, c.cpu_single_instance_steps_per_s, c.cpu_rayon_instance_steps_per_s, c.reference_instance_steps_per_s, c.gpu_over_cpu_single, c.gpu_over_cpu_rayon, c.gpu_over_reference
+                c.case,
+                c.cpu_single_instance_steps_per_s,
+                c.cpu_rayon_instance_steps_per_s,
+                c.reference_instance_steps_per_s,
+                c.gpu_over_cpu_single,
+                c.gpu_over_cpu_rayon,
+                c.gpu_over_reference
             );
         }
         s += &format!(
@@ -612,8 +665,13 @@ impl BenchReport {
             s += &format!("| {} | {} x {} | {:.3e} |\n", r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s);
         }
         s += &match &self.tuning_file {
-            Some(f) => format!("\nFastest here: {}; recorded for this adapter in {f}, which later runs on it use (WINGSWEEP_WORKGROUP_SIZE={} sets it by hand).\n", self.best_workgroup_size, self.best_workgroup_size),
-            None => format!("\nFastest here: {} (no tuning file; set WINGSWEEP_WORKGROUP_SIZE={} to use it).\n", self.best_workgroup_size, self.best_workgroup_size),
+            Some(f) => format!(
+                "\nFastest here: {}; recorded for this adapter in {f}, which later runs on it use (WINGSWEEP_WORKGROUP_SIZE={} sets it by hand).\n",
+                self.best_workgroup_size, self.best_workgroup_size
+            ),
+            None => {
+                format!("\nFastest here: {} (no tuning file; set WINGSWEEP_WORKGROUP_SIZE={} to use it).\n", self.best_workgroup_size, self.best_workgroup_size)
+            }
         };
         s
     }

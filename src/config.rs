@@ -73,10 +73,7 @@ impl FieldName {
     /// Parses a field name as given on the command line.
     pub fn parse(name: &str) -> Result<Self> {
         FieldName::deserialize(toml::Value::String(name.to_string())).map_err(|_| {
-            Error::invalid(
-                "thermal",
-                format!("no temperature field named {name:?} (expected none, hot1, hot2, spike1, spike2, uniform, blend or table)"),
-            )
+            Error::invalid("thermal", format!("no temperature field named {name:?} (expected none, hot1, hot2, spike1, spike2, uniform, blend or table)"))
         })
     }
 }
@@ -293,12 +290,20 @@ impl Default for MaterialConfig {
     fn default() -> Self {
         // EN 1999-1-2 aluminium (model.md section 5), degrees C converted to K; the 20 C
         // value is held down to 0 C, as the standard takes E constant below 20 C.
-        let c = [(0.0, 70.0), (20.0, 70.0), (50.0, 69.3), (100.0, 67.9), (150.0, 65.1), (200.0, 60.2), (250.0, 54.6), (300.0, 47.6), (350.0, 37.8), (400.0, 28.0), (550.0, 0.0)];
-        MaterialConfig {
-            modulus_table_k_gpa: c.iter().map(|&(t, e)| [t + 273.15, e]).collect(),
-            expansion_per_k: 23e-6,
-            density_mode: DensityMode::Constant,
-        }
+        let c = [
+            (0.0, 70.0),
+            (20.0, 70.0),
+            (50.0, 69.3),
+            (100.0, 67.9),
+            (150.0, 65.1),
+            (200.0, 60.2),
+            (250.0, 54.6),
+            (300.0, 47.6),
+            (350.0, 37.8),
+            (400.0, 28.0),
+            (550.0, 0.0),
+        ];
+        MaterialConfig { modulus_table_k_gpa: c.iter().map(|&(t, e)| [t + 273.15, e]).collect(), expansion_per_k: 23e-6, density_mode: DensityMode::Constant }
     }
 }
 
@@ -489,24 +494,13 @@ impl Default for GeometryConfig {
 
 impl Default for PlateConfig {
     fn default() -> Self {
-        PlateConfig {
-            density_kg_m3: 2700.0,
-            thickness_m: 0.0314565,
-            control_surface_thickness_m: None,
-            spanwise_panels: 20,
-            chordwise_panels: 40,
-        }
+        PlateConfig { density_kg_m3: 2700.0, thickness_m: 0.0314565, control_surface_thickness_m: None, spanwise_panels: 20, chordwise_panels: 40 }
     }
 }
 
 impl Default for SpringsConfig {
     fn default() -> Self {
-        SpringsConfig {
-            flap: SpringSpec::frequency(53.0),
-            pitch: SpringSpec::frequency(70.0),
-            control: SpringSpec::frequency(25.0),
-            stiffness_scale: 1.0,
-        }
+        SpringsConfig { flap: SpringSpec::frequency(53.0), pitch: SpringSpec::frequency(70.0), control: SpringSpec::frequency(25.0), stiffness_scale: 1.0 }
     }
 }
 
@@ -518,13 +512,7 @@ impl Default for DampingConfig {
 
 impl Default for FlowConfig {
     fn default() -> Self {
-        FlowConfig {
-            density_kg_m3: 1.225,
-            speed_of_sound_m_s: 340.29,
-            gamma_c: 1.4,
-            sweep_mode: SweepMode::Matched,
-            fixed_mach: None,
-        }
+        FlowConfig { density_kg_m3: 1.225, speed_of_sound_m_s: 340.29, gamma_c: 1.4, sweep_mode: SweepMode::Matched, fixed_mach: None }
     }
 }
 
@@ -562,19 +550,14 @@ pub(crate) fn toml_error_line(source_name: &str, text: &str, err: &toml::de::Err
 impl WingConfig {
     /// Parses and validates a TOML text; `source_name` is used in error messages.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self> {
-        let config: WingConfig =
-            toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))?;
+        let config: WingConfig = toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))?;
         config.validate()?;
         Ok(config)
     }
 
     /// Reads, parses and validates a TOML file.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
-            action: "cannot read config",
-            path: path.to_path_buf(),
-            cause,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io { action: "cannot read config", path: path.to_path_buf(), cause })?;
         let mut config = Self::from_toml_str(&text, &path.display().to_string())?;
         config.base_dir = path.parent().map(|p| p.to_path_buf());
         Ok(config)
@@ -582,14 +565,12 @@ impl WingConfig {
 
     /// The embedded default (calibrated) configuration.
     pub fn embedded_default() -> Self {
-        Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)")
-            .expect("the embedded default configuration is valid")
+        Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)").expect("the embedded default configuration is valid")
     }
 
     /// The embedded default sweep configuration.
     pub fn embedded_sweep_default() -> Self {
-        Self::from_toml_str(SWEEP_DEFAULT_TOML, "configs/sweep_default.toml (embedded)")
-            .expect("the embedded sweep configuration is valid")
+        Self::from_toml_str(SWEEP_DEFAULT_TOML, "configs/sweep_default.toml (embedded)").expect("the embedded sweep configuration is valid")
     }
 
     /// Checks every value; the error names the first offending key.
@@ -600,16 +581,10 @@ impl WingConfig {
         finite("geometry.flexural_axis_m", g.flexural_axis_m)?;
         finite("geometry.hinge_m", g.hinge_m)?;
         if !(g.flexural_axis_m >= 0.0 && g.flexural_axis_m <= g.chord_m) {
-            return Err(Error::invalid(
-                "geometry.flexural_axis_m",
-                format!("{} m lies outside the chord [0, {}] m", g.flexural_axis_m, g.chord_m),
-            ));
+            return Err(Error::invalid("geometry.flexural_axis_m", format!("{} m lies outside the chord [0, {}] m", g.flexural_axis_m, g.chord_m)));
         }
         if !(g.hinge_m > 0.0 && g.hinge_m < g.chord_m) {
-            return Err(Error::invalid(
-                "geometry.hinge_m",
-                format!("{} m lies outside the chord (0, {}) m", g.hinge_m, g.chord_m),
-            ));
+            return Err(Error::invalid("geometry.hinge_m", format!("{} m lies outside the chord (0, {}) m", g.hinge_m, g.chord_m)));
         }
 
         let p = &self.plate;
@@ -622,29 +597,17 @@ impl WingConfig {
             return Err(Error::invalid("plate.spanwise_panels", "must be at least 1"));
         }
         if p.chordwise_panels < 2 {
-            return Err(Error::invalid(
-                "plate.chordwise_panels",
-                "must be at least 2 (one edge must lie on the hinge line)",
-            ));
+            return Err(Error::invalid("plate.chordwise_panels", "must be at least 2 (one edge must lie on the hinge line)"));
         }
         hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
 
         let s = &self.springs;
-        for (key, spec) in
-            [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)]
-        {
+        for (key, spec) in [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)] {
             match (spec.frequency_hz, spec.stiffness_n_m_rad) {
                 (Some(f), None) => positive(&format!("{key}.frequency_hz"), f)?,
                 (None, Some(k)) => positive(&format!("{key}.stiffness_n_m_rad"), k)?,
-                (Some(_), Some(_)) => {
-                    return Err(Error::invalid(
-                        key,
-                        "give either frequency_hz or stiffness_n_m_rad, not both",
-                    ))
-                }
-                (None, None) => {
-                    return Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad"))
-                }
+                (Some(_), Some(_)) => return Err(Error::invalid(key, "give either frequency_hz or stiffness_n_m_rad, not both")),
+                (None, None) => return Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad")),
             }
         }
         positive("springs.stiffness_scale", s.stiffness_scale)?;
@@ -656,18 +619,14 @@ impl WingConfig {
                 unused("damping.modal_ratio", d.modal_ratio.is_some(), "none")?;
             }
             DampingKind::Diagonal => {
-                let b = d.diagonal_n_m_s_rad.ok_or_else(|| {
-                    Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\"")
-                })?;
+                let b = d.diagonal_n_m_s_rad.ok_or_else(|| Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\""))?;
                 for v in b {
                     non_negative("damping.diagonal_n_m_s_rad", v)?;
                 }
                 unused("damping.modal_ratio", d.modal_ratio.is_some(), "diagonal")?;
             }
             DampingKind::Modal => {
-                let z = d.modal_ratio.ok_or_else(|| {
-                    Error::invalid("damping.modal_ratio", "required by kind = \"modal\"")
-                })?;
+                let z = d.modal_ratio.ok_or_else(|| Error::invalid("damping.modal_ratio", "required by kind = \"modal\""))?;
                 non_negative("damping.modal_ratio", z)?;
                 unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "modal")?;
             }
@@ -681,21 +640,14 @@ impl WingConfig {
             return Err(Error::invalid("flow.gamma_c", format!("{} must exceed 1", f.gamma_c)));
         }
         match (f.sweep_mode, f.fixed_mach) {
-            (SweepMode::FixedMach, None) => {
-                return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\""))
-            }
+            (SweepMode::FixedMach, None) => return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\"")),
             (SweepMode::FixedMach, Some(m)) => {
                 finite("flow.fixed_mach", m)?;
                 if m <= 1.0 {
-                    return Err(Error::invalid(
-                        "flow.fixed_mach",
-                        format!("{m} is not supersonic; piston theory needs M > 1"),
-                    ));
+                    return Err(Error::invalid("flow.fixed_mach", format!("{m} is not supersonic; piston theory needs M > 1")));
                 }
             }
-            (SweepMode::Matched, Some(_)) => {
-                return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\""))
-            }
+            (SweepMode::Matched, Some(_)) => return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\"")),
             (SweepMode::Matched, None) => {}
         }
 
@@ -748,9 +700,7 @@ impl WingConfig {
         }
         match (&t.table_csv, t.field) {
             (None, FieldName::Table) => return Err(Error::invalid("thermal.table_csv", "required by field = \"table\"")),
-            (Some(_), f) if f != FieldName::Table => {
-                return Err(Error::invalid("thermal.table_csv", format!("is not used by field = \"{kind}\"; remove it")))
-            }
+            (Some(_), f) if f != FieldName::Table => return Err(Error::invalid("thermal.table_csv", format!("is not used by field = \"{kind}\"; remove it"))),
             _ => {}
         }
         let m = &self.material;
@@ -785,43 +735,26 @@ impl WingConfig {
         match h.delta_rad {
             Some(d) if needs_delta => positive("hinge.delta_rad", d)?,
             Some(_) => unused("hinge.delta_rad", true, kind)?,
-            None if needs_delta => {
-                return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\"")))
-            }
+            None if needs_delta => return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\""))),
             None => {}
         }
         match h.outer_stiffness_ratio {
             Some(r) if needs_outer => positive("hinge.outer_stiffness_ratio", r)?,
             Some(_) => unused("hinge.outer_stiffness_ratio", true, kind)?,
-            None if needs_outer => {
-                return Err(Error::invalid(
-                    "hinge.outer_stiffness_ratio",
-                    format!("required by kind = \"{kind}\""),
-                ))
-            }
+            None if needs_outer => return Err(Error::invalid("hinge.outer_stiffness_ratio", format!("required by kind = \"{kind}\""))),
             None => {}
         }
         unused("hinge.freeplay_law", h.freeplay_law.is_some() && h.kind != HingeKind::Freeplay, kind)?;
         match h.inner_stiffness_ratio {
             Some(r) if h.kind == HingeKind::Bilinear => non_negative("hinge.inner_stiffness_ratio", r)?,
             Some(_) => unused("hinge.inner_stiffness_ratio", true, kind)?,
-            None if h.kind == HingeKind::Bilinear => {
-                return Err(Error::invalid(
-                    "hinge.inner_stiffness_ratio",
-                    "required by kind = \"bilinear\"",
-                ))
-            }
+            None if h.kind == HingeKind::Bilinear => return Err(Error::invalid("hinge.inner_stiffness_ratio", "required by kind = \"bilinear\"")),
             None => {}
         }
         match h.cubic_stiffness_n_m_rad3 {
             Some(k) if is_cubic => non_negative("hinge.cubic_stiffness_n_m_rad3", k)?,
             Some(_) => unused("hinge.cubic_stiffness_n_m_rad3", true, kind)?,
-            None if is_cubic => {
-                return Err(Error::invalid(
-                    "hinge.cubic_stiffness_n_m_rad3",
-                    "required by kind = \"cubic\"",
-                ))
-            }
+            None if is_cubic => return Err(Error::invalid("hinge.cubic_stiffness_n_m_rad3", "required by kind = \"cubic\"")),
             None => {}
         }
         unused("hinge.cubic_sign", h.cubic_sign.is_some() && !is_cubic, kind)?;

@@ -18,11 +18,7 @@ pub enum Error {
     // The cause is in the message, not a `source()`: `main` prints the whole chain, which
     // would repeat it.
     #[error("{action} {path}: {cause}")]
-    Io {
-        action: &'static str,
-        path: PathBuf,
-        cause: std::io::Error,
-    },
+    Io { action: &'static str, path: PathBuf, cause: std::io::Error },
 
     /// An output could not be produced (plotting, serialisation).
     #[error("cannot write {path}: {reason}")]

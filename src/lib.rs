@@ -9,8 +9,8 @@
 // coefficient rows) in lockstep, as the shader does; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
 
-pub mod analysis;
 pub mod accuracy;
+pub mod analysis;
 pub mod app;
 pub mod bench;
 pub mod config;

@@ -23,15 +23,12 @@ impl OutputSet {
     /// Creates the folder if needed and proves it writable with a probe file.
     pub fn prepare(dir: &Path) -> Result<Self> {
         let created: Vec<PathBuf> = dir.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).map(Path::to_path_buf).collect();
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
-            action: "cannot create output folder",
+        std::fs::create_dir_all(dir).map_err(|cause| Error::Io { action: "cannot create output folder", path: dir.to_path_buf(), cause })?;
+        tempfile::Builder::new().prefix(".wingsweep-probe").tempfile_in(dir).map_err(|cause| Error::Io {
+            action: "output folder is not writable:",
             path: dir.to_path_buf(),
             cause,
         })?;
-        tempfile::Builder::new()
-            .prefix(".wingsweep-probe")
-            .tempfile_in(dir)
-            .map_err(|cause| Error::Io { action: "output folder is not writable:", path: dir.to_path_buf(), cause })?;
         Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new(), created, committed: false })
     }
 
@@ -46,8 +43,7 @@ impl OutputSet {
 
     /// Stages a value as pretty JSON.
     pub fn add_json<T: serde::Serialize>(&mut self, name: &str, value: &T) -> Result<()> {
-        let mut bytes = serde_json::to_vec_pretty(value)
-            .map_err(|e| Error::Output { path: self.dir.join(name), reason: e.to_string() })?;
+        let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Output { path: self.dir.join(name), reason: e.to_string() })?;
         bytes.push(b'\n');
         self.add(name, bytes);
         Ok(())
@@ -82,8 +78,7 @@ impl OutputSet {
         }
         let mut written = Vec::with_capacity(staged.len());
         for (tmp, dest) in staged {
-            tmp.persist(&dest)
-                .map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), cause: e.error })?;
+            tmp.persist(&dest).map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), cause: e.error })?;
             written.push(dest);
         }
         Ok(written)

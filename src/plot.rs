@@ -117,26 +117,16 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         .draw()
         .map_err(plot_error)?;
     if let Some(y) = panel.reference_y {
-        chart
-            .draw_series(LineSeries::new([(x0, y), (x1, y)], BLACK.mix(0.5).stroke_width(1)))
-            .map_err(plot_error)?;
+        chart.draw_series(LineSeries::new([(x0, y), (x1, y)], BLACK.mix(0.5).stroke_width(1))).map_err(plot_error)?;
     }
     for (k, s) in panel.series.iter().enumerate() {
         let colour = series_colour(s.colour.unwrap_or(k));
         let drawn = match s.mark {
-            Mark::Line => chart
-                .draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2)))
-                .map_err(plot_error)?,
-            Mark::Dashed => chart
-                .draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 5, colour.stroke_width(2)))
-                .map_err(plot_error)?,
-            Mark::Dots => chart
-                .draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled())))
-                .map_err(plot_error)?,
+            Mark::Line => chart.draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2))).map_err(plot_error)?,
+            Mark::Dashed => chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 5, colour.stroke_width(2))).map_err(plot_error)?,
+            Mark::Dots => chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?,
         };
-        drawn.label(s.label.as_str()).legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-        });
+        drawn.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
     }
     for (x, label) in &panel.markers_x {
         let style = BLACK.mix(0.7).stroke_width(1);

@@ -114,7 +114,11 @@ impl Ctx<'_> {
     }
 
     fn seconds(&self, full: f64) -> f64 {
-        if self.quick { full * 0.3 } else { full }
+        if self.quick {
+            full * 0.3
+        } else {
+            full
+        }
     }
 }
 
@@ -173,7 +177,12 @@ fn phase_panels(states: &[[f64; 6]], what: &str) -> Vec<Panel> {
             title: format!("{what}: {n}"),
             x_label: format!("{n} (rad)"),
             y_label: format!("d{n}/dt (rad/s)"),
-            series: vec![Series { label: "record window".into(), points: states.iter().map(|x| (x[i], x[i + 3])).collect(), mark: Mark::Line, colour: Some(i) }],
+            series: vec![Series {
+                label: "record window".into(),
+                points: states.iter().map(|x| (x[i], x[i + 3])).collect(),
+                mark: Mark::Line,
+                colour: Some(i),
+            }],
             markers_x: vec![],
             reference_y: None,
         })
@@ -201,7 +210,14 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
         .enumerate()
         .map(|(bi, b)| Series {
             label: format!("beta0 = {:.3} deg", b.to_degrees()),
-            points: run.plan.meta.iter().zip(&run.summaries).filter(|(m, _)| m.beta_index == bi).flat_map(|(m, s)| s.poincare.iter().map(move |p| (m.speed_m_s, p.beta_rad))).collect(),
+            points: run
+                .plan
+                .meta
+                .iter()
+                .zip(&run.summaries)
+                .filter(|(m, _)| m.beta_index == bi)
+                .flat_map(|(m, s)| s.poincare.iter().map(move |p| (m.speed_m_s, p.beta_rad)))
+                .collect(),
             mark: Mark::Dots,
             colour: None,
         })
@@ -232,12 +248,32 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
     let uc = cold_scan.first_flutter().map(|c| c.speed_m_s);
     let uh = hot_scan.first_flutter().map(|c| c.speed_m_s);
-    rows.push(row("6", "cold linear flutter speed", "2157.7 m/s", opt(uc, "m/s"), diff(uc, 2157.7, "m/s"), "the default set is calibrated to it (model.md section 6)"));
-    rows.push(row("6", "hot (spike1) linear flutter speed", "1901.6 m/s", opt(uh, "m/s"), diff(uh, 1901.6, "m/s"), "the spike1 amplitudes are calibrated to it (configs/thermal_calibration.md)"));
+    rows.push(row(
+        "6",
+        "cold linear flutter speed",
+        "2157.7 m/s",
+        opt(uc, "m/s"),
+        diff(uc, 2157.7, "m/s"),
+        "the default set is calibrated to it (model.md section 6)",
+    ));
+    rows.push(row(
+        "6",
+        "hot (spike1) linear flutter speed",
+        "1901.6 m/s",
+        opt(uh, "m/s"),
+        diff(uh, 1901.6, "m/s"),
+        "the spike1 amplitudes are calibrated to it (configs/thermal_calibration.md)",
+    ));
     let drop = uc.zip(uh).map(|(c, h)| c - h);
     rows.push(row("6", "flutter speed drop from heating", "257 m/s", opt(drop, "m/s"), diff(drop, 257.0, "m/s"), "follows from the two calibrated speeds"));
     trends.hot_flutter_below_cold = matches!((uc, uh), (Some(c), Some(h)) if h < c);
-    figures.push(("fig06_frequency_damping.png".to_string(), crate::app::flutter::frequency_damping_figure(&[("cold", &cold_scan), ("spike1", &hot_scan)], "Fig 6: frequency and damping, cold (solid) and spike1 (dashed)")?));
+    figures.push((
+        "fig06_frequency_damping.png".to_string(),
+        crate::app::flutter::frequency_damping_figure(
+            &[("cold", &cold_scan), ("spike1", &hot_scan)],
+            "Fig 6: frequency and damping, cold (solid) and spike1 (dashed)",
+        )?,
+    ));
 
     // Fig 8: the four fields and blends between them.
     (cx.log)("Fig 8: temperature fields");
@@ -250,10 +286,19 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let worst = speeds.iter().filter_map(|(f, u)| u.map(|u| (*f, u))).min_by(|a, b| a.1.total_cmp(&b.1));
     trends.spike1_worst_field = worst.map(|w| w.0) == Some(FieldName::Spike1);
     let list = speeds.iter().map(|(f, u)| format!("{} {}", f.as_str(), opt(*u, "m/s"))).collect::<Vec<_>>().join(", ");
-    rows.push(row("8", "worst temperature field", "spike1", worst.map(|w| w.0.as_str().to_string()).unwrap_or_default(), if trends.spike1_worst_field { "same".into() } else { "differs".into() }, &format!("spike1 concentrates the heat where the modulus falls fastest; {list}")));
+    rows.push(row(
+        "8",
+        "worst temperature field",
+        "spike1",
+        worst.map(|w| w.0.as_str().to_string()).unwrap_or_default(),
+        if trends.spike1_worst_field { "same".into() } else { "differs".into() },
+        &format!("spike1 concentrates the heat where the modulus falls fastest; {list}"),
+    ));
     let steps = if quick { 5 } else { 11 };
     let mut series = Vec::new();
-    for (k, (a, b)) in [(FieldName::Hot2, FieldName::Hot1), (FieldName::Spike2, FieldName::Spike1), (FieldName::Hot1, FieldName::Spike1)].into_iter().enumerate() {
+    for (k, (a, b)) in
+        [(FieldName::Hot2, FieldName::Hot1), (FieldName::Spike2, FieldName::Spike1), (FieldName::Hot1, FieldName::Spike1)].into_iter().enumerate()
+    {
         let mut pts = Vec::new();
         for j in 0..steps {
             let w = j as f64 / (steps - 1) as f64;
@@ -266,7 +311,22 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         }
         series.push(Series { label: format!("{} -> {}", a.as_str(), b.as_str()), points: pts, mark: Mark::Line, colour: Some(k) });
     }
-    figures.push(("fig08_blended_fields.png".into(), plot::render_panels("Fig 8: flutter speed over blended temperature fields", &[Panel { title: "linear blends".into(), x_label: "Blend weight (-)".into(), y_label: "Flutter speed (m/s)".into(), series, markers_x: vec![], reference_y: None }], 1000, 520)?));
+    figures.push((
+        "fig08_blended_fields.png".into(),
+        plot::render_panels(
+            "Fig 8: flutter speed over blended temperature fields",
+            &[Panel {
+                title: "linear blends".into(),
+                x_label: "Blend weight (-)".into(),
+                y_label: "Flutter speed (m/s)".into(),
+                series,
+                markers_x: vec![],
+                reference_y: None,
+            }],
+            1000,
+            520,
+        )?,
+    ));
 
     // Fig 7: linear response at the hot flutter speed.
     (cx.log)("Fig 7: linear response at the hot flutter speed");
@@ -279,9 +339,31 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     cold_cfg.thermal.field = FieldName::None;
     let (cold7, cold_beta) = simulate(&cold_cfg, u7, x0, d7, 0.5 * d7)?;
     let ratio = |s: &TrajectorySummary| s.beta_late_amplitude_rad / s.beta_early_amplitude_rad;
-    rows.push(row("7", "hot structure at its flutter speed", "neutral oscillation", format!("{} (late/early amplitude {:.3})", hot7.class.as_str(), ratio(&hot7)), "-".into(), "at the located crossing the flutter mode has zero damping"));
-    rows.push(row("7", "cold structure at the hot flutter speed", "decays", format!("{} (late/early amplitude {:.3})", cold7.class.as_str(), ratio(&cold7)), "-".into(), "the cold flutter speed is 256 m/s higher"));
-    figures.push(("fig07_linear_response.png".into(), plot::render_panels(&format!("Fig 7: linear response at {u7:.1} m/s"), &[beta_time_panel("beta, hot and cold", &[("hot (spike1)", &hot_beta), ("cold", &cold_beta)])], 1100, 450)?));
+    rows.push(row(
+        "7",
+        "hot structure at its flutter speed",
+        "neutral oscillation",
+        format!("{} (late/early amplitude {:.3})", hot7.class.as_str(), ratio(&hot7)),
+        "-".into(),
+        "at the located crossing the flutter mode has zero damping",
+    ));
+    rows.push(row(
+        "7",
+        "cold structure at the hot flutter speed",
+        "decays",
+        format!("{} (late/early amplitude {:.3})", cold7.class.as_str(), ratio(&cold7)),
+        "-".into(),
+        "the cold flutter speed is 256 m/s higher",
+    ));
+    figures.push((
+        "fig07_linear_response.png".into(),
+        plot::render_panels(
+            &format!("Fig 7: linear response at {u7:.1} m/s"),
+            &[beta_time_panel("beta, hot and cold", &[("hot (spike1)", &hot_beta), ("cold", &cold_beta)])],
+            1100,
+            450,
+        )?,
+    ));
 
     // Fig 9: free-play bifurcation, hot and cold.
     (cx.log)("Fig 9: free-play bifurcation");
@@ -290,17 +372,56 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (on_h, end_h) = lco_band(&hot9, 0);
     let (on_c, end_c) = lco_band(&cold9, 0);
     let bound = hot9.summaries.iter().filter(|s| s.class == Class::Lco).map(|s| s.q_max_rad[2]).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
-    rows.push(row("9", "free-play LCO onset (hot)", "1905 m/s", opt(on_h, "m/s"), diff(on_h, 1905.0, "m/s"), "Table 1 is missing: the calibrated set reproduces the linear speeds, not the nonlinear onsets"));
-    rows.push(row("9", "free-play LCO region end (hot)", "2050 m/s", opt(end_h, "m/s"), diff(end_h, 2050.0, "m/s"), "the highest LCO speed; the scan end means LCOs persist to the end of the scan"));
-    rows.push(row("9", "free-play LCO amplitude bound (hot)", "+-1.2e-4 rad", bound.map(|b| format!("+-{b:.2e} rad")).unwrap_or_else(|| "no LCO".into()), bound.map(|b| format!("{:+.1} %", (b / 1.2e-4 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()), "the printed law's jump bounds the motion just outside delta, as model.md predicts"));
+    rows.push(row(
+        "9",
+        "free-play LCO onset (hot)",
+        "1905 m/s",
+        opt(on_h, "m/s"),
+        diff(on_h, 1905.0, "m/s"),
+        "Table 1 is missing: the calibrated set reproduces the linear speeds, not the nonlinear onsets",
+    ));
+    rows.push(row(
+        "9",
+        "free-play LCO region end (hot)",
+        "2050 m/s",
+        opt(end_h, "m/s"),
+        diff(end_h, 2050.0, "m/s"),
+        "the highest LCO speed; the scan end means LCOs persist to the end of the scan",
+    ));
+    rows.push(row(
+        "9",
+        "free-play LCO amplitude bound (hot)",
+        "+-1.2e-4 rad",
+        bound.map(|b| format!("+-{b:.2e} rad")).unwrap_or_else(|| "no LCO".into()),
+        bound.map(|b| format!("{:+.1} %", (b / 1.2e-4 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()),
+        "the printed law's jump bounds the motion just outside delta, as model.md predicts",
+    ));
     let width = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| b - a);
-    rows.push(row("9", "LCO speed range, hot vs cold", "140 vs 165 m/s", format!("{} vs {}", opt(width(on_h, end_h), "m/s"), opt(width(on_c, end_c), "m/s")), "-".into(), "ranges are cut at the scan ends where the LCO persists"));
-    figures.push(("fig09_freeplay_bifurcation.png".into(), plot::render_panels("Fig 9: free-play bifurcation (printed law), hot and cold", &[bifurcation_panel(&hot9, "hot (spike1)"), bifurcation_panel(&cold9, "cold")], 1100, 420)?));
+    rows.push(row(
+        "9",
+        "LCO speed range, hot vs cold",
+        "140 vs 165 m/s",
+        format!("{} vs {}", opt(width(on_h, end_h), "m/s"), opt(width(on_c, end_c), "m/s")),
+        "-".into(),
+        "ranges are cut at the scan ends where the LCO persists",
+    ));
+    figures.push((
+        "fig09_freeplay_bifurcation.png".into(),
+        plot::render_panels(
+            "Fig 9: free-play bifurcation (printed law), hot and cold",
+            &[bifurcation_panel(&hot9, "hot (spike1)"), bifurcation_panel(&cold9, "cold")],
+            1100,
+            420,
+        )?,
+    ));
 
     // Figs 10-12: the free-play response at 1920 m/s.
     (cx.log)("Figs 10-12: free-play response and spectrum");
     let c10 = paper_config("fig10_12_freeplay_1920")?;
-    let u10 = match on_h { Some(o) if o > 1905.0 => 1920.0 + (o - 1905.0), _ => 1920.0 };
+    let u10 = match on_h {
+        Some(o) if o > 1905.0 => 1920.0 + (o - 1905.0),
+        _ => 1920.0,
+    };
     let d10 = cx.seconds(10.0);
     let (s10, beta10) = simulate(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.6 * d10)?;
     let rec: Vec<f64> = beta10.iter().filter(|(t, _)| *t > 0.6 * d10).map(|p| p.1).collect();
@@ -308,15 +429,52 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let peaks = spectrum::peaks(&spec, 1e-3, 8);
     let mut pk: Vec<f64> = peaks.iter().map(|p| p.frequency_hz).collect();
     pk.sort_by(f64::total_cmp);
-    rows.push(row("10-12", "free-play fundamental (hot)", "49.4-49.6 Hz", format!("{} at {u10:.0} m/s ({})", opt(s10.fundamental_hz, "Hz"), s10.class.as_str()), s10.fundamental_hz.map(|f| format!("{:+.2} Hz", f - 49.5)).unwrap_or_else(|| "-".into()), "run where our LCO region sits (our onset is later), so at 1920 m/s + the onset shift"));
-    rows.push(row("10-12", "harmonics", "odd: ~150, 250, 350, 450 Hz", pk.iter().map(|f| format!("{f:.0}")).collect::<Vec<_>>().join(", ") + " Hz", "-".into(), "a symmetric clipped oscillation has odd harmonics only"));
-    figures.push(("fig10_12_freeplay_response.png".into(), plot::render_panels(&format!("Figs 10-12: hot free-play at {u10:.0} m/s"), &[
-        beta_time_panel("beta versus time", &[("beta", &beta10)]),
-        Panel { title: "spectrum of beta (record window)".into(), x_label: "Frequency (Hz)".into(), y_label: "log10 amplitude (rad)".into(), series: vec![Series { label: "beta".into(), points: spec.iter().skip(1).filter(|p| p.frequency_hz < 600.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10())).collect(), mark: Mark::Line, colour: None }], markers_x: vec![], reference_y: None },
-    ], 1100, 420)?));
+    rows.push(row(
+        "10-12",
+        "free-play fundamental (hot)",
+        "49.4-49.6 Hz",
+        format!("{} at {u10:.0} m/s ({})", opt(s10.fundamental_hz, "Hz"), s10.class.as_str()),
+        s10.fundamental_hz.map(|f| format!("{:+.2} Hz", f - 49.5)).unwrap_or_else(|| "-".into()),
+        "run where our LCO region sits (our onset is later), so at 1920 m/s + the onset shift",
+    ));
+    rows.push(row(
+        "10-12",
+        "harmonics",
+        "odd: ~150, 250, 350, 450 Hz",
+        pk.iter().map(|f| format!("{f:.0}")).collect::<Vec<_>>().join(", ") + " Hz",
+        "-".into(),
+        "a symmetric clipped oscillation has odd harmonics only",
+    ));
+    figures.push((
+        "fig10_12_freeplay_response.png".into(),
+        plot::render_panels(
+            &format!("Figs 10-12: hot free-play at {u10:.0} m/s"),
+            &[
+                beta_time_panel("beta versus time", &[("beta", &beta10)]),
+                Panel {
+                    title: "spectrum of beta (record window)".into(),
+                    x_label: "Frequency (Hz)".into(),
+                    y_label: "log10 amplitude (rad)".into(),
+                    series: vec![Series {
+                        label: "beta".into(),
+                        points: spec.iter().skip(1).filter(|p| p.frequency_hz < 600.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10())).collect(),
+                        mark: Mark::Line,
+                        colour: None,
+                    }],
+                    markers_x: vec![],
+                    reference_y: None,
+                },
+            ],
+            1100,
+            420,
+        )?,
+    ));
 
     let states11 = record_states(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.8 * d10, 4000)?;
-    figures.push(("fig11_freeplay_phase.png".into(), plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330)?));
+    figures.push((
+        "fig11_freeplay_phase.png".into(),
+        plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330)?,
+    ));
 
     // Figs 13-14: bilinear.
     (cx.log)("Figs 13-14: bilinear");
@@ -325,18 +483,65 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     c13.sweep.beta0_to_deg = 0.5;
     let bil = cx.sweep(c13)?;
     let (on_b, _) = lco_band(&bil, 0);
-    let last_lco = bil.plan.meta.iter().zip(&bil.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, _)| m.speed_m_s).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+    let last_lco = bil
+        .plan
+        .meta
+        .iter()
+        .zip(&bil.summaries)
+        .filter(|(_, s)| s.class == Class::Lco)
+        .map(|(m, _)| m.speed_m_s)
+        .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
     let first_div = bil.plan.meta.iter().zip(&bil.summaries).find(|(_, s)| s.class == Class::Divergent).map(|(m, _)| m.speed_m_s);
-    let peak = bil.summaries.iter().filter(|s| s.class == Class::Lco).map(|s| (s.q_max_rad[2], s.poincare_distinct)).fold(None, |m: Option<(f64, usize)>, v| Some(m.map_or(v, |m| if v.0 > m.0 { v } else { m })));
-    rows.push(row("13", "bilinear LCO onset (hot)", "1901 m/s", opt(on_b, "m/s"), diff(on_b, 1901.0, "m/s"), "from beta0 = 0.5 deg; the stiffer inner slope keeps small motions stable"));
-    rows.push(row("13", "bilinear LCO end (hot)", "1912 m/s, abrupt", format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")), diff(last_lco, 1912.0, "m/s"), "beyond it the outer slope K_beta is linearly unstable"));
-    rows.push(row("13-14", "bilinear peak amplitude, periodicity", "0.002 rad, quasi-periodic", peak.map(|(a, d)| format!("{a:.2e} rad, {d} distinct Poincare values")).unwrap_or_else(|| "no LCO".into()), peak.map(|p| format!("{:+.0} %", (p.0 / 0.002 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()), "more than 2 distinct values means not a single loop"));
-    if let Some((u_peak, _)) = bil.plan.meta.iter().zip(&bil.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).min_by(|a, b| (a.0 - 1905.0).abs().total_cmp(&(b.0 - 1905.0).abs())) {
+    let peak = bil
+        .summaries
+        .iter()
+        .filter(|s| s.class == Class::Lco)
+        .map(|s| (s.q_max_rad[2], s.poincare_distinct))
+        .fold(None, |m: Option<(f64, usize)>, v| Some(m.map_or(v, |m| if v.0 > m.0 { v } else { m })));
+    rows.push(row(
+        "13",
+        "bilinear LCO onset (hot)",
+        "1901 m/s",
+        opt(on_b, "m/s"),
+        diff(on_b, 1901.0, "m/s"),
+        "from beta0 = 0.5 deg; the stiffer inner slope keeps small motions stable",
+    ));
+    rows.push(row(
+        "13",
+        "bilinear LCO end (hot)",
+        "1912 m/s, abrupt",
+        format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")),
+        diff(last_lco, 1912.0, "m/s"),
+        "beyond it the outer slope K_beta is linearly unstable",
+    ));
+    rows.push(row(
+        "13-14",
+        "bilinear peak amplitude, periodicity",
+        "0.002 rad, quasi-periodic",
+        peak.map(|(a, d)| format!("{a:.2e} rad, {d} distinct Poincare values")).unwrap_or_else(|| "no LCO".into()),
+        peak.map(|p| format!("{:+.0} %", (p.0 / 0.002 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()),
+        "more than 2 distinct values means not a single loop",
+    ));
+    if let Some((u_peak, _)) = bil
+        .plan
+        .meta
+        .iter()
+        .zip(&bil.summaries)
+        .filter(|(_, s)| s.class == Class::Lco)
+        .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
+        .min_by(|a, b| (a.0 - 1905.0).abs().total_cmp(&(b.0 - 1905.0).abs()))
+    {
         let d = cx.seconds(10.0);
         let st = record_states(&bil.plan.config, u_peak, [0.0, 0.0, 0.5f64.to_radians(), 0.0, 0.0, 0.0], d, 0.7 * d, 4000)?;
-        figures.push(("fig14_bilinear_phase.png".into(), plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330)?));
+        figures.push((
+            "fig14_bilinear_phase.png".into(),
+            plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330)?,
+        ));
     }
-    figures.push(("fig13_bilinear_bifurcation.png".into(), plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480)?));
+    figures.push((
+        "fig13_bilinear_bifurcation.png".into(),
+        plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480)?,
+    ));
 
     // Figs 15-16: cubic hardening, long transient.
     (cx.log)("Figs 15-16: cubic hardening");
@@ -352,10 +557,34 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (_, beta_lin) = simulate(&lin15, 1920.0, x15, d15.min(60.0), 0.5 * d15.min(60.0))?;
     let t_settle = beta_lin.iter().rev().find(|(_, b)| b.abs() > 0.05 * x15[2]).map(|p| p.0);
     trends.cubic_lco_later_than_linear_settles = matches!((t_lco, t_settle), (Some(a), Some(b)) if a > b) && s15.class == Class::Lco;
-    rows.push(row("15", "cubic hardening: time to the LCO", "~220 s", opt(t_lco, "s"), diff(t_lco, 220.0, "s"), "K_c is not given; growth time depends on the speed above flutter and beta0"));
-    rows.push(row("15", "linear settling time", "within 50 s", opt(t_settle, "s"), "-".into(), "cold linear structure at the same speed, beta within 5 % of beta0"));
-    rows.push(row("15-16", "cubic hardening LCO amplitude", "~1 rad", format!("{amp15:.3} rad ({})", s15.class.as_str()), format!("{:+.0} %", (amp15 - 1.0) * 100.0), "K_c = 4e5 N m/rad^3 chosen for ~1 rad (configs/paper/fig15_16_cubic_hardening.toml)"));
-    figures.push(("fig15_cubic_hardening_response.png".into(), plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450)?));
+    rows.push(row(
+        "15",
+        "cubic hardening: time to the LCO",
+        "~220 s",
+        opt(t_lco, "s"),
+        diff(t_lco, 220.0, "s"),
+        "K_c is not given; growth time depends on the speed above flutter and beta0",
+    ));
+    rows.push(row(
+        "15",
+        "linear settling time",
+        "within 50 s",
+        opt(t_settle, "s"),
+        "-".into(),
+        "cold linear structure at the same speed, beta within 5 % of beta0",
+    ));
+    rows.push(row(
+        "15-16",
+        "cubic hardening LCO amplitude",
+        "~1 rad",
+        format!("{amp15:.3} rad ({})", s15.class.as_str()),
+        format!("{:+.0} %", (amp15 - 1.0) * 100.0),
+        "K_c = 4e5 N m/rad^3 chosen for ~1 rad (configs/paper/fig15_16_cubic_hardening.toml)",
+    ));
+    figures.push((
+        "fig15_cubic_hardening_response.png".into(),
+        plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450)?,
+    ));
 
     // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
     let mut c16 = c15.clone();
@@ -371,18 +600,61 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (hot16, cold16) = cx.hot_and_cold(&c16, (2140.0, 2260.0))?;
     let (on16h, _) = lco_band(&hot16, 0);
     let (on16c, _) = lco_band(&cold16, 0);
-    rows.push(row("16", "cubic hardening LCO onset, hot and cold", "hot below cold (heat lowers the boundary)", format!("{} hot, {} cold", opt(on16h, "m/s"), opt(on16c, "m/s")), on16h.zip(on16c).map(|(h, c)| format!("{:+.1} m/s", h - c)).unwrap_or_else(|| "-".into()), "the hardening LCO starts at each structure's linear flutter speed"));
-    figures.push(("fig16_cubic_hardening_bifurcation.png".into(), plot::render_panels("Fig 16: cubic hardening bifurcation, hot (top) and cold (bottom)", &[bifurcation_panel(&hot16, "hot (spike1)"), bifurcation_panel(&cold16, "cold")], 1100, 420)?));
+    rows.push(row(
+        "16",
+        "cubic hardening LCO onset, hot and cold",
+        "hot below cold (heat lowers the boundary)",
+        format!("{} hot, {} cold", opt(on16h, "m/s"), opt(on16c, "m/s")),
+        on16h.zip(on16c).map(|(h, c)| format!("{:+.1} m/s", h - c)).unwrap_or_else(|| "-".into()),
+        "the hardening LCO starts at each structure's linear flutter speed",
+    ));
+    figures.push((
+        "fig16_cubic_hardening_bifurcation.png".into(),
+        plot::render_panels(
+            "Fig 16: cubic hardening bifurcation, hot (top) and cold (bottom)",
+            &[bifurcation_panel(&hot16, "hot (spike1)"), bifurcation_panel(&cold16, "cold")],
+            1100,
+            420,
+        )?,
+    ));
 
     // Figs 17-18: cubic softening.
     (cx.log)("Figs 17-18: cubic softening");
     let soft = cx.sweep(paper_config("fig17_18_cubic_softening")?)?;
-    let lco_amps: Vec<(f64, f64, f64)> = soft.plan.meta.iter().zip(&soft.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2], -s.q_min_rad[2])).collect();
-    trends.softening_amplitude_grows_with_speed = lco_amps.len() >= 2 && lco_amps.windows(2).all(|w| w[1].1 >= w[0].1 * 0.999) && lco_amps.last().unwrap().1 > lco_amps[0].1;
-    rows.push(row("17", "softening: LCO branch", "stable, amplitude grows with speed", match (lco_amps.first(), lco_amps.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "the softening spring lets the amplitude grow until the effective stiffness balances"));
+    let lco_amps: Vec<(f64, f64, f64)> = soft
+        .plan
+        .meta
+        .iter()
+        .zip(&soft.summaries)
+        .filter(|(_, s)| s.class == Class::Lco)
+        .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2], -s.q_min_rad[2]))
+        .collect();
+    trends.softening_amplitude_grows_with_speed =
+        lco_amps.len() >= 2 && lco_amps.windows(2).all(|w| w[1].1 >= w[0].1 * 0.999) && lco_amps.last().unwrap().1 > lco_amps[0].1;
+    rows.push(row(
+        "17",
+        "softening: LCO branch",
+        "stable, amplitude grows with speed",
+        match (lco_amps.first(), lco_amps.last()) {
+            (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0),
+            _ => "no LCO".into(),
+        },
+        "-".into(),
+        "the softening spring lets the amplitude grow until the effective stiffness balances",
+    ));
     let asym = lco_amps.iter().map(|a| (a.1 - a.2).abs() / a.1).fold(0.0, f64::max);
-    rows.push(row("17-18", "softening: two coexisting branches above 1998 m/s", "bounds 0.5/0.6 to -0.4/-0.3 rad and mirror", format!("largest asymmetry of max and -min: {:.1} %", asym * 100.0), "-".into(), "our model's laws are odd in beta, so a branch and its mirror coexist; asymmetric bounds did not appear"));
-    figures.push(("fig17_softening_bifurcation.png".into(), plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480)?));
+    rows.push(row(
+        "17-18",
+        "softening: two coexisting branches above 1998 m/s",
+        "bounds 0.5/0.6 to -0.4/-0.3 rad and mirror",
+        format!("largest asymmetry of max and -min: {:.1} %", asym * 100.0),
+        "-".into(),
+        "our model's laws are odd in beta, so a branch and its mirror coexist; asymmetric bounds did not appear",
+    ));
+    figures.push((
+        "fig17_softening_bifurcation.png".into(),
+        plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480)?,
+    ));
 
     let mut resp18 = Vec::new();
     for u in [2015.0, 2013.0] {
@@ -395,14 +667,21 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     // Figs 20-21: third-order aero.
     (cx.log)("Figs 20-21: third-order aero");
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
-    let a3: Vec<(f64, f64)> = aero3.plan.meta.iter().zip(&aero3.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).collect();
+    let a3: Vec<(f64, f64)> =
+        aero3.plan.meta.iter().zip(&aero3.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).collect();
     rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading, not checked further)"));
-    figures.push(("fig20_third_order_bifurcation.png".into(), plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480)?));
+    figures.push((
+        "fig20_third_order_bifurcation.png".into(),
+        plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480)?,
+    ));
 
     {
         let d = cx.seconds(10.0);
         let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
-        figures.push(("fig21_third_order_response.png".into(), plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420)?));
+        figures.push((
+            "fig21_third_order_response.png".into(),
+            plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420)?,
+        ));
     }
 
     // Fig 22: third-order aero with free-play.
@@ -412,7 +691,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     c22.sweep.speed_count = 111;
     let fp3 = cx.sweep(c22)?;
     let (on_22, _) = lco_band(&fp3, 0);
-    rows.push(row("22", "free-play onset shift with third-order aero", "1901 -> 1905 m/s (+4)", format!("{} -> {}", opt(on_h, "m/s"), opt(on_22, "m/s")), on_h.zip(on_22).map(|(a, b)| format!("{:+.1} m/s", b - a)).unwrap_or_else(|| "-".into()), "same grid as Fig 9 with order = 3"));
+    rows.push(row(
+        "22",
+        "free-play onset shift with third-order aero",
+        "1901 -> 1905 m/s (+4)",
+        format!("{} -> {}", opt(on_h, "m/s"), opt(on_22, "m/s")),
+        on_h.zip(on_22).map(|(a, b)| format!("{:+.1} m/s", b - a)).unwrap_or_else(|| "-".into()),
+        "same grid as Fig 9 with order = 3",
+    ));
 
     // Amplitude proportional to delta (first-order aero), free-play and bilinear.
     (cx.log)("amplitude versus delta");
@@ -420,7 +706,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let r_bl = lco_amplitude_ratio("fig13_14_bilinear", 1890.0)?;
     trends.freeplay_amplitude_proportional_to_delta = (r_fp - 2.0).abs() < 1e-3;
     trends.bilinear_amplitude_proportional_to_delta = (r_bl - 2.0).abs() < 1e-3;
-    rows.push(row("9, 13", "LCO amplitude when delta doubles (free-play, bilinear)", "proportional to delta", format!("x{r_fp:.5}, x{r_bl:.5}"), "-".into(), "piecewise-linear and homogeneous with first-order aero"));
+    rows.push(row(
+        "9, 13",
+        "LCO amplitude when delta doubles (free-play, bilinear)",
+        "proportional to delta",
+        format!("x{r_fp:.5}, x{r_bl:.5}"),
+        "-".into(),
+        "piecewise-linear and homogeneous with first-order aero",
+    ));
 
     // Figs 23-26: sensitivity to the initial deflection.
     (cx.log)("Figs 23-26: sensitivity to beta0");
@@ -442,7 +735,19 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             "25" => ("boundary 1915 -> 1912 m/s with any beta0", "onset from the smallest and the largest |beta0|"),
             _ => ("boundary drops with |beta0|, asymmetric, decay pockets", "onsets at -5, 0(ish), +5 deg; pockets = decaying speeds inside the LCO range"),
         };
-        rows.push(row(fig, &format!("sensitivity ({})", name.trim_start_matches("fig23_26_sensitivity_")), paper, format!("onset {} at -5 deg, {} at the smallest beta0 > 0, {} at +5 deg; {pockets} decay pockets", opt(onset_at(-5.0), "m/s"), opt(onset_at(0.0), "m/s"), opt(onset_at(5.0), "m/s")), "-".into(), why));
+        rows.push(row(
+            fig,
+            &format!("sensitivity ({})", name.trim_start_matches("fig23_26_sensitivity_")),
+            paper,
+            format!(
+                "onset {} at -5 deg, {} at the smallest beta0 > 0, {} at +5 deg; {pockets} decay pockets",
+                opt(onset_at(-5.0), "m/s"),
+                opt(onset_at(0.0), "m/s"),
+                opt(onset_at(5.0), "m/s")
+            ),
+            "-".into(),
+            why,
+        ));
         maps.push((name, crate::sweep::figures::sensitivity(&run)?));
     }
     for (name, png) in maps {
@@ -465,7 +770,8 @@ impl Report {
         s += "| Fig | item | paper | ours | difference | why |\n|---|---|---|---|---|---|\n";
         for r in &self.rows {
             let cell = |t: &str| t.replace('|', "\\|");
-            s += &format!("| {} | {} | {} | {} | {} | {} |\n", cell(&r.figure), cell(&r.item), cell(&r.paper), cell(&r.ours), cell(&r.difference), cell(&r.why));
+            s +=
+                &format!("| {} | {} | {} | {} | {} | {} |\n", cell(&r.figure), cell(&r.item), cell(&r.paper), cell(&r.ours), cell(&r.difference), cell(&r.why));
         }
         s += "\n## Trends the paper states\n\n";
         let t = &self.trends;
@@ -499,11 +805,28 @@ mod tests {
         let report = run(true, ctx, &mut |_| {}).unwrap();
         let md = report.markdown("test");
         for item in [
-            "cold linear flutter speed", "hot (spike1) linear flutter speed", "flutter speed drop", "worst temperature field",
-            "free-play LCO onset", "free-play LCO region end", "free-play LCO amplitude bound", "free-play fundamental", "harmonics",
-            "bilinear LCO onset", "bilinear LCO end", "bilinear peak amplitude", "cubic hardening: time to the LCO", "cubic hardening LCO amplitude",
-            "softening: LCO branch", "softening: two coexisting branches", "third-order aero: amplitude versus speed", "onset shift with third-order aero",
-            "sensitivity (cubic)", "sensitivity (freeplay)", "sensitivity (bilinear)", "cubic hardening LCO onset, hot and cold",
+            "cold linear flutter speed",
+            "hot (spike1) linear flutter speed",
+            "flutter speed drop",
+            "worst temperature field",
+            "free-play LCO onset",
+            "free-play LCO region end",
+            "free-play LCO amplitude bound",
+            "free-play fundamental",
+            "harmonics",
+            "bilinear LCO onset",
+            "bilinear LCO end",
+            "bilinear peak amplitude",
+            "cubic hardening: time to the LCO",
+            "cubic hardening LCO amplitude",
+            "softening: LCO branch",
+            "softening: two coexisting branches",
+            "third-order aero: amplitude versus speed",
+            "onset shift with third-order aero",
+            "sensitivity (cubic)",
+            "sensitivity (freeplay)",
+            "sensitivity (bilinear)",
+            "cubic hardening LCO onset, hot and cold",
         ] {
             assert!(md.contains(item), "report lacks {item}");
         }

@@ -6,7 +6,12 @@ use std::process::{Command, Output};
 /// Runs the binary in `dir`, with the workgroup tuning file there too (tests never touch
 /// the user's cache).
 fn wingsweep(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(args).current_dir(dir).env("WINGSWEEP_TUNING_FILE", dir.join("tuning.json")).output().expect("binary runs")
+    Command::new(env!("CARGO_BIN_EXE_wingsweep"))
+        .args(args)
+        .current_dir(dir)
+        .env("WINGSWEEP_TUNING_FILE", dir.join("tuning.json"))
+        .output()
+        .expect("binary runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -157,7 +162,11 @@ fn simulate_rejects_bad_numbers() {
 #[test]
 fn model_json_reports_the_nonlinearity() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("b.toml"), "[aero]\norder = 3\n[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n").unwrap();
+    std::fs::write(
+        dir.path().join("b.toml"),
+        "[aero]\norder = 3\n[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n",
+    )
+    .unwrap();
     let o = wingsweep(dir.path(), &["model", "--json", "--config", "b.toml"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -191,7 +200,8 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     assert!((j["cold"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
     assert!((j["hot"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 1901.6).abs() < 0.5);
     assert_eq!(j["crossings"][0]["kind"], "flutter");
-    let structures: std::collections::BTreeSet<String> = csv::Reader::from_path(dir.path().join("fl/modes.csv")).unwrap().records().map(|r| r.unwrap()[6].to_string()).collect();
+    let structures: std::collections::BTreeSet<String> =
+        csv::Reader::from_path(dir.path().join("fl/modes.csv")).unwrap().records().map(|r| r.unwrap()[6].to_string()).collect();
     assert_eq!(structures.into_iter().collect::<Vec<_>>(), ["cold", "hot"]);
 
     let o = wingsweep(dir.path(), &["thermal-scan", "--steps", "3", "--speed-from", "1500", "--speed-to", "2500", "--out", "ts"]);
@@ -257,14 +267,32 @@ fn sweep_writes_every_file_with_valid_contents() {
         assert_eq!(&std::fs::read(out.join(png)).unwrap()[1..4], b"PNG", "{png}");
     }
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    for key in ["device", "driver", "instances", "dt_s", "transient_s", "duration_s", "steps", "wall_time_s", "kernel_time_s", "instance_steps_per_s", "lco_ranges", "verification"] {
+    for key in [
+        "device",
+        "driver",
+        "instances",
+        "dt_s",
+        "transient_s",
+        "duration_s",
+        "steps",
+        "wall_time_s",
+        "kernel_time_s",
+        "instance_steps_per_s",
+        "lco_ranges",
+        "verification",
+    ] {
         assert!(!j[key].is_null(), "summary.json lacks {key}");
     }
     assert_eq!(j["instances"], 24);
     assert_eq!(j["duration_s"].as_f64().unwrap(), 1.5);
     if j["backend"]["kind"] == "gpu" {
         // No tuning file in the test folder: the default size.
-        assert_eq!((j["backend"]["workgroup_size"].as_u64(), j["backend"]["workgroup_source"]["source"].as_str()), (Some(64), Some("default")), "{}", j["backend"]);
+        assert_eq!(
+            (j["backend"]["workgroup_size"].as_u64(), j["backend"]["workgroup_source"]["source"].as_str()),
+            (Some(64), Some("default")),
+            "{}",
+            j["backend"]
+        );
     }
     assert_eq!(j["verification"]["passed"], true, "{}", j["verification"]);
     assert!(j["verification"]["samples"].as_u64().unwrap() >= 4);
@@ -319,7 +347,15 @@ fn bench_writes_its_report_with_the_required_keys() {
     }
     assert!(o.status.success(), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("b/bench.json")).unwrap()).unwrap();
-    for key in ["adapter", "gpu_instance_steps_per_s", "cpu_single_instance_steps_per_s", "cpu_rayon_instance_steps_per_s", "fma_probe_flop_per_s", "kernel_flop_per_step", "kernel_fraction_of_fma_peak"] {
+    for key in [
+        "adapter",
+        "gpu_instance_steps_per_s",
+        "cpu_single_instance_steps_per_s",
+        "cpu_rayon_instance_steps_per_s",
+        "fma_probe_flop_per_s",
+        "kernel_flop_per_step",
+        "kernel_fraction_of_fma_peak",
+    ] {
         assert!(j[key].as_f64().map_or(j[key].is_string(), |v| v > 0.0), "bench.json: {key} = {}", j[key]);
     }
     assert_eq!(j["cases"].as_array().unwrap().len(), 2);
@@ -363,7 +399,12 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert_eq!(summary["backend"]["workgroup_source"]["source"], "tuned", "{}", summary["backend"]);
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--instances", "0"]), &["instances"]);
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--repeats", "0"]), &["repeats"]);
-    let o = Command::new(env!("CARGO_BIN_EXE_wingsweep")).args(["sweep", "--out", "c"]).current_dir(dir.path()).env("WINGSWEEP_WORKGROUP_SIZE", "sixty").output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_wingsweep"))
+        .args(["sweep", "--out", "c"])
+        .current_dir(dir.path())
+        .env("WINGSWEEP_WORKGROUP_SIZE", "sixty")
+        .output()
+        .unwrap();
     assert_one_line_error(&o, &["WINGSWEEP_WORKGROUP_SIZE", "sixty"]);
 }
 

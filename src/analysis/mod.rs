@@ -30,13 +30,7 @@ pub struct ClassifyThresholds {
 
 impl Default for ClassifyThresholds {
     fn default() -> Self {
-        ClassifyThresholds {
-            divergence_bound_rad: 1.5,
-            amplitude_floor_rad: 1e-8,
-            decay_ratio: 0.95,
-            growth_ratio: 1.5,
-            periodicity_tolerance: 1e-3,
-        }
+        ClassifyThresholds { divergence_bound_rad: 1.5, amplitude_floor_rad: 1e-8, decay_ratio: 0.95, growth_ratio: 1.5, periodicity_tolerance: 1e-3 }
     }
 }
 
@@ -396,7 +390,14 @@ mod tests {
     use super::*;
 
     fn opts() -> ReducerOptions {
-        ReducerOptions { dt_s: 1e-3, transient_steps: 100, record_steps: 2000, poincare_capacity: 16, flush_interval: 64, thresholds: ClassifyThresholds::default() }
+        ReducerOptions {
+            dt_s: 1e-3,
+            transient_steps: 100,
+            record_steps: 2000,
+            poincare_capacity: 16,
+            flush_interval: 64,
+            thresholds: ClassifyThresholds::default(),
+        }
     }
 
     fn feed(f: impl Fn(f64) -> (f64, f64)) -> TrajectorySummary {

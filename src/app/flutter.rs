@@ -63,12 +63,7 @@ pub fn frequency_damping_figure(scans: &[(&str, &FlutterScan)], title: &str) -> 
         markers_x: markers.clone(),
         reference_y,
     };
-    plot::render_panels(
-        title,
-        &[panel("Frequency", "Frequency (Hz)", freq, None), panel("Damping", "Damping ratio (-)", damp, Some(0.0))],
-        1100,
-        440,
-    )
+    plot::render_panels(title, &[panel("Frequency", "Frequency (Hz)", freq, None), panel("Damping", "Damping ratio (-)", damp, Some(0.0))], 1100, 440)
 }
 
 fn scan_json(scan: &FlutterScan, model: &Model) -> Result<serde_json::Value> {
@@ -137,13 +132,9 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     };
     let head = match &hot_scan {
         None => describe(&cold_scan),
-        Some(h) => format!(
-            "{}: {}; cold: {}{}",
-            field.as_str(),
-            describe(h),
-            describe(&cold_scan),
-            drop.map(|d| format!("; drop {d:.2} m/s")).unwrap_or_default()
-        ),
+        Some(h) => {
+            format!("{}: {}; cold: {}{}", field.as_str(), describe(h), describe(&cold_scan), drop.map(|d| format!("; drop {d:.2} m/s")).unwrap_or_default())
+        }
     };
     Ok(format!("{head}; {} stability crossings; wrote {}", main_scan.crossings.len(), job.out_dir.display()))
 }

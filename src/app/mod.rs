@@ -133,7 +133,8 @@ pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: boo
     }
     let f = model.in_vacuo_frequencies_hz()?;
     let mut s = format!("model from {} (thermal field {})\n", source.describe(), config.thermal.field.as_str());
-    for (name, m) in [("inertia A", &model.inertia), ("stiffness D", &model.stiffness), ("Ct", &model.aero_damping_shape), ("Kt", &model.aero_stiffness_shape)] {
+    for (name, m) in [("inertia A", &model.inertia), ("stiffness D", &model.stiffness), ("Ct", &model.aero_damping_shape), ("Kt", &model.aero_stiffness_shape)]
+    {
         s += &format!("{name}:\n");
         for i in 0..3 {
             s += &format!("  [{:>14.6e} {:>14.6e} {:>14.6e}]\n", m[(i, 0)], m[(i, 1)], m[(i, 2)]);
@@ -193,7 +194,14 @@ pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_
     }
     let png = crate::plot::render_panels(
         "RK4 mirror against f64 Dormand-Prince: error of the beta bound versus step",
-        &[Panel { title: "f32 (solid) and f64 (dashed)".into(), x_label: "log10 dt (s)".into(), y_label: "log10 relative error of max beta".into(), series, markers_x: vec![], reference_y: Some(-3.0) }],
+        &[Panel {
+            title: "f32 (solid) and f64 (dashed)".into(),
+            x_label: "log10 dt (s)".into(),
+            y_label: "log10 relative error of max beta".into(),
+            series,
+            markers_x: vec![],
+            reference_y: Some(-3.0),
+        }],
         1100,
         600,
     )?;
@@ -226,7 +234,14 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
         eprintln!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror");
     }
     let report = crate::reproduce::run(quick, ctx.as_ref(), &mut |line| eprintln!("{line}"))?;
-    let date = std::process::Command::new("date").arg("-u").arg("+%Y-%m-%d").output().ok().and_then(|o| String::from_utf8(o.stdout).ok()).map(|s| s.trim().to_string()).unwrap_or_else(|| "(date unknown)".into());
+    let date = std::process::Command::new("date")
+        .arg("-u")
+        .arg("+%Y-%m-%d")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|| "(date unknown)".into());
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes());
     out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
     for (name, png) in report.figures {

@@ -37,7 +37,13 @@ impl SimulateJob {
         if self.initial_state.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid("initial-state", "every component must be a finite number"));
         }
-        for (key, v) in [("duration-s", self.duration_s), ("dt-s", self.sample_dt_s), ("rtol", self.dopri.rtol), ("atol", self.dopri.atol), ("max-step-s", self.dopri.max_step_s)] {
+        for (key, v) in [
+            ("duration-s", self.duration_s),
+            ("dt-s", self.sample_dt_s),
+            ("rtol", self.dopri.rtol),
+            ("atol", self.dopri.atol),
+            ("max-step-s", self.dopri.max_step_s),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(key, format!("{v} must be a positive number")));
             }
@@ -149,7 +155,14 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     let f = s.fundamental_hz.map(|f| format!(", fundamental {f:.2} Hz")).unwrap_or_default();
     Ok(format!(
         "{} at {} m/s: beta in [{:.4e}, {:.4e}] rad{f}; {} steps, {} rejected, {} kink events; wrote {}",
-        s.class.as_str(), job.airspeed_m_s, s.q_min_rad[2], s.q_max_rad[2], run.stats.steps_accepted, run.stats.steps_rejected, run.stats.events, job.out_dir.display()
+        s.class.as_str(),
+        job.airspeed_m_s,
+        s.q_min_rad[2],
+        s.q_max_rad[2],
+        run.stats.steps_accepted,
+        run.stats.steps_rejected,
+        run.stats.events,
+        job.out_dir.display()
     ))
 }
 
@@ -162,7 +175,12 @@ fn response_figure(rows: &[TimeRow], u: f64) -> Result<Vec<u8>> {
             title: DOF_NAMES[i].to_string(),
             x_label: "Time (s)".into(),
             y_label: format!("{} (rad)", ["gamma", "theta", "beta"][i]),
-            series: vec![Series { label: ["gamma", "theta", "beta"][i].into(), points: rows.iter().map(|r| (r.t_s, get(r, i))).collect(), mark: Mark::Line, colour: None }],
+            series: vec![Series {
+                label: ["gamma", "theta", "beta"][i].into(),
+                points: rows.iter().map(|r| (r.t_s, get(r, i))).collect(),
+                mark: Mark::Line,
+                colour: None,
+            }],
             markers_x: vec![],
             reference_y: None,
         })
@@ -194,12 +212,24 @@ fn spectrum_figure(spec: &[crate::analysis::spectrum::SpectrumPoint], peaks: &[c
     let pts = spec.iter().skip(1).filter(|p| p.frequency_hz <= 1000.0).map(|p| (p.frequency_hz, p.amplitude.max(floor).max(1e-300).log10())).collect();
     let mut series = vec![Series { label: "beta".into(), points: pts, mark: Mark::Line, colour: None }];
     if !peaks.is_empty() {
-        series.push(Series { label: "peaks".into(), points: peaks.iter().filter(|p| p.frequency_hz <= 1000.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-300).log10())).collect(), mark: Mark::Dots, colour: None });
+        series.push(Series {
+            label: "peaks".into(),
+            points: peaks.iter().filter(|p| p.frequency_hz <= 1000.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-300).log10())).collect(),
+            mark: Mark::Dots,
+            colour: None,
+        });
     }
     let peak_list: Vec<String> = peaks.iter().take(6).map(|p| format!("{:.1}", p.frequency_hz)).collect();
     plot::render_panels(
         &format!("Spectrum of beta at {u} m/s (record window)"),
-        &[Panel { title: format!("peaks (Hz): {}", peak_list.join(", ")), x_label: "Frequency (Hz)".into(), y_label: "log10 amplitude (rad)".into(), series, markers_x: vec![], reference_y: None }],
+        &[Panel {
+            title: format!("peaks (Hz): {}", peak_list.join(", ")),
+            x_label: "Frequency (Hz)".into(),
+            y_label: "log10 amplitude (rad)".into(),
+            series,
+            markers_x: vec![],
+            reference_y: None,
+        }],
         1100,
         480,
     )

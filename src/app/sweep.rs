@@ -124,7 +124,15 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         .meta
         .iter()
         .zip(&run.summaries)
-        .flat_map(|(m, r)| r.poincare.iter().map(move |q| BifurcationRow { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad, parameter: m.parameter, beta_rad: q.beta_rad, maximum: q.maximum }))
+        .flat_map(|(m, r)| {
+            r.poincare.iter().map(move |q| BifurcationRow {
+                speed_m_s: m.speed_m_s,
+                beta0_rad: m.beta0_rad,
+                parameter: m.parameter,
+                beta_rad: q.beta_rad,
+                maximum: q.maximum,
+            })
+        })
         .collect();
     out.add_csv("instances.csv", rows)?;
     out.add_csv("bifurcation.csv", bif)?;
@@ -138,7 +146,13 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             .filter(|(_, &c)| c > 0)
             .map(|(k, &c)| {
                 let (row, b) = (k / bins, k % bins);
-                DensityRow { speed_m_s: p.speeds_m_s[row % n_s], parameter: p.parameter_values[row / n_s], beta_lo_rad: d.beta_lo_rad + b as f64 * bw, beta_hi_rad: d.beta_lo_rad + (b + 1) as f64 * bw, count: c }
+                DensityRow {
+                    speed_m_s: p.speeds_m_s[row % n_s],
+                    parameter: p.parameter_values[row / n_s],
+                    beta_lo_rad: d.beta_lo_rad + b as f64 * bw,
+                    beta_hi_rad: d.beta_lo_rad + (b + 1) as f64 * bw,
+                    count: c,
+                }
             })
             .collect();
         out.add_csv("density.csv", rows)?;
@@ -149,7 +163,16 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             .iter()
             .zip(&run.traces)
             .flat_map(|(&i, t)| {
-                t.iter().map(move |(time, x)| TraceRow { instance: i, t_s: *time, gamma_rad: x[0], theta_rad: x[1], beta_rad: x[2], gamma_dot_rad_s: x[3], theta_dot_rad_s: x[4], beta_dot_rad_s: x[5] })
+                t.iter().map(move |(time, x)| TraceRow {
+                    instance: i,
+                    t_s: *time,
+                    gamma_rad: x[0],
+                    theta_rad: x[1],
+                    beta_rad: x[2],
+                    gamma_dot_rad_s: x[3],
+                    theta_dot_rad_s: x[4],
+                    beta_dot_rad_s: x[5],
+                })
             })
             .collect();
         out.add_csv("traces.csv", rows)?;
@@ -197,7 +220,11 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let table = verification.table();
     println!("{table}");
     let onsets: Vec<f64> = run.lco_ranges().iter().filter_map(|r| r.onset_m_s).collect();
-    let onset = if onsets.is_empty() { "no LCO".to_string() } else { format!("LCO onset {:.1}-{:.1} m/s", onsets.iter().cloned().fold(f64::INFINITY, f64::min), onsets.iter().cloned().fold(f64::NEG_INFINITY, f64::max)) };
+    let onset = if onsets.is_empty() {
+        "no LCO".to_string()
+    } else {
+        format!("LCO onset {:.1}-{:.1} m/s", onsets.iter().cloned().fold(f64::INFINITY, f64::min), onsets.iter().cloned().fold(f64::NEG_INFINITY, f64::max))
+    };
     let line = format!(
         "{n} instances on {device}: {} decay, {} lco, {} divergent; {onset}; {:.3e} instance-steps/s (kernel), {:.1} s; verification {}; wrote {}",
         counts(crate::analysis::Class::Decay),

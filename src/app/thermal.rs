@@ -67,7 +67,13 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
         config.validate()?;
         let hot = Model::heated(&config, &cold, FieldName::Blend)?;
         let f = linear::scan(&hot, job.range)?.first_flutter().cloned();
-        rows.push(ScanRow { weight, from: job.from.as_str(), to: job.to.as_str(), flutter_speed_m_s: f.as_ref().map(|c| c.speed_m_s), frequency_hz: f.map(|c| c.frequency_hz) });
+        rows.push(ScanRow {
+            weight,
+            from: job.from.as_str(),
+            to: job.to.as_str(),
+            flutter_speed_m_s: f.as_ref().map(|c| c.speed_m_s),
+            frequency_hz: f.map(|c| c.frequency_hz),
+        });
     }
     let pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).collect();
     let mut series = vec![Series { label: format!("{} -> {}", job.from.as_str(), job.to.as_str()), points: pts.clone(), mark: Mark::Line, colour: Some(1) }];
@@ -93,7 +99,9 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
     out.add("thermal_scan.png", png);
     out.commit()?;
     Ok(match lowest {
-        Some((w, u)) => format!("{} -> {}: lowest flutter speed {u:.2} m/s at weight {w:.2}; wrote {}", job.from.as_str(), job.to.as_str(), job.out_dir.display()),
+        Some((w, u)) => {
+            format!("{} -> {}: lowest flutter speed {u:.2} m/s at weight {w:.2}; wrote {}", job.from.as_str(), job.to.as_str(), job.out_dir.display())
+        }
         None => format!("no flutter in range for any weight; wrote {}", job.out_dir.display()),
     })
 }
@@ -138,13 +146,8 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
     let (t_min, t_max) = h.temperatures_k.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
     let span = (t_max - t_min).max(1e-9);
     let g = &config.geometry;
-    let max_disp = h
-        .cold_grid
-        .panels
-        .iter()
-        .zip(&h.expanded_grid.panels)
-        .map(|(c, e)| (e.x1_m - c.x1_m).abs().max((e.y1_m - c.y1_m).abs()))
-        .fold(0.0, f64::max);
+    let max_disp =
+        h.cold_grid.panels.iter().zip(&h.expanded_grid.panels).map(|(c, e)| (e.x1_m - c.x1_m).abs().max((e.y1_m - c.y1_m).abs())).fold(0.0, f64::max);
     // Enlarged so the largest displacement is about 5 % of the planform's larger side.
     let mag = job.magnification.unwrap_or(if max_disp > 0.0 { (0.05 * g.chord_m.max(g.semi_span_m) / max_disp).round().max(1.0) } else { 1.0 });
     let (w, hgt) = (1200u32, 760u32);
@@ -152,9 +155,8 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, hgt)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let root = root
-            .titled(&format!("Temperature field {} over the planform, expanded outline x{mag}", field.as_str()), ("sans-serif", 24))
-            .map_err(plot_err)?;
+        let root =
+            root.titled(&format!("Temperature field {} over the planform, expanded outline x{mag}", field.as_str()), ("sans-serif", 24)).map_err(plot_err)?;
         let (main, bar) = root.split_horizontally(1040);
         let pad = 0.08 * g.chord_m.max(g.semi_span_m);
         let mut chart = ChartBuilder::on(&main)
@@ -172,9 +174,13 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
             .draw()
             .map_err(plot_err)?;
         chart
-            .draw_series(h.cold_grid.panels.iter().zip(&h.temperatures_k).map(|(p, &t)| {
-                Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], plot::ramp((t - t_min) / span).filled())
-            }))
+            .draw_series(
+                h.cold_grid
+                    .panels
+                    .iter()
+                    .zip(&h.temperatures_k)
+                    .map(|(p, &t)| Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], plot::ramp((t - t_min) / span).filled())),
+            )
             .map_err(plot_err)?;
         let m = |c: f64, e: f64| c + mag * (e - c);
         let (n_s, n_c) = (h.cold_grid.n_span, h.cold_grid.n_chord);
@@ -265,6 +271,10 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
     out.commit()?;
     Ok(format!(
         "{}: T from {t_min:.1} to {t_max:.1} K; mean E {:.2} GPa (wing), {:.2} GPa (control) of {:.2}; wrote {}",
-        field.as_str(), h.wing_modulus_gpa, h.control_modulus_gpa, h.reference_modulus_gpa, job.out_dir.display()
+        field.as_str(),
+        h.wing_modulus_gpa,
+        h.control_modulus_gpa,
+        h.reference_modulus_gpa,
+        job.out_dir.display()
     ))
 }

@@ -106,14 +106,8 @@ impl GpuContext {
         if unified_memory {
             features |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         }
-        let desc = wgpu::DeviceDescriptor {
-            label: Some("wingsweep"),
-            required_features: features,
-            required_limits: adapter.limits(),
-            ..Default::default()
-        };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
-            .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
+        let desc = wgpu::DeviceDescriptor { label: Some("wingsweep"), required_features: features, required_limits: adapter.limits(), ..Default::default() };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
         log::info!("{}", if unified_memory { "unified memory: storage buffers mapped directly" } else { "separate memory: staging copies" });
         Ok(GpuContext { adapter, device, queue, summary, unified_memory })
     }
@@ -164,10 +158,8 @@ impl GpuContext {
             };
             mapped.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
         }
-        let views = buffers
-            .iter()
-            .map(|b| b.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}"))))
-            .collect::<Result<Vec<_>>>()?;
+        let views =
+            buffers.iter().map(|b| b.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))).collect::<Result<Vec<_>>>()?;
         let bytes: Vec<&[u8]> = views.iter().map(|v| &v[..]).collect();
         let r = f(&bytes);
         drop(bytes);

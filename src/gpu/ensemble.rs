@@ -243,11 +243,8 @@ impl EnsembleEngine {
                 },
             ],
         });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("ensemble"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
+        let pipeline_layout =
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("ensemble"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
@@ -359,7 +356,15 @@ impl EnsembleEngine {
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
-        let mut out = EnsembleOutput { summaries: Vec::new(), raw: Vec::new(), gpu_class: Vec::new(), final_states: Vec::new(), density: None, traces: Vec::new(), timing };
+        let mut out = EnsembleOutput {
+            summaries: Vec::new(),
+            raw: Vec::new(),
+            gpu_class: Vec::new(),
+            final_states: Vec::new(),
+            density: None,
+            traces: Vec::new(),
+            timing,
+        };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
         if let Some(bad) = spec.instances.iter().find(|i| i.coefficient_index as usize >= spec.coefficients.len()) {
@@ -601,7 +606,12 @@ impl EnsembleEngine {
             ctx.queue.submit([encoder.finish()]);
             let raw: Vec<[f32; 4]> = ctx.read_buffer(&rb)?;
             let last_step = |slot: u32| {
-                spec.instances.iter().zip(&out.summaries).find(|(i, _)| i.trace_slot == Some(slot)).and_then(|(_, r)| r.diverged_at_s).map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
+                spec.instances
+                    .iter()
+                    .zip(&out.summaries)
+                    .find(|(i, _)| i.trace_slot == Some(slot))
+                    .and_then(|(_, r)| r.diverged_at_s)
+                    .map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
             };
             for slot in 0..n_traces {
                 let samples = (last_step(slot) / u64::from(trace_every) + 1).min(u64::from(trace_len)) as usize;
@@ -713,7 +723,8 @@ mod tests {
     fn hot_freeplay(law: FreeplayLaw) -> WingConfig {
         let mut c = WingConfig::default();
         c.springs.stiffness_scale = 0.88284;
-        c.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        c.hinge =
+            HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
         c
     }
 
@@ -772,7 +783,8 @@ mod tests {
     fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
         let Some((ctx, eng)) = engine() else { return };
         let c = blocks();
-        let inst = instances(100, c.len()); // not a multiple of the workgroup size
+        // Not a multiple of the workgroup size.
+        let inst = instances(100, c.len());
         // A ring of 4 for ~10 points per instance: it wraps, across dispatches too.
         let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 4);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
@@ -846,7 +858,9 @@ mod tests {
         let r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 8);
         let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
         let mut reports: Vec<(f64, f64)> = Vec::new();
-        let split = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |done, total| reports.push((done, total))).unwrap();
+        let split = eng
+            .run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |done, total| reports.push((done, total)))
+            .unwrap();
         // Progress (reported one submission behind the queue) rises to the total.
         let total = 150.0 * r.total_steps() as f64;
         assert!(reports.len() >= 6 && reports.windows(2).all(|w| w[1].0 > w[0].0) && reports.iter().all(|p| p.1 == total), "{reports:?}");
@@ -990,7 +1004,11 @@ mod tests {
             let r = ReducerOptions::from_durations(dt, 3.0, 1.0, 16);
             let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
             let reference: Vec<_> = (0..2)
-                .map(|i| reference::run_reference(&c[i], inst[i].x0, &r, &DopriOptions { rtol: 1e-10, atol: 1e-16, ..Default::default() }, |_, _, _| {}).unwrap().summary)
+                .map(|i| {
+                    reference::run_reference(&c[i], inst[i].x0, &r, &DopriOptions { rtol: 1e-10, atol: 1e-16, ..Default::default() }, |_, _, _| {})
+                        .unwrap()
+                        .summary
+                })
                 .collect();
             assert_eq!(reference[0].class, Class::Lco);
             assert_eq!(reference[1].class, Class::Decay);

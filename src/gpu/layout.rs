@@ -159,9 +159,7 @@ mod tests {
     fn naga_layout(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
         let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("struct {name}"));
         match &ty.inner {
-            naga::TypeInner::Struct { members, span } => {
-                (*span, members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect())
-            }
+            naga::TypeInner::Struct { members, span } => (*span, members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect()),
             _ => panic!("{name} is not a struct"),
         }
     }
@@ -179,7 +177,33 @@ mod tests {
     fn gpu_structs_match_naga_layout_and_workgroup_size() {
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
         check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_offsets, cubic_moments]);
-        check_layout!(&module, "Params", GpuParams, [dt, divergence_bound, density_beta_lo, density_beta_scale, step_offset, steps, transient_steps, record_steps, n_instances, poincare_capacity, density_beta_bins, flush_interval, amplitude_floor, decay_ratio, growth_ratio, finalize, trace_every, trace_len, _pad0, _pad1]);
+        check_layout!(
+            &module,
+            "Params",
+            GpuParams,
+            [
+                dt,
+                divergence_bound,
+                density_beta_lo,
+                density_beta_scale,
+                step_offset,
+                steps,
+                transient_steps,
+                record_steps,
+                n_instances,
+                poincare_capacity,
+                density_beta_bins,
+                flush_interval,
+                amplitude_floor,
+                decay_ratio,
+                growth_ratio,
+                finalize,
+                trace_every,
+                trace_len,
+                _pad0,
+                _pad1
+            ]
+        );
         check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
         // The workgroup size is an override: its default is the Rust constant, and a
         // pipeline constant replaces it.

@@ -11,10 +11,7 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     let input: Vec<f32> = (0..n).map(|i| i as f32 * 0.25 - 3.0).collect();
     let device = &ctx.device;
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("smoke.wgsl"),
-        source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()),
-    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("smoke.wgsl"), source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()) });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("smoke"),
         layout: None,

@@ -78,7 +78,9 @@ impl TuningFile {
 #[serde(tag = "source", rename_all = "snake_case")]
 pub enum WorkgroupSource {
     Environment,
-    Tuned { file: PathBuf },
+    Tuned {
+        file: PathBuf,
+    },
     Default,
     /// Passed to `EnsembleEngine::with_workgroup_size` (the bench scan).
     Given,

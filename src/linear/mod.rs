@@ -33,10 +33,7 @@ impl ScanRange {
         }
         model.flow.check_airspeed(self.from_m_s).map_err(|e| e.rekey("from"))?;
         if self.to_m_s <= self.from_m_s {
-            return Err(Error::invalid(
-                "to",
-                format!("{} m/s must exceed from = {} m/s", self.to_m_s, self.from_m_s),
-            ));
+            return Err(Error::invalid("to", format!("{} m/s must exceed from = {} m/s", self.to_m_s, self.from_m_s)));
         }
         if self.step_m_s <= 0.0 {
             return Err(Error::invalid("step", format!("{} m/s must be positive", self.step_m_s)));
@@ -164,10 +161,7 @@ fn assign(predicted: &[Complex<f64>; 6], new: &[Complex<f64>; 6], perms: &[[usiz
 /// The eigenvalue at `speed` nearest to `guess`.
 fn nearest(model: &Model, speed: f64, guess: Complex<f64>) -> Result<Complex<f64>> {
     let ev = eigenvalues(model, speed)?;
-    Ok(*ev
-        .iter()
-        .min_by(|a, b| (*a - guess).norm_sqr().total_cmp(&(*b - guess).norm_sqr()))
-        .expect("six eigenvalues"))
+    Ok(*ev.iter().min_by(|a, b| (*a - guess).norm_sqr().total_cmp(&(*b - guess).norm_sqr())).expect("six eigenvalues"))
 }
 
 /// Locates the speed where the real part of a followed root changes sign inside
@@ -207,8 +201,7 @@ pub fn scan(model: &Model, range: ScanRange) -> Result<FlutterScan> {
             }
             1 => assign(&rows[0], &ev, &perms),
             _ => {
-                let predicted: [Complex<f64>; 6] =
-                    std::array::from_fn(|k| rows[n - 1][k] * 2.0 - rows[n - 2][k]);
+                let predicted: [Complex<f64>; 6] = std::array::from_fn(|k| rows[n - 1][k] * 2.0 - rows[n - 2][k]);
                 assign(&predicted, &ev, &perms)
             }
         };
@@ -234,12 +227,7 @@ pub fn scan(model: &Model, range: ScanRange) -> Result<FlutterScan> {
                 (false, _) => CrossingKind::Restabilisation,
             };
             let (frequency_hz, _) = frequency_damping(l);
-            crossings.push(Crossing {
-                kind,
-                speed_m_s: speed,
-                frequency_hz: if real { 0.0 } else { frequency_hz },
-                mode: track_mode[k],
-            });
+            crossings.push(Crossing { kind, speed_m_s: speed, frequency_hz: if real { 0.0 } else { frequency_hz }, mode: track_mode[k] });
         }
     }
     crossings.sort_by(|a, b| a.speed_m_s.total_cmp(&b.speed_m_s));
@@ -275,14 +263,7 @@ impl FlutterScan {
                     pair[1]
                 };
                 let (frequency_hz, damping_ratio) = frequency_damping(l);
-                out.push(ModePoint {
-                    speed_m_s: u,
-                    mode,
-                    eigenvalue_re_1_s: l.re,
-                    eigenvalue_im_rad_s: l.im.abs(),
-                    frequency_hz,
-                    damping_ratio,
-                });
+                out.push(ModePoint { speed_m_s: u, mode, eigenvalue_re_1_s: l.re, eigenvalue_im_rad_s: l.im.abs(), frequency_hz, damping_ratio });
             }
         }
         out

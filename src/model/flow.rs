@@ -38,10 +38,7 @@ impl Flow {
         if airspeed_m_s <= self.speed_of_sound_m_s {
             return Err(Error::invalid(
                 "airspeed_m_s",
-                format!(
-                    "{airspeed_m_s} m/s is at or below the speed of sound ({} m/s); piston theory needs supersonic flow",
-                    self.speed_of_sound_m_s
-                ),
+                format!("{airspeed_m_s} m/s is at or below the speed of sound ({} m/s); piston theory needs supersonic flow", self.speed_of_sound_m_s),
             ));
         }
         Ok(())

@@ -43,13 +43,8 @@ pub struct Model {
 /// Generalised symmetric eigenproblem `D v = w^2 A v`: returns (w^2 ascending, mass-normalised
 /// modes as columns).
 pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Result<(Vector3<f64>, Matrix3<f64>)> {
-    let chol = inertia
-        .cholesky()
-        .ok_or_else(|| Error::Numerical("inertia matrix is not positive definite".into()))?;
-    let l_inv = chol
-        .l()
-        .try_inverse()
-        .ok_or_else(|| Error::Numerical("inertia factor is singular".into()))?;
+    let chol = inertia.cholesky().ok_or_else(|| Error::Numerical("inertia matrix is not positive definite".into()))?;
+    let l_inv = chol.l().try_inverse().ok_or_else(|| Error::Numerical("inertia factor is singular".into()))?;
     let s = l_inv * stiffness * l_inv.transpose();
     let s = (s + s.transpose()) * 0.5;
     let eig = SymmetricEigen::new(s);
@@ -103,9 +98,7 @@ impl Model {
     pub fn assemble(config: &WingConfig, grid: PanelGrid, inertia: Matrix3<f64>, stiffness: Matrix3<f64>) -> Result<Self> {
         let damping = match config.damping.kind {
             DampingKind::None => Matrix3::zeros(),
-            DampingKind::Diagonal => {
-                Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated")))
-            }
+            DampingKind::Diagonal => Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated"))),
             DampingKind::Modal => {
                 let zeta = config.damping.modal_ratio.expect("validated");
                 let (w2, phi) = generalized_modes(&stiffness, &inertia)?;
@@ -114,9 +107,7 @@ impl Model {
             }
         };
         let planform = PanelGrid::planform(&config.geometry);
-        let inertia_inverse = inertia
-            .try_inverse()
-            .ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
+        let inertia_inverse = inertia.try_inverse().ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
         Ok(Model {
             inertia,
             stiffness,
@@ -147,10 +138,7 @@ impl Model {
             return Ok((self.damping, self.stiffness));
         }
         let q = self.flow.linear_pressure_coefficient(airspeed_m_s)?;
-        Ok((
-            self.damping + self.aero_damping_shape * q,
-            self.stiffness + self.aero_stiffness_shape * (q * airspeed_m_s),
-        ))
+        Ok((self.damping + self.aero_damping_shape * q, self.stiffness + self.aero_stiffness_shape * (q * airspeed_m_s)))
     }
 
     /// The first-order state matrix of `x = [q, q']` at an airspeed (linear hinge).
@@ -215,7 +203,10 @@ mod tests {
 
     #[test]
     fn modal_damping_gives_each_mode_its_ratio() {
-        let mut c = WingConfig { damping: crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) }, ..Default::default() };
+        let mut c = WingConfig {
+            damping: crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) },
+            ..Default::default()
+        };
         c.aero.enabled = false;
         let m = Model::from_config(&c).unwrap();
         for l in m.state_matrix(1000.0).unwrap().complex_eigenvalues().iter() {

@@ -116,10 +116,18 @@ impl<T: Float> HingeLaw<T> {
         let s = T::from(region).expect("small integer");
         match self.kind {
             hinge_code::FREEPLAY_STANDARD => {
-                if region == 0 { T::zero() } else { self.outer_n_m_rad * (beta - s * d) }
+                if region == 0 {
+                    T::zero()
+                } else {
+                    self.outer_n_m_rad * (beta - s * d)
+                }
             }
             hinge_code::FREEPLAY_AS_PRINTED => {
-                if region == 0 { T::zero() } else { self.outer_n_m_rad * (beta + s * d) }
+                if region == 0 {
+                    T::zero()
+                } else {
+                    self.outer_n_m_rad * (beta + s * d)
+                }
             }
             hinge_code::BILINEAR => {
                 if region == 0 {
@@ -153,13 +161,10 @@ impl<T: Float> HingeLaw<T> {
                 if a <= d {
                     half * self.inner_n_m_rad * a * a
                 } else {
-                    half * self.inner_n_m_rad * d * d + half * self.outer_n_m_rad * (a * a - d * d)
-                        + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
+                    half * self.inner_n_m_rad * d * d + half * self.outer_n_m_rad * (a * a - d * d) + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
                 }
             }
-            hinge_code::CUBIC => {
-                half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4)
-            }
+            hinge_code::CUBIC => half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4),
             _ => return None,
         })
     }
@@ -217,14 +222,7 @@ const GL3: [(f64, f64); 3] = [(-0.774_596_669_241_483_4, 5.0 / 9.0), (0.0, 8.0 /
 pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
     let h = &model.hinge;
     let k_beta = model.stiffness[(2, 2)];
-    let mut law = HingeLaw {
-        kind: hinge_code::LINEAR,
-        delta_rad: 0.0,
-        linear_n_m_rad: k_beta,
-        outer_n_m_rad: 0.0,
-        inner_n_m_rad: 0.0,
-        cubic_n_m_rad3: 0.0,
-    };
+    let mut law = HingeLaw { kind: hinge_code::LINEAR, delta_rad: 0.0, linear_n_m_rad: k_beta, outer_n_m_rad: 0.0, inner_n_m_rad: 0.0, cubic_n_m_rad3: 0.0 };
     match h.kind {
         HingeKind::Linear => {}
         HingeKind::Freeplay => {
@@ -268,11 +266,7 @@ impl RhsCoefficients<f64> {
         let mk = minv * k;
         let mc = minv * b;
         let rows = |m: &nalgebra::Matrix3<f64>| [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]);
-        let cubic_pressure = if model.aero_enabled && model.aero_order == 3 {
-            model.flow.cubic_pressure_coefficient(airspeed_m_s)?
-        } else {
-            0.0
-        };
+        let cubic_pressure = if model.aero_enabled && model.aero_order == 3 { model.flow.cubic_pressure_coefficient(airspeed_m_s)? } else { 0.0 };
         let g = &model.aero_geometry;
         let (s, c, x_f, x_h) = (g.semi_span_m, g.chord_m, g.flexural_axis_m, g.hinge_m);
         let mut gauss = [GaussPoint { downwash: [0.0; 4], force: [0.0; 3] }; GAUSS_POINTS];
@@ -450,7 +444,15 @@ mod tests {
 
     /// int_0^s int_a^b f(x, y) dx dy by composite Simpson with n intervals each way.
     fn simpson2(a: f64, b: f64, s: f64, n: usize, f: impl Fn(f64, f64) -> f64) -> f64 {
-        let w = |k: usize| if k == 0 || k == n { 1.0 } else if k % 2 == 1 { 4.0 } else { 2.0 };
+        let w = |k: usize| {
+            if k == 0 || k == n {
+                1.0
+            } else if k % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            }
+        };
         let (hx, hy) = ((b - a) / n as f64, s / n as f64);
         let mut sum = 0.0;
         for i in 0..=n {
@@ -518,7 +520,12 @@ mod tests {
             assert!(gap.abs() < 1e-12, "bilinear is continuous");
         }
         let cfg = WingConfig {
-            hinge: crate::config::HingeConfig { kind: crate::config::HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(5.0), cubic_sign: Some(crate::config::CubicSign::Softening), ..Default::default() },
+            hinge: crate::config::HingeConfig {
+                kind: crate::config::HingeKind::Cubic,
+                cubic_stiffness_n_m_rad3: Some(5.0),
+                cubic_sign: Some(crate::config::CubicSign::Softening),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let m = Model::from_config(&cfg).unwrap();

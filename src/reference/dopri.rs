@@ -159,13 +159,7 @@ pub enum Flow {
 }
 
 /// Integrates from `t = 0` to `t_end`; `observe` sees every accepted step's dense output.
-pub fn integrate<S: PiecewiseSystem>(
-    sys: &S,
-    x0: State,
-    t_end: f64,
-    opts: &DopriOptions,
-    mut observe: impl FnMut(&Dense) -> Flow,
-) -> Result<DopriStats> {
+pub fn integrate<S: PiecewiseSystem>(sys: &S, x0: State, t_end: f64, opts: &DopriOptions, mut observe: impl FnMut(&Dense) -> Flow) -> Result<DopriStats> {
     let mut stats = DopriStats::default();
     let mut t = 0.0;
     let mut y = x0;
@@ -204,7 +198,11 @@ pub fn integrate<S: PiecewiseSystem>(
                 let (mut lo, mut hi) = (if k == 0 { 0.0 } else { samples[k - 1] }, samples[k]);
                 for _ in 0..200 {
                     let mid = 0.5 * (lo + hi);
-                    if g(&step.dense, mid) < 0.0 { hi = mid } else { lo = mid }
+                    if g(&step.dense, mid) < 0.0 {
+                        hi = mid
+                    } else {
+                        lo = mid
+                    }
                     if hi - lo < 1e-15 {
                         break;
                     }
@@ -215,7 +213,17 @@ pub fn integrate<S: PiecewiseSystem>(
                 let mut landed = trial(sys, t, &y, &k1, h_event, region, opts);
                 for _ in 0..6 {
                     let miss = inside(delta, region, landed.y1[2]);
-                    let rate = match region { 1 => landed.y1[5], -1 => -landed.y1[5], _ => if landed.y1[2] > 0.0 { -landed.y1[5] } else { landed.y1[5] } };
+                    let rate = match region {
+                        1 => landed.y1[5],
+                        -1 => -landed.y1[5],
+                        _ => {
+                            if landed.y1[2] > 0.0 {
+                                -landed.y1[5]
+                            } else {
+                                landed.y1[5]
+                            }
+                        }
+                    };
                     if miss.abs() <= 1e-15 * delta.max(landed.y1[2].abs()) || rate == 0.0 {
                         break;
                     }
@@ -224,7 +232,13 @@ pub fn integrate<S: PiecewiseSystem>(
                 }
                 let b = landed.y1[2];
                 next_region = match region {
-                    0 => if b > 0.0 { 1 } else { -1 },
+                    0 => {
+                        if b > 0.0 {
+                            1
+                        } else {
+                            -1
+                        }
+                    }
                     _ => 0,
                 };
                 stats.events += 1;
@@ -389,7 +403,11 @@ mod tests {
         let sys = Oscillator { law: freeplay(hinge_code::FREEPLAY_AS_PRINTED, delta, k), inertia: 1.0 };
         let potential = |b: f64| {
             let a = b.abs();
-            if a <= delta { 0.0 } else { k * (0.5 * (a * a - delta * delta) + delta * (a - delta)) }
+            if a <= delta {
+                0.0
+            } else {
+                k * (0.5 * (a * a - delta * delta) + delta * (a - delta))
+            }
         };
         let energy = |x: &State| 0.5 * x[5] * x[5] + potential(x[2]);
         let x0 = State::from([0.0, 0.0, 2e-3, 0.0, 0.0, 0.0]);

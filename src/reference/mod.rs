@@ -68,7 +68,8 @@ mod tests {
     fn freeplay_block(delta: f64, law: FreeplayLaw, u: f64) -> RhsCoefficients<f64> {
         let mut cfg = WingConfig::default();
         cfg.springs.stiffness_scale = 0.88284;
-        cfg.hinge = HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(delta), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        cfg.hinge =
+            HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(delta), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
         RhsCoefficients::from_model(&Model::from_config(&cfg).unwrap(), u).unwrap()
     }
 

@@ -57,11 +57,7 @@ pub fn kink_split_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [
             return y;
         }
         // Out of the gap through the boundary on y's side, or from outside into the gap.
-        let (boundary, next): (T, Region) = if region == 0 {
-            (if landed > 0 { d } else { -d }, landed)
-        } else {
-            (if region > 0 { d } else { -d }, 0)
-        };
+        let (boundary, next): (T, Region) = if region == 0 { (if landed > 0 { d } else { -d }, landed) } else { (if region > 0 { d } else { -d }, 0) };
         let h0 = left * ((boundary - x[2]) / (y[2] - x[2]));
         let m0 = rk4_step_in_region(c, &x, h0, region);
         let newton = h0 - (m0[2] - boundary) / m0[5];
@@ -115,12 +111,7 @@ pub fn simulate_instance<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &Re
 
 /// The mirror's final state and raw reduction; Poincare points are also binned into
 /// `density` (lo, scale, bins, counts) exactly as the shader bins them.
-pub fn simulate_instance_raw<T: Float>(
-    c: &RhsCoefficients<T>,
-    x0: [T; 6],
-    opts: &ReducerOptions,
-    density: Option<(T, T, &mut [u32])>,
-) -> ([T; 6], RawSummary) {
+pub fn simulate_instance_raw<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &ReducerOptions, density: Option<(T, T, &mut [u32])>) -> ([T; 6], RawSummary) {
     let dt = T::from(opts.dt_s).unwrap();
     let mut reducer = Reducer::<T>::new(opts, &x0);
     if let Some(d) = density {

@@ -48,7 +48,14 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                         colour: None,
                     })
                     .collect();
-                Panel { title: format!("Poincare points{}", parameter_title(run, pi)), x_label: "Airspeed (m/s)".into(), y_label: "beta (rad)".into(), series, markers_x: vec![], reference_y: None }
+                Panel {
+                    title: format!("Poincare points{}", parameter_title(run, pi)),
+                    x_label: "Airspeed (m/s)".into(),
+                    y_label: "beta (rad)".into(),
+                    series,
+                    markers_x: vec![],
+                    reference_y: None,
+                }
             })
             .collect();
         return plot::render_panels(&head, &panels, 1200, 600);
@@ -68,10 +75,18 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
             x_edges: x_edges.clone(),
             y_edges: y_edges.clone(),
             values: (0..bins)
-                .map(|b| (0..n_s).map(|s| {
-                    let c = counts[(pi * n_s + s) * bins + b];
-                    if c > 0 { f64::from(c).log10() } else { f64::NAN }
-                }).collect())
+                .map(|b| {
+                    (0..n_s)
+                        .map(|s| {
+                            let c = counts[(pi * n_s + s) * bins + b];
+                            if c > 0 {
+                                f64::from(c).log10()
+                            } else {
+                                f64::NAN
+                            }
+                        })
+                        .collect()
+                })
                 .collect(),
         })
         .collect();
@@ -113,7 +128,11 @@ pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
     let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
         .map(|pi| {
             grid_map(run, pi, "Late-window amplitude of beta (divergent instances blank)", |s| {
-                if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) { f64::NAN } else { s.beta_late_amplitude_rad.log10() }
+                if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) {
+                    f64::NAN
+                } else {
+                    s.beta_late_amplitude_rad.log10()
+                }
             })
         })
         .collect();

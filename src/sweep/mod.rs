@@ -75,9 +75,12 @@ fn model_for(config: &WingConfig, parameter: Option<(SweepParameter, f64)>) -> R
             c.hinge.delta_rad = Some(v);
         }
         Some((SweepParameter::BlendWeight, v)) => {
-            let b = c.thermal.blend.as_mut().filter(|_| c.thermal.field == FieldName::Blend).ok_or_else(|| {
-                Error::invalid("sweep.parameter", "thermal.blend.weight can only be swept with thermal.field = \"blend\"")
-            })?;
+            let b = c
+                .thermal
+                .blend
+                .as_mut()
+                .filter(|_| c.thermal.field == FieldName::Blend)
+                .ok_or_else(|| Error::invalid("sweep.parameter", "thermal.blend.weight can only be swept with thermal.field = \"blend\""))?;
             b.weight = v;
         }
         Some((SweepParameter::StiffnessScale, v)) => c.springs.stiffness_scale = v,
@@ -106,7 +109,10 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         return Err(Error::invalid("sweep.duration_s", format!("{} must be a positive number", s.duration_s)));
     }
     if !(s.transient_s.is_finite() && s.transient_s >= 0.0 && s.transient_s < s.duration_s) {
-        return Err(Error::invalid("sweep.transient_s", format!("{} s must lie in [0, duration_s = {} s): the transient is longer than the run", s.transient_s, s.duration_s)));
+        return Err(Error::invalid(
+            "sweep.transient_s",
+            format!("{} s must lie in [0, duration_s = {} s): the transient is longer than the run", s.transient_s, s.duration_s),
+        ));
     }
     if (s.duration_s - s.transient_s) < 4.0 * s.dt_s {
         return Err(Error::invalid("sweep.duration_s", "the record window (duration_s - transient_s) holds fewer than 4 steps"));
@@ -226,7 +232,18 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
         Some(ctx) => {
             let engine = EnsembleEngine::new(ctx)?;
             let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
-            Ok(SweepRun { summaries: out.summaries, density: out.density, traces: out.traces, timing: out.timing, backend: BackendUsed::Gpu { adapter: ctx.summary.clone(), workgroup_size: engine.workgroup_size(), workgroup_source: engine.workgroup_source().clone() }, plan })
+            Ok(SweepRun {
+                summaries: out.summaries,
+                density: out.density,
+                traces: out.traces,
+                timing: out.timing,
+                backend: BackendUsed::Gpu {
+                    adapter: ctx.summary.clone(),
+                    workgroup_size: engine.workgroup_size(),
+                    workgroup_source: engine.workgroup_source().clone(),
+                },
+                plan,
+            })
         }
         None => {
             let start = std::time::Instant::now();
@@ -291,7 +308,14 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
             }
             traces.sort_by_key(|t| t.0);
             let wall = start.elapsed().as_secs_f64();
-            let timing = EnsembleTiming { wall_s: wall, kernel_s: wall, kernel_time_from_timestamps: false, batches: 1, dispatches: 0, instance_steps: total as f64 * per_instance };
+            let timing = EnsembleTiming {
+                wall_s: wall,
+                kernel_s: wall,
+                kernel_time_from_timestamps: false,
+                batches: 1,
+                dispatches: 0,
+                instance_steps: total as f64 * per_instance,
+            };
             Ok(SweepRun {
                 summaries,
                 density,

@@ -78,7 +78,11 @@ pub fn select(run: &SweepRun, n: usize) -> Vec<(usize, bool)> {
 
 fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
     let (lo, hi) = s.poincare.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.beta_rad), b.max(p.beta_rad)));
-    if hi >= lo { hi - lo } else { 0.0 }
+    if hi >= lo {
+        hi - lo
+    } else {
+        0.0
+    }
 }
 
 /// Recomputes the sample with the reference and compares.

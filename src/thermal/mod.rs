@@ -77,7 +77,10 @@ pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, 
     };
     for (k, &v) in values.iter().enumerate() {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(Error::invalid("thermal", format!("panel ({}, {}) temperature {v} K is not a finite temperature at or above 0 K", k / grid.n_chord, k % grid.n_chord)));
+            return Err(Error::invalid(
+                "thermal",
+                format!("panel ({}, {}) temperature {v} K is not a finite temperature at or above 0 K", k / grid.n_chord, k % grid.n_chord),
+            ));
         }
     }
     Ok(values)
@@ -315,10 +318,8 @@ mod tests {
 
     #[test]
     fn calibration_spike1_lands_on_the_papers_hot_speed_and_is_the_worst_field() {
-        let speeds: Vec<(FieldName, f64)> = [FieldName::Spike1, FieldName::Hot1, FieldName::Hot2, FieldName::Spike2]
-            .into_iter()
-            .map(|f| (f, flutter_speed(&with_field(f))))
-            .collect();
+        let speeds: Vec<(FieldName, f64)> =
+            [FieldName::Spike1, FieldName::Hot1, FieldName::Hot2, FieldName::Spike2].into_iter().map(|f| (f, flutter_speed(&with_field(f)))).collect();
         assert!((speeds[0].1 - 1901.6).abs() <= 0.5, "spike1 {}", speeds[0].1);
         for &(f, u) in &speeds[1..] {
             assert!(u > speeds[0].1, "{} ({u}) must be above spike1", f.as_str());
