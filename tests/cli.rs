@@ -371,7 +371,9 @@ fn bench_writes_its_report_with_the_required_keys() {
     // least seven interleaved pairs.
     let pairs: Vec<[f64; 2]> = serde_json::from_value(j["third_order_cost_ratio_pairs_s"].clone()).unwrap();
     assert!(pairs.len() >= 7 && pairs.iter().flatten().all(|t| *t > 0.0), "{pairs:?}");
-    assert_eq!(j["third_order_cost_ratio"].as_f64(), Some(wingsweep::bench::cost_ratio_of(&pairs)));
+    // To the last bits only: serde_json's default float parsing may be one ulp off what
+    // was written, so the pairs read back need not give the written ratio exactly.
+    approx::assert_relative_eq!(j["third_order_cost_ratio"].as_f64().unwrap(), wingsweep::bench::cost_ratio_of(&pairs), max_relative = 1e-12);
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
     assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
