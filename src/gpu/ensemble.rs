@@ -547,13 +547,15 @@ impl EnsembleEngine {
                 if in_order {
                     // One group: the batches come in the instances' order, so decode straight
                     // into the output (each extra pass over a million summaries costs).
-                    if parallel {
+                    if spec.keep_raw {
+                        // The raw accumulators too (tests): each instance still decoded once.
+                        let first = out.raw.len();
+                        out.raw.extend(states.iter().zip(ring.chunks(kk)).map(|(st, ring)| decode(st, ring, r)));
+                        out.summaries.extend(out.raw[first..].iter().map(|raw| raw.clone().classify(th)));
+                    } else if parallel {
                         out.summaries.par_extend(states.par_iter().zip(ring.par_chunks(kk)).map(summary));
                     } else {
                         out.summaries.extend(states.iter().zip(ring.chunks(kk)).map(summary));
-                    }
-                    if spec.keep_raw {
-                        out.raw.extend(states.iter().zip(ring.chunks(kk)).map(|(st, ring)| decode(st, ring, r)));
                     }
                     out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
                     out.final_states.extend(states.iter().map(final_state));
