@@ -71,7 +71,7 @@ impl OutputSet {
             let parent = dest.parent().unwrap_or(&self.dir).to_path_buf();
             let io = |cause| Error::Io { action: "cannot write", path: dest.clone(), cause };
             std::fs::create_dir_all(&parent).map_err(io)?;
-            let mut tmp = tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(&parent).map_err(io)?;
+            let mut tmp = output_file_builder().tempfile_in(&parent).map_err(io)?;
             tmp.write_all(bytes).map_err(io)?;
             tmp.as_file().sync_all().map_err(io)?;
             staged.push((tmp, dest));
@@ -83,6 +83,19 @@ impl OutputSet {
         }
         Ok(written)
     }
+}
+
+/// Temporaries for results: created as `open` creates a file (0666 less the umask) and not
+/// with a temporary file's private 0600, which the rename would carry over to the result.
+fn output_file_builder() -> tempfile::Builder<'static, 'static> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(".wingsweep-");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    b
 }
 
 impl Drop for OutputSet {
@@ -115,5 +128,19 @@ mod tests {
         out.add("f.txt", b"hi".to_vec());
         out.commit().unwrap();
         assert_eq!(std::fs::read(root.path().join("x/y/f.txt")).unwrap(), b"hi");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn results_get_the_permissions_of_a_plainly_created_file_not_0600() {
+        use std::os::unix::fs::PermissionsExt;
+        let root = tempfile::tempdir().unwrap();
+        let plain = root.path().join("plain.txt");
+        std::fs::write(&plain, b"x").unwrap();
+        let mut out = OutputSet::prepare(root.path()).unwrap();
+        out.add("result.csv", b"a,b\n".to_vec());
+        out.commit().unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&root.path().join("result.csv")), mode(&plain));
     }
 }
