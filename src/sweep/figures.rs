@@ -121,13 +121,14 @@ pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
     plot::render_heatmaps("Sensitivity to the initial control deflection", &maps, &cats, 1200, 560)
 }
 
-/// `amplitude_map.png`: log10 of the late-window beta amplitude (divergent left blank).
+/// `amplitude_map.png`: log10 of the late-window beta amplitude (divergent instances and
+/// those that never left the equilibrium, amplitude 0, left blank).
 // `!(a > 0)` is meant: a NaN amplitude is left blank too.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
     let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
         .map(|pi| {
-            grid_map(run, pi, "Late-window amplitude of beta (divergent instances blank)", |s| {
+            grid_map(run, pi, "Late-window amplitude of beta (blank: divergent, or at rest throughout)", |s| {
                 if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) {
                     f64::NAN
                 } else {
