@@ -91,6 +91,38 @@ pub fn tick_label(v: f64, span: f64) -> String {
     format!("{v:.decimals$}")
 }
 
+/// The points of a line that can show at `columns` pixel columns over [x0, x1]: in each
+/// column its first, lowest, highest and last point, in their order (a line through them
+/// covers the same pixels as the full line). Lines with few points, or whose x is not
+/// ascending, come back whole.
+pub fn envelope(points: &[(f64, f64)], x0: f64, x1: f64, columns: usize) -> Vec<(f64, f64)> {
+    let ascending = points.windows(2).all(|w| w[0].0 <= w[1].0);
+    if points.len() <= 4 * columns || !ascending || x1.is_nan() || x0.is_nan() || x1 <= x0 {
+        return points.to_vec();
+    }
+    let column = |x: f64| (((x - x0) / (x1 - x0) * columns as f64).floor().max(0.0) as usize).min(columns - 1);
+    let mut out = Vec::with_capacity(4 * columns);
+    let mut start = 0;
+    while start < points.len() {
+        let c = column(points[start].0);
+        let end = start + points[start..].iter().take_while(|p| column(p.0) == c).count();
+        let run = &points[start..end];
+        let lowest = (0..run.len()).min_by(|&a, &b| run[a].1.total_cmp(&run[b].1)).unwrap_or(0);
+        let highest = (0..run.len()).max_by(|&a, &b| run[a].1.total_cmp(&run[b].1)).unwrap_or(0);
+        let mut keep = [0, lowest, highest, run.len() - 1];
+        keep.sort_unstable();
+        let mut last = None;
+        for k in keep {
+            if last != Some(k) {
+                out.push(run[k]);
+                last = Some(k);
+            }
+        }
+        start = end;
+    }
+    out
+}
+
 fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Result<()> {
     let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
     let (x0, x1) = padded_range(xs.chain(panel.markers_x.iter().map(|m| m.0)));
@@ -119,11 +151,18 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
     if let Some(y) = panel.reference_y {
         chart.draw_series(LineSeries::new([(x0, y), (x1, y)], BLACK.mix(0.5).stroke_width(1))).map_err(plot_error)?;
     }
+    let plot_columns = chart.plotting_area().dim_in_pixel().0.max(1) as usize;
     for (k, s) in panel.series.iter().enumerate() {
         let colour = series_colour(s.colour.unwrap_or(k));
+        // A line denser than the pixels is drawn one pixel wide through its per-column
+        // extrema: plotters joins thick segments with mitres, which at the sharp reversals
+        // of a dense oscillation leave gaps and spikes far outside the axes.
+        let dense = s.points.len() > plot_columns;
+        let width = if dense { 1 } else { 2 };
+        let line = || if dense { envelope(&s.points, x0, x1, plot_columns) } else { s.points.clone() };
         let drawn = match s.mark {
-            Mark::Line => chart.draw_series(LineSeries::new(s.points.iter().copied(), colour.stroke_width(2))).map_err(plot_error)?,
-            Mark::Dashed => chart.draw_series(DashedLineSeries::new(s.points.iter().copied(), 8, 5, colour.stroke_width(2))).map_err(plot_error)?,
+            Mark::Line => chart.draw_series(LineSeries::new(line(), colour.stroke_width(width))).map_err(plot_error)?,
+            Mark::Dashed => chart.draw_series(DashedLineSeries::new(line(), 8, 5, colour.stroke_width(width))).map_err(plot_error)?,
             Mark::Dots => chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?,
         };
         drawn.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
@@ -324,4 +363,41 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
         root.present().map_err(plot_error)?;
     }
     encode_png(&rgb, width, height)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn column_of(x: f64, columns: usize) -> usize {
+        ((x * columns as f64).floor() as usize).min(columns - 1)
+    }
+
+    #[test]
+    fn a_dense_line_keeps_each_column_s_extrema_and_ends_in_order() {
+        let columns = 50;
+        // 40 points per column of a fast sine, x over [0, 1].
+        let points: Vec<(f64, f64)> = (0..2000).map(|k| k as f64 / 1999.0).map(|x| (x, (97.0 * x).sin() * (1.0 - x))).collect();
+        let e = envelope(&points, 0.0, 1.0, columns);
+        assert!(e.len() <= 4 * columns && e.len() >= 2 * columns, "{} points", e.len());
+        // A subsequence of the line, in its order.
+        let mut rest = points.iter();
+        assert!(e.iter().all(|p| rest.any(|q| q == p)), "not a subsequence");
+        assert_eq!((e[0], e[e.len() - 1]), (points[0], points[points.len() - 1]));
+        for c in 0..columns {
+            let ys = |v: &[(f64, f64)]| v.iter().filter(|p| column_of(p.0, columns) == c).map(|p| p.1).collect::<Vec<_>>();
+            let (full, kept) = (ys(&points), ys(&e));
+            let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert!(kept.len() <= 4 && lo(&kept) == lo(&full) && hi(&kept) == hi(&full), "column {c}");
+        }
+    }
+
+    #[test]
+    fn short_or_unordered_lines_are_drawn_whole() {
+        let short: Vec<(f64, f64)> = (0..100).map(|k| (k as f64, (k as f64).sin())).collect();
+        assert_eq!(envelope(&short, 0.0, 99.0, 50), short);
+        let spiral: Vec<(f64, f64)> = (0..1000).map(|k| k as f64 * 0.05).map(|t| (t.cos() / (1.0 + t), -t.sin() / (1.0 + t))).collect();
+        assert_eq!(envelope(&spiral, -1.0, 1.0, 50), spiral);
+    }
 }
