@@ -6,6 +6,13 @@ mod cli;
 use clap::Parser;
 
 fn main() {
+    // Mesa's Vulkan device-select layer probes Wayland and X11 to put the display's GPU
+    // first, and without a display session prints "error: XDG_RUNTIME_DIR is invalid ..."
+    // on every run: a false error line. The adapters are ranked here (WGPU_ADAPTER_NAME and
+    // the device type), so the layer is switched off, unless the user steers it.
+    if std::env::var_os("NODEVICE_SELECT").is_none() && std::env::var_os("MESA_VK_DEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let args = match cli::Cli::try_parse() {
         Ok(a) => a,

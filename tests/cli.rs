@@ -110,7 +110,16 @@ fn an_unwritable_output_folder_fails_before_any_work_and_leaves_nothing() {
 #[test]
 fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
     let dir = tempfile::tempdir().unwrap();
-    let o = wingsweep(dir.path(), &["info"]);
+    // Headless, as in CI: no display session, nothing steering Mesa's device selection.
+    let o = Command::new(env!("CARGO_BIN_EXE_wingsweep"))
+        .arg("info")
+        .current_dir(dir.path())
+        .env("WINGSWEEP_TUNING_FILE", dir.path().join("tuning.json"))
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .env_remove("MESA_VK_DEVICE_SELECT")
+        .output()
+        .expect("binary runs");
     if !o.status.success() && !wingsweep::gpu::context::gpu_required_by_environment() {
         eprintln!("SKIPPED (no adapter, CI not set): {}", stderr(&o));
         return;
@@ -118,6 +127,9 @@ fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
     assert!(o.status.success(), "CI=true requires a GPU adapter (lavapipe): {}", stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("chosen: ") && s.contains("values computed and checked on the GPU"), "{s}");
+    // A run that succeeds says nothing that reads as an error (Mesa's device-select layer
+    // printed one for the missing XDG_RUNTIME_DIR).
+    assert!(!stderr(&o).lines().any(|l| l.to_lowercase().starts_with("error")), "{}", stderr(&o));
 }
 
 #[test]
