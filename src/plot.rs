@@ -165,7 +165,15 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             Mark::Dashed => chart.draw_series(DashedLineSeries::new(line(), 8, 5, colour.stroke_width(width))).map_err(plot_error)?,
             Mark::Dots => chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?,
         };
-        drawn.label(s.label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
+        // The legend shows each series' own mark: a dot, a dashed or a solid line.
+        let mark = s.mark;
+        drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, BitMapBackend<'_>, (i32, i32)> {
+            match mark {
+                Mark::Dots => Circle::new((x + 10, y), 3, colour.filled()).into_dyn(),
+                Mark::Dashed => plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, colour.stroke_width(3)).into_dyn(),
+                Mark::Line => PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)).into_dyn(),
+            }
+        });
     }
     for (x, label) in &panel.markers_x {
         let style = BLACK.mix(0.7).stroke_width(1);
@@ -173,19 +181,59 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             .draw_series(DashedLineSeries::new([(*x, y0), (*x, y1)], 6, 4, style))
             .map_err(plot_error)?
             .label(label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.7)));
+            .legend(move |(x, y)| plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 4, BLACK.mix(0.7)));
     }
     if !panel.series.is_empty() {
+        let corner = legend_corner(panel, (x0, x1), (y0, y1), chart.plotting_area().dim_in_pixel());
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 15))
-            .position(SeriesLabelPosition::UpperRight)
+            .position(corner)
             .draw()
             .map_err(plot_error)?;
     }
     Ok(())
+}
+
+/// The place for the legend (a corner, else the middle of a side) whose box would hide the
+/// fewest data points (upper right first on a tie), the box sized from the entries and
+/// their labels at the legend's font.
+pub fn legend_corner(panel: &Panel, (x0, x1): (f64, f64), (y0, y1): (f64, f64), (w_px, h_px): (u32, u32)) -> SeriesLabelPosition {
+    let labels = panel.series.iter().map(|s| s.label.chars().count()).chain(panel.markers_x.iter().map(|m| m.1.chars().count()));
+    let (entries, longest) = labels.fold((0usize, 0usize), |(n, l), c| (n + 1, l.max(c)));
+    // About 8.5 px per character at 15 px, a 20 px sample, padding; plus the margin.
+    let fw = ((60.0 + 8.5 * longest as f64) / f64::from(w_px.max(1))).min(1.0);
+    let fh = ((30.0 + 20.0 * entries as f64) / f64::from(h_px.max(1))).min(1.0);
+    let span = |v: f64, lo: f64, hi: f64| if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
+    // Vertical place: 0 low, 1 middle, 2 high.
+    let under = |right: bool, level: u8| {
+        let in_x = |fx: f64| if right { fx >= 1.0 - fw } else { fx <= fw };
+        let in_y = |fy: f64| match level {
+            2 => fy >= 1.0 - fh,
+            1 => (fy - 0.5).abs() <= 0.5 * fh,
+            _ => fy <= fh,
+        };
+        let points = panel.series.iter().flat_map(|s| &s.points).filter(|p| in_x(span(p.0, x0, x1)) && in_y(span(p.1, y0, y1))).count();
+        points + panel.markers_x.iter().filter(|m| in_x(span(m.0, x0, x1))).count()
+    };
+    let corners = [
+        (SeriesLabelPosition::UpperRight, true, 2),
+        (SeriesLabelPosition::UpperLeft, false, 2),
+        (SeriesLabelPosition::LowerRight, true, 0),
+        (SeriesLabelPosition::LowerLeft, false, 0),
+        (SeriesLabelPosition::MiddleRight, true, 1),
+        (SeriesLabelPosition::MiddleLeft, false, 1),
+    ];
+    let mut best = (SeriesLabelPosition::UpperRight, usize::MAX);
+    for (corner, right, level) in corners {
+        let n = under(right, level);
+        if n < best.1 {
+            best = (corner, n);
+        }
+    }
+    best.0
 }
 
 /// Renders panels stacked vertically under a figure title; returns PNG bytes.
@@ -391,6 +439,25 @@ mod tests {
             let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             assert!(kept.len() <= 4 && lo(&kept) == lo(&full) && hi(&kept) == hi(&full), "column {c}");
         }
+    }
+
+    #[test]
+    fn the_legend_goes_to_the_corner_that_hides_the_fewest_points() {
+        let panel = |points: Vec<(f64, f64)>| Panel {
+            series: vec![Series { label: "beta0 = 1 deg".into(), points, mark: Mark::Dots, colour: None }],
+            ..Default::default()
+        };
+        let corner = |p: &Panel| format!("{:?}", legend_corner(p, (0.0, 1.0), (0.0, 1.0), (1000, 400)));
+        // A branch along the top: the legend goes below it.
+        let top: Vec<(f64, f64)> = (0..100).map(|k| (k as f64 / 99.0, 0.97)).collect();
+        assert_eq!(corner(&panel(top)), "LowerRight");
+        // A rising line leaves the upper left and the lower right free: upper first.
+        let rising: Vec<(f64, f64)> = (0..100).map(|k| (k as f64 / 99.0, k as f64 / 99.0)).collect();
+        assert_eq!(corner(&panel(rising)), "UpperLeft");
+        assert_eq!(corner(&panel(Vec::new())), "UpperRight");
+        // Two branches along the top and the bottom (a bifurcation diagram): between them.
+        let branches: Vec<(f64, f64)> = (0..100).flat_map(|k| [(k as f64 / 99.0, 0.97), (k as f64 / 99.0, 0.03)]).collect();
+        assert_eq!(corner(&panel(branches)), "MiddleRight");
     }
 
     #[test]
