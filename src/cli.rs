@@ -80,8 +80,11 @@ enum Command {
         /// Initial control deflection in degrees (other states zero).
         #[arg(long, conflicts_with = "initial_state", allow_negative_numbers = true, default_value_t = 1.0)]
         beta0_deg: f64,
-        /// Initial state gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s).
-        #[arg(long, value_delimiter = ',', num_args = 6, allow_negative_numbers = true)]
+        /// Initial state gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s), comma-
+        /// or space-separated.
+        // 1..=6 raw values: clap counts `num_args` before splitting at the commas, so an
+        // exact 6 refused the comma form; the count of 6 is checked after splitting.
+        #[arg(long, value_delimiter = ',', num_args = 1..=6, allow_negative_numbers = true)]
         initial_state: Option<Vec<f64>>,
         /// Simulated time, s.
         #[arg(long, allow_negative_numbers = true, default_value_t = 10.0)]
@@ -251,10 +254,21 @@ impl Cli {
             Command::Simulate { config, speed, beta0_deg, initial_state, duration_s, transient_s, dt_s, rtol, atol, max_step_s, out } => {
                 let source = source(config);
                 let model = wingsweep::model::Model::from_config(&source.load()?)?;
+                let from_beta0 = initial_state.is_none();
                 let initial_state = match initial_state {
+                    Some(v) if v.len() != 6 => {
+                        let why = format!("{} values given; six are needed: gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s)", v.len());
+                        return Err(wingsweep::Error::invalid("initial-state", why).into());
+                    }
                     Some(v) => [v[0], v[1], v[2], v[3], v[4], v[5]],
                     None => [0.0, 0.0, beta0_deg.to_radians(), 0.0, 0.0, 0.0],
                 };
+                if from_beta0 {
+                    if !beta0_deg.is_finite() {
+                        return Err(wingsweep::Error::invalid("beta0-deg", format!("{beta0_deg} is not a finite number")).into());
+                    }
+                    wingsweep::analysis::ClassifyThresholds::default().check_initial_beta("beta0-deg", initial_state[2])?;
+                }
                 let job = app::SimulateJob {
                     source,
                     airspeed_m_s: speed,

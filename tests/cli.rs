@@ -168,7 +168,42 @@ fn simulate_rejects_bad_numbers() {
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--duration-s", "1", "--transient-s", "2"]), &["transient-s"]);
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--dt-s", "-1"]), &["dt-s"]);
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "NaN"]), &["speed"]);
+    // A start past the divergence bound (1.5 rad) is no trajectory to analyse.
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--beta0-deg", "100"]), &["beta0-deg", "divergence bound"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,-2,0,0,0"]), &["initial-state", "divergence bound"]);
+    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,0.1"]), &["initial-state", "3 values"]);
     assert!(!dir.path().join("out").exists());
+}
+
+#[test]
+fn simulate_says_when_a_run_diverged_before_its_record_window() {
+    let dir = tempfile::tempdir().unwrap();
+    // The hot structure far above its flutter speed, linear hinge: beta grows past 1.5 rad
+    // within the first second, so the record window (from 1 s) is never reached.
+    std::fs::write(dir.path().join("hot.toml"), "[springs]\nstiffness_scale = 0.88284\n").unwrap();
+    let o = wingsweep(dir.path(), &["simulate", "--config", "hot.toml", "--speed", "2500", "--duration-s", "2", "--out", "d"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = stdout(&o);
+    assert!(line.starts_with("divergent at 2500 m/s: diverged at t = ") && line.contains("before the record window"), "{line}");
+    assert!(!line.contains("inf"), "{line}");
+}
+
+#[test]
+fn simulate_takes_the_initial_state_comma_or_space_separated() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |state: &[&str], out: &str| {
+        let mut args = vec!["simulate", "--speed", "2000", "--duration-s", "0.4", "--out", out, "--initial-state"];
+        args.extend_from_slice(state);
+        let o = wingsweep(dir.path(), &args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(dir.path().join(out).join("timeseries.csv")).unwrap()
+    };
+    let commas = run(&["0,0,-0.02,0,0,1e-3"], "a");
+    let spaces = run(&["0", "0", "-0.02", "0", "0", "1e-3"], "b");
+    assert_eq!(commas, spaces);
+    // The first row is the initial state, in the given order.
+    let first: Vec<f64> = commas.lines().nth(1).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    assert_eq!(first, [0.0, 0.0, 0.0, -0.02, 0.0, 0.0, 1e-3], "t then the state");
 }
 
 #[test]
@@ -332,6 +367,7 @@ fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
         ("dt_s = nan\n", &["sweep.dt_s"]),
         ("record_traces = [99]\n", &["sweep.record_traces", "does not exist"]),
         ("speeds = 3\n", &["unknown field `speeds`"]),
+        ("beta0_to_deg = 90.0\n", &["sweep.beta0_to_deg", "divergence bound"]),
     ];
     for (extra, needles) in cases {
         // Later keys override: TOML forbids duplicates, so replace the key's line instead.

@@ -34,6 +34,25 @@ impl Default for ClassifyThresholds {
     }
 }
 
+impl ClassifyThresholds {
+    /// An initial control rotation at or past the divergence bound makes a run that counts
+    /// as divergent before its first step: rejected as input, naming `key`.
+    pub fn check_initial_beta(&self, key: &str, beta_rad: f64) -> crate::error::Result<()> {
+        let bound = self.divergence_bound_rad;
+        if beta_rad.abs() >= bound {
+            return Err(crate::error::Error::invalid(
+                key,
+                format!(
+                    "initial beta {beta_rad:.4} rad ({:.1} deg) is at or beyond the divergence bound of {bound} rad ({:.1} deg)",
+                    beta_rad.to_degrees(),
+                    bound.to_degrees()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Windows and limits of the reduction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReducerOptions {

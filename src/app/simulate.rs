@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde_json::json;
 
 use super::ConfigSource;
+use crate::analysis::ClassifyThresholds;
 use crate::error::Result;
 use crate::model::Model;
 use crate::output::OutputSet;
@@ -37,6 +38,7 @@ impl SimulateJob {
         if self.initial_state.iter().any(|v| !v.is_finite()) {
             return Err(Error::invalid("initial-state", "every component must be a finite number"));
         }
+        ClassifyThresholds::default().check_initial_beta("initial-state", self.initial_state[2])?;
         for (key, v) in [
             ("duration-s", self.duration_s),
             ("dt-s", self.sample_dt_s),
@@ -153,12 +155,17 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     )?;
     out.commit()?;
     let f = s.fundamental_hz.map(|f| format!(", fundamental {f:.2} Hz")).unwrap_or_default();
+    // A run that diverged has no bounds to quote if it never reached the record window.
+    let (lo, hi) = (s.q_min_rad[2], s.q_max_rad[2]);
+    let motion = match s.diverged_at_s {
+        Some(t) if !(lo.is_finite() && hi.is_finite() && lo <= hi) => format!("diverged at t = {t:.4} s, before the record window"),
+        Some(t) => format!("beta in [{lo:.4e}, {hi:.4e}] rad until it diverged at t = {t:.4} s"),
+        None => format!("beta in [{lo:.4e}, {hi:.4e}] rad{f}"),
+    };
     Ok(format!(
-        "{} at {} m/s: beta in [{:.4e}, {:.4e}] rad{f}; {} steps, {} rejected, {} kink events; wrote {}",
+        "{} at {} m/s: {motion}; {} steps, {} rejected, {} kink events; wrote {}",
         s.class.as_str(),
         job.airspeed_m_s,
-        s.q_min_rad[2],
-        s.q_max_rad[2],
         run.stats.steps_accepted,
         run.stats.steps_rejected,
         run.stats.events,

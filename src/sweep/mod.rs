@@ -123,6 +123,9 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     if s.initial_state.iter().any(|v| !v.is_finite()) {
         return Err(Error::invalid("sweep.initial_state", "every component must be a finite number"));
     }
+    for (key, deg) in [("sweep.beta0_from_deg", s.beta0_from_deg), ("sweep.beta0_to_deg", s.beta0_to_deg)] {
+        crate::analysis::ClassifyThresholds::default().check_initial_beta(key, deg.to_radians())?;
+    }
     if s.poincare_capacity == 0 || s.poincare_capacity > 4096 {
         return Err(Error::invalid("sweep.poincare_capacity", format!("{} must lie in 1..=4096", s.poincare_capacity)));
     }
