@@ -20,6 +20,11 @@ if ! have_vulkan; then
     fi
 fi
 
+# The binary switches Mesa's device-select layer off itself (src/main.rs); the library's
+# GPU tests run in the test harness, so it is switched off here for them (headless it
+# prints a false "error: XDG_RUNTIME_DIR is invalid" line per adapter enumeration).
+export NODEVICE_SELECT="${NODEVICE_SELECT:-1}"
+
 # Formatting first: it takes a second, and a failure names the file.
 if cargo fmt --version >/dev/null 2>&1; then
     cargo fmt --check
