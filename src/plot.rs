@@ -328,6 +328,19 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
     Ok(())
 }
 
+/// The key of categorical cells beside the maps: a swatch and the name of each category.
+fn draw_category_key(area: &DrawingArea<BitMapBackend<'_>, Shift>, cats: &[(String, RGBColor)]) -> Result<()> {
+    let (x, top) = (10, 52);
+    let height = 24 * cats.len() as i32 + 12;
+    area.draw(&Rectangle::new([(x - 6, top - 8), (x + 112, top + height - 8)], BLACK.stroke_width(1))).map_err(plot_error)?;
+    for (k, (name, c)) in cats.iter().enumerate() {
+        let y = top + 24 * k as i32;
+        area.draw(&Rectangle::new([(x, y), (x + 18, y + 14)], c.filled())).map_err(plot_error)?;
+        area.draw(&Text::new(name.as_str(), (x + 26, y - 1), ("sans-serif", 15))).map_err(plot_error)?;
+    }
+    Ok(())
+}
+
 /// Renders heat maps stacked vertically, sharing one colour scheme; returns PNG bytes.
 pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, width: u32, map_height: u32) -> Result<Vec<u8>> {
     let height = map_height * maps.len().max(1) as u32 + 40;
@@ -351,7 +364,8 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
         let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
         let root = root.titled(title, ("sans-serif", 24)).map_err(plot_error)?;
-        let bar_w = if matches!(colours, CellColours::Continuous { .. }) { 130 } else { 0 };
+        // The colour bar or the category key sits beside the maps, never over their cells.
+        let bar_w = 130;
         let (main, bar) = root.split_horizontally(width - bar_w);
         for (area, m) in main.split_evenly((maps.len().max(1), 1)).iter().zip(maps) {
             let (x0, x1) = (m.x_edges[0], m.x_edges[m.x_edges.len() - 1]);
@@ -386,27 +400,10 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
                 }
             }
             chart.draw_series(cells).map_err(plot_error)?;
-            if let CellColours::Categories(cats) = colours {
-                for (name, c) in cats {
-                    let c = *c;
-                    chart
-                        .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
-                        .map_err(plot_error)?
-                        .label(name.as_str())
-                        .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], c.filled()));
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 15))
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .draw()
-                    .map_err(plot_error)?;
-            }
         }
-        if let CellColours::Continuous { label } = colours {
-            draw_colour_bar(&bar, vmin, span, label)?;
+        match colours {
+            CellColours::Continuous { label } => draw_colour_bar(&bar, vmin, span, label)?,
+            CellColours::Categories(cats) => draw_category_key(&bar, cats)?,
         }
         root.present().map_err(plot_error)?;
     }
