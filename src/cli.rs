@@ -22,6 +22,7 @@ enum Command {
     /// The main job: an ensemble sweep over airspeed x initial control deflection on the GPU,
     /// verified against the f64 reference (default: the embedded configs/sweep_default.toml).
     Sweep {
+        /// Config (TOML); the embedded configs/sweep_default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
@@ -33,6 +34,7 @@ enum Command {
         /// Exit non-zero when the verification exceeds its tolerances.
         #[arg(long)]
         strict: bool,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
@@ -54,12 +56,13 @@ enum Command {
         /// overrides `thermal.field`. Cold and hot are then reported side by side.
         #[arg(long)]
         thermal: Option<String>,
-        /// Output folder.
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
     /// Print the assembled model.
     Model {
+        /// Model config (TOML); the embedded configs/default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
@@ -72,6 +75,7 @@ enum Command {
     /// One trajectory with the f64 Dormand-Prince reference: time history, phase plots,
     /// spectrum and the analysis summary.
     Simulate {
+        /// Model config (TOML); the embedded configs/default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Airspeed, m/s (must exceed the speed of sound).
@@ -104,11 +108,13 @@ enum Command {
         /// Largest step, s.
         #[arg(long, allow_negative_numbers = true, default_value_t = 1e-3)]
         max_step_s: f64,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
     /// Linear flutter speed over a blend of two temperature fields (the paper's Fig 8).
     ThermalScan {
+        /// Model config (TOML); the embedded configs/default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Field at weight 0.
@@ -127,11 +133,13 @@ enum Command {
         speed_to: f64,
         #[arg(long, allow_negative_numbers = true, default_value_t = 5.0)]
         speed_step: f64,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
     /// The temperature field over the planform with the expanded outline.
     Field {
+        /// Model config (TOML); the embedded configs/default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
@@ -140,6 +148,7 @@ enum Command {
         /// Magnification of the drawn thermal displacement (automatic when absent).
         #[arg(long)]
         magnification: Option<f64>,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
@@ -156,18 +165,21 @@ enum Command {
         /// repeats until it has run 0.5 s, at most 50 times).
         #[arg(long, default_value_t = 3)]
         repeats: u32,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
     /// Accuracy against cost: LCO and decay cases at several RK4 steps (f32 and f64 mirror)
     /// against the f64 Dormand-Prince reference; writes accuracy.csv and accuracy.png.
     Accuracy {
+        /// Model config (TOML); the embedded configs/default.toml when absent.
         #[arg(long)]
         config: Option<PathBuf>,
         #[arg(long, allow_negative_numbers = true, default_value_t = 3.0)]
         transient_s: f64,
         #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
         record_s: f64,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
@@ -177,6 +189,7 @@ enum Command {
         /// Reduced grids and durations (for CI).
         #[arg(long)]
         quick: bool,
+        /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
