@@ -102,38 +102,29 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let s = &config.sweep;
     let verification = verify::verify(&run, s.verify_samples, &s.verify)?;
     let p = &run.plan;
-    let rows: Vec<InstanceRow> = p
-        .meta
-        .iter()
-        .zip(&run.summaries)
-        .map(|(m, r)| InstanceRow {
+    // Both tables go to their files row by row, never whole in memory.
+    let rows = p.meta.iter().zip(&run.summaries).map(|(m, r)| InstanceRow {
+        speed_m_s: m.speed_m_s,
+        beta0_rad: m.beta0_rad,
+        parameter: m.parameter,
+        class: r.class.as_str(),
+        beta_min_rad: Some(r.q_min_rad[2]).filter(|v| v.is_finite()),
+        beta_max_rad: Some(r.q_max_rad[2]).filter(|v| v.is_finite()),
+        beta_rms_rad: Some(r.q_rms_rad[2]).filter(|v| v.is_finite()),
+        fundamental_hz: r.fundamental_hz,
+        poincare_count: r.poincare_count,
+        poincare_distinct: r.poincare_distinct,
+        diverged_at_s: r.diverged_at_s,
+    });
+    let bif = p.meta.iter().zip(&run.summaries).flat_map(|(m, r)| {
+        r.poincare.iter().map(move |q| BifurcationRow {
             speed_m_s: m.speed_m_s,
             beta0_rad: m.beta0_rad,
             parameter: m.parameter,
-            class: r.class.as_str(),
-            beta_min_rad: Some(r.q_min_rad[2]).filter(|v| v.is_finite()),
-            beta_max_rad: Some(r.q_max_rad[2]).filter(|v| v.is_finite()),
-            beta_rms_rad: Some(r.q_rms_rad[2]).filter(|v| v.is_finite()),
-            fundamental_hz: r.fundamental_hz,
-            poincare_count: r.poincare_count,
-            poincare_distinct: r.poincare_distinct,
-            diverged_at_s: r.diverged_at_s,
+            beta_rad: q.beta_rad,
+            maximum: q.maximum,
         })
-        .collect();
-    let bif: Vec<BifurcationRow> = p
-        .meta
-        .iter()
-        .zip(&run.summaries)
-        .flat_map(|(m, r)| {
-            r.poincare.iter().map(move |q| BifurcationRow {
-                speed_m_s: m.speed_m_s,
-                beta0_rad: m.beta0_rad,
-                parameter: m.parameter,
-                beta_rad: q.beta_rad,
-                maximum: q.maximum,
-            })
-        })
-        .collect();
+    });
     out.add_csv("instances.csv", rows)?;
     out.add_csv("bifurcation.csv", bif)?;
     if let (Some(d), Some(counts)) = (p.density, &run.density) {
