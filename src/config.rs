@@ -206,8 +206,11 @@ pub struct SweepConfig {
     pub density_beta_bins: u32,
     /// The density covers beta in [-limit, limit]; Poincare points outside are not counted.
     pub density_beta_limit_rad: f64,
-    /// Instances recomputed with the f64 reference (class-boundary instances always are).
+    /// Instances recomputed with the f64 reference, besides the class-boundary ones.
     pub verify_samples: usize,
+    /// Class-boundary instances recomputed with the reference: all up to this many, else
+    /// this many spread evenly over them.
+    pub verify_boundary_limit: usize,
     pub verify: VerifyTolerances,
     /// Instances (indices into instances.csv) whose decimated trajectories are kept.
     pub record_traces: Vec<usize>,
@@ -235,6 +238,7 @@ impl Default for SweepConfig {
             density_beta_bins: 200,
             density_beta_limit_rad: 0.01,
             verify_samples: 16,
+            verify_boundary_limit: 256,
             verify: VerifyTolerances::default(),
             record_traces: Vec::new(),
             trace_every: 10,

@@ -100,7 +100,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     })?;
     pb.finish_and_clear();
     let s = &config.sweep;
-    let verification = verify::verify(&run, s.verify_samples, &s.verify)?;
+    let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify)?;
     let p = &run.plan;
     // Both tables go to their files row by row, never whole in memory.
     let rows = p.meta.iter().zip(&run.summaries).map(|(m, r)| InstanceRow {

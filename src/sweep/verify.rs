@@ -36,6 +36,8 @@ pub struct VerifyRow {
 pub struct Verification {
     pub samples: usize,
     pub boundary_samples: usize,
+    /// Instances beside a class boundary, of which `boundary_samples` were verified.
+    pub boundary_candidates: usize,
     pub class_agreement: usize,
     pub class_mismatches_off_boundary: usize,
     pub max_amplitude_rel_err: Option<f64>,
@@ -46,34 +48,44 @@ pub struct Verification {
     pub rows: Vec<VerifyRow>,
 }
 
-/// The sample: every instance beside a class change along airspeed, then evenly spaced
-/// instances up to `n` in all; sorted, no repeats.
-pub fn select(run: &SweepRun, n: usize) -> Vec<(usize, bool)> {
-    let meta = &run.plan.meta;
-    let n_beta = run.plan.beta0_rad.len();
+/// The sample (sorted, no repeats, each flagged when it sits at a class boundary) and the
+/// number of boundary instances there were: every instance beside a class change along
+/// airspeed, evenly thinned to `boundary_limit` where there are more, then evenly spaced
+/// instances up to `n` more.
+pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
+    let classes: Vec<Class> = run.summaries.iter().map(|s| s.class).collect();
+    pick(&classes, &run.plan.meta, run.plan.beta0_rad.len(), run.plan.speeds_m_s.len(), n, boundary_limit)
+}
+
+/// `select` on the instances' classes and grid positions.
+fn pick(classes: &[Class], meta: &[super::InstanceMeta], n_beta: usize, n_speeds: usize, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
     let mut boundary = Vec::new();
     for (i, m) in meta.iter().enumerate() {
         // Instances are ordered (parameter, speed, beta0): the next speed is n_beta on.
         let j = i + n_beta;
-        if m.speed_index + 1 < run.plan.speeds_m_s.len() && run.summaries[i].class != run.summaries[j].class {
+        if m.speed_index + 1 < n_speeds && classes[i] != classes[j] {
             boundary.push(i);
             boundary.push(j);
         }
     }
     boundary.sort_unstable();
     boundary.dedup();
-    let mut chosen: Vec<(usize, bool)> = boundary.iter().map(|&i| (i, true)).collect();
-    let fill = n.saturating_sub(chosen.len());
+    let candidates = boundary.len();
+    // Thinned evenly, so a map with many boundaries (a large sensitivity map) does not make
+    // the f64 reference the longest part of the run, nor print thousands of rows.
+    let kept: Vec<usize> = if candidates > boundary_limit {
+        (0..boundary_limit).map(|k| boundary[(k * candidates + candidates / 2) / boundary_limit]).collect()
+    } else {
+        boundary
+    };
+    let mut chosen: std::collections::BTreeMap<usize, bool> = kept.into_iter().map(|i| (i, true)).collect();
     let total = meta.len();
-    for k in 0..fill.min(total) {
-        let i = (k * total) / fill.min(total).max(1) + total / (2 * fill.min(total).max(1));
-        let i = i.min(total - 1);
-        if !chosen.iter().any(|c| c.0 == i) {
-            chosen.push((i, false));
-        }
+    let fill = n.min(total);
+    for k in 0..fill {
+        let i = ((k * total) / fill + total / (2 * fill)).min(total - 1);
+        chosen.entry(i).or_insert(false);
     }
-    chosen.sort_unstable();
-    chosen
+    (chosen.into_iter().collect(), candidates)
 }
 
 fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
@@ -85,9 +97,10 @@ fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
     }
 }
 
-/// Recomputes the sample with the reference and compares.
-pub fn verify(run: &SweepRun, n: usize, tol: &VerifyTolerances) -> Result<Verification> {
-    let picks = select(run, n);
+/// Recomputes the sample (`n` spread instances, at most `boundary_limit` boundary ones)
+/// with the reference and compares.
+pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyTolerances) -> Result<Verification> {
+    let (picks, boundary_candidates) = select(run, n, boundary_limit);
     let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };
     let rows: Vec<VerifyRow> = picks
         .par_iter()
@@ -126,6 +139,7 @@ pub fn verify(run: &SweepRun, n: usize, tol: &VerifyTolerances) -> Result<Verifi
     Ok(Verification {
         samples: rows.len(),
         boundary_samples: rows.iter().filter(|r| r.boundary).count(),
+        boundary_candidates,
         class_agreement,
         class_mismatches_off_boundary,
         max_amplitude_rel_err,
@@ -140,8 +154,9 @@ pub fn verify(run: &SweepRun, n: usize, tol: &VerifyTolerances) -> Result<Verifi
 impl Verification {
     /// The table printed after a sweep.
     pub fn table(&self) -> String {
+        let of = if self.boundary_candidates > self.boundary_samples { format!(" of {}", self.boundary_candidates) } else { String::new() };
         let mut s = format!(
-            "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries)\n",
+            "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
         );
         s += "  instance  speed_m_s  beta0_deg  engine     reference  amp_rel_err  poincare_rel_err\n";
@@ -172,5 +187,59 @@ impl Verification {
             if self.passed { "PASS" } else { "FAIL" }
         );
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::InstanceMeta;
+
+    /// Instances on an n_speeds x n_beta grid (one parameter value), speed-major.
+    fn grid(n_speeds: usize, n_beta: usize) -> Vec<InstanceMeta> {
+        (0..n_speeds * n_beta)
+            .map(|i| InstanceMeta {
+                speed_m_s: 2000.0 + (i / n_beta) as f64,
+                beta0_rad: 0.0,
+                parameter: None,
+                speed_index: i / n_beta,
+                beta_index: i % n_beta,
+                parameter_index: 0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn boundaries_are_all_verified_up_to_the_limit_then_thinned_evenly() {
+        let (n_speeds, n_beta) = (40, 50);
+        let meta = grid(n_speeds, n_beta);
+        // Decay below speed index 10 and at odd indices above 30: speed indices 9, 10 and
+        // 30..=39 sit beside a change, 12 per beta0 row.
+        let class = |s: usize| if s < 10 || (s > 30 && s % 2 == 1) { Class::Decay } else { Class::Lco };
+        let classes: Vec<Class> = meta.iter().map(|m| class(m.speed_index)).collect();
+        let boundary_instances = 12 * n_beta;
+        let (all, candidates) = pick(&classes, &meta, n_beta, n_speeds, 16, usize::MAX);
+        assert_eq!(candidates, boundary_instances);
+        assert_eq!(all.iter().filter(|c| c.1).count(), boundary_instances);
+        assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "sorted, no repeats");
+        for &(i, b) in &all {
+            let s = meta[i].speed_index;
+            let beside = |t: usize| t < n_speeds && class(t) != class(s);
+            assert_eq!(b, beside(s + 1) || (s > 0 && beside(s - 1)), "instance {i}");
+        }
+        let (thin, candidates) = pick(&classes, &meta, n_beta, n_speeds, 16, 100);
+        assert_eq!(candidates, boundary_instances);
+        let kept: Vec<usize> = thin.iter().filter(|c| c.1).map(|c| c.0).collect();
+        assert_eq!(kept.len(), 100);
+        assert!(kept.iter().all(|i| all.iter().any(|c| c.0 == *i && c.1)), "only boundary instances are flagged");
+        // Evenly over the map: each quarter of the boundary list gives a quarter of them.
+        let boundary: Vec<usize> = all.iter().filter(|c| c.1).map(|c| c.0).collect();
+        for q in 0..4 {
+            let (lo, hi) = (boundary[q * boundary.len() / 4], boundary[((q + 1) * boundary.len() / 4).min(boundary.len() - 1)]);
+            let n = kept.iter().filter(|&&i| i >= lo && i < hi).count();
+            assert!((20..=30).contains(&n), "quarter {q}: {n}");
+        }
+        // The spread samples are there too.
+        assert!(thin.iter().filter(|c| !c.1).count() >= 8);
     }
 }
