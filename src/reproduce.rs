@@ -669,7 +669,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
     let a3: Vec<(f64, f64)> =
         aero3.plan.meta.iter().zip(&aero3.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).collect();
-    rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading, not checked further)"));
+    rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading). The cubic term's sign and size are tested against the linear Kt force for static rotations and against brute-force quadrature, so a sign error is ruled out; whether the paper's own parameters (Table 1, missing) give its rising trend is open"));
     figures.push((
         "fig20_third_order_bifurcation.png".into(),
         plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480)?,

@@ -502,6 +502,30 @@ mod tests {
     }
 
     #[test]
+    fn cubic_aero_force_of_a_static_rotation_is_the_linear_one_scaled_by_the_piston_series() {
+        // A static pitch (or control rotation) gives a uniform downwash w = U x on the
+        // surface it turns, so dp = 2 rho a lambda w (1 + (c3 / (2 rho a lambda)) w^2): the
+        // cubic generalised force is the linear one (from Kt, assembled by another path)
+        // times c3 U^2 x^2 / (2 rho a lambda), component by component, with the same sign.
+        let m = third_order_model();
+        let u = 2000.0;
+        let c = RhsCoefficients::from_model(&m, u).unwrap();
+        let (q_lin, c3) = (m.flow.linear_pressure_coefficient(u).unwrap(), m.flow.cubic_pressure_coefficient(u).unwrap());
+        for (dof, angle) in [(1, 0.01), (2, 0.02), (2, -0.03)] {
+            let mut x = [0.0; 6];
+            x[dof] = angle;
+            let cubic = m.inertia * nalgebra::Vector3::from(c.cubic_aero_acceleration(&x));
+            let linear = -(m.aero_stiffness_shape * nalgebra::Vector3::new(x[0], x[1], x[2])) * (q_lin * u);
+            let scale = c3 * u * u * angle * angle / q_lin;
+            for i in 0..3 {
+                let expected = linear[i] * scale;
+                assert!((cubic[i] - expected).abs() <= 1e-9 * linear.norm() * scale, "dof {dof}, component {i}: {} vs {expected}", cubic[i]);
+            }
+            assert!(linear.norm() > 0.0);
+        }
+    }
+
+    #[test]
     fn hinge_laws_have_the_specified_shapes() {
         let k = 100.0;
         let d = 0.01;
