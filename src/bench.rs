@@ -80,6 +80,16 @@ pub struct GpuRow {
     /// kernel and the fastest end-to-end run need not be the same run).
     pub end_to_end_over_kernel: f64,
     pub kernel_flop_per_s: f64,
+    /// Where a run's host time beyond the kernel went, medians over the runs (see
+    /// `EnsembleTiming`): before the first submission...
+    pub host_setup_s: f64,
+    /// ...between the first submission and the mapped results, less the kernel's own time
+    /// (submitting, the driver's latency, mapping)...
+    pub host_wait_beyond_kernel_s: f64,
+    /// ...decoding and classifying...
+    pub host_decode_s: f64,
+    /// ...and the rest (timestamps' read-back, the error scope, releasing the batch).
+    pub host_finish_s: f64,
 }
 
 /// One case (aero order and hinge).
@@ -438,6 +448,7 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         // of a 1000-instance run).
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
         let mut ratios = Vec::new();
+        let mut phases: [Vec<f64>; 4] = Default::default();
         let mut runs = opts.repeats.max(1);
         let mut k = 0;
         while k < runs {
@@ -448,6 +459,13 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             end_to_end_s = end_to_end_s.min(wall);
             kernel_s = kernel_s.min(out.timing.kernel_s);
             ratios.push(wall / out.timing.kernel_s);
+            let tm = &out.timing;
+            // What `run` could not time itself (releasing its buffers on return) counts as
+            // finishing.
+            let beyond = [tm.host_setup_s, tm.host_queue_s - tm.kernel_s, tm.host_decode_s, tm.host_finish_s + (wall - tm.wall_s)];
+            for (p, v) in phases.iter_mut().zip(beyond) {
+                p.push(v);
+            }
             std::hint::black_box(&out.summaries);
             if k == 1 {
                 runs = runs.max(((SHORT_CASE_S / wall).ceil() as u32).min(MAX_REPEATS));
@@ -463,10 +481,20 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             end_to_end_over_kernel: median(&ratios),
             runs,
             kernel_flop_per_s: work / kernel_s * flop,
+            host_setup_s: median(&phases[0]),
+            host_wait_beyond_kernel_s: median(&phases[1]),
+            host_decode_s: median(&phases[2]),
+            host_finish_s: median(&phases[3]),
         };
         log(&format!(
-            "  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel)",
-            row.gpu_instance_steps_per_s, row.end_to_end_instance_steps_per_s, row.end_to_end_over_kernel
+            "  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel; host beyond it: setup {:.3} ms, wait {:.3} ms, decode {:.3} ms, rest {:.3} ms)",
+            row.gpu_instance_steps_per_s,
+            row.end_to_end_instance_steps_per_s,
+            row.end_to_end_over_kernel,
+            1e3 * row.host_setup_s,
+            1e3 * row.host_wait_beyond_kernel_s,
+            1e3 * row.host_decode_s,
+            1e3 * row.host_finish_s
         ));
         gpu.push(row);
         probe.touch(ctx)?;
@@ -636,6 +664,20 @@ impl BenchReport {
                     r.end_to_end_over_kernel,
                     r.kernel_flop_per_s,
                     r.kernel_flop_per_s / self.fma_probe_flop_per_s
+                );
+            }
+        }
+        s += "\nHost time per run beyond the kernel (medians over the runs, ms): before the first submission, between it and the mapped results less the kernel, decoding and classifying, the rest.\n\n| case | instances | setup | wait beyond the kernel | decode | rest |\n|---|---|---|---|---|---|\n";
+        for c in &self.cases {
+            for r in &c.gpu {
+                s += &format!(
+                    "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+                    c.case,
+                    r.instances,
+                    1e3 * r.host_setup_s,
+                    1e3 * r.host_wait_beyond_kernel_s,
+                    1e3 * r.host_decode_s,
+                    1e3 * r.host_finish_s
                 );
             }
         }

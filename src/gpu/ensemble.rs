@@ -84,6 +84,16 @@ pub struct EnsembleTiming {
     pub batches: u32,
     pub dispatches: u32,
     pub instance_steps: f64,
+    /// Where a GPU run's wall time went on the host, summed over the batches (they add up
+    /// to `wall_s`; zero for the CPU mirror): before each batch's first submission (buffers, the upload, bind groups)...
+    pub host_setup_s: f64,
+    /// ...from the first submission until the results are mapped (encoding, submitting,
+    /// the kernel and the wait for it)...
+    pub host_queue_s: f64,
+    /// ...decoding and classifying the mapped results...
+    pub host_decode_s: f64,
+    /// ...and the rest: the timestamps' read-back, density and traces, the error scope.
+    pub host_finish_s: f64,
 }
 
 /// The reductions read back.
@@ -304,6 +314,8 @@ impl EnsembleEngine {
     /// between submissions.
     pub fn run(&self, ctx: &GpuContext, spec: &EnsembleSpec<'_>, mut progress: impl FnMut(f64, f64)) -> Result<EnsembleOutput> {
         let start = Instant::now();
+        // The end of the last host phase timed (see `EnsembleTiming`).
+        let mut phase_end = start;
         let device = &ctx.device;
         let r = &spec.reducer;
         let total_steps = r.total_steps();
@@ -489,6 +501,7 @@ impl EnsembleEngine {
             // idles while the host reports progress; the last is waited for by the mapping.
             let mut pending: Option<(wgpu::SubmissionIndex, f64)> = None;
             let first_submit = Instant::now();
+            timing.host_setup_s += first_submit.duration_since(phase_end).as_secs_f64();
             for s in 0..submissions {
                 let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
                 {
@@ -533,7 +546,8 @@ impl EnsembleEngine {
                 Some(rb) => vec![rb],
                 None => vec![&state_buf, &ring_buf],
             };
-            ctx.map_read_all_after(Some(last_index), &mapped, |views| {
+            let mapped_at = ctx.map_read_all_after(Some(last_index), &mapped, |views| {
+                let mapped_at = Instant::now();
                 if !timestamps {
                     timing.kernel_s += first_submit.elapsed().as_secs_f64();
                 }
@@ -570,8 +584,11 @@ impl EnsembleEngine {
                         results.extend(states.iter().zip(ring.chunks(kk)).zip(chunk.iter()).map(full));
                     }
                 }
-                Ok(())
+                Ok(mapped_at)
             })??;
+            let decoded_at = Instant::now();
+            timing.host_queue_s += mapped_at.duration_since(first_submit).as_secs_f64();
+            timing.host_decode_s += decoded_at.duration_since(mapped_at).as_secs_f64();
             if let (Some(index), Some(ts_rb)) = (ts_index, &ts_rb) {
                 let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
                 timing.kernel_s += ts.chunks(2).map(|p| ctx.timestamp_span_s(p)).sum::<f64>();
@@ -581,6 +598,8 @@ impl EnsembleEngine {
                 done_work += work;
                 progress(done_work, total_work);
             }
+            phase_end = Instant::now();
+            timing.host_finish_s += phase_end.duration_since(decoded_at).as_secs_f64();
         }
         if !in_order {
             results.sort_unstable_by_key(|r| r.0);
@@ -631,7 +650,9 @@ impl EnsembleEngine {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble run failed: {e}")));
         }
-        timing.wall_s = start.elapsed().as_secs_f64();
+        let end = Instant::now();
+        timing.host_finish_s += end.duration_since(phase_end).as_secs_f64();
+        timing.wall_s = end.duration_since(start).as_secs_f64();
         timing.instance_steps = total_work;
         out.timing = timing;
         Ok(out)
@@ -871,6 +892,12 @@ mod tests {
         // Three kernel variants (linear, free-play, cubic + third order) of ~50 instances,
         // 37 per batch: two batches each.
         assert_eq!((one.timing.batches, split.timing.batches), (3, 6));
+        // The host phases cover the whole run, batch after batch.
+        for t in [one.timing, split.timing] {
+            let phases = [t.host_setup_s, t.host_queue_s, t.host_decode_s, t.host_finish_s];
+            assert!(phases.iter().all(|p| *p >= 0.0) && (phases.iter().sum::<f64>() - t.wall_s).abs() <= 1e-9 * t.wall_s.max(1.0), "{t:?}");
+            assert!(t.host_queue_s > 0.0 && t.host_setup_s > 0.0 && t.host_decode_s > 0.0, "{t:?}");
+        }
         assert!(split.timing.dispatches > one.timing.dispatches);
         for other in [&split, &again] {
             assert_eq!(one.final_states, other.final_states);

@@ -318,6 +318,7 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
                 batches: 1,
                 dispatches: 0,
                 instance_steps: total as f64 * per_instance,
+                ..Default::default()
             };
             Ok(SweepRun {
                 summaries,
