@@ -85,14 +85,16 @@ pub struct EnsembleTiming {
     pub dispatches: u32,
     pub instance_steps: f64,
     /// Where a GPU run's wall time went on the host, summed over the batches (they add up
-    /// to `wall_s`; zero for the CPU mirror): before each batch's first submission (buffers, the upload, bind groups)...
+    /// to `wall_s`; zero for the CPU mirror): before each batch's first submission
+    /// (buffers, the upload, bind groups)...
     pub host_setup_s: f64,
     /// ...from the first submission until the results are mapped (encoding, submitting,
     /// the kernel and the wait for it)...
     pub host_queue_s: f64,
     /// ...decoding and classifying the mapped results...
     pub host_decode_s: f64,
-    /// ...and the rest: the timestamps' read-back, density and traces, the error scope.
+    /// ...and the rest: the timestamps' read-back, progress reports, putting several
+    /// variants' results back in order, density and traces, the error scope.
     pub host_finish_s: f64,
 }
 
