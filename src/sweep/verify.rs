@@ -1,6 +1,7 @@
-//! Built-in verification: a deterministic sample of a sweep's instances, always including
-//! the instances on either side of every class boundary, is recomputed with the f64
-//! Dormand-Prince reference (in parallel) and compared: class, LCO amplitude, Poincare range.
+//! Built-in verification: a deterministic sample of a sweep's instances (the instances on
+//! either side of the class boundaries, thinned evenly beyond a limit, and instances spread
+//! over the grid) is recomputed with the f64 Dormand-Prince reference (in parallel) and
+//! compared: class, LCO amplitude, Poincare range.
 
 use rayon::prelude::*;
 use serde::Serialize;
