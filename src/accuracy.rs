@@ -8,7 +8,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
-use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -30,13 +30,7 @@ pub struct Case {
 pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
     let mut fp = base.clone();
     fp.thermal.field = crate::config::FieldName::Spike1;
-    fp.hinge = HingeConfig {
-        kind: HingeKind::Freeplay,
-        delta_rad: Some(1e-4),
-        outer_stiffness_ratio: Some(2.0),
-        freeplay_law: Some(FreeplayLaw::Standard),
-        ..Default::default()
-    };
+    fp.hinge = HingeConfig::freeplay(1e-4, 2.0, FreeplayLaw::Standard);
     let hot = Model::from_config(&fp)?;
     let mut lin = base.clone();
     lin.hinge = HingeConfig::default();

@@ -12,7 +12,7 @@ use serde::Serialize;
 use wgpu::util::DeviceExt;
 
 use crate::analysis::ReducerOptions;
-use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
 use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_ENTRY_POINTS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
@@ -191,13 +191,7 @@ pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     let mut c = WingConfig::default();
     c.thermal.field = crate::config::FieldName::Spike1;
     c.aero.order = order;
-    c.hinge = HingeConfig {
-        kind: HingeKind::Freeplay,
-        delta_rad: Some(1e-4),
-        outer_stiffness_ratio: Some(2.0),
-        freeplay_law: Some(FreeplayLaw::Standard),
-        ..Default::default()
-    };
+    c.hinge = HingeConfig::freeplay(1e-4, 2.0, FreeplayLaw::Standard);
     let m = Model::from_config(&c)?;
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
 }

@@ -526,6 +526,20 @@ impl Default for AeroConfig {
     }
 }
 
+impl HingeConfig {
+    /// A free-play hinge: dead zone +-`delta_rad`, outer slope `outer_stiffness_ratio`
+    /// K_beta, moment `law`.
+    pub fn freeplay(delta_rad: f64, outer_stiffness_ratio: f64, law: FreeplayLaw) -> Self {
+        HingeConfig {
+            kind: HingeKind::Freeplay,
+            delta_rad: Some(delta_rad),
+            outer_stiffness_ratio: Some(outer_stiffness_ratio),
+            freeplay_law: Some(law),
+            ..Default::default()
+        }
+    }
+}
+
 impl Default for HingeConfig {
     fn default() -> Self {
         HingeConfig {

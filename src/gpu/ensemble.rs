@@ -748,8 +748,7 @@ mod tests {
     fn hot_freeplay(law: FreeplayLaw) -> WingConfig {
         let mut c = WingConfig::default();
         c.springs.stiffness_scale = 0.88284;
-        c.hinge =
-            HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(1e-4), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        c.hinge = HingeConfig::freeplay(1e-4, 2.0, law);
         c
     }
 

@@ -62,14 +62,13 @@ pub fn run_reference(
 mod tests {
     use super::*;
     use crate::analysis::{Class, ReducerOptions};
-    use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+    use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
     use crate::model::Model;
 
     fn freeplay_block(delta: f64, law: FreeplayLaw, u: f64) -> RhsCoefficients<f64> {
         let mut cfg = WingConfig::default();
         cfg.springs.stiffness_scale = 0.88284;
-        cfg.hinge =
-            HingeConfig { kind: HingeKind::Freeplay, delta_rad: Some(delta), outer_stiffness_ratio: Some(2.0), freeplay_law: Some(law), ..Default::default() };
+        cfg.hinge = HingeConfig::freeplay(delta, 2.0, law);
         RhsCoefficients::from_model(&Model::from_config(&cfg).unwrap(), u).unwrap()
     }
 
