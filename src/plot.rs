@@ -2,6 +2,8 @@
 //! axis labels with units and a legend, rendered by plotters into memory (so the output
 //! set can write it atomically) and encoded with the png crate.
 
+use std::borrow::Cow;
+
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -95,10 +97,10 @@ pub fn tick_label(v: f64, span: f64) -> String {
 /// column its first, lowest, highest and last point, in their order (a line through them
 /// covers the same pixels as the full line). Lines with few points, or whose x is not
 /// ascending, come back whole.
-pub fn envelope(points: &[(f64, f64)], x0: f64, x1: f64, columns: usize) -> Vec<(f64, f64)> {
+pub fn envelope(points: &[(f64, f64)], x0: f64, x1: f64, columns: usize) -> Cow<'_, [(f64, f64)]> {
     let ascending = points.windows(2).all(|w| w[0].0 <= w[1].0);
     if points.len() <= 4 * columns || !ascending || x1.is_nan() || x0.is_nan() || x1 <= x0 {
-        return points.to_vec();
+        return Cow::Borrowed(points);
     }
     let column = |x: f64| (((x - x0) / (x1 - x0) * columns as f64).floor().max(0.0) as usize).min(columns - 1);
     let mut out = Vec::with_capacity(4 * columns);
@@ -120,7 +122,7 @@ pub fn envelope(points: &[(f64, f64)], x0: f64, x1: f64, columns: usize) -> Vec<
         }
         start = end;
     }
-    out
+    Cow::Owned(out)
 }
 
 fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Result<()> {
@@ -159,10 +161,10 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         // of a dense oscillation leave gaps and spikes far outside the axes.
         let dense = s.points.len() > plot_columns;
         let width = if dense { 1 } else { 2 };
-        let line = || if dense { envelope(&s.points, x0, x1, plot_columns) } else { s.points.clone() };
+        let line = if dense && s.mark != Mark::Dots { envelope(&s.points, x0, x1, plot_columns) } else { Cow::Borrowed(&s.points[..]) };
         let drawn = match s.mark {
-            Mark::Line => chart.draw_series(LineSeries::new(line(), colour.stroke_width(width))).map_err(plot_error)?,
-            Mark::Dashed => chart.draw_series(DashedLineSeries::new(line(), 8, 5, colour.stroke_width(width))).map_err(plot_error)?,
+            Mark::Line => chart.draw_series(LineSeries::new(line.iter().copied(), colour.stroke_width(width))).map_err(plot_error)?,
+            Mark::Dashed => chart.draw_series(DashedLineSeries::new(line.iter().copied(), 8, 5, colour.stroke_width(width))).map_err(plot_error)?,
             Mark::Dots => chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?,
         };
         // The legend shows each series' own mark: a dot, a dashed or a solid line.
