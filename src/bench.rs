@@ -14,7 +14,7 @@ use wgpu::util::DeviceExt;
 use crate::analysis::ReducerOptions;
 use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
 use crate::error::{Error, Result};
-use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec};
+use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
 use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_ENTRY_POINTS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
@@ -72,23 +72,24 @@ pub struct GpuRow {
     pub end_to_end_s: f64,
     pub gpu_instance_steps_per_s: f64,
     pub end_to_end_instance_steps_per_s: f64,
-    /// How many runs the row is the best (and the median ratio) of: `repeats`, or more for
-    /// a short case.
+    /// How many pairs of runs the row is the best (and the median ratio) of: `repeats`, or
+    /// more for a short case. A pair is one run timing the kernel (timestamp queries) and
+    /// one end to end as a sweep runs (without them), one right after the other.
     pub runs: u32,
-    /// The median over the repeats of each run's end-to-end time over its own kernel time
-    /// (a run's host work and its kernel share that run's machine load; the fastest
-    /// kernel and the fastest end-to-end run need not be the same run).
+    /// The median over the pairs of the end-to-end time over the kernel time (a pair's two
+    /// runs share the machine's load of that moment; the fastest kernel and the fastest
+    /// end-to-end run need not be in the same pair).
     pub end_to_end_over_kernel: f64,
     pub kernel_flop_per_s: f64,
-    /// Where a run's host time beyond the kernel went, medians over the runs (see
-    /// `EnsembleTiming`): before the first submission...
+    /// Where an end-to-end run's host time beyond the kernel went, medians over the pairs
+    /// (see `EnsembleTiming`): before the first submission...
     pub host_setup_s: f64,
-    /// ...between the first submission and the mapped results, less the kernel's own time
+    /// ...between the first submission and the mapped results, less the pair's kernel time
     /// (submitting, the driver's latency, mapping)...
     pub host_wait_beyond_kernel_s: f64,
     /// ...decoding and classifying...
     pub host_decode_s: f64,
-    /// ...and the rest (timestamps' read-back, the error scope, releasing the batch).
+    /// ...and the rest (the error scope, releasing the batch).
     pub host_finish_s: f64,
 }
 
@@ -172,7 +173,7 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
     let mut rows = Vec::new();
     for size in ENSEMBLE_WORKGROUP_CANDIDATES.into_iter().filter(|&s| s <= max) {
         let engine = EnsembleEngine::with_workgroup_size(ctx, size)?;
-        let spec = ensemble_spec(&blocks, &inst, reducer);
+        let spec = kernel_spec(&blocks, &inst, reducer);
         engine.run(ctx, &ensemble_spec(&blocks, &inst[..inst.len().min(64)], reducer), |_, _| {})?; // compile
         let mut kernel_s = f64::INFINITY;
         for _ in 0..opts.repeats.max(1) {
@@ -204,7 +205,7 @@ pub fn reducer_for(dt_s: f64, steps: u64) -> ReducerOptions {
 }
 
 /// The benchmark's ensemble: `inst` over `blocks`, no density, no traces, 2000 steps per
-/// dispatch (also used by `benches/`).
+/// dispatch, no timestamp queries, as a sweep runs it (also used by `benches/`).
 pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
     EnsembleSpec {
         coefficients: blocks,
@@ -215,7 +216,13 @@ pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [Ensemble
         max_batch_instances: None,
         trace_every: 1,
         keep_raw: false,
+        kernel_timestamps: false,
     }
+}
+
+/// `ensemble_spec` with the kernel timed by timestamp queries (where the adapter has them).
+pub fn kernel_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
+    EnsembleSpec { kernel_timestamps: true, ..ensemble_spec(blocks, inst, reducer) }
 }
 
 /// `n` benchmark instances spread over `blocks` coefficient blocks.
@@ -435,11 +442,14 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     let mut gpu = Vec::new();
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
-        let spec = ensemble_spec(&blocks, &inst, reducer);
+        let (timed, untimed) = (kernel_spec(&blocks, &inst, reducer), ensemble_spec(&blocks, &inst, reducer));
         // The best of the repeats, for the kernel and end to end each: on a shared machine
         // the fastest run is the one least disturbed by other load. A short case repeats
         // until it has run for `SHORT_CASE_S` (a millisecond of scheduler noise is a tenth
-        // of a 1000-instance run).
+        // of a 1000-instance run). Each repeat is a pair: a run timing the kernel with
+        // timestamp queries, and a run as a sweep makes it, without them, timed end to end
+        // (the instrument holds the results back; see `EnsembleSpec::kernel_timestamps`).
+        // Which of the two goes first alternates, so neither always follows the other.
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
         let mut ratios = Vec::new();
         let mut phases: [Vec<f64>; 4] = Default::default();
@@ -447,22 +457,32 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         let mut k = 0;
         while k < runs {
             k += 1;
-            let t = Instant::now();
-            let out = engine.run(ctx, &spec, |_, _| {})?;
-            let wall = t.elapsed().as_secs_f64();
+            let time_kernel = || engine.run(ctx, &timed, |_, _| {}).map(|o| o.timing.kernel_s);
+            let end_to_end = || -> Result<(f64, EnsembleTiming)> {
+                let t = Instant::now();
+                let out = engine.run(ctx, &untimed, |_, _| {})?;
+                let wall = t.elapsed().as_secs_f64();
+                std::hint::black_box(&out.summaries);
+                Ok((wall, out.timing))
+            };
+            let (kernel, (wall, tm)) = if k % 2 == 1 {
+                let kernel = time_kernel()?;
+                (kernel, end_to_end()?)
+            } else {
+                let e2e = end_to_end()?;
+                (time_kernel()?, e2e)
+            };
             end_to_end_s = end_to_end_s.min(wall);
-            kernel_s = kernel_s.min(out.timing.kernel_s);
-            ratios.push(wall / out.timing.kernel_s);
-            let tm = &out.timing;
+            kernel_s = kernel_s.min(kernel);
+            ratios.push(wall / kernel);
             // What `run` could not time itself (releasing its buffers on return) counts as
             // finishing.
-            let beyond = [tm.host_setup_s, tm.host_queue_s - tm.kernel_s, tm.host_decode_s, tm.host_finish_s + (wall - tm.wall_s)];
+            let beyond = [tm.host_setup_s, tm.host_queue_s - kernel, tm.host_decode_s, tm.host_finish_s + (wall - tm.wall_s)];
             for (p, v) in phases.iter_mut().zip(beyond) {
                 p.push(v);
             }
-            std::hint::black_box(&out.summaries);
             if k == 1 {
-                runs = runs.max(((SHORT_CASE_S / wall).ceil() as u32).min(MAX_REPEATS));
+                runs = runs.max(((SHORT_CASE_S / (wall + kernel)).ceil() as u32).min(MAX_REPEATS));
             }
         }
         let work = n as f64 * reducer.total_steps() as f64;
@@ -548,8 +568,8 @@ fn cost_ratio_pairs(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &
     let inst = instances(n, first.len());
     let mut pairs = Vec::new();
     for _ in 0..opts.repeats.max(COST_RATIO_MIN_PAIRS) {
-        let t1 = engine.run(ctx, &ensemble_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
-        let t3 = engine.run(ctx, &ensemble_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
+        let t1 = engine.run(ctx, &kernel_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
+        let t3 = engine.run(ctx, &kernel_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
         pairs.push([t1, t3]);
     }
     Ok(pairs)
@@ -636,7 +656,7 @@ impl BenchReport {
     /// The markdown table of the report.
     pub fn markdown(&self) -> String {
         let mut s = format!(
-            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s ({}); kernel time from {}; states and results {}.\n\n",
+            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s ({}); kernel time from {}; end to end timed on runs without timestamp queries, as a sweep runs, each paired with a kernel run; states and results {}.\n\n",
             self.adapter,
             self.driver,
             self.cpu_threads,
@@ -645,7 +665,7 @@ impl BenchReport {
             if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },
             if self.direct_mapping { "mapped directly (unified memory)" } else { "through staging copies" }
         );
-        s += "| case | instances | runs | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|---|\n";
+        s += "| case | instances | pairs of runs | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|---|\n";
         for c in &self.cases {
             for r in &c.gpu {
                 s += &format!(
@@ -661,7 +681,7 @@ impl BenchReport {
                 );
             }
         }
-        s += "\nHost time per run beyond the kernel (medians over the runs, ms): before the first submission, between it and the mapped results less the kernel, decoding and classifying, the rest.\n\n| case | instances | setup | wait beyond the kernel | decode | rest |\n|---|---|---|---|---|---|\n";
+        s += "\nHost time per end-to-end run beyond the kernel (medians over the pairs, ms): before the first submission, between it and the mapped results less the pair's kernel time, decoding and classifying, the rest.\n\n| case | instances | setup | wait beyond the kernel | decode | rest |\n|---|---|---|---|---|---|\n";
         for c in &self.cases {
             for r in &c.gpu {
                 s += &format!(

@@ -217,11 +217,16 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         format!("LCO onset {:.1}-{:.1} m/s", onsets.iter().cloned().fold(f64::INFINITY, f64::min), onsets.iter().cloned().fold(f64::NEG_INFINITY, f64::max))
     };
     let line = format!(
-        "{n} instances on {device}: {} decay, {} lco, {} divergent; {onset}; {:.3e} instance-steps/s (kernel), {:.1} s; verification {}; wrote {}",
+        "{n} instances on {device}: {} decay, {} lco, {} divergent; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
         counts(crate::analysis::Class::Decay),
         counts(crate::analysis::Class::Lco),
         counts(crate::analysis::Class::Divergent),
         t.instance_steps / t.kernel_s.max(1e-12),
+        match (&run.backend, t.kernel_time_from_timestamps) {
+            (BackendUsed::Gpu { .. }, true) => "kernel",
+            (BackendUsed::Gpu { .. }, false) => "kernel with read-back",
+            (BackendUsed::Cpu { .. }, _) => "CPU mirror",
+        },
         started.elapsed().as_secs_f64(),
         if verification.passed { "passed" } else { "FAILED" },
         job.out_dir.display()

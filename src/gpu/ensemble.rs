@@ -66,6 +66,12 @@ pub struct EnsembleSpec<'a> {
     pub trace_every: u32,
     /// Also return the raw accumulators (to compare them with the CPU mirror's).
     pub keep_raw: bool,
+    /// Time the compute passes with GPU timestamp queries, where the adapter has them
+    /// (`bench`'s kernel runs). They are an instrument, not part of the work, and not free:
+    /// on lavapipe the end-of-pass timestamp and its resolve held a 1000 x 2000 batch's
+    /// results back by 0.2-0.3 ms (interleaved runs). Off, the kernel time is the host's,
+    /// from the first submission to the mapped results.
+    pub kernel_timestamps: bool,
 }
 
 /// One sample of a trace: time and state.
@@ -76,9 +82,9 @@ pub type TraceSample = (f64, [f32; 6]);
 pub struct EnsembleTiming {
     /// Wall time of the whole run, uploads and readbacks included.
     pub wall_s: f64,
-    /// GPU time of the compute passes (timestamp queries), or, where the adapter has no
-    /// timestamps, the wall time from each batch's first submission until its results are
-    /// mapped (which includes the read-back copies riding in its last submission).
+    /// GPU time of the compute passes (timestamp queries, when the spec asks and the adapter
+    /// has them), or else the wall time from each batch's first submission until its results
+    /// are mapped (which includes the read-back copies riding in its last submission).
     pub kernel_s: f64,
     pub kernel_time_from_timestamps: bool,
     pub batches: u32,
@@ -368,7 +374,7 @@ impl EnsembleEngine {
         let dispatches = total_steps.div_ceil(u64::from(spec.steps_per_dispatch)) as u32;
         let align = u64::from(device.limits().min_uniform_buffer_offset_alignment);
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
-        let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let timestamps = spec.kernel_timestamps && device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let mut timing = EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() };
         let mut out = EnsembleOutput {
             summaries: Vec::new(),
@@ -496,8 +502,9 @@ impl EnsembleEngine {
             // round trip: one staging buffer, mapped once, the states then the rings.
             let rb = (!direct).then(|| ctx.readback_buffer(state_bytes + ring_bytes));
             // The timestamps are resolved in a submission of their own, queued behind the
-            // last one, so the driver resolves them while the host decodes the results
-            // (lavapipe takes a few tenths of a millisecond to resolve).
+            // last one. (On lavapipe that submit returns only 0.25-0.5 ms after the kernel
+            // has ended; resolving them in the last submission measured the same. Hence
+            // timestamps only where asked.)
             let ts_rb = query.as_ref().map(|_| ctx.readback_buffer(query_bytes));
             // One submission stays queued behind the one being waited for, so the GPU never
             // idles while the host reports progress; the last is waited for by the mapping.
@@ -551,7 +558,7 @@ impl EnsembleEngine {
             let mapped_at = ctx.map_read_all_after(Some(last_index), &mapped, |views| {
                 let mapped_at = Instant::now();
                 if !timestamps {
-                    timing.kernel_s += first_submit.elapsed().as_secs_f64();
+                    timing.kernel_s += mapped_at.duration_since(first_submit).as_secs_f64();
                 }
                 let (states, ring) = if direct { (views[0], views[1]) } else { views[0].split_at(state_bytes as usize) };
                 let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
@@ -800,6 +807,7 @@ mod tests {
             max_batch_instances: None,
             trace_every: 1,
             keep_raw: true,
+            kernel_timestamps: false,
         }
     }
 
@@ -890,6 +898,15 @@ mod tests {
         assert!(reports.len() >= 6 && reports.windows(2).all(|w| w[1].0 > w[0].0) && reports.iter().all(|p| p.1 == total), "{reports:?}");
         assert_eq!(reports.last().unwrap().0, total);
         let again = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        // Timestamps, where asked and the adapter has them, time the passes alone; otherwise
+        // the kernel time is the host's wait for the results. They change no result.
+        let timed = eng
+            .run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), kernel_timestamps: true, ..spec(&c, &inst, r) }, |_, _| {})
+            .unwrap();
+        let has_timestamps = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        assert_eq!((timed.timing.kernel_time_from_timestamps, again.timing.kernel_time_from_timestamps), (has_timestamps, false));
+        assert!(timed.timing.kernel_s > 0.0 && timed.timing.kernel_s <= timed.timing.host_queue_s, "{:?}", timed.timing);
+        assert_eq!(again.timing.kernel_s, again.timing.host_queue_s);
         // Three kernel variants (linear, free-play, cubic + third order) of ~50 instances,
         // 37 per batch: two batches each.
         assert_eq!((one.timing.batches, split.timing.batches), (3, 6));
@@ -900,7 +917,7 @@ mod tests {
             assert!(t.host_queue_s > 0.0 && t.host_setup_s > 0.0 && t.host_decode_s > 0.0, "{t:?}");
         }
         assert!(split.timing.dispatches > one.timing.dispatches);
-        for other in [&split, &again] {
+        for other in [&split, &again, &timed] {
             assert_eq!(one.final_states, other.final_states);
             assert_eq!(one.raw, other.raw);
             assert_eq!(one.summaries, other.summaries);

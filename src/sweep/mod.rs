@@ -224,6 +224,8 @@ impl SweepPlan {
             max_batch_instances: None,
             trace_every: self.config.sweep.trace_every,
             keep_raw: false,
+            // A sweep does not pay for the instrument; `bench` times the kernel alone.
+            kernel_timestamps: false,
         }
     }
 }
