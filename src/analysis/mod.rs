@@ -8,7 +8,10 @@
 //! and evaluated on the cubic Hermite interpolant of beta); the fundamental frequency
 //! from upward crossings, in the late half, of the early half's mid-level of beta.
 
+mod points;
 pub mod spectrum;
+
+pub use points::PoincarePoints;
 
 use num_traits::Float;
 use serde::Serialize;
@@ -138,7 +141,7 @@ pub struct TrajectorySummary {
     pub beta_early_amplitude_rad: f64,
     pub beta_late_amplitude_rad: f64,
     /// The latest Poincare points (at most the capacity), oldest first.
-    pub poincare: Vec<PoincarePoint>,
+    pub poincare: PoincarePoints,
     /// All Poincare points seen in the record window.
     pub poincare_count: u64,
     pub fundamental_hz: Option<f64>,
@@ -296,7 +299,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             q_rms_rad: sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
             early: (f(self.early.0), f(self.early.1)),
             late: (f(self.late.0), f(self.late.1)),
-            poincare,
+            poincare: poincare.into(),
             poincare_count: self.poincare_count,
             crossings: self.crossings,
         }
@@ -313,7 +316,7 @@ pub struct RawSummary {
     /// (min, max) of beta in the early and late halves.
     pub early: (f64, f64),
     pub late: (f64, f64),
-    pub poincare: Vec<PoincarePoint>,
+    pub poincare: PoincarePoints,
     pub poincare_count: u64,
     /// (count, first time, last time) of the level crossings.
     pub crossings: (u64, f64, f64),

@@ -13,9 +13,11 @@
 //! Host work is kept off the kernel's critical path: one submission is always queued
 //! behind the one being waited for; where the adapter shares the CPU's memory the states
 //! are written into, and the results read from, the storage buffers themselves; the
-//! results are decoded and classified in one pass straight from the mapped memory.
+//! results are decoded and classified in one pass straight from the mapped memory, the
+//! Poincare points of each block of instances in one allocation (`PoincarePoints`).
 
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -26,7 +28,7 @@ use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
-use crate::analysis::{PoincarePoint, RawSummary, ReducerOptions, TrajectorySummary};
+use crate::analysis::{PoincarePoint, PoincarePoints, RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::{Error, Result};
 use crate::model::rhs::RhsCoefficients;
 
@@ -563,34 +565,36 @@ impl EnsembleEngine {
                 let (states, ring) = if direct { (views[0], views[1]) } else { views[0].split_at(state_bytes as usize) };
                 let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
                 let ring: &[[f32; 2]] = bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
-                // Decoded and classified in one pass; on all cores only where that pays for
-                // waking them (a small batch finishes before the thread pool is up).
-                let summary = |(st, ring): (&GpuInstance, &[[f32; 2]])| decode(st, ring, r).classify(th);
+                // Decoded and classified in one pass, each `DECODE_BLOCK` instances' Poincare
+                // points in one block; on all cores only where that pays for waking them (a
+                // small batch finishes before the thread pool is up).
                 let parallel = states.len() >= PARALLEL_DECODE_MIN;
+                let (state_blocks, ring_blocks) = (states.chunks(DECODE_BLOCK), ring.chunks(DECODE_BLOCK * kk));
                 if in_order {
                     // One group: the batches come in the instances' order, so decode straight
                     // into the output (each extra pass over a million summaries costs).
+                    let summaries = |(states, ring)| decode_batch(states, ring, kk, r).map(|raw| raw.classify(&r.thresholds));
                     if spec.keep_raw {
                         // The raw accumulators too (tests): each instance still decoded once.
                         let first = out.raw.len();
-                        out.raw.extend(states.iter().zip(ring.chunks(kk)).map(|(st, ring)| decode(st, ring, r)));
+                        out.raw.extend(decode_batch(states, ring, kk, r));
                         out.summaries.extend(out.raw[first..].iter().map(|raw| raw.clone().classify(th)));
                     } else if parallel {
-                        out.summaries.par_extend(states.par_iter().zip(ring.par_chunks(kk)).map(summary));
+                        let blocks: Vec<_> = state_blocks.zip(ring_blocks).collect();
+                        out.summaries.par_extend(blocks.into_par_iter().flat_map_iter(summaries));
                     } else {
-                        out.summaries.extend(states.iter().zip(ring.chunks(kk)).map(summary));
+                        out.summaries.extend(state_blocks.zip(ring_blocks).flat_map(summaries));
                     }
                     out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
                     out.final_states.extend(states.iter().map(final_state));
                 } else {
-                    let full = |((st, ring), &j): ((&GpuInstance, &[[f32; 2]]), &usize)| {
-                        let raw = decode(st, ring, r);
-                        (j, spec.keep_raw.then(|| raw.clone()), raw.classify(th), st.extra[1], final_state(st))
-                    };
+                    let placed = |((states, ring), idx)| place(states, ring, idx, kk, r, spec.keep_raw);
+                    let blocks = state_blocks.zip(ring_blocks).zip(chunk.chunks(DECODE_BLOCK));
                     if parallel {
-                        results.par_extend(states.par_iter().zip(ring.par_chunks(kk)).zip(chunk.par_iter()).map(full));
+                        let blocks: Vec<_> = blocks.collect();
+                        results.par_extend(blocks.into_par_iter().flat_map_iter(placed));
                     } else {
-                        results.extend(states.iter().zip(ring.chunks(kk)).zip(chunk.iter()).map(full));
+                        results.extend(blocks.flat_map(placed));
                     }
                 }
                 Ok(mapped_at)
@@ -672,6 +676,10 @@ impl EnsembleEngine {
 /// accumulators if kept, summary, GPU class code, final state).
 type Placed = (usize, Option<RawSummary>, TrajectorySummary, u32, [f32; 6]);
 
+/// A batch decodes this many instances at a time, their Poincare points in one block: the
+/// unit of work on the thread pool.
+const DECODE_BLOCK: usize = 4096;
+
 /// Below this many instances a batch is written and decoded on the calling thread (waking
 /// the thread pool would cost more, and its spinning workers would compete with a software
 /// rasteriser's threads).
@@ -701,24 +709,66 @@ fn final_state(st: &GpuInstance) -> [f32; 6] {
     [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]
 }
 
-/// The raw reduction of one GPU instance, in the reducer's terms.
+/// The raw reduction of one GPU instance, in the reducer's terms, its Poincare points in a
+/// block of their own (a batch decodes into a shared one: `decode_batch`).
 pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSummary {
+    let mut points = Vec::new();
+    push_points(st, ring, r, &mut points);
+    raw_summary(st, r, points.into())
+}
+
+/// The raw reductions of consecutive instances (`ring` holds `ring_slots` slots for each),
+/// with all their Poincare points in one block.
+pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_slots: usize, r: &'a ReducerOptions) -> impl Iterator<Item = RawSummary> + 'a {
+    let total: usize = states.iter().map(|st| kept_points(st, r)).sum();
+    let mut points = Vec::with_capacity(total);
+    let mut ends = Vec::with_capacity(states.len());
+    for (st, ring) in states.iter().zip(ring.chunks(ring_slots)) {
+        push_points(st, ring, r, &mut points);
+        ends.push(points.len());
+    }
+    let block = Arc::new(points);
+    let starts = std::iter::once(0).chain(ends.clone());
+    states.iter().zip(starts.zip(ends)).map(move |(st, (from, to))| raw_summary(st, r, PoincarePoints::shared(&block, from..to)))
+}
+
+/// `decode_batch`, each result classified and placed at its index in `idx`.
+fn place<'a>(
+    states: &'a [GpuInstance],
+    ring: &'a [[f32; 2]],
+    idx: &'a [usize],
+    ring_slots: usize,
+    r: &'a ReducerOptions,
+    keep_raw: bool,
+) -> impl Iterator<Item = Placed> + 'a {
+    decode_batch(states, ring, ring_slots, r)
+        .zip(states.iter().zip(idx))
+        .map(move |(raw, (st, &j))| (j, keep_raw.then(|| raw.clone()), raw.classify(&r.thresholds), st.extra[1], final_state(st)))
+}
+
+/// How many of its Poincare points an instance's ring holds.
+fn kept_points(st: &GpuInstance, r: &ReducerOptions) -> usize {
+    (u64::from(st.counters[2])).min(r.poincare_capacity as u64) as usize
+}
+
+/// Appends the Poincare points an instance's ring holds to `out`, oldest first.
+fn push_points(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut Vec<PoincarePoint>) {
+    let total = u64::from(st.counters[2]);
+    let cap = r.poincare_capacity;
+    // A ring that wrapped starts at the slot the next point would take.
+    let start = if total > cap as u64 && cap > 0 { (total % cap as u64) as usize } else { 0 };
+    out.extend((0..kept_points(st, r)).map(|m| {
+        let slot = if start + m >= cap { start + m - cap } else { start + m };
+        let [t, b] = ring[slot];
+        PoincarePoint { t_s: f64::from(t.abs()), beta_rad: f64::from(b), maximum: t > 0.0 }
+    }));
+}
+
+fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -> RawSummary {
     let diverged_step = u64::from(st.counters[1]);
     let last_step = if diverged_step > 0 { diverged_step - 1 } else { r.total_steps() };
     let count = last_step.saturating_sub(r.transient_steps);
     let rms = |i: usize| if count > 0 { ((f64::from(st.sumsq[i]) + f64::from(st.sumsq_block[i])) / count as f64).sqrt() } else { f64::NAN };
-    let total = u64::from(st.counters[2]);
-    let cap = r.poincare_capacity as u64;
-    let kept = total.min(cap);
-    // Oldest first: a ring that wrapped starts at the slot the next point would take.
-    let start = if total > cap && cap > 0 { (total % cap) as usize } else { 0 };
-    let poincare = (0..kept as usize)
-        .map(|m| {
-            let slot = if start + m >= cap as usize { start + m - cap as usize } else { start + m };
-            let [t, b] = ring[slot];
-            PoincarePoint { t_s: f64::from(t.abs()), beta_rad: f64::from(b), maximum: t > 0.0 }
-        })
-        .collect();
     RawSummary {
         diverged_at_s: (diverged_step > 0).then_some(diverged_step as f64 * r.dt_s),
         q_min_rad: [0, 1, 2].map(|i| f64::from(st.q_min[i])),
@@ -727,7 +777,7 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
         early: (f64::from(st.windows[0]), f64::from(st.windows[1])),
         late: (f64::from(st.windows[2]), f64::from(st.windows[3])),
         poincare,
-        poincare_count: total,
+        poincare_count: u64::from(st.counters[2]),
         crossings: (u64::from(st.counters[3]), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
     }
 }
@@ -924,6 +974,27 @@ mod tests {
             assert_eq!(one.gpu_class, other.gpu_class);
             assert_eq!(one.density, other.density);
         }
+    }
+
+    #[test]
+    fn a_batch_decodes_into_one_block_exactly_as_instance_by_instance() {
+        // No GPU: made-up states whose rings hold none, some, all and more (wrapped) points.
+        let r = ReducerOptions::from_durations(1e-4, 0.01, 0.02, 4);
+        let states: Vec<GpuInstance> = (0..7u32)
+            .map(|i| {
+                let mut st = GpuInstance::new([0.0; 6], 0, 0, None);
+                st.counters[2] = [0, 1, 3, 4, 5, 9, 2][i as usize];
+                st.windows = [-1e-3, 2e-3, -1e-4, 3e-4];
+                st
+            })
+            .collect();
+        let ring: Vec<[f32; 2]> = (0..7 * 4).map(|k| [if k % 2 == 0 { 0.1 + k as f32 } else { -0.1 - k as f32 }, 1e-3 * k as f32]).collect();
+        let one_by_one: Vec<RawSummary> = states.iter().zip(ring.chunks(4)).map(|(st, ring)| decode(st, ring, &r)).collect();
+        let batch: Vec<RawSummary> = decode_batch(&states, &ring, 4, &r).collect();
+        assert_eq!(batch, one_by_one);
+        assert_eq!(batch.iter().map(|s| s.poincare.len()).collect::<Vec<_>>(), [0, 1, 3, 4, 4, 4, 2]);
+        // The wrapped ring of 5 starts at its oldest slot (5 % 4 = 1).
+        assert_eq!(batch[4].poincare[0].t_s, f64::from(ring[4 * 4 + 1][0].abs()));
     }
 
     #[test]
