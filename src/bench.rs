@@ -68,7 +68,9 @@ impl Default for BenchOptions {
 #[derive(Debug, Clone, Serialize)]
 pub struct GpuRow {
     pub instances: usize,
+    /// The fastest kernel run's kernel time (timestamp queries where the adapter has them).
     pub kernel_s: f64,
+    /// The fastest end-to-end run (without timestamp queries, as a sweep runs).
     pub end_to_end_s: f64,
     pub gpu_instance_steps_per_s: f64,
     pub end_to_end_instance_steps_per_s: f64,
@@ -76,21 +78,31 @@ pub struct GpuRow {
     /// more for a short case. A pair is one run timing the kernel (timestamp queries) and
     /// one end to end as a sweep runs (without them), one right after the other.
     pub runs: u32,
-    /// The median over the pairs of the end-to-end time over the kernel time (a pair's two
-    /// runs share the machine's load of that moment; the fastest kernel and the fastest
-    /// end-to-end run need not be in the same pair).
+    /// The median over the pairs of the kernel run's own wall time over its own kernel time:
+    /// one run, so no drift of the machine between two runs (a shared machine's runs differ
+    /// by 10-20 % from minute to minute), but the timestamp queries' own cost in it; so an
+    /// upper bound for a sweep, which runs without them.
     pub end_to_end_over_kernel: f64,
+    /// The median over the pairs of the end-to-end run's wall time (without timestamp
+    /// queries, as a sweep runs) over the kernel run's kernel time: free of the instrument,
+    /// but two runs, so the machine's drift between them shows in it where runs are long.
+    pub end_to_end_over_kernel_paired: f64,
     pub kernel_flop_per_s: f64,
-    /// Where an end-to-end run's host time beyond the kernel went, medians over the pairs
-    /// (see `EnsembleTiming`): before the first submission...
+    /// Where the kernel run's host time beyond its kernel went, medians over the pairs (one
+    /// run, so the phases add up exactly; see `EnsembleTiming`): before the first
+    /// submission...
     pub host_setup_s: f64,
-    /// ...between the first submission and the mapped results, less the pair's kernel time
-    /// (submitting, the driver's latency, mapping)...
+    /// ...between the first submission and the mapped results, less the kernel's own time
+    /// (submitting, the driver's latency, the timestamp queries, mapping)...
     pub host_wait_beyond_kernel_s: f64,
     /// ...decoding and classifying...
     pub host_decode_s: f64,
-    /// ...and the rest (the error scope, releasing the batch).
+    /// ...and the rest (the timestamps' read-back, the error scope, releasing the batch).
     pub host_finish_s: f64,
+    /// The end-to-end run's wait from its first submission to its mapped results, less the
+    /// pair's kernel time: the wait without the timestamp queries (two runs, so the
+    /// machine's drift between them shows in it where runs are long).
+    pub host_wait_beyond_kernel_untimed_s: f64,
 }
 
 /// One case (aero order and hinge).
@@ -451,13 +463,17 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         // (the instrument holds the results back; see `EnsembleSpec::kernel_timestamps`).
         // Which of the two goes first alternates, so neither always follows the other.
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
-        let mut ratios = Vec::new();
-        let mut phases: [Vec<f64>; 4] = Default::default();
+        let (mut paired, mut same_run) = (Vec::new(), Vec::new());
+        let mut phases: [Vec<f64>; 5] = Default::default();
         let mut runs = opts.repeats.max(1);
         let mut k = 0;
         while k < runs {
             k += 1;
-            let time_kernel = || engine.run(ctx, &timed, |_, _| {}).map(|o| o.timing.kernel_s);
+            let time_kernel = || -> Result<(f64, EnsembleTiming)> {
+                let t = Instant::now();
+                let out = engine.run(ctx, &timed, |_, _| {})?;
+                Ok((t.elapsed().as_secs_f64(), out.timing))
+            };
             let end_to_end = || -> Result<(f64, EnsembleTiming)> {
                 let t = Instant::now();
                 let out = engine.run(ctx, &untimed, |_, _| {})?;
@@ -465,19 +481,21 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
                 std::hint::black_box(&out.summaries);
                 Ok((wall, out.timing))
             };
-            let (kernel, (wall, tm)) = if k % 2 == 1 {
+            let ((timed_wall, tk), (wall, tm)) = if k % 2 == 1 {
                 let kernel = time_kernel()?;
                 (kernel, end_to_end()?)
             } else {
                 let e2e = end_to_end()?;
                 (time_kernel()?, e2e)
             };
+            let kernel = tk.kernel_s;
             end_to_end_s = end_to_end_s.min(wall);
             kernel_s = kernel_s.min(kernel);
-            ratios.push(wall / kernel);
+            paired.push(wall / kernel);
+            same_run.push(timed_wall / kernel);
             // What `run` could not time itself (releasing its buffers on return) counts as
             // finishing.
-            let beyond = [tm.host_setup_s, tm.host_queue_s - kernel, tm.host_decode_s, tm.host_finish_s + (wall - tm.wall_s)];
+            let beyond = [tk.host_setup_s, tk.host_queue_s - kernel, tk.host_decode_s, tk.host_finish_s + (timed_wall - tk.wall_s), tm.host_queue_s - kernel];
             for (p, v) in phases.iter_mut().zip(beyond) {
                 p.push(v);
             }
@@ -492,21 +510,25 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             end_to_end_s,
             gpu_instance_steps_per_s: work / kernel_s,
             end_to_end_instance_steps_per_s: work / end_to_end_s,
-            end_to_end_over_kernel: median(&ratios),
+            end_to_end_over_kernel: median(&same_run),
+            end_to_end_over_kernel_paired: median(&paired),
             runs,
             kernel_flop_per_s: work / kernel_s * flop,
             host_setup_s: median(&phases[0]),
             host_wait_beyond_kernel_s: median(&phases[1]),
             host_decode_s: median(&phases[2]),
             host_finish_s: median(&phases[3]),
+            host_wait_beyond_kernel_untimed_s: median(&phases[4]),
         };
         log(&format!(
-            "  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel; host beyond it: setup {:.3} ms, wait {:.3} ms, decode {:.3} ms, rest {:.3} ms)",
+            "  order {order}, {n} instances: kernel {:.3e} instance-steps/s, end to end {:.3e} ({:.3}x kernel in the kernel run itself, {:.3}x without timestamps in the paired run; host beyond the kernel: setup {:.3} ms, wait {:.3} ms ({:.3} ms without timestamps), decode {:.3} ms, rest {:.3} ms)",
             row.gpu_instance_steps_per_s,
             row.end_to_end_instance_steps_per_s,
             row.end_to_end_over_kernel,
+            row.end_to_end_over_kernel_paired,
             1e3 * row.host_setup_s,
             1e3 * row.host_wait_beyond_kernel_s,
+            1e3 * row.host_wait_beyond_kernel_untimed_s,
             1e3 * row.host_decode_s,
             1e3 * row.host_finish_s
         ));
@@ -665,33 +687,35 @@ impl BenchReport {
             if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },
             if self.direct_mapping { "mapped directly (unified memory)" } else { "through staging copies" }
         );
-        s += "| case | instances | pairs of runs | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|---|\n";
+        s += "| case | instances | pairs of runs | GPU kernel (inst-steps/s) | GPU end to end | end-to-end / kernel (one run) | same, without timestamps (paired runs) | kernel FLOP/s | fraction of FMA peak |\n|---|---|---|---|---|---|---|---|---|\n";
         for c in &self.cases {
             for r in &c.gpu {
                 s += &format!(
-                    "| {} | {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3e} | {:.3} |\n",
+                    "| {} | {} | {} | {:.3e} | {:.3e} | {:.3} | {:.3} | {:.3e} | {:.3} |\n",
                     c.case,
                     r.instances,
                     r.runs,
                     r.gpu_instance_steps_per_s,
                     r.end_to_end_instance_steps_per_s,
                     r.end_to_end_over_kernel,
+                    r.end_to_end_over_kernel_paired,
                     r.kernel_flop_per_s,
                     r.kernel_flop_per_s / self.fma_probe_flop_per_s
                 );
             }
         }
-        s += "\nHost time per end-to-end run beyond the kernel (medians over the pairs, ms): before the first submission, between it and the mapped results less the pair's kernel time, decoding and classifying, the rest.\n\n| case | instances | setup | wait beyond the kernel | decode | rest |\n|---|---|---|---|---|---|\n";
+        s += "\nHost time of the kernel run beyond its kernel (medians over the pairs, ms): before the first submission, between it and the mapped results less the kernel (with the timestamp queries), decoding and classifying, the rest; and the end-to-end run's wait less the pair's kernel (without them).\n\n| case | instances | setup | wait beyond the kernel | decode | rest | wait, without timestamps |\n|---|---|---|---|---|---|---|\n";
         for c in &self.cases {
             for r in &c.gpu {
                 s += &format!(
-                    "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+                    "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
                     c.case,
                     r.instances,
                     1e3 * r.host_setup_s,
                     1e3 * r.host_wait_beyond_kernel_s,
                     1e3 * r.host_decode_s,
-                    1e3 * r.host_finish_s
+                    1e3 * r.host_finish_s,
+                    1e3 * r.host_wait_beyond_kernel_untimed_s
                 );
             }
         }

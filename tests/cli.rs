@@ -426,12 +426,15 @@ fn bench_writes_its_report_with_the_required_keys() {
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
     assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
     for row in j["cases"][0]["gpu"].as_array().unwrap() {
-        assert!(row["end_to_end_over_kernel"].as_f64().unwrap() > 0.0, "{row}");
+        assert!(row["end_to_end_over_kernel_paired"].as_f64().unwrap() > 0.0, "{row}");
+        // Within one run the kernel is part of the wall time.
+        assert!(row["end_to_end_over_kernel"].as_f64().unwrap() >= 1.0, "{row}");
         // Where the host time beyond the kernel went, each phase measured.
         for key in ["host_setup_s", "host_decode_s", "host_finish_s"] {
             assert!(row[key].as_f64().unwrap() > 0.0, "{key}: {row}");
         }
         assert!(row["host_wait_beyond_kernel_s"].as_f64().unwrap().is_finite(), "{row}");
+        assert!(row["host_wait_beyond_kernel_untimed_s"].as_f64().unwrap().is_finite(), "{row}");
     }
     let scan = j["workgroup_scan"].as_array().unwrap();
     assert!(scan.len() >= 2 && scan.iter().all(|r| r["gpu_instance_steps_per_s"].as_f64().unwrap() > 0.0), "{scan:?}");
