@@ -71,7 +71,7 @@ pub struct EnsembleSpec<'a> {
     /// Time the compute passes with GPU timestamp queries, where the adapter has them
     /// (`bench`'s kernel runs). They are an instrument, not part of the work, and not free:
     /// on lavapipe the end-of-pass timestamp and its resolve held a 1000 x 2000 batch's
-    /// results back by 0.2-0.3 ms (interleaved runs). Off, the kernel time is the host's,
+    /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is the host's,
     /// from the first submission to the mapped results.
     pub kernel_timestamps: bool,
 }
