@@ -161,7 +161,8 @@ impl Verification {
             self.reference_rtol, self.samples, self.boundary_samples
         );
         s += "  instance  speed_m_s  beta0_deg  engine     reference  amp_rel_err  poincare_rel_err\n";
-        for r in &self.rows {
+        let shown = self.shown_rows();
+        for r in shown.iter().map(|&i| &self.rows[i]) {
             let f = |v: Option<f64>| v.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into());
             s += &format!(
                 "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:>11}  {:>16}{}\n",
@@ -173,6 +174,13 @@ impl Verification {
                 f(r.amplitude_rel_err),
                 f(r.poincare_rel_err),
                 if r.boundary { "  (boundary)" } else { "" }
+            );
+        }
+        if shown.len() < self.rows.len() {
+            s += &format!(
+                "  ... {} more rows, each with agreeing classes and errors within tolerance and, against the tolerances, no larger than those shown (all {} rows: summary.json, verification.rows)\n",
+                self.rows.len() - shown.len(),
+                self.rows.len()
             );
         }
         s += &format!(
@@ -191,10 +199,107 @@ impl Verification {
     }
 }
 
+impl Verification {
+    /// The rows `table` prints, in instance order: all of them up to `TABLE_ROWS`; beyond
+    /// that every row that disagrees or exceeds a tolerance, then those with the largest
+    /// errors (relative to their tolerances) up to `TABLE_ROWS`.
+    fn shown_rows(&self) -> Vec<usize> {
+        if self.rows.len() <= TABLE_ROWS {
+            return (0..self.rows.len()).collect();
+        }
+        let t = &self.tolerances;
+        // NaN counts as over (`!(e <= tol)`), as in the verdict.
+        let score = |r: &VerifyRow| {
+            [(r.amplitude_rel_err, t.amplitude_rtol), (r.poincare_rel_err, t.poincare_rtol)]
+                .iter()
+                .filter_map(|(e, tol)| e.map(|e| if e.is_nan() { f64::INFINITY } else { e / tol }))
+                .fold(0.0, f64::max)
+        };
+        let (mut shown, mut rest): (Vec<usize>, Vec<usize>) = (0..self.rows.len()).partition(|&i| {
+            let r = &self.rows[i];
+            r.engine_class != r.reference_class || score(r) > 1.0
+        });
+        rest.sort_by(|&a, &b| score(&self.rows[b]).total_cmp(&score(&self.rows[a])).then(a.cmp(&b)));
+        shown.extend(rest.into_iter().take(TABLE_ROWS.saturating_sub(shown.len())));
+        shown.sort_unstable();
+        shown
+    }
+}
+
+/// Rows the printed verification table shows at most, failures aside (the default sweep
+/// verifies about 200; every row is in `summary.json`).
+const TABLE_ROWS: usize = 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::sweep::InstanceMeta;
+
+    fn verification(rows: Vec<VerifyRow>) -> Verification {
+        Verification {
+            samples: rows.len(),
+            boundary_samples: 0,
+            boundary_candidates: 0,
+            class_agreement: rows.iter().filter(|r| r.engine_class == r.reference_class).count(),
+            class_mismatches_off_boundary: 0,
+            max_amplitude_rel_err: None,
+            max_poincare_rel_err: None,
+            tolerances: VerifyTolerances::default(),
+            reference_rtol: 1e-9,
+            passed: false,
+            rows,
+        }
+    }
+
+    fn row(instance: usize, amplitude_rel_err: f64) -> VerifyRow {
+        VerifyRow {
+            instance,
+            speed_m_s: 1900.0,
+            beta0_rad: 0.01,
+            parameter: None,
+            boundary: false,
+            engine_class: Class::Lco,
+            reference_class: Class::Lco,
+            engine_beta_max_rad: 0.1,
+            reference_beta_max_rad: 0.1,
+            amplitude_rel_err: Some(amplitude_rel_err),
+            poincare_rel_err: Some(1e-6),
+            reference_steps: 1,
+            reference_events: 0,
+        }
+    }
+
+    #[test]
+    fn a_long_table_prints_every_failure_and_the_largest_errors_and_says_what_it_left_out() {
+        let mut rows: Vec<VerifyRow> = (0..50).map(|i| row(i * 3, 1e-6 * (1 + i % 7) as f64)).collect();
+        rows[7].reference_class = Class::Decay;
+        rows[30].amplitude_rel_err = Some(0.5);
+        rows[41].poincare_rel_err = Some(f64::NAN);
+        rows[12].amplitude_rel_err = Some(5e-3);
+        let v = verification(rows);
+        let shown = v.shown_rows();
+        assert_eq!(shown.len(), TABLE_ROWS);
+        for i in [7, 12, 30, 41] {
+            assert!(shown.contains(&i), "row {i} in {shown:?}");
+        }
+        assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
+        // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
+        let smallest_shown =
+            shown.iter().filter(|&&i| ![7, 12, 30, 41].contains(&i)).map(|&i| v.rows[i].amplitude_rel_err.unwrap()).fold(f64::INFINITY, f64::min);
+        let largest_hidden = (0..50).filter(|i| !shown.contains(i)).map(|i| v.rows[i].amplitude_rel_err.unwrap()).fold(0.0, f64::max);
+        assert!(largest_hidden <= smallest_shown, "{largest_hidden} > {smallest_shown}");
+        let table = v.table();
+        assert_eq!(table.lines().count(), 2 + TABLE_ROWS + 2, "{table}");
+        assert!(table.contains("... 30 more rows") && table.contains("all 50 rows: summary.json"), "{table}");
+        // Failures beyond the limit are all printed.
+        let mut bad: Vec<VerifyRow> = (0..30).map(|i| row(i, 1.0)).collect();
+        bad.extend((30..60).map(|i| row(i, 1e-6)));
+        assert_eq!(verification(bad).shown_rows(), (0..30).collect::<Vec<_>>());
+        // A short table is printed whole.
+        let short = verification((0..TABLE_ROWS).map(|i| row(i, 1e-6)).collect());
+        assert_eq!(short.shown_rows().len(), TABLE_ROWS);
+        assert!(!short.table().contains("more rows"));
+    }
 
     /// Instances on an n_speeds x n_beta grid (one parameter value), speed-major.
     fn grid(n_speeds: usize, n_beta: usize) -> Vec<InstanceMeta> {
