@@ -288,8 +288,10 @@ impl<'d, T: Float> Reducer<'d, T> {
     pub fn finish_raw(self) -> RawSummary {
         let f = |v: T| v.to_f64().unwrap();
         let sumsq: [T; 3] = std::array::from_fn(|i| self.sumsq[i] + self.sumsq_block[i]);
-        let mut poincare = self.ring.clone();
-        if self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0 {
+        let wrapped = self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0;
+        // The ring itself becomes the summary's block (no copy).
+        let mut poincare = self.ring;
+        if wrapped {
             poincare.rotate_left(self.ring_next);
         }
         RawSummary {
