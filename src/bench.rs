@@ -469,24 +469,19 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
         let mut k = 0;
         while k < runs {
             k += 1;
-            let time_kernel = || -> Result<(f64, EnsembleTiming)> {
+            let run = |spec: &EnsembleSpec<'_>| -> Result<(f64, EnsembleTiming)> {
                 let t = Instant::now();
-                let out = engine.run(ctx, &timed, |_, _| {})?;
-                Ok((t.elapsed().as_secs_f64(), out.timing))
-            };
-            let end_to_end = || -> Result<(f64, EnsembleTiming)> {
-                let t = Instant::now();
-                let out = engine.run(ctx, &untimed, |_, _| {})?;
+                let out = engine.run(ctx, spec, |_, _| {})?;
                 let wall = t.elapsed().as_secs_f64();
                 std::hint::black_box(&out.summaries);
                 Ok((wall, out.timing))
             };
             let ((timed_wall, tk), (wall, tm)) = if k % 2 == 1 {
-                let kernel = time_kernel()?;
-                (kernel, end_to_end()?)
+                let kernel = run(&timed)?;
+                (kernel, run(&untimed)?)
             } else {
-                let e2e = end_to_end()?;
-                (time_kernel()?, e2e)
+                let e2e = run(&untimed)?;
+                (run(&timed)?, e2e)
             };
             let kernel = tk.kernel_s;
             end_to_end_s = end_to_end_s.min(wall);

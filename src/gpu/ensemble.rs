@@ -722,14 +722,14 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
 pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_slots: usize, r: &'a ReducerOptions) -> impl Iterator<Item = RawSummary> + 'a {
     let total: usize = states.iter().map(|st| kept_points(st, r)).sum();
     let mut points = Vec::with_capacity(total);
-    let mut ends = Vec::with_capacity(states.len());
+    let mut ranges = Vec::with_capacity(states.len());
     for (st, ring) in states.iter().zip(ring.chunks(ring_slots)) {
+        let from = points.len();
         push_points(st, ring, r, &mut points);
-        ends.push(points.len());
+        ranges.push(from..points.len());
     }
     let block = Arc::new(points);
-    let starts = std::iter::once(0).chain(ends.clone());
-    states.iter().zip(starts.zip(ends)).map(move |(st, (from, to))| raw_summary(st, r, PoincarePoints::shared(&block, from..to)))
+    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::shared(&block, range)))
 }
 
 /// `decode_batch`, each result classified and placed at its index in `idx`.

@@ -197,9 +197,7 @@ impl Verification {
         );
         s
     }
-}
 
-impl Verification {
     /// The rows `table` prints, in instance order: all of them up to `TABLE_ROWS`; beyond
     /// that every row that disagrees or exceeds a tolerance, then those with the largest
     /// errors (relative to their tolerances) up to `TABLE_ROWS`.
