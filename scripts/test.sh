@@ -25,6 +25,19 @@ fi
 # prints a false "error: XDG_RUNTIME_DIR is invalid" line per adapter enumeration).
 export NODEVICE_SELECT="${NODEVICE_SELECT:-1}"
 
+# A full disk shows up as the linker dying of a bus error, far from the cause: say it first.
+target_dir="${CARGO_TARGET_DIR:-target}"
+probe_dir="$target_dir"; [ -d "$probe_dir" ] || probe_dir=.
+free_mib=$(df -Pm "$probe_dir" 2>/dev/null | awk 'NR == 2 { print $4 }')
+if [ -n "$free_mib" ]; then
+    if [ ! -d "$target_dir" ] && [ "$free_mib" -lt 1536 ]; then
+        echo "error: only ${free_mib} MiB free for $target_dir; a fresh build needs about 1.3 GiB" >&2
+        exit 1
+    elif [ "$free_mib" -lt 512 ]; then
+        echo "warning: only ${free_mib} MiB free for $target_dir; the build may run out of disk" >&2
+    fi
+fi
+
 # Formatting first: it takes a second, and a failure names the file.
 if cargo fmt --version >/dev/null 2>&1; then
     cargo fmt --check
