@@ -11,7 +11,7 @@
 mod points;
 pub mod spectrum;
 
-pub use points::PoincarePoints;
+pub use points::{from_ring_slot, PoincarePoints, RingBlock};
 
 use num_traits::Float;
 use serde::Serialize;
@@ -357,19 +357,25 @@ pub fn distinct_count(values: &mut [f64], tol: f64) -> usize {
 /// each GPU run; a heap buffer each would cost more than the classification).
 const DISTINCT_ON_STACK: usize = 64;
 
-/// `distinct_count` of the maxima (or minima) among `points`.
-fn distinct_among(points: &[PoincarePoint], maxima: bool, tol: f64) -> usize {
-    let values = points.iter().filter(|p| p.maximum == maxima).map(|p| p.beta_rad);
+/// `distinct_count` of the maxima plus that of the minima among `points`, in one pass.
+fn distinct_turning_points(points: &PoincarePoints, tol: f64) -> usize {
     if points.len() <= DISTINCT_ON_STACK {
-        let mut buf = [0.0; DISTINCT_ON_STACK];
-        let mut n = 0;
-        for v in values {
-            buf[n] = v;
-            n += 1;
+        let (mut maxima, mut minima) = ([0.0; DISTINCT_ON_STACK], [0.0; DISTINCT_ON_STACK]);
+        let (mut n_max, mut n_min) = (0, 0);
+        for p in points {
+            if p.maximum {
+                maxima[n_max] = p.beta_rad;
+                n_max += 1;
+            } else {
+                minima[n_min] = p.beta_rad;
+                n_min += 1;
+            }
         }
-        distinct_count(&mut buf[..n], tol)
+        distinct_count(&mut maxima[..n_max], tol) + distinct_count(&mut minima[..n_min], tol)
     } else {
-        distinct_count(&mut values.collect::<Vec<_>>(), tol)
+        let (maxima, minima): (Vec<_>, Vec<_>) = points.iter().partition(|p| p.maximum);
+        let values = |v: Vec<PoincarePoint>| v.into_iter().map(|p| p.beta_rad).collect::<Vec<_>>();
+        distinct_count(&mut values(maxima), tol) + distinct_count(&mut values(minima), tol)
     }
 }
 
@@ -390,7 +396,7 @@ impl RawSummary {
             Class::Lco
         };
         let tol = th.periodicity_tolerance * amp_late.max(th.amplitude_floor_rad);
-        let poincare_distinct = distinct_among(&self.poincare, true, tol) + distinct_among(&self.poincare, false, tol);
+        let poincare_distinct = distinct_turning_points(&self.poincare, tol);
         let (count, first, last) = self.crossings;
         let fundamental_hz = (count >= 2 && last > first).then(|| (count - 1) as f64 / (last - first));
         TrajectorySummary {
@@ -451,7 +457,7 @@ mod tests {
         assert_eq!(s.poincare.len(), 16);
         assert_eq!(s.poincare_distinct, 2);
         assert!((s.q_rms_rad[2] - (0.045f64 + 0.0025).sqrt()).abs() < 2e-3);
-        assert!(s.poincare.windows(2).all(|w| w[1].t_s > w[0].t_s), "ring is oldest first");
+        assert!(s.poincare.to_vec().windows(2).all(|w| w[1].t_s > w[0].t_s), "ring is oldest first");
     }
 
     #[test]
@@ -482,12 +488,17 @@ mod tests {
         };
         for len in [10, DISTINCT_ON_STACK, DISTINCT_ON_STACK + 1, 3 * DISTINCT_ON_STACK] {
             let points: Vec<_> = (0..len).map(point).collect();
-            for maxima in [true, false] {
-                let mut naive: Vec<f64> = points.iter().filter(|p| p.maximum == maxima).map(|p| p.beta_rad).collect();
-                assert_eq!(distinct_among(&points, maxima, 1e-6), distinct_count(&mut naive, 1e-6), "len {len}");
-            }
-            assert_eq!(distinct_among(&points, true, 1e-6), 3, "len {len}");
-            assert_eq!(distinct_among(&points, false, 1e-6), 2, "len {len}");
+            let naive = |maxima: bool| {
+                let mut v: Vec<f64> = points.iter().filter(|p| p.maximum == maxima).map(|p| p.beta_rad).collect();
+                distinct_count(&mut v, 1e-6)
+            };
+            assert_eq!((naive(true), naive(false)), (3, 2), "len {len}");
+            assert_eq!(distinct_turning_points(&points.clone().into(), 1e-6), 5, "len {len}");
+            // The same points as a GPU ring stores them (t signed by the kind, f32).
+            let slots = points.iter().map(|p| [if p.maximum { p.t_s as f32 } else { -(p.t_s as f32) }, p.beta_rad as f32]).collect::<Vec<_>>();
+            let ring = PoincarePoints::of_ring_block(&RingBlock::new(slots), 1..len);
+            let shifted = PoincarePoints::from(ring.to_vec());
+            assert_eq!(distinct_turning_points(&ring, 1e-6), distinct_turning_points(&shifted, 1e-6), "len {len}");
         }
     }
 

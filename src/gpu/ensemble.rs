@@ -17,7 +17,6 @@
 //! Poincare points of each block of instances in one allocation (`PoincarePoints`).
 
 use std::collections::HashMap;
-use std::sync::Arc;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -28,7 +27,7 @@ use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
-use crate::analysis::{PoincarePoint, PoincarePoints, RawSummary, ReducerOptions, TrajectorySummary};
+use crate::analysis::{PoincarePoints, RawSummary, ReducerOptions, RingBlock, TrajectorySummary};
 use crate::error::{Error, Result};
 use crate::model::rhs::RhsCoefficients;
 
@@ -712,24 +711,25 @@ fn final_state(st: &GpuInstance) -> [f32; 6] {
 /// The raw reduction of one GPU instance, in the reducer's terms, its Poincare points in a
 /// block of their own (a batch decodes into a shared one: `decode_batch`).
 pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSummary {
-    let mut points = Vec::new();
-    push_points(st, ring, r, &mut points);
-    raw_summary(st, r, points.into())
+    let mut slots = Vec::new();
+    push_slots(st, ring, r, &mut slots);
+    let range = 0..slots.len();
+    raw_summary(st, r, PoincarePoints::of_ring_block(&RingBlock::new(slots), range))
 }
 
 /// The raw reductions of consecutive instances (`ring` holds `ring_slots` slots for each),
-/// with all their Poincare points in one block.
+/// with all their Poincare points in one block, kept as the ring stores them.
 pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_slots: usize, r: &'a ReducerOptions) -> impl Iterator<Item = RawSummary> + 'a {
     let total: usize = states.iter().map(|st| kept_points(st, r)).sum();
-    let mut points = Vec::with_capacity(total);
+    let mut slots = Vec::with_capacity(total);
     let mut ranges = Vec::with_capacity(states.len());
     for (st, ring) in states.iter().zip(ring.chunks(ring_slots)) {
-        let from = points.len();
-        push_points(st, ring, r, &mut points);
-        ranges.push(from..points.len());
+        let from = slots.len();
+        push_slots(st, ring, r, &mut slots);
+        ranges.push(from..slots.len());
     }
-    let block = Arc::new(points);
-    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::shared(&block, range)))
+    let block = RingBlock::new(slots);
+    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::of_ring_block(&block, range)))
 }
 
 /// `decode_batch`, each result classified and placed at its index in `idx`.
@@ -751,17 +751,19 @@ fn kept_points(st: &GpuInstance, r: &ReducerOptions) -> usize {
     (u64::from(st.counters[2])).min(r.poincare_capacity as u64) as usize
 }
 
-/// Appends the Poincare points an instance's ring holds to `out`, oldest first.
-fn push_points(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut Vec<PoincarePoint>) {
+/// Appends the ring slots holding an instance's Poincare points to `out`, oldest first.
+fn push_slots(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut Vec<[f32; 2]>) {
     let total = u64::from(st.counters[2]);
     let cap = r.poincare_capacity;
     // A ring that wrapped starts at the slot the next point would take.
     let start = if total > cap as u64 && cap > 0 { (total % cap as u64) as usize } else { 0 };
-    out.extend((0..kept_points(st, r)).map(|m| {
-        let slot = if start + m >= cap { start + m - cap } else { start + m };
-        let [t, b] = ring[slot];
-        PoincarePoint { t_s: f64::from(t.abs()), beta_rad: f64::from(b), maximum: t > 0.0 }
-    }));
+    let kept = kept_points(st, r);
+    if start + kept <= cap {
+        out.extend_from_slice(&ring[start..start + kept]);
+    } else {
+        out.extend_from_slice(&ring[start..cap]);
+        out.extend_from_slice(&ring[..start + kept - cap]);
+    }
 }
 
 fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -> RawSummary {
@@ -926,7 +928,7 @@ mod tests {
             assert!(distance(&x, &out.final_states[i]) <= 1e-4 * distance(&x, &[0.0; 6]), "instance {i}: final state");
             assert!(mr.poincare_count <= 64, "instance {i}: the ring should hold every point");
             assert_same_ring(i, gr, &mr);
-            close_pairs += mr.poincare.windows(2).filter(|w| w[1].t_s - w[0].t_s < 8.0 * dt).count();
+            close_pairs += mr.poincare.to_vec().windows(2).filter(|w| w[1].t_s - w[0].t_s < 8.0 * dt).count();
         }
         // Each pair under 8 steps apart shares a block with probability over 3/4.
         assert!(close_pairs >= 20, "only {close_pairs} turning points within 8 steps of the previous one");
@@ -994,7 +996,7 @@ mod tests {
         assert_eq!(batch, one_by_one);
         assert_eq!(batch.iter().map(|s| s.poincare.len()).collect::<Vec<_>>(), [0, 1, 3, 4, 4, 4, 2]);
         // The wrapped ring of 5 starts at its oldest slot (5 % 4 = 1).
-        assert_eq!(batch[4].poincare[0].t_s, f64::from(ring[4 * 4 + 1][0].abs()));
+        assert_eq!(batch[4].poincare.get(0).unwrap().t_s, f64::from(ring[4 * 4 + 1][0].abs()));
     }
 
     #[test]
