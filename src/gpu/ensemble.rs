@@ -17,6 +17,7 @@
 //! Poincare points of each block of instances in one allocation (`PoincarePoints`).
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -27,7 +28,7 @@ use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
-use crate::analysis::{PoincarePoints, RawSummary, ReducerOptions, RingBlock, TrajectorySummary};
+use crate::analysis::{ClassifyThresholds, PoincarePoints, RawSummary, ReducerOptions, RingBlock, TrajectorySummary};
 use crate::error::{Error, Result};
 use crate::model::rhs::RhsCoefficients;
 
@@ -569,6 +570,18 @@ impl EnsembleEngine {
                 // small batch finishes before the thread pool is up).
                 let parallel = states.len() >= PARALLEL_DECODE_MIN;
                 let (state_blocks, ring_blocks) = (states.chunks(DECODE_BLOCK), ring.chunks(DECODE_BLOCK * kk));
+                // On all cores the points are gathered block by block first, so that the
+                // summaries come from an indexed iterator, which rayon writes in place (one
+                // that is not, it collects in pieces and then copies into the output).
+                let gathered: Vec<(RingBlock, Vec<Range<usize>>)> = if parallel {
+                    states.par_chunks(DECODE_BLOCK).zip(ring.par_chunks(DECODE_BLOCK * kk)).map(|(s, g)| gather_points(s, g, kk, r)).collect()
+                } else {
+                    Vec::new()
+                };
+                let raw_at = |i: usize| {
+                    let (block, ranges) = &gathered[i / DECODE_BLOCK];
+                    raw_summary(&states[i], r, PoincarePoints::of_ring_block(block, ranges[i % DECODE_BLOCK].clone()))
+                };
                 if in_order {
                     // One group: the batches come in the instances' order, so decode straight
                     // into the output (each extra pass over a million summaries costs).
@@ -579,22 +592,19 @@ impl EnsembleEngine {
                         out.raw.extend(decode_batch(states, ring, kk, r));
                         out.summaries.extend(out.raw[first..].iter().map(|raw| raw.clone().classify(th)));
                     } else if parallel {
-                        let blocks: Vec<_> = state_blocks.zip(ring_blocks).collect();
-                        out.summaries.par_extend(blocks.into_par_iter().flat_map_iter(summaries));
+                        out.summaries.par_extend((0..states.len()).into_par_iter().map(|i| raw_at(i).classify(th)));
                     } else {
                         out.summaries.extend(state_blocks.zip(ring_blocks).flat_map(summaries));
                     }
                     out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
                     out.final_states.extend(states.iter().map(final_state));
+                } else if parallel {
+                    results.par_extend((0..states.len()).into_par_iter().map(|i| placed(raw_at(i), &states[i], chunk[i], th, spec.keep_raw)));
                 } else {
-                    let placed = |((states, ring), idx)| place(states, ring, idx, kk, r, spec.keep_raw);
                     let blocks = state_blocks.zip(ring_blocks).zip(chunk.chunks(DECODE_BLOCK));
-                    if parallel {
-                        let blocks: Vec<_> = blocks.collect();
-                        results.par_extend(blocks.into_par_iter().flat_map_iter(placed));
-                    } else {
-                        results.extend(blocks.flat_map(placed));
-                    }
+                    results.extend(blocks.flat_map(|((states, ring), idx)| {
+                        decode_batch(states, ring, kk, r).zip(states.iter().zip(idx)).map(|(raw, (st, &j))| placed(raw, st, j, th, spec.keep_raw))
+                    }));
                 }
                 Ok(mapped_at)
             })??;
@@ -720,6 +730,12 @@ pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSum
 /// The raw reductions of consecutive instances (`ring` holds `ring_slots` slots for each),
 /// with all their Poincare points in one block, kept as the ring stores them.
 pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_slots: usize, r: &'a ReducerOptions) -> impl Iterator<Item = RawSummary> + 'a {
+    let (block, ranges) = gather_points(states, ring, ring_slots, r);
+    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::of_ring_block(&block, range)))
+}
+
+/// The Poincare points of consecutive instances in one block, and each instance's range.
+fn gather_points(states: &[GpuInstance], ring: &[[f32; 2]], ring_slots: usize, r: &ReducerOptions) -> (RingBlock, Vec<Range<usize>>) {
     let total: usize = states.iter().map(|st| kept_points(st, r)).sum();
     let mut slots = Vec::with_capacity(total);
     let mut ranges = Vec::with_capacity(states.len());
@@ -728,22 +744,12 @@ pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_sl
         push_slots(st, ring, r, &mut slots);
         ranges.push(from..slots.len());
     }
-    let block = RingBlock::new(slots);
-    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::of_ring_block(&block, range)))
+    (RingBlock::new(slots), ranges)
 }
 
-/// `decode_batch`, each result classified and placed at its index in `idx`.
-fn place<'a>(
-    states: &'a [GpuInstance],
-    ring: &'a [[f32; 2]],
-    idx: &'a [usize],
-    ring_slots: usize,
-    r: &'a ReducerOptions,
-    keep_raw: bool,
-) -> impl Iterator<Item = Placed> + 'a {
-    decode_batch(states, ring, ring_slots, r)
-        .zip(states.iter().zip(idx))
-        .map(move |(raw, (st, &j))| (j, keep_raw.then(|| raw.clone()), raw.classify(&r.thresholds), st.extra[1], final_state(st)))
+/// A decoded instance classified, with where it goes (`j`) and its GPU class and state.
+fn placed(raw: RawSummary, st: &GpuInstance, j: usize, th: &ClassifyThresholds, keep_raw: bool) -> Placed {
+    (j, keep_raw.then(|| raw.clone()), raw.classify(th), st.extra[1], final_state(st))
 }
 
 /// How many of its Poincare points an instance's ring holds.
@@ -1020,8 +1026,17 @@ mod tests {
             }
             eng.set_direct_mapping(ctx, false).unwrap();
             let small = eng.run(ctx, &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            // Without the raw accumulators (as sweeps run) the decode takes its own paths.
+            let lean = eng.run(ctx, &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let lean_small = eng.run(ctx, &EnsembleSpec { keep_raw: false, max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
             let base = &runs[0];
             assert_eq!(base.summaries.len(), inst.len());
+            for other in [&lean, &lean_small] {
+                assert!(other.raw.is_empty());
+                assert_eq!(base.summaries, other.summaries);
+                assert_eq!(base.final_states, other.final_states);
+                assert_eq!(base.gpu_class, other.gpu_class);
+            }
             for other in runs.iter().skip(1).chain([&small]) {
                 assert_eq!(base.final_states, other.final_states);
                 assert_eq!(base.raw, other.raw);
