@@ -1028,7 +1028,8 @@ mod tests {
             let small = eng.run(ctx, &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
             // Without the raw accumulators (as sweeps run) the decode takes its own paths.
             let lean = eng.run(ctx, &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) }, |_, _| {}).unwrap();
-            let lean_small = eng.run(ctx, &EnsembleSpec { keep_raw: false, max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let lean_small =
+                eng.run(ctx, &EnsembleSpec { keep_raw: false, max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
             let base = &runs[0];
             assert_eq!(base.summaries.len(), inst.len());
             for other in [&lean, &lean_small] {
