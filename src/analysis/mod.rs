@@ -11,7 +11,7 @@
 mod points;
 pub mod spectrum;
 
-pub use points::{from_ring_slot, PoincarePoints, RingBlock};
+pub use points::{PoincarePoints, RingBlock};
 
 use num_traits::Float;
 use serde::Serialize;
@@ -494,11 +494,12 @@ mod tests {
             };
             assert_eq!((naive(true), naive(false)), (3, 2), "len {len}");
             assert_eq!(distinct_turning_points(&points.clone().into(), 1e-6), 5, "len {len}");
-            // The same points as a GPU ring stores them (t signed by the kind, f32).
+            // The same points as a GPU ring stores them (t signed by the kind, f32), less
+            // the first: at t = 0 a maximum cannot carry its sign.
             let slots = points.iter().map(|p| [if p.maximum { p.t_s as f32 } else { -(p.t_s as f32) }, p.beta_rad as f32]).collect::<Vec<_>>();
             let ring = PoincarePoints::of_ring_block(&RingBlock::new(slots), 1..len);
-            let shifted = PoincarePoints::from(ring.to_vec());
-            assert_eq!(distinct_turning_points(&ring, 1e-6), distinct_turning_points(&shifted, 1e-6), "len {len}");
+            assert_eq!(ring.iter().filter(|p| p.maximum).count(), (len - 1) / 2, "len {len}");
+            assert_eq!(distinct_turning_points(&ring, 1e-6), 5, "len {len}");
         }
     }
 
