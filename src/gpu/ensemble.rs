@@ -343,6 +343,35 @@ impl EnsembleEngine {
         if let Some(m) = spec.max_batch_instances {
             batch = batch.min(m.max(1));
         }
+        // One pass over the instances (a million of them take milliseconds a pass): each
+        // checked, its trace slot noted, and grouped by variant, in their original order
+        // within a group; results go back to their original positions.
+        let block_variants: Vec<[KernelVariant; 2]> =
+            spec.coefficients.iter().map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some()))).collect();
+        let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
+        let mut traced: Vec<(u32, [f64; 6])> = Vec::new();
+        for (i, inst) in spec.instances.iter().enumerate() {
+            let Some(variants) = block_variants.get(inst.coefficient_index as usize) else {
+                return Err(Error::invalid("sweep", format!("instance refers to coefficient block {} of {}", inst.coefficient_index, spec.coefficients.len())));
+            };
+            if let Some(slot) = inst.trace_slot {
+                traced.push((slot, inst.x0));
+            }
+            let v = variants[usize::from(inst.trace_slot.is_some())];
+            if let Some(g) = groups.last_mut().filter(|g| g.0 == v) {
+                g.1.push(i);
+                continue;
+            }
+            match groups.iter_mut().find(|g| g.0 == v) {
+                Some(g) => g.1.push(i),
+                None => {
+                    // Reserved, not touched: most runs have one group that takes them all.
+                    let mut idx = Vec::with_capacity(spec.instances.len());
+                    idx.push(i);
+                    groups.push((v, idx));
+                }
+            }
+        }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let coefficients: Vec<GpuCoefficients> = spec.coefficients.iter().map(GpuCoefficients::from_block).collect();
         let coef_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -360,7 +389,6 @@ impl EnsembleEngine {
         let density = spec.density.map(|d| (d.beta_lo_rad, d.beta_hi_rad, d.beta_bins));
         let trace_every = spec.trace_every.max(1);
         let trace_len = (total_steps / u64::from(trace_every) + 1) as u32;
-        let traced: Vec<(u32, [f64; 6])> = spec.instances.iter().filter_map(|i| i.trace_slot.map(|s| (s, i.x0))).collect();
         let n_traces = traced.iter().map(|t| t.0 + 1).max().unwrap_or(0);
         let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
         for (slot, x0) in &traced {
@@ -389,30 +417,6 @@ impl EnsembleEngine {
         };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
-        if let Some(bad) = spec.instances.iter().find(|i| i.coefficient_index as usize >= spec.coefficients.len()) {
-            return Err(Error::invalid("sweep", format!("instance refers to coefficient block {} of {}", bad.coefficient_index, spec.coefficients.len())));
-        }
-        // Instances grouped by variant, in their original order within a group; results go
-        // back to their original positions.
-        let block_variants: Vec<[KernelVariant; 2]> =
-            spec.coefficients.iter().map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some()))).collect();
-        let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
-        for (i, inst) in spec.instances.iter().enumerate() {
-            let v = block_variants[inst.coefficient_index as usize][usize::from(inst.trace_slot.is_some())];
-            if let Some(g) = groups.last_mut().filter(|g| g.0 == v) {
-                g.1.push(i);
-                continue;
-            }
-            match groups.iter_mut().find(|g| g.0 == v) {
-                Some(g) => g.1.push(i),
-                None => {
-                    // Reserved, not touched: most runs have one group that takes them all.
-                    let mut idx = Vec::with_capacity(spec.instances.len());
-                    idx.push(i);
-                    groups.push((v, idx));
-                }
-            }
-        }
         let in_order = groups.len() == 1;
         let mut results: Vec<Placed> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
         let th = &r.thresholds;
@@ -1211,5 +1215,22 @@ mod tests {
         assert!(d(&x1, &x_lin) > 1e-3 * scale, "the cubic term matters here");
         assert!(d(&out.final_states[1], &x1) <= 1e-5 * scale, "GPU third order {:?} vs mirror {:?}", out.final_states[1], x1);
         assert!(d(&out.final_states[0], &x_lin) <= 1e-5 * scale);
+    }
+
+    #[test]
+    fn an_instance_of_a_missing_coefficient_block_is_refused_by_name() {
+        let Some((ctx, eng)) = engine() else { return };
+        let c = blocks();
+        let r = ReducerOptions::from_durations(1e-4, 0.0, 0.001, 4);
+        let mut inst = instances(10, c.len());
+        inst[7].coefficient_index = c.len() as u32;
+        inst[8].coefficient_index = c.len() as u32 + 5;
+        let e = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).err().expect("refused").to_string();
+        assert!(e.contains(&format!("coefficient block {} of {}", c.len(), c.len())), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        // The engine is still usable.
+        inst[7].coefficient_index = 0;
+        inst[8].coefficient_index = 0;
+        assert_eq!(eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap().summaries.len(), 10);
     }
 }
