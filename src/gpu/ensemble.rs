@@ -1225,7 +1225,7 @@ mod tests {
         let mut inst = instances(10, c.len());
         inst[7].coefficient_index = c.len() as u32;
         inst[8].coefficient_index = c.len() as u32 + 5;
-        let e = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).err().expect("refused").to_string();
+        let e = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).expect_err("refused").to_string();
         assert!(e.contains(&format!("coefficient block {} of {}", c.len(), c.len())), "{e}");
         assert!(!e.contains('\n'), "{e}");
         // The engine is still usable.
