@@ -573,42 +573,30 @@ impl EnsembleEngine {
                 // points in one block; on all cores only where that pays for waking them (a
                 // small batch finishes before the thread pool is up).
                 let parallel = states.len() >= PARALLEL_DECODE_MIN;
-                let (state_blocks, ring_blocks) = (states.chunks(DECODE_BLOCK), ring.chunks(DECODE_BLOCK * kk));
-                // On all cores the points are gathered block by block first, so that the
-                // summaries come from an indexed iterator, which rayon writes in place (one
-                // that is not, it collects in pieces and then copies into the output).
-                let gathered: Vec<(RingBlock, Vec<Range<usize>>)> = if parallel {
-                    states.par_chunks(DECODE_BLOCK).zip(ring.par_chunks(DECODE_BLOCK * kk)).map(|(s, g)| gather_points(s, g, kk, r)).collect()
-                } else {
-                    Vec::new()
-                };
-                let raw_at = |i: usize| {
-                    let (block, ranges) = &gathered[i / DECODE_BLOCK];
-                    raw_summary(&states[i], r, PoincarePoints::of_ring_block(block, ranges[i % DECODE_BLOCK].clone()))
-                };
+                let gathered = Gathered::new(states, ring, kk, r, parallel);
+                let n_here = states.len();
                 if in_order {
                     // One group: the batches come in the instances' order, so decode straight
                     // into the output (each extra pass over a million summaries costs).
-                    let summaries = |(states, ring)| decode_batch(states, ring, kk, r).map(|raw| raw.classify(&r.thresholds));
                     if spec.keep_raw {
                         // The raw accumulators too (tests): each instance still decoded once.
                         let first = out.raw.len();
-                        out.raw.extend(decode_batch(states, ring, kk, r));
+                        out.raw.extend((0..n_here).map(|i| gathered.raw(i)));
                         out.summaries.extend(out.raw[first..].iter().map(|raw| raw.clone().classify(th)));
                     } else if parallel {
-                        out.summaries.par_extend((0..states.len()).into_par_iter().map(|i| raw_at(i).classify(th)));
+                        out.summaries.par_extend((0..n_here).into_par_iter().map(|i| gathered.raw(i).classify(th)));
                     } else {
-                        out.summaries.extend(state_blocks.zip(ring_blocks).flat_map(summaries));
+                        out.summaries.extend((0..n_here).map(|i| gathered.raw(i).classify(th)));
                     }
                     out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
                     out.final_states.extend(states.iter().map(final_state));
-                } else if parallel {
-                    results.par_extend((0..states.len()).into_par_iter().map(|i| placed(raw_at(i), &states[i], chunk[i], th, spec.keep_raw)));
                 } else {
-                    let blocks = state_blocks.zip(ring_blocks).zip(chunk.chunks(DECODE_BLOCK));
-                    results.extend(blocks.flat_map(|((states, ring), idx)| {
-                        decode_batch(states, ring, kk, r).zip(states.iter().zip(idx)).map(|(raw, (st, &j))| placed(raw, st, j, th, spec.keep_raw))
-                    }));
+                    let place = |i: usize| placed(gathered.raw(i), &states[i], chunk[i], th, spec.keep_raw);
+                    if parallel {
+                        results.par_extend((0..n_here).into_par_iter().map(place));
+                    } else {
+                        results.extend((0..n_here).map(place));
+                    }
                 }
                 Ok(mapped_at)
             })??;
@@ -722,20 +710,33 @@ fn final_state(st: &GpuInstance) -> [f32; 6] {
     [st.q[0], st.q[1], st.q[2], st.v[0], st.v[1], st.v[2]]
 }
 
-/// The raw reduction of one GPU instance, in the reducer's terms, its Poincare points in a
-/// block of their own (a batch decodes into a shared one: `decode_batch`).
-pub fn decode(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions) -> RawSummary {
-    let mut slots = Vec::new();
-    push_slots(st, ring, r, &mut slots);
-    let range = 0..slots.len();
-    raw_summary(st, r, PoincarePoints::of_ring_block(&RingBlock::new(slots), range))
+/// A batch's results with its Poincare points gathered, `DECODE_BLOCK` instances' points
+/// to a block, each instance's raw reduction read from them by index. The indices make
+/// the parallel decode an indexed iterator, which rayon writes into the output in place
+/// (an unindexed one it collects in pieces and then copies).
+struct Gathered<'a> {
+    states: &'a [GpuInstance],
+    r: &'a ReducerOptions,
+    blocks: Vec<(RingBlock, Vec<Range<usize>>)>,
 }
 
-/// The raw reductions of consecutive instances (`ring` holds `ring_slots` slots for each),
-/// with all their Poincare points in one block, kept as the ring stores them.
-pub fn decode_batch<'a>(states: &'a [GpuInstance], ring: &'a [[f32; 2]], ring_slots: usize, r: &'a ReducerOptions) -> impl Iterator<Item = RawSummary> + 'a {
-    let (block, ranges) = gather_points(states, ring, ring_slots, r);
-    states.iter().zip(ranges).map(move |(st, range)| raw_summary(st, r, PoincarePoints::of_ring_block(&block, range)))
+impl<'a> Gathered<'a> {
+    /// `ring` holds `ring_slots` slots for each of `states`; on all cores if `parallel`.
+    fn new(states: &'a [GpuInstance], ring: &[[f32; 2]], ring_slots: usize, r: &'a ReducerOptions, parallel: bool) -> Self {
+        let gather = |(s, g): (&[GpuInstance], &[[f32; 2]])| gather_points(s, g, ring_slots, r);
+        let blocks = if parallel {
+            states.par_chunks(DECODE_BLOCK).zip(ring.par_chunks(DECODE_BLOCK * ring_slots)).map(gather).collect()
+        } else {
+            states.chunks(DECODE_BLOCK).zip(ring.chunks(DECODE_BLOCK * ring_slots)).map(gather).collect()
+        };
+        Gathered { states, r, blocks }
+    }
+
+    /// The raw reduction of instance `i`.
+    fn raw(&self, i: usize) -> RawSummary {
+        let (block, ranges) = &self.blocks[i / DECODE_BLOCK];
+        raw_summary(&self.states[i], self.r, PoincarePoints::of_ring_block(block, ranges[i % DECODE_BLOCK].clone()))
+    }
 }
 
 /// The Poincare points of consecutive instances in one block, and each instance's range.
@@ -989,7 +990,7 @@ mod tests {
     }
 
     #[test]
-    fn a_batch_decodes_into_one_block_exactly_as_instance_by_instance() {
+    fn a_batch_decodes_into_shared_blocks_exactly_as_instance_by_instance() {
         // No GPU: made-up states whose rings hold none, some, all and more (wrapped) points.
         let r = ReducerOptions::from_durations(1e-4, 0.01, 0.02, 4);
         let states: Vec<GpuInstance> = (0..7u32)
@@ -1001,9 +1002,24 @@ mod tests {
             })
             .collect();
         let ring: Vec<[f32; 2]> = (0..7 * 4).map(|k| [if k % 2 == 0 { 0.1 + k as f32 } else { -0.1 - k as f32 }, 1e-3 * k as f32]).collect();
-        let one_by_one: Vec<RawSummary> = states.iter().zip(ring.chunks(4)).map(|(st, ring)| decode(st, ring, &r)).collect();
-        let batch: Vec<RawSummary> = decode_batch(&states, &ring, 4, &r).collect();
+        // Instance by instance, each ring's points in a block of their own.
+        let one_by_one: Vec<RawSummary> = states
+            .iter()
+            .zip(ring.chunks(4))
+            .map(|(st, ring)| {
+                let mut slots = Vec::new();
+                push_slots(st, ring, &r, &mut slots);
+                let range = 0..slots.len();
+                raw_summary(st, &r, PoincarePoints::of_ring_block(&RingBlock::new(slots), range))
+            })
+            .collect();
+        let decoded = |parallel| {
+            let g = Gathered::new(&states, &ring, 4, &r, parallel);
+            (0..states.len()).map(|i| g.raw(i)).collect::<Vec<_>>()
+        };
+        let batch = decoded(false);
         assert_eq!(batch, one_by_one);
+        assert_eq!(decoded(true), one_by_one);
         assert_eq!(batch.iter().map(|s| s.poincare.len()).collect::<Vec<_>>(), [0, 1, 3, 4, 4, 4, 2]);
         // The wrapped ring of 5 starts at its oldest slot (5 % 4 = 1).
         assert_eq!(batch[4].poincare.get(0).unwrap().t_s, f64::from(ring[4 * 4 + 1][0].abs()));
