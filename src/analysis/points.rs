@@ -37,27 +37,33 @@ pub struct PoincarePoints {
     range: Range<usize>,
 }
 
+impl Block {
+    fn len(&self) -> usize {
+        match self {
+            Block::Points(p) => p.len(),
+            Block::Ring(s) => s.len(),
+        }
+    }
+}
+
 /// A block of GPU ring slots many summaries share (`PoincarePoints::of_ring_block`).
 #[derive(Clone)]
-pub struct RingBlock {
-    block: Arc<Block>,
-    len: usize,
-}
+pub struct RingBlock(Arc<Block>);
 
 impl RingBlock {
     /// Slots as the GPU ring stores them, oldest first within each summary's range.
     pub fn new(slots: Vec<[f32; 2]>) -> Self {
-        RingBlock { len: slots.len(), block: Arc::new(Block::Ring(slots)) }
+        RingBlock(Arc::new(Block::Ring(slots)))
     }
 
     /// How many slots it holds.
     pub fn len(&self) -> usize {
-        self.len
+        self.0.len()
     }
 
     /// Whether it holds none.
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.len() == 0
     }
 }
 
@@ -68,7 +74,7 @@ impl PoincarePoints {
     /// When `range` is not within `block`.
     pub fn of_ring_block(block: &RingBlock, range: Range<usize>) -> Self {
         assert!(range.start <= range.end && range.end <= block.len(), "points {range:?} of a block of {}", block.len());
-        PoincarePoints { block: Arc::clone(&block.block), range }
+        PoincarePoints { block: Arc::clone(&block.0), range }
     }
 
     /// How many points.
