@@ -63,6 +63,24 @@ pub struct AccuracyRow {
     pub simulated_s_per_s: f64,
 }
 
+/// The empty row: only its CSV header is used (a table without rows keeps its header).
+impl Default for AccuracyRow {
+    fn default() -> Self {
+        AccuracyRow {
+            case: String::new(),
+            dt_s: 0.0,
+            precision: "",
+            class: Class::Decay,
+            reference_class: Class::Decay,
+            beta_max_rel_err: 0.0,
+            beta_min_rel_err: 0.0,
+            fundamental_rel_err: None,
+            instance_steps_per_s: 0.0,
+            simulated_s_per_s: 0.0,
+        }
+    }
+}
+
 fn compare(case: &str, dt: f64, precision: &'static str, s: &TrajectorySummary, r: &TrajectorySummary, rate: f64) -> AccuracyRow {
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
     AccuracyRow {

@@ -64,6 +64,39 @@ impl Default for BenchOptions {
     }
 }
 
+impl BenchOptions {
+    /// Checks the counts before any work: steps within the engine's limit, and the largest
+    /// instance count within the memory budget.
+    pub fn validate(&self) -> Result<()> {
+        if self.instance_counts.is_empty() || self.instance_counts.contains(&0) {
+            return Err(Error::invalid("instances", "give one or more positive instance counts"));
+        }
+        if self.steps < 4 {
+            return Err(Error::invalid("steps", format!("{} is fewer than 4", self.steps)));
+        }
+        if self.steps > MAX_STEPS {
+            return Err(Error::invalid("steps", format!("{} exceeds the engine's {MAX_STEPS} steps per instance", self.steps)));
+        }
+        if self.repeats == 0 {
+            return Err(Error::invalid("repeats", "must be at least 1"));
+        }
+        let largest = *self.instance_counts.iter().max().expect("checked non-empty") as f64;
+        if largest > crate::sweep::MAX_INSTANCES {
+            return Err(Error::invalid("instances", format!("{largest} exceeds the engine's limit of {}", crate::sweep::MAX_INSTANCES)));
+        }
+        let config = crate::config::WingConfig::default();
+        crate::budget::MemoryBudget::current()?.check(
+            "bench",
+            crate::sweep::HostBytes::of(&config, largest, 1.0).total(),
+            &format!("{} instances", crate::budget::human_count(largest)),
+            "give smaller --instances",
+        )
+    }
+}
+
+/// The most RK4 steps one instance may take (the engine counts them in 32 bits).
+pub const MAX_STEPS: u64 = u32::MAX as u64 - 1;
+
 /// GPU rates at one instance count.
 #[derive(Debug, Clone, Serialize)]
 pub struct GpuRow {
@@ -161,6 +194,9 @@ pub struct BenchReport {
     pub best_workgroup_size: u32,
     /// The tuning file the scan was recorded in (none when disabled or homeless).
     pub tuning_file: Option<String>,
+    /// Why the scan could not be recorded in the tuning file (the measurements stand).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tuning_error: Option<String>,
     pub cases: Vec<CaseResult>,
 }
 
@@ -606,12 +642,7 @@ fn median(values: &[f64]) -> f64 {
 
 /// Runs every measurement.
 pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<BenchReport> {
-    if opts.instance_counts.is_empty() || opts.instance_counts.contains(&0) {
-        return Err(Error::invalid("instances", "give one or more positive instance counts"));
-    }
-    if opts.steps < 4 {
-        return Err(Error::invalid("steps", "at least 4 steps"));
-    }
+    opts.validate()?;
     let engine = EnsembleEngine::new(ctx)?;
     // The probe runs before, between and after the measurements and keeps each entry
     // point's best: a slow spell of a shared machine during some of them does not lower the
@@ -622,13 +653,19 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
     let scan = workgroup_scan(ctx, opts, &mut log)?;
     let rates: Vec<(u32, f64)> = scan.iter().map(|r| (r.workgroup_size, r.gpu_instance_steps_per_s)).collect();
     let best = crate::gpu::tuning::fastest(&rates).unwrap_or(engine.workgroup_size());
-    let tuning_file = match crate::gpu::tuning::tuning_path() {
-        Some(path) if !scan.is_empty() => {
-            crate::gpu::tuning::record(&path, &ctx.summary, &rates)?;
-            log(&format!("recorded workgroup size {best} for {} in {}", ctx.summary.name, path.display()));
-            Some(path.display().to_string())
-        }
-        _ => None,
+    // The measurements are kept whatever becomes of the tuning record.
+    let (tuning_file, tuning_error) = match crate::gpu::tuning::tuning_path() {
+        Some(path) if !scan.is_empty() => match crate::gpu::tuning::record(&path, &ctx.summary, &rates) {
+            Ok(_) => {
+                log(&format!("recorded workgroup size {best} for {} in {}", ctx.summary.name, path.display()));
+                (Some(path.display().to_string()), None)
+            }
+            Err(e) => {
+                log(&format!("warning: the workgroup size was not recorded: {e}"));
+                (None, Some(e.to_string()))
+            }
+        },
+        _ => (None, None),
     };
     let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
     let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
@@ -665,6 +702,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         workgroup_scan: scan,
         best_workgroup_size: best,
         tuning_file,
+        tuning_error,
         cases: vec![first, third],
     })
 }

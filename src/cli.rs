@@ -309,16 +309,9 @@ impl Cli {
                 Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
             }
             Command::Bench { instances, steps, repeats, out } => {
-                if instances.is_empty() || instances.contains(&0) {
-                    return Err(wingsweep::Error::invalid("instances", "give one or more positive instance counts").into());
-                }
-                if steps < 4 {
-                    return Err(wingsweep::Error::invalid("steps", format!("{steps} is fewer than 4")).into());
-                }
-                if repeats == 0 {
-                    return Err(wingsweep::Error::invalid("repeats", "must be at least 1").into());
-                }
-                Job::Bench { options: wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() }, out }
+                let options = wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() };
+                options.validate()?;
+                Job::Bench { options, out }
             }
             Command::Accuracy { config, transient_s, record_s, out } => {
                 let source = source(config);

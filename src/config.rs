@@ -9,6 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+mod exact;
+
 /// The embedded default configuration (the calibrated parameter set).
 pub const DEFAULT_TOML: &str = include_str!("../configs/default.toml");
 /// The embedded default sweep (hot free-play wing over airspeed x initial deflection).
@@ -189,6 +191,7 @@ pub struct SweepConfig {
     pub beta0_count: usize,
     /// The other initial states [gamma, theta, beta, gamma', theta', beta'] (rad, rad/s);
     /// beta is replaced by each beta0.
+    #[serde(deserialize_with = "exact::initial_state")]
     pub initial_state: [f64; 6],
     #[serde(skip_serializing_if = "Option::is_none")]
     pub parameter: Option<ParameterAxis>,
@@ -263,6 +266,7 @@ pub enum DensityMode {
 pub struct MaterialConfig {
     /// Young's modulus table: rows [temperature K, modulus GPa], temperatures ascending;
     /// interpolated linearly, an error outside it.
+    #[serde(deserialize_with = "exact::modulus_rows")]
     pub modulus_table_k_gpa: Vec<[f64; 2]>,
     /// Linear thermal expansion coefficient alpha_m.
     pub expansion_per_k: f64,
@@ -386,7 +390,7 @@ pub enum DampingKind {
 #[serde(deny_unknown_fields, default)]
 pub struct DampingConfig {
     pub kind: DampingKind,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "exact::damping_diagonal", default)]
     pub diagonal_n_m_s_rad: Option<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modal_ratio: Option<f64>,
@@ -617,6 +621,17 @@ impl WingConfig {
         if p.chordwise_panels < 2 {
             return Err(Error::invalid("plate.chordwise_panels", "must be at least 2 (one edge must lie on the hinge line)"));
         }
+        for (key, n) in [("plate.spanwise_panels", p.spanwise_panels), ("plate.chordwise_panels", p.chordwise_panels)] {
+            if n > PANELS_PER_SIDE_MAX {
+                return Err(Error::invalid(
+                    key,
+                    format!("{n} exceeds {PANELS_PER_SIDE_MAX}: the panel integrals of a rigid plate converge long before (the calibrated grid is 20 x 40)"),
+                ));
+            }
+        }
+        if p.spanwise_panels * p.chordwise_panels > PANELS_MAX {
+            return Err(Error::invalid("plate.spanwise_panels", format!("{} x {} panels exceed {PANELS_MAX} in all", p.spanwise_panels, p.chordwise_panels)));
+        }
         hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
 
         let s = &self.springs;
@@ -629,6 +644,16 @@ impl WingConfig {
             }
         }
         positive("springs.stiffness_scale", s.stiffness_scale)?;
+        let (lo, hi) = STIFFNESS_SCALE_RANGE;
+        if !(lo..=hi).contains(&s.stiffness_scale) {
+            return Err(Error::invalid(
+                "springs.stiffness_scale",
+                format!(
+                    "{} must lie in [{lo:e}, {hi:e}]: it scales the springs' frequencies by its square root, and beyond that range by more than 1000x",
+                    show(s.stiffness_scale)
+                ),
+            ));
+        }
 
         let d = &self.damping;
         match d.kind {
@@ -654,8 +679,14 @@ impl WingConfig {
         positive("flow.density_kg_m3", f.density_kg_m3)?;
         positive("flow.speed_of_sound_m_s", f.speed_of_sound_m_s)?;
         finite("flow.gamma_c", f.gamma_c)?;
-        if f.gamma_c <= 1.0 {
-            return Err(Error::invalid("flow.gamma_c", format!("{} must exceed 1", f.gamma_c)));
+        if !(f.gamma_c > 1.0 && f.gamma_c <= GAMMA_C_MAX) {
+            return Err(Error::invalid("flow.gamma_c", format!("{} must lie in (1, {GAMMA_C_MAX}]: a ratio of specific heats (1.4 for air)", show(f.gamma_c))));
+        }
+        if f.density_kg_m3 > FLOW_DENSITY_MAX_KG_M3 {
+            return Err(Error::invalid(
+                "flow.density_kg_m3",
+                format!("{} kg/m^3 exceeds {FLOW_DENSITY_MAX_KG_M3} kg/m^3: not a gas (sea-level air is 1.225)", show(f.density_kg_m3)),
+            ));
         }
         match (f.sweep_mode, f.fixed_mach) {
             (SweepMode::FixedMach, None) => return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\"")),
@@ -781,6 +812,17 @@ impl WingConfig {
     }
 }
 
+/// The ratio of specific heats is at most this (monatomic gases have 5/3).
+pub const GAMMA_C_MAX: f64 = 3.0;
+/// The free stream is a gas: denser than this is not (water is 1000 kg/m^3).
+pub const FLOW_DENSITY_MAX_KG_M3: f64 = 100.0;
+/// `springs.stiffness_scale` lies in this range (frequencies scaled by at most 1000x).
+pub const STIFFNESS_SCALE_RANGE: (f64, f64) = (1e-6, 1e6);
+/// Panels along one side of the plate, at most.
+pub const PANELS_PER_SIDE_MAX: usize = 10_000;
+/// Panels in all, at most (about 100 bytes each, cold and expanded).
+pub const PANELS_MAX: usize = 4_000_000;
+
 /// Index of the chordwise panel edge that lies on the hinge line, or the error that says
 /// there is none.
 pub fn hinge_edge_index(chord_m: f64, hinge_m: f64, chordwise_panels: usize) -> Result<usize> {
@@ -798,11 +840,22 @@ pub fn hinge_edge_index(chord_m: f64, hinge_m: f64, chordwise_panels: usize) -> 
     Ok(index as usize)
 }
 
+/// A number as an error message shows it: plain when it reads well, else in scientific
+/// notation (1e300, not 301 digits).
+pub fn show(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 pub(crate) fn finite(key: &str, v: f64) -> Result<()> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(Error::invalid(key, format!("{v} is not a finite number")))
+        Err(Error::invalid(key, format!("{} is not a finite number", show(v))))
     }
 }
 
@@ -811,7 +864,7 @@ pub(crate) fn positive(key: &str, v: f64) -> Result<()> {
     if v > 0.0 {
         Ok(())
     } else {
-        Err(Error::invalid(key, format!("{v} must be positive")))
+        Err(Error::invalid(key, format!("{} must be positive", show(v))))
     }
 }
 
@@ -820,7 +873,7 @@ pub(crate) fn non_negative(key: &str, v: f64) -> Result<()> {
     if v >= 0.0 {
         Ok(())
     } else {
-        Err(Error::invalid(key, format!("{v} must not be negative")))
+        Err(Error::invalid(key, format!("{} must not be negative", show(v))))
     }
 }
 

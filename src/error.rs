@@ -24,6 +24,23 @@ pub enum Error {
     #[error("cannot write {path}: {reason}")]
     Output { path: PathBuf, reason: String },
 
+    /// The output folder cannot take a result (a file, foreign files, no name).
+    #[error("output folder {path} {reason}")]
+    OutputFolder { path: PathBuf, reason: String },
+
+    /// The result folder was committed, but some late products (figures) failed.
+    #[error("wrote {dir} without {failed}")]
+    Incomplete { dir: PathBuf, failed: String },
+
+    /// A size the run would need exceeds what it may use (memory, a format's limit).
+    #[error("{what} needs about {need} ({limit}): {advice}")]
+    TooLarge { what: String, need: String, limit: String, advice: String },
+
+    /// Standard output was closed by its reader (a pipe into `head`): the binary ends
+    /// quietly with exit code 0, as other command-line tools do.
+    #[error("standard output closed")]
+    ClosedOutput,
+
     /// No usable GPU adapter, or a GPU operation failed.
     #[error("gpu: {0}")]
     Gpu(String),

@@ -4,6 +4,7 @@
 mod cli;
 
 use clap::Parser;
+use wingsweep::console;
 
 fn main() {
     // Mesa's Vulkan device-select layer probes Wayland and X11 to put the display's GPU
@@ -25,16 +26,21 @@ fn main() {
             // clap's message is several lines; the paragraph before the usage says what is wrong.
             let text = e.to_string();
             let what: Vec<&str> = text.lines().map(str::trim).take_while(|l| !l.is_empty() && !l.starts_with("Usage:")).collect();
-            eprintln!("error: {} (see --help)", what.join(" ").trim_start_matches("error: "));
+            console::note(&format!("error: {} (see --help)", what.join(" ").trim_start_matches("error: ")));
             std::process::exit(2);
         }
     };
-    match args.into_job().and_then(|job| job.run()) {
-        Ok(summary) => println!("{summary}"),
-        Err(e) => {
-            let line = format!("{e:#}").replace('\n', " ");
-            eprintln!("error: {line}");
-            std::process::exit(1);
+    // A signal removes the run's unfinished result folder before the process ends.
+    let outcome = wingsweep::output::install_signal_cleanup()
+        .map_err(anyhow::Error::from)
+        .and_then(|()| args.into_job())
+        .and_then(|job| job.run())
+        .and_then(|summary| Ok(console::print_stdout(&summary)?));
+    if let Err(e) = outcome {
+        if matches!(e.downcast_ref::<wingsweep::Error>(), Some(wingsweep::Error::ClosedOutput)) {
+            return;
         }
+        console::note(&format!("error: {}", format!("{e:#}").replace('\n', " ")));
+        std::process::exit(1);
     }
 }

@@ -1,194 +1,431 @@
-//! Output folders where nothing half-written ever appears: every file of a run is written
-//! to a temporary file beside its destination (figures and JSON rendered in memory first,
-//! CSV tables streamed row by row, so a million-instance table is never held whole), and
-//! all are renamed into place only when every one has been written. The folder is checked
-//! for writability before any work starts; a folder created for a run that then fails (and
-//! stays empty) is removed again, with every temporary.
+//! Result folders that change all at once or not at all.
+//!
+//! A run writes its whole set into a staging folder beside the target,
+//! `.<name>.wingsweep-<id>`, invisible under the target's name. At commit the staging
+//! folder becomes the target in one rename. If a folder is already there, the two are
+//! swapped atomically (`renameat2` with `RENAME_EXCHANGE`), and the old set is then
+//! deleted from the staging name. So after SIGKILL at any moment, the target holds either
+//! the complete old set or the complete new one, never a mix.
+//!
+//! Each staging folder is locked (`flock`) for as long as its process lives. A later run
+//! for the same target deletes every unlocked staging folder it finds, which is whatever
+//! a killed run left behind. SIGINT, SIGTERM and SIGHUP remove the active staging folders
+//! and the folders made for them, then exit with 128 + the signal
+//! (`install_signal_cleanup`).
+//!
+//! A folder is only replaced when it is empty or holds an earlier result, which carries
+//! the marker file `MARKER`. So `--out ~` is refused instead of deleting a home folder.
+//! Late products, such as figures, may fail without losing the rest: `add_late` records
+//! the failure, and `commit` writes everything else, then reports the failure in one line.
 
+use std::borrow::Borrow;
+use std::ffi::OsString;
+use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+use serde::Serialize;
 
 use crate::error::{Error, Result};
 
-/// A file staged for a run: bytes to write at commit, or a temporary already written.
-#[derive(Debug)]
-enum Staged {
-    Bytes(String, Vec<u8>),
-    Written(tempfile::NamedTempFile, PathBuf),
+/// The file that marks a folder as a wingsweep result (its contents list the files).
+pub const MARKER: &str = ".wingsweep-result.json";
+
+/// What `MARKER` holds.
+#[derive(Debug, Serialize)]
+struct Manifest<'a> {
+    tool: &'static str,
+    version: &'static str,
+    files: &'a [String],
+    /// Products that failed (named with their reason); the rest of the set is complete.
+    failed: &'a [(String, String)],
 }
 
-/// A run's output folder and the files staged for it.
+/// A staging folder in use, with the folders made for it (removed on a signal).
+#[derive(Debug, Clone)]
+struct Active {
+    id: u64,
+    staging: PathBuf,
+    created: Vec<PathBuf>,
+}
+
+static ACTIVE: Mutex<Vec<Active>> = Mutex::new(Vec::new());
+static NEXT_ID: AtomicU64 = AtomicU64::new(0);
+
+/// A run's result folder, staged until `commit`.
 #[derive(Debug)]
 pub struct OutputSet {
-    dir: PathBuf,
-    files: Vec<Staged>,
-    /// The folders `prepare` created, deepest first (removed if the run never commits).
+    target: PathBuf,
+    staging: PathBuf,
+    /// Holds the staging folder's lock (so no later run takes it for stale).
+    _lock: File,
+    /// Folders made for the target's parent, deepest first (removed if the run fails).
     created: Vec<PathBuf>,
+    files: Vec<String>,
+    failed: Vec<(String, String)>,
+    id: u64,
     committed: bool,
 }
 
-impl OutputSet {
-    /// Creates the folder if needed and proves it writable with a probe file.
-    pub fn prepare(dir: &Path) -> Result<Self> {
-        let created: Vec<PathBuf> = dir.ancestors().take_while(|a| !a.as_os_str().is_empty() && !a.exists()).map(Path::to_path_buf).collect();
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io { action: "cannot create output folder", path: dir.to_path_buf(), cause })?;
-        tempfile::Builder::new().prefix(".wingsweep-probe").tempfile_in(dir).map_err(|cause| Error::Io {
-            action: "output folder is not writable:",
-            path: dir.to_path_buf(),
-            cause,
-        })?;
-        Ok(OutputSet { dir: dir.to_path_buf(), files: Vec::new(), created, committed: false })
-    }
+fn io_error<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
+    move |cause| Error::Io { action, path: path.to_path_buf(), cause }
+}
 
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
+fn folder_error(path: &Path, reason: impl Into<String>) -> Error {
+    Error::OutputFolder { path: path.to_path_buf(), reason: reason.into() }
+}
 
-    /// Stages a file (name relative to the folder).
-    pub fn add(&mut self, name: &str, bytes: Vec<u8>) {
-        self.files.push(Staged::Bytes(name.to_string(), bytes));
-    }
+/// The staging-name prefix of a target: `.<name>.wingsweep-`.
+fn staging_prefix(target: &Path) -> OsString {
+    let mut p = OsString::from(".");
+    p.push(target.file_name().unwrap_or_default());
+    p.push(".wingsweep-");
+    p
+}
 
-    /// Stages a value as pretty JSON.
-    pub fn add_json<T: serde::Serialize>(&mut self, name: &str, value: &T) -> Result<()> {
-        let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Output { path: self.dir.join(name), reason: e.to_string() })?;
-        bytes.push(b'\n');
-        self.add(name, bytes);
-        Ok(())
-    }
-
-    /// Stages rows as CSV with a header, streamed into its temporary as they come.
-    pub fn add_csv<T: serde::Serialize>(&mut self, name: &str, rows: impl IntoIterator<Item = T>) -> Result<()> {
-        let (tmp, dest) = self.temporary_for(name)?;
-        let io = |cause| Error::Io { action: "cannot write", path: dest.clone(), cause };
-        let mut w = csv::Writer::from_writer(BufWriter::new(tmp));
-        for row in rows {
-            w.serialize(row).map_err(|e| Error::Output { path: dest.clone(), reason: e.to_string() })?;
-        }
-        let tmp = w.into_inner().map_err(|e| Error::Output { path: dest.clone(), reason: e.to_string() })?;
-        let tmp = tmp.into_inner().map_err(|e| io(e.into_error()))?;
-        tmp.as_file().sync_all().map_err(io)?;
-        self.files.push(Staged::Written(tmp, dest));
-        Ok(())
-    }
-
-    /// A fresh temporary beside `name`'s destination (its folder made if needed).
-    fn temporary_for(&self, name: &str) -> Result<(tempfile::NamedTempFile, PathBuf)> {
-        let dest = self.dir.join(name);
-        let parent = dest.parent().unwrap_or(&self.dir).to_path_buf();
-        let io = |cause| Error::Io { action: "cannot write", path: dest.clone(), cause };
-        std::fs::create_dir_all(&parent).map_err(io)?;
-        let tmp = output_file_builder().tempfile_in(&parent).map_err(io)?;
-        Ok((tmp, dest))
-    }
-
-    /// Writes every staged file still in memory to a temporary name, then renames them all
-    /// into place. On any failure the temporaries are removed and no destination is touched.
-    pub fn commit(mut self) -> Result<Vec<PathBuf>> {
-        self.committed = true;
-        let mut staged = Vec::with_capacity(self.files.len());
-        for file in std::mem::take(&mut self.files) {
-            match file {
-                Staged::Written(tmp, dest) => staged.push((tmp, dest)),
-                Staged::Bytes(name, bytes) => {
-                    let (mut tmp, dest) = self.temporary_for(&name)?;
-                    let io = |cause| Error::Io { action: "cannot write", path: dest.clone(), cause };
-                    tmp.write_all(&bytes).map_err(io)?;
-                    tmp.as_file().sync_all().map_err(io)?;
-                    staged.push((tmp, dest));
-                }
+/// The folder a run may replace: absolute, symbolic links followed, and either missing,
+/// empty, or an earlier result. Returns it and the ancestors that do not exist yet.
+fn resolve_target(dir: &Path) -> Result<(PathBuf, Vec<PathBuf>)> {
+    let abs = std::path::absolute(dir).map_err(io_error("cannot resolve output folder", dir))?;
+    match std::fs::metadata(&abs) {
+        Ok(m) if !m.is_dir() => return Err(folder_error(dir, "is a file, not a folder")),
+        Ok(_) => {
+            let target = abs.canonicalize().map_err(io_error("cannot resolve output folder", dir))?;
+            if target.parent().is_none() {
+                return Err(folder_error(dir, "is the root folder; give a folder for the results"));
             }
+            check_replaceable(&target, dir)?;
+            return Ok((target, Vec::new()));
         }
-        let mut written = Vec::with_capacity(staged.len());
-        for (tmp, dest) in staged {
-            tmp.persist(&dest).map_err(|e| Error::Io { action: "cannot rename into", path: dest.clone(), cause: e.error })?;
-            written.push(dest);
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io_error("cannot read output folder", dir)(e)),
+        Err(_) if std::fs::symlink_metadata(&abs).is_ok() => return Err(folder_error(dir, "is a broken symbolic link")),
+        Err(_) => {}
+    }
+    let name = match abs.components().next_back() {
+        Some(Component::Normal(n)) => n.to_os_string(),
+        _ => return Err(folder_error(dir, "does not end in a folder name")),
+    };
+    let parent = abs.parent().ok_or_else(|| folder_error(dir, "has no parent folder"))?;
+    let created: Vec<PathBuf> = parent.ancestors().take_while(|a| !a.exists()).map(Path::to_path_buf).collect();
+    std::fs::create_dir_all(parent).map_err(io_error("cannot create output folder", parent))?;
+    let parent = parent.canonicalize().map_err(io_error("cannot resolve output folder", parent))?;
+    Ok((parent.join(name), created))
+}
+
+/// An existing folder may be replaced when it is empty or carries the result marker.
+fn check_replaceable(target: &Path, shown: &Path) -> Result<()> {
+    let mut entries = std::fs::read_dir(target).map_err(io_error("cannot read output folder", shown))?;
+    if entries.next().is_none() || target.join(MARKER).is_file() {
+        return Ok(());
+    }
+    Err(folder_error(
+        shown,
+        format!("holds files that no wingsweep run wrote (there is no {MARKER}), and a run replaces its whole folder; give a new or empty folder, or an earlier result folder"),
+    ))
+}
+
+/// Deletes the staging folders of `target` that no live process holds: a killed run's.
+/// A set swapped out by the rename fallback (`-old`) is put back if the target is missing.
+fn remove_stale_staging(target: &Path) {
+    let (Some(parent), prefix) = (target.parent(), staging_prefix(target)) else { return };
+    let Ok(entries) = std::fs::read_dir(parent) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        if !name.as_encoded_bytes().starts_with(prefix.as_encoded_bytes()) || !entry.file_type().is_ok_and(|t| t.is_dir()) {
+            continue;
         }
-        Ok(written)
+        let path = entry.path();
+        let Ok(folder) = File::open(&path) else { continue };
+        if folder.try_lock().is_err() {
+            continue;
+        }
+        if name.as_encoded_bytes().ends_with(b"-old") && !target.exists() && std::fs::rename(&path, target).is_ok() {
+            continue;
+        }
+        let _ = std::fs::remove_dir_all(&path);
     }
 }
 
-/// Temporaries for results: created as `open` creates a file (0666 less the umask) and not
-/// with a temporary file's private 0600, which the rename would carry over to the result.
-fn output_file_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    b.prefix(".wingsweep-");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        b.permissions(std::fs::Permissions::from_mode(0o666));
+/// A new staging folder beside `target`, made as `mkdir` makes one (0777 less the umask),
+/// with the permissions of the folder it replaces.
+fn create_staging(target: &Path, id: u64) -> Result<(PathBuf, File)> {
+    let parent = target.parent().expect("a resolved target has a parent");
+    let mut attempt = 0u32;
+    let staging = loop {
+        let mut name = staging_prefix(target);
+        name.push(format!("{}-{id}-{attempt}", std::process::id()));
+        let path = parent.join(name);
+        match std::fs::create_dir(&path) {
+            Ok(()) => break path,
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempt < 100 => attempt += 1,
+            Err(e) => return Err(Error::Io { action: "output folder is not writable:", path: parent.to_path_buf(), cause: e }),
+        }
+    };
+    if let Ok(m) = std::fs::metadata(target) {
+        let _ = std::fs::set_permissions(&staging, m.permissions());
     }
-    b
+    let lock = File::open(&staging).map_err(io_error("cannot open", &staging))?;
+    if lock.try_lock().is_err() {
+        let _ = std::fs::remove_dir(&staging);
+        return Err(folder_error(&staging, "cannot be locked"));
+    }
+    Ok((staging, lock))
+}
+
+/// A file name inside the set: relative, without `..`.
+fn checked_name(name: &str) -> Result<&Path> {
+    let p = Path::new(name);
+    if name.is_empty() || p.components().any(|c| !matches!(c, Component::Normal(_))) {
+        return Err(Error::invalid("output file name", format!("{name:?} must be a relative path inside the result folder")));
+    }
+    Ok(p)
+}
+
+impl OutputSet {
+    /// Resolves the folder, refuses one that holds other files, clears a killed run's
+    /// leftovers, and creates the locked staging folder (proof that the place is writable).
+    pub fn prepare(dir: &Path) -> Result<Self> {
+        let (target, created) = resolve_target(dir)?;
+        remove_stale_staging(&target);
+        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        let (staging, lock) = match create_staging(&target, id) {
+            Ok(s) => s,
+            Err(e) => {
+                remove_empty(&created);
+                return Err(e);
+            }
+        };
+        lock_active().push(Active { id, staging: staging.clone(), created: created.clone() });
+        Ok(OutputSet { target, staging, _lock: lock, created, files: Vec::new(), failed: Vec::new(), id, committed: false })
+    }
+
+    /// The folder the results will be in.
+    pub fn dir(&self) -> &Path {
+        &self.target
+    }
+
+    /// A staged file's path, its folders made inside the staging folder (never above it).
+    fn staged_path(&mut self, name: &str) -> Result<PathBuf> {
+        let rel = checked_name(name)?.to_path_buf();
+        let mut dir = self.staging.clone();
+        for part in rel.parent().into_iter().flat_map(Path::components) {
+            dir.push(part);
+            match std::fs::create_dir(&dir) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && dir.is_dir() => {}
+                Err(e) => return Err(Error::Io { action: "cannot write", path: self.target.join(&rel), cause: e }),
+            }
+        }
+        self.files.retain(|f| f != name);
+        self.files.push(name.to_string());
+        Ok(self.staging.join(rel))
+    }
+
+    /// Writes a file of the set.
+    pub fn add(&mut self, name: &str, bytes: Vec<u8>) -> Result<()> {
+        let path = self.staged_path(name)?;
+        let dest = self.target.join(name);
+        let io = io_error("cannot write", &dest);
+        let mut f = File::create(&path).map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e })?;
+        f.write_all(&bytes).and_then(|()| f.sync_all()).map_err(io)
+    }
+
+    /// Writes a late product (a figure): a failure is recorded, not returned, so the rest
+    /// of the set still commits; `commit` then reports it.
+    pub fn add_late(&mut self, name: &str, product: Result<Vec<u8>>) -> Result<()> {
+        match product {
+            Ok(bytes) => self.add(name, bytes),
+            Err(e) => {
+                self.failed.push((name.to_string(), e.to_string()));
+                Ok(())
+            }
+        }
+    }
+
+    /// Writes a value as pretty JSON.
+    pub fn add_json<T: Serialize>(&mut self, name: &str, value: &T) -> Result<()> {
+        let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Output { path: self.target.join(name), reason: e.to_string() })?;
+        bytes.push(b'\n');
+        self.add(name, bytes)
+    }
+
+    /// Streams rows as CSV with a header, never whole in memory. A table without rows
+    /// still has its header (taken from the row type's default).
+    pub fn add_csv<R: Serialize + Default>(&mut self, name: &str, rows: impl IntoIterator<Item = impl Borrow<R>>) -> Result<()> {
+        let path = self.staged_path(name)?;
+        let dest = self.target.join(name);
+        let out_err = |e: csv::Error| Error::Output { path: dest.clone(), reason: e.to_string() };
+        let file = File::create(&path).map_err(io_error("cannot write", &dest))?;
+        let mut w = csv::Writer::from_writer(BufWriter::new(file));
+        let mut any = false;
+        for row in rows {
+            w.serialize(row.borrow()).map_err(out_err)?;
+            any = true;
+        }
+        let mut buffered = w.into_inner().map_err(|e| Error::Output { path: dest.clone(), reason: e.to_string() })?;
+        if !any {
+            let mut probe = csv::Writer::from_writer(Vec::new());
+            probe.serialize(R::default()).map_err(out_err)?;
+            let text = probe.into_inner().map_err(|e| Error::Output { path: dest.clone(), reason: e.to_string() })?;
+            let header = text.split_inclusive(|&b| b == b'\n').next().unwrap_or_default();
+            buffered.write_all(header).map_err(io_error("cannot write", &dest))?;
+        }
+        let file = buffered.into_inner().map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e.into_error() })?;
+        file.sync_all().map_err(io_error("cannot write", &dest))
+    }
+
+    /// Writes the marker, then puts the set in place in one rename (or one atomic swap with
+    /// the earlier set, which is then deleted). Returns the files' final paths; when a late
+    /// product failed, everything else is in place and the failure is the error.
+    pub fn commit(mut self) -> Result<Vec<PathBuf>> {
+        self.files.sort();
+        let manifest = Manifest { tool: "wingsweep", version: env!("CARGO_PKG_VERSION"), files: &self.files, failed: &self.failed };
+        let mut bytes = serde_json::to_vec_pretty(&manifest).map_err(|e| Error::Output { path: self.target.join(MARKER), reason: e.to_string() })?;
+        bytes.push(b'\n');
+        let marker_path = self.staging.join(MARKER);
+        std::fs::write(&marker_path, bytes).and_then(|()| File::open(&marker_path)?.sync_all()).map_err(io_error("cannot write", &marker_path))?;
+        File::open(&self.staging).and_then(|d| d.sync_all()).map_err(io_error("cannot write", &self.staging))?;
+        swap_into_place(&self.staging, &self.target)?;
+        self.committed = true;
+        lock_active().retain(|a| a.id != self.id);
+        if let Some(parent) = self.target.parent() {
+            let _ = File::open(parent).and_then(|d| d.sync_all());
+        }
+        if !self.failed.is_empty() {
+            let what: Vec<String> = self.failed.iter().map(|(n, why)| format!("{n} ({why})")).collect();
+            return Err(Error::Incomplete { dir: self.target.clone(), failed: what.join("; ") });
+        }
+        Ok(self.files.iter().map(|f| self.target.join(f)).collect())
+    }
+}
+
+/// `staging` becomes `target`: a plain rename when the target is missing or empty, else
+/// an atomic exchange; where the file system cannot exchange, the old set is renamed
+/// aside first (a later run puts it back if it was killed in between).
+fn swap_into_place(staging: &Path, target: &Path) -> Result<()> {
+    let rename_err = |cause| Error::Io { action: "cannot rename into", path: target.to_path_buf(), cause };
+    match std::fs::rename(staging, target) {
+        Ok(()) => return Ok(()),
+        Err(e) if !matches!(e.raw_os_error(), Some(libc::ENOTEMPTY) | Some(libc::EEXIST)) => return Err(rename_err(e)),
+        Err(_) => {}
+    }
+    match exchange(staging, target) {
+        Ok(()) => {
+            // The staging name now holds the old set.
+            let _ = std::fs::remove_dir_all(staging);
+            Ok(())
+        }
+        Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOSYS) | Some(libc::EOPNOTSUPP)) => {
+            let mut old = staging.as_os_str().to_os_string();
+            old.push("-old");
+            let old = PathBuf::from(old);
+            std::fs::rename(target, &old).map_err(rename_err)?;
+            std::fs::rename(staging, target).map_err(rename_err)?;
+            let _ = std::fs::remove_dir_all(&old);
+            Ok(())
+        }
+        Err(e) => Err(rename_err(e)),
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| std::ffi::CString::new(p.as_os_str().as_bytes()).map_err(|_| std::io::Error::from_raw_os_error(libc::EINVAL));
+    let (ca, cb) = (c(a)?, c(b)?);
+    // SAFETY: both are NUL-terminated paths that outlive the call.
+    let rc = unsafe { libc::renameat2(libc::AT_FDCWD, ca.as_ptr(), libc::AT_FDCWD, cb.as_ptr(), libc::RENAME_EXCHANGE) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::from_raw_os_error(libc::ENOSYS))
+}
+
+fn lock_active() -> std::sync::MutexGuard<'static, Vec<Active>> {
+    ACTIVE.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Removes the folders in `created` that are empty, deepest first.
+fn remove_empty(created: &[PathBuf]) {
+    for d in created {
+        if std::fs::remove_dir(d).is_err() {
+            break;
+        }
+    }
+}
+
+/// Removes a staging folder: renamed away first (atomic), so a writer still at work can
+/// no longer add to it by its name, then deleted.
+fn discard(staging: &Path) {
+    let mut doomed = staging.as_os_str().to_os_string();
+    doomed.push("-discarded");
+    let doomed = PathBuf::from(doomed);
+    let gone = if std::fs::rename(staging, &doomed).is_ok() { doomed } else { staging.to_path_buf() };
+    let _ = std::fs::remove_dir_all(gone);
 }
 
 impl Drop for OutputSet {
     fn drop(&mut self) {
-        // The temporaries go first (each removes itself when dropped), then the folders.
-        self.files.clear();
         if !self.committed {
-            // Only empty folders go (remove_dir refuses others), deepest first.
-            for d in &self.created {
-                if std::fs::remove_dir(d).is_err() {
-                    break;
-                }
-            }
+            lock_active().retain(|a| a.id != self.id);
+            discard(&self.staging);
+            remove_empty(&self.created);
         }
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_folder_made_for_a_run_that_never_commits_is_removed_and_others_stay() {
-        let root = tempfile::tempdir().unwrap();
-        drop(OutputSet::prepare(&root.path().join("a/b/c")).unwrap());
-        assert!(!root.path().join("a").exists(), "the created folders stay behind");
-        let existing = root.path().join("keep");
-        std::fs::create_dir(&existing).unwrap();
-        drop(OutputSet::prepare(&existing).unwrap());
-        assert!(existing.is_dir());
-        let mut out = OutputSet::prepare(&root.path().join("x/y")).unwrap();
-        out.add("f.txt", b"hi".to_vec());
-        out.commit().unwrap();
-        assert_eq!(std::fs::read(root.path().join("x/y/f.txt")).unwrap(), b"hi");
-    }
-
-    #[test]
-    fn streamed_tables_appear_only_at_commit_and_vanish_with_a_failed_run() {
-        let root = tempfile::tempdir().unwrap();
-        let listing = |d: &Path| {
-            let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-            v.sort();
-            v
-        };
-        let mut out = OutputSet::prepare(&root.path().join("run")).unwrap();
-        out.add_csv("t.csv", (0..3).map(|k| (k, 2 * k))).unwrap();
-        out.add("note.txt", b"n".to_vec());
-        // Written, but under a temporary name only.
-        assert!(listing(&root.path().join("run")).iter().all(|n| n.starts_with(".wingsweep-")));
-        drop(out);
-        assert!(!root.path().join("run").exists(), "a run that never commits leaves nothing");
-        let mut out = OutputSet::prepare(&root.path().join("run")).unwrap();
-        out.add_csv("t.csv", (0..3).map(|k| (k, 2 * k))).unwrap();
-        out.add("note.txt", b"n".to_vec());
-        out.commit().unwrap();
-        assert_eq!(listing(&root.path().join("run")), ["note.txt", "t.csv"]);
-        assert_eq!(std::fs::read_to_string(root.path().join("run/t.csv")).unwrap(), "0,0\n1,2\n2,4\n");
-    }
-
-    #[cfg(unix)]
-    #[test]
-    fn results_get_the_permissions_of_a_plainly_created_file_not_0600() {
-        use std::os::unix::fs::PermissionsExt;
-        let root = tempfile::tempdir().unwrap();
-        let plain = root.path().join("plain.txt");
-        std::fs::write(&plain, b"x").unwrap();
-        let mut out = OutputSet::prepare(root.path()).unwrap();
-        out.add("result.csv", b"a,b\n".to_vec());
-        out.commit().unwrap();
-        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&root.path().join("result.csv")), mode(&plain));
+/// Removes every active staging folder and the folders made for them (a signal's cleanup).
+pub fn discard_all_active() {
+    let active = std::mem::take(&mut *lock_active());
+    for a in active {
+        discard(&a.staging);
+        remove_empty(&a.created);
     }
 }
+
+/// SIGINT, SIGTERM and SIGHUP discard the active staging folders and end the process at
+/// once with 128 + the signal (130, 143, 129), whatever it is doing. SIGXFSZ is ignored,
+/// so a file-size limit is a write error with its one line instead of a silent kill.
+pub fn install_signal_cleanup() -> Result<()> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    // SAFETY: setting a signal's disposition to SIG_IGN has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+    let mut signals =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]).map_err(|e| Error::Output { path: "signal handler".into(), reason: e.to_string() })?;
+    std::thread::Builder::new()
+        .name("signal-cleanup".into())
+        .spawn(move || {
+            if let Some(sig) = signals.forever().next() {
+                discard_all_active();
+                // SAFETY: _exit ends the process without running atexit handlers, which
+                // could wait on a GPU driver that another thread is inside.
+                unsafe { libc::_exit(128 + sig) };
+            }
+        })
+        .map_err(|e| Error::Output { path: "signal handler".into(), reason: e.to_string() })?;
+    Ok(())
+}
+
+/// Writes one file atomically (a temporary beside it, then a rename): for single files
+/// that are not a result folder, such as the workgroup tuning cache.
+pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let parent = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io_error("cannot create folder", parent))?;
+    let mut tmp = tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(parent).map_err(io_error("cannot write", path))?;
+    tmp.write_all(bytes).and_then(|()| tmp.as_file().sync_all()).map_err(io_error("cannot write", path))?;
+    tmp.persist(path).map_err(|e| Error::Io { action: "cannot rename into", path: path.to_path_buf(), cause: e.error })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

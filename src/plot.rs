@@ -75,7 +75,21 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         return (lo - pad, hi + pad);
     }
     let pad = 0.05 * (hi - lo);
+    if !pad.is_finite() {
+        // A span past f64's range: no padding, and kept within half of it.
+        return (lo.max(-f64::MAX / 4.0), hi.min(f64::MAX / 4.0));
+    }
     (lo - pad, hi + pad)
+}
+
+/// An axis range plotters can lay out: finite and not empty. Anything else would make
+/// its key-point search spin forever, so the figure fails instead.
+fn axis(lo: f64, hi: f64) -> Result<std::ops::Range<f64>> {
+    if lo.is_finite() && hi.is_finite() && hi > lo && (hi - lo).is_finite() {
+        Ok(lo..hi)
+    } else {
+        Err(plot_error(format!("cannot draw an axis from {lo} to {hi}")))
+    }
 }
 
 /// A tick label with as many digits as the axis span needs; scientific notation for very
@@ -135,7 +149,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(80)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(axis(x0, x1)?, axis(y0, y1)?)
         .map_err(plot_error)?;
     let (xspan, yspan) = (x1 - x0, y1 - y0);
     let fx = move |v: &f64| tick_label(*v, xspan);
@@ -309,15 +323,30 @@ pub fn edges_from_centres(c: &[f64]) -> Vec<f64> {
     e
 }
 
+/// The colour scale `(lowest, span)` of values in [vmin, vmax]: a unit span when they are
+/// equal, and [0, 1] when there is no finite value at all.
+pub fn finite_scale(vmin: f64, vmax: f64) -> (f64, f64) {
+    if !(vmin.is_finite() && vmax.is_finite()) {
+        return (0.0, 1.0);
+    }
+    let span = vmax - vmin;
+    if span > 0.0 && span.is_finite() {
+        (vmin, span)
+    } else {
+        (vmin, 1.0)
+    }
+}
+
 /// A vertical colour bar of `ramp` from `vmin` to `vmin + span`, captioned `label`.
 pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, span: f64, label: &str) -> Result<()> {
+    let (vmin, span) = finite_scale(vmin, vmin + span);
     let mut cb = ChartBuilder::on(area)
         .margin_top(40)
         .margin_bottom(60)
         .margin_right(10)
         .y_label_area_size(70)
         .caption(label, ("sans-serif", 15))
-        .build_cartesian_2d(0.0..1.0, vmin..vmin + span)
+        .build_cartesian_2d(0.0..1.0, axis(vmin, vmin + span)?)
         .map_err(plot_error)?;
     let fy = move |v: &f64| tick_label(*v, span);
     cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&fy).label_style(("sans-serif", 13)).draw().map_err(plot_error)?;
@@ -352,7 +381,10 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
         .flat_map(|m| m.values.iter().flatten())
         .filter(|v| v.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-    let span = if vmax > vmin { vmax - vmin } else { 1.0 };
+    // A map with no finite value (every instance divergent or at rest) is drawn blank
+    // over a unit scale: plotters' key points never end on an infinite range.
+    let vmin_found = vmin;
+    let (vmin, span) = finite_scale(vmin, vmax);
     let colour_of = |v: f64| -> Option<RGBColor> {
         if !v.is_finite() {
             return None;
@@ -377,7 +409,7 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
                 .margin(12)
                 .x_label_area_size(45)
                 .y_label_area_size(80)
-                .build_cartesian_2d(x0..x1, y0..y1)
+                .build_cartesian_2d(axis(x0, x1)?, axis(y0, y1)?)
                 .map_err(plot_error)?;
             let (xs, ys) = (x1 - x0, y1 - y0);
             let fx = move |v: &f64| tick_label(*v, xs);
@@ -404,7 +436,12 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
             chart.draw_series(cells).map_err(plot_error)?;
         }
         match colours {
-            CellColours::Continuous { label } => draw_colour_bar(&bar, vmin, span, label)?,
+            CellColours::Continuous { label } if vmin_found.is_finite() => draw_colour_bar(&bar, vmin, span, label)?,
+            CellColours::Continuous { label } => {
+                for (k, line) in [label.as_str(), "no cell has", "a value"].iter().enumerate() {
+                    bar.draw(&Text::new(*line, (8, 52 + 20 * k as i32), ("sans-serif", 15))).map_err(plot_error)?;
+                }
+            }
             CellColours::Categories(cats) => draw_category_key(&bar, cats)?,
         }
         root.present().map_err(plot_error)?;

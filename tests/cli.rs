@@ -54,7 +54,7 @@ fn flutter_with_no_arguments_reports_the_default_set_and_writes_three_files() {
     // Nothing but the three results (no temporaries left behind).
     let mut names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["flutter.json", "frequency_damping.png", "modes.csv"]);
+    assert_eq!(names, [".wingsweep-result.json", "flutter.json", "frequency_damping.png", "modes.csv"]);
 }
 
 #[test]

@@ -4,7 +4,7 @@ use rustfft::{num_complex::Complex, FftPlanner};
 use serde::Serialize;
 
 /// One spectral line.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct SpectrumPoint {
     pub frequency_hz: f64,
     /// Single-sided amplitude, in the unit of the signal.

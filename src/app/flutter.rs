@@ -26,7 +26,7 @@ pub struct FlutterJob {
 /// The default flutter scan: just above M = 1 to well past the hump mode's recovery.
 pub const DEFAULT_SCAN: ScanRange = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct ModeRow {
     speed_m_s: f64,
     mode: usize,
@@ -114,7 +114,7 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
         doc["flutter_speed_drop_m_s"] = json!(drop);
     }
     out.add_json("flutter.json", &doc)?;
-    out.add_csv("modes.csv", rows)?;
+    out.add_csv::<ModeRow>("modes.csv", rows)?;
     let title = match field {
         FieldName::None => "Frequency and damping versus airspeed (cold, first-order piston theory)".to_string(),
         f => format!("Frequency and damping versus airspeed: cold (solid) and {} (dashed)", f.as_str()),
@@ -123,7 +123,7 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     if let Some(s) = &hot_scan {
         scans.push((field.as_str(), s));
     }
-    out.add("frequency_damping.png", frequency_damping_figure(&scans, &title)?);
+    out.add_late("frequency_damping.png", frequency_damping_figure(&scans, &title))?;
     out.commit()?;
     let describe = |s: &FlutterScan| match s.first_instability() {
         Some(c) if c.kind == CrossingKind::Flutter => format!("flutter at {:.2} m/s, {:.2} Hz (mode {})", c.speed_m_s, c.frequency_hz, c.mode),

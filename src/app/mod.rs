@@ -166,11 +166,14 @@ pub fn run_info() -> Result<String> {
 pub fn run_bench(options: &crate::bench::BenchOptions, out_dir: &std::path::Path) -> Result<String> {
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
     let ctx = GpuContext::new()?;
-    let report = crate::bench::run(&ctx, options, |line| eprintln!("{line}"))?;
+    let report = crate::bench::run(&ctx, options, crate::console::note)?;
     let md = report.markdown();
     out.add_json("bench.json", &report)?;
-    out.add("bench.md", md.clone().into_bytes());
+    out.add("bench.md", md.clone().into_bytes())?;
     out.commit()?;
+    if let Some(e) = &report.tuning_error {
+        return Err(crate::Error::Incomplete { dir: out_dir.to_path_buf(), failed: format!("the workgroup tuning record ({e})") });
+    }
     Ok(format!("{md}\nwrote {}", out_dir.display()))
 }
 
@@ -204,7 +207,7 @@ pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_
         }],
         1100,
         600,
-    )?;
+    );
     let mut table = String::from("case                 dt_s      prec  class  ref    beta_max_err  beta_min_err  fundamental_err  inst-steps/s\n");
     for r in &rows {
         table += &format!(
@@ -220,8 +223,8 @@ pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_
             r.instance_steps_per_s
         );
     }
-    out.add_csv("accuracy.csv", rows.iter())?;
-    out.add("accuracy.png", png);
+    out.add_csv::<crate::accuracy::AccuracyRow>("accuracy.csv", rows.iter())?;
+    out.add_late("accuracy.png", png)?;
     out.commit()?;
     Ok(format!("{table}wrote {}", out_dir.display()))
 }
@@ -231,9 +234,9 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
     let (ctx, fallback) = crate::sweep::open_backend(crate::config::Backend::Auto)?;
     if let Some(reason) = &fallback {
-        eprintln!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror");
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror"));
     }
-    let report = crate::reproduce::run(quick, ctx.as_ref(), &mut |line| eprintln!("{line}"))?;
+    let report = crate::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
     let date = std::process::Command::new("date")
         .arg("-u")
         .arg("+%Y-%m-%d")
@@ -242,10 +245,10 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
         .and_then(|o| String::from_utf8(o.stdout).ok())
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|| "(date unknown)".into());
-    out.add("REPRODUCTION.md", report.markdown(&date).into_bytes());
+    out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;
     out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
     for (name, png) in report.figures {
-        out.add(&name, png);
+        out.add(&name, png)?;
     }
     out.commit()?;
     Ok(format!("{} rows; wrote {}", report.rows.len(), out_dir.join("REPRODUCTION.md").display()))

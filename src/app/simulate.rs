@@ -27,6 +27,10 @@ pub struct SimulateJob {
     pub out_dir: PathBuf,
 }
 
+/// Host memory per sample of the record window: the beta sample (8 B), its spectrum's
+/// complex transform and scratch (32 B) and line (16 B), with room for the allocator.
+pub const SIMULATE_BYTES_PER_RECORD_SAMPLE: f64 = 64.0;
+
 /// Most rows `timeseries.csv` gets (longer runs are decimated).
 pub const TIMESERIES_MAX_ROWS: u64 = 20_000;
 
@@ -56,14 +60,24 @@ impl SimulateJob {
         if self.sample_dt_s * 4.0 > self.duration_s - self.transient_s {
             return Err(Error::invalid("dt-s", "the record window must hold at least 4 samples"));
         }
-        if (self.duration_s / self.sample_dt_s) > 1e9 {
+        let samples = self.duration_s / self.sample_dt_s;
+        if samples > 1e9 {
             return Err(Error::invalid("dt-s", "more than 1e9 samples; use a larger dt-s"));
         }
+        // The record window's beta samples, their spectrum (transform, scratch and lines)
+        // and the reference's state per sample.
+        let record = (self.duration_s - self.transient_s) / self.sample_dt_s;
+        crate::budget::MemoryBudget::current()?.check(
+            "simulate",
+            record * SIMULATE_BYTES_PER_RECORD_SAMPLE,
+            &format!("{} samples of the record window", crate::budget::human_count(record)),
+            "give a shorter --duration-s, a longer --transient-s or a larger --dt-s",
+        )?;
         Ok(())
     }
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct TimeRow {
     t_s: f64,
     gamma_rad: f64,
@@ -114,13 +128,12 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     let s = &run.summary;
     let spec = spectrum::amplitude_spectrum(&record_beta, job.sample_dt_s);
     let peaks = spectrum::peaks(&spec, 1e-4, 12);
-    out.add_csv("timeseries.csv", rows.iter())?;
+    out.add_csv::<TimeRow>("timeseries.csv", rows.iter())?;
     let record_start = job.transient_s;
-    let response = response_figure(&rows, job.airspeed_m_s)?;
-    out.add("response.png", response);
-    out.add("phase.png", phase_figure(&rows, record_start, job.airspeed_m_s)?);
-    out.add_csv("spectrum.csv", spec.iter())?;
-    out.add("spectrum.png", spectrum_figure(&spec, &peaks, job.airspeed_m_s)?);
+    out.add_late("response.png", response_figure(&rows, job.airspeed_m_s))?;
+    out.add_late("phase.png", phase_figure(&rows, record_start, job.airspeed_m_s))?;
+    out.add_csv::<spectrum::SpectrumPoint>("spectrum.csv", spec.iter())?;
+    out.add_late("spectrum.png", spectrum_figure(&spec, &peaks, job.airspeed_m_s))?;
     out.add_json(
         "summary.json",
         &json!({

@@ -32,7 +32,7 @@ impl SweepJob {
     }
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct InstanceRow {
     speed_m_s: f64,
     beta0_rad: f64,
@@ -48,7 +48,7 @@ struct InstanceRow {
     diverged_at_s: Option<f64>,
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct BifurcationRow {
     speed_m_s: f64,
     beta0_rad: f64,
@@ -57,7 +57,7 @@ struct BifurcationRow {
     maximum: bool,
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct DensityRow {
     speed_m_s: f64,
     parameter: Option<f64>,
@@ -66,7 +66,7 @@ struct DensityRow {
     count: u32,
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct TraceRow {
     instance: usize,
     t_s: f64,
@@ -86,7 +86,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let backend = job.backend.unwrap_or(config.sweep.backend);
     let (ctx, fallback) = sweep::open_backend(backend)?;
     if let Some(reason) = &fallback {
-        eprintln!("warning: no GPU adapter ({reason}); running the CPU f32 mirror instead");
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU f32 mirror instead"));
     }
     let n = plan.instances.len();
     let duration = plan.reducer.total_steps() as f64 * plan.reducer.dt_s;
@@ -125,8 +125,8 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             maximum: q.maximum,
         })
     });
-    out.add_csv("instances.csv", rows)?;
-    out.add_csv("bifurcation.csv", bif)?;
+    out.add_csv::<InstanceRow>("instances.csv", rows)?;
+    out.add_csv::<BifurcationRow>("bifurcation.csv", bif)?;
     if let (Some(d), Some(counts)) = (p.density, &run.density) {
         let bins = d.beta_bins as usize;
         let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
@@ -146,7 +146,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
                 }
             })
             .collect();
-        out.add_csv("density.csv", rows)?;
+        out.add_csv::<DensityRow>("density.csv", rows)?;
     }
     if !run.traces.is_empty() {
         let rows: Vec<TraceRow> = s
@@ -166,11 +166,11 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
                 })
             })
             .collect();
-        out.add_csv("traces.csv", rows)?;
+        out.add_csv::<TraceRow>("traces.csv", rows)?;
     }
-    out.add("bifurcation.png", figures::bifurcation(&run)?);
-    out.add("sensitivity.png", figures::sensitivity(&run)?);
-    out.add("amplitude_map.png", figures::amplitude(&run)?);
+    out.add_late("bifurcation.png", figures::bifurcation(&run))?;
+    out.add_late("sensitivity.png", figures::sensitivity(&run))?;
+    out.add_late("amplitude_map.png", figures::amplitude(&run))?;
     let t = &run.timing;
     let counts = |c: crate::analysis::Class| run.summaries.iter().filter(|s| s.class == c).count();
     let (device, driver) = match &run.backend {
@@ -209,7 +209,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     )?;
     out.commit()?;
     let table = verification.table();
-    println!("{table}");
+    crate::console::print_stdout(&table)?;
     let onsets: Vec<f64> = run.lco_ranges().iter().filter_map(|r| r.onset_m_s).collect();
     let onset = if onsets.is_empty() {
         "no LCO".to_string()

@@ -26,7 +26,7 @@ pub struct ThermalScanJob {
     pub out_dir: PathBuf,
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct ScanRow {
     weight: f64,
     from: &'static str,
@@ -40,6 +40,15 @@ impl ThermalScanJob {
         if self.steps < 2 {
             return Err(Error::invalid("steps", format!("{} must be at least 2", self.steps)));
         }
+        if self.steps > THERMAL_SCAN_STEPS_MAX {
+            return Err(Error::invalid(
+                "steps",
+                format!(
+                    "{} exceeds {THERMAL_SCAN_STEPS_MAX}: each weight is a whole flutter scan, and weights 1e-4 apart already resolve the blend",
+                    self.steps
+                ),
+            ));
+        }
         for (key, f) in [("from", self.from), ("to", self.to)] {
             if matches!(f, FieldName::Blend | FieldName::Table) {
                 return Err(Error::invalid(key, format!("cannot blend \"{}\"; use none, hot1, hot2, spike1, spike2 or uniform", f.as_str())));
@@ -48,6 +57,9 @@ impl ThermalScanJob {
         Ok(())
     }
 }
+
+/// The most blend weights `thermal-scan` takes.
+pub const THERMAL_SCAN_STEPS_MAX: usize = 10_001;
 
 /// `wingsweep thermal-scan`: writes `thermal_scan.csv` and `thermal_scan.png`.
 pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
@@ -93,10 +105,10 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
         }],
         1000,
         560,
-    )?;
+    );
     let lowest = rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).min_by(|a, b| a.1.total_cmp(&b.1));
-    out.add_csv("thermal_scan.csv", rows)?;
-    out.add("thermal_scan.png", png);
+    out.add_csv::<ScanRow>("thermal_scan.csv", rows)?;
+    out.add_late("thermal_scan.png", png)?;
     out.commit()?;
     Ok(match lowest {
         Some((w, u)) => {
@@ -116,7 +128,7 @@ pub struct FieldJob {
     pub out_dir: PathBuf,
 }
 
-#[derive(serde::Serialize)]
+#[derive(serde::Serialize, Default)]
 struct FieldRow {
     span_index: usize,
     chord_index: usize,
@@ -150,6 +162,61 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
         h.cold_grid.panels.iter().zip(&h.expanded_grid.panels).map(|(c, e)| (e.x1_m - c.x1_m).abs().max((e.y1_m - c.y1_m).abs())).fold(0.0, f64::max);
     // Enlarged so the largest displacement is about 5 % of the planform's larger side.
     let mag = job.magnification.unwrap_or(if max_disp > 0.0 { (0.05 * g.chord_m.max(g.semi_span_m) / max_disp).round().max(1.0) } else { 1.0 });
+    let figure = field_figure(&h, field, g, mag, (t_min, span));
+    let rows: Vec<FieldRow> = (0..h.cold_grid.panels.len())
+        .map(|k| {
+            let (c, e) = (&h.cold_grid.panels[k], &h.expanded_grid.panels[k]);
+            FieldRow {
+                span_index: k / h.cold_grid.n_chord,
+                chord_index: k % h.cold_grid.n_chord,
+                x0_m: c.x0_m,
+                x1_m: c.x1_m,
+                y0_m: c.y0_m,
+                y1_m: c.y1_m,
+                temperature_k: h.temperatures_k[k],
+                expanded_x0_m: e.x0_m,
+                expanded_x1_m: e.x1_m,
+                expanded_y0_m: e.y0_m,
+                expanded_y1_m: e.y1_m,
+                expanded_thickness_m: e.thickness_m,
+            }
+        })
+        .collect();
+    out.add_late("field.png", figure)?;
+    out.add_csv::<FieldRow>("field.csv", rows)?;
+    out.add_json(
+        "field.json",
+        &json!({
+            "thermal_field": field.as_str(),
+            "temperature_min_k": t_min,
+            "temperature_max_k": t_max,
+            "reference_modulus_gpa": h.reference_modulus_gpa,
+            "wing_mean_modulus_gpa": h.wing_modulus_gpa,
+            "control_mean_modulus_gpa": h.control_modulus_gpa,
+            "stiffness_ratio_wing": h.wing_modulus_gpa / h.reference_modulus_gpa,
+            "stiffness_ratio_control": h.control_modulus_gpa / h.reference_modulus_gpa,
+        }),
+    )?;
+    out.commit()?;
+    Ok(format!(
+        "{}: T from {t_min:.1} to {t_max:.1} K; mean E {:.2} GPa (wing), {:.2} GPa (control) of {:.2}; wrote {}",
+        field.as_str(),
+        h.wing_modulus_gpa,
+        h.control_modulus_gpa,
+        h.reference_modulus_gpa,
+        job.out_dir.display()
+    ))
+}
+
+/// `field.png`: the temperature over the cold planform, the expanded outline (displacement
+/// enlarged `mag` times) and the hinge line, with the colour bar.
+fn field_figure(
+    h: &crate::thermal::HeatedStructure,
+    field: FieldName,
+    g: &crate::config::GeometryConfig,
+    mag: f64,
+    (t_min, span): (f64, f64),
+) -> Result<Vec<u8>> {
     let (w, hgt) = (1200u32, 760u32);
     let mut rgb = vec![0u8; (w * hgt * 3) as usize];
     {
@@ -234,47 +301,5 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
         plot::draw_colour_bar(&bar, t_min, span, "T (K)")?;
         root.present().map_err(plot_err)?;
     }
-    let rows: Vec<FieldRow> = (0..h.cold_grid.panels.len())
-        .map(|k| {
-            let (c, e) = (&h.cold_grid.panels[k], &h.expanded_grid.panels[k]);
-            FieldRow {
-                span_index: k / h.cold_grid.n_chord,
-                chord_index: k % h.cold_grid.n_chord,
-                x0_m: c.x0_m,
-                x1_m: c.x1_m,
-                y0_m: c.y0_m,
-                y1_m: c.y1_m,
-                temperature_k: h.temperatures_k[k],
-                expanded_x0_m: e.x0_m,
-                expanded_x1_m: e.x1_m,
-                expanded_y0_m: e.y0_m,
-                expanded_y1_m: e.y1_m,
-                expanded_thickness_m: e.thickness_m,
-            }
-        })
-        .collect();
-    out.add("field.png", plot::encode_png(&rgb, w, hgt)?);
-    out.add_csv("field.csv", rows)?;
-    out.add_json(
-        "field.json",
-        &json!({
-            "thermal_field": field.as_str(),
-            "temperature_min_k": t_min,
-            "temperature_max_k": t_max,
-            "reference_modulus_gpa": h.reference_modulus_gpa,
-            "wing_mean_modulus_gpa": h.wing_modulus_gpa,
-            "control_mean_modulus_gpa": h.control_modulus_gpa,
-            "stiffness_ratio_wing": h.wing_modulus_gpa / h.reference_modulus_gpa,
-            "stiffness_ratio_control": h.control_modulus_gpa / h.reference_modulus_gpa,
-        }),
-    )?;
-    out.commit()?;
-    Ok(format!(
-        "{}: T from {t_min:.1} to {t_max:.1} K; mean E {:.2} GPa (wing), {:.2} GPa (control) of {:.2}; wrote {}",
-        field.as_str(),
-        h.wing_modulus_gpa,
-        h.control_modulus_gpa,
-        h.reference_modulus_gpa,
-        job.out_dir.display()
-    ))
+    plot::encode_png(&rgb, w, hgt)
 }

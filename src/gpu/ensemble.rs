@@ -330,7 +330,7 @@ impl EnsembleEngine {
         let r = &spec.reducer;
         let total_steps = r.total_steps();
         if total_steps > u64::from(u32::MAX - 1) {
-            return Err(Error::invalid("sweep.duration", "more than 4e9 steps per instance"));
+            return Err(Error::invalid("sweep.duration_s", "more than 4e9 steps per instance"));
         }
         if spec.steps_per_dispatch == 0 {
             return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
@@ -339,6 +339,19 @@ impl EnsembleEngine {
             return Err(Error::invalid("sweep", "nothing to run: no instances"));
         }
         let k = r.poincare_capacity;
+        let binding = device.limits().max_storage_buffer_binding_size.min(device.limits().max_buffer_size);
+        if let Some(d) = spec.density {
+            let bytes = u64::from(d.rows) * u64::from(d.beta_bins) * 4;
+            if bytes > binding {
+                return Err(Error::invalid(
+                    "sweep.density_beta_bins",
+                    format!(
+                        "{} rows x {} bins of the density need {bytes} bytes on the GPU, beyond the adapter's largest storage buffer ({binding} bytes)",
+                        d.rows, d.beta_bins
+                    ),
+                ));
+            }
+        }
         let mut batch = self.max_batch(ctx, k);
         if let Some(m) = spec.max_batch_instances {
             batch = batch.min(m.max(1));
@@ -379,7 +392,7 @@ impl EnsembleEngine {
             contents: bytemuck::cast_slice(&coefficients),
             usage: wgpu::BufferUsages::STORAGE,
         });
-        let density_len = spec.density.map(|d| (d.rows * d.beta_bins) as usize).unwrap_or(0).max(1);
+        let density_len = spec.density.map(|d| d.rows as usize * d.beta_bins as usize).unwrap_or(0).max(1);
         let density_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("density"),
             size: (density_len * 4) as u64,
@@ -390,6 +403,13 @@ impl EnsembleEngine {
         let trace_every = spec.trace_every.max(1);
         let trace_len = (total_steps / u64::from(trace_every) + 1) as u32;
         let n_traces = traced.iter().map(|t| t.0 + 1).max().unwrap_or(0);
+        let trace_bytes = 2 * u64::from(n_traces) * u64::from(trace_len) * 16;
+        if trace_bytes > binding {
+            return Err(Error::invalid(
+                "sweep.record_traces",
+                format!("{n_traces} traces of {trace_len} samples need {trace_bytes} bytes on the GPU, beyond the adapter's largest storage buffer ({binding} bytes): trace fewer instances or raise sweep.trace_every"),
+            ));
+        }
         let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
         for (slot, x0) in &traced {
             let at = 2 * (*slot * trace_len) as usize;

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::shaders::ENSEMBLE_WORKGROUP_SIZE;
 use super::AdapterSummary;
 use crate::error::{Error, Result};
-use crate::output::OutputSet;
+use crate::output::write_file_atomically;
 
 /// What `bench` measured on one adapter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,14 +62,11 @@ impl TuningFile {
         }
     }
 
-    /// Writes the file through a temporary name and a rename (never half-written), as
-    /// every output is (`OutputSet`).
+    /// Writes the file through a temporary name and a rename (never half-written).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let name = path.file_name().and_then(|n| n.to_str()).ok_or_else(|| Error::invalid(path.display().to_string(), "not a file name"))?;
-        let mut out = OutputSet::prepare(path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new(".")))?;
-        out.add_json(name, self)?;
-        out.commit()?;
-        Ok(())
+        let mut bytes = serde_json::to_vec_pretty(self).map_err(|e| Error::Output { path: path.to_path_buf(), reason: e.to_string() })?;
+        bytes.push(b'\n');
+        write_file_atomically(path, &bytes)
     }
 }
 
@@ -142,7 +139,15 @@ pub fn fastest(rates: &[(u32, f64)]) -> Option<u32> {
 /// Records the scan of `bench` for `adapter` in the tuning file (other adapters kept).
 pub fn record(path: &Path, adapter: &AdapterSummary, rates: &[(u32, f64)]) -> Result<u32> {
     let best = fastest(rates).ok_or_else(|| Error::invalid("workgroup scan", "no sizes measured"))?;
-    let mut file = TuningFile::load(path)?;
+    // A cache that cannot be read as one is replaced, not kept in the way.
+    let mut file = match TuningFile::load(path) {
+        Ok(f) => f,
+        Err(e @ Error::Invalid { .. }) => {
+            log::warn!("replacing the unreadable tuning file: {e}");
+            TuningFile::default()
+        }
+        Err(e) => return Err(e),
+    };
     file.adapters.insert(adapter_key(adapter), TunedAdapter { workgroup_size: best, rates: rates.iter().copied().collect() });
     file.save(path)?;
     Ok(best)

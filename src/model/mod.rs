@@ -55,6 +55,18 @@ pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Re
     Ok((w2, l_inv.transpose() * v))
 }
 
+/// An assembled matrix must be finite: an extreme but accepted value (a span of 1e200 m)
+/// would otherwise turn the whole run into NaN. The error names the sections it comes from.
+fn finite_matrix(m: &Matrix3<f64>, what: &str, sections: &str) -> Result<()> {
+    match m.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(k) => {
+            let (i, j) = (k % 3, k / 3);
+            Err(Error::invalid(sections, format!("the values make the assembled {what} non-finite ([{i}][{j}] = {})", m[(i, j)])))
+        }
+    }
+}
+
 impl Model {
     /// Assembles the model of a validated config, heated by `thermal.field` unless that
     /// is `none`.
@@ -107,13 +119,21 @@ impl Model {
             }
         };
         let planform = PanelGrid::planform(&config.geometry);
+        let aero_damping_shape = planform.inertia(config.geometry.flexural_axis_m);
+        let aero_stiffness_shape = panels::aero_stiffness_shape(&config.geometry);
+        finite_matrix(&inertia, "inertia matrix A", "geometry, plate")?;
+        finite_matrix(&stiffness, "stiffness matrix D", "springs")?;
+        finite_matrix(&damping, "damping matrix B", "damping")?;
+        finite_matrix(&aero_damping_shape, "aerodynamic damping shape Ct", "geometry")?;
+        finite_matrix(&aero_stiffness_shape, "aerodynamic stiffness shape Kt", "geometry")?;
         let inertia_inverse = inertia.try_inverse().ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
+        finite_matrix(&inertia_inverse, "inverse inertia matrix A^-1", "geometry, plate")?;
         Ok(Model {
             inertia,
             stiffness,
             damping,
-            aero_damping_shape: planform.inertia(config.geometry.flexural_axis_m),
-            aero_stiffness_shape: panels::aero_stiffness_shape(&config.geometry),
+            aero_damping_shape,
+            aero_stiffness_shape,
             flow: Flow::from(&config.flow),
             aero_enabled: config.aero.enabled,
             aero_order: config.aero.order,

@@ -298,7 +298,7 @@ impl RhsCoefficients<f64> {
                 }
             }
         }
-        Ok(RhsCoefficients {
+        let block = RhsCoefficients {
             airspeed_m_s,
             cubic_pressure,
             minv_stiffness: rows(&mk),
@@ -309,9 +309,48 @@ impl RhsCoefficients<f64> {
             gauss,
             cubic,
             cubic_c2_cubed,
-        })
+        };
+        block.check_f32_range()?;
+        Ok(block)
+    }
+
+    /// Every coefficient, in one list (the order is not the shader's).
+    pub fn values(&self) -> Vec<f64> {
+        let mut v = vec![self.airspeed_m_s, self.cubic_pressure];
+        v.extend(self.minv_stiffness.iter().chain(&self.minv_damping).flatten());
+        v.extend(self.minv_hinge);
+        let h = &self.hinge;
+        v.extend([h.delta_rad, h.linear_n_m_rad, h.outer_n_m_rad, h.inner_n_m_rad, h.cubic_n_m_rad3]);
+        for p in &self.gauss {
+            v.extend(p.downwash.iter().chain(&p.force));
+        }
+        for r in &self.cubic {
+            v.push(r.offset_m);
+            v.extend(r.moments.iter().flatten());
+        }
+        v.extend(self.cubic_c2_cubed);
+        v
+    }
+
+    /// The engines integrate in f32: each coefficient must be finite there, with headroom
+    /// for the products a step forms. Otherwise the config is refused before any work.
+    fn check_f32_range(&self) -> Result<()> {
+        match self.values().into_iter().find(|v| !(v.is_finite() && v.abs() <= F32_COEFFICIENT_MAX)) {
+            None => Ok(()),
+            Some(v) => Err(crate::Error::invalid(
+                "springs, flow, geometry",
+                format!(
+                    "at {} m/s the equations of motion get a coefficient of {v:e}, beyond what the f32 engines can integrate (|c| <= {F32_COEFFICIENT_MAX:e})",
+                    self.airspeed_m_s
+                ),
+            )),
+        }
     }
 }
+
+/// The largest coefficient magnitude the f32 engines accept (f32 reaches 3.4e38; an RK4
+/// stage multiplies coefficients by states and the step).
+pub const F32_COEFFICIENT_MAX: f64 = 1e30;
 
 impl<T: Float> RhsCoefficients<T> {
     /// The same block in another float type (f64 -> f32 rounds each coefficient once).

@@ -92,15 +92,90 @@ fn model_for(config: &WingConfig, parameter: Option<(SweepParameter, f64)>) -> R
     Model::from_config(&c)
 }
 
+/// The most instances one sweep may have (the engine indexes them in 31 bits).
+pub const MAX_INSTANCES: f64 = (u32::MAX / 2) as f64;
+
+/// Host memory a sweep plans for, in its three parts. Per instance: its input, grid
+/// position, summary and GPU state, and per Poincare point a host and a device copy, the
+/// f64 reference's points included (the 100 400-instance sweep measured 0.8 KB an instance
+/// at 16 points). The density: device, read-back and host copies. Traces: samples and rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HostBytes {
+    pub instances: f64,
+    pub density: f64,
+    pub traces: f64,
+}
+
+impl HostBytes {
+    pub fn of(config: &WingConfig, instances: f64, blocks: f64) -> Self {
+        let s = &config.sweep;
+        let per_instance = (std::mem::size_of::<EnsembleInstance>() + std::mem::size_of::<InstanceMeta>() + std::mem::size_of::<TrajectorySummary>()) as f64
+            + 128.0
+            + 32.0 * s.poincare_capacity as f64;
+        let per_block = 2.0 * std::mem::size_of::<RhsCoefficients<f64>>() as f64;
+        let samples_per_trace = s.duration_s / s.dt_s / f64::from(s.trace_every.max(1)) + 1.0;
+        HostBytes {
+            instances: instances * per_instance + blocks * per_block,
+            density: 3.0 * 4.0 * blocks * f64::from(s.density_beta_bins),
+            traces: s.record_traces.len() as f64 * samples_per_trace * 2.0 * std::mem::size_of::<TraceSample>() as f64,
+        }
+    }
+
+    pub fn total(&self) -> f64 {
+        self.instances + self.density + self.traces
+    }
+}
+
+/// Counts and sizes before anything is allocated: the grid's size from its counts, duplicate
+/// trace indices, and the memory the run plans for against the budget, the largest part named.
+fn check_sizes(config: &WingConfig) -> Result<()> {
+    let s = &config.sweep;
+    let n_parameter = s.parameter.as_ref().map_or(1, |a| a.values.len().max(1)) as f64;
+    let instances = s.speed_count as f64 * s.beta0_count as f64 * n_parameter;
+    let count = crate::budget::human_count;
+    if instances > MAX_INSTANCES {
+        return Err(Error::invalid(
+            "sweep",
+            format!(
+                "{} instances ({} speeds x {} beta0 x {n_parameter} parameter values) exceed the engine's limit of {}: use fewer, or split the grid",
+                count(instances),
+                s.speed_count,
+                s.beta0_count,
+                count(MAX_INSTANCES)
+            ),
+        ));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(i) = s.record_traces.iter().find(|&&i| !seen.insert(i)) {
+        return Err(Error::invalid("sweep.record_traces", format!("instance {i} is listed twice")));
+    }
+    let blocks = s.speed_count as f64 * n_parameter;
+    let need = HostBytes::of(config, instances, blocks);
+    let (for_what, advice) = if need.density >= need.instances.max(need.traces) {
+        (format!("a density of {} rows x {} bins", count(blocks), s.density_beta_bins), "use a smaller sweep.density_beta_bins")
+    } else if need.traces >= need.instances {
+        let samples = s.duration_s / s.dt_s / f64::from(s.trace_every);
+        (format!("{} traces of {} samples", s.record_traces.len(), count(samples)), "trace fewer instances or raise sweep.trace_every")
+    } else {
+        (format!("{} instances", count(instances)), "use fewer instances or a smaller sweep.poincare_capacity")
+    };
+    crate::budget::MemoryBudget::current()?.check("[sweep]", need.total(), &for_what, advice)
+}
+
 /// Validates `[sweep]` and builds the coefficient blocks and instances.
 pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let s = &config.sweep;
-    let speeds_m_s = linspace("speed", s.speed_from_m_s, s.speed_to_m_s, s.speed_count)?;
-    let beta0_deg = linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, s.beta0_count)?;
-    let beta0_rad: Vec<f64> = beta0_deg.iter().map(|d| d.to_radians()).collect();
+    // The ranges first, then the sizes, and only then is anything allocated.
+    linspace("speed", s.speed_from_m_s, s.speed_to_m_s, 2)?;
+    linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, 2)?;
+    for (key, count) in [("sweep.speed_count", s.speed_count), ("sweep.beta0_count", s.beta0_count)] {
+        if count == 0 {
+            return Err(Error::invalid(key, "the grid is empty (count = 0)"));
+        }
+    }
     let a = config.flow.speed_of_sound_m_s;
-    if speeds_m_s[0] <= a {
-        return Err(Error::invalid("sweep.speed_from_m_s", format!("{} m/s is at or below the speed of sound ({a} m/s)", speeds_m_s[0])));
+    if s.speed_from_m_s <= a {
+        return Err(Error::invalid("sweep.speed_from_m_s", format!("{} m/s is at or below the speed of sound ({a} m/s)", s.speed_from_m_s)));
     }
     if !(s.dt_s.is_finite() && s.dt_s > 0.0) {
         return Err(Error::invalid("sweep.dt_s", format!("{} must be a positive number", s.dt_s)));
@@ -143,6 +218,10 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
             return Err(Error::invalid(key, format!("{v} must be a positive number")));
         }
     }
+    check_sizes(config)?;
+    let speeds_m_s = linspace("speed", s.speed_from_m_s, s.speed_to_m_s, s.speed_count)?;
+    let beta0_deg = linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, s.beta0_count)?;
+    let beta0_rad: Vec<f64> = beta0_deg.iter().map(|d| d.to_radians()).collect();
     let parameter_values: Vec<Option<f64>> = match &s.parameter {
         None => vec![None],
         Some(axis) => {
@@ -156,9 +235,6 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         }
     };
     let n_instances = speeds_m_s.len() * beta0_rad.len() * parameter_values.len();
-    if n_instances > u32::MAX as usize / 2 {
-        return Err(Error::invalid("sweep", format!("{n_instances} instances is too many")));
-    }
     if let Some(&i) = s.record_traces.iter().find(|&&i| i >= n_instances) {
         return Err(Error::invalid("sweep.record_traces", format!("instance {i} does not exist (the sweep has {n_instances})")));
     }

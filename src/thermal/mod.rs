@@ -86,15 +86,26 @@ pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, 
     Ok(values)
 }
 
+/// The most bytes a panel-temperature table may have: generous room per value plus 1 MiB of
+/// comments. The read is bounded, so a device such as /dev/zero cannot be read forever.
+pub fn table_byte_limit(n_span: usize, n_chord: usize) -> u64 {
+    (n_span * n_chord) as u64 * 64 + (1 << 20)
+}
+
 fn read_table(path: &Path, n_span: usize, n_chord: usize) -> Result<Vec<f64>> {
+    use std::io::Read;
     let key = "thermal.table_csv";
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_path(path)
-        .map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
+    let limit = table_byte_limit(n_span, n_chord);
+    let file = std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
+    let mut text = Vec::new();
+    file.take(limit + 1).read_to_end(&mut text).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
+    if text.len() as u64 > limit {
+        return Err(Error::invalid(
+            key,
+            format!("{} is longer than {limit} bytes, more than a table of {n_span} x {n_chord} temperatures takes", path.display()),
+        ));
+    }
+    let mut rdr = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).comment(Some(b'#')).from_reader(text.as_slice());
     let mut values = Vec::with_capacity(n_span * n_chord);
     let mut rows = 0;
     for (i, rec) in rdr.records().enumerate() {
