@@ -20,6 +20,17 @@ if ! have_vulkan; then
     fi
 fi
 
+# The kill-at-every-syscall tests of the result folder inject SIGKILL with strace.
+if ! command -v strace >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        echo "installing strace (for the tests that kill a run at each rename)" >&2
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq strace >/dev/null
+    else
+        echo "warning: no strace; the kill-at-each-rename test will skip (or fail with CI=true)." >&2
+    fi
+fi
+
 # The binary switches Mesa's device-select layer off itself (src/main.rs); the library's
 # GPU tests run in the test harness, so it is switched off here for them (headless it
 # prints a false "error: XDG_RUNTIME_DIR is invalid" line per adapter enumeration).

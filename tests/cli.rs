@@ -1,38 +1,11 @@
 //! End-to-end tests: the real binary on tiny configs in temporary folders.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// Runs the binary in `dir`, with the workgroup tuning file there too (tests never touch
-/// the user's cache).
-fn wingsweep(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wingsweep"))
-        .args(args)
-        .current_dir(dir)
-        .env("WINGSWEEP_TUNING_FILE", dir.join("tuning.json"))
-        .output()
-        .expect("binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// A failure: exit code 1 (bad input) or 2 (bad usage) and exactly one line on stderr that contains every needle.
-fn assert_one_line_error(o: &Output, needles: &[&str]) {
-    assert!(matches!(o.status.code(), Some(1) | Some(2)), "stdout {} stderr {}", stdout(o), stderr(o));
-    let e = stderr(o);
-    let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "one line expected: {e}");
-    assert!(lines[0].starts_with("error: "), "{e}");
-    for n in needles {
-        assert!(lines[0].contains(n), "{n:?} missing from {e}");
-    }
-}
+use common::*;
 
 #[test]
 fn flutter_with_no_arguments_reports_the_default_set_and_writes_three_files() {

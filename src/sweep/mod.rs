@@ -481,6 +481,23 @@ mod tests {
         assert_eq!(p.meta[p.beta0_rad.len()].speed_index, 1);
     }
 
+    /// Measured on lavapipe, peak RSS of the default sweep's model at 4 and at 100 400
+    /// instances (GPU and CPU runs, the larger of the two): (200 - 136) MB / 100 400.
+    const MEASURED_BYTES_PER_INSTANCE: f64 = 640.0;
+
+    #[test]
+    fn the_memory_estimate_covers_the_measured_need_an_instance_without_doubling_it() {
+        let c = WingConfig::embedded_sweep_default();
+        let per = HostBytes::of(&c, 1e5, 0.0).instances / 1e5;
+        assert!((MEASURED_BYTES_PER_INSTANCE..=2.0 * MEASURED_BYTES_PER_INSTANCE).contains(&per), "{per} bytes an instance");
+        // Poincare points and density bins scale it as the buffers do.
+        let mut big = c.clone();
+        big.sweep.poincare_capacity = 4096;
+        assert!(HostBytes::of(&big, 1.0, 0.0).instances > 4096.0 * 16.0);
+        big.sweep.density_beta_bins = 1000;
+        assert_eq!(HostBytes::of(&big, 0.0, 10.0).density, 12.0 * 10.0 * 1000.0);
+    }
+
     #[test]
     fn a_parameter_axis_multiplies_the_grid() {
         let mut c = WingConfig::embedded_sweep_default();
