@@ -64,7 +64,8 @@ pub struct Trends {
 pub struct Report {
     pub rows: Vec<Row>,
     pub trends: Trends,
-    pub figures: Vec<(String, Vec<u8>)>,
+    /// Each figure, or why it could not be drawn (the rest of the report stands).
+    pub figures: Vec<(String, Result<Vec<u8>>)>,
     pub device: String,
     pub quick: bool,
 }
@@ -272,7 +273,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         crate::app::flutter::frequency_damping_figure(
             &[("cold", &cold_scan), ("spike1", &hot_scan)],
             "Fig 6: frequency and damping, cold (solid) and spike1 (dashed)",
-        )?,
+        ),
     ));
 
     // Fig 8: the four fields and blends between them.
@@ -325,7 +326,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             }],
             1000,
             520,
-        )?,
+        ),
     ));
 
     // Fig 7: linear response at the hot flutter speed.
@@ -362,7 +363,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             &[beta_time_panel("beta, hot and cold", &[("hot (spike1)", &hot_beta), ("cold", &cold_beta)])],
             1100,
             450,
-        )?,
+        ),
     ));
 
     // Fig 9: free-play bifurcation, hot and cold.
@@ -412,7 +413,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             &[bifurcation_panel(&hot9, "hot (spike1)"), bifurcation_panel(&cold9, "cold")],
             1100,
             420,
-        )?,
+        ),
     ));
 
     // Figs 10-12: the free-play response at 1920 m/s.
@@ -467,13 +468,13 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             ],
             1100,
             420,
-        )?,
+        ),
     ));
 
     let states11 = record_states(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.8 * d10, 4000)?;
     figures.push((
         "fig11_freeplay_phase.png".into(),
-        plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330)?,
+        plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330),
     ));
 
     // Figs 13-14: bilinear.
@@ -535,12 +536,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let st = record_states(&bil.plan.config, u_peak, [0.0, 0.0, 0.5f64.to_radians(), 0.0, 0.0, 0.0], d, 0.7 * d, 4000)?;
         figures.push((
             "fig14_bilinear_phase.png".into(),
-            plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330)?,
+            plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330),
         ));
     }
     figures.push((
         "fig13_bilinear_bifurcation.png".into(),
-        plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480)?,
+        plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480),
     ));
 
     // Figs 15-16: cubic hardening, long transient.
@@ -583,7 +584,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
     figures.push((
         "fig15_cubic_hardening_response.png".into(),
-        plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450)?,
+        plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450),
     ));
 
     // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
@@ -615,7 +616,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             &[bifurcation_panel(&hot16, "hot (spike1)"), bifurcation_panel(&cold16, "cold")],
             1100,
             420,
-        )?,
+        ),
     ));
 
     // Figs 17-18: cubic softening.
@@ -653,7 +654,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
     figures.push((
         "fig17_softening_bifurcation.png".into(),
-        plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480)?,
+        plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480),
     ));
 
     let mut resp18 = Vec::new();
@@ -662,7 +663,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let (_, b) = simulate(&soft.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         resp18.push(beta_time_panel(&format!("{u:.0} m/s"), &[("beta", &b)]));
     }
-    figures.push(("fig18_softening_response.png".into(), plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380)?));
+    figures.push(("fig18_softening_response.png".into(), plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380)));
 
     // Figs 20-21: third-order aero.
     (cx.log)("Figs 20-21: third-order aero");
@@ -672,7 +673,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading). The cubic term's sign and size are tested against the linear Kt force for static rotations and against brute-force quadrature, so a sign error is ruled out; whether the paper's own parameters (Table 1, missing) give its rising trend is open"));
     figures.push((
         "fig20_third_order_bifurcation.png".into(),
-        plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480)?,
+        plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480),
     ));
 
     {
@@ -680,7 +681,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         figures.push((
             "fig21_third_order_response.png".into(),
-            plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420)?,
+            plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420),
         ));
     }
 
@@ -748,7 +749,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             "-".into(),
             why,
         ));
-        maps.push((name, crate::sweep::figures::sensitivity(&run)?));
+        maps.push((name, crate::sweep::figures::sensitivity(&run)));
     }
     for (name, png) in maps {
         figures.push((format!("{name}.png"), png));

@@ -489,3 +489,32 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn a_full_disk_is_a_one_line_error_that_leaves_nothing_in_the_folder() {
+    let Some(unshare) = required_tool("unshare") else { return };
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        assert!(std::env::var("CI").is_err(), "CI runs as root, which mounting a small file system needs");
+        eprintln!("SKIPPED: mounting a small file system needs root");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let disk = dir.path().join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    // A 64 KiB file system in a mount namespace of its own (gone when the script ends):
+    // flutter's modes.csv alone is about 200 kB.
+    let script = format!(
+        "mount -t tmpfs -o size=64k tmpfs '{d}' || exit 90; '{BIN}' flutter --out '{d}/R' 2>'{d}.err'; echo \"rc=$?\"; ls -A '{d}'",
+        d = disk.display()
+    );
+    let mut c = Command::new(unshare);
+    c.args(["--mount", "sh", "-c", &script]).env("WINGSWEEP_TUNING_FILE", dir.path().join("t.json"));
+    let o = run_bounded(c);
+    let out = stdout(&o);
+    assert!(out.starts_with("rc=1\n"), "{out} {}", stderr(&o));
+    assert_eq!(out.lines().count(), 1, "the full disk kept {out}");
+    let err = std::fs::read_to_string(dir.path().join("disk.err")).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: ") && err.contains("No space left on device"), "{err}");
+}

@@ -248,7 +248,7 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;
     out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
     for (name, png) in report.figures {
-        out.add(&name, png)?;
+        out.add_late(&name, png)?;
     }
     out.commit()?;
     Ok(format!("{} rows; wrote {}", report.rows.len(), out_dir.join("REPRODUCTION.md").display()))
