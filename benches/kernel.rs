@@ -40,7 +40,7 @@ fn gpu(c: &mut Criterion) {
     let ctx = match GpuContext::new() {
         Ok(ctx) => ctx,
         Err(e) if !wingsweep::gpu::context::gpu_required_by_environment() => {
-            eprintln!("gpu benchmarks skipped (no adapter, CI not set): {e}");
+            wingsweep::console::note(&format!("gpu benchmarks skipped (no adapter, CI not set): {e}"));
             return;
         }
         Err(e) => panic!("CI=true and no GPU adapter: {e}"),

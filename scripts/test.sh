@@ -50,10 +50,27 @@ if [ -n "$free_mib" ]; then
 fi
 
 # Formatting first: it takes a second, and a failure names the file.
+# Under CI a missing gate is an error, never a skip.
+missing_gate() {
+    if [ "${CI:-}" = true ]; then
+        echo "error: $1 is not installed, and CI runs it as a gate (rustup component add $1)" >&2
+        exit 1
+    fi
+    echo "note: $1 is not installed; its gate is skipped" >&2
+}
+
 if cargo fmt --version >/dev/null 2>&1; then
     cargo fmt --check
 else
-    echo "note: rustfmt is not installed; the format check is skipped" >&2
+    missing_gate rustfmt
 fi
+
+# The lint and documentation gates: no warning passes.
+if cargo clippy --version >/dev/null 2>&1; then
+    cargo clippy --locked --all-targets -- -D warnings
+else
+    missing_gate clippy
+fi
+RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps --quiet
 
 exec cargo test --locked "$@"

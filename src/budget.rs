@@ -42,7 +42,7 @@ impl MemoryBudget {
         Ok(MemoryBudget { bytes: DEFAULT_FRACTION * available, source: format!("{:.0} % of {} of {what}", DEFAULT_FRACTION * 100.0, human_bytes(available)) })
     }
 
-    /// Refuses `need_bytes` beyond the budget: `what` names the job ("[sweep]"), `for_what`
+    /// Refuses `need_bytes` beyond the budget: `what` names the job (`"[sweep]"`), `for_what`
     /// the size ("1e8 instances"), and `advice` what to change.
     pub fn check(&self, what: &str, need_bytes: f64, for_what: &str, advice: &str) -> Result<()> {
         if need_bytes <= self.bytes {

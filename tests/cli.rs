@@ -1,5 +1,8 @@
 //! End-to-end tests: the real binary on tiny configs in temporary folders.
 
+// Tests say on stderr what they skip.
+#![allow(clippy::print_stderr)]
+
 mod common;
 
 use std::path::Path;

@@ -2,6 +2,9 @@
 //! sweeps that used to hang, kills at every rename and unlink of a commit, signals, closed
 //! and full outputs, sizes refused before work, and the validation gaps.
 
+// Tests say on stderr what they skip.
+#![allow(clippy::print_stderr)]
+
 mod common;
 
 use std::collections::BTreeMap;

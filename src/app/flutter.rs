@@ -126,7 +126,9 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     out.add_late("frequency_damping.png", frequency_damping_figure(&scans, &title))?;
     out.commit()?;
     let describe = |s: &FlutterScan| match s.first_instability() {
-        Some(c) if c.kind == CrossingKind::Flutter => format!("flutter at {:.2} m/s, {:.2} Hz (mode {})", c.speed_m_s, c.frequency_hz, c.mode),
+        Some(c) if c.kind == CrossingKind::Flutter => {
+            format!("flutter at {:.2} m/s, {:.2} Hz (mode {})", c.speed_m_s, c.frequency_hz, c.mode)
+        }
         Some(c) => format!("divergence at {:.2} m/s (mode {})", c.speed_m_s, c.mode),
         None => format!("stable from {} to {} m/s", job.range.from_m_s, job.range.to_m_s),
     };

@@ -96,7 +96,9 @@ pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
     let h = &model.hinge;
     let law = crate::model::rhs::hinge_law(model);
     match h.kind {
-        HingeKind::Linear => json!({"kind": "linear", "stiffness_n_m_rad": law.linear_n_m_rad, "aero_order": model.aero_order}),
+        HingeKind::Linear => {
+            json!({"kind": "linear", "stiffness_n_m_rad": law.linear_n_m_rad, "aero_order": model.aero_order})
+        }
         HingeKind::Freeplay => json!({
             "kind": "freeplay",
             "law": h.freeplay_law.unwrap_or(FreeplayLaw::Standard),
@@ -237,14 +239,7 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror"));
     }
     let report = crate::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
-    let date = std::process::Command::new("date")
-        .arg("-u")
-        .arg("+%Y-%m-%d")
-        .output()
-        .ok()
-        .and_then(|o| String::from_utf8(o.stdout).ok())
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|| "(date unknown)".into());
+    let date = report_date();
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;
     out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
     for (name, png) in report.figures {
@@ -252,4 +247,20 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
     }
     out.commit()?;
     Ok(format!("{} rows; wrote {}", report.rows.len(), out_dir.join("REPRODUCTION.md").display()))
+}
+
+/// Today's UTC date in ISO 8601 (2026-12-15), for the report's heading.
+fn report_date() -> String {
+    time::OffsetDateTime::now_utc().date().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_report_date_is_an_iso_date_of_this_century() {
+        let d = super::report_date();
+        let parts: Vec<u32> = d.split('-').map(|p| p.parse().unwrap()).collect();
+        assert_eq!(d.len(), 10, "{d}");
+        assert!(parts.len() == 3 && (2024..2100).contains(&parts[0]) && (1..=12).contains(&parts[1]) && (1..=31).contains(&parts[2]), "{d}");
+    }
 }

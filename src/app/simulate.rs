@@ -171,7 +171,9 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     // A run that diverged has no bounds to quote if it never reached the record window.
     let (lo, hi) = (s.q_min_rad[2], s.q_max_rad[2]);
     let motion = match s.diverged_at_s {
-        Some(t) if !(lo.is_finite() && hi.is_finite() && lo <= hi) => format!("diverged at t = {t:.4} s, before the record window"),
+        Some(t) if !(lo.is_finite() && hi.is_finite() && lo <= hi) => {
+            format!("diverged at t = {t:.4} s, before the record window")
+        }
         Some(t) => format!("beta in [{lo:.4e}, {hi:.4e}] rad until it diverged at t = {t:.4} s"),
         None => format!("beta in [{lo:.4e}, {hi:.4e}] rad{f}"),
     };

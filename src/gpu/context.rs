@@ -203,7 +203,7 @@ pub fn test_context() -> Option<&'static GpuContext> {
     CTX.get_or_init(|| match GpuContext::new() {
         Ok(c) => Some(c),
         Err(e) if !gpu_required_by_environment() => {
-            eprintln!("SKIPPED GPU test (no adapter, CI not set): {e}");
+            crate::console::note(&format!("SKIPPED GPU test (no adapter, CI not set): {e}"));
             None
         }
         Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),

@@ -801,7 +801,13 @@ fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -
     let diverged_step = u64::from(st.counters[1]);
     let last_step = if diverged_step > 0 { diverged_step - 1 } else { r.total_steps() };
     let count = last_step.saturating_sub(r.transient_steps);
-    let rms = |i: usize| if count > 0 { ((f64::from(st.sumsq[i]) + f64::from(st.sumsq_block[i])) / count as f64).sqrt() } else { f64::NAN };
+    let rms = |i: usize| {
+        if count > 0 {
+            ((f64::from(st.sumsq[i]) + f64::from(st.sumsq_block[i])) / count as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
     RawSummary {
         diverged_at_s: (diverged_step > 0).then_some(diverged_step as f64 * r.dt_s),
         q_min_rad: [0, 1, 2].map(|i| f64::from(st.q_min[i])),

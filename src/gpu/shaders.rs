@@ -25,6 +25,7 @@ pub const FMA_PROBE_ENTRY_POINTS: [(&str, u32); 3] = [("chains8", 8), ("chains12
 pub const FMA_PROBE_UNROLL: u32 = 8;
 
 /// Parses and validates WGSL with naga, as wgpu would, without a GPU.
+#[cfg(test)]
 pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
     let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string(source))?;
     let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())

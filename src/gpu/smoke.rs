@@ -73,7 +73,7 @@ mod tests {
         let ctx = match GpuContext::new() {
             Ok(c) => c,
             Err(e) if !gpu_required_by_environment() => {
-                eprintln!("SKIPPED (no adapter, CI not set): {e}");
+                crate::console::note(&format!("SKIPPED (no adapter, CI not set): {e}"));
                 return;
             }
             Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),

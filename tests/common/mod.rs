@@ -1,5 +1,7 @@
 //! Helpers shared by the end-to-end tests: the real binary, run in a temporary folder.
 #![allow(dead_code)]
+// Tests say on stderr what they skip.
+#![allow(clippy::print_stderr)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
