@@ -27,10 +27,15 @@ fn cpu(c: &mut Criterion) {
         let x0 = instances(1, blocks.len())[0].x0;
         let mut g = c.benchmark_group(format!("order{order}"));
         g.throughput(Throughput::Elements(STEPS));
-        g.bench_function("f32_mirror_2000_steps", |b| b.iter(|| rk4::simulate_instance_raw(&b32, x0.map(|v| v as f32), &r, None)));
+        g.bench_function("f32_mirror_2000_steps", |b| {
+            b.iter(|| rk4::simulate_instance_raw(&b32, x0.map(|v| v as f32), &r, None))
+        });
         g.sample_size(10);
         g.bench_function("f64_dopri_2000_samples", |b| {
-            b.iter(|| run_reference(&blocks[blocks.len() / 2], x0, &r, &DopriOptions::default(), |_, _, _| {}).expect("reference runs"))
+            b.iter(|| {
+                run_reference(&blocks[blocks.len() / 2], x0, &r, &DopriOptions::default(), |_, _, _| {})
+                    .expect("reference runs")
+            })
         });
         g.finish();
     }
@@ -56,9 +61,16 @@ fn gpu(c: &mut Criterion) {
         let mut g = c.benchmark_group(format!("order{order}"));
         g.sample_size(10);
         g.throughput(Throughput::Elements(n as u64 * STEPS));
-        g.bench_function(format!("gpu_ensemble_{n}x2000_on_{}", ctx.summary.name.split_whitespace().next().unwrap_or("gpu")), |b| {
-            b.iter_batched(|| (), |_| engine.run(&ctx, &spec, |_, _| {}).expect("ensemble runs"), BatchSize::PerIteration)
-        });
+        g.bench_function(
+            format!("gpu_ensemble_{n}x2000_on_{}", ctx.summary.name.split_whitespace().next().unwrap_or("gpu")),
+            |b| {
+                b.iter_batched(
+                    || (),
+                    |_| engine.run(&ctx, &spec, |_, _| {}).expect("ensemble runs"),
+                    BatchSize::PerIteration,
+                )
+            },
+        );
         g.finish();
     }
 }

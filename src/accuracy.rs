@@ -39,10 +39,22 @@ pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
     let x0 = [0.0, 0.0, 5e-4, 0.0, 0.0, 0.0];
     let mut cases = Vec::new();
     for u in [1920.0, 2000.0, 2080.0] {
-        cases.push(Case { name: format!("freeplay_lco_{u:.0}"), coefficients: RhsCoefficients::from_model(&hot, u)?, x0 });
+        cases.push(Case {
+            name: format!("freeplay_lco_{u:.0}"),
+            coefficients: RhsCoefficients::from_model(&hot, u)?,
+            x0,
+        });
     }
-    cases.push(Case { name: "freeplay_decay_1860".into(), coefficients: RhsCoefficients::from_model(&hot, 1860.0)?, x0 });
-    cases.push(Case { name: "linear_decay_2000".into(), coefficients: RhsCoefficients::from_model(&cold, 2000.0)?, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0] });
+    cases.push(Case {
+        name: "freeplay_decay_1860".into(),
+        coefficients: RhsCoefficients::from_model(&hot, 1860.0)?,
+        x0,
+    });
+    cases.push(Case {
+        name: "linear_decay_2000".into(),
+        coefficients: RhsCoefficients::from_model(&cold, 2000.0)?,
+        x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+    });
     Ok(cases)
 }
 
@@ -81,7 +93,14 @@ impl Default for AccuracyRow {
     }
 }
 
-fn compare(case: &str, dt: f64, precision: &'static str, s: &TrajectorySummary, r: &TrajectorySummary, rate: f64) -> AccuracyRow {
+fn compare(
+    case: &str,
+    dt: f64,
+    precision: &'static str,
+    s: &TrajectorySummary,
+    r: &TrajectorySummary,
+    rate: f64,
+) -> AccuracyRow {
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
     AccuracyRow {
         case: case.into(),
@@ -107,8 +126,14 @@ pub fn run(cases: &[Case], transient_s: f64, record_s: f64) -> Result<Vec<Accura
         for &dt in &STEPS_S {
             let red = ReducerOptions::from_durations(dt, transient_s, record_s, 256);
             // The reference is sampled on the same grid, so only integration error remains.
-            let reference =
-                run_reference(&case.coefficients, case.x0, &red, &DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() }, |_, _, _| {})?.summary;
+            let reference = run_reference(
+                &case.coefficients,
+                case.x0,
+                &red,
+                &DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() },
+                |_, _, _| {},
+            )?
+            .summary;
             let work = red.total_steps() as f64;
             let t = Instant::now();
             let s32 = rk4::simulate_instance(&case.coefficients.cast::<f32>(), case.x0.map(|v| v as f32), &red);

@@ -15,7 +15,9 @@ use crate::analysis::ReducerOptions;
 use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
-use crate::gpu::shaders::{ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_ENTRY_POINTS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE};
+use crate::gpu::shaders::{
+    ENSEMBLE_WORKGROUP_CANDIDATES, FMA_PROBE_ENTRY_POINTS, FMA_PROBE_UNROLL, FMA_PROBE_WGSL, FMA_PROBE_WORKGROUP_SIZE,
+};
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -75,14 +77,20 @@ impl BenchOptions {
             return Err(Error::invalid("steps", format!("{} is fewer than 4", self.steps)));
         }
         if self.steps > MAX_STEPS {
-            return Err(Error::invalid("steps", format!("{} exceeds the engine's {MAX_STEPS} steps per instance", self.steps)));
+            return Err(Error::invalid(
+                "steps",
+                format!("{} exceeds the engine's {MAX_STEPS} steps per instance", self.steps),
+            ));
         }
         if self.repeats == 0 {
             return Err(Error::invalid("repeats", "must be at least 1"));
         }
         let largest = *self.instance_counts.iter().max().expect("checked non-empty") as f64;
         if largest > crate::sweep::MAX_INSTANCES {
-            return Err(Error::invalid("instances", format!("{largest} exceeds the engine's limit of {}", crate::sweep::MAX_INSTANCES)));
+            return Err(Error::invalid(
+                "instances",
+                format!("{largest} exceeds the engine's limit of {}", crate::sweep::MAX_INSTANCES),
+            ));
         }
         let config = crate::config::WingConfig::default();
         crate::budget::MemoryBudget::current()?.check(
@@ -228,8 +236,16 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
             kernel_s = kernel_s.min(engine.run(ctx, &spec, |_, _| {})?.timing.kernel_s);
         }
         let rate = n as f64 * reducer.total_steps() as f64 / kernel_s;
-        log(&format!("  workgroup size {size}: kernel {rate:.3e} instance-steps/s ({n} instances x {} steps)", reducer.total_steps()));
-        rows.push(WorkgroupRow { workgroup_size: size, instances: n, steps: reducer.total_steps(), gpu_instance_steps_per_s: rate });
+        log(&format!(
+            "  workgroup size {size}: kernel {rate:.3e} instance-steps/s ({n} instances x {} steps)",
+            reducer.total_steps()
+        ));
+        rows.push(WorkgroupRow {
+            workgroup_size: size,
+            instances: n,
+            steps: reducer.total_steps(),
+            gpu_instance_steps_per_s: rate,
+        });
     }
     Ok(rows)
 }
@@ -254,7 +270,11 @@ pub fn reducer_for(dt_s: f64, steps: u64) -> ReducerOptions {
 
 /// The benchmark's ensemble: `inst` over `blocks`, no density, no traces, 2000 steps per
 /// dispatch, no timestamp queries, as a sweep runs it (also used by `benches/`).
-pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
+pub fn ensemble_spec<'a>(
+    blocks: &'a [RhsCoefficients<f64>],
+    inst: &'a [EnsembleInstance],
+    reducer: ReducerOptions,
+) -> EnsembleSpec<'a> {
     EnsembleSpec {
         coefficients: blocks,
         instances: inst,
@@ -269,7 +289,11 @@ pub fn ensemble_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [Ensemble
 }
 
 /// `ensemble_spec` with the kernel timed by timestamp queries (where the adapter has them).
-pub fn kernel_spec<'a>(blocks: &'a [RhsCoefficients<f64>], inst: &'a [EnsembleInstance], reducer: ReducerOptions) -> EnsembleSpec<'a> {
+pub fn kernel_spec<'a>(
+    blocks: &'a [RhsCoefficients<f64>],
+    inst: &'a [EnsembleInstance],
+    reducer: ReducerOptions,
+) -> EnsembleSpec<'a> {
     EnsembleSpec { kernel_timestamps: true, ..ensemble_spec(blocks, inst, reducer) }
 }
 
@@ -332,8 +356,10 @@ impl FmaProbe {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module =
-            device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("fma_probe"), source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()) });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("fma_probe"),
+            source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()),
+        });
         let pipelines = FMA_PROBE_ENTRY_POINTS
             .iter()
             .map(|(entry, _)| {
@@ -348,7 +374,11 @@ impl FmaProbe {
             })
             .collect();
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        let invocations = if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu { PROBE_INVOCATIONS_CPU } else { PROBE_INVOCATIONS_GPU };
+        let invocations = if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
+            PROBE_INVOCATIONS_CPU
+        } else {
+            PROBE_INVOCATIONS_GPU
+        };
         let mut probe = FmaProbe {
             invocations,
             pipelines,
@@ -358,8 +388,13 @@ impl FmaProbe {
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             }),
-            query: timestamps
-                .then(|| device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("fma_probe"), ty: wgpu::QueryType::Timestamp, count: 2 })),
+            query: timestamps.then(|| {
+                device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("fma_probe"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: 2,
+                })
+            }),
             resolve: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fma_probe timestamps"),
                 size: 16,
@@ -367,7 +402,10 @@ impl FmaProbe {
                 mapped_at_creation: false,
             }),
             readback: ctx.readback_buffer(16),
-            rows: FMA_PROBE_ENTRY_POINTS.iter().map(|&(_, chains)| ProbeRow { chains, flop_per_s: 0.0, runs: 0, iterations: 0 }).collect(),
+            rows: FMA_PROBE_ENTRY_POINTS
+                .iter()
+                .map(|&(_, chains)| ProbeRow { chains, flop_per_s: 0.0, runs: 0, iterations: 0 })
+                .collect(),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("fma probe rejected: {e}")));
@@ -386,7 +424,9 @@ impl FmaProbe {
 
     /// Runs the best entry point so far for `PROBE_TOUCH_S`.
     pub fn touch(&mut self, ctx: &GpuContext) -> Result<()> {
-        let best = (0..self.rows.len()).max_by(|&a, &b| self.rows[a].flop_per_s.total_cmp(&self.rows[b].flop_per_s)).expect("entry points");
+        let best = (0..self.rows.len())
+            .max_by(|&a, &b| self.rows[a].flop_per_s.total_cmp(&self.rows[b].flop_per_s))
+            .expect("entry points");
         self.spell(ctx, best, PROBE_TOUCH_S)
     }
 
@@ -414,7 +454,10 @@ impl FmaProbe {
             }
             self.rows[k].iterations = iterations;
         }
-        let flop = f64::from(self.invocations) * f64::from(iterations) * f64::from(FMA_PROBE_UNROLL * self.rows[k].chains) * 2.0;
+        let flop = f64::from(self.invocations)
+            * f64::from(iterations)
+            * f64::from(FMA_PROBE_UNROLL * self.rows[k].chains)
+            * 2.0;
         let (mut runs, mut spent) = (0u32, 0.0);
         while spent < seconds && runs < MAX_REPEATS {
             let s = self.run(ctx, k, iterations)?;
@@ -455,7 +498,8 @@ impl FmaProbe {
                 beginning_of_pass_write_index: Some(0),
                 end_of_pass_write_index: Some(1),
             });
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(self.invocations / FMA_PROBE_WORKGROUP_SIZE, 1, 1);
@@ -470,7 +514,8 @@ impl FmaProbe {
             ctx.wait_for(Some(index))?;
             return Ok(t.elapsed().as_secs_f64());
         }
-        let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[&self.readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
+        let ts: Vec<u64> =
+            ctx.map_read_all_after(Some(index), &[&self.readback], |v| bytemuck::pod_collect_to_vec(v[0]))?;
         Ok(ctx.timestamp_span_s(&ts))
     }
 }
@@ -479,7 +524,14 @@ impl FmaProbe {
 const SHORT_CASE_S: f64 = 0.5;
 const MAX_REPEATS: u32 = 50;
 
-fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOptions, probe: &mut FmaProbe, mut log: impl FnMut(&str)) -> Result<CaseResult> {
+fn run_case(
+    ctx: &GpuContext,
+    engine: &EnsembleEngine,
+    order: u8,
+    opts: &BenchOptions,
+    probe: &mut FmaProbe,
+    mut log: impl FnMut(&str),
+) -> Result<CaseResult> {
     let blocks = case_blocks(order)?;
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let flop = if order == 3 { KERNEL_FLOP_PER_STEP_THIRD_ORDER } else { KERNEL_FLOP_PER_STEP_FIRST_ORDER };
@@ -526,7 +578,13 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
             same_run.push(timed_wall / kernel);
             // What `run` could not time itself (releasing its buffers on return) counts as
             // finishing.
-            let beyond = [tk.host_setup_s, tk.host_queue_s - kernel, tk.host_decode_s, tk.host_finish_s + (timed_wall - tk.wall_s), tm.host_queue_s - kernel];
+            let beyond = [
+                tk.host_setup_s,
+                tk.host_queue_s - kernel,
+                tk.host_decode_s,
+                tk.host_finish_s + (timed_wall - tk.wall_s),
+                tm.host_queue_s - kernel,
+            ];
             for (p, v) in phases.iter_mut().zip(beyond) {
                 p.push(v);
             }
@@ -570,19 +628,35 @@ fn run_case(ctx: &GpuContext, engine: &EnsembleEngine, order: u8, opts: &BenchOp
     let single = instances(opts.cpu_single_instances, blocks.len());
     let t = Instant::now();
     for i in &single {
-        std::hint::black_box(rk4::simulate_instance_raw(&cpu_blocks[i.coefficient_index as usize], i.x0.map(|v| v as f32), &reducer, None));
+        std::hint::black_box(rk4::simulate_instance_raw(
+            &cpu_blocks[i.coefficient_index as usize],
+            i.x0.map(|v| v as f32),
+            &reducer,
+            None,
+        ));
     }
     let cpu_single = single.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
     let many = instances(opts.cpu_rayon_instances, blocks.len());
     let t = Instant::now();
     many.par_iter().for_each(|i| {
-        std::hint::black_box(rk4::simulate_instance_raw(&cpu_blocks[i.coefficient_index as usize], i.x0.map(|v| v as f32), &reducer, None));
+        std::hint::black_box(rk4::simulate_instance_raw(
+            &cpu_blocks[i.coefficient_index as usize],
+            i.x0.map(|v| v as f32),
+            &reducer,
+            None,
+        ));
     });
     let cpu_rayon = many.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
     let refs = instances(opts.reference_instances, blocks.len());
     let t = Instant::now();
     for i in &refs {
-        std::hint::black_box(run_reference(&blocks[i.coefficient_index as usize], i.x0, &reducer, &DopriOptions::default(), |_, _, _| {})?);
+        std::hint::black_box(run_reference(
+            &blocks[i.coefficient_index as usize],
+            i.x0,
+            &reducer,
+            &DopriOptions::default(),
+            |_, _, _| {},
+        )?);
     }
     let reference = refs.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
     log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); f64 reference {reference:.3e} instance-steps/s"));
@@ -667,14 +741,18 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         },
         _ => (None, None),
     };
-    let ratio_instances = (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
+    let ratio_instances =
+        (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
     let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
     let ratio = cost_ratio_of(&pairs);
     log(&format!("third order over first order, the fastest of {} interleaved runs of each at {ratio_instances} instances: {ratio:.2}x per step", pairs.len()));
     probe.full_spell(ctx)?;
     let (ceiling, probe_chains) = probe.ceiling();
     for r in probe.rows() {
-        log(&format!("FMA probe on {}, {} chains per invocation: {:.3e} FLOP/s (best of {} runs)", ctx.summary.name, r.chains, r.flop_per_s, r.runs));
+        log(&format!(
+            "FMA probe on {}, {} chains per invocation: {:.3e} FLOP/s (best of {} runs)",
+            ctx.summary.name, r.chains, r.flop_per_s, r.runs
+        ));
     }
     for c in [&mut first, &mut third] {
         c.kernel_fraction_of_fma_peak = c.gpu.last().map_or(f64::NAN, |r| r.kernel_flop_per_s) / ceiling;
@@ -775,7 +853,10 @@ impl BenchReport {
         );
         s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {
-            s += &format!("| {} | {} x {} | {:.3e} |\n", r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s);
+            s += &format!(
+                "| {} | {} x {} | {:.3e} |\n",
+                r.workgroup_size, r.instances, r.steps, r.gpu_instance_steps_per_s
+            );
         }
         s += &match &self.tuning_file {
             Some(f) => format!(

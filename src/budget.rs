@@ -25,12 +25,9 @@ impl MemoryBudget {
     /// The budget from the environment, or the default fraction of the available memory.
     pub fn current() -> Result<Self> {
         if let Ok(v) = std::env::var("WINGSWEEP_MEMORY_BUDGET_GB") {
-            let gb: f64 = v
-                .trim()
-                .parse()
-                .ok()
-                .filter(|g: &f64| g.is_finite() && *g > 0.0)
-                .ok_or_else(|| Error::invalid("WINGSWEEP_MEMORY_BUDGET_GB", format!("'{v}' is not a positive number of gigabytes")))?;
+            let gb: f64 = v.trim().parse().ok().filter(|g: &f64| g.is_finite() && *g > 0.0).ok_or_else(|| {
+                Error::invalid("WINGSWEEP_MEMORY_BUDGET_GB", format!("'{v}' is not a positive number of gigabytes"))
+            })?;
             return Ok(MemoryBudget { bytes: gb * 1e9, source: "WINGSWEEP_MEMORY_BUDGET_GB".into() });
         }
         let (available, what) = match (physical_memory_bytes(), cgroup_limit_bytes()) {
@@ -39,7 +36,10 @@ impl MemoryBudget {
             (None, Some(c)) => (c, "the cgroup's memory limit"),
             (None, None) => (FALLBACK_BYTES, "an assumed memory size"),
         };
-        Ok(MemoryBudget { bytes: DEFAULT_FRACTION * available, source: format!("{:.0} % of {} of {what}", DEFAULT_FRACTION * 100.0, human_bytes(available)) })
+        Ok(MemoryBudget {
+            bytes: DEFAULT_FRACTION * available,
+            source: format!("{:.0} % of {} of {what}", DEFAULT_FRACTION * 100.0, human_bytes(available)),
+        })
     }
 
     /// Refuses `need_bytes` beyond the budget: `what` names the job (`"[sweep]"`), `for_what`

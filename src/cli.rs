@@ -11,7 +11,11 @@ use wingsweep::config::FieldName;
 use wingsweep::linear::ScanRange;
 
 #[derive(Debug, Parser)]
-#[command(name = "wingsweep", version, about = "Nonlinear aeroelastic response maps of a hypersonic wing with a control surface")]
+#[command(
+    name = "wingsweep",
+    version,
+    about = "Nonlinear aeroelastic response maps of a hypersonic wing with a control surface"
+)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -246,10 +250,19 @@ impl Cli {
                 let model = wingsweep::model::Model::cold(&source.load()?)?;
                 let range = ScanRange { from_m_s: speed_from, to_m_s: speed_to, step_m_s: speed_step };
                 range.validate(&model).map_err(|e| match e {
-                    wingsweep::Error::Invalid { key, reason } => wingsweep::Error::invalid(format!("speed-{key}"), reason),
+                    wingsweep::Error::Invalid { key, reason } => {
+                        wingsweep::Error::invalid(format!("speed-{key}"), reason)
+                    }
                     e => e,
                 })?;
-                let job = app::ThermalScanJob { source, from: FieldName::parse(&from)?, to: FieldName::parse(&to)?, steps, range, out_dir: out };
+                let job = app::ThermalScanJob {
+                    source,
+                    from: FieldName::parse(&from)?,
+                    to: FieldName::parse(&to)?,
+                    steps,
+                    range,
+                    out_dir: out,
+                };
                 job.validate()?;
                 Job::ThermalScan(job)
             }
@@ -259,12 +272,28 @@ impl Cli {
                 source.load_with_thermal(thermal)?;
                 if let Some(m) = magnification {
                     if !(m.is_finite() && m > 0.0) {
-                        return Err(wingsweep::Error::invalid("magnification", format!("{m} must be a positive number")).into());
+                        return Err(wingsweep::Error::invalid(
+                            "magnification",
+                            format!("{m} must be a positive number"),
+                        )
+                        .into());
                     }
                 }
                 Job::Field(app::FieldJob { source, thermal, magnification, out_dir: out })
             }
-            Command::Simulate { config, speed, beta0_deg, initial_state, duration_s, transient_s, dt_s, rtol, atol, max_step_s, out } => {
+            Command::Simulate {
+                config,
+                speed,
+                beta0_deg,
+                initial_state,
+                duration_s,
+                transient_s,
+                dt_s,
+                rtol,
+                atol,
+                max_step_s,
+                out,
+            } => {
                 let source = source(config);
                 let model = wingsweep::model::Model::from_config(&source.load()?)?;
                 let from_beta0 = initial_state.is_none();
@@ -278,9 +307,14 @@ impl Cli {
                 };
                 if from_beta0 {
                     if !beta0_deg.is_finite() {
-                        return Err(wingsweep::Error::invalid("beta0-deg", format!("{beta0_deg} is not a finite number")).into());
+                        return Err(wingsweep::Error::invalid(
+                            "beta0-deg",
+                            format!("{beta0_deg} is not a finite number"),
+                        )
+                        .into());
                     }
-                    wingsweep::analysis::ClassifyThresholds::default().check_initial_beta("beta0-deg", initial_state[2])?;
+                    wingsweep::analysis::ClassifyThresholds::default()
+                        .check_initial_beta("beta0-deg", initial_state[2])?;
                 }
                 let job = app::SimulateJob {
                     source,
@@ -303,13 +337,16 @@ impl Cli {
                         "auto" => Ok(wingsweep::config::Backend::Auto),
                         "gpu" => Ok(wingsweep::config::Backend::Gpu),
                         "cpu" => Ok(wingsweep::config::Backend::Cpu),
-                        other => Err(wingsweep::Error::invalid("backend", format!("{other:?} is not auto, gpu or cpu"))),
+                        other => {
+                            Err(wingsweep::Error::invalid("backend", format!("{other:?} is not auto, gpu or cpu")))
+                        }
                     })
                     .transpose()?;
                 Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
             }
             Command::Bench { instances, steps, repeats, out } => {
-                let options = wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() };
+                let options =
+                    wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() };
                 options.validate()?;
                 Job::Bench { options, out }
             }
@@ -317,10 +354,16 @@ impl Cli {
                 let source = source(config);
                 source.load()?;
                 if !(transient_s.is_finite() && transient_s >= 0.0) {
-                    return Err(wingsweep::Error::invalid("transient-s", format!("{transient_s} must be a non-negative number")).into());
+                    return Err(wingsweep::Error::invalid(
+                        "transient-s",
+                        format!("{transient_s} must be a non-negative number"),
+                    )
+                    .into());
                 }
                 if !(record_s.is_finite() && record_s >= 0.01) {
-                    return Err(wingsweep::Error::invalid("record-s", format!("{record_s} must be at least 0.01 s")).into());
+                    return Err(
+                        wingsweep::Error::invalid("record-s", format!("{record_s} must be at least 0.01 s")).into()
+                    );
                 }
                 Job::Accuracy { source, transient_s, record_s, out }
             }
@@ -340,7 +383,9 @@ impl Job {
             Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Sweep(job) => app::run_sweep(job)?,
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
-            Job::Accuracy { source, transient_s, record_s, out } => app::run_accuracy(&source, transient_s, record_s, &out)?,
+            Job::Accuracy { source, transient_s, record_s, out } => {
+                app::run_accuracy(&source, transient_s, record_s, &out)?
+            }
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
             Job::Info => app::run_info()?,
         })

@@ -311,7 +311,11 @@ impl Default for MaterialConfig {
             (400.0, 28.0),
             (550.0, 0.0),
         ];
-        MaterialConfig { modulus_table_k_gpa: c.iter().map(|&(t, e)| [t + 273.15, e]).collect(), expansion_per_k: 23e-6, density_mode: DensityMode::Constant }
+        MaterialConfig {
+            modulus_table_k_gpa: c.iter().map(|&(t, e)| [t + 273.15, e]).collect(),
+            expansion_per_k: 23e-6,
+            density_mode: DensityMode::Constant,
+        }
     }
 }
 
@@ -502,13 +506,24 @@ impl Default for GeometryConfig {
 
 impl Default for PlateConfig {
     fn default() -> Self {
-        PlateConfig { density_kg_m3: 2700.0, thickness_m: 0.0314565, control_surface_thickness_m: None, spanwise_panels: 20, chordwise_panels: 40 }
+        PlateConfig {
+            density_kg_m3: 2700.0,
+            thickness_m: 0.0314565,
+            control_surface_thickness_m: None,
+            spanwise_panels: 20,
+            chordwise_panels: 40,
+        }
     }
 }
 
 impl Default for SpringsConfig {
     fn default() -> Self {
-        SpringsConfig { flap: SpringSpec::frequency(53.0), pitch: SpringSpec::frequency(70.0), control: SpringSpec::frequency(25.0), stiffness_scale: 1.0 }
+        SpringsConfig {
+            flap: SpringSpec::frequency(53.0),
+            pitch: SpringSpec::frequency(70.0),
+            control: SpringSpec::frequency(25.0),
+            stiffness_scale: 1.0,
+        }
     }
 }
 
@@ -520,7 +535,13 @@ impl Default for DampingConfig {
 
 impl Default for FlowConfig {
     fn default() -> Self {
-        FlowConfig { density_kg_m3: 1.225, speed_of_sound_m_s: 340.29, gamma_c: 1.4, sweep_mode: SweepMode::Matched, fixed_mach: None }
+        FlowConfig {
+            density_kg_m3: 1.225,
+            speed_of_sound_m_s: 340.29,
+            gamma_c: 1.4,
+            sweep_mode: SweepMode::Matched,
+            fixed_mach: None,
+        }
     }
 }
 
@@ -579,7 +600,11 @@ impl WingConfig {
 
     /// Reads, parses and validates a TOML file.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io { action: "cannot read config", path: path.to_path_buf(), cause })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
+            action: "cannot read config",
+            path: path.to_path_buf(),
+            cause,
+        })?;
         let mut config = Self::from_toml_str(&text, &path.display().to_string())?;
         config.base_dir = path.parent().map(|p| p.to_path_buf());
         Ok(config)
@@ -587,12 +612,14 @@ impl WingConfig {
 
     /// The embedded default (calibrated) configuration.
     pub fn embedded_default() -> Self {
-        Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)").expect("the embedded default configuration is valid")
+        Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)")
+            .expect("the embedded default configuration is valid")
     }
 
     /// The embedded default sweep configuration.
     pub fn embedded_sweep_default() -> Self {
-        Self::from_toml_str(SWEEP_DEFAULT_TOML, "configs/sweep_default.toml (embedded)").expect("the embedded sweep configuration is valid")
+        Self::from_toml_str(SWEEP_DEFAULT_TOML, "configs/sweep_default.toml (embedded)")
+            .expect("the embedded sweep configuration is valid")
     }
 
     /// Checks every value; the error names the first offending key.
@@ -603,10 +630,16 @@ impl WingConfig {
         finite("geometry.flexural_axis_m", g.flexural_axis_m)?;
         finite("geometry.hinge_m", g.hinge_m)?;
         if !(g.flexural_axis_m >= 0.0 && g.flexural_axis_m <= g.chord_m) {
-            return Err(Error::invalid("geometry.flexural_axis_m", format!("{} m lies outside the chord [0, {}] m", g.flexural_axis_m, g.chord_m)));
+            return Err(Error::invalid(
+                "geometry.flexural_axis_m",
+                format!("{} m lies outside the chord [0, {}] m", g.flexural_axis_m, g.chord_m),
+            ));
         }
         if !(g.hinge_m > 0.0 && g.hinge_m < g.chord_m) {
-            return Err(Error::invalid("geometry.hinge_m", format!("{} m lies outside the chord (0, {}) m", g.hinge_m, g.chord_m)));
+            return Err(Error::invalid(
+                "geometry.hinge_m",
+                format!("{} m lies outside the chord (0, {}) m", g.hinge_m, g.chord_m),
+            ));
         }
 
         let p = &self.plate;
@@ -619,7 +652,10 @@ impl WingConfig {
             return Err(Error::invalid("plate.spanwise_panels", "must be at least 1"));
         }
         if p.chordwise_panels < 2 {
-            return Err(Error::invalid("plate.chordwise_panels", "must be at least 2 (one edge must lie on the hinge line)"));
+            return Err(Error::invalid(
+                "plate.chordwise_panels",
+                "must be at least 2 (one edge must lie on the hinge line)",
+            ));
         }
         for (key, n) in [("plate.spanwise_panels", p.spanwise_panels), ("plate.chordwise_panels", p.chordwise_panels)] {
             if n > PANELS_PER_SIDE_MAX {
@@ -630,7 +666,10 @@ impl WingConfig {
             }
         }
         if p.spanwise_panels * p.chordwise_panels > PANELS_MAX {
-            return Err(Error::invalid("plate.spanwise_panels", format!("{} x {} panels exceed {PANELS_MAX} in all", p.spanwise_panels, p.chordwise_panels)));
+            return Err(Error::invalid(
+                "plate.spanwise_panels",
+                format!("{} x {} panels exceed {PANELS_MAX} in all", p.spanwise_panels, p.chordwise_panels),
+            ));
         }
         hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
 
@@ -639,7 +678,9 @@ impl WingConfig {
             match (spec.frequency_hz, spec.stiffness_n_m_rad) {
                 (Some(f), None) => positive(&format!("{key}.frequency_hz"), f)?,
                 (None, Some(k)) => positive(&format!("{key}.stiffness_n_m_rad"), k)?,
-                (Some(_), Some(_)) => return Err(Error::invalid(key, "give either frequency_hz or stiffness_n_m_rad, not both")),
+                (Some(_), Some(_)) => {
+                    return Err(Error::invalid(key, "give either frequency_hz or stiffness_n_m_rad, not both"))
+                }
                 (None, None) => return Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad")),
             }
         }
@@ -662,14 +703,18 @@ impl WingConfig {
                 unused("damping.modal_ratio", d.modal_ratio.is_some(), "none")?;
             }
             DampingKind::Diagonal => {
-                let b = d.diagonal_n_m_s_rad.ok_or_else(|| Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\""))?;
+                let b = d
+                    .diagonal_n_m_s_rad
+                    .ok_or_else(|| Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\""))?;
                 for v in b {
                     non_negative("damping.diagonal_n_m_s_rad", v)?;
                 }
                 unused("damping.modal_ratio", d.modal_ratio.is_some(), "diagonal")?;
             }
             DampingKind::Modal => {
-                let z = d.modal_ratio.ok_or_else(|| Error::invalid("damping.modal_ratio", "required by kind = \"modal\""))?;
+                let z = d
+                    .modal_ratio
+                    .ok_or_else(|| Error::invalid("damping.modal_ratio", "required by kind = \"modal\""))?;
                 non_negative("damping.modal_ratio", z)?;
                 unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "modal")?;
             }
@@ -680,23 +725,36 @@ impl WingConfig {
         positive("flow.speed_of_sound_m_s", f.speed_of_sound_m_s)?;
         finite("flow.gamma_c", f.gamma_c)?;
         if !(f.gamma_c > 1.0 && f.gamma_c <= GAMMA_C_MAX) {
-            return Err(Error::invalid("flow.gamma_c", format!("{} must lie in (1, {GAMMA_C_MAX}]: a ratio of specific heats (1.4 for air)", show(f.gamma_c))));
+            return Err(Error::invalid(
+                "flow.gamma_c",
+                format!("{} must lie in (1, {GAMMA_C_MAX}]: a ratio of specific heats (1.4 for air)", show(f.gamma_c)),
+            ));
         }
         if f.density_kg_m3 > FLOW_DENSITY_MAX_KG_M3 {
             return Err(Error::invalid(
                 "flow.density_kg_m3",
-                format!("{} kg/m^3 exceeds {FLOW_DENSITY_MAX_KG_M3} kg/m^3: not a gas (sea-level air is 1.225)", show(f.density_kg_m3)),
+                format!(
+                    "{} kg/m^3 exceeds {FLOW_DENSITY_MAX_KG_M3} kg/m^3: not a gas (sea-level air is 1.225)",
+                    show(f.density_kg_m3)
+                ),
             ));
         }
         match (f.sweep_mode, f.fixed_mach) {
-            (SweepMode::FixedMach, None) => return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\"")),
+            (SweepMode::FixedMach, None) => {
+                return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\""))
+            }
             (SweepMode::FixedMach, Some(m)) => {
                 finite("flow.fixed_mach", m)?;
                 if m <= 1.0 {
-                    return Err(Error::invalid("flow.fixed_mach", format!("{m} is not supersonic; piston theory needs M > 1")));
+                    return Err(Error::invalid(
+                        "flow.fixed_mach",
+                        format!("{m} is not supersonic; piston theory needs M > 1"),
+                    ));
                 }
             }
-            (SweepMode::Matched, Some(_)) => return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\"")),
+            (SweepMode::Matched, Some(_)) => {
+                return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\""))
+            }
             (SweepMode::Matched, None) => {}
         }
 
@@ -723,12 +781,23 @@ impl WingConfig {
                     return Err(Error::invalid("thermal.uniform_rise_k", format!("{r} K takes the plate below 0 K")));
                 }
             }
-            (FieldName::Blend, _) if t.blend.as_ref().is_some_and(|b| b.from == FieldName::Uniform || b.to == FieldName::Uniform) => {
-                let r = t.uniform_rise_k.ok_or_else(|| Error::invalid("thermal.uniform_rise_k", "required by a blend with \"uniform\""))?;
+            (FieldName::Blend, _)
+                if t.blend.as_ref().is_some_and(|b| b.from == FieldName::Uniform || b.to == FieldName::Uniform) =>
+            {
+                let r = t
+                    .uniform_rise_k
+                    .ok_or_else(|| Error::invalid("thermal.uniform_rise_k", "required by a blend with \"uniform\""))?;
                 finite("thermal.uniform_rise_k", r)?;
             }
-            (FieldName::Uniform, None) => return Err(Error::invalid("thermal.uniform_rise_k", "required by field = \"uniform\"")),
-            (_, Some(_)) => return Err(Error::invalid("thermal.uniform_rise_k", format!("is not used by field = \"{kind}\"; remove it"))),
+            (FieldName::Uniform, None) => {
+                return Err(Error::invalid("thermal.uniform_rise_k", "required by field = \"uniform\""))
+            }
+            (_, Some(_)) => {
+                return Err(Error::invalid(
+                    "thermal.uniform_rise_k",
+                    format!("is not used by field = \"{kind}\"; remove it"),
+                ))
+            }
             _ => {}
         }
         match (&t.blend, t.field) {
@@ -739,32 +808,59 @@ impl WingConfig {
                 }
                 for (key, f) in [("thermal.blend.from", b.from), ("thermal.blend.to", b.to)] {
                     if matches!(f, FieldName::Blend | FieldName::Table) {
-                        return Err(Error::invalid(key, format!("a blend of \"{}\" is not supported; use a built-in field or uniform", f.as_str())));
+                        return Err(Error::invalid(
+                            key,
+                            format!("a blend of \"{}\" is not supported; use a built-in field or uniform", f.as_str()),
+                        ));
                     }
                 }
             }
             (None, FieldName::Blend) => return Err(Error::invalid("thermal.blend", "required by field = \"blend\"")),
-            (Some(_), _) => return Err(Error::invalid("thermal.blend", format!("is not used by field = \"{kind}\"; remove it"))),
+            (Some(_), _) => {
+                return Err(Error::invalid("thermal.blend", format!("is not used by field = \"{kind}\"; remove it")))
+            }
             (None, _) => {}
         }
         match (&t.table_csv, t.field) {
-            (None, FieldName::Table) => return Err(Error::invalid("thermal.table_csv", "required by field = \"table\"")),
-            (Some(_), f) if f != FieldName::Table => return Err(Error::invalid("thermal.table_csv", format!("is not used by field = \"{kind}\"; remove it"))),
+            (None, FieldName::Table) => {
+                return Err(Error::invalid("thermal.table_csv", "required by field = \"table\""))
+            }
+            (Some(_), f) if f != FieldName::Table => {
+                return Err(Error::invalid(
+                    "thermal.table_csv",
+                    format!("is not used by field = \"{kind}\"; remove it"),
+                ))
+            }
             _ => {}
         }
         let m = &self.material;
-        positive("material.expansion_per_k", m.expansion_per_k).or_else(|e| if m.expansion_per_k == 0.0 { Ok(()) } else { Err(e) })?;
+        positive("material.expansion_per_k", m.expansion_per_k).or_else(|e| {
+            if m.expansion_per_k == 0.0 {
+                Ok(())
+            } else {
+                Err(e)
+            }
+        })?;
         if m.modulus_table_k_gpa.len() < 2 {
-            return Err(Error::invalid("material.modulus_table_k_gpa", "needs at least two rows [temperature K, modulus GPa]"));
+            return Err(Error::invalid(
+                "material.modulus_table_k_gpa",
+                "needs at least two rows [temperature K, modulus GPa]",
+            ));
         }
         for (k, row) in m.modulus_table_k_gpa.iter().enumerate() {
             finite("material.modulus_table_k_gpa", row[0])?;
             non_negative("material.modulus_table_k_gpa", row[1])?;
             if row[0] < 0.0 {
-                return Err(Error::invalid("material.modulus_table_k_gpa", format!("row {k}: {} K is below absolute zero", row[0])));
+                return Err(Error::invalid(
+                    "material.modulus_table_k_gpa",
+                    format!("row {k}: {} K is below absolute zero", row[0]),
+                ));
             }
             if k > 0 && row[0] <= m.modulus_table_k_gpa[k - 1][0] {
-                return Err(Error::invalid("material.modulus_table_k_gpa", format!("row {k}: temperatures must ascend")));
+                return Err(Error::invalid(
+                    "material.modulus_table_k_gpa",
+                    format!("row {k}: temperatures must ascend"),
+                ));
             }
         }
         Ok(())
@@ -784,26 +880,34 @@ impl WingConfig {
         match h.delta_rad {
             Some(d) if needs_delta => positive("hinge.delta_rad", d)?,
             Some(_) => unused("hinge.delta_rad", true, kind)?,
-            None if needs_delta => return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\""))),
+            None if needs_delta => {
+                return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\"")))
+            }
             None => {}
         }
         match h.outer_stiffness_ratio {
             Some(r) if needs_outer => positive("hinge.outer_stiffness_ratio", r)?,
             Some(_) => unused("hinge.outer_stiffness_ratio", true, kind)?,
-            None if needs_outer => return Err(Error::invalid("hinge.outer_stiffness_ratio", format!("required by kind = \"{kind}\""))),
+            None if needs_outer => {
+                return Err(Error::invalid("hinge.outer_stiffness_ratio", format!("required by kind = \"{kind}\"")))
+            }
             None => {}
         }
         unused("hinge.freeplay_law", h.freeplay_law.is_some() && h.kind != HingeKind::Freeplay, kind)?;
         match h.inner_stiffness_ratio {
             Some(r) if h.kind == HingeKind::Bilinear => non_negative("hinge.inner_stiffness_ratio", r)?,
             Some(_) => unused("hinge.inner_stiffness_ratio", true, kind)?,
-            None if h.kind == HingeKind::Bilinear => return Err(Error::invalid("hinge.inner_stiffness_ratio", "required by kind = \"bilinear\"")),
+            None if h.kind == HingeKind::Bilinear => {
+                return Err(Error::invalid("hinge.inner_stiffness_ratio", "required by kind = \"bilinear\""))
+            }
             None => {}
         }
         match h.cubic_stiffness_n_m_rad3 {
             Some(k) if is_cubic => non_negative("hinge.cubic_stiffness_n_m_rad3", k)?,
             Some(_) => unused("hinge.cubic_stiffness_n_m_rad3", true, kind)?,
-            None if is_cubic => return Err(Error::invalid("hinge.cubic_stiffness_n_m_rad3", "required by kind = \"cubic\"")),
+            None if is_cubic => {
+                return Err(Error::invalid("hinge.cubic_stiffness_n_m_rad3", "required by kind = \"cubic\""))
+            }
             None => {}
         }
         unused("hinge.cubic_sign", h.cubic_sign.is_some() && !is_cubic, kind)?;
@@ -925,7 +1029,10 @@ mod tests {
             ("[hinge]\nkind = \"freeplay\"\nouter_stiffness_ratio = 2.0\n", &["hinge.delta_rad", "required"]),
             ("[hinge]\nkind = \"linear\"\ndelta_rad = 1e-4\n", &["hinge.delta_rad", "not used"]),
             ("[hinge]\nkind = \"cubic\"\n", &["hinge.cubic_stiffness_n_m_rad3", "required"]),
-            ("[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\n", &["hinge.inner_stiffness_ratio"]),
+            (
+                "[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\n",
+                &["hinge.inner_stiffness_ratio"],
+            ),
             ("[damping]\nkind = \"modal\"\n", &["damping.modal_ratio", "required"]),
             ("[geometry]\nchord_m = \"two\"\n", &["invalid type"]),
         ];

@@ -25,7 +25,8 @@ fn main() {
         Err(e) => {
             // clap's message is several lines; the paragraph before the usage says what is wrong.
             let text = e.to_string();
-            let what: Vec<&str> = text.lines().map(str::trim).take_while(|l| !l.is_empty() && !l.starts_with("Usage:")).collect();
+            let what: Vec<&str> =
+                text.lines().map(str::trim).take_while(|l| !l.is_empty() && !l.starts_with("Usage:")).collect();
             console::note(&format!("error: {} (see --help)", what.join(" ").trim_start_matches("error: ")));
             std::process::exit(2);
         }

@@ -99,8 +99,12 @@ fn resolve_target(dir: &Path) -> Result<(PathBuf, Vec<PathBuf>)> {
             check_replaceable(&target, dir)?;
             return Ok((target, Vec::new()));
         }
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io_error("cannot read output folder", dir)(e)),
-        Err(_) if std::fs::symlink_metadata(&abs).is_ok() => return Err(folder_error(dir, "is a broken symbolic link")),
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(io_error("cannot read output folder", dir)(e))
+        }
+        Err(_) if std::fs::symlink_metadata(&abs).is_ok() => {
+            return Err(folder_error(dir, "is a broken symbolic link"))
+        }
         Err(_) => {}
     }
     let name = match abs.components().next_back() {
@@ -133,7 +137,9 @@ fn remove_stale_staging(target: &Path) {
     let Ok(entries) = std::fs::read_dir(parent) else { return };
     for entry in entries.flatten() {
         let name = entry.file_name();
-        if !name.as_encoded_bytes().starts_with(prefix.as_encoded_bytes()) || !entry.file_type().is_ok_and(|t| t.is_dir()) {
+        if !name.as_encoded_bytes().starts_with(prefix.as_encoded_bytes())
+            || !entry.file_type().is_ok_and(|t| t.is_dir())
+        {
             continue;
         }
         let path = entry.path();
@@ -160,7 +166,13 @@ fn create_staging(target: &Path, id: u64) -> Result<(PathBuf, File)> {
         match std::fs::create_dir(&path) {
             Ok(()) => break path,
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && attempt < 100 => attempt += 1,
-            Err(e) => return Err(Error::Io { action: "output folder is not writable:", path: parent.to_path_buf(), cause: e }),
+            Err(e) => {
+                return Err(Error::Io {
+                    action: "output folder is not writable:",
+                    path: parent.to_path_buf(),
+                    cause: e,
+                })
+            }
         }
     };
     if let Ok(m) = std::fs::metadata(target) {
@@ -178,7 +190,10 @@ fn create_staging(target: &Path, id: u64) -> Result<(PathBuf, File)> {
 fn checked_name(name: &str) -> Result<&Path> {
     let p = Path::new(name);
     if name.is_empty() || p.components().any(|c| !matches!(c, Component::Normal(_))) {
-        return Err(Error::invalid("output file name", format!("{name:?} must be a relative path inside the result folder")));
+        return Err(Error::invalid(
+            "output file name",
+            format!("{name:?} must be a relative path inside the result folder"),
+        ));
     }
     Ok(p)
 }
@@ -198,7 +213,16 @@ impl OutputSet {
             }
         };
         lock_active().push(Active { id, staging: staging.clone(), created: created.clone() });
-        Ok(OutputSet { target, staging, _lock: lock, created, files: Vec::new(), failed: Vec::new(), id, committed: false })
+        Ok(OutputSet {
+            target,
+            staging,
+            _lock: lock,
+            created,
+            files: Vec::new(),
+            failed: Vec::new(),
+            id,
+            committed: false,
+        })
     }
 
     /// The folder the results will be in.
@@ -228,7 +252,8 @@ impl OutputSet {
         let path = self.staged_path(name)?;
         let dest = self.target.join(name);
         let io = io_error("cannot write", &dest);
-        let mut f = File::create(&path).map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e })?;
+        let mut f =
+            File::create(&path).map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e })?;
         f.write_all(&bytes).and_then(|()| f.sync_all()).map_err(io)
     }
 
@@ -246,14 +271,19 @@ impl OutputSet {
 
     /// Writes a value as pretty JSON.
     pub fn add_json<T: Serialize>(&mut self, name: &str, value: &T) -> Result<()> {
-        let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Output { path: self.target.join(name), reason: e.to_string() })?;
+        let mut bytes = serde_json::to_vec_pretty(value)
+            .map_err(|e| Error::Output { path: self.target.join(name), reason: e.to_string() })?;
         bytes.push(b'\n');
         self.add(name, bytes)
     }
 
     /// Streams rows as CSV with a header, never whole in memory. A table without rows
     /// still has its header (taken from the row type's default).
-    pub fn add_csv<R: Serialize + Default>(&mut self, name: &str, rows: impl IntoIterator<Item = impl Borrow<R>>) -> Result<()> {
+    pub fn add_csv<R: Serialize + Default>(
+        &mut self,
+        name: &str,
+        rows: impl IntoIterator<Item = impl Borrow<R>>,
+    ) -> Result<()> {
         let path = self.staged_path(name)?;
         let dest = self.target.join(name);
         let out_err = |e: csv::Error| Error::Output { path: dest.clone(), reason: e.to_string() };
@@ -272,7 +302,11 @@ impl OutputSet {
             let header = text.split_inclusive(|&b| b == b'\n').next().unwrap_or_default();
             buffered.write_all(header).map_err(io_error("cannot write", &dest))?;
         }
-        let file = buffered.into_inner().map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e.into_error() })?;
+        let file = buffered.into_inner().map_err(|e| Error::Io {
+            action: "cannot write",
+            path: dest.clone(),
+            cause: e.into_error(),
+        })?;
         file.sync_all().map_err(io_error("cannot write", &dest))
     }
 
@@ -281,11 +315,19 @@ impl OutputSet {
     /// product failed, everything else is in place and the failure is the error.
     pub fn commit(mut self) -> Result<Vec<PathBuf>> {
         self.files.sort();
-        let manifest = Manifest { tool: "wingsweep", version: env!("CARGO_PKG_VERSION"), files: &self.files, failed: &self.failed };
-        let mut bytes = serde_json::to_vec_pretty(&manifest).map_err(|e| Error::Output { path: self.target.join(MARKER), reason: e.to_string() })?;
+        let manifest = Manifest {
+            tool: "wingsweep",
+            version: env!("CARGO_PKG_VERSION"),
+            files: &self.files,
+            failed: &self.failed,
+        };
+        let mut bytes = serde_json::to_vec_pretty(&manifest)
+            .map_err(|e| Error::Output { path: self.target.join(MARKER), reason: e.to_string() })?;
         bytes.push(b'\n');
         let marker_path = self.staging.join(MARKER);
-        std::fs::write(&marker_path, bytes).and_then(|()| File::open(&marker_path)?.sync_all()).map_err(io_error("cannot write", &marker_path))?;
+        std::fs::write(&marker_path, bytes)
+            .and_then(|()| File::open(&marker_path)?.sync_all())
+            .map_err(io_error("cannot write", &marker_path))?;
         File::open(&self.staging).and_then(|d| d.sync_all()).map_err(io_error("cannot write", &self.staging))?;
         swap_into_place(&self.staging, &self.target)?;
         self.committed = true;
@@ -333,10 +375,13 @@ fn swap_into_place(staging: &Path, target: &Path) -> Result<()> {
 #[cfg(target_os = "linux")]
 fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
     use std::os::unix::ffi::OsStrExt;
-    let c = |p: &Path| std::ffi::CString::new(p.as_os_str().as_bytes()).map_err(|_| std::io::Error::from_raw_os_error(libc::EINVAL));
+    let c = |p: &Path| {
+        std::ffi::CString::new(p.as_os_str().as_bytes()).map_err(|_| std::io::Error::from_raw_os_error(libc::EINVAL))
+    };
     let (ca, cb) = (c(a)?, c(b)?);
     // SAFETY: both are NUL-terminated paths that outlive the call.
-    let rc = unsafe { libc::renameat2(libc::AT_FDCWD, ca.as_ptr(), libc::AT_FDCWD, cb.as_ptr(), libc::RENAME_EXCHANGE) };
+    let rc =
+        unsafe { libc::renameat2(libc::AT_FDCWD, ca.as_ptr(), libc::AT_FDCWD, cb.as_ptr(), libc::RENAME_EXCHANGE) };
     if rc == 0 {
         Ok(())
     } else {
@@ -400,8 +445,8 @@ pub fn install_signal_cleanup() -> Result<()> {
     unsafe {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
-    let mut signals =
-        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]).map_err(|e| Error::Output { path: "signal handler".into(), reason: e.to_string() })?;
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+        .map_err(|e| Error::Output { path: "signal handler".into(), reason: e.to_string() })?;
     std::thread::Builder::new()
         .name("signal-cleanup".into())
         .spawn(move || {
@@ -421,9 +466,14 @@ pub fn install_signal_cleanup() -> Result<()> {
 pub fn write_file_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let parent = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io_error("cannot create folder", parent))?;
-    let mut tmp = tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(parent).map_err(io_error("cannot write", path))?;
+    let mut tmp =
+        tempfile::Builder::new().prefix(".wingsweep-").tempfile_in(parent).map_err(io_error("cannot write", path))?;
     tmp.write_all(bytes).and_then(|()| tmp.as_file().sync_all()).map_err(io_error("cannot write", path))?;
-    tmp.persist(path).map_err(|e| Error::Io { action: "cannot rename into", path: path.to_path_buf(), cause: e.error })?;
+    tmp.persist(path).map_err(|e| Error::Io {
+        action: "cannot rename into",
+        path: path.to_path_buf(),
+        cause: e.error,
+    })?;
     Ok(())
 }
 

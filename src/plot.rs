@@ -175,18 +175,31 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         // of a dense oscillation leave gaps and spikes far outside the axes.
         let dense = s.points.len() > plot_columns;
         let width = if dense { 1 } else { 2 };
-        let line = if dense && s.mark != Mark::Dots { envelope(&s.points, x0, x1, plot_columns) } else { Cow::Borrowed(&s.points[..]) };
+        let line = if dense && s.mark != Mark::Dots {
+            envelope(&s.points, x0, x1, plot_columns)
+        } else {
+            Cow::Borrowed(&s.points[..])
+        };
         let drawn = match s.mark {
-            Mark::Line => chart.draw_series(LineSeries::new(line.iter().copied(), colour.stroke_width(width))).map_err(plot_error)?,
-            Mark::Dashed => chart.draw_series(DashedLineSeries::new(line.iter().copied(), 8, 5, colour.stroke_width(width))).map_err(plot_error)?,
-            Mark::Dots => chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?,
+            Mark::Line => chart
+                .draw_series(LineSeries::new(line.iter().copied(), colour.stroke_width(width)))
+                .map_err(plot_error)?,
+            Mark::Dashed => chart
+                .draw_series(DashedLineSeries::new(line.iter().copied(), 8, 5, colour.stroke_width(width)))
+                .map_err(plot_error)?,
+            Mark::Dots => {
+                chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, colour.filled()))).map_err(plot_error)?
+            }
         };
         // The legend shows each series' own mark: a dot, a dashed or a solid line.
         let mark = s.mark;
         drawn.label(s.label.as_str()).legend(move |(x, y)| -> DynElement<'static, BitMapBackend<'_>, (i32, i32)> {
             match mark {
                 Mark::Dots => Circle::new((x + 10, y), 3, colour.filled()).into_dyn(),
-                Mark::Dashed => plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, colour.stroke_width(3)).into_dyn(),
+                Mark::Dashed => {
+                    plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, colour.stroke_width(3))
+                        .into_dyn()
+                }
                 Mark::Line => PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)).into_dyn(),
             }
         });
@@ -197,7 +210,9 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             .draw_series(DashedLineSeries::new([(*x, y0), (*x, y1)], 6, 4, style))
             .map_err(plot_error)?
             .label(label.as_str())
-            .legend(move |(x, y)| plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 4, BLACK.mix(0.7)));
+            .legend(move |(x, y)| {
+                plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 4, BLACK.mix(0.7))
+            });
     }
     if !panel.series.is_empty() {
         let corner = legend_corner(panel, (x0, x1), (y0, y1), chart.plotting_area().dim_in_pixel());
@@ -216,8 +231,14 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
 /// The place for the legend (a corner, else the middle of a side) whose box would hide the
 /// fewest data points (upper right first on a tie), the box sized from the entries and
 /// their labels at the legend's font.
-pub fn legend_corner(panel: &Panel, (x0, x1): (f64, f64), (y0, y1): (f64, f64), (w_px, h_px): (u32, u32)) -> SeriesLabelPosition {
-    let labels = panel.series.iter().map(|s| s.label.chars().count()).chain(panel.markers_x.iter().map(|m| m.1.chars().count()));
+pub fn legend_corner(
+    panel: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    (w_px, h_px): (u32, u32),
+) -> SeriesLabelPosition {
+    let labels =
+        panel.series.iter().map(|s| s.label.chars().count()).chain(panel.markers_x.iter().map(|m| m.1.chars().count()));
     let (entries, longest) = labels.fold((0usize, 0usize), |(n, l), c| (n + 1, l.max(c)));
     // About 8.5 px per character at 15 px, a 20 px sample, padding; plus the margin.
     let fw = ((60.0 + 8.5 * longest as f64) / f64::from(w_px.max(1))).min(1.0);
@@ -231,7 +252,12 @@ pub fn legend_corner(panel: &Panel, (x0, x1): (f64, f64), (y0, y1): (f64, f64), 
             1 => (fy - 0.5).abs() <= 0.5 * fh,
             _ => fy <= fh,
         };
-        let points = panel.series.iter().flat_map(|s| &s.points).filter(|p| in_x(span(p.0, x0, x1)) && in_y(span(p.1, y0, y1))).count();
+        let points = panel
+            .series
+            .iter()
+            .flat_map(|s| &s.points)
+            .filter(|p| in_x(span(p.0, x0, x1)) && in_y(span(p.1, y0, y1)))
+            .count();
         points + panel.markers_x.iter().filter(|m| in_x(span(m.0, x0, x1))).count()
     };
     let corners = [
@@ -349,7 +375,13 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
         .build_cartesian_2d(0.0..1.0, axis(vmin, vmin + span)?)
         .map_err(plot_error)?;
     let fy = move |v: &f64| tick_label(*v, span);
-    cb.configure_mesh().disable_x_mesh().disable_x_axis().y_label_formatter(&fy).label_style(("sans-serif", 13)).draw().map_err(plot_error)?;
+    cb.configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .y_label_formatter(&fy)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(plot_error)?;
     let n = 100;
     cb.draw_series((0..n).map(|k| {
         let (a, b) = (vmin + span * k as f64 / n as f64, vmin + span * (k + 1) as f64 / n as f64);
@@ -363,7 +395,8 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
 fn draw_category_key(area: &DrawingArea<BitMapBackend<'_>, Shift>, cats: &[(String, RGBColor)]) -> Result<()> {
     let (x, top) = (10, 52);
     let height = 24 * cats.len() as i32 + 12;
-    area.draw(&Rectangle::new([(x - 6, top - 8), (x + 112, top + height - 8)], BLACK.stroke_width(1))).map_err(plot_error)?;
+    area.draw(&Rectangle::new([(x - 6, top - 8), (x + 112, top + height - 8)], BLACK.stroke_width(1)))
+        .map_err(plot_error)?;
     for (k, (name, c)) in cats.iter().enumerate() {
         let y = top + 24 * k as i32;
         area.draw(&Rectangle::new([(x, y), (x + 18, y + 14)], c.filled())).map_err(plot_error)?;
@@ -373,7 +406,13 @@ fn draw_category_key(area: &DrawingArea<BitMapBackend<'_>, Shift>, cats: &[(Stri
 }
 
 /// Renders heat maps stacked vertically, sharing one colour scheme; returns PNG bytes.
-pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, width: u32, map_height: u32) -> Result<Vec<u8>> {
+pub fn render_heatmaps(
+    title: &str,
+    maps: &[HeatMap],
+    colours: &CellColours,
+    width: u32,
+    map_height: u32,
+) -> Result<Vec<u8>> {
     let height = map_height * maps.len().max(1) as u32 + 40;
     let mut rgb = vec![0u8; (width * height * 3) as usize];
     let (vmin, vmax) = maps
@@ -429,7 +468,10 @@ pub fn render_heatmaps(title: &str, maps: &[HeatMap], colours: &CellColours, wid
             for (iy, row) in m.values.iter().enumerate() {
                 for (ix, &v) in row.iter().enumerate() {
                     if let Some(c) = colour_of(v) {
-                        cells.push(Rectangle::new([(m.x_edges[ix], m.y_edges[iy]), (m.x_edges[ix + 1], m.y_edges[iy + 1])], c.filled()));
+                        cells.push(Rectangle::new(
+                            [(m.x_edges[ix], m.y_edges[iy]), (m.x_edges[ix + 1], m.y_edges[iy + 1])],
+                            c.filled(),
+                        ));
                     }
                 }
             }
@@ -461,7 +503,8 @@ mod tests {
     fn a_dense_line_keeps_each_column_s_extrema_and_ends_in_order() {
         let columns = 50;
         // 40 points per column of a fast sine, x over [0, 1].
-        let points: Vec<(f64, f64)> = (0..2000).map(|k| k as f64 / 1999.0).map(|x| (x, (97.0 * x).sin() * (1.0 - x))).collect();
+        let points: Vec<(f64, f64)> =
+            (0..2000).map(|k| k as f64 / 1999.0).map(|x| (x, (97.0 * x).sin() * (1.0 - x))).collect();
         let e = envelope(&points, 0.0, 1.0, columns);
         assert!(e.len() <= 4 * columns && e.len() >= 2 * columns, "{} points", e.len());
         // A subsequence of the line, in its order.
@@ -469,7 +512,8 @@ mod tests {
         assert!(e.iter().all(|p| rest.any(|q| q == p)), "not a subsequence");
         assert_eq!((e[0], e[e.len() - 1]), (points[0], points[points.len() - 1]));
         for c in 0..columns {
-            let ys = |v: &[(f64, f64)]| v.iter().filter(|p| column_of(p.0, columns) == c).map(|p| p.1).collect::<Vec<_>>();
+            let ys =
+                |v: &[(f64, f64)]| v.iter().filter(|p| column_of(p.0, columns) == c).map(|p| p.1).collect::<Vec<_>>();
             let (full, kept) = (ys(&points), ys(&e));
             let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
             let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -492,7 +536,8 @@ mod tests {
         assert_eq!(corner(&panel(rising)), "UpperLeft");
         assert_eq!(corner(&panel(Vec::new())), "UpperRight");
         // Two branches along the top and the bottom (a bifurcation diagram): between them.
-        let branches: Vec<(f64, f64)> = (0..100).flat_map(|k| [(k as f64 / 99.0, 0.97), (k as f64 / 99.0, 0.03)]).collect();
+        let branches: Vec<(f64, f64)> =
+            (0..100).flat_map(|k| [(k as f64 / 99.0, 0.97), (k as f64 / 99.0, 0.03)]).collect();
         assert_eq!(corner(&panel(branches)), "MiddleRight");
     }
 
@@ -500,7 +545,8 @@ mod tests {
     fn short_or_unordered_lines_are_drawn_whole() {
         let short: Vec<(f64, f64)> = (0..100).map(|k| (k as f64, (k as f64).sin())).collect();
         assert_eq!(envelope(&short, 0.0, 99.0, 50), short);
-        let spiral: Vec<(f64, f64)> = (0..1000).map(|k| k as f64 * 0.05).map(|t| (t.cos() / (1.0 + t), -t.sin() / (1.0 + t))).collect();
+        let spiral: Vec<(f64, f64)> =
+            (0..1000).map(|k| k as f64 * 0.05).map(|t| (t.cos() / (1.0 + t), -t.sin() / (1.0 + t))).collect();
         assert_eq!(envelope(&spiral, -1.0, 1.0, 50), spiral);
     }
 }

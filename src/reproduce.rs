@@ -124,11 +124,19 @@ impl Ctx<'_> {
 }
 
 fn flutter_speed(model: &Model) -> Result<Option<(f64, f64)>> {
-    Ok(linear::scan(model, ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 })?.first_flutter().map(|c| (c.speed_m_s, c.frequency_hz)))
+    Ok(linear::scan(model, ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 })?
+        .first_flutter()
+        .map(|c| (c.speed_m_s, c.frequency_hz)))
 }
 
 /// A reference run with the samples of beta kept.
-fn simulate(config: &WingConfig, u: f64, x0: [f64; 6], duration_s: f64, transient_s: f64) -> Result<(TrajectorySummary, Vec<(f64, f64)>)> {
+fn simulate(
+    config: &WingConfig,
+    u: f64,
+    x0: [f64; 6],
+    duration_s: f64,
+    transient_s: f64,
+) -> Result<(TrajectorySummary, Vec<(f64, f64)>)> {
     let model = Model::from_config(config)?;
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 4096);
@@ -148,14 +156,30 @@ fn beta_time_panel(title: &str, lines: &[(&str, &[(f64, f64)])]) -> Panel {
         title: title.into(),
         x_label: "Time (s)".into(),
         y_label: "beta (rad)".into(),
-        series: lines.iter().enumerate().map(|(k, (label, b))| Series { label: (*label).into(), points: thin(b), mark: Mark::Line, colour: Some(k) }).collect(),
+        series: lines
+            .iter()
+            .enumerate()
+            .map(|(k, (label, b))| Series {
+                label: (*label).into(),
+                points: thin(b),
+                mark: Mark::Line,
+                colour: Some(k),
+            })
+            .collect(),
         markers_x: vec![],
         reference_y: None,
     }
 }
 
 /// The record-window states of a reference run, at most `keep` of them evenly spaced.
-fn record_states(config: &WingConfig, u: f64, x0: [f64; 6], duration_s: f64, transient_s: f64, keep: usize) -> Result<Vec<[f64; 6]>> {
+fn record_states(
+    config: &WingConfig,
+    u: f64,
+    x0: [f64; 6],
+    duration_s: f64,
+    transient_s: f64,
+    keep: usize,
+) -> Result<Vec<[f64; 6]>> {
     let model = Model::from_config(config)?;
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 16);
@@ -223,7 +247,14 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
             colour: None,
         })
         .collect();
-    Panel { title: title.into(), x_label: "Airspeed (m/s)".into(), y_label: "beta at beta_dot = 0 (rad)".into(), series, markers_x: vec![], reference_y: None }
+    Panel {
+        title: title.into(),
+        x_label: "Airspeed (m/s)".into(),
+        y_label: "beta at beta_dot = 0 (rad)".into(),
+        series,
+        markers_x: vec![],
+        reference_y: None,
+    }
 }
 
 /// (lowest, highest) LCO speed of one beta0 row (decay pockets in between are counted by
@@ -234,7 +265,9 @@ fn lco_band(run: &SweepRun, beta_index: usize) -> (Option<f64>, Option<f64>) {
 
 /// Runs everything; `log` hears progress.
 pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> Result<Report> {
-    let device = gpu.map(|g| g.summary.to_string()).unwrap_or_else(|| format!("CPU f32 mirror ({} threads)", rayon::current_num_threads()));
+    let device = gpu
+        .map(|g| g.summary.to_string())
+        .unwrap_or_else(|| format!("CPU f32 mirror ({} threads)", rayon::current_num_threads()));
     let mut cx = Ctx { quick, gpu, log };
     let mut rows = Vec::new();
     let mut trends = Trends::default();
@@ -266,7 +299,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "the spike1 amplitudes are calibrated to it (configs/thermal_calibration.md)",
     ));
     let drop = uc.zip(uh).map(|(c, h)| c - h);
-    rows.push(row("6", "flutter speed drop from heating", "257 m/s", opt(drop, "m/s"), diff(drop, 257.0, "m/s"), "follows from the two calibrated speeds"));
+    rows.push(row(
+        "6",
+        "flutter speed drop from heating",
+        "257 m/s",
+        opt(drop, "m/s"),
+        diff(drop, 257.0, "m/s"),
+        "follows from the two calibrated speeds",
+    ));
     trends.hot_flutter_below_cold = matches!((uc, uh), (Some(c), Some(h)) if h < c);
     figures.push((
         "fig06_frequency_damping.png".to_string(),
@@ -297,8 +337,13 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
     let steps = if quick { 5 } else { 11 };
     let mut series = Vec::new();
-    for (k, (a, b)) in
-        [(FieldName::Hot2, FieldName::Hot1), (FieldName::Spike2, FieldName::Spike1), (FieldName::Hot1, FieldName::Spike1)].into_iter().enumerate()
+    for (k, (a, b)) in [
+        (FieldName::Hot2, FieldName::Hot1),
+        (FieldName::Spike2, FieldName::Spike1),
+        (FieldName::Hot1, FieldName::Spike1),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let mut pts = Vec::new();
         for j in 0..steps {
@@ -310,7 +355,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
                 pts.push((w, u));
             }
         }
-        series.push(Series { label: format!("{} -> {}", a.as_str(), b.as_str()), points: pts, mark: Mark::Line, colour: Some(k) });
+        series.push(Series {
+            label: format!("{} -> {}", a.as_str(), b.as_str()),
+            points: pts,
+            mark: Mark::Line,
+            colour: Some(k),
+        });
     }
     figures.push((
         "fig08_blended_fields.png".into(),
@@ -372,7 +422,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (hot9, cold9) = cx.hot_and_cold(&c9, (2140.0, 2400.0))?;
     let (on_h, end_h) = lco_band(&hot9, 0);
     let (on_c, end_c) = lco_band(&cold9, 0);
-    let bound = hot9.summaries.iter().filter(|s| s.class == Class::Lco).map(|s| s.q_max_rad[2]).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+    let bound = hot9
+        .summaries
+        .iter()
+        .filter(|s| s.class == Class::Lco)
+        .map(|s| s.q_max_rad[2])
+        .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
     rows.push(row(
         "9",
         "free-play LCO onset (hot)",
@@ -458,7 +513,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
                     y_label: "log10 amplitude (rad)".into(),
                     series: vec![Series {
                         label: "beta".into(),
-                        points: spec.iter().skip(1).filter(|p| p.frequency_hz < 600.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10())).collect(),
+                        points: spec
+                            .iter()
+                            .skip(1)
+                            .filter(|p| p.frequency_hz < 600.0)
+                            .map(|p| (p.frequency_hz, p.amplitude.max(1e-14).log10()))
+                            .collect(),
                         mark: Mark::Line,
                         colour: None,
                     }],
@@ -474,7 +534,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let states11 = record_states(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.8 * d10, 4000)?;
     figures.push((
         "fig11_freeplay_phase.png".into(),
-        plot::render_panels(&format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"), &phase_panels(&states11, "free-play"), 900, 330),
+        plot::render_panels(
+            &format!("Fig 11: phase plots, hot free-play at {u10:.0} m/s"),
+            &phase_panels(&states11, "free-play"),
+            900,
+            330,
+        ),
     ));
 
     // Figs 13-14: bilinear.
@@ -492,7 +557,8 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, _)| m.speed_m_s)
         .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
-    let first_div = bil.plan.meta.iter().zip(&bil.summaries).find(|(_, s)| s.class == Class::Divergent).map(|(m, _)| m.speed_m_s);
+    let first_div =
+        bil.plan.meta.iter().zip(&bil.summaries).find(|(_, s)| s.class == Class::Divergent).map(|(m, _)| m.speed_m_s);
     let peak = bil
         .summaries
         .iter()
@@ -533,15 +599,26 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .min_by(|a, b| (a.0 - 1905.0).abs().total_cmp(&(b.0 - 1905.0).abs()))
     {
         let d = cx.seconds(10.0);
-        let st = record_states(&bil.plan.config, u_peak, [0.0, 0.0, 0.5f64.to_radians(), 0.0, 0.0, 0.0], d, 0.7 * d, 4000)?;
+        let st =
+            record_states(&bil.plan.config, u_peak, [0.0, 0.0, 0.5f64.to_radians(), 0.0, 0.0, 0.0], d, 0.7 * d, 4000)?;
         figures.push((
             "fig14_bilinear_phase.png".into(),
-            plot::render_panels(&format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"), &phase_panels(&st, "bilinear"), 900, 330),
+            plot::render_panels(
+                &format!("Fig 14: phase plots, hot bilinear at {u_peak:.0} m/s"),
+                &phase_panels(&st, "bilinear"),
+                900,
+                330,
+            ),
         ));
     }
     figures.push((
         "fig13_bilinear_bifurcation.png".into(),
-        plot::render_panels("Fig 13: bilinear bifurcation, hot", &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")], 1100, 480),
+        plot::render_panels(
+            "Fig 13: bilinear bifurcation, hot",
+            &[bifurcation_panel(&bil, "bilinear, beta0 = 0.5 deg")],
+            1100,
+            480,
+        ),
     ));
 
     // Figs 15-16: cubic hardening, long transient.
@@ -557,7 +634,8 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     lin15.thermal.field = FieldName::None;
     let (_, beta_lin) = simulate(&lin15, 1920.0, x15, d15.min(60.0), 0.5 * d15.min(60.0))?;
     let t_settle = beta_lin.iter().rev().find(|(_, b)| b.abs() > 0.05 * x15[2]).map(|p| p.0);
-    trends.cubic_lco_later_than_linear_settles = matches!((t_lco, t_settle), (Some(a), Some(b)) if a > b) && s15.class == Class::Lco;
+    trends.cubic_lco_later_than_linear_settles =
+        matches!((t_lco, t_settle), (Some(a), Some(b)) if a > b) && s15.class == Class::Lco;
     rows.push(row(
         "15",
         "cubic hardening: time to the LCO",
@@ -584,7 +662,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
     figures.push((
         "fig15_cubic_hardening_response.png".into(),
-        plot::render_panels("Fig 15: cubic hardening response at 1920 m/s (hot)", &[beta_time_panel("beta", &[("hardening", &beta15)])], 1100, 450),
+        plot::render_panels(
+            "Fig 15: cubic hardening response at 1920 m/s (hot)",
+            &[beta_time_panel("beta", &[("hardening", &beta15)])],
+            1100,
+            450,
+        ),
     ));
 
     // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
@@ -630,8 +713,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2], -s.q_min_rad[2]))
         .collect();
-    trends.softening_amplitude_grows_with_speed =
-        lco_amps.len() >= 2 && lco_amps.windows(2).all(|w| w[1].1 >= w[0].1 * 0.999) && lco_amps.last().unwrap().1 > lco_amps[0].1;
+    trends.softening_amplitude_grows_with_speed = lco_amps.len() >= 2
+        && lco_amps.windows(2).all(|w| w[1].1 >= w[0].1 * 0.999)
+        && lco_amps.last().unwrap().1 > lco_amps[0].1;
     rows.push(row(
         "17",
         "softening: LCO branch",
@@ -654,7 +738,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
     figures.push((
         "fig17_softening_bifurcation.png".into(),
-        plot::render_panels("Fig 17: cubic softening bifurcation, hot", &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")], 1100, 480),
+        plot::render_panels(
+            "Fig 17: cubic softening bifurcation, hot",
+            &[bifurcation_panel(&soft, "softening, beta0 = 1 deg")],
+            1100,
+            480,
+        ),
     ));
 
     let mut resp18 = Vec::new();
@@ -663,17 +752,31 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let (_, b) = simulate(&soft.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         resp18.push(beta_time_panel(&format!("{u:.0} m/s"), &[("beta", &b)]));
     }
-    figures.push(("fig18_softening_response.png".into(), plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380)));
+    figures.push((
+        "fig18_softening_response.png".into(),
+        plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380),
+    ));
 
     // Figs 20-21: third-order aero.
     (cx.log)("Figs 20-21: third-order aero");
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
-    let a3: Vec<(f64, f64)> =
-        aero3.plan.meta.iter().zip(&aero3.summaries).filter(|(_, s)| s.class == Class::Lco).map(|(m, s)| (m.speed_m_s, s.q_max_rad[2])).collect();
+    let a3: Vec<(f64, f64)> = aero3
+        .plan
+        .meta
+        .iter()
+        .zip(&aero3.summaries)
+        .filter(|(_, s)| s.class == Class::Lco)
+        .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
+        .collect();
     rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading). The cubic term's sign and size are tested against the linear Kt force for static rotations and against brute-force quadrature, so a sign error is ruled out; whether the paper's own parameters (Table 1, missing) give its rising trend is open"));
     figures.push((
         "fig20_third_order_bifurcation.png".into(),
-        plot::render_panels("Fig 20: third-order aero bifurcation, hot, linear hinge", &[bifurcation_panel(&aero3, "third-order aero")], 1100, 480),
+        plot::render_panels(
+            "Fig 20: third-order aero bifurcation, hot, linear hinge",
+            &[bifurcation_panel(&aero3, "third-order aero")],
+            1100,
+            480,
+        ),
     ));
 
     {
@@ -681,7 +784,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         figures.push((
             "fig21_third_order_response.png".into(),
-            plot::render_panels("Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)", &[beta_time_panel("beta", &[("beta", &b)])], 1100, 420),
+            plot::render_panels(
+                "Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)",
+                &[beta_time_panel("beta", &[("beta", &b)])],
+                1100,
+                420,
+            ),
         ));
     }
 
@@ -719,7 +827,11 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     // Figs 23-26: sensitivity to the initial deflection.
     (cx.log)("Figs 23-26: sensitivity to beta0");
     let mut maps = Vec::new();
-    for (name, fig) in [("fig23_26_sensitivity_cubic", "23"), ("fig23_26_sensitivity_freeplay", "24, 26"), ("fig23_26_sensitivity_bilinear", "25")] {
+    for (name, fig) in [
+        ("fig23_26_sensitivity_cubic", "23"),
+        ("fig23_26_sensitivity_freeplay", "24, 26"),
+        ("fig23_26_sensitivity_bilinear", "25"),
+    ] {
         let run = cx.sweep(paper_config(name)?)?;
         let ranges = run.lco_ranges();
         // Nearest beta0 to the target, skipping beta0 = 0 (nothing moves from rest).
@@ -727,14 +839,21 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             ranges
                 .iter()
                 .filter(|r| r.beta0_rad != 0.0)
-                .min_by(|a, b| (a.beta0_rad.to_degrees() - target_deg).abs().total_cmp(&(b.beta0_rad.to_degrees() - target_deg).abs()))
+                .min_by(|a, b| {
+                    (a.beta0_rad.to_degrees() - target_deg)
+                        .abs()
+                        .total_cmp(&(b.beta0_rad.to_degrees() - target_deg).abs())
+                })
                 .and_then(|r| r.onset_m_s)
         };
         let pockets: usize = ranges.iter().map(|r| r.decay_pockets).sum();
         let (paper, why) = match fig {
             "23" => ("onset unchanged by beta0", "the hardening transient forgets beta0"),
             "25" => ("boundary 1915 -> 1912 m/s with any beta0", "onset from the smallest and the largest |beta0|"),
-            _ => ("boundary drops with |beta0|, asymmetric, decay pockets", "onsets at -5, 0(ish), +5 deg; pockets = decaying speeds inside the LCO range"),
+            _ => (
+                "boundary drops with |beta0|, asymmetric, decay pockets",
+                "onsets at -5, 0(ish), +5 deg; pockets = decaying speeds inside the LCO range",
+            ),
         };
         rows.push(row(
             fig,
@@ -771,8 +890,15 @@ impl Report {
         s += "| Fig | item | paper | ours | difference | why |\n|---|---|---|---|---|---|\n";
         for r in &self.rows {
             let cell = |t: &str| t.replace('|', "\\|");
-            s +=
-                &format!("| {} | {} | {} | {} | {} | {} |\n", cell(&r.figure), cell(&r.item), cell(&r.paper), cell(&r.ours), cell(&r.difference), cell(&r.why));
+            s += &format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                cell(&r.figure),
+                cell(&r.item),
+                cell(&r.paper),
+                cell(&r.ours),
+                cell(&r.difference),
+                cell(&r.why)
+            );
         }
         s += "\n## Trends the paper states\n\n";
         let t = &self.trends;
@@ -782,7 +908,10 @@ impl Report {
             ("free-play LCO amplitude proportional to delta", t.freeplay_amplitude_proportional_to_delta),
             ("bilinear LCO amplitude proportional to delta", t.bilinear_amplitude_proportional_to_delta),
             ("softening amplitude grows with speed", t.softening_amplitude_grows_with_speed),
-            ("cubic hardening reaches its LCO later than the linear case settles", t.cubic_lco_later_than_linear_settles),
+            (
+                "cubic hardening reaches its LCO later than the linear case settles",
+                t.cubic_lco_later_than_linear_settles,
+            ),
         ] {
             s += &format!("- {}: {}\n", name, if ok { "holds" } else { "does NOT hold" });
         }

@@ -23,12 +23,16 @@ fn flutter_with_no_arguments_reports_the_default_set_and_writes_three_files() {
     assert!((first["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
     assert!((first["frequency_hz"].as_f64().unwrap() - 52.87).abs() < 0.02);
     let mut rdr = csv::Reader::from_path(out.join("modes.csv")).unwrap();
-    assert_eq!(rdr.headers().unwrap().iter().take(4).collect::<Vec<_>>(), ["speed_m_s", "mode", "frequency_hz", "damping_ratio"]);
+    assert_eq!(
+        rdr.headers().unwrap().iter().take(4).collect::<Vec<_>>(),
+        ["speed_m_s", "mode", "frequency_hz", "damping_ratio"]
+    );
     assert_eq!(rdr.records().count(), 3 * 721);
     let png = std::fs::read(out.join("frequency_damping.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     // Nothing but the three results (no temporaries left behind).
-    let mut names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    let mut names: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
     assert_eq!(names, [".wingsweep-result.json", "flutter.json", "frequency_damping.png", "modes.csv"]);
 }
@@ -39,7 +43,16 @@ fn model_json_has_the_spec_keys_and_values() {
     let o = wingsweep(dir.path(), &["model", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    for key in ["inertia", "stiffness", "damping", "aero_damping_shape", "aero_stiffness_shape", "density_kg_m3", "speed_of_sound_m_s", "gamma_c"] {
+    for key in [
+        "inertia",
+        "stiffness",
+        "damping",
+        "aero_damping_shape",
+        "aero_stiffness_shape",
+        "density_kg_m3",
+        "speed_of_sound_m_s",
+        "gamma_c",
+    ] {
         assert!(!v[key].is_null(), "missing {key}");
     }
     assert_eq!(v["aero_damping_shape"][0][0].as_f64().unwrap(), 281.25);
@@ -57,13 +70,25 @@ fn bad_input_gets_a_one_line_error_and_exit_code_1() {
         name.to_string()
     };
     let unknown = write("unknown.toml", "[geometry]\nspan_m = 7.5\n");
-    assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--config", &unknown]), &["unknown.toml", "line 2", "unknown field `span_m`"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["flutter", "--config", &unknown]),
+        &["unknown.toml", "line 2", "unknown field `span_m`"],
+    );
     let units = write("units.toml", "[flow]\nspeed_of_sound_ft_s = 1116.0\n");
-    assert_one_line_error(&wingsweep(dir.path(), &["model", "--config", &units]), &["unknown field `speed_of_sound_ft_s`"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["model", "--config", &units]),
+        &["unknown field `speed_of_sound_ft_s`"],
+    );
     let nan = write("nan.toml", "[plate]\nthickness_m = nan\n");
-    assert_one_line_error(&wingsweep(dir.path(), &["model", "--json", "--config", &nan]), &["plate.thickness_m", "not a finite number"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["model", "--json", "--config", &nan]),
+        &["plate.thickness_m", "not a finite number"],
+    );
     let hinge = write("hinge.toml", "[plate]\nchordwise_panels = 9\n");
-    assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--config", &hinge]), &["plate.chordwise_panels", "hinge line"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["flutter", "--config", &hinge]),
+        &["plate.chordwise_panels", "hinge line"],
+    );
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--from", "340.29"]), &["speed of sound"]);
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--from", "500", "--to", "400"]), &["`to`"]);
     let missing = wingsweep(dir.path(), &["model", "--config", "does-not-exist.toml"]);
@@ -116,12 +141,36 @@ fn simulate_writes_every_file_and_a_summary_with_the_required_keys() {
         "[springs]\nstiffness_scale = 0.88284\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n",
     )
     .unwrap();
-    let o = wingsweep(dir.path(), &["simulate", "--config", "fp.toml", "--speed", "2000", "--beta0-deg", "0.02", "--duration-s", "2", "--out", "sim"]);
+    let o = wingsweep(
+        dir.path(),
+        &[
+            "simulate",
+            "--config",
+            "fp.toml",
+            "--speed",
+            "2000",
+            "--beta0-deg",
+            "0.02",
+            "--duration-s",
+            "2",
+            "--out",
+            "sim",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).starts_with("lco at 2000 m/s"), "{}", stdout(&o));
     let out = dir.path().join("sim");
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    for key in ["class", "beta_min_rad", "beta_max_rad", "fundamental_hz", "poincare_beta_rad", "steps_accepted", "steps_rejected", "events"] {
+    for key in [
+        "class",
+        "beta_min_rad",
+        "beta_max_rad",
+        "fundamental_hz",
+        "poincare_beta_rad",
+        "steps_accepted",
+        "steps_rejected",
+        "events",
+    ] {
         assert!(!s[key].is_null(), "summary lacks {key}");
     }
     assert_eq!(s["class"], "lco");
@@ -141,13 +190,25 @@ fn simulate_writes_every_file_and_a_summary_with_the_required_keys() {
 fn simulate_rejects_bad_numbers() {
     let dir = tempfile::tempdir().unwrap();
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "300"]), &["speed", "speed of sound"]);
-    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--duration-s", "1", "--transient-s", "2"]), &["transient-s"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["simulate", "--speed", "2000", "--duration-s", "1", "--transient-s", "2"]),
+        &["transient-s"],
+    );
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--dt-s", "-1"]), &["dt-s"]);
     assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "NaN"]), &["speed"]);
     // A start past the divergence bound (1.5 rad) is no trajectory to analyse.
-    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--beta0-deg", "100"]), &["beta0-deg", "divergence bound"]);
-    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,-2,0,0,0"]), &["initial-state", "divergence bound"]);
-    assert_one_line_error(&wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,0.1"]), &["initial-state", "3 values"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["simulate", "--speed", "2000", "--beta0-deg", "100"]),
+        &["beta0-deg", "divergence bound"],
+    );
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,-2,0,0,0"]),
+        &["initial-state", "divergence bound"],
+    );
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["simulate", "--speed", "2000", "--initial-state", "0,0,0.1"]),
+        &["initial-state", "3 values"],
+    );
     assert!(!dir.path().join("out").exists());
 }
 
@@ -157,10 +218,16 @@ fn simulate_says_when_a_run_diverged_before_its_record_window() {
     // The hot structure far above its flutter speed, linear hinge: beta grows past 1.5 rad
     // within the first second, so the record window (from 1 s) is never reached.
     std::fs::write(dir.path().join("hot.toml"), "[springs]\nstiffness_scale = 0.88284\n").unwrap();
-    let o = wingsweep(dir.path(), &["simulate", "--config", "hot.toml", "--speed", "2500", "--duration-s", "2", "--out", "d"]);
+    let o = wingsweep(
+        dir.path(),
+        &["simulate", "--config", "hot.toml", "--speed", "2500", "--duration-s", "2", "--out", "d"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let line = stdout(&o);
-    assert!(line.starts_with("divergent at 2500 m/s: diverged at t = ") && line.contains("before the record window"), "{line}");
+    assert!(
+        line.starts_with("divergent at 2500 m/s: diverged at t = ") && line.contains("before the record window"),
+        "{line}"
+    );
     assert!(!line.contains("inf"), "{line}");
 }
 
@@ -218,18 +285,29 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     let o = wingsweep(dir.path(), &["flutter", "--thermal", "spike1", "--from", "1500", "--to", "2500", "--out", "fl"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = stdout(&o);
-    assert!(s.starts_with("spike1: flutter at 1901.") && s.contains("cold: flutter at 2157.70") && s.contains("drop 256."), "{s}");
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("fl/flutter.json")).unwrap()).unwrap();
+    assert!(
+        s.starts_with("spike1: flutter at 1901.") && s.contains("cold: flutter at 2157.70") && s.contains("drop 256."),
+        "{s}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("fl/flutter.json")).unwrap()).unwrap();
     assert!((j["cold"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
     assert!((j["hot"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 1901.6).abs() < 0.5);
     assert_eq!(j["crossings"][0]["kind"], "flutter");
-    let structures: std::collections::BTreeSet<String> =
-        csv::Reader::from_path(dir.path().join("fl/modes.csv")).unwrap().records().map(|r| r.unwrap()[6].to_string()).collect();
+    let structures: std::collections::BTreeSet<String> = csv::Reader::from_path(dir.path().join("fl/modes.csv"))
+        .unwrap()
+        .records()
+        .map(|r| r.unwrap()[6].to_string())
+        .collect();
     assert_eq!(structures.into_iter().collect::<Vec<_>>(), ["cold", "hot"]);
 
-    let o = wingsweep(dir.path(), &["thermal-scan", "--steps", "3", "--speed-from", "1500", "--speed-to", "2500", "--out", "ts"]);
+    let o = wingsweep(
+        dir.path(),
+        &["thermal-scan", "--steps", "3", "--speed-from", "1500", "--speed-to", "2500", "--out", "ts"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows: Vec<csv::StringRecord> = csv::Reader::from_path(dir.path().join("ts/thermal_scan.csv")).unwrap().records().map(|r| r.unwrap()).collect();
+    let rows: Vec<csv::StringRecord> =
+        csv::Reader::from_path(dir.path().join("ts/thermal_scan.csv")).unwrap().records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 3);
     let speeds: Vec<f64> = rows.iter().map(|r| r[3].parse().unwrap()).collect();
     assert!((speeds[2] - 1901.6).abs() < 0.5 && speeds[0] > speeds[2], "{speeds:?}");
@@ -241,14 +319,18 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     assert_eq!(csv::Reader::from_path(dir.path().join("fd/field.csv")).unwrap().records().count(), 800);
 
     let cold: serde_json::Value = serde_json::from_slice(&wingsweep(dir.path(), &["model", "--json"]).stdout).unwrap();
-    let hot: serde_json::Value = serde_json::from_slice(&wingsweep(dir.path(), &["model", "--json", "--thermal", "spike1"]).stdout).unwrap();
+    let hot: serde_json::Value =
+        serde_json::from_slice(&wingsweep(dir.path(), &["model", "--json", "--thermal", "spike1"]).stdout).unwrap();
     assert_eq!(hot["thermal_field"], "spike1");
     assert!(hot["inertia"][0][0].as_f64().unwrap() > cold["inertia"][0][0].as_f64().unwrap());
     assert!(hot["stiffness"][1][1].as_f64().unwrap() < cold["stiffness"][1][1].as_f64().unwrap());
     assert_eq!(hot["aero_damping_shape"], cold["aero_damping_shape"]);
 
     assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "spike9"]), &["spike9"]);
-    assert_one_line_error(&wingsweep(dir.path(), &["flutter", "--thermal", "uniform"]), &["thermal.uniform_rise_k", "required"]);
+    assert_one_line_error(
+        &wingsweep(dir.path(), &["flutter", "--thermal", "uniform"]),
+        &["thermal.uniform_rise_k", "required"],
+    );
 }
 
 const TINY_SWEEP: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1860.0\nspeed_to_m_s = 2000.0\nspeed_count = 8\nbeta0_from_deg = -1.0\nbeta0_to_deg = 1.0\nbeta0_count = 3\ntransient_s = 1.0\nduration_s = 1.5\nverify_samples = 4\nrecord_traces = [5]\ntrace_every = 100\n";
@@ -264,7 +346,10 @@ fn sweep_in(dir: &Path, toml: &str, extra: &[&str]) -> Output {
 fn sweep_writes_every_file_with_valid_contents() {
     let dir = tempfile::tempdir().unwrap();
     let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "sw"]);
-    if !o.status.success() && stderr(&o).contains("no GPU adapter") && !wingsweep::gpu::context::gpu_required_by_environment() {
+    if !o.status.success()
+        && stderr(&o).contains("no GPU adapter")
+        && !wingsweep::gpu::context::gpu_required_by_environment()
+    {
         eprintln!("SKIPPED (no adapter, CI not set)");
         return;
     }
@@ -274,14 +359,27 @@ fn sweep_writes_every_file_with_valid_contents() {
     let out = dir.path().join("sw");
     let mut rdr = csv::Reader::from_path(out.join("instances.csv")).unwrap();
     let headers: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
-    for h in ["speed_m_s", "beta0_rad", "class", "beta_min_rad", "beta_max_rad", "beta_rms_rad", "fundamental_hz", "poincare_count", "diverged_at_s"] {
+    for h in [
+        "speed_m_s",
+        "beta0_rad",
+        "class",
+        "beta_min_rad",
+        "beta_max_rad",
+        "beta_rms_rad",
+        "fundamental_hz",
+        "poincare_count",
+        "diverged_at_s",
+    ] {
         assert!(headers.contains(&h.to_string()), "instances.csv lacks {h}");
     }
     let class_col = headers.iter().position(|h| h == "class").unwrap();
     let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 24);
     assert!(rows.iter().all(|r| ["decay", "lco", "divergent"].contains(&&r[class_col])));
-    assert!(rows.iter().any(|r| &r[class_col] == "lco") && rows.iter().any(|r| &r[class_col] == "decay"), "both classes in the tiny sweep");
+    assert!(
+        rows.iter().any(|r| &r[class_col] == "lco") && rows.iter().any(|r| &r[class_col] == "decay"),
+        "both classes in the tiny sweep"
+    );
     let bif = csv::Reader::from_path(out.join("bifurcation.csv")).unwrap().records().count();
     assert!(bif > 24, "{bif} Poincare points");
     assert!(csv::Reader::from_path(out.join("density.csv")).unwrap().records().count() > 0);
@@ -324,7 +422,9 @@ fn sweep_writes_every_file_with_valid_contents() {
     // The CPU mirror gives the same classes.
     let o = sweep_in(dir.path(), TINY_SWEEP, &["--backend", "cpu", "--out", "cpu"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let classes = |p: &Path| -> Vec<String> { csv::Reader::from_path(p).unwrap().records().map(|r| r.unwrap()[class_col].to_string()).collect() };
+    let classes = |p: &Path| -> Vec<String> {
+        csv::Reader::from_path(p).unwrap().records().map(|r| r.unwrap()[class_col].to_string()).collect()
+    };
     assert_eq!(classes(&out.join("instances.csv")), classes(&dir.path().join("cpu/instances.csv")));
 }
 
@@ -348,7 +448,8 @@ fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
     for (extra, needles) in cases {
         // Later keys override: TOML forbids duplicates, so replace the key's line instead.
         let key = extra.split(" = ").next().unwrap();
-        let base: String = TINY_SWEEP.lines().filter(|l| !l.starts_with(&format!("{key} ="))).map(|l| format!("{l}\n")).collect();
+        let base: String =
+            TINY_SWEEP.lines().filter(|l| !l.starts_with(&format!("{key} ="))).map(|l| format!("{l}\n")).collect();
         let toml = if base.len() == TINY_SWEEP.len() { with(extra) } else { format!("{base}{extra}") };
         let o = sweep_in(dir.path(), &toml, &["--out", "never"]);
         assert_one_line_error(&o, needles);
@@ -370,7 +471,8 @@ fn bench_writes_its_report_with_the_required_keys() {
         return;
     }
     assert!(o.status.success(), "{}", stderr(&o));
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("b/bench.json")).unwrap()).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("b/bench.json")).unwrap()).unwrap();
     for key in [
         "adapter",
         "gpu_instance_steps_per_s",
@@ -389,15 +491,26 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert_eq!(chains, [8, 12, 16], "{probe:?}");
     let ceiling = probe.iter().map(|r| r["flop_per_s"].as_f64().unwrap()).fold(0.0, f64::max);
     assert_eq!(j["fma_probe_flop_per_s"].as_f64(), Some(ceiling));
-    assert!(probe.iter().any(|r| r["chains"] == j["fma_probe_chains"] && r["flop_per_s"].as_f64() == Some(ceiling)), "{j}");
-    assert!(j["third_order_cost_ratio"].as_f64().unwrap() > 0.0 && j["third_order_cost_ratio_instances"].as_u64() == Some(130), "{j}");
+    assert!(
+        probe.iter().any(|r| r["chains"] == j["fma_probe_chains"] && r["flop_per_s"].as_f64() == Some(ceiling)),
+        "{j}"
+    );
+    assert!(
+        j["third_order_cost_ratio"].as_f64().unwrap() > 0.0
+            && j["third_order_cost_ratio_instances"].as_u64() == Some(130),
+        "{j}"
+    );
     // The ratio is the fastest third-order run over the fastest first-order one, of at
     // least seven interleaved pairs.
     let pairs: Vec<[f64; 2]> = serde_json::from_value(j["third_order_cost_ratio_pairs_s"].clone()).unwrap();
     assert!(pairs.len() >= 7 && pairs.iter().flatten().all(|t| *t > 0.0), "{pairs:?}");
     // To the last bits only: serde_json's default float parsing may be one ulp off what
     // was written, so the pairs read back need not give the written ratio exactly.
-    approx::assert_relative_eq!(j["third_order_cost_ratio"].as_f64().unwrap(), wingsweep::bench::cost_ratio_of(&pairs), max_relative = 1e-12);
+    approx::assert_relative_eq!(
+        j["third_order_cost_ratio"].as_f64().unwrap(),
+        wingsweep::bench::cost_ratio_of(&pairs),
+        max_relative = 1e-12
+    );
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
     assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
@@ -420,7 +533,8 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert!(md.contains("| first_order_aero_freeplay | 130 |") && md.contains("third_order_aero_freeplay"), "{md}");
     assert!(md.contains(&format!("WINGSWEEP_WORKGROUP_SIZE={best}")), "{md}");
     // The scan is recorded for this adapter, and a sweep on it then uses that size.
-    let tuning: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("tuning.json")).unwrap()).unwrap();
+    let tuning: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("tuning.json")).unwrap()).unwrap();
     let entries = tuning["adapters"].as_object().unwrap();
     assert_eq!(entries.len(), 1, "{tuning}");
     let (key, entry) = entries.iter().next().unwrap();
@@ -428,7 +542,8 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert_eq!(entry["workgroup_size"].as_u64(), Some(best));
     let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "tuned"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("tuned/summary.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("tuned/summary.json")).unwrap()).unwrap();
     assert_eq!(summary["backend"]["workgroup_size"].as_u64(), Some(best), "{}", summary["backend"]);
     assert_eq!(summary["backend"]["workgroup_source"]["source"], "tuned", "{}", summary["backend"]);
     assert_one_line_error(&wingsweep(dir.path(), &["bench", "--instances", "0"]), &["instances"]);
@@ -447,7 +562,8 @@ fn accuracy_reports_every_case_and_step() {
     let dir = tempfile::tempdir().unwrap();
     let o = wingsweep(dir.path(), &["accuracy", "--transient-s", "0.5", "--record-s", "0.2", "--out", "a"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows: Vec<csv::StringRecord> = csv::Reader::from_path(dir.path().join("a/accuracy.csv")).unwrap().records().map(|r| r.unwrap()).collect();
+    let rows: Vec<csv::StringRecord> =
+        csv::Reader::from_path(dir.path().join("a/accuracy.csv")).unwrap().records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 5 * 5 * 2);
     assert_eq!(&std::fs::read(dir.path().join("a/accuracy.png")).unwrap()[1..4], b"PNG");
 }

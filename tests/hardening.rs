@@ -15,7 +15,15 @@ use std::time::Duration;
 use common::*;
 
 /// The files a sweep always writes.
-const SWEEP_FILES: [&str; 7] = ["amplitude_map.png", "bifurcation.csv", "bifurcation.png", "density.csv", "instances.csv", "sensitivity.png", "summary.json"];
+const SWEEP_FILES: [&str; 7] = [
+    "amplitude_map.png",
+    "bifurcation.csv",
+    "bifurcation.png",
+    "density.csv",
+    "instances.csv",
+    "sensitivity.png",
+    "summary.json",
+];
 
 fn sweep_run(dir: &Path, toml: &str, backend: &str, out: &str) -> Output {
     std::fs::write(dir.join("s.toml"), toml).unwrap();
@@ -57,7 +65,12 @@ fn sweeps_where_every_instance_diverges_one_diverges_or_all_rest_finish_with_a_c
     let o = sweep_run(dir.path(), &at_rest, "cpu", "rest");
     assert_complete_sweep(&o, &dir.path().join("rest"));
     assert_eq!(classes(&dir.path().join("rest"))["decay"], 2);
-    assert_eq!(listing(dir.path()).iter().filter(|n| n.contains(".wingsweep-")).count(), 0, "temporaries left: {:?}", listing(dir.path()));
+    assert_eq!(
+        listing(dir.path()).iter().filter(|n| n.contains(".wingsweep-")).count(),
+        0,
+        "temporaries left: {:?}",
+        listing(dir.path())
+    );
 }
 
 #[test]
@@ -79,7 +92,10 @@ fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     if !dir.exists() {
         return BTreeMap::new();
     }
-    listing(dir).into_iter().map(|n| (n.clone(), if n == "summary.json" { Vec::new() } else { std::fs::read(dir.join(&n)).unwrap() })).collect()
+    listing(dir)
+        .into_iter()
+        .map(|n| (n.clone(), if n == "summary.json" { Vec::new() } else { std::fs::read(dir.join(&n)).unwrap() }))
+        .collect()
 }
 
 #[test]
@@ -88,9 +104,15 @@ fn after_sigkill_at_any_rename_unlink_mkdir_or_fsync_the_folder_holds_the_old_se
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     // Set A traces an instance (one file more); set B does not, at other speeds.
-    std::fs::write(d.join("a.toml"), sweep_toml((2000.0, 2100.0, 2), (1.0, 2.0, 2), 0.3, "record_traces = [0]\ntrace_every = 50", "")).unwrap();
+    std::fs::write(
+        d.join("a.toml"),
+        sweep_toml((2000.0, 2100.0, 2), (1.0, 2.0, 2), 0.3, "record_traces = [0]\ntrace_every = 50", ""),
+    )
+    .unwrap();
     std::fs::write(d.join("b.toml"), sweep_toml((1950.0, 2050.0, 2), (1.0, 2.0, 2), 0.3, "", "")).unwrap();
-    let run = |config: &str, out: &str| run_bounded(command(d, &["sweep", "--config", config, "--backend", "cpu", "--out", out]));
+    let run = |config: &str, out: &str| {
+        run_bounded(command(d, &["sweep", "--config", config, "--backend", "cpu", "--out", out]))
+    };
     assert!(run("a.toml", "A").status.success());
     assert!(run("b.toml", "B").status.success());
     let (a, b) = (snapshot(&d.join("A")), snapshot(&d.join("B")));
@@ -101,11 +123,24 @@ fn after_sigkill_at_any_rename_unlink_mkdir_or_fsync_the_folder_holds_the_old_se
             assert!(run("a.toml", "R").status.success());
             let mut c = Command::new(&strace);
             c.current_dir(d).env("WINGSWEEP_TUNING_FILE", d.join("tuning.json"));
-            c.args(["-f", "-qq", "-o", "/dev/null", "-e", &format!("trace={calls}"), "-e", &format!("inject={calls}:signal=SIGKILL:when={n}")]);
+            c.args([
+                "-f",
+                "-qq",
+                "-o",
+                "/dev/null",
+                "-e",
+                &format!("trace={calls}"),
+                "-e",
+                &format!("inject={calls}:signal=SIGKILL:when={n}"),
+            ]);
             c.args([BIN, "sweep", "--config", "b.toml", "--backend", "cpu", "--out", "R"]);
             let o = run_bounded(c);
             let now = snapshot(&d.join("R"));
-            assert!(now == a || now == b, "after SIGKILL at {calls} #{n} the folder is a mix: {:?}", now.keys().collect::<Vec<_>>());
+            assert!(
+                now == a || now == b,
+                "after SIGKILL at {calls} #{n} the folder is a mix: {:?}",
+                now.keys().collect::<Vec<_>>()
+            );
             if o.status.success() {
                 assert_eq!(now, b, "a run that finished left the old set");
                 finished = true;
@@ -158,7 +193,8 @@ fn sigint_and_sigterm_remove_the_staging_and_the_folders_made_for_it_and_exit_13
         let mut c = command(d, &["sweep", "--config", "long.toml", "--backend", "cpu", "--out", "new/deeper/R"]);
         let mut child = c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
         for _ in 0..3000 {
-            if d.join("new/deeper").is_dir() && listing(&d.join("new/deeper")).iter().any(|n| n.contains(".wingsweep-")) {
+            if d.join("new/deeper").is_dir() && listing(&d.join("new/deeper")).iter().any(|n| n.contains(".wingsweep-"))
+            {
                 break;
             }
             std::thread::sleep(Duration::from_millis(10));
@@ -288,29 +324,54 @@ fn refused(files: &[(&str, &str)], args: &[&str], needles: &[&str]) {
     c.env("WINGSWEEP_MEMORY_BUDGET_GB", "4");
     let o = run_bounded(c);
     assert_one_line_error(&o, needles);
-    assert!(listing(dir.path()).iter().all(|n| files.iter().any(|f| f.0 == n)), "{args:?} left {:?}", listing(dir.path()));
+    assert!(
+        listing(dir.path()).iter().all(|n| files.iter().any(|f| f.0 == n)),
+        "{args:?} left {:?}",
+        listing(dir.path())
+    );
 }
 
 #[test]
 fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit() {
-    let sweep = |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
+    let sweep =
+        |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
     let cases: Vec<(String, Vec<&str>, Vec<&str>)> = vec![
         (
-            sweep("", "").replace("speed_count = 3", "speed_count = 10000").replace("beta0_count = 2", "beta0_count = 10000"),
+            sweep("", "")
+                .replace("speed_count = 3", "speed_count = 10000")
+                .replace("beta0_count = 2", "beta0_count = 10000"),
             vec!["sweep"],
             vec!["needs about", "1e8 instances", "budget 4 GB"],
         ),
-        (sweep("", "").replace("speed_count = 3", "speed_count = 1000000000000"), vec!["sweep"], vec!["instances", "exceed the engine's limit"]),
-        (sweep("density_beta_bins = 4294967295", ""), vec!["sweep"], vec!["a density of 3 rows x 4294967295 bins", "sweep.density_beta_bins"]),
         (
-            sweep("poincare_capacity = 4096", "").replace("speed_count = 3", "speed_count = 1000").replace("beta0_count = 2", "beta0_count = 1000"),
+            sweep("", "").replace("speed_count = 3", "speed_count = 1000000000000"),
+            vec!["sweep"],
+            vec!["instances", "exceed the engine's limit"],
+        ),
+        (
+            sweep("density_beta_bins = 4294967295", ""),
+            vec!["sweep"],
+            vec!["a density of 3 rows x 4294967295 bins", "sweep.density_beta_bins"],
+        ),
+        (
+            sweep("poincare_capacity = 4096", "")
+                .replace("speed_count = 3", "speed_count = 1000")
+                .replace("beta0_count = 2", "beta0_count = 1000"),
             vec!["sweep"],
             vec!["1e6 instances", "poincare_capacity"],
         ),
-        (sweep("", "[plate]\nspanwise_panels = 100000000\n"), vec!["model"], vec!["plate.spanwise_panels", "exceeds 10000"]),
+        (
+            sweep("", "[plate]\nspanwise_panels = 100000000\n"),
+            vec!["model"],
+            vec!["plate.spanwise_panels", "exceeds 10000"],
+        ),
         (sweep("", "[plate]\nspanwise_panels = 4611686018427387904\n"), vec!["model"], vec!["plate.spanwise_panels"]),
         (sweep("", "[plate]\nchordwise_panels = 40000000\n"), vec!["model"], vec!["plate.chordwise_panels"]),
-        (sweep("", "[thermal]\nfield = \"table\"\ntable_csv = \"/dev/zero\"\n"), vec!["model"], vec!["thermal.table_csv", "longer than"]),
+        (
+            sweep("", "[thermal]\nfield = \"table\"\ntable_csv = \"/dev/zero\"\n"),
+            vec!["model"],
+            vec!["thermal.table_csv", "longer than"],
+        ),
     ];
     for (toml, command_words, needles) in &cases {
         let mut args: Vec<&str> = command_words.clone();
@@ -324,24 +385,46 @@ fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit
     refused(&[], &["thermal-scan", "--steps", "18446744073709551615", "--out", "o"], &["`steps`"]);
     refused(&[], &["bench", "--steps", "18446744073709551615", "--out", "o"], &["`steps`"]);
     refused(&[], &["bench", "--steps", "5000000000", "--out", "o"], &["`steps`", "exceeds"]);
-    refused(&[], &["bench", "--instances", "1000000000", "--out", "o"], &["bench needs about", "1e9 instances", "--instances"]);
-    refused(&[], &["simulate", "--speed", "1900", "--duration-s", "100000", "--out", "o"], &["simulate needs about", "--duration-s"]);
+    refused(
+        &[],
+        &["bench", "--instances", "1000000000", "--out", "o"],
+        &["bench needs about", "1e9 instances", "--instances"],
+    );
+    refused(
+        &[],
+        &["simulate", "--speed", "1900", "--duration-s", "100000", "--out", "o"],
+        &["simulate needs about", "--duration-s"],
+    );
 }
 
 #[test]
 fn a_density_beyond_the_adapter_s_largest_buffer_is_blamed_on_its_key() {
     let toml = sweep_toml((1900.0, 1900.0, 1), (1.0, 1.0, 1), 0.3, "density_beta_bins = 100000000", "");
-    refused(&[("c.toml", &toml)], &["sweep", "--config", "c.toml", "--backend", "gpu", "--out", "o"], &["sweep.density_beta_bins", "largest storage buffer"]);
+    refused(
+        &[("c.toml", &toml)],
+        &["sweep", "--config", "c.toml", "--backend", "gpu", "--out", "o"],
+        &["sweep.density_beta_bins", "largest storage buffer"],
+    );
 }
 
 #[test]
 fn accepted_nonsense_is_refused_naming_the_key() {
-    let sweep = |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
+    let sweep =
+        |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
     let cases: Vec<(String, Vec<&str>)> = vec![
         (sweep("initial_state = [0, 0, 0, 0, 0, 0, 7]", ""), vec!["sweep.initial_state", "7 values", "exactly 6"]),
-        (sweep("initial_state = [0, 0, 0, 0, 0, 0, 0, \"x\", 1]", ""), vec!["sweep.initial_state", "invalid type: string"]),
-        (sweep("", "[material]\nmodulus_table_k_gpa = [[273.0, 70.0, 1.0], [500.0, 50.0]]\n"), vec!["material.modulus_table_k_gpa", "row 0 has 3 values"]),
-        (sweep("", "[damping]\nkind = \"diagonal\"\ndiagonal_n_m_s_rad = [1, 2, 3, 4, 5]\n"), vec!["damping.diagonal_n_m_s_rad", "5 values"]),
+        (
+            sweep("initial_state = [0, 0, 0, 0, 0, 0, 0, \"x\", 1]", ""),
+            vec!["sweep.initial_state", "invalid type: string"],
+        ),
+        (
+            sweep("", "[material]\nmodulus_table_k_gpa = [[273.0, 70.0, 1.0], [500.0, 50.0]]\n"),
+            vec!["material.modulus_table_k_gpa", "row 0 has 3 values"],
+        ),
+        (
+            sweep("", "[damping]\nkind = \"diagonal\"\ndiagonal_n_m_s_rad = [1, 2, 3, 4, 5]\n"),
+            vec!["damping.diagonal_n_m_s_rad", "5 values"],
+        ),
         (sweep("", "[flow]\ngamma_c = 1e300\n"), vec!["flow.gamma_c", "1e300", "(1, 3]"]),
         (sweep("", "[flow]\ndensity_kg_m3 = 1e300\n"), vec!["flow.density_kg_m3", "not a gas"]),
         (sweep("", "[geometry]\nsemi_span_m = 1e200\n"), vec!["geometry, plate", "non-finite"]),

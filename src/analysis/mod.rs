@@ -33,7 +33,13 @@ pub struct ClassifyThresholds {
 
 impl Default for ClassifyThresholds {
     fn default() -> Self {
-        ClassifyThresholds { divergence_bound_rad: 1.5, amplitude_floor_rad: 1e-8, decay_ratio: 0.95, growth_ratio: 1.5, periodicity_tolerance: 1e-3 }
+        ClassifyThresholds {
+            divergence_bound_rad: 1.5,
+            amplitude_floor_rad: 1e-8,
+            decay_ratio: 0.95,
+            growth_ratio: 1.5,
+            periodicity_tolerance: 1e-3,
+        }
     }
 }
 
@@ -244,7 +250,11 @@ impl<'d, T: Float> Reducer<'d, T> {
             let s = v0 / (v0 - v1);
             let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
             let t = (T::from(n - 1).unwrap() + s) * dt;
-            self.push_poincare(PoincarePoint { t_s: t.to_f64().unwrap(), beta_rad: value.to_f64().unwrap(), maximum: turned_down });
+            self.push_poincare(PoincarePoint {
+                t_s: t.to_f64().unwrap(),
+                beta_rad: value.to_f64().unwrap(),
+                maximum: turned_down,
+            });
             if let Some((lo, scale, counts)) = self.density.as_mut() {
                 let bin = (value - *lo) * *scale;
                 if bin >= T::zero() && bin < T::from(counts.len()).unwrap() {
@@ -496,7 +506,10 @@ mod tests {
             assert_eq!(distinct_turning_points(&points.clone().into(), 1e-6), 5, "len {len}");
             // The same points as a GPU ring stores them (t signed by the kind, f32), less
             // the first: at t = 0 a maximum cannot carry its sign.
-            let slots = points.iter().map(|p| [if p.maximum { p.t_s as f32 } else { -(p.t_s as f32) }, p.beta_rad as f32]).collect::<Vec<_>>();
+            let slots = points
+                .iter()
+                .map(|p| [if p.maximum { p.t_s as f32 } else { -(p.t_s as f32) }, p.beta_rad as f32])
+                .collect::<Vec<_>>();
             let ring = PoincarePoints::of_ring_block(&RingBlock::new(slots), 1..len);
             assert_eq!(ring.iter().filter(|p| p.maximum).count(), (len - 1) / 2, "len {len}");
             assert_eq!(distinct_turning_points(&ring, 1e-6), 5, "len {len}");

@@ -209,7 +209,10 @@ mod tests {
         assert_ne!(mid, PoincarePoints::of_ring_block(&block, 4..8));
         assert_eq!(format!("{mid:?}"), format!("{:?}", (3..7).map(point).collect::<Vec<_>>()));
         assert_eq!(format!("{own:?}"), format!("{mid:?}"));
-        assert_eq!(serde_json::to_string(&mid).unwrap(), serde_json::to_string(&(3..7).map(point).collect::<Vec<_>>()).unwrap());
+        assert_eq!(
+            serde_json::to_string(&mid).unwrap(),
+            serde_json::to_string(&(3..7).map(point).collect::<Vec<_>>()).unwrap()
+        );
         assert_eq!(serde_json::to_string(&own).unwrap(), serde_json::to_string(&mid).unwrap());
         assert!(PoincarePoints::of_ring_block(&block, 10..10).is_empty() && PoincarePoints::default().is_empty());
         assert_eq!((&mid).into_iter().len(), 4);

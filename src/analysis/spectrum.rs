@@ -20,10 +20,13 @@ pub fn amplitude_spectrum(samples: &[f64], dt_s: f64) -> Vec<SpectrumPoint> {
     }
     let mean = samples.iter().sum::<f64>() / n as f64;
     let window = |k: usize| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / (n - 1) as f64).cos();
-    let mut buf: Vec<Complex<f64>> = samples.iter().enumerate().map(|(k, &v)| Complex::new((v - mean) * window(k), 0.0)).collect();
+    let mut buf: Vec<Complex<f64>> =
+        samples.iter().enumerate().map(|(k, &v)| Complex::new((v - mean) * window(k), 0.0)).collect();
     FftPlanner::new().plan_fft_forward(n).process(&mut buf);
     let gain: f64 = (0..n).map(window).sum::<f64>();
-    (0..=n / 2).map(|k| SpectrumPoint { frequency_hz: k as f64 / (n as f64 * dt_s), amplitude: 2.0 * buf[k].norm() / gain }).collect()
+    (0..=n / 2)
+        .map(|k| SpectrumPoint { frequency_hz: k as f64 / (n as f64 * dt_s), amplitude: 2.0 * buf[k].norm() / gain })
+        .collect()
 }
 
 /// Local maxima above `fraction` of the largest line, strongest first, at most `max_peaks`;
@@ -58,7 +61,8 @@ mod tests {
         let s: Vec<f64> = (0..8192)
             .map(|k| {
                 let t = k as f64 * dt;
-                0.5 + 2.0 * (2.0 * std::f64::consts::PI * 49.5 * t).sin() + 0.3 * (2.0 * std::f64::consts::PI * 148.5 * t).sin()
+                0.5 + 2.0 * (2.0 * std::f64::consts::PI * 49.5 * t).sin()
+                    + 0.3 * (2.0 * std::f64::consts::PI * 148.5 * t).sin()
             })
             .collect();
         let p = peaks(&amplitude_spectrum(&s, dt), 0.05, 5);

@@ -47,13 +47,26 @@ pub fn frequency_damping_figure(scans: &[(&str, &FlutterScan)], title: &str) -> 
         for mode in 1..=3 {
             let pts: Vec<_> = points.iter().filter(|p| p.mode == mode).collect();
             let label = if scans.len() > 1 { format!("mode {mode}, {name}") } else { format!("mode {mode}") };
-            freq.push(Series { label: label.clone(), points: pts.iter().map(|p| (p.speed_m_s, p.frequency_hz)).collect(), mark, colour: Some(mode - 1) });
-            damp.push(Series { label, points: pts.iter().map(|p| (p.speed_m_s, p.damping_ratio)).collect(), mark, colour: Some(mode - 1) });
+            freq.push(Series {
+                label: label.clone(),
+                points: pts.iter().map(|p| (p.speed_m_s, p.frequency_hz)).collect(),
+                mark,
+                colour: Some(mode - 1),
+            });
+            damp.push(Series {
+                label,
+                points: pts.iter().map(|p| (p.speed_m_s, p.damping_ratio)).collect(),
+                mark,
+                colour: Some(mode - 1),
+            });
         }
     }
     let markers: Vec<(f64, String)> = scans
         .iter()
-        .filter_map(|(name, scan)| scan.first_instability().map(|c| (c.speed_m_s, format!("{name}: {:?} {:.1} m/s", c.kind, c.speed_m_s).to_lowercase())))
+        .filter_map(|(name, scan)| {
+            scan.first_instability()
+                .map(|c| (c.speed_m_s, format!("{name}: {:?} {:.1} m/s", c.kind, c.speed_m_s).to_lowercase()))
+        })
         .collect();
     let panel = |title: &str, y: &str, series, reference_y| Panel {
         title: title.into(),
@@ -63,7 +76,12 @@ pub fn frequency_damping_figure(scans: &[(&str, &FlutterScan)], title: &str) -> 
         markers_x: markers.clone(),
         reference_y,
     };
-    plot::render_panels(title, &[panel("Frequency", "Frequency (Hz)", freq, None), panel("Damping", "Damping ratio (-)", damp, Some(0.0))], 1100, 440)
+    plot::render_panels(
+        title,
+        &[panel("Frequency", "Frequency (Hz)", freq, None), panel("Damping", "Damping ratio (-)", damp, Some(0.0))],
+        1100,
+        440,
+    )
 }
 
 fn scan_json(scan: &FlutterScan, model: &Model) -> Result<serde_json::Value> {
@@ -135,7 +153,13 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     let head = match &hot_scan {
         None => describe(&cold_scan),
         Some(h) => {
-            format!("{}: {}; cold: {}{}", field.as_str(), describe(h), describe(&cold_scan), drop.map(|d| format!("; drop {d:.2} m/s")).unwrap_or_default())
+            format!(
+                "{}: {}; cold: {}{}",
+                field.as_str(),
+                describe(h),
+                describe(&cold_scan),
+                drop.map(|d| format!("; drop {d:.2} m/s")).unwrap_or_default()
+            )
         }
     };
     Ok(format!("{head}; {} stability crossings; wrote {}", main_scan.crossings.len(), job.out_dir.display()))

@@ -135,8 +135,12 @@ pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: boo
     }
     let f = model.in_vacuo_frequencies_hz()?;
     let mut s = format!("model from {} (thermal field {})\n", source.describe(), config.thermal.field.as_str());
-    for (name, m) in [("inertia A", &model.inertia), ("stiffness D", &model.stiffness), ("Ct", &model.aero_damping_shape), ("Kt", &model.aero_stiffness_shape)]
-    {
+    for (name, m) in [
+        ("inertia A", &model.inertia),
+        ("stiffness D", &model.stiffness),
+        ("Ct", &model.aero_damping_shape),
+        ("Kt", &model.aero_stiffness_shape),
+    ] {
         s += &format!("{name}:\n");
         for i in 0..3 {
             s += &format!("  [{:>14.6e} {:>14.6e} {:>14.6e}]\n", m[(i, 0)], m[(i, 1)], m[(i, 2)]);
@@ -159,7 +163,11 @@ pub fn run_info() -> Result<String> {
     let ctx = GpuContext::new()?;
     let n = gpu::smoke::run_smoke(&ctx, 4099)?;
     s += &format!("chosen: {}\n", ctx.summary);
-    s += if ctx.unified_memory { "memory: shared with the CPU (storage buffers mapped directly)\n" } else { "memory: separate (staging copies)\n" };
+    s += if ctx.unified_memory {
+        "memory: shared with the CPU (storage buffers mapped directly)\n"
+    } else {
+        "memory: separate (staging copies)\n"
+    };
     s += &format!("smoke test: {n} values computed and checked on the GPU");
     Ok(s)
 }
@@ -174,13 +182,21 @@ pub fn run_bench(options: &crate::bench::BenchOptions, out_dir: &std::path::Path
     out.add("bench.md", md.clone().into_bytes())?;
     out.commit()?;
     if let Some(e) = &report.tuning_error {
-        return Err(crate::Error::Incomplete { dir: out_dir.to_path_buf(), failed: format!("the workgroup tuning record ({e})") });
+        return Err(crate::Error::Incomplete {
+            dir: out_dir.to_path_buf(),
+            failed: format!("the workgroup tuning record ({e})"),
+        });
     }
     Ok(format!("{md}\nwrote {}", out_dir.display()))
 }
 
 /// `wingsweep accuracy`: writes `accuracy.csv` and `accuracy.png`, prints a table.
-pub fn run_accuracy(source: &ConfigSource, transient_s: f64, record_s: f64, out_dir: &std::path::Path) -> Result<String> {
+pub fn run_accuracy(
+    source: &ConfigSource,
+    transient_s: f64,
+    record_s: f64,
+    out_dir: &std::path::Path,
+) -> Result<String> {
     use crate::plot::{Mark, Panel, Series};
     let config = source.load()?;
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
@@ -241,7 +257,10 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
     let report = crate::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
     let date = report_date();
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;
-    out.add_json("reproduction.json", &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}))?;
+    out.add_json(
+        "reproduction.json",
+        &json!({"rows": report.rows, "trends": report.trends, "device": report.device, "quick": quick}),
+    )?;
     for (name, png) in report.figures {
         out.add_late(&name, png)?;
     }
@@ -261,6 +280,12 @@ mod tests {
         let d = super::report_date();
         let parts: Vec<u32> = d.split('-').map(|p| p.parse().unwrap()).collect();
         assert_eq!(d.len(), 10, "{d}");
-        assert!(parts.len() == 3 && (2024..2100).contains(&parts[0]) && (1..=12).contains(&parts[1]) && (1..=31).contains(&parts[2]), "{d}");
+        assert!(
+            parts.len() == 3
+                && (2024..2100).contains(&parts[0])
+                && (1..=12).contains(&parts[1])
+                && (1..=31).contains(&parts[2]),
+            "{d}"
+        );
     }
 }

@@ -55,7 +55,10 @@ impl SimulateJob {
             }
         }
         if !(self.transient_s.is_finite() && self.transient_s >= 0.0 && self.transient_s < self.duration_s) {
-            return Err(Error::invalid("transient-s", format!("{} s must lie in [0, duration-s = {} s)", self.transient_s, self.duration_s)));
+            return Err(Error::invalid(
+                "transient-s",
+                format!("{} s must lie in [0, duration-s = {} s)", self.transient_s, self.duration_s),
+            ));
         }
         if self.sample_dt_s * 4.0 > self.duration_s - self.transient_s {
             return Err(Error::invalid("dt-s", "the record window must hold at least 4 samples"));
@@ -91,9 +94,11 @@ struct TimeRow {
 pub(crate) fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     let pb = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
     pb.set_style(
-        indicatif::ProgressStyle::with_template(&format!("{what} [{{bar:40}}] {{percent:>3}}% {{msg}} ({{elapsed}}, eta {{eta}})"))
-            .expect("static template")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} [{{bar:40}}] {{percent:>3}}% {{msg}} ({{elapsed}}, eta {{eta}})"
+        ))
+        .expect("static template")
+        .progress_chars("=> "),
     );
     pb
 }
@@ -106,7 +111,8 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     job.validate(&model)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let coefficients = RhsCoefficients::from_model(&model, job.airspeed_m_s)?;
-    let reducer = ReducerOptions::from_durations(job.sample_dt_s, job.transient_s, job.duration_s - job.transient_s, 4096);
+    let reducer =
+        ReducerOptions::from_durations(job.sample_dt_s, job.transient_s, job.duration_s - job.transient_s, 4096);
     let total = reducer.total_steps();
     let every = total.div_ceil(TIMESERIES_MAX_ROWS).max(1);
     let mut rows = Vec::new();
@@ -114,7 +120,15 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     let pb = progress_bar(total, "simulate");
     let run = crate::reference::run_reference(&coefficients, job.initial_state, &reducer, &job.dopri, |n, t, x| {
         if n % every == 0 {
-            rows.push(TimeRow { t_s: t, gamma_rad: x[0], theta_rad: x[1], beta_rad: x[2], gamma_dot_rad_s: x[3], theta_dot_rad_s: x[4], beta_dot_rad_s: x[5] });
+            rows.push(TimeRow {
+                t_s: t,
+                gamma_rad: x[0],
+                theta_rad: x[1],
+                beta_rad: x[2],
+                gamma_dot_rad_s: x[3],
+                theta_dot_rad_s: x[4],
+                beta_dot_rad_s: x[5],
+            });
         }
         if n > reducer.transient_steps {
             record_beta.push(x[2]);
@@ -214,13 +228,26 @@ fn phase_figure(rows: &[TimeRow], record_start_s: f64, u: f64) -> Result<Vec<u8>
     let rec: Vec<&TimeRow> = rows.iter().filter(|r| r.t_s >= record_start_s).collect();
     let panels: Vec<Panel> = (0..3)
         .map(|i| {
-            let pts = rec.iter().map(|r| ([r.gamma_rad, r.theta_rad, r.beta_rad][i], [r.gamma_dot_rad_s, r.theta_dot_rad_s, r.beta_dot_rad_s][i])).collect();
+            let pts = rec
+                .iter()
+                .map(|r| {
+                    (
+                        [r.gamma_rad, r.theta_rad, r.beta_rad][i],
+                        [r.gamma_dot_rad_s, r.theta_dot_rad_s, r.beta_dot_rad_s][i],
+                    )
+                })
+                .collect();
             let n = ["gamma", "theta", "beta"][i];
             Panel {
                 title: format!("Phase plot, {}", DOF_NAMES[i]),
                 x_label: format!("{n} (rad)"),
                 y_label: format!("d{n}/dt (rad/s)"),
-                series: vec![Series { label: format!("t >= {record_start_s} s"), points: pts, mark: Mark::Line, colour: None }],
+                series: vec![Series {
+                    label: format!("t >= {record_start_s} s"),
+                    points: pts,
+                    mark: Mark::Line,
+                    colour: None,
+                }],
                 markers_x: vec![],
                 reference_y: None,
             }
@@ -229,14 +256,27 @@ fn phase_figure(rows: &[TimeRow], record_start_s: f64, u: f64) -> Result<Vec<u8>
     plot::render_panels(&format!("Phase plots at {u} m/s (record window)"), &panels, 900, 380)
 }
 
-fn spectrum_figure(spec: &[crate::analysis::spectrum::SpectrumPoint], peaks: &[crate::analysis::spectrum::SpectrumPoint], u: f64) -> Result<Vec<u8>> {
+fn spectrum_figure(
+    spec: &[crate::analysis::spectrum::SpectrumPoint],
+    peaks: &[crate::analysis::spectrum::SpectrumPoint],
+    u: f64,
+) -> Result<Vec<u8>> {
     let floor = spec.iter().map(|p| p.amplitude).fold(0.0, f64::max) * 1e-8;
-    let pts = spec.iter().skip(1).filter(|p| p.frequency_hz <= 1000.0).map(|p| (p.frequency_hz, p.amplitude.max(floor).max(1e-300).log10())).collect();
+    let pts = spec
+        .iter()
+        .skip(1)
+        .filter(|p| p.frequency_hz <= 1000.0)
+        .map(|p| (p.frequency_hz, p.amplitude.max(floor).max(1e-300).log10()))
+        .collect();
     let mut series = vec![Series { label: "beta".into(), points: pts, mark: Mark::Line, colour: None }];
     if !peaks.is_empty() {
         series.push(Series {
             label: "peaks".into(),
-            points: peaks.iter().filter(|p| p.frequency_hz <= 1000.0).map(|p| (p.frequency_hz, p.amplitude.max(1e-300).log10())).collect(),
+            points: peaks
+                .iter()
+                .filter(|p| p.frequency_hz <= 1000.0)
+                .map(|p| (p.frequency_hz, p.amplitude.max(1e-300).log10()))
+                .collect(),
             mark: Mark::Dots,
             colour: None,
         });

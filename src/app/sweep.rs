@@ -26,7 +26,13 @@ pub struct SweepJob {
 
 impl SweepJob {
     /// Loads the config (with `--thermal` applied) and plans the sweep: every check before any work.
-    pub fn new(source: ConfigSource, thermal: Option<FieldName>, backend: Option<Backend>, strict: bool, out_dir: PathBuf) -> Result<Self> {
+    pub fn new(
+        source: ConfigSource,
+        thermal: Option<FieldName>,
+        backend: Option<Backend>,
+        strict: bool,
+        out_dir: PathBuf,
+    ) -> Result<Self> {
         let plan = sweep::plan(&source.load_with_thermal(thermal)?)?;
         Ok(SweepJob { source, plan, backend, strict, out_dir })
     }
@@ -96,7 +102,10 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         let f = done / total;
         pb.set_position((f * 1000.0) as u64);
         let rate = done / started.elapsed().as_secs_f64().max(1e-9);
-        pb.set_message(format!("{n} instances, t = {:.2} of {duration:.2} s, {rate:.3e} instance-steps/s", f * duration));
+        pb.set_message(format!(
+            "{n} instances, t = {:.2} of {duration:.2} s, {rate:.3e} instance-steps/s",
+            f * duration
+        ));
     })?;
     pb.finish_and_clear();
     let s = &config.sweep;
@@ -174,7 +183,9 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let t = &run.timing;
     let counts = |c: crate::analysis::Class| run.summaries.iter().filter(|s| s.class == c).count();
     let (device, driver) = match &run.backend {
-        BackendUsed::Gpu { adapter, .. } => (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info)),
+        BackendUsed::Gpu { adapter, .. } => {
+            (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info))
+        }
         BackendUsed::Cpu { threads, .. } => (format!("CPU f32 mirror ({threads} threads)"), String::new()),
     };
     out.add_json(
@@ -214,7 +225,11 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let onset = if onsets.is_empty() {
         "no LCO".to_string()
     } else {
-        format!("LCO onset {:.1}-{:.1} m/s", onsets.iter().cloned().fold(f64::INFINITY, f64::min), onsets.iter().cloned().fold(f64::NEG_INFINITY, f64::max))
+        format!(
+            "LCO onset {:.1}-{:.1} m/s",
+            onsets.iter().cloned().fold(f64::INFINITY, f64::min),
+            onsets.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        )
     };
     let line = format!(
         "{n} instances on {device}: {} decay, {} lco, {} divergent; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
@@ -232,7 +247,10 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         job.out_dir.display()
     );
     if job.strict && !verification.passed {
-        return Err(Error::Numerical(format!("verification exceeded its tolerances (--strict); results are in {}", job.out_dir.display())));
+        return Err(Error::Numerical(format!(
+            "verification exceeded its tolerances (--strict); results are in {}",
+            job.out_dir.display()
+        )));
     }
     Ok(line)
 }

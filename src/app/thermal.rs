@@ -51,7 +51,10 @@ impl ThermalScanJob {
         }
         for (key, f) in [("from", self.from), ("to", self.to)] {
             if matches!(f, FieldName::Blend | FieldName::Table) {
-                return Err(Error::invalid(key, format!("cannot blend \"{}\"; use none, hot1, hot2, spike1, spike2 or uniform", f.as_str())));
+                return Err(Error::invalid(
+                    key,
+                    format!("cannot blend \"{}\"; use none, hot1, hot2, spike1, spike2 or uniform", f.as_str()),
+                ));
             }
         }
         Ok(())
@@ -88,10 +91,20 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
         });
     }
     let pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).collect();
-    let mut series = vec![Series { label: format!("{} -> {}", job.from.as_str(), job.to.as_str()), points: pts.clone(), mark: Mark::Line, colour: Some(1) }];
+    let mut series = vec![Series {
+        label: format!("{} -> {}", job.from.as_str(), job.to.as_str()),
+        points: pts.clone(),
+        mark: Mark::Line,
+        colour: Some(1),
+    }];
     series.push(Series { label: "blend points".into(), points: pts, mark: Mark::Dots, colour: Some(1) });
     if let Some(u) = cold_flutter {
-        series.push(Series { label: format!("cold {u:.1} m/s"), points: vec![(0.0, u), (1.0, u)], mark: Mark::Dashed, colour: Some(0) });
+        series.push(Series {
+            label: format!("cold {u:.1} m/s"),
+            points: vec![(0.0, u), (1.0, u)],
+            mark: Mark::Dashed,
+            colour: Some(0),
+        });
     }
     let png = plot::render_panels(
         "Linear flutter speed over blended temperature fields",
@@ -106,13 +119,19 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
         1000,
         560,
     );
-    let lowest = rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).min_by(|a, b| a.1.total_cmp(&b.1));
+    let lowest =
+        rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).min_by(|a, b| a.1.total_cmp(&b.1));
     out.add_csv::<ScanRow>("thermal_scan.csv", rows)?;
     out.add_late("thermal_scan.png", png)?;
     out.commit()?;
     Ok(match lowest {
         Some((w, u)) => {
-            format!("{} -> {}: lowest flutter speed {u:.2} m/s at weight {w:.2}; wrote {}", job.from.as_str(), job.to.as_str(), job.out_dir.display())
+            format!(
+                "{} -> {}: lowest flutter speed {u:.2} m/s at weight {w:.2}; wrote {}",
+                job.from.as_str(),
+                job.to.as_str(),
+                job.out_dir.display()
+            )
         }
         None => format!("no flutter in range for any weight; wrote {}", job.out_dir.display()),
     })
@@ -155,13 +174,23 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
     let cold = Model::cold(&config)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let h = crate::thermal::heat(&config, &cold, field)?;
-    let (t_min, t_max) = h.temperatures_k.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+    let (t_min, t_max) =
+        h.temperatures_k.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
     let span = (t_max - t_min).max(1e-9);
     let g = &config.geometry;
-    let max_disp =
-        h.cold_grid.panels.iter().zip(&h.expanded_grid.panels).map(|(c, e)| (e.x1_m - c.x1_m).abs().max((e.y1_m - c.y1_m).abs())).fold(0.0, f64::max);
+    let max_disp = h
+        .cold_grid
+        .panels
+        .iter()
+        .zip(&h.expanded_grid.panels)
+        .map(|(c, e)| (e.x1_m - c.x1_m).abs().max((e.y1_m - c.y1_m).abs()))
+        .fold(0.0, f64::max);
     // Enlarged so the largest displacement is about 5 % of the planform's larger side.
-    let mag = job.magnification.unwrap_or(if max_disp > 0.0 { (0.05 * g.chord_m.max(g.semi_span_m) / max_disp).round().max(1.0) } else { 1.0 });
+    let mag = job.magnification.unwrap_or(if max_disp > 0.0 {
+        (0.05 * g.chord_m.max(g.semi_span_m) / max_disp).round().max(1.0)
+    } else {
+        1.0
+    });
     let figure = field_figure(&h, field, g, mag, (t_min, span));
     let rows: Vec<FieldRow> = (0..h.cold_grid.panels.len())
         .map(|k| {
@@ -222,8 +251,12 @@ fn field_figure(
     {
         let root = BitMapBackend::with_buffer(&mut rgb, (w, hgt)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let root =
-            root.titled(&format!("Temperature field {} over the planform, expanded outline x{mag}", field.as_str()), ("sans-serif", 24)).map_err(plot_err)?;
+        let root = root
+            .titled(
+                &format!("Temperature field {} over the planform, expanded outline x{mag}", field.as_str()),
+                ("sans-serif", 24),
+            )
+            .map_err(plot_err)?;
         let (main, bar) = root.split_horizontally(1040);
         let pad = 0.08 * g.chord_m.max(g.semi_span_m);
         let mut chart = ChartBuilder::on(&main)
@@ -241,13 +274,9 @@ fn field_figure(
             .draw()
             .map_err(plot_err)?;
         chart
-            .draw_series(
-                h.cold_grid
-                    .panels
-                    .iter()
-                    .zip(&h.temperatures_k)
-                    .map(|(p, &t)| Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], plot::ramp((t - t_min) / span).filled())),
-            )
+            .draw_series(h.cold_grid.panels.iter().zip(&h.temperatures_k).map(|(p, &t)| {
+                Rectangle::new([(p.y0_m, p.x0_m), (p.y1_m, p.x1_m)], plot::ramp((t - t_min) / span).filled())
+            }))
             .map_err(plot_err)?;
         let m = |c: f64, e: f64| c + mag * (e - c);
         let (n_s, n_c) = (h.cold_grid.n_span, h.cold_grid.n_chord);

@@ -18,12 +18,21 @@ fn exactly<E: serde::de::Error, const N: usize>(values: Vec<f64>, key: &str, mea
 
 /// `sweep.initial_state`.
 pub fn initial_state<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 6], D::Error> {
-    exactly(numbers(d, "sweep.initial_state")?, "sweep.initial_state", "[gamma, theta, beta, gamma_dot, theta_dot, beta_dot] in rad and rad/s")
+    exactly(
+        numbers(d, "sweep.initial_state")?,
+        "sweep.initial_state",
+        "[gamma, theta, beta, gamma_dot, theta_dot, beta_dot] in rad and rad/s",
+    )
 }
 
 /// `damping.diagonal_n_m_s_rad`.
 pub fn damping_diagonal<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
-    exactly(numbers(d, "damping.diagonal_n_m_s_rad")?, "damping.diagonal_n_m_s_rad", "flap, pitch and control, N m s/rad").map(Some)
+    exactly(
+        numbers(d, "damping.diagonal_n_m_s_rad")?,
+        "damping.diagonal_n_m_s_rad",
+        "flap, pitch and control, N m s/rad",
+    )
+    .map(Some)
 }
 
 /// `material.modulus_table_k_gpa`: rows of exactly two numbers.
@@ -34,8 +43,11 @@ pub fn modulus_rows<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D:
         .enumerate()
         .map(|(k, row)| {
             let len = row.len();
-            row.try_into()
-                .map_err(|_| D::Error::custom(format!("`material.modulus_table_k_gpa` row {k} has {len} values; each row is [temperature K, modulus GPa]")))
+            row.try_into().map_err(|_| {
+                D::Error::custom(format!(
+                    "`material.modulus_table_k_gpa` row {k} has {len} values; each row is [temperature K, modulus GPa]"
+                ))
+            })
         })
         .collect()
 }

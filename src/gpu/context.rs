@@ -106,9 +106,22 @@ impl GpuContext {
         if unified_memory {
             features |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         }
-        let desc = wgpu::DeviceDescriptor { label: Some("wingsweep"), required_features: features, required_limits: adapter.limits(), ..Default::default() };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
-        log::info!("{}", if unified_memory { "unified memory: storage buffers mapped directly" } else { "separate memory: staging copies" });
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("wingsweep"),
+            required_features: features,
+            required_limits: adapter.limits(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| Error::Gpu(format!("cannot open {}: {e}", summary.name)))?;
+        log::info!(
+            "{}",
+            if unified_memory {
+                "unified memory: storage buffers mapped directly"
+            } else {
+                "separate memory: staging copies"
+            }
+        );
         Ok(GpuContext { adapter, device, queue, summary, unified_memory })
     }
 
@@ -137,7 +150,12 @@ impl GpuContext {
     /// Maps several buffers for reading at once (one wait for all of them), hands their
     /// bytes to `f` in the same order, and unmaps them. With `index` (the buffers' last
     /// use) it waits for that submission only, not for later ones.
-    pub fn map_read_all_after<R>(&self, index: Option<wgpu::SubmissionIndex>, buffers: &[&wgpu::Buffer], f: impl FnOnce(&[&[u8]]) -> R) -> Result<R> {
+    pub fn map_read_all_after<R>(
+        &self,
+        index: Option<wgpu::SubmissionIndex>,
+        buffers: &[&wgpu::Buffer],
+        f: impl FnOnce(&[&[u8]]) -> R,
+    ) -> Result<R> {
         let (tx, rx) = std::sync::mpsc::channel();
         for b in buffers {
             let tx = tx.clone();
@@ -158,8 +176,10 @@ impl GpuContext {
             };
             mapped.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
         }
-        let views =
-            buffers.iter().map(|b| b.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}")))).collect::<Result<Vec<_>>>()?;
+        let views = buffers
+            .iter()
+            .map(|b| b.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("cannot map readback: {e}"))))
+            .collect::<Result<Vec<_>>>()?;
         let bytes: Vec<&[u8]> = views.iter().map(|v| &v[..]).collect();
         let r = f(&bytes);
         drop(bytes);
@@ -235,7 +255,8 @@ mod tests {
         let first = copy_into(ctx, &a, 1);
         copy_into(ctx, &b, 2);
         // Waiting for the first submission is enough for `a` ...
-        let got: Vec<u32> = ctx.map_read_all_after(Some(first.clone()), &[&a], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
+        let got: Vec<u32> =
+            ctx.map_read_all_after(Some(first.clone()), &[&a], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();
         assert_eq!(got, vec![1; 64]);
         // ... but not for `b`, written later: the mapping then waits for all work.
         let got: Vec<u32> = ctx.map_read_all_after(Some(first), &[&b], |v| bytemuck::pod_collect_to_vec(v[0])).unwrap();

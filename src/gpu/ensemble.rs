@@ -172,7 +172,11 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
         count: None,
     }
 }
@@ -211,7 +215,10 @@ impl EnsembleEngine {
     /// both give the same bits.
     pub fn set_direct_mapping(&mut self, ctx: &GpuContext, on: bool) -> Result<()> {
         if on && !ctx.unified_memory {
-            return Err(Error::Gpu(format!("{} does not share memory with the CPU: no direct mapping", ctx.summary.name)));
+            return Err(Error::Gpu(format!(
+                "{} does not share memory with the CPU: no direct mapping",
+                ctx.summary.name
+            )));
         }
         self.direct_mapping = on;
         Ok(())
@@ -227,7 +234,10 @@ impl EnsembleEngine {
     fn build(ctx: &GpuContext, workgroup_size: u32, workgroup_source: WorkgroupSource) -> Result<Self> {
         let max = Self::max_workgroup_size(ctx);
         if workgroup_size == 0 || workgroup_size > max {
-            return Err(Error::invalid("workgroup size", format!("{workgroup_size} is outside 1..={max}, the range of {}", ctx.summary.name)));
+            return Err(Error::invalid(
+                "workgroup size",
+                format!("{workgroup_size} is outside 1..={max}, the range of {}", ctx.summary.name),
+            ));
         }
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -239,7 +249,10 @@ impl EnsembleEngine {
         // bounds checks are kept.
         let module = unsafe {
             device.create_shader_module_trusted(
-                wgpu::ShaderModuleDescriptor { label: Some("ensemble.wgsl"), source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()) },
+                wgpu::ShaderModuleDescriptor {
+                    label: Some("ensemble.wgsl"),
+                    source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()),
+                },
                 checks,
             )
         };
@@ -263,8 +276,11 @@ impl EnsembleEngine {
                 },
             ],
         });
-        let pipeline_layout =
-            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("ensemble"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ensemble"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("ensemble shader rejected: {e}")));
         }
@@ -316,13 +332,19 @@ impl EnsembleEngine {
         let per_state = std::mem::size_of::<GpuInstance>() as u64;
         let per_ring = 8 * poincare_capacity.max(1) as u64;
         let by_memory = (binding / per_state).min(binding / per_ring);
-        let by_dispatch = u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(self.workgroup_size);
+        let by_dispatch =
+            u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(self.workgroup_size);
         by_memory.min(by_dispatch).max(1) as usize
     }
 
     /// Runs the ensemble; `progress(instance_steps_done, instance_steps_total)` is called
     /// between submissions.
-    pub fn run(&self, ctx: &GpuContext, spec: &EnsembleSpec<'_>, mut progress: impl FnMut(f64, f64)) -> Result<EnsembleOutput> {
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        spec: &EnsembleSpec<'_>,
+        mut progress: impl FnMut(f64, f64),
+    ) -> Result<EnsembleOutput> {
         let start = Instant::now();
         // The end of the last host phase timed (see `EnsembleTiming`).
         let mut phase_end = start;
@@ -359,13 +381,23 @@ impl EnsembleEngine {
         // One pass over the instances (a million of them take milliseconds a pass): each
         // checked, its trace slot noted, and grouped by variant, in their original order
         // within a group; results go back to their original positions.
-        let block_variants: Vec<[KernelVariant; 2]> =
-            spec.coefficients.iter().map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some()))).collect();
+        let block_variants: Vec<[KernelVariant; 2]> = spec
+            .coefficients
+            .iter()
+            .map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some())))
+            .collect();
         let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
         let mut traced: Vec<(u32, [f64; 6])> = Vec::new();
         for (i, inst) in spec.instances.iter().enumerate() {
             let Some(variants) = block_variants.get(inst.coefficient_index as usize) else {
-                return Err(Error::invalid("sweep", format!("instance refers to coefficient block {} of {}", inst.coefficient_index, spec.coefficients.len())));
+                return Err(Error::invalid(
+                    "sweep",
+                    format!(
+                        "instance refers to coefficient block {} of {}",
+                        inst.coefficient_index,
+                        spec.coefficients.len()
+                    ),
+                ));
             };
             if let Some(slot) = inst.trace_slot {
                 traced.push((slot, inst.x0));
@@ -445,7 +477,8 @@ impl EnsembleEngine {
             out.gpu_class.reserve(spec.instances.len());
             out.final_states.reserve(spec.instances.len());
         }
-        let batches: Vec<(KernelVariant, &[usize])> = groups.iter().flat_map(|(v, idx)| idx.chunks(batch).map(move |c| (*v, c))).collect();
+        let batches: Vec<(KernelVariant, &[usize])> =
+            groups.iter().flat_map(|(v, idx)| idx.chunks(batch).map(move |c| (*v, c))).collect();
         for (variant, chunk) in batches {
             let pipeline = self.pipeline(ctx, variant)?;
             let n = chunk.len() as u32;
@@ -458,11 +491,16 @@ impl EnsembleEngine {
             let state_buf = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("instances"),
                 size: state_bytes,
-                usage: wgpu::BufferUsages::STORAGE | mappable | if direct { wgpu::BufferUsages::MAP_WRITE } else { wgpu::BufferUsages::empty() },
+                usage: wgpu::BufferUsages::STORAGE
+                    | mappable
+                    | if direct { wgpu::BufferUsages::MAP_WRITE } else { wgpu::BufferUsages::empty() },
                 mapped_at_creation: true,
             });
             {
-                let mut view = state_buf.slice(..).get_mapped_range_mut().map_err(|e| Error::Gpu(format!("cannot map the instance buffer: {e}")))?;
+                let mut view = state_buf
+                    .slice(..)
+                    .get_mapped_range_mut()
+                    .map_err(|e| Error::Gpu(format!("cannot map the instance buffer: {e}")))?;
                 write_states(view.slice(..), chunk, spec.instances);
             }
             state_buf.unmap();
@@ -473,12 +511,21 @@ impl EnsembleEngine {
                 usage: wgpu::BufferUsages::STORAGE | mappable,
                 mapped_at_creation: false,
             });
-            let base = GpuParams { trace_every, trace_len: if n_traces > 0 { trace_len } else { 0 }, ..GpuParams::for_run(r, n, density) };
+            let base = GpuParams {
+                trace_every,
+                trace_len: if n_traces > 0 { trace_len } else { 0 },
+                ..GpuParams::for_run(r, n, density)
+            };
             let mut params_bytes = vec![0u8; (stride * u64::from(dispatches)) as usize];
             for d in 0..dispatches {
                 let offset = u64::from(d) * u64::from(spec.steps_per_dispatch);
                 let steps = (total_steps - offset).min(u64::from(spec.steps_per_dispatch));
-                let p = GpuParams { step_offset: offset as u32, steps: steps as u32, finalize: u32::from(d + 1 == dispatches), ..base };
+                let p = GpuParams {
+                    step_offset: offset as u32,
+                    steps: steps as u32,
+                    finalize: u32::from(d + 1 == dispatches),
+                    ..base
+                };
                 let at = (stride * u64::from(d)) as usize;
                 params_bytes[at..at + std::mem::size_of::<GpuParams>()].copy_from_slice(bytemuck::bytes_of(&p));
             }
@@ -513,7 +560,11 @@ impl EnsembleEngine {
             let per_submission = dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
             let submissions = dispatches.div_ceil(per_submission);
             let query = timestamps.then(|| {
-                device.create_query_set(&wgpu::QuerySetDescriptor { label: Some("ensemble"), ty: wgpu::QueryType::Timestamp, count: 2 * submissions })
+                device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("ensemble"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: 2 * submissions,
+                })
             });
             let query_bytes = u64::from(2 * submissions) * 8;
             let query_resolve = query.as_ref().map(|_| {
@@ -538,14 +589,16 @@ impl EnsembleEngine {
             let first_submit = Instant::now();
             timing.host_setup_s += first_submit.duration_since(phase_end).as_secs_f64();
             for s in 0..submissions {
-                let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
+                let mut encoder =
+                    device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ensemble") });
                 {
                     let timestamp_writes = query.as_ref().map(|q| wgpu::ComputePassTimestampWrites {
                         query_set: q,
                         beginning_of_pass_write_index: Some(2 * s),
                         end_of_pass_write_index: Some(2 * s + 1),
                     });
-                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("ensemble"), timestamp_writes });
+                    let mut pass = encoder
+                        .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("ensemble"), timestamp_writes });
                     pass.set_pipeline(&pipeline);
                     let first = s * per_submission;
                     let last = ((s + 1) * per_submission).min(dispatches);
@@ -571,12 +624,14 @@ impl EnsembleEngine {
             let kk = k.max(1);
             // Decoded straight from the mapped memory (no copy of the whole read-back).
             let (last_index, _) = pending.clone().expect("a batch has at least one submission");
-            let ts_index = query.as_ref().zip(query_resolve.as_ref()).zip(ts_rb.as_ref()).map(|((q, resolve), ts_rb)| {
-                let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("timestamps") });
-                encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
-                encoder.copy_buffer_to_buffer(resolve, 0, ts_rb, 0, query_bytes);
-                ctx.queue.submit([encoder.finish()])
-            });
+            let ts_index =
+                query.as_ref().zip(query_resolve.as_ref()).zip(ts_rb.as_ref()).map(|((q, resolve), ts_rb)| {
+                    let mut encoder =
+                        device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("timestamps") });
+                    encoder.resolve_query_set(q, 0..2 * submissions, resolve, 0);
+                    encoder.copy_buffer_to_buffer(resolve, 0, ts_rb, 0, query_bytes);
+                    ctx.queue.submit([encoder.finish()])
+                });
             let mapped: Vec<&wgpu::Buffer> = match &rb {
                 Some(rb) => vec![rb],
                 None => vec![&state_buf, &ring_buf],
@@ -586,9 +641,12 @@ impl EnsembleEngine {
                 if !timestamps {
                     timing.kernel_s += mapped_at.duration_since(first_submit).as_secs_f64();
                 }
-                let (states, ring) = if direct { (views[0], views[1]) } else { views[0].split_at(state_bytes as usize) };
-                let states: &[GpuInstance] = bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
-                let ring: &[[f32; 2]] = bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
+                let (states, ring) =
+                    if direct { (views[0], views[1]) } else { views[0].split_at(state_bytes as usize) };
+                let states: &[GpuInstance] =
+                    bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
+                let ring: &[[f32; 2]] =
+                    bytemuck::try_cast_slice(ring).map_err(|e| Error::Gpu(format!("read-back rings: {e}")))?;
                 // Decoded and classified in one pass, each `DECODE_BLOCK` instances' Poincare
                 // points in one block; on all cores only where that pays for waking them (a
                 // small batch finishes before the thread pool is up).
@@ -624,7 +682,8 @@ impl EnsembleEngine {
             timing.host_queue_s += mapped_at.duration_since(first_submit).as_secs_f64();
             timing.host_decode_s += decoded_at.duration_since(mapped_at).as_secs_f64();
             if let (Some(index), Some(ts_rb)) = (ts_index, &ts_rb) {
-                let ts: Vec<u64> = ctx.map_read_all_after(Some(index), &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
+                let ts: Vec<u64> =
+                    ctx.map_read_all_after(Some(index), &[ts_rb], |views| bytemuck::pod_collect_to_vec(views[0]))?;
                 timing.kernel_s += ts.chunks(2).map(|p| ctx.timestamp_span_s(p)).sum::<f64>();
             }
             timing.batches += 1;
@@ -716,7 +775,12 @@ fn write_states(out: wgpu::WriteOnly<'_, [u8]>, chunk: &[usize], instances: &[En
     // One write-only slot per instance (a slot can move to another thread; a slice cannot).
     let write = |(slot, &j): (wgpu::WriteOnly<'_, [u8; INSTANCE_BYTES]>, &usize)| {
         let i = &instances[j];
-        slot.write(bytemuck::cast(GpuInstance::new(i.x0.map(|v| v as f32), i.coefficient_index, i.density_row, i.trace_slot)));
+        slot.write(bytemuck::cast(GpuInstance::new(
+            i.x0.map(|v| v as f32),
+            i.coefficient_index,
+            i.density_row,
+            i.trace_slot,
+        )));
     };
     if chunk.len() >= PARALLEL_DECODE_MIN {
         let slots: Vec<_> = slots.into_iter().collect();
@@ -742,7 +806,13 @@ struct Gathered<'a> {
 
 impl<'a> Gathered<'a> {
     /// `ring` holds `ring_slots` slots for each of `states`; on all cores if `parallel`.
-    fn new(states: &'a [GpuInstance], ring: &[[f32; 2]], ring_slots: usize, r: &'a ReducerOptions, parallel: bool) -> Self {
+    fn new(
+        states: &'a [GpuInstance],
+        ring: &[[f32; 2]],
+        ring_slots: usize,
+        r: &'a ReducerOptions,
+        parallel: bool,
+    ) -> Self {
         let gather = |(s, g): (&[GpuInstance], &[[f32; 2]])| gather_points(s, g, ring_slots, r);
         let blocks = if parallel {
             states.par_chunks(DECODE_BLOCK).zip(ring.par_chunks(DECODE_BLOCK * ring_slots)).map(gather).collect()
@@ -760,7 +830,12 @@ impl<'a> Gathered<'a> {
 }
 
 /// The Poincare points of consecutive instances in one block, and each instance's range.
-fn gather_points(states: &[GpuInstance], ring: &[[f32; 2]], ring_slots: usize, r: &ReducerOptions) -> (RingBlock, Vec<Range<usize>>) {
+fn gather_points(
+    states: &[GpuInstance],
+    ring: &[[f32; 2]],
+    ring_slots: usize,
+    r: &ReducerOptions,
+) -> (RingBlock, Vec<Range<usize>>) {
     let total: usize = states.iter().map(|st| kept_points(st, r)).sum();
     let mut slots = Vec::with_capacity(total);
     let mut ranges = Vec::with_capacity(states.len());
@@ -833,7 +908,11 @@ mod tests {
     fn engine() -> Option<(&'static GpuContext, EnsembleEngine)> {
         let ctx = test_context()?;
         // A fixed size, not `new`: the user's tuning file must not steer tests.
-        Some((ctx, EnsembleEngine::with_workgroup_size(ctx, crate::gpu::shaders::ENSEMBLE_WORKGROUP_SIZE).expect("kernel compiles")))
+        Some((
+            ctx,
+            EnsembleEngine::with_workgroup_size(ctx, crate::gpu::shaders::ENSEMBLE_WORKGROUP_SIZE)
+                .expect("kernel compiles"),
+        ))
     }
 
     /// Euclidean distance of two states, in f64.
@@ -871,7 +950,10 @@ mod tests {
         let scale = mr.q_max_rad[2].abs().max(mr.q_min_rad[2].abs()).max(1e-12);
         for (a, b) in gr.poincare.iter().zip(&mr.poincare) {
             assert_eq!(a.maximum, b.maximum, "instance {i} ring order");
-            assert!((a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale, "instance {i}: ring {a:?} vs mirror {b:?}");
+            assert!(
+                (a.t_s - b.t_s).abs() <= 1e-6 && (a.beta_rad - b.beta_rad).abs() <= 1e-5 * scale,
+                "instance {i}: ring {a:?} vs mirror {b:?}"
+            );
         }
     }
 
@@ -914,14 +996,24 @@ mod tests {
         for (i, inst) in inst.iter().enumerate() {
             let block = c[inst.coefficient_index as usize].cast::<f32>();
             let row = &mut density[inst.density_row as usize * 64..][..64];
-            let (x, raw) = rk4::simulate_instance_raw(&block, inst.x0.map(|v| v as f32), &r, Some((-0.05f32, (64.0 / 0.1) as f32, row)));
+            let (x, raw) = rk4::simulate_instance_raw(
+                &block,
+                inst.x0.map(|v| v as f32),
+                &r,
+                Some((-0.05f32, (64.0 / 0.1) as f32, row)),
+            );
             let g = out.final_states[i];
             let (norm, diff) = (distance(&x, &[0.0; 6]), distance(&x, &g));
             assert!(diff <= 1e-5 * norm, "instance {i}: relative state error {:e}", diff / norm);
             let (gr, mr) = (&out.raw[i], &raw);
-            assert!((gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12), "instance {i} beta max");
+            assert!(
+                (gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12),
+                "instance {i} beta max"
+            );
             assert_same_ring(i, gr, mr);
-            let close = |a: f64, b: f64, what: &str| assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}");
+            let close = |a: f64, b: f64, what: &str| {
+                assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}")
+            };
             for (what, a, b) in [("early window", gr.early, mr.early), ("late window", gr.late, mr.late)] {
                 close(a.0, b.0, what);
                 close(a.1, b.1, what);
@@ -980,21 +1072,50 @@ mod tests {
         let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
         let mut reports: Vec<(f64, f64)> = Vec::new();
         let split = eng
-            .run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |done, total| reports.push((done, total)))
+            .run(
+                ctx,
+                &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) },
+                |done, total| reports.push((done, total)),
+            )
             .unwrap();
         // Progress (reported one submission behind the queue) rises to the total.
         let total = 150.0 * r.total_steps() as f64;
-        assert!(reports.len() >= 6 && reports.windows(2).all(|w| w[1].0 > w[0].0) && reports.iter().all(|p| p.1 == total), "{reports:?}");
+        assert!(
+            reports.len() >= 6 && reports.windows(2).all(|w| w[1].0 > w[0].0) && reports.iter().all(|p| p.1 == total),
+            "{reports:?}"
+        );
         assert_eq!(reports.last().unwrap().0, total);
-        let again = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let again = eng
+            .run(
+                ctx,
+                &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) },
+                |_, _| {},
+            )
+            .unwrap();
         // Timestamps, where asked and the adapter has them, time the passes alone; otherwise
         // the kernel time is the host's wait for the results. They change no result.
         let timed = eng
-            .run(ctx, &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), kernel_timestamps: true, ..spec(&c, &inst, r) }, |_, _| {})
+            .run(
+                ctx,
+                &EnsembleSpec {
+                    steps_per_dispatch: 97,
+                    max_batch_instances: Some(37),
+                    kernel_timestamps: true,
+                    ..spec(&c, &inst, r)
+                },
+                |_, _| {},
+            )
             .unwrap();
         let has_timestamps = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-        assert_eq!((timed.timing.kernel_time_from_timestamps, again.timing.kernel_time_from_timestamps), (has_timestamps, false));
-        assert!(timed.timing.kernel_s > 0.0 && timed.timing.kernel_s <= timed.timing.host_queue_s, "{:?}", timed.timing);
+        assert_eq!(
+            (timed.timing.kernel_time_from_timestamps, again.timing.kernel_time_from_timestamps),
+            (has_timestamps, false)
+        );
+        assert!(
+            timed.timing.kernel_s > 0.0 && timed.timing.kernel_s <= timed.timing.host_queue_s,
+            "{:?}",
+            timed.timing
+        );
         assert_eq!(again.timing.kernel_s, again.timing.host_queue_s);
         // Three kernel variants (linear, free-play, cubic + third order) of ~50 instances,
         // 37 per batch: two batches each.
@@ -1002,7 +1123,11 @@ mod tests {
         // The host phases cover the whole run, batch after batch.
         for t in [one.timing, split.timing] {
             let phases = [t.host_setup_s, t.host_queue_s, t.host_decode_s, t.host_finish_s];
-            assert!(phases.iter().all(|p| *p >= 0.0) && (phases.iter().sum::<f64>() - t.wall_s).abs() <= 1e-9 * t.wall_s.max(1.0), "{t:?}");
+            assert!(
+                phases.iter().all(|p| *p >= 0.0)
+                    && (phases.iter().sum::<f64>() - t.wall_s).abs() <= 1e-9 * t.wall_s.max(1.0),
+                "{t:?}"
+            );
             assert!(t.host_queue_s > 0.0 && t.host_setup_s > 0.0 && t.host_decode_s > 0.0, "{t:?}");
         }
         assert!(split.timing.dispatches > one.timing.dispatches);
@@ -1027,7 +1152,8 @@ mod tests {
                 st
             })
             .collect();
-        let ring: Vec<[f32; 2]> = (0..7 * 4).map(|k| [if k % 2 == 0 { 0.1 + k as f32 } else { -0.1 - k as f32 }, 1e-3 * k as f32]).collect();
+        let ring: Vec<[f32; 2]> =
+            (0..7 * 4).map(|k| [if k % 2 == 0 { 0.1 + k as f32 } else { -0.1 - k as f32 }, 1e-3 * k as f32]).collect();
         // Instance by instance, each ring's points in a block of their own.
         let one_by_one: Vec<RawSummary> = states
             .iter()
@@ -1055,7 +1181,11 @@ mod tests {
     fn staging_and_direct_mapping_and_parallel_decoding_give_the_same_results() {
         let Some((ctx, mut eng)) = engine() else { return };
         // A software rasteriser shares the CPU's memory: CI (lavapipe) runs both paths.
-        assert!(ctx.unified_memory || ctx.summary.device_type != "Cpu", "{} should map storage buffers directly", ctx.summary.name);
+        assert!(
+            ctx.unified_memory || ctx.summary.device_type != "Cpu",
+            "{} should map storage buffers directly",
+            ctx.summary.name
+        );
         assert_eq!(eng.direct_mapping(), ctx.unified_memory);
         let c = blocks();
         let r = ReducerOptions::from_durations(1e-4, 0.005, 0.01, 8);
@@ -1071,11 +1201,26 @@ mod tests {
                 runs.push(eng.run(ctx, &spec(&c, inst, r), |_, _| {}).unwrap());
             }
             eng.set_direct_mapping(ctx, false).unwrap();
-            let small = eng.run(ctx, &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let small = eng
+                .run(
+                    ctx,
+                    &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) },
+                    |_, _| {},
+                )
+                .unwrap();
             // Without the raw accumulators (as sweeps run) the decode takes its own paths.
             let lean = eng.run(ctx, &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) }, |_, _| {}).unwrap();
-            let lean_small =
-                eng.run(ctx, &EnsembleSpec { keep_raw: false, max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let lean_small = eng
+                .run(
+                    ctx,
+                    &EnsembleSpec {
+                        keep_raw: false,
+                        max_batch_instances: Some(PARALLEL_DECODE_MIN / 3),
+                        ..spec(&c, inst, r)
+                    },
+                    |_, _| {},
+                )
+                .unwrap();
             let base = &runs[0];
             assert_eq!(base.summaries.len(), inst.len());
             for other in [&lean, &lean_small] {
@@ -1119,7 +1264,10 @@ mod tests {
             // (fused multiply-adds on the GPU) moves the split, and the jump amplifies it.
             assert!(diff <= 1e-4 * norm, "instance {i}: relative state error {:e}", diff / norm);
             assert_eq!(out.raw[i].poincare_count, raw.poincare_count, "instance {i}");
-            assert!((out.raw[i].q_max_rad[2] - raw.q_max_rad[2]).abs() <= 1e-5 * raw.q_max_rad[2].abs(), "instance {i} beta max");
+            assert!(
+                (out.raw[i].q_max_rad[2] - raw.q_max_rad[2]).abs() <= 1e-5 * raw.q_max_rad[2].abs(),
+                "instance {i} beta max"
+            );
             // The plain RK4 march ends elsewhere (beyond the agreement tolerance): the
             // split steps were really taken.
             let plain = rk4::march_plain(&block, inst.x0.map(|v| v as f32), 1e-4, r.total_steps(), |_, _| true);
@@ -1156,8 +1304,14 @@ mod tests {
     fn a_diverging_instance_is_flagged_and_leaves_its_neighbours_alone() {
         let Some((ctx, eng)) = engine() else { return };
         let m = Model::from_config(&WingConfig::default()).unwrap();
-        let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
-        let mk = |k: u32| EnsembleInstance { coefficient_index: k, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: k, trace_slot: None };
+        let c =
+            vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
+        let mk = |k: u32| EnsembleInstance {
+            coefficient_index: k,
+            x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+            density_row: k,
+            trace_slot: None,
+        };
         let inst = vec![mk(0), mk(1), mk(0)];
         let r = ReducerOptions::from_durations(1e-4, 0.5, 1.5, 8);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
@@ -1176,10 +1330,21 @@ mod tests {
         let Some((ctx, eng)) = engine() else { return };
         let m = Model::from_config(&hot_freeplay(FreeplayLaw::Standard)).unwrap();
         let lin = Model::from_config(&WingConfig::default()).unwrap();
-        let c = vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&lin, 2000.0).unwrap()];
+        let c =
+            vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&lin, 2000.0).unwrap()];
         let inst = vec![
-            EnsembleInstance { coefficient_index: 0, x0: [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0], density_row: 0, trace_slot: Some(0) },
-            EnsembleInstance { coefficient_index: 1, x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], density_row: 1, trace_slot: None },
+            EnsembleInstance {
+                coefficient_index: 0,
+                x0: [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0],
+                density_row: 0,
+                trace_slot: Some(0),
+            },
+            EnsembleInstance {
+                coefficient_index: 1,
+                x0: [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+                density_row: 1,
+                trace_slot: None,
+            },
         ];
         let mut errors = Vec::new();
         for dt in [crate::sweep::DEFAULT_DT_S * 2.0, crate::sweep::DEFAULT_DT_S] {
@@ -1187,9 +1352,15 @@ mod tests {
             let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
             let reference: Vec<_> = (0..2)
                 .map(|i| {
-                    reference::run_reference(&c[i], inst[i].x0, &r, &DopriOptions { rtol: 1e-10, atol: 1e-16, ..Default::default() }, |_, _, _| {})
-                        .unwrap()
-                        .summary
+                    reference::run_reference(
+                        &c[i],
+                        inst[i].x0,
+                        &r,
+                        &DopriOptions { rtol: 1e-10, atol: 1e-16, ..Default::default() },
+                        |_, _, _| {},
+                    )
+                    .unwrap()
+                    .summary
                 })
                 .collect();
             assert_eq!(reference[0].class, Class::Lco);
@@ -1247,7 +1418,8 @@ mod tests {
         };
         let c = vec![mk(1), mk(3)];
         let x0 = [0.0, 0.05, 0.3, 0.0, 0.0, 0.0];
-        let inst: Vec<EnsembleInstance> = (0..2).map(|k| EnsembleInstance { coefficient_index: k, x0, density_row: k, trace_slot: None }).collect();
+        let inst: Vec<EnsembleInstance> =
+            (0..2).map(|k| EnsembleInstance { coefficient_index: k, x0, density_row: k, trace_slot: None }).collect();
         let r = ReducerOptions::from_durations(1e-4, 0.0, 0.02, 8);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
         let (x1, _) = rk4::simulate_instance_raw(&c[1].cast::<f32>(), x0.map(|v| v as f32), &r, None);
@@ -1255,7 +1427,12 @@ mod tests {
         let d = |a: &[f32; 6], b: &[f32; 6]| a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
         let scale = x1.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
         assert!(d(&x1, &x_lin) > 1e-3 * scale, "the cubic term matters here");
-        assert!(d(&out.final_states[1], &x1) <= 1e-5 * scale, "GPU third order {:?} vs mirror {:?}", out.final_states[1], x1);
+        assert!(
+            d(&out.final_states[1], &x1) <= 1e-5 * scale,
+            "GPU third order {:?} vs mirror {:?}",
+            out.final_states[1],
+            x1
+        );
         assert!(d(&out.final_states[0], &x_lin) <= 1e-5 * scale);
     }
 

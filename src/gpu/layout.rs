@@ -157,9 +157,15 @@ mod tests {
 
     /// (size, [(member name, offset)]) of a WGSL struct as naga lays it out.
     fn naga_layout(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
-        let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("struct {name}"));
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("struct {name}"));
         match &ty.inner {
-            naga::TypeInner::Struct { members, span } => (*span, members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect()),
+            naga::TypeInner::Struct { members, span } => {
+                (*span, members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect())
+            }
             _ => panic!("{name} is not a struct"),
         }
     }
@@ -176,7 +182,12 @@ mod tests {
     #[test]
     fn gpu_structs_match_naga_layout_and_workgroup_size() {
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("ensemble.wgsl is valid");
-        check_layout!(&module, "Coefficients", GpuCoefficients, [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_offsets, cubic_moments]);
+        check_layout!(
+            &module,
+            "Coefficients",
+            GpuCoefficients,
+            [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_offsets, cubic_moments]
+        );
         check_layout!(
             &module,
             "Params",
@@ -204,18 +215,35 @@ mod tests {
                 _pad1
             ]
         );
-        check_layout!(&module, "Instance", GpuInstance, [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]);
+        check_layout!(
+            &module,
+            "Instance",
+            GpuInstance,
+            [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]
+        );
         // The workgroup size is an override: its default is the Rust constant, and a
         // pipeline constant replaces it.
-        let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all()).validate(&module).unwrap();
+        let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+            .validate(&module)
+            .unwrap();
         for (constants, size) in [(vec![], ENSEMBLE_WORKGROUP_SIZE), (vec![("WORKGROUP_SIZE", 256.0)], 256)] {
-            let constants: naga::back::PipelineConstants = constants.into_iter().map(|(k, v): (&str, f64)| (k.to_string(), v)).collect();
-            let (m, _) = naga::back::pipeline_constants::process_overrides(&module, &info, Some((naga::ShaderStage::Compute, "main")), &constants).unwrap();
+            let constants: naga::back::PipelineConstants =
+                constants.into_iter().map(|(k, v): (&str, f64)| (k.to_string(), v)).collect();
+            let (m, _) = naga::back::pipeline_constants::process_overrides(
+                &module,
+                &info,
+                Some((naga::ShaderStage::Compute, "main")),
+                &constants,
+            )
+            .unwrap();
             let ep = m.entry_points.iter().find(|e| e.name == "main").unwrap();
             assert_eq!(ep.workgroup_size, [size, 1, 1]);
         }
         // The shader's own constants agree with Rust's.
-        for (name, value) in [("REGION_MONOMIALS", REGION_MONOMIALS as u32), ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32)] {
+        for (name, value) in [
+            ("REGION_MONOMIALS", REGION_MONOMIALS as u32),
+            ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32),
+        ] {
             assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in [

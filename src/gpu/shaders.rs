@@ -51,10 +51,12 @@ mod tests {
         assert!(FMA_PROBE_WGSL.contains(&format!("const UNROLL: u32 = {FMA_PROBE_UNROLL}u;")));
         assert_eq!(module.entry_points.len(), FMA_PROBE_ENTRY_POINTS.len());
         for (name, chains) in FMA_PROBE_ENTRY_POINTS {
-            let ep = module.entry_points.iter().find(|e| e.name == name).unwrap_or_else(|| panic!("entry point {name}"));
+            let ep =
+                module.entry_points.iter().find(|e| e.name == name).unwrap_or_else(|| panic!("entry point {name}"));
             assert_eq!(ep.workgroup_size, [FMA_PROBE_WORKGROUP_SIZE, 1, 1], "{name}");
             // The FLOP count assumes UNROLL rounds of one vec4 FMA per four chains in the loop.
-            let body = FMA_PROBE_WGSL.split(&format!("fn {name}(")).nth(1).expect("its source").split("\n}\n").next().unwrap();
+            let body =
+                FMA_PROBE_WGSL.split(&format!("fn {name}(")).nth(1).expect("its source").split("\n}\n").next().unwrap();
             assert_eq!(body.matches("= f(a").count() as u32, chains / 4 * FMA_PROBE_UNROLL, "{name}");
             assert_eq!(body.matches("var a").count() as u32, chains / 4, "{name}");
         }

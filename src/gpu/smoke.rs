@@ -11,7 +11,10 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     let input: Vec<f32> = (0..n).map(|i| i as f32 * 0.25 - 3.0).collect();
     let device = &ctx.device;
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("smoke.wgsl"), source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()) });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("smoke.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()),
+    });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("smoke"),
         layout: None,
@@ -43,7 +46,8 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     });
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("smoke") });
     {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("smoke"), timestamp_writes: None });
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("smoke"), timestamp_writes: None });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups(n.div_ceil(SMOKE_WORKGROUP_SIZE), 1, 1);

@@ -56,7 +56,8 @@ impl TuningFile {
     /// Reads the file; a missing file is an empty one.
     pub fn load(path: &Path) -> Result<Self> {
         match std::fs::read_to_string(path) {
-            Ok(text) => serde_json::from_str(&text).map_err(|e| Error::invalid(path.display().to_string(), format!("not a wingsweep tuning file: {e}"))),
+            Ok(text) => serde_json::from_str(&text)
+                .map_err(|e| Error::invalid(path.display().to_string(), format!("not a wingsweep tuning file: {e}"))),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(TuningFile::default()),
             Err(cause) => Err(Error::Io { action: "cannot read tuning file", path: path.to_path_buf(), cause }),
         }
@@ -64,7 +65,8 @@ impl TuningFile {
 
     /// Writes the file through a temporary name and a rename (never half-written).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let mut bytes = serde_json::to_vec_pretty(self).map_err(|e| Error::Output { path: path.to_path_buf(), reason: e.to_string() })?;
+        let mut bytes = serde_json::to_vec_pretty(self)
+            .map_err(|e| Error::Output { path: path.to_path_buf(), reason: e.to_string() })?;
         bytes.push(b'\n');
         write_file_atomically(path, &bytes)
     }
@@ -121,7 +123,11 @@ pub fn choose_workgroup_size(adapter: &AdapterSummary, max: u32) -> Result<(u32,
                     if t.workgroup_size >= 1 && t.workgroup_size <= max {
                         return Ok((t.workgroup_size, WorkgroupSource::Tuned { file: path }));
                     }
-                    log::warn!("ignoring tuned workgroup size {} in {} (adapter allows 1..={max})", t.workgroup_size, path.display());
+                    log::warn!(
+                        "ignoring tuned workgroup size {} in {} (adapter allows 1..={max})",
+                        t.workgroup_size,
+                        path.display()
+                    );
                 }
             }
             // A broken cache must not stop a sweep: say so and use the default.
@@ -148,7 +154,8 @@ pub fn record(path: &Path, adapter: &AdapterSummary, rates: &[(u32, f64)]) -> Re
         }
         Err(e) => return Err(e),
     };
-    file.adapters.insert(adapter_key(adapter), TunedAdapter { workgroup_size: best, rates: rates.iter().copied().collect() });
+    file.adapters
+        .insert(adapter_key(adapter), TunedAdapter { workgroup_size: best, rates: rates.iter().copied().collect() });
     file.save(path)?;
     Ok(best)
 }
@@ -158,7 +165,13 @@ mod tests {
     use super::*;
 
     fn adapter(name: &str) -> AdapterSummary {
-        AdapterSummary { name: name.into(), backend: "vulkan".into(), device_type: "Cpu".into(), driver: "llvmpipe".into(), driver_info: "Mesa 22.3.6".into() }
+        AdapterSummary {
+            name: name.into(),
+            backend: "vulkan".into(),
+            device_type: "Cpu".into(),
+            driver: "llvmpipe".into(),
+            driver_info: "Mesa 22.3.6".into(),
+        }
     }
 
     #[test]

@@ -166,7 +166,13 @@ fn nearest(model: &Model, speed: f64, guess: Complex<f64>) -> Result<Complex<f64
 
 /// Locates the speed where the real part of a followed root changes sign inside
 /// `[lo, hi]`, to `CROSSING_TOLERANCE_M_S`.
-fn bisect(model: &Model, mut lo: f64, mut l_lo: Complex<f64>, mut hi: f64, mut l_hi: Complex<f64>) -> Result<(f64, Complex<f64>)> {
+fn bisect(
+    model: &Model,
+    mut lo: f64,
+    mut l_lo: Complex<f64>,
+    mut hi: f64,
+    mut l_hi: Complex<f64>,
+) -> Result<(f64, Complex<f64>)> {
     while hi - lo > CROSSING_TOLERANCE_M_S {
         let mid = 0.5 * (lo + hi);
         let t = (mid - lo) / (hi - lo);
@@ -227,7 +233,12 @@ pub fn scan(model: &Model, range: ScanRange) -> Result<FlutterScan> {
                 (false, _) => CrossingKind::Restabilisation,
             };
             let (frequency_hz, _) = frequency_damping(l);
-            crossings.push(Crossing { kind, speed_m_s: speed, frequency_hz: if real { 0.0 } else { frequency_hz }, mode: track_mode[k] });
+            crossings.push(Crossing {
+                kind,
+                speed_m_s: speed,
+                frequency_hz: if real { 0.0 } else { frequency_hz },
+                mode: track_mode[k],
+            });
         }
     }
     crossings.sort_by(|a, b| a.speed_m_s.total_cmp(&b.speed_m_s));
@@ -263,7 +274,14 @@ impl FlutterScan {
                     pair[1]
                 };
                 let (frequency_hz, damping_ratio) = frequency_damping(l);
-                out.push(ModePoint { speed_m_s: u, mode, eigenvalue_re_1_s: l.re, eigenvalue_im_rad_s: l.im.abs(), frequency_hz, damping_ratio });
+                out.push(ModePoint {
+                    speed_m_s: u,
+                    mode,
+                    eigenvalue_re_1_s: l.re,
+                    eigenvalue_im_rad_s: l.im.abs(),
+                    frequency_hz,
+                    damping_ratio,
+                });
             }
         }
         out

@@ -62,7 +62,10 @@ fn finite_matrix(m: &Matrix3<f64>, what: &str, sections: &str) -> Result<()> {
         None => Ok(()),
         Some(k) => {
             let (i, j) = (k % 3, k / 3);
-            Err(Error::invalid(sections, format!("the values make the assembled {what} non-finite ([{i}][{j}] = {})", m[(i, j)])))
+            Err(Error::invalid(
+                sections,
+                format!("the values make the assembled {what} non-finite ([{i}][{j}] = {})", m[(i, j)]),
+            ))
         }
     }
 }
@@ -107,10 +110,17 @@ impl Model {
 
     /// Assembles a model from an inertia grid and springs computed elsewhere (the heated
     /// model); flow, aerodynamics and hinge come from the config.
-    pub fn assemble(config: &WingConfig, grid: PanelGrid, inertia: Matrix3<f64>, stiffness: Matrix3<f64>) -> Result<Self> {
+    pub fn assemble(
+        config: &WingConfig,
+        grid: PanelGrid,
+        inertia: Matrix3<f64>,
+        stiffness: Matrix3<f64>,
+    ) -> Result<Self> {
         let damping = match config.damping.kind {
             DampingKind::None => Matrix3::zeros(),
-            DampingKind::Diagonal => Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated"))),
+            DampingKind::Diagonal => {
+                Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated")))
+            }
             DampingKind::Modal => {
                 let zeta = config.damping.modal_ratio.expect("validated");
                 let (w2, phi) = generalized_modes(&stiffness, &inertia)?;
@@ -126,7 +136,8 @@ impl Model {
         finite_matrix(&damping, "damping matrix B", "damping")?;
         finite_matrix(&aero_damping_shape, "aerodynamic damping shape Ct", "geometry")?;
         finite_matrix(&aero_stiffness_shape, "aerodynamic stiffness shape Kt", "geometry")?;
-        let inertia_inverse = inertia.try_inverse().ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
+        let inertia_inverse =
+            inertia.try_inverse().ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
         finite_matrix(&inertia_inverse, "inverse inertia matrix A^-1", "geometry, plate")?;
         Ok(Model {
             inertia,
@@ -158,7 +169,10 @@ impl Model {
             return Ok((self.damping, self.stiffness));
         }
         let q = self.flow.linear_pressure_coefficient(airspeed_m_s)?;
-        Ok((self.damping + self.aero_damping_shape * q, self.stiffness + self.aero_stiffness_shape * (q * airspeed_m_s)))
+        Ok((
+            self.damping + self.aero_damping_shape * q,
+            self.stiffness + self.aero_stiffness_shape * (q * airspeed_m_s),
+        ))
     }
 
     /// The first-order state matrix of `x = [q, q']` at an airspeed (linear hinge).
@@ -224,7 +238,11 @@ mod tests {
     #[test]
     fn modal_damping_gives_each_mode_its_ratio() {
         let mut c = WingConfig {
-            damping: crate::config::DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(0.02) },
+            damping: crate::config::DampingConfig {
+                kind: DampingKind::Modal,
+                diagonal_n_m_s_rad: None,
+                modal_ratio: Some(0.02),
+            },
             ..Default::default()
         };
         c.aero.enabled = false;

@@ -96,7 +96,12 @@ impl PanelGrid {
             control,
             hinge_m: geometry.hinge_m,
         };
-        PanelGrid { n_span: 1, n_chord: 2, hinge_column: 1, panels: vec![p(0.0, geometry.hinge_m, false), p(geometry.hinge_m, geometry.chord_m, true)] }
+        PanelGrid {
+            n_span: 1,
+            n_chord: 2,
+            hinge_column: 1,
+            panels: vec![p(0.0, geometry.hinge_m, false), p(geometry.hinge_m, geometry.chord_m, true)],
+        }
     }
 
     pub fn panel(&self, i: usize, j: usize) -> &Panel {
@@ -198,7 +203,13 @@ mod tests {
     fn two_thickness_grid_matches_hand_computation() {
         // s = 2, c = 1, x_f = 0.4, x_h = 0.75; wing t1 = 0.01, control t2 = 0.004, rho = 1000.
         let g = GeometryConfig { semi_span_m: 2.0, chord_m: 1.0, flexural_axis_m: 0.4, hinge_m: 0.75 };
-        let plate = PlateConfig { density_kg_m3: 1000.0, thickness_m: 0.01, control_surface_thickness_m: Some(0.004), spanwise_panels: 3, chordwise_panels: 4 };
+        let plate = PlateConfig {
+            density_kg_m3: 1000.0,
+            thickness_m: 0.01,
+            control_surface_thickness_m: Some(0.004),
+            spanwise_panels: 3,
+            chordwise_panels: 4,
+        };
         let a = PanelGrid::from_config(&g, &plate).unwrap().inertia(0.4);
         // rho t, kg/m^2
         let (m1, m2) = (10.0, 4.0);
@@ -206,7 +217,8 @@ mod tests {
         let i_g = 8.0 / 3.0 * (m1 * 0.75 + m2 * 0.25);
         let i_t = 2.0 * (m1 * (0.35f64.powi(3) + 0.4f64.powi(3)) / 3.0 + m2 * (0.6f64.powi(3) - 0.35f64.powi(3)) / 3.0);
         let i_b = 2.0 * m2 * 0.25f64.powi(3) / 3.0;
-        let i_gt = 2.0 * (m1 * (0.35f64.powi(2) - 0.4f64.powi(2)) / 2.0 + m2 * (0.6f64.powi(2) - 0.35f64.powi(2)) / 2.0);
+        let i_gt =
+            2.0 * (m1 * (0.35f64.powi(2) - 0.4f64.powi(2)) / 2.0 + m2 * (0.6f64.powi(2) - 0.35f64.powi(2)) / 2.0);
         let i_gb = 2.0 * m2 * 0.25f64.powi(2) / 2.0;
         let i_tb = 2.0 * m2 * (0.25f64.powi(3) / 3.0 + 0.35 * 0.25f64.powi(2) / 2.0);
         let expected = Matrix3::new(i_g, i_gt, i_gb, i_gt, i_t, i_tb, i_gb, i_tb, i_b);

@@ -161,10 +161,14 @@ impl<T: Float> HingeLaw<T> {
                 if a <= d {
                     half * self.inner_n_m_rad * a * a
                 } else {
-                    half * self.inner_n_m_rad * d * d + half * self.outer_n_m_rad * (a * a - d * d) + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
+                    half * self.inner_n_m_rad * d * d
+                        + half * self.outer_n_m_rad * (a * a - d * d)
+                        + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
                 }
             }
-            hinge_code::CUBIC => half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4),
+            hinge_code::CUBIC => {
+                half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4)
+            }
             _ => return None,
         })
     }
@@ -216,13 +220,21 @@ pub struct RhsCoefficients<T> {
 }
 
 /// Gauss-Legendre 3-point nodes and weights on [-1, 1].
-const GL3: [(f64, f64); 3] = [(-0.774_596_669_241_483_4, 5.0 / 9.0), (0.0, 8.0 / 9.0), (0.774_596_669_241_483_4, 5.0 / 9.0)];
+const GL3: [(f64, f64); 3] =
+    [(-0.774_596_669_241_483_4, 5.0 / 9.0), (0.0, 8.0 / 9.0), (0.774_596_669_241_483_4, 5.0 / 9.0)];
 
 /// The hinge law of a model, slopes in N m/rad.
 pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
     let h = &model.hinge;
     let k_beta = model.stiffness[(2, 2)];
-    let mut law = HingeLaw { kind: hinge_code::LINEAR, delta_rad: 0.0, linear_n_m_rad: k_beta, outer_n_m_rad: 0.0, inner_n_m_rad: 0.0, cubic_n_m_rad3: 0.0 };
+    let mut law = HingeLaw {
+        kind: hinge_code::LINEAR,
+        delta_rad: 0.0,
+        linear_n_m_rad: k_beta,
+        outer_n_m_rad: 0.0,
+        inner_n_m_rad: 0.0,
+        cubic_n_m_rad3: 0.0,
+    };
     match h.kind {
         HingeKind::Linear => {}
         HingeKind::Freeplay => {
@@ -266,7 +278,11 @@ impl RhsCoefficients<f64> {
         let mk = minv * k;
         let mc = minv * b;
         let rows = |m: &nalgebra::Matrix3<f64>| [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]]);
-        let cubic_pressure = if model.aero_enabled && model.aero_order == 3 { model.flow.cubic_pressure_coefficient(airspeed_m_s)? } else { 0.0 };
+        let cubic_pressure = if model.aero_enabled && model.aero_order == 3 {
+            model.flow.cubic_pressure_coefficient(airspeed_m_s)?
+        } else {
+            0.0
+        };
         let g = &model.aero_geometry;
         let (s, c, x_f, x_h) = (g.semi_span_m, g.chord_m, g.flexural_axis_m, g.hinge_m);
         let mut gauss = [GaussPoint { downwash: [0.0; 4], force: [0.0; 3] }; GAUSS_POINTS];
@@ -394,7 +410,10 @@ impl<T: Float> RhsCoefficients<T> {
         let mut p1 = [T::zero(); 3];
         let mut p2 = [T::zero(); 3];
         // c0 and c1 of the wing (no control rotation) and of the control surface.
-        let regions = [(wing, u * x[1] + wing.offset_m * x[4], x[4]), (surface, u * (x[1] + x[2]) + surface.offset_m * x[4], x[4] + x[5])];
+        let regions = [
+            (wing, u * x[1] + wing.offset_m * x[4], x[4]),
+            (surface, u * (x[1] + x[2]) + surface.offset_m * x[4], x[4] + x[5]),
+        ];
         for (r, c0, c1) in regions {
             let c00 = c0 * c0;
             let c01 = c0 * c1;
@@ -549,7 +568,8 @@ mod tests {
         let m = third_order_model();
         let u = 2000.0;
         let c = RhsCoefficients::from_model(&m, u).unwrap();
-        let (q_lin, c3) = (m.flow.linear_pressure_coefficient(u).unwrap(), m.flow.cubic_pressure_coefficient(u).unwrap());
+        let (q_lin, c3) =
+            (m.flow.linear_pressure_coefficient(u).unwrap(), m.flow.cubic_pressure_coefficient(u).unwrap());
         for (dof, angle) in [(1, 0.01), (2, 0.02), (2, -0.03)] {
             let mut x = [0.0; 6];
             x[dof] = angle;
@@ -558,7 +578,11 @@ mod tests {
             let scale = c3 * u * u * angle * angle / q_lin;
             for i in 0..3 {
                 let expected = linear[i] * scale;
-                assert!((cubic[i] - expected).abs() <= 1e-9 * linear.norm() * scale, "dof {dof}, component {i}: {} vs {expected}", cubic[i]);
+                assert!(
+                    (cubic[i] - expected).abs() <= 1e-9 * linear.norm() * scale,
+                    "dof {dof}, component {i}: {} vs {expected}",
+                    cubic[i]
+                );
             }
             assert!(linear.norm() > 0.0);
         }
@@ -568,7 +592,14 @@ mod tests {
     fn hinge_laws_have_the_specified_shapes() {
         let k = 100.0;
         let d = 0.01;
-        let law = |kind, inner| HingeLaw { kind, delta_rad: d, linear_n_m_rad: 0.0, outer_n_m_rad: 2.0 * k, inner_n_m_rad: inner, cubic_n_m_rad3: 0.0 };
+        let law = |kind, inner| HingeLaw {
+            kind,
+            delta_rad: d,
+            linear_n_m_rad: 0.0,
+            outer_n_m_rad: 2.0 * k,
+            inner_n_m_rad: inner,
+            cubic_n_m_rad3: 0.0,
+        };
         let std = law(hinge_code::FREEPLAY_STANDARD, 0.0);
         assert_eq!(std.moment(0.005), 0.0);
         assert!((std.moment(0.03) - 2.0 * k * 0.02).abs() < 1e-12);

@@ -120,7 +120,15 @@ struct Trial {
     dense: Dense,
 }
 
-fn trial<S: PiecewiseSystem>(sys: &S, t: f64, y: &State, k1: &State, h: f64, region: Region, opts: &DopriOptions) -> Trial {
+fn trial<S: PiecewiseSystem>(
+    sys: &S,
+    t: f64,
+    y: &State,
+    k1: &State,
+    h: f64,
+    region: Region,
+    opts: &DopriOptions,
+) -> Trial {
     let k2 = sys.derivative(&(y + k1 * (h * A21)), region);
     let k3 = sys.derivative(&(y + (k1 * A31 + k2 * A32) * h), region);
     let k4 = sys.derivative(&(y + (k1 * A41 + k2 * A42 + k3 * A43) * h), region);
@@ -159,7 +167,13 @@ pub enum Flow {
 }
 
 /// Integrates from `t = 0` to `t_end`; `observe` sees every accepted step's dense output.
-pub fn integrate<S: PiecewiseSystem>(sys: &S, x0: State, t_end: f64, opts: &DopriOptions, mut observe: impl FnMut(&Dense) -> Flow) -> Result<DopriStats> {
+pub fn integrate<S: PiecewiseSystem>(
+    sys: &S,
+    x0: State,
+    t_end: f64,
+    opts: &DopriOptions,
+    mut observe: impl FnMut(&Dense) -> Flow,
+) -> Result<DopriStats> {
     let mut stats = DopriStats::default();
     let mut t = 0.0;
     let mut y = x0;
@@ -172,7 +186,10 @@ pub fn integrate<S: PiecewiseSystem>(sys: &S, x0: State, t_end: f64, opts: &Dopr
             h = t_end - t;
         }
         if h < opts.min_step_s {
-            return Err(Error::Numerical(format!("step size {h:.3e} s collapsed below the floor {:.1e} s at t = {t:.9} s", opts.min_step_s)));
+            return Err(Error::Numerical(format!(
+                "step size {h:.3e} s collapsed below the floor {:.1e} s at t = {t:.9} s",
+                opts.min_step_s
+            )));
         }
         let tr = trial(sys, t, &y, &k1, h, region, opts);
         if !tr.err.is_finite() || tr.y1.iter().any(|v| !v.is_finite()) {
@@ -363,7 +380,14 @@ mod tests {
     }
 
     fn freeplay(kind: u32, delta: f64, k: f64) -> HingeLaw<f64> {
-        HingeLaw { kind, delta_rad: delta, linear_n_m_rad: 0.0, outer_n_m_rad: k, inner_n_m_rad: 0.0, cubic_n_m_rad3: 0.0 }
+        HingeLaw {
+            kind,
+            delta_rad: delta,
+            linear_n_m_rad: 0.0,
+            outer_n_m_rad: k,
+            inner_n_m_rad: 0.0,
+            cubic_n_m_rad3: 0.0,
+        }
     }
 
     #[test]
@@ -375,7 +399,13 @@ mod tests {
         // at speed delta w inside, half a period outside, and again.
         let quarter = std::f64::consts::FRAC_PI_2 / w;
         let flight = 2.0 / w;
-        let expected = [quarter, quarter + flight, 3.0 * quarter + flight, 3.0 * quarter + 2.0 * flight, 5.0 * quarter + 2.0 * flight];
+        let expected = [
+            quarter,
+            quarter + flight,
+            3.0 * quarter + flight,
+            3.0 * quarter + 2.0 * flight,
+            5.0 * quarter + 2.0 * flight,
+        ];
         let mut events = Vec::new();
         let opts = DopriOptions { rtol: 1e-11, atol: 1e-15, max_step_s: 1e-2, ..Default::default() };
         let x0 = State::from([0.0, 0.0, 2.0 * delta, 0.0, 0.0, 0.0]);
@@ -440,7 +470,9 @@ mod tests {
             let v = x.fixed_rows::<3>(3);
             let mut d = m.stiffness;
             d[(2, 2)] = 0.0;
-            0.5 * (v.transpose() * m.inertia * v)[0] + 0.5 * (q.transpose() * d * q)[0] + c.hinge.potential(x[2]).unwrap()
+            0.5 * (v.transpose() * m.inertia * v)[0]
+                + 0.5 * (q.transpose() * d * q)[0]
+                + c.hinge.potential(x[2]).unwrap()
         };
         let x0 = State::from([0.0005, -0.001, 0.02, 0.0, 0.0, 0.0]);
         let e0 = energy(&x0);
@@ -472,7 +504,11 @@ mod tests {
             }
         }
         // y' = y^2, y(0) = 1 blows up at t = 1.
-        let e = integrate(&Blowup, State::from([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 2.0, &DopriOptions::default(), |_| Flow::Continue).unwrap_err().to_string();
+        let e = integrate(&Blowup, State::from([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 2.0, &DopriOptions::default(), |_| {
+            Flow::Continue
+        })
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("at t = 0.99") || e.contains("at t = 1.0"), "{e}");
     }
 }

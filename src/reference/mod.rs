@@ -91,7 +91,10 @@ mod tests {
             }
             for &(scale, a) in &amps[1..] {
                 let ratio = a / amps[0].1;
-                assert!((ratio - scale).abs() < 1e-5 * scale, "{law:?}: amplitude ratio {ratio} for delta ratio {scale}");
+                assert!(
+                    (ratio - scale).abs() < 1e-5 * scale,
+                    "{law:?}: amplitude ratio {ratio} for delta ratio {scale}"
+                );
             }
         }
     }

@@ -57,7 +57,8 @@ pub fn kink_split_step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [
             return y;
         }
         // Out of the gap through the boundary on y's side, or from outside into the gap.
-        let (boundary, next): (T, Region) = if region == 0 { (if landed > 0 { d } else { -d }, landed) } else { (if region > 0 { d } else { -d }, 0) };
+        let (boundary, next): (T, Region) =
+            if region == 0 { (if landed > 0 { d } else { -d }, landed) } else { (if region > 0 { d } else { -d }, 0) };
         let h0 = left * ((boundary - x[2]) / (y[2] - x[2]));
         let m0 = rk4_step_in_region(c, &x, h0, region);
         let newton = h0 - (m0[2] - boundary) / m0[5];
@@ -83,7 +84,12 @@ pub fn step<T: Float>(c: &RhsCoefficients<T>, x: &[T; 6], dt: T) -> [T; 6] {
 /// Marches `steps` fixed steps of `step` from `x0`; the state after each step goes to
 /// `observe` with its step index (time = index * dt, never a running sum). Stops early
 /// when the observer returns false.
-fn march_with<T: Float>(step: impl Fn(&[T; 6]) -> [T; 6], x0: [T; 6], steps: u64, mut observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+fn march_with<T: Float>(
+    step: impl Fn(&[T; 6]) -> [T; 6],
+    x0: [T; 6],
+    steps: u64,
+    mut observe: impl FnMut(u64, &[T; 6]) -> bool,
+) -> [T; 6] {
     let mut x = x0;
     for n in 1..=steps {
         x = step(&x);
@@ -95,12 +101,24 @@ fn march_with<T: Float>(step: impl Fn(&[T; 6]) -> [T; 6], x0: [T; 6], steps: u64
 }
 
 /// `march` with plain RK4 steps whatever the law (to measure what the splitting buys).
-pub fn march_plain<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+pub fn march_plain<T: Float>(
+    c: &RhsCoefficients<T>,
+    x0: [T; 6],
+    dt: T,
+    steps: u64,
+    observe: impl FnMut(u64, &[T; 6]) -> bool,
+) -> [T; 6] {
     march_with(|x| rk4_step(c, x, dt), x0, steps, observe)
 }
 
 /// The mirror's march: `step` (split at the printed law's jumps), as the shader.
-pub fn march<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], dt: T, steps: u64, observe: impl FnMut(u64, &[T; 6]) -> bool) -> [T; 6] {
+pub fn march<T: Float>(
+    c: &RhsCoefficients<T>,
+    x0: [T; 6],
+    dt: T,
+    steps: u64,
+    observe: impl FnMut(u64, &[T; 6]) -> bool,
+) -> [T; 6] {
     march_with(|x| step(c, x, dt), x0, steps, observe)
 }
 
@@ -111,7 +129,12 @@ pub fn simulate_instance<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &Re
 
 /// The mirror's final state and raw reduction; Poincare points are also binned into
 /// `density` (lo, scale, bins, counts) exactly as the shader bins them.
-pub fn simulate_instance_raw<T: Float>(c: &RhsCoefficients<T>, x0: [T; 6], opts: &ReducerOptions, density: Option<(T, T, &mut [u32])>) -> ([T; 6], RawSummary) {
+pub fn simulate_instance_raw<T: Float>(
+    c: &RhsCoefficients<T>,
+    x0: [T; 6],
+    opts: &ReducerOptions,
+    density: Option<(T, T, &mut [u32])>,
+) -> ([T; 6], RawSummary) {
     let dt = T::from(opts.dt_s).unwrap();
     let mut reducer = Reducer::<T>::new(opts, &x0);
     if let Some(d) = density {

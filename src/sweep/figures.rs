@@ -10,8 +10,11 @@ use crate::error::Result;
 use crate::plot::{self, CellColours, HeatMap, Mark, Panel, Series};
 
 /// Class colours of the sensitivity map: decay, LCO, divergent.
-pub const CLASS_COLOURS: [(Class, RGBColor); 3] =
-    [(Class::Decay, RGBColor(70, 130, 200)), (Class::Lco, RGBColor(250, 160, 30)), (Class::Divergent, RGBColor(200, 30, 40))];
+pub const CLASS_COLOURS: [(Class, RGBColor); 3] = [
+    (Class::Decay, RGBColor(70, 130, 200)),
+    (Class::Lco, RGBColor(250, 160, 30)),
+    (Class::Divergent, RGBColor(200, 30, 40)),
+];
 
 /// Most instances drawn as scatter points; denser sweeps use the density map.
 const SCATTER_LIMIT: usize = 20_000;
@@ -27,7 +30,10 @@ fn parameter_title(run: &SweepRun, pi: usize) -> String {
 pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let p = &run.plan;
     let scatter = p.instances.len() <= SCATTER_LIMIT && p.beta0_rad.len() <= 12;
-    let head = format!("Bifurcation diagram: beta at beta_dot = 0 after {} s", p.reducer.transient_steps as f64 * p.reducer.dt_s);
+    let head = format!(
+        "Bifurcation diagram: beta at beta_dot = 0 after {} s",
+        p.reducer.transient_steps as f64 * p.reducer.dt_s
+    );
     if scatter || run.density.is_none() {
         let panels: Vec<Panel> = (0..p.parameter_values.len())
             .map(|pi| {
@@ -93,7 +99,12 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
 }
 
-fn grid_map(run: &SweepRun, pi: usize, title: &str, value: impl Fn(&crate::analysis::TrajectorySummary) -> f64) -> HeatMap {
+fn grid_map(
+    run: &SweepRun,
+    pi: usize,
+    title: &str,
+    value: impl Fn(&crate::analysis::TrajectorySummary) -> f64,
+) -> HeatMap {
     let p = &run.plan;
     let mut values = vec![vec![f64::NAN; p.speeds_m_s.len()]; p.beta0_rad.len()];
     for (m, s) in p.meta.iter().zip(&run.summaries) {
@@ -115,7 +126,9 @@ fn grid_map(run: &SweepRun, pi: usize, title: &str, value: impl Fn(&crate::analy
 /// `sensitivity.png`: the class of every instance.
 pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
     let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
-        .map(|pi| grid_map(run, pi, "Response class", |s| CLASS_COLOURS.iter().position(|c| c.0 == s.class).unwrap() as f64))
+        .map(|pi| {
+            grid_map(run, pi, "Response class", |s| CLASS_COLOURS.iter().position(|c| c.0 == s.class).unwrap() as f64)
+        })
         .collect();
     let cats = CellColours::Categories(CLASS_COLOURS.iter().map(|(c, col)| (c.as_str().to_string(), *col)).collect());
     plot::render_heatmaps("Sensitivity to the initial control deflection", &maps, &cats, 1200, 560)
@@ -137,5 +150,11 @@ pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
             })
         })
         .collect();
-    plot::render_heatmaps("LCO amplitude map", &maps, &CellColours::Continuous { label: "log10 amp (rad)".into() }, 1200, 560)
+    plot::render_heatmaps(
+        "LCO amplitude map",
+        &maps,
+        &CellColours::Continuous { label: "log10 amp (rad)".into() },
+        1200,
+        560,
+    )
 }

@@ -55,7 +55,10 @@ fn linspace(key: &str, from: f64, to: f64, count: usize) -> Result<Vec<f64>> {
         return Err(Error::invalid(format!("sweep.{key}_count"), "the grid is empty (count = 0)"));
     }
     if to < from {
-        return Err(Error::invalid(format!("sweep.{key}_to"), format!("range is inverted: to = {to} is below from = {from}")));
+        return Err(Error::invalid(
+            format!("sweep.{key}_to"),
+            format!("range is inverted: to = {to} is below from = {from}"),
+        ));
     }
     if count == 1 {
         return Ok(vec![from]);
@@ -70,23 +73,28 @@ fn model_for(config: &WingConfig, parameter: Option<(SweepParameter, f64)>) -> R
         None => {}
         Some((SweepParameter::HingeDelta, v)) => {
             if c.hinge.delta_rad.is_none() {
-                return Err(Error::invalid("sweep.parameter", "hinge.delta_rad can only be swept for a free-play or bilinear hinge"));
+                return Err(Error::invalid(
+                    "sweep.parameter",
+                    "hinge.delta_rad can only be swept for a free-play or bilinear hinge",
+                ));
             }
             c.hinge.delta_rad = Some(v);
         }
         Some((SweepParameter::BlendWeight, v)) => {
-            let b = c
-                .thermal
-                .blend
-                .as_mut()
-                .filter(|_| c.thermal.field == FieldName::Blend)
-                .ok_or_else(|| Error::invalid("sweep.parameter", "thermal.blend.weight can only be swept with thermal.field = \"blend\""))?;
+            let b = c.thermal.blend.as_mut().filter(|_| c.thermal.field == FieldName::Blend).ok_or_else(|| {
+                Error::invalid(
+                    "sweep.parameter",
+                    "thermal.blend.weight can only be swept with thermal.field = \"blend\"",
+                )
+            })?;
             b.weight = v;
         }
         Some((SweepParameter::StiffnessScale, v)) => c.springs.stiffness_scale = v,
     }
     c.validate().map_err(|e| match e {
-        Error::Invalid { key, reason } => Error::invalid("sweep.parameter", format!("value makes `{key}` invalid: {reason}")),
+        Error::Invalid { key, reason } => {
+            Error::invalid("sweep.parameter", format!("value makes `{key}` invalid: {reason}"))
+        }
         e => e,
     })?;
     Model::from_config(&c)
@@ -109,7 +117,9 @@ pub struct HostBytes {
 impl HostBytes {
     pub fn of(config: &WingConfig, instances: f64, blocks: f64) -> Self {
         let s = &config.sweep;
-        let per_instance = (std::mem::size_of::<EnsembleInstance>() + std::mem::size_of::<InstanceMeta>() + std::mem::size_of::<TrajectorySummary>()) as f64
+        let per_instance = (std::mem::size_of::<EnsembleInstance>()
+            + std::mem::size_of::<InstanceMeta>()
+            + std::mem::size_of::<TrajectorySummary>()) as f64
             + 128.0
             + 32.0 * s.poincare_capacity as f64;
         let per_block = 2.0 * std::mem::size_of::<RhsCoefficients<f64>>() as f64;
@@ -152,10 +162,16 @@ fn check_sizes(config: &WingConfig) -> Result<()> {
     let blocks = s.speed_count as f64 * n_parameter;
     let need = HostBytes::of(config, instances, blocks);
     let (for_what, advice) = if need.density >= need.instances.max(need.traces) {
-        (format!("a density of {} rows x {} bins", count(blocks), s.density_beta_bins), "use a smaller sweep.density_beta_bins")
+        (
+            format!("a density of {} rows x {} bins", count(blocks), s.density_beta_bins),
+            "use a smaller sweep.density_beta_bins",
+        )
     } else if need.traces >= need.instances {
         let samples = s.duration_s / s.dt_s / f64::from(s.trace_every);
-        (format!("{} traces of {} samples", s.record_traces.len(), count(samples)), "trace fewer instances or raise sweep.trace_every")
+        (
+            format!("{} traces of {} samples", s.record_traces.len(), count(samples)),
+            "trace fewer instances or raise sweep.trace_every",
+        )
     } else {
         (format!("{} instances", count(instances)), "use fewer instances or a smaller sweep.poincare_capacity")
     };
@@ -175,7 +191,10 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     }
     let a = config.flow.speed_of_sound_m_s;
     if s.speed_from_m_s <= a {
-        return Err(Error::invalid("sweep.speed_from_m_s", format!("{} m/s is at or below the speed of sound ({a} m/s)", s.speed_from_m_s)));
+        return Err(Error::invalid(
+            "sweep.speed_from_m_s",
+            format!("{} m/s is at or below the speed of sound ({a} m/s)", s.speed_from_m_s),
+        ));
     }
     if !(s.dt_s.is_finite() && s.dt_s > 0.0) {
         return Err(Error::invalid("sweep.dt_s", format!("{} must be a positive number", s.dt_s)));
@@ -186,11 +205,17 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     if !(s.transient_s.is_finite() && s.transient_s >= 0.0 && s.transient_s < s.duration_s) {
         return Err(Error::invalid(
             "sweep.transient_s",
-            format!("{} s must lie in [0, duration_s = {} s): the transient is longer than the run", s.transient_s, s.duration_s),
+            format!(
+                "{} s must lie in [0, duration_s = {} s): the transient is longer than the run",
+                s.transient_s, s.duration_s
+            ),
         ));
     }
     if (s.duration_s - s.transient_s) < 4.0 * s.dt_s {
-        return Err(Error::invalid("sweep.duration_s", "the record window (duration_s - transient_s) holds fewer than 4 steps"));
+        return Err(Error::invalid(
+            "sweep.duration_s",
+            "the record window (duration_s - transient_s) holds fewer than 4 steps",
+        ));
     }
     if s.duration_s / s.dt_s > 4.0e9 {
         return Err(Error::invalid("sweep.dt_s", "more than 4e9 steps per instance"));
@@ -211,9 +236,15 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         return Err(Error::invalid("sweep.trace_every", "must be at least 1"));
     }
     if !(s.density_beta_limit_rad.is_finite() && s.density_beta_limit_rad > 0.0) {
-        return Err(Error::invalid("sweep.density_beta_limit_rad", format!("{} must be a positive number", s.density_beta_limit_rad)));
+        return Err(Error::invalid(
+            "sweep.density_beta_limit_rad",
+            format!("{} must be a positive number", s.density_beta_limit_rad),
+        ));
     }
-    for (key, v) in [("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol), ("sweep.verify.poincare_rtol", s.verify.poincare_rtol)] {
+    for (key, v) in [
+        ("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol),
+        ("sweep.verify.poincare_rtol", s.verify.poincare_rtol),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::invalid(key, format!("{v} must be a positive number")));
         }
@@ -236,7 +267,10 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     };
     let n_instances = speeds_m_s.len() * beta0_rad.len() * parameter_values.len();
     if let Some(&i) = s.record_traces.iter().find(|&&i| i >= n_instances) {
-        return Err(Error::invalid("sweep.record_traces", format!("instance {i} does not exist (the sweep has {n_instances})")));
+        return Err(Error::invalid(
+            "sweep.record_traces",
+            format!("instance {i} does not exist (the sweep has {n_instances})"),
+        ));
     }
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * parameter_values.len());
     for p in &parameter_values {
@@ -256,18 +290,36 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
                 let index = instances.len();
                 let trace_slot = s.record_traces.iter().position(|&t| t == index).map(|k| k as u32);
                 instances.push(EnsembleInstance { coefficient_index: row, x0, density_row: row, trace_slot });
-                meta.push(InstanceMeta { speed_m_s: u, beta0_rad: b, parameter: *p, speed_index: si, beta_index: bi, parameter_index: pi });
+                meta.push(InstanceMeta {
+                    speed_m_s: u,
+                    beta0_rad: b,
+                    parameter: *p,
+                    speed_index: si,
+                    beta_index: bi,
+                    parameter_index: pi,
+                });
             }
         }
     }
-    let reducer = ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity);
+    let reducer =
+        ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity);
     let density = (s.density_beta_bins > 0).then(|| DensitySpec {
         rows: coefficients.len() as u32,
         beta_bins: s.density_beta_bins,
         beta_lo_rad: -s.density_beta_limit_rad,
         beta_hi_rad: s.density_beta_limit_rad,
     });
-    Ok(SweepPlan { config: config.clone(), speeds_m_s, beta0_rad, parameter_values, coefficients, instances, meta, reducer, density })
+    Ok(SweepPlan {
+        config: config.clone(),
+        speeds_m_s,
+        beta0_rad,
+        parameter_values,
+        coefficients,
+        instances,
+        meta,
+        reducer,
+        density,
+    })
 }
 
 /// Which engine ran.
@@ -307,7 +359,12 @@ impl SweepPlan {
 }
 
 /// Runs the plan on the GPU (`ctx` given) or on the CPU mirror.
-pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Option<String>, mut progress: impl FnMut(f64, f64) + Send) -> Result<SweepRun> {
+pub fn execute(
+    plan: SweepPlan,
+    ctx: Option<&GpuContext>,
+    fallback_reason: Option<String>,
+    mut progress: impl FnMut(f64, f64) + Send,
+) -> Result<SweepRun> {
     let th = plan.reducer.thresholds;
     match ctx {
         Some(ctx) => {
@@ -331,7 +388,8 @@ pub fn execute(plan: SweepPlan, ctx: Option<&GpuContext>, fallback_reason: Optio
             let r = plan.reducer;
             let bins = plan.density.map(|d| d.beta_bins as usize).unwrap_or(0);
             let lo = plan.density.map(|d| d.beta_lo_rad as f32).unwrap_or(0.0);
-            let scale = plan.density.map(|d| (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32).unwrap_or(0.0);
+            let scale =
+                plan.density.map(|d| (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32).unwrap_or(0.0);
             let blocks: Vec<RhsCoefficients<f32>> = plan.coefficients.iter().map(|c| c.cast::<f32>()).collect();
             let done = std::sync::atomic::AtomicUsize::new(0);
             let total = plan.instances.len();
@@ -449,14 +507,23 @@ impl SweepRun {
                     .filter(|(m, _)| m.parameter_index == pi && m.beta_index == bi)
                     .map(|(m, s)| (m.speed_m_s, s.class))
                     .collect();
-                let lco: Vec<f64> = classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
+                let lco: Vec<f64> =
+                    classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
                 let onset = lco.first().copied();
                 let end = lco.last().copied();
                 let pockets = match (onset, end) {
-                    (Some(a), Some(z)) => classes.iter().filter(|c| c.0 > a && c.0 < z && c.1 == crate::analysis::Class::Decay).count(),
+                    (Some(a), Some(z)) => {
+                        classes.iter().filter(|c| c.0 > a && c.0 < z && c.1 == crate::analysis::Class::Decay).count()
+                    }
                     _ => 0,
                 };
-                out.push(LcoRange { beta0_rad: b, parameter: *pv, onset_m_s: onset, end_m_s: end, decay_pockets: pockets });
+                out.push(LcoRange {
+                    beta0_rad: b,
+                    parameter: *pv,
+                    onset_m_s: onset,
+                    end_m_s: end,
+                    decay_pockets: pockets,
+                });
             }
         }
         out
@@ -474,7 +541,10 @@ mod tests {
         assert_eq!(c.hinge.kind, crate::config::HingeKind::Freeplay);
         let p = plan(&c).unwrap();
         assert_eq!((p.speeds_m_s[0], *p.speeds_m_s.last().unwrap()), (1850.0, 2100.0));
-        assert!((p.beta0_rad[0] + 5f64.to_radians()).abs() < 1e-15 && (p.beta0_rad.last().unwrap() - 5f64.to_radians()).abs() < 1e-15);
+        assert!(
+            (p.beta0_rad[0] + 5f64.to_radians()).abs() < 1e-15
+                && (p.beta0_rad.last().unwrap() - 5f64.to_radians()).abs() < 1e-15
+        );
         assert_eq!(p.instances.len(), p.speeds_m_s.len() * p.beta0_rad.len());
         // Instances are ordered (parameter, speed, beta0), as `verify::select` assumes.
         assert_eq!(p.meta[1].beta_index, 1);
@@ -489,7 +559,10 @@ mod tests {
     fn the_memory_estimate_covers_the_measured_need_an_instance_without_doubling_it() {
         let c = WingConfig::embedded_sweep_default();
         let per = HostBytes::of(&c, 1e5, 0.0).instances / 1e5;
-        assert!((MEASURED_BYTES_PER_INSTANCE..=2.0 * MEASURED_BYTES_PER_INSTANCE).contains(&per), "{per} bytes an instance");
+        assert!(
+            (MEASURED_BYTES_PER_INSTANCE..=2.0 * MEASURED_BYTES_PER_INSTANCE).contains(&per),
+            "{per} bytes an instance"
+        );
         // Poincare points and density bins scale it as the buffers do.
         let mut big = c.clone();
         big.sweep.poincare_capacity = 4096;
@@ -503,7 +576,8 @@ mod tests {
         let mut c = WingConfig::embedded_sweep_default();
         c.sweep.speed_count = 3;
         c.sweep.beta0_count = 2;
-        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
+        c.sweep.parameter =
+            Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
         let p = plan(&c).unwrap();
         assert_eq!(p.instances.len(), 12);
         assert_eq!(p.coefficients.len(), 6);

@@ -59,7 +59,14 @@ pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, b
 }
 
 /// `select` on the instances' classes and grid positions.
-fn pick(classes: &[Class], meta: &[super::InstanceMeta], n_beta: usize, n_speeds: usize, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
+fn pick(
+    classes: &[Class],
+    meta: &[super::InstanceMeta],
+    n_beta: usize,
+    n_speeds: usize,
+    n: usize,
+    boundary_limit: usize,
+) -> (Vec<(usize, bool)>, usize) {
     let mut boundary = Vec::new();
     for (i, m) in meta.iter().enumerate() {
         // Instances are ordered (parameter, speed, beta0): the next speed is n_beta on.
@@ -90,7 +97,8 @@ fn pick(classes: &[Class], meta: &[super::InstanceMeta], n_beta: usize, n_speeds
 }
 
 fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
-    let (lo, hi) = s.poincare.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.beta_rad), b.max(p.beta_rad)));
+    let (lo, hi) =
+        s.poincare.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.beta_rad), b.max(p.beta_rad)));
     if hi >= lo {
         hi - lo
     } else {
@@ -108,7 +116,13 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         .map(|&(i, boundary)| {
             let inst = &run.plan.instances[i];
             let m = &run.plan.meta[i];
-            let reference = run_reference(&run.plan.coefficients[inst.coefficient_index as usize], inst.x0, &run.plan.reducer, &dopri, |_, _, _| {})?;
+            let reference = run_reference(
+                &run.plan.coefficients[inst.coefficient_index as usize],
+                inst.x0,
+                &run.plan.reducer,
+                &dopri,
+                |_, _, _| {},
+            )?;
             let (e, r) = (&run.summaries[i], &reference.summary);
             let both_lco = e.class == Class::Lco && r.class == Class::Lco;
             let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
@@ -129,11 +143,14 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
             })
         })
         .collect::<Result<_>>()?;
-    let max = |f: &dyn Fn(&VerifyRow) -> Option<f64>| rows.iter().filter_map(f).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+    let max = |f: &dyn Fn(&VerifyRow) -> Option<f64>| {
+        rows.iter().filter_map(f).fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+    };
     let max_amplitude_rel_err = max(&|r| r.amplitude_rel_err);
     let max_poincare_rel_err = max(&|r| r.poincare_rel_err);
     let class_agreement = rows.iter().filter(|r| r.engine_class == r.reference_class).count();
-    let class_mismatches_off_boundary = rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
+    let class_mismatches_off_boundary =
+        rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
     let passed = class_mismatches_off_boundary <= tol.class_mismatches
         && max_amplitude_rel_err.is_none_or(|e| e <= tol.amplitude_rtol)
         && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol);
@@ -155,7 +172,11 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
 impl Verification {
     /// The table printed after a sweep.
     pub fn table(&self) -> String {
-        let of = if self.boundary_candidates > self.boundary_samples { format!(" of {}", self.boundary_candidates) } else { String::new() };
+        let of = if self.boundary_candidates > self.boundary_samples {
+            format!(" of {}", self.boundary_candidates)
+        } else {
+            String::new()
+        };
         let mut s = format!(
             "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
@@ -282,9 +303,13 @@ mod tests {
         }
         assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
         // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
-        let smallest_shown =
-            shown.iter().filter(|&&i| ![7, 12, 30, 41].contains(&i)).map(|&i| v.rows[i].amplitude_rel_err.unwrap()).fold(f64::INFINITY, f64::min);
-        let largest_hidden = (0..50).filter(|i| !shown.contains(i)).map(|i| v.rows[i].amplitude_rel_err.unwrap()).fold(0.0, f64::max);
+        let smallest_shown = shown
+            .iter()
+            .filter(|&&i| ![7, 12, 30, 41].contains(&i))
+            .map(|&i| v.rows[i].amplitude_rel_err.unwrap())
+            .fold(f64::INFINITY, f64::min);
+        let largest_hidden =
+            (0..50).filter(|i| !shown.contains(i)).map(|i| v.rows[i].amplitude_rel_err.unwrap()).fold(0.0, f64::max);
         assert!(largest_hidden <= smallest_shown, "{largest_hidden} > {smallest_shown}");
         let table = v.table();
         assert_eq!(table.lines().count(), 2 + TABLE_ROWS + 2, "{table}");
@@ -339,7 +364,8 @@ mod tests {
         // Evenly over the map: each quarter of the boundary list gives a quarter of them.
         let boundary: Vec<usize> = all.iter().filter(|c| c.1).map(|c| c.0).collect();
         for q in 0..4 {
-            let (lo, hi) = (boundary[q * boundary.len() / 4], boundary[((q + 1) * boundary.len() / 4).min(boundary.len() - 1)]);
+            let (lo, hi) =
+                (boundary[q * boundary.len() / 4], boundary[((q + 1) * boundary.len() / 4).min(boundary.len() - 1)]);
             let n = kept.iter().filter(|&&i| i >= lo && i < hi).count();
             assert!((20..=30).contains(&n), "quarter {q}: {n}");
         }

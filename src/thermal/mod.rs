@@ -46,11 +46,20 @@ fn mean_exp(x0: f64, x1: f64, l: f64) -> f64 {
 }
 
 /// Panel temperatures (K) of a named field on a cold grid, row-major like the panels.
-pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, chord_m: f64, base_dir: Option<&Path>) -> Result<Vec<f64>> {
+pub fn field_temperatures(
+    name: FieldName,
+    t: &ThermalConfig,
+    grid: &PanelGrid,
+    chord_m: f64,
+    base_dir: Option<&Path>,
+) -> Result<Vec<f64>> {
     let t_ref = t.reference_temperature_k;
     let spike = |k: f64| -> Vec<f64> {
         let l = t.spike_decay_chord_fraction * chord_m;
-        grid.panels.iter().map(|p| t_ref + k * (t.spike_base_rise_k + t.spike_peak_rise_k * mean_exp(p.x0_m, p.x1_m, l))).collect()
+        grid.panels
+            .iter()
+            .map(|p| t_ref + k * (t.spike_base_rise_k + t.spike_peak_rise_k * mean_exp(p.x0_m, p.x1_m, l)))
+            .collect()
     };
     let uniform = |rise: f64| vec![t_ref + rise; grid.panels.len()];
     let values = match name {
@@ -59,7 +68,10 @@ pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, 
         FieldName::Hot2 => uniform(0.5 * t.hot_rise_k),
         FieldName::Spike1 => spike(1.0),
         FieldName::Spike2 => spike(0.5),
-        FieldName::Uniform => uniform(t.uniform_rise_k.ok_or_else(|| Error::invalid("thermal.uniform_rise_k", "required by field = \"uniform\""))?),
+        FieldName::Uniform => uniform(
+            t.uniform_rise_k
+                .ok_or_else(|| Error::invalid("thermal.uniform_rise_k", "required by field = \"uniform\""))?,
+        ),
         FieldName::Blend => {
             let b = t.blend.as_ref().ok_or_else(|| Error::invalid("thermal.blend", "required by field = \"blend\""))?;
             let from = field_temperatures(b.from, t, grid, chord_m, base_dir)?;
@@ -67,7 +79,10 @@ pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, 
             from.iter().zip(&to).map(|(a, c)| (1.0 - b.weight) * a + b.weight * c).collect()
         }
         FieldName::Table => {
-            let path = t.table_csv.as_ref().ok_or_else(|| Error::invalid("thermal.table_csv", "required by field = \"table\""))?;
+            let path = t
+                .table_csv
+                .as_ref()
+                .ok_or_else(|| Error::invalid("thermal.table_csv", "required by field = \"table\""))?;
             let path = match base_dir {
                 Some(d) if path.is_relative() => d.join(path),
                 _ => path.clone(),
@@ -79,7 +94,11 @@ pub fn field_temperatures(name: FieldName, t: &ThermalConfig, grid: &PanelGrid, 
         if !(v.is_finite() && v >= 0.0) {
             return Err(Error::invalid(
                 "thermal",
-                format!("panel ({}, {}) temperature {v} K is not a finite temperature at or above 0 K", k / grid.n_chord, k % grid.n_chord),
+                format!(
+                    "panel ({}, {}) temperature {v} K is not a finite temperature at or above 0 K",
+                    k / grid.n_chord,
+                    k % grid.n_chord
+                ),
             ));
         }
     }
@@ -96,27 +115,54 @@ fn read_table(path: &Path, n_span: usize, n_chord: usize) -> Result<Vec<f64>> {
     use std::io::Read;
     let key = "thermal.table_csv";
     let limit = table_byte_limit(n_span, n_chord);
-    let file = std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
+    let file =
+        std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
     let mut text = Vec::new();
-    file.take(limit + 1).read_to_end(&mut text).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
+    file.take(limit + 1)
+        .read_to_end(&mut text)
+        .map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
     if text.len() as u64 > limit {
         return Err(Error::invalid(
             key,
-            format!("{} is longer than {limit} bytes, more than a table of {n_span} x {n_chord} temperatures takes", path.display()),
+            format!(
+                "{} is longer than {limit} bytes, more than a table of {n_span} x {n_chord} temperatures takes",
+                path.display()
+            ),
         ));
     }
-    let mut rdr = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).comment(Some(b'#')).from_reader(text.as_slice());
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_slice());
     let mut values = Vec::with_capacity(n_span * n_chord);
     let mut rows = 0;
     for (i, rec) in rdr.records().enumerate() {
         let rec = rec.map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?;
         if rec.len() != n_chord {
-            return Err(Error::invalid(key, format!("{}: row {} has {} values, expected N_c = {n_chord}", path.display(), i + 1, rec.len())));
+            return Err(Error::invalid(
+                key,
+                format!("{}: row {} has {} values, expected N_c = {n_chord}", path.display(), i + 1, rec.len()),
+            ));
         }
         for (j, f) in rec.iter().enumerate() {
-            let v: f64 = f.parse().map_err(|_| Error::invalid(key, format!("{}: row {}, column {}: {f:?} is not a number", path.display(), i + 1, j + 1)))?;
+            let v: f64 = f.parse().map_err(|_| {
+                Error::invalid(
+                    key,
+                    format!("{}: row {}, column {}: {f:?} is not a number", path.display(), i + 1, j + 1),
+                )
+            })?;
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(key, format!("{}: row {}, column {}: {v} K is not a temperature at or above 0 K", path.display(), i + 1, j + 1)));
+                return Err(Error::invalid(
+                    key,
+                    format!(
+                        "{}: row {}, column {}: {v} K is not a temperature at or above 0 K",
+                        path.display(),
+                        i + 1,
+                        j + 1
+                    ),
+                ));
             }
             values.push(v);
         }
@@ -131,7 +177,13 @@ fn read_table(path: &Path, n_span: usize, n_chord: usize) -> Result<Vec<f64>> {
 /// Expands every panel by `1 + alpha (T - T_ref)`: positions accumulate along each row
 /// from the leading edge and along each column from the root; the hinge of a row is the
 /// leading edge of its first control panel.
-pub fn expand(grid: &PanelGrid, temperatures_k: &[f64], alpha_per_k: f64, t_ref_k: f64, density: DensityMode) -> PanelGrid {
+pub fn expand(
+    grid: &PanelGrid,
+    temperatures_k: &[f64],
+    alpha_per_k: f64,
+    t_ref_k: f64,
+    density: DensityMode,
+) -> PanelGrid {
     let (n_s, n_c) = (grid.n_span, grid.n_chord);
     let growth: Vec<f64> = temperatures_k.iter().map(|t| 1.0 + alpha_per_k * (t - t_ref_k)).collect();
     let mut panels: Vec<Panel> = grid.panels.clone();
@@ -191,13 +243,21 @@ pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<Heate
     let m = &config.material;
     let table = ModulusTable::new(&m.modulus_table_k_gpa);
     let temperatures_k = field_temperatures(field, t, &cold.grid, config.geometry.chord_m, config.base_dir.as_deref())?;
-    let expanded_grid = expand(&cold.grid, &temperatures_k, m.expansion_per_k, t.reference_temperature_k, m.density_mode);
-    let reference_modulus_gpa = table.modulus_gpa(t.reference_temperature_k).map_err(|e| e.rekey("thermal.reference_temperature_k"))?;
+    let expanded_grid =
+        expand(&cold.grid, &temperatures_k, m.expansion_per_k, t.reference_temperature_k, m.density_mode);
+    let reference_modulus_gpa =
+        table.modulus_gpa(t.reference_temperature_k).map_err(|e| e.rekey("thermal.reference_temperature_k"))?;
     if reference_modulus_gpa <= 0.0 {
-        return Err(Error::invalid("material.modulus_table_k_gpa", "the modulus at the reference temperature must be positive"));
+        return Err(Error::invalid(
+            "material.modulus_table_k_gpa",
+            "the modulus at the reference temperature must be positive",
+        ));
     }
     // Averaged as deviations from E_0, so an unheated wing gives a ratio of exactly 1.
-    let deviation = temperatures_k.iter().map(|&t| Ok(table.modulus_gpa(t)? - reference_modulus_gpa)).collect::<Result<Vec<f64>>>()?;
+    let deviation = temperatures_k
+        .iter()
+        .map(|&t| Ok(table.modulus_gpa(t)? - reference_modulus_gpa))
+        .collect::<Result<Vec<f64>>>()?;
     let wing_modulus_gpa = reference_modulus_gpa + expanded_grid.area_weighted_mean(&deviation, false);
     let control_modulus_gpa = reference_modulus_gpa + expanded_grid.area_weighted_mean(&deviation, true);
     let mut stiffness = cold.stiffness;
@@ -239,7 +299,11 @@ mod tests {
 
     fn flutter_speed(c: &WingConfig) -> f64 {
         let m = Model::from_config(c).unwrap();
-        scan(&m, ScanRange { from_m_s: 1500.0, to_m_s: 2400.0, step_m_s: 5.0 }).unwrap().first_flutter().unwrap().speed_m_s
+        scan(&m, ScanRange { from_m_s: 1500.0, to_m_s: 2400.0, step_m_s: 5.0 })
+            .unwrap()
+            .first_flutter()
+            .unwrap()
+            .speed_m_s
     }
 
     #[test]
@@ -283,7 +347,8 @@ mod tests {
         // Closed form of the expanded uniform plate, x_f fixed.
         let f = 1.0 + 23e-6 * rise;
         let g = &c.geometry;
-        let (s, ch, x_f, x_h, m) = (g.semi_span_m * f, g.chord_m * f, g.flexural_axis_m, g.hinge_m * f, 2700.0 * 0.0314565 * f);
+        let (s, ch, x_f, x_h, m) =
+            (g.semi_span_m * f, g.chord_m * f, g.flexural_axis_m, g.hinge_m * f, 2700.0 * 0.0314565 * f);
         let e = ch - x_h;
         let expected = Matrix3::new(
             m * ch * s.powi(3) / 3.0,
@@ -329,8 +394,10 @@ mod tests {
 
     #[test]
     fn calibration_spike1_lands_on_the_papers_hot_speed_and_is_the_worst_field() {
-        let speeds: Vec<(FieldName, f64)> =
-            [FieldName::Spike1, FieldName::Hot1, FieldName::Hot2, FieldName::Spike2].into_iter().map(|f| (f, flutter_speed(&with_field(f)))).collect();
+        let speeds: Vec<(FieldName, f64)> = [FieldName::Spike1, FieldName::Hot1, FieldName::Hot2, FieldName::Spike2]
+            .into_iter()
+            .map(|f| (f, flutter_speed(&with_field(f))))
+            .collect();
         assert!((speeds[0].1 - 1901.6).abs() <= 0.5, "spike1 {}", speeds[0].1);
         for &(f, u) in &speeds[1..] {
             assert!(u > speeds[0].1, "{} ({u}) must be above spike1", f.as_str());
@@ -377,8 +444,16 @@ mod tests {
         };
         std::fs::write(dir.path().join("short.csv"), "300,300\n300,300\n").unwrap();
         let row = vec!["300"; 40].join(",");
-        std::fs::write(dir.path().join("nan.csv"), format!("{}\n", vec![row.replace("300,300,", "300,nan,"); 20].join("\n"))).unwrap();
-        std::fs::write(dir.path().join("neg.csv"), format!("{}\n", vec![row.replace("300,300,", "300,-5,"); 20].join("\n"))).unwrap();
+        std::fs::write(
+            dir.path().join("nan.csv"),
+            format!("{}\n", vec![row.replace("300,300,", "300,nan,"); 20].join("\n")),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.path().join("neg.csv"),
+            format!("{}\n", vec![row.replace("300,300,", "300,-5,"); 20].join("\n")),
+        )
+        .unwrap();
         std::fs::write(dir.path().join("good.csv"), format!("{}\n", vec![row.clone(); 20].join("\n"))).unwrap();
         let cases: &[(&str, &[&str])] = &[
             ("[thermal]\nfield = \"spike3\"\n", &["unknown variant `spike3`"]),
@@ -389,13 +464,25 @@ mod tests {
             ("[thermal]\nfield = \"table\"\ntable_csv = \"nan.csv\"\n", &["thermal.table_csv", "row 1, column 2"]),
             ("[thermal]\nfield = \"table\"\ntable_csv = \"neg.csv\"\n", &["thermal.table_csv", "-5 K"]),
             ("[thermal]\nfield = \"table\"\ntable_csv = \"missing.csv\"\n", &["thermal.table_csv", "cannot read"]),
-            ("[thermal]\nfield = \"blend\"\nblend = { from = \"hot1\", to = \"spike1\", weight = 1.5 }\n", &["thermal.blend.weight"]),
-            ("[thermal]\nfield = \"blend\"\nblend = { from = \"hot1\", to = \"warm\", weight = 0.5 }\n", &["unknown variant `warm`"]),
+            (
+                "[thermal]\nfield = \"blend\"\nblend = { from = \"hot1\", to = \"spike1\", weight = 1.5 }\n",
+                &["thermal.blend.weight"],
+            ),
+            (
+                "[thermal]\nfield = \"blend\"\nblend = { from = \"hot1\", to = \"warm\", weight = 0.5 }\n",
+                &["unknown variant `warm`"],
+            ),
             ("[thermal]\nfield = \"uniform\"\nuniform_rise_k = 700.0\n", &["outside the modulus table"]),
             ("[thermal]\nfield = \"hot1\"\nhot_rise_k = -10.0\n", &["thermal.hot_rise_k"]),
-            ("[material]\nmodulus_table_k_gpa = [[300.0, 70.0], [290.0, 60.0]]\n", &["material.modulus_table_k_gpa", "ascend"]),
+            (
+                "[material]\nmodulus_table_k_gpa = [[300.0, 70.0], [290.0, 60.0]]\n",
+                &["material.modulus_table_k_gpa", "ascend"],
+            ),
             ("[material]\nmodulus_table_k_gpa = [[-3.0, 70.0], [290.0, 60.0]]\n", &["below absolute zero"]),
-            ("[thermal]\nreference_temperature_k = 250.0\nfield = \"hot1\"\n", &["thermal.reference_temperature_k", "outside the modulus table"]),
+            (
+                "[thermal]\nreference_temperature_k = 250.0\nfield = \"hot1\"\n",
+                &["thermal.reference_temperature_k", "outside the modulus table"],
+            ),
         ];
         for (toml, needles) in cases {
             let e = run(toml);

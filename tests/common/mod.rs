@@ -33,7 +33,13 @@ pub fn stdout(o: &Output) -> String {
 /// A failure: exit code 1 (bad input) or 2 (bad usage) and exactly one line on stderr that
 /// contains every needle.
 pub fn assert_one_line_error(o: &Output, needles: &[&str]) {
-    assert!(matches!(o.status.code(), Some(1) | Some(2)), "status {:?} stdout {} stderr {}", o.status, stdout(o), stderr(o));
+    assert!(
+        matches!(o.status.code(), Some(1) | Some(2)),
+        "status {:?} stdout {} stderr {}",
+        o.status,
+        stdout(o),
+        stderr(o)
+    );
     let e = stderr(o);
     let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "one line expected: {e}");
@@ -71,7 +77,13 @@ pub fn run_bounded(mut c: Command) -> Output {
 
 /// A tiny sweep: `speeds` x `betas` instances over `duration_s` (a third of it transient),
 /// with `sweep_extra` lines added to `[sweep]` and `sections` after it.
-pub fn sweep_toml(speeds: (f64, f64, usize), betas_deg: (f64, f64, usize), duration_s: f64, sweep_extra: &str, sections: &str) -> String {
+pub fn sweep_toml(
+    speeds: (f64, f64, usize),
+    betas_deg: (f64, f64, usize),
+    duration_s: f64,
+    sweep_extra: &str,
+    sections: &str,
+) -> String {
     format!(
         "[sweep]\nspeed_from_m_s = {:?}\nspeed_to_m_s = {:?}\nspeed_count = {}\nbeta0_from_deg = {:?}\nbeta0_to_deg = {:?}\nbeta0_count = {}\n\
          transient_s = {:?}\nduration_s = {duration_s:?}\n{sweep_extra}\n{sections}\n",
@@ -87,7 +99,8 @@ pub fn sweep_toml(speeds: (f64, f64, usize), betas_deg: (f64, f64, usize), durat
 
 /// The sorted names in a folder.
 pub fn listing(d: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut v: Vec<String> =
+        std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     v.sort();
     v
 }
@@ -95,7 +108,8 @@ pub fn listing(d: &Path) -> Vec<String> {
 /// Where a program is on PATH. Under CI a missing tool fails the test; elsewhere the test
 /// says it is skipped (libtest has no runtime skip, so this is printed, never silent).
 pub fn required_tool(name: &str) -> Option<PathBuf> {
-    let found = std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join(name)).find(|p| p.is_file()));
+    let found =
+        std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join(name)).find(|p| p.is_file()));
     if found.is_none() {
         assert!(std::env::var("CI").is_err(), "{name} is required under CI (scripts/test.sh installs it)");
         eprintln!("SKIPPED: {name} is not installed");
