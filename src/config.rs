@@ -11,6 +11,9 @@ use crate::error::{Error, Result};
 
 mod exact;
 
+/// Default RK4 step (the `accuracy` command measures what it costs and buys).
+pub const DEFAULT_DT_S: f64 = 1e-4;
+
 /// The embedded default configuration (the calibrated parameter set).
 pub const DEFAULT_TOML: &str = include_str!("../configs/default.toml");
 /// The embedded default sweep (hot free-play wing over airspeed x initial deflection).
@@ -233,7 +236,7 @@ impl Default for SweepConfig {
             beta0_count: 11,
             initial_state: [0.0; 6],
             parameter: None,
-            dt_s: crate::sweep::DEFAULT_DT_S,
+            dt_s: crate::config::DEFAULT_DT_S,
             transient_s: 3.0,
             duration_s: 4.0,
             poincare_capacity: 16,

@@ -25,6 +25,5 @@ pub mod plot;
 pub mod reference;
 pub mod reproduce;
 pub mod sweep;
-pub mod thermal;
 
 pub use error::{Error, Result};

@@ -2,6 +2,8 @@
 //! axis labels with units and a legend, rendered by plotters into memory (so the output
 //! set can write it atomically) and encoded with the png crate.
 
+pub mod flutter;
+
 use std::borrow::Cow;
 
 use plotters::coord::Shift;

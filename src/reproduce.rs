@@ -310,7 +310,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     trends.hot_flutter_below_cold = matches!((uc, uh), (Some(c), Some(h)) if h < c);
     figures.push((
         "fig06_frequency_damping.png".to_string(),
-        crate::app::flutter::frequency_damping_figure(
+        crate::plot::flutter::frequency_damping_figure(
             &[("cold", &cold_scan), ("spike1", &hot_scan)],
             "Fig 6: frequency and damping, cold (solid) and spike1 (dashed)",
         ),

@@ -1347,7 +1347,7 @@ mod tests {
             },
         ];
         let mut errors = Vec::new();
-        for dt in [crate::sweep::DEFAULT_DT_S * 2.0, crate::sweep::DEFAULT_DT_S] {
+        for dt in [crate::config::DEFAULT_DT_S * 2.0, crate::config::DEFAULT_DT_S] {
             let r = ReducerOptions::from_durations(dt, 3.0, 1.0, 16);
             let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
             let reference: Vec<_> = (0..2)

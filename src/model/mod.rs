@@ -6,6 +6,7 @@
 pub mod flow;
 pub mod panels;
 pub mod rhs;
+pub mod thermal;
 
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 
@@ -84,7 +85,7 @@ impl Model {
     /// The model heated by `field` (the cold model's springs scaled, its inertia
     /// recomputed from the expanded panels).
     pub fn heated(config: &WingConfig, cold: &Model, field: crate::config::FieldName) -> Result<Self> {
-        let h = crate::thermal::heat(config, cold, field)?;
+        let h = crate::model::thermal::heat(config, cold, field)?;
         let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness)?;
         model.thermal_field = field;
         Ok(model)

@@ -17,8 +17,7 @@ use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
 use crate::reference::rk4;
 
-/// Default RK4 step (the `accuracy` command measures what it costs and buys).
-pub const DEFAULT_DT_S: f64 = 1e-4;
+pub use crate::config::DEFAULT_DT_S;
 
 /// Where one instance sits in the grid.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
