@@ -16,6 +16,7 @@ pub mod bench;
 pub mod budget;
 pub mod config;
 pub mod console;
+pub mod engine;
 pub mod error;
 pub mod gpu;
 pub mod linear;

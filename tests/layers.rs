@@ -18,6 +18,7 @@ const LAYERS: &[&str] = &[
     "linear",
     "analysis",
     "reference",
+    "engine",
     "gpu",
     "plot",
     "sweep",

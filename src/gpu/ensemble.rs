@@ -29,120 +29,13 @@ use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
 use crate::analysis::{ClassifyThresholds, PoincarePoints, RawSummary, ReducerOptions, RingBlock, TrajectorySummary};
+pub use crate::engine::{
+    BatchPlan, DensitySpec, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, KernelVariant,
+    TraceSample,
+};
 use crate::error::{Error, Result};
-use crate::model::rhs::RhsCoefficients;
-
-/// One instance to march.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EnsembleInstance {
-    pub coefficient_index: u32,
-    pub x0: [f64; 6],
-    /// Row of the bifurcation density this instance counts into.
-    pub density_row: u32,
-    /// Slot of its decimated trace, if it is traced.
-    pub trace_slot: Option<u32>,
-}
-
-/// The bifurcation-density histogram: `rows` (one per airspeed) x `beta_bins` bins of
-/// Poincare beta over `[beta_lo_rad, beta_hi_rad)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DensitySpec {
-    pub rows: u32,
-    pub beta_bins: u32,
-    pub beta_lo_rad: f64,
-    pub beta_hi_rad: f64,
-}
-
-/// What to run.
-#[derive(Debug, Clone)]
-pub struct EnsembleSpec<'a> {
-    pub coefficients: &'a [RhsCoefficients<f64>],
-    pub instances: &'a [EnsembleInstance],
-    pub reducer: ReducerOptions,
-    pub density: Option<DensitySpec>,
-    /// Steps each dispatch advances (bounded so no dispatch runs long).
-    pub steps_per_dispatch: u32,
-    /// Caps the instances per batch (the adapter's limits cap it anyway).
-    pub max_batch_instances: Option<usize>,
-    /// Traced instances keep every `trace_every`-th step.
-    pub trace_every: u32,
-    /// Also return the raw accumulators (to compare them with the CPU mirror's).
-    pub keep_raw: bool,
-    /// Time the compute passes with GPU timestamp queries, where the adapter has them
-    /// (`bench`'s kernel runs). They are an instrument, not part of the work, and not free:
-    /// on lavapipe the end-of-pass timestamp and its resolve held a 1000 x 2000 batch's
-    /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is the host's,
-    /// from the first submission to the mapped results.
-    pub kernel_timestamps: bool,
-}
-
-/// One sample of a trace: time and state.
-pub type TraceSample = (f64, [f32; 6]);
-
-/// Timing of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
-pub struct EnsembleTiming {
-    /// Wall time of the whole run, uploads and readbacks included.
-    pub wall_s: f64,
-    /// GPU time of the compute passes (timestamp queries, when the spec asks and the adapter
-    /// has them), or else the wall time from each batch's first submission until its results
-    /// are mapped (which includes the read-back copies riding in its last submission).
-    pub kernel_s: f64,
-    pub kernel_time_from_timestamps: bool,
-    pub batches: u32,
-    pub dispatches: u32,
-    pub instance_steps: f64,
-    /// Where a GPU run's wall time went on the host, summed over the batches (they add up
-    /// to `wall_s`; zero for the CPU mirror): before each batch's first submission
-    /// (buffers, the upload, bind groups)...
-    pub host_setup_s: f64,
-    /// ...from the first submission until the results are mapped (encoding, submitting,
-    /// the kernel and the wait for it)...
-    pub host_queue_s: f64,
-    /// ...decoding and classifying the mapped results...
-    pub host_decode_s: f64,
-    /// ...and the rest: the timestamps' read-back, progress reports, putting several
-    /// variants' results back in order, density and traces, the error scope.
-    pub host_finish_s: f64,
-}
-
-/// The reductions read back.
-#[derive(Debug, Clone)]
-pub struct EnsembleOutput {
-    /// Each instance's classified summary, in the instances' order.
-    pub summaries: Vec<TrajectorySummary>,
-    /// The raw accumulators behind them, only when the spec asks (`keep_raw`).
-    pub raw: Vec<RawSummary>,
-    /// The class code the shader computed for each instance.
-    pub gpu_class: Vec<u32>,
-    /// The final states (for checks against the CPU mirror).
-    pub final_states: Vec<[f32; 6]>,
-    pub density: Option<Vec<u32>>,
-    /// Decimated trajectories, by trace slot (the initial state first).
-    pub traces: Vec<Vec<TraceSample>>,
-    pub timing: EnsembleTiming,
-}
-
-/// What a pipeline is specialised for: the values of the override constants of
-/// `shaders/ensemble.wgsl`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct KernelVariant {
-    /// `HINGE_KIND`: one of `model::rhs::hinge_code`.
-    pub hinge_kind: u32,
-    /// `AERO_ORDER`: 1 or 3.
-    pub aero_order: u32,
-    /// `TRACES`: the batch holds traced instances.
-    pub traces: bool,
-    /// `DENSITY`: the run accumulates the bifurcation density.
-    pub density: bool,
-}
 
 impl KernelVariant {
-    /// The variant an instance of coefficient block `c` needs.
-    pub fn for_block(c: &RhsCoefficients<f64>, traced: bool, density: bool) -> Self {
-        KernelVariant { hinge_kind: c.hinge.kind, aero_order: c.aero_order, traces: traced, density }
-    }
-
     fn constants(&self, workgroup_size: u32) -> [(&'static str, f64); 5] {
         [
             ("WORKGROUP_SIZE", f64::from(workgroup_size)),
@@ -178,6 +71,25 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
             min_binding_size: None,
         },
         count: None,
+    }
+}
+
+/// The GPU engine of a context: an `EnsembleEngine` run through the `Engine` trait.
+pub struct GpuEngine<'c> {
+    pub ctx: &'c GpuContext,
+    pub ensemble: EnsembleEngine,
+}
+
+impl<'c> GpuEngine<'c> {
+    /// Compiles the kernel for `ctx` (see `EnsembleEngine::new`).
+    pub fn new(ctx: &'c GpuContext) -> Result<Self> {
+        Ok(GpuEngine { ctx, ensemble: EnsembleEngine::new(ctx)? })
+    }
+}
+
+impl Engine for GpuEngine<'_> {
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+        self.ensemble.run(self.ctx, spec, progress)
     }
 }
 
@@ -351,15 +263,6 @@ impl EnsembleEngine {
         let device = &ctx.device;
         let r = &spec.reducer;
         let total_steps = r.total_steps();
-        if total_steps > u64::from(u32::MAX - 1) {
-            return Err(Error::invalid("sweep.duration_s", "more than 4e9 steps per instance"));
-        }
-        if spec.steps_per_dispatch == 0 {
-            return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
-        }
-        if spec.coefficients.is_empty() || spec.instances.is_empty() {
-            return Err(Error::invalid("sweep", "nothing to run: no instances"));
-        }
         let k = r.poincare_capacity;
         let binding = device.limits().max_storage_buffer_binding_size.min(device.limits().max_buffer_size);
         if let Some(d) = spec.density {
@@ -374,49 +277,10 @@ impl EnsembleEngine {
                 ));
             }
         }
-        let mut batch = self.max_batch(ctx, k);
-        if let Some(m) = spec.max_batch_instances {
-            batch = batch.min(m.max(1));
-        }
-        // One pass over the instances (a million of them take milliseconds a pass): each
-        // checked, its trace slot noted, and grouped by variant, in their original order
-        // within a group; results go back to their original positions.
-        let block_variants: Vec<[KernelVariant; 2]> = spec
-            .coefficients
-            .iter()
-            .map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some())))
-            .collect();
-        let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
-        let mut traced: Vec<(u32, [f64; 6])> = Vec::new();
-        for (i, inst) in spec.instances.iter().enumerate() {
-            let Some(variants) = block_variants.get(inst.coefficient_index as usize) else {
-                return Err(Error::invalid(
-                    "sweep",
-                    format!(
-                        "instance refers to coefficient block {} of {}",
-                        inst.coefficient_index,
-                        spec.coefficients.len()
-                    ),
-                ));
-            };
-            if let Some(slot) = inst.trace_slot {
-                traced.push((slot, inst.x0));
-            }
-            let v = variants[usize::from(inst.trace_slot.is_some())];
-            if let Some(g) = groups.last_mut().filter(|g| g.0 == v) {
-                g.1.push(i);
-                continue;
-            }
-            match groups.iter_mut().find(|g| g.0 == v) {
-                Some(g) => g.1.push(i),
-                None => {
-                    // Reserved, not touched: most runs have one group that takes them all.
-                    let mut idx = Vec::with_capacity(spec.instances.len());
-                    idx.push(i);
-                    groups.push((v, idx));
-                }
-            }
-        }
+        // Each instance checked, its trace slot noted, and grouped by variant (results go
+        // back to their original positions).
+        let plan = BatchPlan::new(spec, self.max_batch(ctx, k))?;
+        let traced = &plan.traced;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let coefficients: Vec<GpuCoefficients> = spec.coefficients.iter().map(GpuCoefficients::from_block).collect();
         let coef_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -434,7 +298,7 @@ impl EnsembleEngine {
         let density = spec.density.map(|d| (d.beta_lo_rad, d.beta_hi_rad, d.beta_bins));
         let trace_every = spec.trace_every.max(1);
         let trace_len = (total_steps / u64::from(trace_every) + 1) as u32;
-        let n_traces = traced.iter().map(|t| t.0 + 1).max().unwrap_or(0);
+        let n_traces = plan.trace_slots();
         let trace_bytes = 2 * u64::from(n_traces) * u64::from(trace_len) * 16;
         if trace_bytes > binding {
             return Err(Error::invalid(
@@ -443,7 +307,7 @@ impl EnsembleEngine {
             ));
         }
         let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
-        for (slot, x0) in &traced {
+        for (slot, x0) in traced {
             let at = 2 * (*slot * trace_len) as usize;
             trace_init[at] = [x0[0] as f32, x0[1] as f32, x0[2] as f32, 0.0];
             trace_init[at + 1] = [x0[3] as f32, x0[4] as f32, x0[5] as f32, 0.0];
@@ -469,7 +333,7 @@ impl EnsembleEngine {
         };
         let total_work = spec.instances.len() as f64 * total_steps as f64;
         let mut done_work = 0.0;
-        let in_order = groups.len() == 1;
+        let in_order = plan.in_order();
         let mut results: Vec<Placed> = Vec::with_capacity(if in_order { 0 } else { spec.instances.len() });
         let th = &r.thresholds;
         if in_order {
@@ -477,9 +341,7 @@ impl EnsembleEngine {
             out.gpu_class.reserve(spec.instances.len());
             out.final_states.reserve(spec.instances.len());
         }
-        let batches: Vec<(KernelVariant, &[usize])> =
-            groups.iter().flat_map(|(v, idx)| idx.chunks(batch).map(move |c| (*v, c))).collect();
-        for (variant, chunk) in batches {
+        for (variant, chunk) in plan.batches() {
             let pipeline = self.pipeline(ctx, variant)?;
             let n = chunk.len() as u32;
             let direct = self.direct_mapping;
@@ -902,6 +764,7 @@ mod tests {
     use crate::analysis::{Class, ReducerOptions};
     use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
     use crate::gpu::context::test_context;
+    use crate::model::rhs::RhsCoefficients;
     use crate::model::Model;
     use crate::reference::{self, rk4, DopriOptions};
 
@@ -982,37 +845,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
-        let Some((ctx, eng)) = engine() else { return };
-        let c = blocks();
-        // Not a multiple of the workgroup size.
-        let inst = instances(100, c.len());
-        // A ring of 4 for ~10 points per instance: it wraps, across dispatches too.
-        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 4);
-        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
-        let mut density = vec![0u32; c.len() * 64];
-        let mut with_crossings = 0;
-        for (i, inst) in inst.iter().enumerate() {
-            let block = c[inst.coefficient_index as usize].cast::<f32>();
-            let row = &mut density[inst.density_row as usize * 64..][..64];
-            let (x, raw) = rk4::simulate_instance_raw(
-                &block,
-                inst.x0.map(|v| v as f32),
-                &r,
-                Some((-0.05f32, (64.0 / 0.1) as f32, row)),
-            );
-            let g = out.final_states[i];
+    /// Two engines agree on one spec to the GPU-vs-mirror tolerances: final states,
+    /// extrema, windows, RMS and level crossings to 1e-5 relative, the same Poincare rings
+    /// and classes (and the GPU's own class code, where it has one), the density in all
+    /// but 1 % of its counts. Returns the second engine's output.
+    fn assert_engines_agree(a: &dyn Engine, b: &dyn Engine, spec: &EnsembleSpec<'_>) -> EnsembleOutput {
+        let oa = a.run(spec, &mut |_, _| {}).unwrap();
+        let ob = b.run(spec, &mut |_, _| {}).unwrap();
+        assert_eq!((oa.raw.len(), ob.raw.len()), (spec.instances.len(), spec.instances.len()), "keep_raw runs");
+        for i in 0..spec.instances.len() {
+            let (x, g) = (ob.final_states[i], oa.final_states[i]);
             let (norm, diff) = (distance(&x, &[0.0; 6]), distance(&x, &g));
             assert!(diff <= 1e-5 * norm, "instance {i}: relative state error {:e}", diff / norm);
-            let (gr, mr) = (&out.raw[i], &raw);
+            let (gr, mr) = (&oa.raw[i], &ob.raw[i]);
             assert!(
                 (gr.q_max_rad[2] - mr.q_max_rad[2]).abs() <= 1e-5 * mr.q_max_rad[2].abs().max(1e-12),
                 "instance {i} beta max"
             );
             assert_same_ring(i, gr, mr);
             let close = |a: f64, b: f64, what: &str| {
-                assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: GPU {a:e}, mirror {b:e}")
+                assert!((a - b).abs() <= 1e-5 * b.abs().max(1e-9), "instance {i} {what}: {a:e} vs {b:e}")
             };
             for (what, a, b) in [("early window", gr.early, mr.early), ("late window", gr.late, mr.late)] {
                 close(a.0, b.0, what);
@@ -1023,19 +875,36 @@ mod tests {
             }
             assert_eq!(gr.crossings.0, mr.crossings.0, "instance {i} level crossings");
             if mr.crossings.0 > 0 {
-                with_crossings += 1;
                 close(gr.crossings.1, mr.crossings.1, "first crossing");
                 close(gr.crossings.2, mr.crossings.2, "last crossing");
             }
-            let class = raw.clone().classify(&r.thresholds).class;
-            assert_eq!(out.gpu_class[i], class.code(), "instance {i}: GPU class vs mirror class");
+            assert_eq!(oa.summaries[i].class, ob.summaries[i].class, "instance {i} class");
+            if let Some(code) = oa.gpu_class.get(i) {
+                assert_eq!(*code, ob.summaries[i].class.code(), "instance {i}: the shader's class code");
+            }
         }
+        if let (Some(da), Some(db)) = (&oa.density, &ob.density) {
+            let diff: i64 = da.iter().zip(db).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
+            let total: u64 = db.iter().map(|&v| u64::from(v)).sum();
+            assert!(total > 0 && diff as f64 <= 0.01 * total as f64, "density differs in {diff} of {total} counts");
+        }
+        assert_eq!(oa.density.is_some(), ob.density.is_some());
+        ob
+    }
+
+    #[test]
+    fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
+        let Some((ctx, eng)) = engine() else { return };
+        let gpu = GpuEngine { ctx, ensemble: eng };
+        let c = blocks();
+        // Not a multiple of the workgroup size.
+        let inst = instances(100, c.len());
+        // A ring of 4 for ~10 points per instance: it wraps, across dispatches too.
+        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 4);
+        let mirror = assert_engines_agree(&gpu, &crate::engine::CpuMirrorEngine, &spec(&c, &inst, r));
+        let with_crossings = mirror.raw.iter().filter(|m| m.crossings.0 > 0).count();
         assert!(with_crossings >= inst.len() / 2, "only {with_crossings} instances cross their mid level");
-        assert!(out.raw.iter().filter(|s| s.poincare_count > 4).count() >= inst.len() / 2, "the rings should wrap");
-        let gpu_density = out.density.unwrap();
-        let diff: i64 = gpu_density.iter().zip(&density).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
-        let total: u64 = density.iter().map(|&v| u64::from(v)).sum();
-        assert!(total > 0 && diff as f64 <= 0.01 * total as f64, "density differs in {diff} of {total} counts");
+        assert!(mirror.raw.iter().filter(|s| s.poincare_count > 4).count() >= inst.len() / 2, "the rings should wrap");
     }
 
     #[test]

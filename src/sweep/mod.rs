@@ -5,17 +5,18 @@
 pub mod figures;
 pub mod verify;
 
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
+use crate::analysis::{ReducerOptions, TrajectorySummary};
 use crate::config::{Backend, FieldName, SweepParameter, WingConfig};
+use crate::engine::{
+    CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
+};
 use crate::error::{Error, Result};
-use crate::gpu::ensemble::{DensitySpec, EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample};
+use crate::gpu::ensemble::GpuEngine;
 use crate::gpu::{AdapterSummary, GpuContext};
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
-use crate::reference::rk4;
 
 pub use crate::config::DEFAULT_DT_S;
 
@@ -357,114 +358,36 @@ impl SweepPlan {
     }
 }
 
-/// Runs the plan on the GPU (`ctx` given) or on the CPU mirror.
+/// Runs the plan on the GPU engine (`ctx` given) or on the CPU mirror engine.
 pub fn execute(
     plan: SweepPlan,
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
     mut progress: impl FnMut(f64, f64) + Send,
 ) -> Result<SweepRun> {
-    let th = plan.reducer.thresholds;
-    match ctx {
+    let (engine, backend): (Box<dyn Engine + '_>, BackendUsed) = match ctx {
         Some(ctx) => {
-            let engine = EnsembleEngine::new(ctx)?;
-            let out = engine.run(ctx, &plan.ensemble_spec(), progress)?;
-            Ok(SweepRun {
-                summaries: out.summaries,
-                density: out.density,
-                traces: out.traces,
-                timing: out.timing,
-                backend: BackendUsed::Gpu {
-                    adapter: ctx.summary.clone(),
-                    workgroup_size: engine.workgroup_size(),
-                    workgroup_source: engine.workgroup_source().clone(),
-                },
-                plan,
-            })
+            let gpu = GpuEngine::new(ctx)?;
+            let backend = BackendUsed::Gpu {
+                adapter: ctx.summary.clone(),
+                workgroup_size: gpu.ensemble.workgroup_size(),
+                workgroup_source: gpu.ensemble.workgroup_source().clone(),
+            };
+            (Box::new(gpu), backend)
         }
         None => {
-            let start = std::time::Instant::now();
-            let r = plan.reducer;
-            let bins = plan.density.map(|d| d.beta_bins as usize).unwrap_or(0);
-            let lo = plan.density.map(|d| d.beta_lo_rad as f32).unwrap_or(0.0);
-            let scale =
-                plan.density.map(|d| (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32).unwrap_or(0.0);
-            let blocks: Vec<RhsCoefficients<f32>> = plan.coefficients.iter().map(|c| c.cast::<f32>()).collect();
-            let done = std::sync::atomic::AtomicUsize::new(0);
-            let total = plan.instances.len();
-            let progress = std::sync::Mutex::new(&mut progress);
-            let per_instance = r.total_steps() as f64;
-            let results: Vec<(RawSummary, Vec<u32>, Option<Vec<TraceSample>>)> = plan
-                .instances
-                .par_iter()
-                .map(|inst| {
-                    let mut counts = vec![0u32; bins];
-                    let block = &blocks[inst.coefficient_index as usize];
-                    let x0 = inst.x0.map(|v| v as f32);
-                    let (raw, trace) = if inst.trace_slot.is_some() {
-                        let every = u64::from(plan.config.sweep.trace_every);
-                        let mut trace = vec![(0.0, x0)];
-                        let mut red = crate::analysis::Reducer::<f32>::new(&r, &x0);
-                        if bins > 0 {
-                            red = red.with_density((lo, scale, &mut counts));
-                        }
-                        rk4::march(block, x0, r.dt_s as f32, r.total_steps(), |n, x| {
-                            let go = red.push(n, x);
-                            if go && n % every == 0 {
-                                trace.push((n as f64 * r.dt_s, *x));
-                            }
-                            go
-                        });
-                        (red.finish_raw(), Some(trace))
-                    } else {
-                        let density = (bins > 0).then_some((lo, scale, counts.as_mut_slice()));
-                        (rk4::simulate_instance_raw(block, x0, &r, density).1, None)
-                    };
-                    let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                    if k.is_multiple_of(64) || k == total {
-                        if let Ok(mut p) = progress.lock() {
-                            (*p)(k as f64 * per_instance, total as f64 * per_instance);
-                        }
-                    }
-                    (raw, counts, trace)
-                })
-                .collect();
-            let mut density = plan.density.map(|d| vec![0u32; (d.rows * d.beta_bins) as usize]);
-            let mut traces: Vec<(u32, Vec<TraceSample>)> = Vec::new();
-            let mut summaries = Vec::with_capacity(results.len());
-            for (inst, (raw, counts, trace)) in plan.instances.iter().zip(results) {
-                if let Some(d) = density.as_mut() {
-                    let row = &mut d[inst.density_row as usize * bins..][..bins];
-                    for (a, b) in row.iter_mut().zip(&counts) {
-                        *a += b;
-                    }
-                }
-                if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
-                    traces.push((slot, t));
-                }
-                summaries.push(raw.classify(&th));
-            }
-            traces.sort_by_key(|t| t.0);
-            let wall = start.elapsed().as_secs_f64();
-            let timing = EnsembleTiming {
-                wall_s: wall,
-                kernel_s: wall,
-                kernel_time_from_timestamps: false,
-                batches: 1,
-                dispatches: 0,
-                instance_steps: total as f64 * per_instance,
-                ..Default::default()
-            };
-            Ok(SweepRun {
-                summaries,
-                density,
-                traces: traces.into_iter().map(|t| t.1).collect(),
-                timing,
-                backend: BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason },
-                plan,
-            })
+            (Box::new(CpuMirrorEngine), BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason })
         }
-    }
+    };
+    let out = engine.run(&plan.ensemble_spec(), &mut progress)?;
+    Ok(SweepRun {
+        summaries: out.summaries,
+        density: out.density,
+        traces: out.traces,
+        timing: out.timing,
+        backend,
+        plan,
+    })
 }
 
 /// Opens the GPU the backend asks for: `Ok(None)` means run on the CPU (with the reason

@@ -1,0 +1,150 @@
+//! The CPU f32 mirror as an engine: every instance marched by `reference::rk4` in f32, in
+//! the shader's operation order, on all cores (rayon), with the same reduction, density
+//! and traces as the GPU engine. It serves `--backend cpu`, the fallback without an
+//! adapter, and the checks of the shader against it.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
+use crate::analysis::{RawSummary, Reducer, ReducerOptions};
+use crate::error::Result;
+use crate::model::rhs::RhsCoefficients;
+use crate::reference::rk4;
+
+/// The f32 RK4 mirror of the kernel on the CPU's cores.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CpuMirrorEngine;
+
+/// The density row geometry in f32, as the shader computes it: (beta lo, bins per rad, bins).
+#[derive(Debug, Clone, Copy)]
+struct DensityRow {
+    lo: f32,
+    scale: f32,
+    bins: usize,
+}
+
+/// One instance's results: raw accumulators, density counts, trace and final state.
+type Marched = (RawSummary, Vec<u32>, Option<Vec<TraceSample>>, [f32; 6]);
+
+fn march_one(
+    inst: &EnsembleInstance,
+    block: &RhsCoefficients<f32>,
+    r: &ReducerOptions,
+    row: Option<DensityRow>,
+    trace_every: u64,
+) -> Marched {
+    let bins = row.map_or(0, |d| d.bins);
+    let mut counts = vec![0u32; bins];
+    let x0 = inst.x0.map(|v| v as f32);
+    let density = row.map(|d| (d.lo, d.scale));
+    if inst.trace_slot.is_none() {
+        let density = density.map(|(lo, scale)| (lo, scale, counts.as_mut_slice()));
+        let (last, raw) = rk4::simulate_instance_raw(block, x0, r, density);
+        return (raw, counts, None, last);
+    }
+    let mut trace = vec![(0.0, x0)];
+    let mut reducer = Reducer::<f32>::new(r, &x0);
+    if let Some((lo, scale)) = density {
+        reducer = reducer.with_density((lo, scale, &mut counts));
+    }
+    let mut last = x0;
+    rk4::march(block, x0, r.dt_s as f32, r.total_steps(), |n, x| {
+        last = *x;
+        let go = reducer.push(n, x);
+        if go && n % trace_every == 0 {
+            trace.push((n as f64 * r.dt_s, *x));
+        }
+        go
+    });
+    let raw = reducer.finish_raw();
+    (raw, counts, Some(trace), last)
+}
+
+impl Engine for CpuMirrorEngine {
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+        let start = Instant::now();
+        // The same checks as every engine's; the mirror needs no batches.
+        let plan = BatchPlan::new(spec, spec.instances.len())?;
+        let r = spec.reducer;
+        let row = spec.density.map(|d| DensityRow {
+            lo: d.beta_lo_rad as f32,
+            scale: (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32,
+            bins: d.beta_bins as usize,
+        });
+        let blocks: Vec<RhsCoefficients<f32>> = spec.coefficients.iter().map(|c| c.cast::<f32>()).collect();
+        let per_instance = r.total_steps() as f64;
+        let total = spec.instances.len();
+        let done = AtomicUsize::new(0);
+        let progress = Mutex::new(progress);
+        let trace_every = u64::from(spec.trace_every.max(1));
+        let marched: Vec<Marched> = spec
+            .instances
+            .par_iter()
+            .map(|inst| {
+                let m = march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every);
+                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if k.is_multiple_of(64) || k == total {
+                    if let Ok(mut p) = progress.lock() {
+                        (*p)(k as f64 * per_instance, total as f64 * per_instance);
+                    }
+                }
+                m
+            })
+            .collect();
+        let mut out = gather(spec, marched);
+        debug_assert_eq!(out.traces.len(), plan.trace_slots() as usize);
+        let wall = start.elapsed().as_secs_f64();
+        out.timing = EnsembleTiming {
+            wall_s: wall,
+            kernel_s: wall,
+            kernel_time_from_timestamps: false,
+            batches: 1,
+            dispatches: 0,
+            instance_steps: total as f64 * per_instance,
+            ..Default::default()
+        };
+        Ok(out)
+    }
+}
+
+/// The instances' results in their order: summaries classified, density rows summed,
+/// traces by slot.
+fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>) -> EnsembleOutput {
+    let th = spec.reducer.thresholds;
+    let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
+    let mut density = spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]);
+    let mut traces: Vec<(u32, Vec<TraceSample>)> = Vec::new();
+    let mut out = EnsembleOutput {
+        summaries: Vec::with_capacity(marched.len()),
+        raw: Vec::new(),
+        gpu_class: Vec::new(),
+        final_states: Vec::with_capacity(marched.len()),
+        density: None,
+        traces: Vec::new(),
+        timing: EnsembleTiming::default(),
+    };
+    for (inst, (raw, counts, trace, last)) in spec.instances.iter().zip(marched) {
+        if let Some(d) = density.as_mut() {
+            let row = &mut d[inst.density_row as usize * bins..][..bins];
+            for (a, b) in row.iter_mut().zip(&counts) {
+                *a += b;
+            }
+        }
+        if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
+            traces.push((slot, t));
+        }
+        if spec.keep_raw {
+            out.raw.push(raw.clone());
+        }
+        out.summaries.push(raw.classify(&th));
+        out.final_states.push(last);
+    }
+    traces.sort_by_key(|t| t.0);
+    out.traces = traces.into_iter().map(|t| t.1).collect();
+    out.density = density;
+    out
+}

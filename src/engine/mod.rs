@@ -1,0 +1,113 @@
+//! The engines' common ground: what an ensemble run takes (`EnsembleSpec`: coefficient
+//! blocks, instances, the reduction), what it gives back (`EnsembleOutput`), and the
+//! `Engine` trait that the GPU engine (`gpu::ensemble::GpuEngine`) and the CPU f32 mirror
+//! (`cpu::CpuMirrorEngine`) both implement. `plan` splits a run into batches, the same way
+//! for every engine, and is pure.
+
+pub mod cpu;
+pub mod plan;
+
+use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
+use crate::error::Result;
+use crate::model::rhs::RhsCoefficients;
+
+pub use cpu::CpuMirrorEngine;
+pub use plan::{BatchPlan, KernelVariant};
+
+/// Runs ensembles: every instance of a spec marched and reduced, in the instances' order.
+pub trait Engine {
+    /// Runs `spec`; `progress(instance_steps_done, instance_steps_total)` is called as the
+    /// work advances.
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput>;
+}
+
+/// One instance to march.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnsembleInstance {
+    pub coefficient_index: u32,
+    pub x0: [f64; 6],
+    /// Row of the bifurcation density this instance counts into.
+    pub density_row: u32,
+    /// Slot of its decimated trace, if it is traced.
+    pub trace_slot: Option<u32>,
+}
+
+/// The bifurcation-density histogram: `rows` (one per airspeed) x `beta_bins` bins of
+/// Poincare beta over `[beta_lo_rad, beta_hi_rad)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DensitySpec {
+    pub rows: u32,
+    pub beta_bins: u32,
+    pub beta_lo_rad: f64,
+    pub beta_hi_rad: f64,
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct EnsembleSpec<'a> {
+    pub coefficients: &'a [RhsCoefficients<f64>],
+    pub instances: &'a [EnsembleInstance],
+    pub reducer: ReducerOptions,
+    pub density: Option<DensitySpec>,
+    /// Steps each dispatch advances (bounded so no dispatch runs long).
+    pub steps_per_dispatch: u32,
+    /// Caps the instances per batch (the adapter's limits cap it anyway).
+    pub max_batch_instances: Option<usize>,
+    /// Traced instances keep every `trace_every`-th step.
+    pub trace_every: u32,
+    /// Also return the raw accumulators (to compare them with the CPU mirror's).
+    pub keep_raw: bool,
+    /// Time the compute passes with GPU timestamp queries, where the adapter has them
+    /// (`bench`'s kernel runs). They are an instrument, not part of the work, and not free:
+    /// on lavapipe the end-of-pass timestamp and its resolve held a 1000 x 2000 batch's
+    /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is the host's,
+    /// from the first submission to the mapped results.
+    pub kernel_timestamps: bool,
+}
+
+/// One sample of a trace: time and state.
+pub type TraceSample = (f64, [f32; 6]);
+
+/// Timing of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct EnsembleTiming {
+    /// Wall time of the whole run, uploads and readbacks included.
+    pub wall_s: f64,
+    /// GPU time of the compute passes (timestamp queries, when the spec asks and the adapter
+    /// has them), or else the wall time from each batch's first submission until its results
+    /// are mapped (which includes the read-back copies riding in its last submission).
+    pub kernel_s: f64,
+    pub kernel_time_from_timestamps: bool,
+    pub batches: u32,
+    pub dispatches: u32,
+    pub instance_steps: f64,
+    /// Where a GPU run's wall time went on the host, summed over the batches (they add up
+    /// to `wall_s`; zero for the CPU mirror): before each batch's first submission
+    /// (buffers, the upload, bind groups)...
+    pub host_setup_s: f64,
+    /// ...from the first submission until the results are mapped (encoding, submitting,
+    /// the kernel and the wait for it)...
+    pub host_queue_s: f64,
+    /// ...decoding and classifying the mapped results...
+    pub host_decode_s: f64,
+    /// ...and the rest: the timestamps' read-back, progress reports, putting several
+    /// variants' results back in order, density and traces, the error scope.
+    pub host_finish_s: f64,
+}
+
+/// The reductions read back.
+#[derive(Debug, Clone)]
+pub struct EnsembleOutput {
+    /// Each instance's classified summary, in the instances' order.
+    pub summaries: Vec<TrajectorySummary>,
+    /// The raw accumulators behind them, only when the spec asks (`keep_raw`).
+    pub raw: Vec<RawSummary>,
+    /// The class code the shader computed for each instance.
+    pub gpu_class: Vec<u32>,
+    /// The final states (for checks against the CPU mirror).
+    pub final_states: Vec<[f32; 6]>,
+    pub density: Option<Vec<u32>>,
+    /// Decimated trajectories, by trace slot (the initial state first).
+    pub traces: Vec<Vec<TraceSample>>,
+    pub timing: EnsembleTiming,
+}
