@@ -555,6 +555,21 @@ impl Default for AeroConfig {
 }
 
 impl HingeConfig {
+    /// The free-play law in force: `freeplay_law`, or `standard` when it is not given.
+    pub fn law(&self) -> FreeplayLaw {
+        self.freeplay_law.unwrap_or(FreeplayLaw::Standard)
+    }
+
+    /// The cubic term's sign in force: `cubic_sign`, or `hardening` when it is not given.
+    pub fn sign(&self) -> CubicSign {
+        self.cubic_sign.unwrap_or(CubicSign::Hardening)
+    }
+
+    /// Whether the cubic term adds to the linear spring: `cubic_mode`, or `added`.
+    pub fn mode(&self) -> CubicMode {
+        self.cubic_mode.unwrap_or(CubicMode::Added)
+    }
+
     /// A free-play hinge: dead zone +-`delta_rad`, outer slope `outer_stiffness_ratio`
     /// K_beta, moment `law`.
     pub fn freeplay(delta_rad: f64, outer_stiffness_ratio: f64, law: FreeplayLaw) -> Self {

@@ -92,7 +92,7 @@ fn config_field(model: &Model) -> &'static str {
 
 /// The hinge law as `model --json` reports it: kind, law or mode, delta and slopes.
 pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
-    use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeKind};
+    use crate::config::HingeKind;
     let h = &model.hinge;
     let law = crate::model::rhs::hinge_law(model);
     match h.kind {
@@ -101,7 +101,7 @@ pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
         }
         HingeKind::Freeplay => json!({
             "kind": "freeplay",
-            "law": h.freeplay_law.unwrap_or(FreeplayLaw::Standard),
+            "law": h.law(),
             "delta_rad": law.delta_rad,
             "outer_stiffness_n_m_rad": law.outer_n_m_rad,
             "aero_order": model.aero_order,
@@ -115,8 +115,8 @@ pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
         }),
         HingeKind::Cubic => json!({
             "kind": "cubic",
-            "mode": h.cubic_mode.unwrap_or(CubicMode::Added),
-            "sign": h.cubic_sign.unwrap_or(CubicSign::Hardening),
+            "mode": h.mode(),
+            "sign": h.sign(),
             "delta_rad": 0.0,
             "linear_stiffness_n_m_rad": law.linear_n_m_rad,
             "cubic_stiffness_n_m_rad3": law.cubic_n_m_rad3.abs(),

@@ -238,7 +238,7 @@ pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
     match h.kind {
         HingeKind::Linear => {}
         HingeKind::Freeplay => {
-            law.kind = match h.freeplay_law.unwrap_or(FreeplayLaw::Standard) {
+            law.kind = match h.law() {
                 FreeplayLaw::Standard => hinge_code::FREEPLAY_STANDARD,
                 FreeplayLaw::AsPrinted => hinge_code::FREEPLAY_AS_PRINTED,
             };
@@ -256,11 +256,11 @@ pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
         HingeKind::Cubic => {
             law.kind = hinge_code::CUBIC;
             let k_c = h.cubic_stiffness_n_m_rad3.expect("validated");
-            law.cubic_n_m_rad3 = match h.cubic_sign.unwrap_or(CubicSign::Hardening) {
+            law.cubic_n_m_rad3 = match h.sign() {
                 CubicSign::Hardening => k_c,
                 CubicSign::Softening => -k_c,
             };
-            if h.cubic_mode.unwrap_or(CubicMode::Added) == CubicMode::Replaces {
+            if h.mode() == CubicMode::Replaces {
                 law.linear_n_m_rad = 0.0;
             }
         }

@@ -1,0 +1,101 @@
+//! The README's configuration tables against the code's defaults: every default the tables
+//! state in plain values (numbers, quoted strings, booleans, `-` for "unset", `[]`) must be
+//! the value a config that leaves the key out gets. The model table is checked against
+//! `WingConfig::default()`, the `[sweep]` table against the embedded `sweep_default.toml`.
+
+use wingsweep::config::WingConfig;
+
+/// `key` (dotted) in `table`.
+fn lookup<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let mut parts = key.split('.');
+    let mut value = table.get(parts.next()?)?;
+    for part in parts {
+        value = value.as_table()?.get(part)?;
+    }
+    Some(value)
+}
+
+/// The value in force for keys that are unset by default and fall back to one value.
+fn in_force(key: &str) -> Option<toml::Value> {
+    let h = WingConfig::default().hinge;
+    match key {
+        "hinge.freeplay_law" => toml::Value::try_from(h.law()).ok(),
+        "hinge.cubic_sign" => toml::Value::try_from(h.sign()).ok(),
+        "hinge.cubic_mode" => toml::Value::try_from(h.mode()).ok(),
+        _ => None,
+    }
+}
+
+/// A stated default as a TOML value: `Some(None)` for `-` (unset), `None` when it is prose.
+fn stated(text: &str) -> Option<Option<toml::Value>> {
+    let t = text.trim().trim_matches('`');
+    if t == "-" {
+        return Some(None);
+    }
+    let parsed: toml::Table = toml::from_str(&format!("v = {t}")).ok()?;
+    Some(parsed.get("v").cloned())
+}
+
+fn same(a: &toml::Value, b: &toml::Value) -> bool {
+    match (a.as_float().or(a.as_integer().map(|i| i as f64)), b.as_float().or(b.as_integer().map(|i| i as f64))) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// Checks the rows of the README table under `heading`; returns how many keys it checked.
+fn check_table(readme: &str, heading: &str, prefix: &str, defaults: &toml::Table, wrong: &mut Vec<String>) -> usize {
+    let section = readme.split(heading).nth(1).unwrap_or_else(|| panic!("the README has no {heading}"));
+    let mut checked = 0;
+    for line in section.lines().skip_while(|l| !l.starts_with('|')).take_while(|l| l.starts_with('|') || l.is_empty()) {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if cells.len() < 4 || !cells[1].starts_with('`') {
+            continue;
+        }
+        let keys: Vec<&str> = cells[1].split(", ").map(|k| k.trim_matches('`')).collect();
+        let values: Vec<&str> = cells[2].split(", ").collect();
+        if keys.len() != values.len() || keys.iter().any(|k| k.starts_with('.')) {
+            continue;
+        }
+        for (key, value) in keys.iter().zip(values) {
+            let Some(expected) = stated(value) else { continue };
+            let full = format!("{prefix}{key}");
+            let actual = lookup(defaults, &full).cloned().or_else(|| in_force(&full));
+            let actual = actual.as_ref();
+            let ok = match (&expected, actual) {
+                (None, None) => true,
+                (Some(e), Some(a)) => same(e, a),
+                _ => false,
+            };
+            if !ok {
+                wrong.push(format!("{full}: the README says {value}, the code {actual:?}"));
+            }
+            checked += 1;
+        }
+    }
+    checked
+}
+
+#[test]
+fn the_readme_configuration_tables_state_the_code_s_defaults() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let model = toml::Table::try_from(WingConfig::default()).unwrap();
+    let sweep = toml::Table::try_from(WingConfig::embedded_sweep_default()).unwrap();
+    let mut wrong = Vec::new();
+    let model_keys = check_table(&readme, "## Configuration reference", "", &model, &mut wrong);
+    let sweep_keys = check_table(&readme, "### `[sweep]`", "sweep.", &sweep, &mut wrong);
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+    // The check covers most of each table, not a handful of rows.
+    assert!(model_keys >= 25 && sweep_keys >= 15, "checked {model_keys} model and {sweep_keys} sweep keys");
+}
+
+#[test]
+fn a_drifted_default_is_caught() {
+    let model = toml::Table::try_from(WingConfig::default()).unwrap();
+    let mut wrong = Vec::new();
+    let table = "## Configuration reference\n| key | default | meaning |\n|---|---|---|\n\
+                 | `plate.spanwise_panels`, `plate.chordwise_panels` | 20, 20 | N_s, N_c |\n";
+    assert_eq!(check_table(table, "## Configuration reference", "", &model, &mut wrong), 2);
+    assert_eq!(wrong.len(), 1, "{wrong:?}");
+    assert!(wrong[0].contains("plate.chordwise_panels"));
+}
