@@ -67,6 +67,15 @@ impl Default for BenchOptions {
 }
 
 impl BenchOptions {
+    /// The largest instance count asked for (an empty list is refused).
+    pub fn largest_instances(&self) -> Result<usize> {
+        self.instance_counts
+            .iter()
+            .copied()
+            .max()
+            .ok_or_else(|| Error::invalid("instances", "give one or more positive instance counts"))
+    }
+
     /// Checks the counts before any work: steps within the engine's limit, and the largest
     /// instance count within the memory budget.
     pub fn validate(&self) -> Result<()> {
@@ -85,7 +94,7 @@ impl BenchOptions {
         if self.repeats == 0 {
             return Err(Error::invalid("repeats", "must be at least 1"));
         }
-        let largest = *self.instance_counts.iter().max().expect("checked non-empty") as f64;
+        let largest = self.largest_instances()? as f64;
         if largest > crate::sweep::MAX_INSTANCES {
             return Err(Error::invalid(
                 "instances",
@@ -222,7 +231,7 @@ pub struct WorkgroupRow {
 fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> Result<Vec<WorkgroupRow>> {
     let max = EnsembleEngine::max_workgroup_size(ctx);
     let blocks = case_blocks(1)?;
-    let n = *opts.instance_counts.iter().max().expect("validated non-empty");
+    let n = opts.largest_instances()?;
     let steps = opts.steps.min(1000);
     let inst = instances(n, blocks.len());
     let reducer = reducer_for(opts.dt_s, steps);
@@ -741,8 +750,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         },
         _ => (None, None),
     };
-    let ratio_instances =
-        (*opts.instance_counts.iter().max().expect("validated non-empty")).min(COST_RATIO_MAX_INSTANCES);
+    let ratio_instances = opts.largest_instances()?.min(COST_RATIO_MAX_INSTANCES);
     let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
     let ratio = cost_ratio_of(&pairs);
     log(&format!("third order over first order, the fastest of {} interleaved runs of each at {ratio_instances} instances: {ratio:.2}x per step", pairs.len()));

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 use wingsweep::app::{self, ConfigSource, FlutterJob};
-use wingsweep::config::FieldName;
+use wingsweep::config::{Backend, FieldName};
 use wingsweep::linear::ScanRange;
 
 #[derive(Debug, Parser)]
@@ -30,11 +30,11 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
-        #[arg(long)]
-        thermal: Option<String>,
+        #[arg(long, value_enum)]
+        thermal: Option<FieldName>,
         /// auto, gpu or cpu; overrides `sweep.backend`.
-        #[arg(long)]
-        backend: Option<String>,
+        #[arg(long, value_enum)]
+        backend: Option<Backend>,
         /// Exit non-zero when the verification exceeds its tolerances.
         #[arg(long)]
         strict: bool,
@@ -58,8 +58,8 @@ enum Command {
         step: f64,
         /// Temperature field (none, hot1, hot2, spike1, spike2, uniform, blend, table);
         /// overrides `thermal.field`. Cold and hot are then reported side by side.
-        #[arg(long)]
-        thermal: Option<String>,
+        #[arg(long, value_enum)]
+        thermal: Option<FieldName>,
         /// Output folder (created if needed; results appear only when all are written).
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -70,8 +70,8 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
-        #[arg(long)]
-        thermal: Option<String>,
+        #[arg(long, value_enum)]
+        thermal: Option<FieldName>,
         /// Machine-readable JSON.
         #[arg(long)]
         json: bool,
@@ -122,11 +122,11 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Field at weight 0.
-        #[arg(long, default_value = "hot1")]
-        from: String,
+        #[arg(long, value_enum, default_value_t = FieldName::Hot1)]
+        from: FieldName,
         /// Field at weight 1.
-        #[arg(long, default_value = "spike1")]
-        to: String,
+        #[arg(long, value_enum, default_value_t = FieldName::Spike1)]
+        to: FieldName,
         /// Number of blend weights from 0 to 1.
         #[arg(long, default_value_t = 11)]
         steps: usize,
@@ -147,8 +147,8 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
         /// Temperature field; overrides `thermal.field`.
-        #[arg(long)]
-        thermal: Option<String>,
+        #[arg(long, value_enum)]
+        thermal: Option<FieldName>,
         /// Magnification of the drawn thermal displacement (automatic when absent).
         #[arg(long)]
         magnification: Option<f64>,
@@ -216,10 +216,6 @@ pub enum Job {
     Info,
 }
 
-fn field(name: Option<String>) -> Result<Option<FieldName>> {
-    Ok(name.map(|n| FieldName::parse(&n)).transpose()?)
-}
-
 fn source(config: Option<PathBuf>) -> ConfigSource {
     config.map(ConfigSource::File).unwrap_or(ConfigSource::Embedded)
 }
@@ -233,7 +229,6 @@ impl Cli {
         Ok(match self.command {
             Command::Flutter { config, from, to, step, thermal, out } => {
                 let source = source(config);
-                let thermal = field(thermal)?;
                 let model = wingsweep::model::Model::from_config(&source.load_with_thermal(thermal)?)?;
                 let range = ScanRange { from_m_s: from, to_m_s: to, step_m_s: step };
                 range.validate(&model)?;
@@ -241,7 +236,6 @@ impl Cli {
             }
             Command::Model { config, thermal, json } => {
                 let source = source(config);
-                let thermal = field(thermal)?;
                 source.load_with_thermal(thermal)?;
                 Job::Model { source, thermal, json }
             }
@@ -255,20 +249,12 @@ impl Cli {
                     }
                     e => e,
                 })?;
-                let job = app::ThermalScanJob {
-                    source,
-                    from: FieldName::parse(&from)?,
-                    to: FieldName::parse(&to)?,
-                    steps,
-                    range,
-                    out_dir: out,
-                };
+                let job = app::ThermalScanJob { source, from, to, steps, range, out_dir: out };
                 job.validate()?;
                 Job::ThermalScan(job)
             }
             Command::Field { config, thermal, magnification, out } => {
                 let source = source(config);
-                let thermal = field(thermal)?;
                 source.load_with_thermal(thermal)?;
                 if let Some(m) = magnification {
                     if !(m.is_finite() && m > 0.0) {
@@ -331,17 +317,6 @@ impl Cli {
             }
             Command::Sweep { config, thermal, backend, strict, out } => {
                 let source = config.map(ConfigSource::File).unwrap_or(ConfigSource::EmbeddedSweep);
-                let thermal = field(thermal)?;
-                let backend = backend
-                    .map(|b| match b.as_str() {
-                        "auto" => Ok(wingsweep::config::Backend::Auto),
-                        "gpu" => Ok(wingsweep::config::Backend::Gpu),
-                        "cpu" => Ok(wingsweep::config::Backend::Cpu),
-                        other => {
-                            Err(wingsweep::Error::invalid("backend", format!("{other:?} is not auto, gpu or cpu")))
-                        }
-                    })
-                    .transpose()?;
                 Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
             }
             Command::Bench { instances, steps, repeats, out } => {
@@ -389,5 +364,23 @@ impl Job {
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
             Job::Info => app::run_info()?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_definition_is_consistent() {
+        super::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn enum_flags_list_their_values_in_help() {
+        let help = super::Cli::command().find_subcommand_mut("sweep").unwrap().render_help().to_string();
+        for v in ["auto", "gpu", "cpu", "spike1", "hot2", "table"] {
+            assert!(help.contains(v), "{v} missing from sweep --help:\n{help}");
+        }
     }
 }

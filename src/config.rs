@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 mod exact;
+mod spec;
+
+pub use spec::{DampingSpec, HingeSpec, MachRule, Spring};
 
 /// Default RK4 step (the `accuracy` command measures what it costs and buys).
 pub const DEFAULT_DT_S: f64 = 1e-4;
@@ -40,7 +43,7 @@ pub struct WingConfig {
 }
 
 /// A named temperature field.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum FieldName {
     /// Cold: every panel at the reference temperature.
@@ -124,7 +127,7 @@ pub struct ThermalConfig {
 }
 
 /// Which engine runs a sweep.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
     /// The GPU when an adapter exists, else the CPU mirror (said loudly).
@@ -693,14 +696,7 @@ impl WingConfig {
 
         let s = &self.springs;
         for (key, spec) in [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)] {
-            match (spec.frequency_hz, spec.stiffness_n_m_rad) {
-                (Some(f), None) => positive(&format!("{key}.frequency_hz"), f)?,
-                (None, Some(k)) => positive(&format!("{key}.stiffness_n_m_rad"), k)?,
-                (Some(_), Some(_)) => {
-                    return Err(Error::invalid(key, "give either frequency_hz or stiffness_n_m_rad, not both"))
-                }
-                (None, None) => return Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad")),
-            }
+            spec.spec(key)?;
         }
         positive("springs.stiffness_scale", s.stiffness_scale)?;
         let (lo, hi) = STIFFNESS_SCALE_RANGE;
@@ -714,29 +710,7 @@ impl WingConfig {
             ));
         }
 
-        let d = &self.damping;
-        match d.kind {
-            DampingKind::None => {
-                unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "none")?;
-                unused("damping.modal_ratio", d.modal_ratio.is_some(), "none")?;
-            }
-            DampingKind::Diagonal => {
-                let b = d
-                    .diagonal_n_m_s_rad
-                    .ok_or_else(|| Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\""))?;
-                for v in b {
-                    non_negative("damping.diagonal_n_m_s_rad", v)?;
-                }
-                unused("damping.modal_ratio", d.modal_ratio.is_some(), "diagonal")?;
-            }
-            DampingKind::Modal => {
-                let z = d
-                    .modal_ratio
-                    .ok_or_else(|| Error::invalid("damping.modal_ratio", "required by kind = \"modal\""))?;
-                non_negative("damping.modal_ratio", z)?;
-                unused("damping.diagonal_n_m_s_rad", d.diagonal_n_m_s_rad.is_some(), "modal")?;
-            }
-        }
+        self.damping.spec()?;
 
         let f = &self.flow;
         positive("flow.density_kg_m3", f.density_kg_m3)?;
@@ -757,30 +731,13 @@ impl WingConfig {
                 ),
             ));
         }
-        match (f.sweep_mode, f.fixed_mach) {
-            (SweepMode::FixedMach, None) => {
-                return Err(Error::invalid("flow.fixed_mach", "required by sweep_mode = \"fixed_mach\""))
-            }
-            (SweepMode::FixedMach, Some(m)) => {
-                finite("flow.fixed_mach", m)?;
-                if m <= 1.0 {
-                    return Err(Error::invalid(
-                        "flow.fixed_mach",
-                        format!("{m} is not supersonic; piston theory needs M > 1"),
-                    ));
-                }
-            }
-            (SweepMode::Matched, Some(_)) => {
-                return Err(Error::invalid("flow.fixed_mach", "only used with sweep_mode = \"fixed_mach\""))
-            }
-            (SweepMode::Matched, None) => {}
-        }
+        f.mach_rule()?;
 
         if self.aero.order != 1 && self.aero.order != 3 {
             return Err(Error::invalid("aero.order", format!("{} is not 1 or 3", self.aero.order)));
         }
 
-        self.validate_hinge()?;
+        self.hinge.spec()?;
         self.validate_thermal()
     }
 
@@ -883,55 +840,6 @@ impl WingConfig {
         }
         Ok(())
     }
-
-    fn validate_hinge(&self) -> Result<()> {
-        let h = &self.hinge;
-        let kind = match h.kind {
-            HingeKind::Linear => "linear",
-            HingeKind::Freeplay => "freeplay",
-            HingeKind::Bilinear => "bilinear",
-            HingeKind::Cubic => "cubic",
-        };
-        let needs_delta = matches!(h.kind, HingeKind::Freeplay | HingeKind::Bilinear);
-        let needs_outer = needs_delta;
-        let is_cubic = h.kind == HingeKind::Cubic;
-        match h.delta_rad {
-            Some(d) if needs_delta => positive("hinge.delta_rad", d)?,
-            Some(_) => unused("hinge.delta_rad", true, kind)?,
-            None if needs_delta => {
-                return Err(Error::invalid("hinge.delta_rad", format!("required by kind = \"{kind}\"")))
-            }
-            None => {}
-        }
-        match h.outer_stiffness_ratio {
-            Some(r) if needs_outer => positive("hinge.outer_stiffness_ratio", r)?,
-            Some(_) => unused("hinge.outer_stiffness_ratio", true, kind)?,
-            None if needs_outer => {
-                return Err(Error::invalid("hinge.outer_stiffness_ratio", format!("required by kind = \"{kind}\"")))
-            }
-            None => {}
-        }
-        unused("hinge.freeplay_law", h.freeplay_law.is_some() && h.kind != HingeKind::Freeplay, kind)?;
-        match h.inner_stiffness_ratio {
-            Some(r) if h.kind == HingeKind::Bilinear => non_negative("hinge.inner_stiffness_ratio", r)?,
-            Some(_) => unused("hinge.inner_stiffness_ratio", true, kind)?,
-            None if h.kind == HingeKind::Bilinear => {
-                return Err(Error::invalid("hinge.inner_stiffness_ratio", "required by kind = \"bilinear\""))
-            }
-            None => {}
-        }
-        match h.cubic_stiffness_n_m_rad3 {
-            Some(k) if is_cubic => non_negative("hinge.cubic_stiffness_n_m_rad3", k)?,
-            Some(_) => unused("hinge.cubic_stiffness_n_m_rad3", true, kind)?,
-            None if is_cubic => {
-                return Err(Error::invalid("hinge.cubic_stiffness_n_m_rad3", "required by kind = \"cubic\""))
-            }
-            None => {}
-        }
-        unused("hinge.cubic_sign", h.cubic_sign.is_some() && !is_cubic, kind)?;
-        unused("hinge.cubic_mode", h.cubic_mode.is_some() && !is_cubic, kind)?;
-        Ok(())
-    }
 }
 
 /// The ratio of specific heats is at most this (monatomic gases have 5/3).
@@ -996,14 +904,6 @@ pub(crate) fn non_negative(key: &str, v: f64) -> Result<()> {
         Ok(())
     } else {
         Err(Error::invalid(key, format!("{} must not be negative", show(v))))
-    }
-}
-
-fn unused(key: &str, given: bool, kind: &str) -> Result<()> {
-    if given {
-        Err(Error::invalid(key, format!("is not used by kind = \"{kind}\"; remove it")))
-    } else {
-        Ok(())
     }
 }
 

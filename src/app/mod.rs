@@ -92,31 +92,30 @@ fn config_field(model: &Model) -> &'static str {
 
 /// The hinge law as `model --json` reports it: kind, law or mode, delta and slopes.
 pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
-    use crate::config::HingeKind;
-    let h = &model.hinge;
+    use crate::config::HingeSpec;
     let law = crate::model::rhs::hinge_law(model);
-    match h.kind {
-        HingeKind::Linear => {
+    match model.hinge {
+        HingeSpec::Linear => {
             json!({"kind": "linear", "stiffness_n_m_rad": law.linear_n_m_rad, "aero_order": model.aero_order})
         }
-        HingeKind::Freeplay => json!({
+        HingeSpec::Freeplay { law: printed, .. } => json!({
             "kind": "freeplay",
-            "law": h.law(),
+            "law": printed,
             "delta_rad": law.delta_rad,
             "outer_stiffness_n_m_rad": law.outer_n_m_rad,
             "aero_order": model.aero_order,
         }),
-        HingeKind::Bilinear => json!({
+        HingeSpec::Bilinear { .. } => json!({
             "kind": "bilinear",
             "delta_rad": law.delta_rad,
             "inner_stiffness_n_m_rad": law.inner_n_m_rad,
             "outer_stiffness_n_m_rad": law.outer_n_m_rad,
             "aero_order": model.aero_order,
         }),
-        HingeKind::Cubic => json!({
+        HingeSpec::Cubic { mode, sign, .. } => json!({
             "kind": "cubic",
-            "mode": h.mode(),
-            "sign": h.sign(),
+            "mode": mode,
+            "sign": sign,
             "delta_rad": 0.0,
             "linear_stiffness_n_m_rad": law.linear_n_m_rad,
             "cubic_stiffness_n_m_rad3": law.cubic_n_m_rad3.abs(),

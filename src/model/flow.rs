@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use crate::config::{FlowConfig, SweepMode};
+use crate::config::{FlowConfig, MachRule, SweepMode};
 use crate::error::{Error, Result};
 
 /// The flow the wing flies in.
@@ -15,21 +15,23 @@ pub struct Flow {
     pub gamma_c: f64,
     pub sweep_mode: SweepMode,
     pub fixed_mach: Option<f64>,
+    #[serde(skip)]
+    mach_rule: MachRule,
 }
 
-impl From<&FlowConfig> for Flow {
-    fn from(c: &FlowConfig) -> Self {
-        Flow {
+impl Flow {
+    /// The flow of a `[flow]` table (its Mach rule validated).
+    pub fn new(c: &FlowConfig) -> Result<Self> {
+        Ok(Flow {
             density_kg_m3: c.density_kg_m3,
             speed_of_sound_m_s: c.speed_of_sound_m_s,
             gamma_c: c.gamma_c,
             sweep_mode: c.sweep_mode,
             fixed_mach: c.fixed_mach,
-        }
+            mach_rule: c.mach_rule()?,
+        })
     }
-}
 
-impl Flow {
     /// Rejects an airspeed piston theory cannot use: non-finite, or not above a_inf.
     pub fn check_airspeed(&self, airspeed_m_s: f64) -> Result<()> {
         if !airspeed_m_s.is_finite() {
@@ -46,9 +48,9 @@ impl Flow {
 
     /// Mach number at this airspeed (fixed in `fixed_mach` mode).
     pub fn mach(&self, airspeed_m_s: f64) -> f64 {
-        match self.sweep_mode {
-            SweepMode::Matched => airspeed_m_s / self.speed_of_sound_m_s,
-            SweepMode::FixedMach => self.fixed_mach.expect("validated: fixed_mach present"),
+        match self.mach_rule {
+            MachRule::Matched => airspeed_m_s / self.speed_of_sound_m_s,
+            MachRule::Fixed(m) => m,
         }
     }
 

@@ -10,7 +10,7 @@ pub mod thermal;
 
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 
-use crate::config::{DampingKind, GeometryConfig, HingeConfig, WingConfig};
+use crate::config::{DampingSpec, GeometryConfig, HingeSpec, Spring, WingConfig};
 use crate::error::{Error, Result};
 pub use flow::Flow;
 pub use panels::{Panel, PanelGrid};
@@ -31,7 +31,7 @@ pub struct Model {
     pub flow: Flow,
     pub aero_enabled: bool,
     pub aero_order: u8,
-    pub hinge: HingeConfig,
+    pub hinge: HingeSpec,
     /// The inertia grid the model was assembled from.
     pub grid: PanelGrid,
     /// The cold planform the aerodynamics act on (heating does not change it).
@@ -98,11 +98,14 @@ impl Model {
         let inertia = grid.inertia(config.geometry.flexural_axis_m);
         let s = &config.springs;
         let mut k = [0.0; 3];
-        for (d, spec) in [&s.flap, &s.pitch, &s.control].into_iter().enumerate() {
-            k[d] = match (spec.frequency_hz, spec.stiffness_n_m_rad) {
-                (Some(f), _) => (2.0 * std::f64::consts::PI * f).powi(2) * inertia[(d, d)],
-                (None, Some(k)) => k,
-                (None, None) => unreachable!("validated"),
+        for (d, (key, spec)) in
+            [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)]
+                .into_iter()
+                .enumerate()
+        {
+            k[d] = match spec.spec(key)? {
+                Spring::FrequencyHz(f) => (2.0 * std::f64::consts::PI * f).powi(2) * inertia[(d, d)],
+                Spring::StiffnessNmRad(k) => k,
             } * s.stiffness_scale;
         }
         let stiffness = Matrix3::from_diagonal(&Vector3::from(k));
@@ -117,13 +120,10 @@ impl Model {
         inertia: Matrix3<f64>,
         stiffness: Matrix3<f64>,
     ) -> Result<Self> {
-        let damping = match config.damping.kind {
-            DampingKind::None => Matrix3::zeros(),
-            DampingKind::Diagonal => {
-                Matrix3::from_diagonal(&Vector3::from(config.damping.diagonal_n_m_s_rad.expect("validated")))
-            }
-            DampingKind::Modal => {
-                let zeta = config.damping.modal_ratio.expect("validated");
+        let damping = match config.damping.spec()? {
+            DampingSpec::None => Matrix3::zeros(),
+            DampingSpec::Diagonal(b) => Matrix3::from_diagonal(&Vector3::from(b)),
+            DampingSpec::Modal { ratio: zeta } => {
                 let (w2, phi) = generalized_modes(&stiffness, &inertia)?;
                 let diag = Matrix3::from_diagonal(&w2.map(|w2| 2.0 * zeta * w2.max(0.0).sqrt()));
                 inertia * phi * diag * phi.transpose() * inertia
@@ -146,10 +146,10 @@ impl Model {
             damping,
             aero_damping_shape,
             aero_stiffness_shape,
-            flow: Flow::from(&config.flow),
+            flow: Flow::new(&config.flow)?,
             aero_enabled: config.aero.enabled,
             aero_order: config.aero.order,
-            hinge: config.hinge.clone(),
+            hinge: config.hinge.spec()?,
             grid,
             aero_geometry: config.geometry.clone(),
             thermal_field: crate::config::FieldName::None,
@@ -196,6 +196,7 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::DampingKind;
     use approx::assert_relative_eq;
 
     #[test]

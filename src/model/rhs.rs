@@ -24,7 +24,7 @@
 
 use num_traits::Float;
 
-use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeKind};
+use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeSpec};
 use crate::error::Result;
 use crate::model::Model;
 
@@ -235,32 +235,31 @@ pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
         inner_n_m_rad: 0.0,
         cubic_n_m_rad3: 0.0,
     };
-    match h.kind {
-        HingeKind::Linear => {}
-        HingeKind::Freeplay => {
-            law.kind = match h.law() {
+    match *h {
+        HingeSpec::Linear => {}
+        HingeSpec::Freeplay { delta_rad, outer_stiffness_ratio, law: printed } => {
+            law.kind = match printed {
                 FreeplayLaw::Standard => hinge_code::FREEPLAY_STANDARD,
                 FreeplayLaw::AsPrinted => hinge_code::FREEPLAY_AS_PRINTED,
             };
-            law.delta_rad = h.delta_rad.expect("validated");
-            law.outer_n_m_rad = h.outer_stiffness_ratio.expect("validated") * k_beta;
+            law.delta_rad = delta_rad;
+            law.outer_n_m_rad = outer_stiffness_ratio * k_beta;
             law.linear_n_m_rad = 0.0;
         }
-        HingeKind::Bilinear => {
+        HingeSpec::Bilinear { delta_rad, outer_stiffness_ratio, inner_stiffness_ratio } => {
             law.kind = hinge_code::BILINEAR;
-            law.delta_rad = h.delta_rad.expect("validated");
-            law.outer_n_m_rad = h.outer_stiffness_ratio.expect("validated") * k_beta;
-            law.inner_n_m_rad = h.inner_stiffness_ratio.expect("validated") * k_beta;
+            law.delta_rad = delta_rad;
+            law.outer_n_m_rad = outer_stiffness_ratio * k_beta;
+            law.inner_n_m_rad = inner_stiffness_ratio * k_beta;
             law.linear_n_m_rad = 0.0;
         }
-        HingeKind::Cubic => {
+        HingeSpec::Cubic { cubic_stiffness_n_m_rad3: k_c, sign, mode } => {
             law.kind = hinge_code::CUBIC;
-            let k_c = h.cubic_stiffness_n_m_rad3.expect("validated");
-            law.cubic_n_m_rad3 = match h.sign() {
+            law.cubic_n_m_rad3 = match sign {
                 CubicSign::Hardening => k_c,
                 CubicSign::Softening => -k_c,
             };
-            if h.mode() == CubicMode::Replaces {
+            if mode == CubicMode::Replaces {
                 law.linear_n_m_rad = 0.0;
             }
         }

@@ -274,7 +274,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     }
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * parameter_values.len());
     for p in &parameter_values {
-        let model = model_for(config, p.map(|v| (s.parameter.as_ref().expect("axis").name, v)))?;
+        let model = model_for(config, s.parameter.as_ref().map(|a| a.name).zip(*p))?;
         for &u in &speeds_m_s {
             coefficients.push(RhsCoefficients::from_model(&model, u)?);
         }
