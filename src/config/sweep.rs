@@ -1,0 +1,137 @@
+//! The `[sweep]` table: the grid of airspeed x initial control deflection (x an optional
+//! parameter axis), the integration and reduction settings, the verification's sample and
+//! tolerances, traces and the backend.
+
+use serde::{Deserialize, Serialize};
+
+use super::exact;
+
+/// Which engine runs a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The GPU when an adapter exists, else the CPU mirror (said loudly).
+    Auto,
+    /// The GPU (lavapipe when there is no hardware GPU); an error without an adapter.
+    Gpu,
+    /// The f32 RK4 mirror of the kernel on all CPU cores (rayon).
+    Cpu,
+}
+
+/// A model parameter a sweep can vary as a third axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SweepParameter {
+    #[serde(rename = "hinge.delta_rad")]
+    HingeDelta,
+    #[serde(rename = "thermal.blend.weight")]
+    BlendWeight,
+    #[serde(rename = "springs.stiffness_scale")]
+    StiffnessScale,
+}
+
+impl SweepParameter {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SweepParameter::HingeDelta => "hinge.delta_rad",
+            SweepParameter::BlendWeight => "thermal.blend.weight",
+            SweepParameter::StiffnessScale => "springs.stiffness_scale",
+        }
+    }
+}
+
+/// The optional third axis of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterAxis {
+    pub name: SweepParameter,
+    pub values: Vec<f64>,
+}
+
+/// Agreement the built-in verification requires (`--strict` fails beyond it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VerifyTolerances {
+    /// Relative error of the LCO amplitude (max beta) where both runs find an LCO.
+    pub amplitude_rtol: f64,
+    /// Relative error of the Poincare range (max - min) where both runs find an LCO.
+    pub poincare_rtol: f64,
+    /// Class disagreements allowed away from class boundaries.
+    pub class_mismatches: usize,
+}
+
+impl Default for VerifyTolerances {
+    fn default() -> Self {
+        VerifyTolerances { amplitude_rtol: 1e-2, poincare_rtol: 5e-2, class_mismatches: 0 }
+    }
+}
+
+/// A sweep: airspeeds x initial control deflections (x an optional parameter axis).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SweepConfig {
+    pub speed_from_m_s: f64,
+    pub speed_to_m_s: f64,
+    pub speed_count: usize,
+    pub beta0_from_deg: f64,
+    pub beta0_to_deg: f64,
+    pub beta0_count: usize,
+    /// The other initial states [gamma, theta, beta, gamma', theta', beta'] (rad, rad/s);
+    /// beta is replaced by each beta0.
+    #[serde(deserialize_with = "exact::initial_state")]
+    pub initial_state: [f64; 6],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub parameter: Option<ParameterAxis>,
+    /// RK4 step.
+    pub dt_s: f64,
+    /// Transient excluded from the reductions.
+    pub transient_s: f64,
+    /// Whole run (transient + record).
+    pub duration_s: f64,
+    /// Poincare points kept per instance (K).
+    pub poincare_capacity: usize,
+    /// Steps per dispatch.
+    pub steps_per_dispatch: u32,
+    /// Bins of the on-GPU bifurcation density along beta (0: off).
+    pub density_beta_bins: u32,
+    /// The density covers beta in [-limit, limit]; Poincare points outside are not counted.
+    pub density_beta_limit_rad: f64,
+    /// Instances recomputed with the f64 reference, besides the class-boundary ones.
+    pub verify_samples: usize,
+    /// Class-boundary instances recomputed with the reference: all up to this many, else
+    /// this many spread evenly over them.
+    pub verify_boundary_limit: usize,
+    pub verify: VerifyTolerances,
+    /// Instances (indices into instances.csv) whose decimated trajectories are kept.
+    pub record_traces: Vec<usize>,
+    /// Keep every this many steps of a recorded trace.
+    pub trace_every: u32,
+    pub backend: Backend,
+}
+
+impl Default for SweepConfig {
+    fn default() -> Self {
+        SweepConfig {
+            speed_from_m_s: 1850.0,
+            speed_to_m_s: 2100.0,
+            speed_count: 51,
+            beta0_from_deg: -5.0,
+            beta0_to_deg: 5.0,
+            beta0_count: 11,
+            initial_state: [0.0; 6],
+            parameter: None,
+            dt_s: crate::config::DEFAULT_DT_S,
+            transient_s: 3.0,
+            duration_s: 4.0,
+            poincare_capacity: 16,
+            steps_per_dispatch: 2000,
+            density_beta_bins: 200,
+            density_beta_limit_rad: 0.01,
+            verify_samples: 16,
+            verify_boundary_limit: 256,
+            verify: VerifyTolerances::default(),
+            record_traces: Vec::new(),
+            trace_every: 10,
+            backend: Backend::Auto,
+        }
+    }
+}
