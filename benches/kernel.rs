@@ -45,10 +45,12 @@ fn gpu(c: &mut Criterion) {
     let ctx = match GpuContext::new() {
         Ok(ctx) => ctx,
         Err(e) if !wingsweep::gpu::context::gpu_required_by_environment() => {
-            wingsweep::console::note(&format!("gpu benchmarks skipped (no adapter, CI not set): {e}"));
+            wingsweep::console::note(&format!(
+                "gpu benchmarks skipped (no adapter, WINGSWEEP_REQUIRE_GPU not set): {e}"
+            ));
             return;
         }
-        Err(e) => panic!("CI=true and no GPU adapter: {e}"),
+        Err(e) => panic!("WINGSWEEP_REQUIRE_GPU is set and there is no GPU adapter: {e}"),
     };
     let engine = EnsembleEngine::new(&ctx).expect("kernel compiles");
     let r = reducer();

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite. GPU tests run on Mesa lavapipe (software Vulkan) when there is no
-# GPU, so the driver is installed here when it is missing and we are root. With CI=true a
-# missing adapter fails the GPU tests instead of skipping them.
+# GPU, so the driver is installed here when it is missing and we are root. With
+# WINGSWEEP_REQUIRE_GPU (set by .ci/run) a missing adapter fails the GPU tests instead of
+# leaving them ignored.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,7 +16,7 @@ if ! have_vulkan; then
         apt-get update -qq
         DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
     else
-        echo "warning: no Vulkan driver; GPU tests will skip (or fail with CI=true)." \
+        echo "warning: no Vulkan driver; GPU tests will be ignored (or fail under WINGSWEEP_REQUIRE_GPU)." \
              "Install mesa-vulkan-drivers and libvulkan1." >&2
     fi
 fi
@@ -73,4 +74,11 @@ else
 fi
 RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps --quiet
 
+# GPU tests are #[ignore]d ("needs a GPU adapter"), so a plain `cargo test` reports them as
+# ignored. Here they run wherever a Vulkan driver is installed, and always under
+# WINGSWEEP_REQUIRE_GPU (set by .ci/run), where a missing adapter fails them.
+if have_vulkan || [ -n "${WINGSWEEP_REQUIRE_GPU:-}" ]; then
+    exec cargo test --locked "$@" -- --include-ignored
+fi
+echo "note: no Vulkan driver; the GPU tests are reported as ignored" >&2
 exec cargo test --locked "$@"

@@ -931,7 +931,8 @@ mod tests {
     /// the paper states holds on the calibrated set.
     #[test]
     fn quick_reproduction_has_every_item_and_the_papers_trends_hold() {
-        let ctx = crate::gpu::context::test_context();
+        // On the GPU where there is one, else on the CPU mirror: not a GPU test.
+        let ctx = crate::gpu::context::shared_test_context();
         let report = run(true, ctx, &mut |_| {}).unwrap();
         let md = report.markdown("test");
         for item in [

@@ -109,6 +109,7 @@ fn an_unwritable_output_folder_fails_before_any_work_and_leaves_nothing() {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
     let dir = tempfile::tempdir().unwrap();
     // Headless, as in CI: no display session, nothing steering Mesa's device selection.
@@ -121,11 +122,7 @@ fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
         .env_remove("MESA_VK_DEVICE_SELECT")
         .output()
         .expect("binary runs");
-    if !o.status.success() && !wingsweep::gpu::context::gpu_required_by_environment() {
-        eprintln!("SKIPPED (no adapter, CI not set): {}", stderr(&o));
-        return;
-    }
-    assert!(o.status.success(), "CI=true requires a GPU adapter (lavapipe): {}", stderr(&o));
+    assert!(o.status.success(), "this GPU test needs an adapter (lavapipe where there is no GPU): {}", stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("chosen: ") && s.contains("values computed and checked on the GPU"), "{s}");
     // A run that succeeds says nothing that reads as an error (Mesa's device-select layer
@@ -346,13 +343,6 @@ fn sweep_in(dir: &Path, toml: &str, extra: &[&str]) -> Output {
 fn sweep_writes_every_file_with_valid_contents() {
     let dir = tempfile::tempdir().unwrap();
     let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "sw"]);
-    if !o.status.success()
-        && stderr(&o).contains("no GPU adapter")
-        && !wingsweep::gpu::context::gpu_required_by_environment()
-    {
-        eprintln!("SKIPPED (no adapter, CI not set)");
-        return;
-    }
     assert!(o.status.success(), "{}", stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("verification against f64 Dormand-Prince") && s.contains("24 instances on "), "{s}");
@@ -463,14 +453,11 @@ fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn bench_writes_its_report_with_the_required_keys() {
     let dir = tempfile::tempdir().unwrap();
     let o = wingsweep(dir.path(), &["bench", "--instances", "64,130", "--steps", "40", "--out", "b"]);
-    if !o.status.success() && !wingsweep::gpu::context::gpu_required_by_environment() {
-        eprintln!("SKIPPED (no adapter, CI not set): {}", stderr(&o));
-        return;
-    }
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.status.success(), "this GPU test needs an adapter: {}", stderr(&o));
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("b/bench.json")).unwrap()).unwrap();
     for key in [

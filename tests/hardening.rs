@@ -46,6 +46,7 @@ fn classes(out: &Path) -> BTreeMap<String, u64> {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn sweeps_where_every_instance_diverges_one_diverges_or_all_rest_finish_with_a_complete_result() {
     let dir = tempfile::tempdir().unwrap();
     // The cold linear wing flutters at 2158 m/s: at 2600-2700 m/s every instance diverges.
@@ -252,6 +253,7 @@ fn without_fonts_the_tables_and_summary_are_kept_and_the_failed_figures_named() 
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn bench_keeps_its_measurements_when_the_tuning_file_is_corrupt_or_cannot_be_written() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -295,6 +297,7 @@ fn a_second_run_with_fewer_files_leaves_none_of_the_first_run_s_and_empty_tables
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn the_traces_of_the_gpu_and_the_cpu_are_those_of_the_instances_asked_for() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -398,6 +401,7 @@ fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn a_density_beyond_the_adapter_s_largest_buffer_is_blamed_on_its_key() {
     let toml = sweep_toml((1900.0, 1900.0, 1), (1.0, 1.0, 1), 0.3, "density_beta_bins = 100000000", "");
     refused(

@@ -210,25 +210,32 @@ impl GpuContext {
     }
 }
 
-/// Whether a missing adapter must fail a test: in CI (CI=true) GPU tests never skip.
+/// The one GPU test gate: `WINGSWEEP_REQUIRE_GPU` (set by `.ci/run`) makes a missing
+/// adapter a failure. GPU tests are `#[ignore]`d, so a plain `cargo test` reports them as
+/// ignored; `scripts/test.sh` includes them where a Vulkan driver exists, and always under
+/// this gate, and a GPU test that runs requires an adapter.
 pub fn gpu_required_by_environment() -> bool {
-    std::env::var("CI").map(|v| !v.is_empty() && v != "0" && v.to_lowercase() != "false").unwrap_or(false)
+    std::env::var("WINGSWEEP_REQUIRE_GPU")
+        .map(|v| !v.is_empty() && v != "0" && v.to_lowercase() != "false")
+        .unwrap_or(false)
 }
 
-/// One context shared by the tests of this crate: `None` (after saying so) when there is no
-/// adapter outside CI; a panic when CI requires one.
+/// The adapter the crate's tests share, if there is one.
 #[cfg(test)]
-pub fn test_context() -> Option<&'static GpuContext> {
-    static CTX: std::sync::OnceLock<Option<GpuContext>> = std::sync::OnceLock::new();
-    CTX.get_or_init(|| match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) if !gpu_required_by_environment() => {
-            crate::console::note(&format!("SKIPPED GPU test (no adapter, CI not set): {e}"));
-            None
-        }
-        Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),
+pub fn shared_test_context() -> Option<&'static GpuContext> {
+    static CTX: std::sync::OnceLock<std::result::Result<GpuContext, String>> = std::sync::OnceLock::new();
+    CTX.get_or_init(|| GpuContext::new().map_err(|e| e.to_string())).as_ref().ok()
+}
+
+/// The adapter of a GPU test, which only runs when one is expected: its absence fails it.
+#[cfg(test)]
+pub fn test_context() -> &'static GpuContext {
+    shared_test_context().unwrap_or_else(|| {
+        panic!(
+            "this GPU test needs an adapter (lavapipe where there is no GPU): {}",
+            GpuContext::new().err().map(|e| e.to_string()).unwrap_or_default()
+        )
     })
-    .as_ref()
 }
 
 #[cfg(test)]
@@ -249,8 +256,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn mapping_after_a_submission_reads_what_the_last_use_left() {
-        let Some(ctx) = test_context() else { return };
+        let ctx = test_context();
         let (a, b) = (ctx.readback_buffer(256), ctx.readback_buffer(256));
         let first = copy_into(ctx, &a, 1);
         copy_into(ctx, &b, 2);

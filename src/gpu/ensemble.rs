@@ -404,14 +404,14 @@ mod tests {
     use crate::model::Model;
     use crate::reference::{self, rk4, DopriOptions};
 
-    fn engine() -> Option<(&'static GpuContext, EnsembleEngine)> {
-        let ctx = test_context()?;
+    fn engine() -> (&'static GpuContext, EnsembleEngine) {
+        let ctx = test_context();
         // A fixed size, not `new`: the user's tuning file must not steer tests.
-        Some((
+        (
             ctx,
             EnsembleEngine::with_workgroup_size(ctx, crate::gpu::shaders::ENSEMBLE_WORKGROUP_SIZE)
                 .expect("kernel compiles"),
-        ))
+        )
     }
 
     /// Euclidean distance of two states, in f64.
@@ -529,8 +529,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let gpu = GpuEngine { ctx, ensemble: eng };
         let c = blocks();
         // Not a multiple of the workgroup size.
@@ -544,8 +545,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn turning_points_closer_than_an_event_block_are_all_kept() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let c = blocks();
         let inst = instances(60, c.len());
         // At 5e-4 s these wings turn beta around within a few steps now and then, so some
@@ -569,8 +571,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn batching_and_dispatch_splitting_are_bit_identical_and_runs_repeat() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let c = blocks();
         let inst = instances(150, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 8);
@@ -683,8 +686,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn staging_and_direct_mapping_and_parallel_decoding_give_the_same_results() {
-        let Some((ctx, mut eng)) = engine() else { return };
+        let (ctx, mut eng) = engine();
         // A software rasteriser shares the CPU's memory: CI (lavapipe) runs both paths.
         assert!(
             ctx.unified_memory || ctx.summary.device_type != "Cpu",
@@ -752,8 +756,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn printed_law_steps_are_split_at_its_jumps_as_in_the_mirror() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let m = Model::from_config(&hot_freeplay(FreeplayLaw::AsPrinted)).unwrap();
         let c: Vec<_> = [1950.0, 2000.0, 2080.0].iter().map(|&u| RhsCoefficients::from_model(&m, u).unwrap()).collect();
         let inst = instances(60, c.len());
@@ -785,8 +790,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn every_workgroup_size_gives_the_same_bits_and_bad_sizes_are_refused() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let c = blocks();
         let inst = instances(150, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.01, 0.02, 8);
@@ -806,8 +812,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn a_diverging_instance_is_flagged_and_leaves_its_neighbours_alone() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let m = Model::from_config(&WingConfig::default()).unwrap();
         let c =
             vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
@@ -831,8 +838,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn gpu_agrees_with_the_f64_reference_on_lco_and_decay_and_converges_with_dt() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let m = Model::from_config(&hot_freeplay(FreeplayLaw::Standard)).unwrap();
         let lin = Model::from_config(&WingConfig::default()).unwrap();
         let c =
@@ -882,8 +890,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn traced_instances_keep_their_decimated_trajectory() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let c = blocks();
         let mut inst = instances(70, c.len());
         inst[3].trace_slot = Some(1);
@@ -913,8 +922,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn third_order_aero_is_computed_on_the_gpu() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         // Large motion, where the cubic piston term is far above f32 rounding.
         let mk = |order: u8| {
             let mut cfg = WingConfig::default();
@@ -942,8 +952,9 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn an_instance_of_a_missing_coefficient_block_is_refused_by_name() {
-        let Some((ctx, eng)) = engine() else { return };
+        let (ctx, eng) = engine();
         let c = blocks();
         let r = ReducerOptions::from_durations(1e-4, 0.0, 0.001, 4);
         let mut inst = instances(10, c.len());

@@ -69,19 +69,12 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::context::gpu_required_by_environment;
 
-    /// On lavapipe in CI; a missing adapter fails there and is reported loudly elsewhere.
+    /// On lavapipe where there is no GPU (the GPU test gate: `gpu_required_by_environment`).
     #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn smoke_dispatch_computes_on_an_adapter() {
-        let ctx = match GpuContext::new() {
-            Ok(c) => c,
-            Err(e) if !gpu_required_by_environment() => {
-                crate::console::note(&format!("SKIPPED (no adapter, CI not set): {e}"));
-                return;
-            }
-            Err(e) => panic!("CI=true requires a GPU adapter (lavapipe): {e}"),
-        };
+        let ctx = GpuContext::new().unwrap_or_else(|e| panic!("this GPU test needs an adapter (lavapipe): {e}"));
         // Not a multiple of the workgroup size, so the bounds check is exercised.
         assert_eq!(run_smoke(&ctx, 1000).unwrap(), 1000);
     }
