@@ -313,7 +313,7 @@ pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
 /// How heat-map cells get their colour.
 #[derive(Debug, Clone)]
 pub enum CellColours {
-    /// Continuous values, blue (low) to red (high), with a colour bar named `label`.
+    /// Continuous values on the viridis scale (`ramp`), with a colour bar named `label`.
     Continuous { label: String },
     /// Integer categories with their legend names and colours.
     Categories(Vec<(String, RGBColor)>),
@@ -330,10 +330,12 @@ pub struct HeatMap {
     pub values: Vec<Vec<f64>>,
 }
 
-/// Blue through green and yellow to red for f in [0, 1].
+/// The continuous colour scale for magnitudes: viridis (perceptually uniform, from dark
+/// blue through green to yellow, readable in grey and by colour-blind readers) for f in
+/// [0, 1].
 pub fn ramp(f: f64) -> RGBColor {
-    let c = HSLColor((1.0 - f.clamp(0.0, 1.0)) * 240.0 / 360.0, 0.85, 0.5).to_backend_color();
-    RGBColor(c.rgb.0, c.rgb.1, c.rgb.2)
+    use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
+    ViridisRGB.get_color(f.clamp(0.0, 1.0))
 }
 
 /// Edges around cell centres (midpoints, extended by half a cell at the ends).
@@ -541,6 +543,30 @@ mod tests {
         let branches: Vec<(f64, f64)> =
             (0..100).flat_map(|k| [(k as f64 / 99.0, 0.97), (k as f64 / 99.0, 0.03)]).collect();
         assert_eq!(corner(&panel(branches)), "MiddleRight");
+    }
+
+    /// Relative luminance (sRGB, Rec. 709 weights on the linearised channels).
+    fn luminance(c: RGBColor) -> f64 {
+        let lin = |v: u8| {
+            let v = f64::from(v) / 255.0;
+            if v <= 0.04045 {
+                v / 12.92
+            } else {
+                ((v + 0.055) / 1.055).powf(2.4)
+            }
+        };
+        0.2126 * lin(c.0) + 0.7152 * lin(c.1) + 0.0722 * lin(c.2)
+    }
+
+    #[test]
+    fn the_magnitude_scale_grows_lighter_steadily_from_end_to_end() {
+        // Perceptual ordering: every step of the value is a step of lightness, so the
+        // scale reads in grey too (a rainbow's lightness peaks in the middle).
+        let l: Vec<f64> = (0..=20).map(|k| luminance(ramp(k as f64 / 20.0))).collect();
+        assert!(l.windows(2).all(|w| w[1] > w[0]), "{l:?}");
+        assert!(l[0] < 0.02 && l[20] > 0.7, "dark to light: {} .. {}", l[0], l[20]);
+        assert_eq!(ramp(-1.0), ramp(0.0));
+        assert_eq!(ramp(2.0), ramp(1.0));
     }
 
     #[test]
