@@ -244,7 +244,7 @@ mod tests {
             ("REGION_MONOMIALS", REGION_MONOMIALS as u32),
             ("MAX_KINK_SPLITS", crate::reference::rk4::MAX_KINK_SPLITS as u32),
         ] {
-            assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
+            assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(value), "{name}");
         }
         for (name, value) in [
             ("HINGE_LINEAR", crate::model::rhs::hinge_code::LINEAR),
@@ -256,7 +256,7 @@ mod tests {
             ("CLASS_LCO", crate::analysis::Class::Lco.code()),
             ("CLASS_DIVERGENT", crate::analysis::Class::Divergent.code()),
         ] {
-            assert!(ENSEMBLE_WGSL.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
+            assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(value), "{name}");
         }
     }
 }

@@ -5,8 +5,27 @@ pub const SMOKE_WGSL: &str = include_str!("../../shaders/smoke.wgsl");
 /// Must equal `WORKGROUP_SIZE` in `shaders/smoke.wgsl` (a test checks it against naga).
 pub const SMOKE_WORKGROUP_SIZE: u32 = 64;
 
-/// `shaders/ensemble.wgsl`.
-pub const ENSEMBLE_WGSL: &str = include_str!("../../shaders/ensemble.wgsl");
+/// The ensemble kernel, one WGSL module from four files, each beside its Rust twin:
+/// `ensemble.wgsl` (the entry point, bindings and layouts: src/gpu/ensemble.rs and
+/// src/gpu/layout.rs), `model.wgsl` (the equations of motion: src/model/rhs.rs), `rk4.wgsl`
+/// (the step: src/reference/rk4.rs) and `reduce.wgsl` (the reduction: src/analysis/mod.rs).
+/// WGSL declarations may come in any order, so the files are simply joined.
+pub const ENSEMBLE_WGSL: &str = concat!(
+    include_str!("../../shaders/ensemble.wgsl"),
+    include_str!("../../shaders/model.wgsl"),
+    include_str!("../../shaders/rk4.wgsl"),
+    include_str!("../../shaders/reduce.wgsl"),
+);
+
+/// Each shader file and its Rust twin.
+pub const SHADER_TWINS: [(&str, &str); 6] = [
+    ("shaders/ensemble.wgsl", "src/gpu/ensemble.rs"),
+    ("shaders/model.wgsl", "src/model/rhs.rs"),
+    ("shaders/rk4.wgsl", "src/reference/rk4.rs"),
+    ("shaders/reduce.wgsl", "src/analysis/mod.rs"),
+    ("shaders/smoke.wgsl", "src/gpu/smoke.rs"),
+    ("shaders/fma_probe.wgsl", "src/bench.rs"),
+];
 /// The default of the override `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked
 /// against naga); `WINGSWEEP_WORKGROUP_SIZE` or `EnsembleEngine::with_workgroup_size`
 /// choose another per adapter.
@@ -24,6 +43,17 @@ pub const FMA_PROBE_ENTRY_POINTS: [(&str, u32); 3] = [("chains8", 8), ("chains12
 /// Must equal `UNROLL` in `shaders/fma_probe.wgsl`: FMAs per chain per iteration.
 pub const FMA_PROBE_UNROLL: u32 = 8;
 
+/// A `const` of type u32 in a parsed module, by name (tests read the shader's constants from
+/// naga's module, not from its text).
+#[cfg(test)]
+pub fn module_u32(module: &naga::Module, name: &str) -> Option<u32> {
+    let (_, c) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name))?;
+    match module.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => Some(v),
+        _ => None,
+    }
+}
+
 /// Parses and validates WGSL with naga, as wgpu would, without a GPU.
 #[cfg(test)]
 pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
@@ -36,6 +66,22 @@ pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleI
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_shader_file_sits_beside_a_rust_twin_and_the_ensemble_joins_its_parts() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        for (wgsl, twin) in SHADER_TWINS {
+            assert!(root.join(wgsl).is_file() && root.join(twin).is_file(), "{wgsl} / {twin}");
+        }
+        let files: Vec<_> = std::fs::read_dir(root.join("shaders")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(files.len(), SHADER_TWINS.len(), "a shader without a twin in SHADER_TWINS: {files:?}");
+        // Every part's functions are in the joined module.
+        let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("the joined ensemble module is valid");
+        for f in ["acceleration", "kink_split_step", "record_segment", "classify"] {
+            assert!(module.functions.iter().any(|(_, g)| g.name.as_deref() == Some(f)), "{f}");
+        }
+        assert!(module.entry_points.iter().any(|e| e.name == "main"));
+    }
+
     use super::*;
 
     #[test]
@@ -48,7 +94,7 @@ mod tests {
     #[test]
     fn fma_probe_validates_and_its_constants_match() {
         let (module, _) = validate_wgsl(FMA_PROBE_WGSL).expect("fma_probe.wgsl is valid");
-        assert!(FMA_PROBE_WGSL.contains(&format!("const UNROLL: u32 = {FMA_PROBE_UNROLL}u;")));
+        assert_eq!(module_u32(&module, "UNROLL"), Some(FMA_PROBE_UNROLL));
         assert_eq!(module.entry_points.len(), FMA_PROBE_ENTRY_POINTS.len());
         for (name, chains) in FMA_PROBE_ENTRY_POINTS {
             let ep =

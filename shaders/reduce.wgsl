@@ -1,0 +1,177 @@
+// The on-line reduction of a trajectory: extrema and sums of squares, Poincare turning
+// points kept in event blocks into the ring, level crossings, the density, traces, the
+// transient and record segments, and the class. The twin of src/analysis/mod.rs
+// (`Reducer`, `RawSummary::classify`).
+
+// Steps per event block of a record segment (`record_segment`).
+const EVENT_BLOCK: u32 = 32u;
+const CLASS_DECAY: u32 = 0u;
+const CLASS_LCO: u32 = 1u;
+const CLASS_DIVERGENT: u32 = 2u;
+const CLASS_RUNNING: u32 = 3u;
+
+fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
+    let s2 = s * s;
+    let s3 = s2 * s;
+    let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+    let h10 = s3 - 2.0 * s2 + s;
+    let h01 = 3.0 * s2 - 2.0 * s3;
+    let h11 = s3 - s2;
+    return h00 * y0 + h10 * m0 + h01 * y1 + h11 * m1;
+}
+
+// A turning point of beta (beta_dot changes sign) in the step from (q, v) to (qn, vn): a
+// point of the Poincare section beta_dot = 0.
+fn turned() -> bool {
+    let v0 = v.z;
+    let v1 = vn.z;
+    return (v0 > 0.0 && v1 <= 0.0) || (v0 < 0.0 && v1 >= 0.0);
+}
+
+// The reductions every recorded step makes: bounds and sums of squares; a turning point's
+// bracket is kept for `store_kept`, which interpolates and stores it at the end of the
+// event block (a CPU rasteriser runs a conditional block under a mask on every step;
+// without the interpolation and the scattered store the kernel ran 7-10 % faster).
+fn record(n: u32, event: bool) {
+    q_min = min(q_min, qn);
+    q_max = max(q_max, qn);
+    sumsq_block = sumsq_block + qn * qn;
+    kept = select(kept, vec4<f32>(q.z, v.z, qn.z, vn.z), event);
+    kept_n = select(kept_n, n, event);
+}
+
+// The kept turning point, if any, interpolated within its step (maxima and minima of beta)
+// and stored in the Poincare ring: the same operations `Reducer::record` makes at the step.
+fn store_kept() {
+    if (kept_n != 0u) {
+        let v0 = kept.y;
+        let v1 = kept.w;
+        let s = v0 / (v0 - v1);
+        let value = hermite(kept.x, v0 * dt, kept.z, v1 * dt, s);
+        let t = (f32(kept_n - 1u) + s) * dt;
+        let capacity = params.poincare_capacity;
+        if (capacity > 0u) {
+            // A maximum (beta_dot turned down) has a positive time, a minimum a negative one.
+            var tt = t;
+            if (!(v0 > 0.0)) {
+                tt = -t;
+            }
+            poincare[ring_base + ring_slot] = vec2<f32>(tt, value);
+            // The ring position wraps by a compare, not `%` (integer division is slow on a
+            // CPU rasteriser).
+            ring_slot = select(ring_slot + 1u, 0u, ring_slot + 1u == capacity);
+        }
+        counters.z = counters.z + 1u;
+        if (DENSITY) {
+            let bins = params.density_beta_bins;
+            let bin = (value - params.density_beta_lo) * params.density_beta_scale;
+            if (bin >= 0.0 && bin < f32(bins)) {
+                atomicAdd(&density[density_row * bins + u32(bin)], 1u);
+            }
+        }
+        kept_n = 0u;
+    }
+}
+
+fn trace(n: u32) {
+    if (TRACES) {
+        if (trace_slot != 0u && n % params.trace_every == 0u) {
+            let sample = n / params.trace_every;
+            if (sample < params.trace_len) {
+                let at = 2u * ((trace_slot - 1u) * params.trace_len + sample);
+                traces[at] = vec4<f32>(qn, f32(n) * dt);
+                traces[at + 1u] = vec4<f32>(vn, 0.0);
+            }
+        }
+    }
+}
+
+// Steps `first + 1 ..= last`, all in the transient.
+fn transient_segment(first: u32, last: u32) {
+    for (var n = first + 1u; n <= last; n = n + 1u) {
+        if (!advance(n)) {
+            break;
+        }
+        trace(n);
+        q = qn;
+        v = vn;
+    }
+}
+
+// Steps `first + 1 ..= last`, all in one half of the record window: the first half tracks
+// its bounds of beta; the second half its own bounds and the upward crossings of the first
+// half's mid level (the first half is complete by then). `late` is a literal at both call
+// sites, so each inlined copy holds only its own half's per-step work.
+//
+// The steps run in blocks of at most EVENT_BLOCK, each ending with `store_kept`. A block
+// keeps one turning point; a lane that meets a second one leaves the block before the step
+// is taken up, stores the first, and computes the step again from the same state (the
+// same bits). Turning points of an oscillation are about half a period apart (97 steps
+// in the bench case at 1e-4 s), so that is rare.
+fn record_segment(first: u32, last: u32, late: bool) {
+    let level = (windows.x + windows.y) / 2.0;
+    var n = first + 1u;
+    loop {
+        if (n > last || counters.y != 0u) {
+            break;
+        }
+        // (n <= last here, so this cannot wrap.)
+        let block_end = n + min(last - n, EVENT_BLOCK - 1u);
+        loop {
+            if (n > block_end) {
+                break;
+            }
+            if (!advance(n)) {
+                break;
+            }
+            let event = turned();
+            if (event && kept_n != 0u) {
+                break;
+            }
+            record(n, event);
+            if (late) {
+                windows.z = min(windows.z, qn.z);
+                windows.w = max(windows.w, qn.z);
+                let crossed = q.z < level && qn.z >= level;
+                let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
+                let first_time = crossed && counters.w == 0u;
+                first_cross = select(first_cross, at, first_time);
+                first_cross_step = select(first_cross_step, n, first_time);
+                last_cross = select(last_cross, at, crossed);
+                last_cross_step = select(last_cross_step, n, crossed);
+                counters.w = counters.w + select(0u, 1u, crossed);
+            } else {
+                windows.x = min(windows.x, qn.z);
+                windows.y = max(windows.y, qn.z);
+            }
+            trace(n);
+            q = qn;
+            v = vn;
+            n = n + 1u;
+        }
+        store_kept();
+    }
+}
+
+fn crossing_time(at: vec3<f32>) -> f32 {
+    let s = at.y / at.z;
+    return (at.x + s) * dt;
+}
+
+fn classify(st: Instance) -> u32 {
+    if (st.counters.y != 0u) {
+        return CLASS_DIVERGENT;
+    }
+    let amp_early = 0.5 * (st.windows.y - st.windows.x);
+    let amp_late = 0.5 * (st.windows.w - st.windows.z);
+    if (!(amp_late >= params.amplitude_floor)) {
+        return CLASS_DECAY;
+    }
+    if (amp_late < params.decay_ratio * amp_early) {
+        return CLASS_DECAY;
+    }
+    if (amp_late > params.growth_ratio * amp_early) {
+        return CLASS_DIVERGENT;
+    }
+    return CLASS_LCO;
+}
