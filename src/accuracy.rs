@@ -30,7 +30,7 @@ pub struct Case {
 pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
     let mut fp = base.clone();
     fp.thermal.field = crate::config::FieldName::Spike1;
-    fp.hinge = HingeConfig::freeplay(1e-4, 2.0, FreeplayLaw::Standard);
+    fp.hinge = crate::zoo::paper_freeplay(FreeplayLaw::Standard);
     let hot = Model::from_config(&fp)?;
     let mut lin = base.clone();
     lin.hinge = HingeConfig::default();

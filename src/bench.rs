@@ -12,7 +12,7 @@ use serde::Serialize;
 use wgpu::util::DeviceExt;
 
 use crate::analysis::ReducerOptions;
-use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
+use crate::config::FreeplayLaw;
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
 use crate::gpu::shaders::{
@@ -262,10 +262,8 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
 /// The benchmark's coefficient blocks: the hot (spike1) wing with free-play, 32 airspeeds
 /// across the flutter boundary, first- or third-order aero (also used by `benches/`).
 pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
-    let mut c = WingConfig::default();
-    c.thermal.field = crate::config::FieldName::Spike1;
+    let mut c = crate::zoo::spike1_freeplay_wing(FreeplayLaw::Standard);
     c.aero.order = order;
-    c.hinge = HingeConfig::freeplay(1e-4, 2.0, FreeplayLaw::Standard);
     let m = Model::from_config(&c)?;
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
 }

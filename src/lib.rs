@@ -22,9 +22,11 @@ pub mod gpu;
 pub mod linear;
 pub mod model;
 pub mod output;
+pub mod paper;
 pub mod plot;
 pub mod reference;
 pub mod reproduce;
 pub mod sweep;
+pub mod zoo;
 
 pub use error::{Error, Result};

@@ -11,6 +11,7 @@ use crate::gpu::GpuContext;
 use crate::linear::{self, ScanRange};
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
+use crate::paper;
 use crate::plot::{self, Mark, Panel, Series};
 use crate::reference::{run_reference, DopriOptions};
 use crate::sweep::{self, SweepRun};
@@ -287,7 +288,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "cold linear flutter speed",
         "2157.7 m/s",
         opt(uc, "m/s"),
-        diff(uc, 2157.7, "m/s"),
+        diff(uc, paper::COLD_FLUTTER_M_S, "m/s"),
         "the default set is calibrated to it (model.md section 6)",
     ));
     rows.push(row(
@@ -295,7 +296,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "hot (spike1) linear flutter speed",
         "1901.6 m/s",
         opt(uh, "m/s"),
-        diff(uh, 1901.6, "m/s"),
+        diff(uh, paper::HOT_FLUTTER_M_S, "m/s"),
         "the spike1 amplitudes are calibrated to it (configs/thermal_calibration.md)",
     ));
     let drop = uc.zip(uh).map(|(c, h)| c - h);
@@ -382,7 +383,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     // Fig 7: linear response at the hot flutter speed.
     (cx.log)("Fig 7: linear response at the hot flutter speed");
     let c7 = paper_config("fig07_linear_response")?;
-    let u7 = uh.unwrap_or(1901.6);
+    let u7 = uh.unwrap_or(paper::HOT_FLUTTER_M_S);
     let d7 = cx.seconds(10.0);
     let x0 = [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0];
     let (hot7, hot_beta) = simulate(&c7, u7, x0, d7, 0.5 * d7)?;
@@ -433,7 +434,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "free-play LCO onset (hot)",
         "1905 m/s",
         opt(on_h, "m/s"),
-        diff(on_h, 1905.0, "m/s"),
+        diff(on_h, paper::FREEPLAY_LCO_ONSET_M_S, "m/s"),
         "Table 1 is missing: the calibrated set reproduces the linear speeds, not the nonlinear onsets",
     ));
     rows.push(row(
@@ -441,7 +442,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "free-play LCO region end (hot)",
         "2050 m/s",
         opt(end_h, "m/s"),
-        diff(end_h, 2050.0, "m/s"),
+        diff(end_h, paper::FREEPLAY_LCO_END_M_S, "m/s"),
         "the highest LCO speed; the scan end means LCOs persist to the end of the scan",
     ));
     rows.push(row(
@@ -449,7 +450,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "free-play LCO amplitude bound (hot)",
         "+-1.2e-4 rad",
         bound.map(|b| format!("+-{b:.2e} rad")).unwrap_or_else(|| "no LCO".into()),
-        bound.map(|b| format!("{:+.1} %", (b / 1.2e-4 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()),
+        bound
+            .map(|b| format!("{:+.1} %", (b / paper::FREEPLAY_LCO_BOUND_RAD - 1.0) * 100.0))
+            .unwrap_or_else(|| "-".into()),
         "the printed law's jump bounds the motion just outside delta, as model.md predicts",
     ));
     let width = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| b - a);

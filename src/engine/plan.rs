@@ -153,7 +153,7 @@ mod tests {
 
     #[test]
     fn instances_are_grouped_by_variant_in_their_order_and_traced_ones_apart() {
-        let blocks = [block(None), block(Some(HingeConfig::freeplay(1e-4, 2.0, FreeplayLaw::Standard)))];
+        let blocks = [block(None), block(Some(crate::zoo::paper_freeplay(FreeplayLaw::Standard)))];
         let instances = [at(0, None), at(1, None), at(0, Some(1)), at(0, None), at(1, None), at(0, Some(0))];
         let plan = BatchPlan::new(&spec(&blocks, &instances), 2).unwrap();
         let groups: Vec<&[usize]> = plan.groups.iter().map(|g| g.1.as_slice()).collect();

@@ -420,10 +420,7 @@ mod tests {
     }
 
     fn hot_freeplay(law: FreeplayLaw) -> WingConfig {
-        let mut c = WingConfig::default();
-        c.springs.stiffness_scale = 0.88284;
-        c.hinge = HingeConfig::freeplay(1e-4, 2.0, law);
-        c
+        crate::zoo::scaled_hot_freeplay_wing(law)
     }
 
     /// Blocks for several speeds and hinge laws (linear, free-play, cubic with third-order aero).

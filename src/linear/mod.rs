@@ -302,16 +302,14 @@ mod tests {
     #[test]
     fn default_set_flutters_at_the_calibrated_speed() {
         let c = first_flutter(&WingConfig::default(), 400.0, 4000.0);
-        assert!((c.speed_m_s - 2157.7).abs() <= 0.05, "{c:?}");
+        assert!((c.speed_m_s - crate::paper::COLD_FLUTTER_M_S).abs() <= 0.05, "{c:?}");
         assert!((c.frequency_hz - 52.87).abs() <= 0.02, "{c:?}");
     }
 
     #[test]
     fn scaled_springs_give_the_papers_hot_speed() {
-        let mut cfg = WingConfig::default();
-        cfg.springs.stiffness_scale = 0.88284;
-        let c = first_flutter(&cfg, 1500.0, 2500.0);
-        assert!((c.speed_m_s - 1901.6).abs() <= 0.1, "{c:?}");
+        let c = first_flutter(&crate::zoo::scaled_hot_wing(), 1500.0, 2500.0);
+        assert!((c.speed_m_s - crate::paper::HOT_FLUTTER_M_S).abs() <= 0.1, "{c:?}");
         assert!((c.frequency_hz - 49.69).abs() <= 0.02, "{c:?}");
     }
 

@@ -62,13 +62,12 @@ pub fn run_reference(
 mod tests {
     use super::*;
     use crate::analysis::{Class, ReducerOptions};
-    use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
+    use crate::config::{FreeplayLaw, HingeConfig};
     use crate::model::Model;
 
     fn freeplay_block(delta: f64, law: FreeplayLaw, u: f64) -> RhsCoefficients<f64> {
-        let mut cfg = WingConfig::default();
-        cfg.springs.stiffness_scale = 0.88284;
-        cfg.hinge = HingeConfig::freeplay(delta, 2.0, law);
+        let mut cfg = crate::zoo::scaled_hot_wing();
+        cfg.hinge = HingeConfig::freeplay(delta, crate::paper::FREEPLAY_OUTER_STIFFNESS_RATIO, law);
         RhsCoefficients::from_model(&Model::from_config(&cfg).unwrap(), u).unwrap()
     }
 

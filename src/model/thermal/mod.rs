@@ -398,7 +398,7 @@ mod tests {
             .into_iter()
             .map(|f| (f, flutter_speed(&with_field(f))))
             .collect();
-        assert!((speeds[0].1 - 1901.6).abs() <= 0.5, "spike1 {}", speeds[0].1);
+        assert!((speeds[0].1 - crate::paper::HOT_FLUTTER_M_S).abs() <= 0.5, "spike1 {}", speeds[0].1);
         for &(f, u) in &speeds[1..] {
             assert!(u > speeds[0].1, "{} ({u}) must be above spike1", f.as_str());
         }

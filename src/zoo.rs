@@ -1,0 +1,54 @@
+//! The test problems, one definition each, with what is known of them: shared by the unit
+//! tests, the end-to-end tests, `bench` and the criterion benches.
+
+use crate::config::{FieldName, FreeplayLaw, HingeConfig, WingConfig};
+use crate::paper;
+
+/// All springs scaled by this make the cold structure flutter at the paper's hot speed
+/// (`paper::HOT_FLUTTER_M_S`, at 49.69 Hz): a heated wing without a temperature field.
+pub const HOT_SPRING_SCALE: f64 = 0.88284;
+
+/// The cold linear wing: the calibrated default set, whose linear flutter speed is the
+/// paper's cold one (`paper::COLD_FLUTTER_M_S`, at 52.87 Hz).
+pub fn cold_linear_wing() -> WingConfig {
+    WingConfig::default()
+}
+
+/// The cold wing with its springs scaled by `HOT_SPRING_SCALE`.
+pub fn scaled_hot_wing() -> WingConfig {
+    let mut c = WingConfig::default();
+    c.springs.stiffness_scale = HOT_SPRING_SCALE;
+    c
+}
+
+/// The paper's free-play hinge (`paper::FREEPLAY_DELTA_RAD`, K_h = 2 K_beta) with `law`.
+pub fn paper_freeplay(law: FreeplayLaw) -> HingeConfig {
+    HingeConfig::freeplay(paper::FREEPLAY_DELTA_RAD, paper::FREEPLAY_OUTER_STIFFNESS_RATIO, law)
+}
+
+/// The scaled-spring hot wing with the paper's free-play hinge.
+pub fn scaled_hot_freeplay_wing(law: FreeplayLaw) -> WingConfig {
+    WingConfig { hinge: paper_freeplay(law), ..scaled_hot_wing() }
+}
+
+/// The wing heated by the spike 1 field (calibrated to flutter at the paper's hot speed)
+/// with the paper's free-play hinge: the default sweep's model and `bench`'s case.
+pub fn spike1_freeplay_wing(law: FreeplayLaw) -> WingConfig {
+    let mut c = WingConfig::default();
+    c.thermal.field = FieldName::Spike1;
+    c.hinge = paper_freeplay(law);
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_sweep_is_the_spike1_freeplay_wing_over_a_grid() {
+        let sweep = WingConfig::embedded_sweep_default();
+        let zoo = spike1_freeplay_wing(FreeplayLaw::Standard);
+        assert_eq!((sweep.thermal.field, &sweep.hinge), (zoo.thermal.field, &zoo.hinge));
+        assert_eq!(WingConfig { sweep: zoo.sweep.clone(), ..sweep }, zoo);
+    }
+}
