@@ -78,7 +78,12 @@ RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps --quiet
 # ignored. Here they run wherever a Vulkan driver is installed, and always under
 # WINGSWEEP_REQUIRE_GPU (set by .ci/run), where a missing adapter fails them.
 if have_vulkan || [ -n "${WINGSWEEP_REQUIRE_GPU:-}" ]; then
-    exec cargo test --locked "$@" -- --include-ignored
+    cargo test --locked --lib --bins --tests "$@" -- --include-ignored
+else
+    echo "note: no Vulkan driver; the GPU tests are reported as ignored" >&2
+    cargo test --locked --lib --bins --tests "$@"
 fi
-echo "note: no Vulkan driver; the GPU tests are reported as ignored" >&2
-exec cargo test --locked "$@"
+# The criterion benches, each run once and untimed (their harness takes no libtest flags),
+# then the doc tests.
+cargo test --locked --bench kernel "$@"
+exec cargo test --locked --doc "$@"

@@ -487,6 +487,8 @@ impl<T: Float> RhsCoefficients<T> {
 
 #[cfg(test)]
 mod tests {
+    /// Agreement of the exact Gauss rule and the cubic forms with a 200 x 200 midpoint sum.
+    const CUBIC_QUADRATURE_RTOL: f64 = 1e-11;
     use super::*;
     use crate::config::WingConfig;
     use proptest::prelude::*;
@@ -552,8 +554,12 @@ mod tests {
                 let brute = -c3 * (fine2(0.0, xh, s, 200, |px, py| phi(i, 0.0, px, py) * w(0.0, px, py).powi(3))
                     + fine2(xh, ch, s, 200, |px, py| phi(i, 1.0, px, py) * w(1.0, px, py).powi(3)));
                 let scale = brute.abs().max(1e-300);
-                prop_assert!((gauss[i] - brute).abs() <= 1e-12 * scale, "component {}: gauss {} brute {}", i, gauss[i], brute);
-                prop_assert!((forms[i] - brute).abs() <= 1e-12 * scale, "component {}: cubic forms {} brute {}", i, forms[i], brute);
+                // The brute sum of 40 000 terms carries its own rounding: 1.3e-12 relative
+                // was seen in the optimised (bench) build, so 1e-11; an error in the forms
+                // would be many orders larger.
+                let tol = CUBIC_QUADRATURE_RTOL * scale;
+                prop_assert!((gauss[i] - brute).abs() <= tol, "component {}: gauss {} brute {}", i, gauss[i], brute);
+                prop_assert!((forms[i] - brute).abs() <= tol, "component {}: cubic forms {} brute {}", i, forms[i], brute);
             }
         }
     }
