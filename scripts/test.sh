@@ -74,16 +74,16 @@ else
 fi
 RUSTDOCFLAGS="-D warnings" cargo doc --locked --no-deps --quiet
 
+# The doc tests, then the criterion benches, each run once and untimed (their harness takes
+# no libtest flags), then the unit and end-to-end tests, last so their results close the run.
+cargo test --locked --doc "$@"
+cargo test --locked --bench kernel "$@"
+
 # GPU tests are #[ignore]d ("needs a GPU adapter"), so a plain `cargo test` reports them as
 # ignored. Here they run wherever a Vulkan driver is installed, and always under
 # WINGSWEEP_REQUIRE_GPU (set by .ci/run), where a missing adapter fails them.
 if have_vulkan || [ -n "${WINGSWEEP_REQUIRE_GPU:-}" ]; then
-    cargo test --locked --lib --bins --tests "$@" -- --include-ignored
-else
-    echo "note: no Vulkan driver; the GPU tests are reported as ignored" >&2
-    cargo test --locked --lib --bins --tests "$@"
+    exec cargo test --locked --lib --bins --test '*' "$@" -- --include-ignored
 fi
-# The criterion benches, each run once and untimed (their harness takes no libtest flags),
-# then the doc tests.
-cargo test --locked --bench kernel "$@"
-exec cargo test --locked --doc "$@"
+echo "note: no Vulkan driver; the GPU tests are reported as ignored" >&2
+exec cargo test --locked --lib --bins --test '*' "$@"
