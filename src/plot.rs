@@ -340,7 +340,8 @@ pub fn ramp(f: f64) -> RGBColor {
 
 /// Edges around cell centres (midpoints, extended by half a cell at the ends).
 pub fn edges_from_centres(c: &[f64]) -> Vec<f64> {
-    if c.len() == 1 {
+    // One value, or the same value repeated, is drawn as one thin cell.
+    if c.len() == 1 || c.iter().all(|&v| v == c[0]) {
         let h = 0.5 * c[0].abs().max(1e-9) * 0.01;
         return vec![c[0] - h, c[0] + h];
     }

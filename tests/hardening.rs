@@ -433,7 +433,12 @@ fn accepted_nonsense_is_refused_naming_the_key() {
         (sweep("", "[flow]\ndensity_kg_m3 = 1e300\n"), vec!["flow.density_kg_m3", "not a gas"]),
         (sweep("", "[geometry]\nsemi_span_m = 1e200\n"), vec!["geometry, plate", "non-finite"]),
         (sweep("", "[springs]\nflap = { frequency_hz = 1e200 }\n"), vec!["springs", "non-finite"]),
-        (sweep("", "[springs]\ncontrol = { stiffness_n_m_rad = 1e36 }\n"), vec!["f32 engines"]),
+        (sweep("", "[springs]\ncontrol = { stiffness_n_m_rad = 1e36 }\n"), vec!["sweep.dt_s", "in-vacuo mode"]),
+        (sweep_toml((1e32, 2e32, 2), (1.0, 2.0, 2), 0.3, "", ""), vec!["f32 engines", "1e30"]),
+        (
+            sweep("", "[springs]\nflap = { frequency_hz = 4294967295 }\n"),
+            vec!["sweep.dt_s", "in-vacuo mode", "RK4 is stable"],
+        ),
     ];
     for (toml, needles) in &cases {
         refused(&[("c.toml", toml)], &["sweep", "--config", "c.toml", "--backend", "cpu", "--out", "o"], needles);
@@ -573,7 +578,15 @@ proptest::proptest! {
                 let e = stderr(&o);
                 let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
                 proptest::prop_assert!(lines.len() == 1 && lines[0].starts_with("error: "), "{toml}\nnot one error line: {e}");
-                proptest::prop_assert!(!dir.path().join("o").exists(), "{toml}\na failed run left its folder");
+                // The one failure that leaves a folder: the tables and summary written, a
+                // figure named as missing ("wrote ... without ...").
+                let incomplete = lines[0].starts_with("error: wrote ") && lines[0].contains(" without ");
+                let folder = dir.path().join("o");
+                proptest::prop_assert!(!folder.exists() || incomplete, "{toml}\na failed run left its folder: {e}");
+                if incomplete {
+                    let names = listing(&folder);
+                    proptest::prop_assert!(names.iter().any(|n| n == "summary.json"), "{toml}\nno summary: {names:?}");
+                }
             }
             _ => proptest::prop_assert!(false, "{toml}\nstatus {:?}: {}", o.status, stderr(&o)),
         }

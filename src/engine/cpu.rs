@@ -95,8 +95,7 @@ impl Engine for CpuMirrorEngine {
                 m
             })
             .collect();
-        let mut out = gather(spec, marched);
-        debug_assert_eq!(out.traces.len(), plan.trace_slots() as usize);
+        let mut out = gather(spec, marched, plan.trace_slots() as usize);
         let wall = start.elapsed().as_secs_f64();
         out.timing = EnsembleTiming {
             wall_s: wall,
@@ -112,12 +111,13 @@ impl Engine for CpuMirrorEngine {
 }
 
 /// The instances' results in their order: summaries classified, density rows summed,
-/// traces by slot.
-fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>) -> EnsembleOutput {
+/// traces by slot (`trace_slots` of them, as the GPU engine returns them; a slot no
+/// instance uses stays empty).
+fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>, trace_slots: usize) -> EnsembleOutput {
     let th = spec.reducer.thresholds;
     let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
     let mut density = spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]);
-    let mut traces: Vec<(u32, Vec<TraceSample>)> = Vec::new();
+    let mut traces: Vec<Vec<TraceSample>> = vec![Vec::new(); trace_slots];
     let mut out = EnsembleOutput {
         summaries: Vec::with_capacity(marched.len()),
         raw: Vec::new(),
@@ -135,7 +135,7 @@ fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>) -> EnsembleOutput {
             }
         }
         if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
-            traces.push((slot, t));
+            traces[slot as usize] = t;
         }
         if spec.keep_raw {
             out.raw.push(raw.clone());
@@ -143,8 +143,7 @@ fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>) -> EnsembleOutput {
         out.summaries.push(raw.classify(&th));
         out.final_states.push(last);
     }
-    traces.sort_by_key(|t| t.0);
-    out.traces = traces.into_iter().map(|t| t.1).collect();
+    out.traces = traces;
     out.density = density;
     out
 }

@@ -41,11 +41,15 @@ pub struct DopriOptions {
     pub max_step_s: f64,
     /// A step below this ends the run with an error.
     pub min_step_s: f64,
+    /// More accepted and rejected steps than this per simulated second end the run with an
+    /// error: a model too stiff to verify (a mode of GHz) would otherwise run for hours.
+    pub max_steps_per_s: f64,
 }
 
 impl Default for DopriOptions {
     fn default() -> Self {
-        DopriOptions { rtol: 1e-9, atol: 1e-12, max_step_s: 1e-3, min_step_s: 1e-13 }
+        // 1e7 steps a second is 100x what the stiffest calibrated case takes at rtol 1e-9.
+        DopriOptions { rtol: 1e-9, atol: 1e-12, max_step_s: 1e-3, min_step_s: 1e-13, max_steps_per_s: 1e7 }
     }
 }
 
@@ -181,7 +185,15 @@ pub fn integrate<S: PiecewiseSystem>(
     let mut k1 = sys.derivative(&y, region);
     let mut h = opts.max_step_s.min(1e-5).min(t_end);
     let mut err_prev: f64 = 1e-4;
+    let step_budget = (opts.max_steps_per_s * t_end).max(1e5);
     while t < t_end {
+        if (stats.steps_accepted + stats.steps_rejected) as f64 > step_budget {
+            return Err(Error::Numerical(format!(
+                "the f64 reference took more than {:e} steps a simulated second (at t = {t:.6} s): the model is too \
+                 stiff to integrate, a mode far faster than the wing's (check the springs)",
+                opts.max_steps_per_s
+            )));
+        }
         if t + h > t_end {
             h = t_end - t;
         }
@@ -485,6 +497,20 @@ mod tests {
         .unwrap();
         assert!(stats.events > 50, "the oscillation crosses the kinks ({} events)", stats.events);
         assert!(worst < 1e-7, "relative energy drift {worst:e}");
+    }
+
+    #[test]
+    fn a_model_too_stiff_to_verify_ends_with_an_error_instead_of_running_for_hours() {
+        // A flap spring of 4.3 GHz: accepted by the config, far beyond any wing's modes.
+        let mut cfg = crate::config::WingConfig::default();
+        cfg.springs.flap = crate::config::SpringSpec::frequency(4294967295.0);
+        let model = crate::model::Model::from_config(&cfg).unwrap();
+        let c = RhsCoefficients::from_model(&model, 2000.0).unwrap();
+        let r = crate::analysis::ReducerOptions::from_durations(1e-4, 0.05, 0.05, 16);
+        let x0 = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];
+        let opts = DopriOptions { max_steps_per_s: 1e6, ..Default::default() };
+        let e = crate::reference::run_reference(&c, x0, &r, &opts, |_, _, _| {}).unwrap_err().to_string();
+        assert!(e.contains("too stiff") && e.contains("steps a simulated second"), "{e}");
     }
 
     #[test]

@@ -60,6 +60,12 @@ fn linspace(key: &str, from: f64, to: f64, count: usize) -> Result<Vec<f64>> {
             format!("range is inverted: to = {to} is below from = {from}"),
         ));
     }
+    if to == from && count > 1 {
+        return Err(Error::invalid(
+            format!("sweep.{key}_count"),
+            format!("{count} points over an empty range (from = to = {from}) repeat one value; use a count of 1"),
+        ));
+    }
     if count == 1 {
         return Ok(vec![from]);
     }
@@ -178,12 +184,33 @@ fn check_sizes(config: &WingConfig) -> Result<()> {
     crate::budget::MemoryBudget::current()?.check("[sweep]", need.total(), &for_what, advice)
 }
 
+/// RK4 is stable for omega dt up to about 2.78 (on the imaginary axis).
+pub const RK4_STABILITY_OMEGA_DT: f64 = 2.78;
+
+/// A step that cannot follow the structure's fastest in-vacuo mode only produces an instant
+/// divergence (and a reference that must resolve the mode), so it is refused before work.
+fn check_step_resolves(model: &Model, dt_s: f64) -> Result<()> {
+    let f_max = model.in_vacuo_frequencies_hz()?.into_iter().fold(0.0, f64::max);
+    let omega = 2.0 * std::f64::consts::PI * f_max;
+    if omega * dt_s <= RK4_STABILITY_OMEGA_DT {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "sweep.dt_s",
+        format!(
+            "{dt_s} s cannot follow the structure's {f_max:.3e} Hz in-vacuo mode: RK4 is stable only for dt below \
+             {:.3e} s ({RK4_STABILITY_OMEGA_DT} / omega); check springs.*, or use a smaller dt_s",
+            RK4_STABILITY_OMEGA_DT / omega
+        ),
+    ))
+}
+
 /// Validates `[sweep]` and builds the coefficient blocks and instances.
 pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let s = &config.sweep;
     // The ranges first, then the sizes, and only then is anything allocated.
-    linspace("speed", s.speed_from_m_s, s.speed_to_m_s, 2)?;
-    linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, 2)?;
+    linspace("speed", s.speed_from_m_s, s.speed_to_m_s, 1)?;
+    linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, 1)?;
     for (key, count) in [("sweep.speed_count", s.speed_count), ("sweep.beta0_count", s.beta0_count)] {
         if count == 0 {
             return Err(Error::invalid(key, "the grid is empty (count = 0)"));
@@ -275,6 +302,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * parameter_values.len());
     for p in &parameter_values {
         let model = model_for(config, s.parameter.as_ref().map(|a| a.name).zip(*p))?;
+        check_step_resolves(&model, s.dt_s)?;
         for &u in &speeds_m_s {
             coefficients.push(RhsCoefficients::from_model(&model, u)?);
         }
