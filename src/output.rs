@@ -251,10 +251,8 @@ impl OutputSet {
     pub fn add(&mut self, name: &str, bytes: Vec<u8>) -> Result<()> {
         let path = self.staged_path(name)?;
         let dest = self.target.join(name);
-        let io = io_error("cannot write", &dest);
-        let mut f =
-            File::create(&path).map_err(|e| Error::Io { action: "cannot write", path: dest.clone(), cause: e })?;
-        f.write_all(&bytes).and_then(|()| f.sync_all()).map_err(io)
+        let written = File::create(&path).and_then(|mut f| f.write_all(&bytes).and_then(|()| f.sync_all()));
+        written.map_err(io_error("cannot write", &dest))
     }
 
     /// Writes a late product (a figure): a failure is recorded, not returned, so the rest
@@ -360,9 +358,7 @@ fn swap_into_place(staging: &Path, target: &Path) -> Result<()> {
             Ok(())
         }
         Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL) | Some(libc::ENOSYS) | Some(libc::EOPNOTSUPP)) => {
-            let mut old = staging.as_os_str().to_os_string();
-            old.push("-old");
-            let old = PathBuf::from(old);
+            let old = with_suffix(staging, "-old");
             std::fs::rename(target, &old).map_err(rename_err)?;
             std::fs::rename(staging, target).map_err(rename_err)?;
             let _ = std::fs::remove_dir_all(&old);
@@ -398,6 +394,13 @@ fn lock_active() -> std::sync::MutexGuard<'static, Vec<Active>> {
     ACTIVE.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+/// `path` with `suffix` appended to its last component (a staging folder's other names).
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut name = path.as_os_str().to_os_string();
+    name.push(suffix);
+    PathBuf::from(name)
+}
+
 /// Removes the folders in `created` that are empty, deepest first.
 fn remove_empty(created: &[PathBuf]) {
     for d in created {
@@ -410,9 +413,7 @@ fn remove_empty(created: &[PathBuf]) {
 /// Removes a staging folder: renamed away first (atomic), so a writer still at work can
 /// no longer add to it by its name, then deleted.
 fn discard(staging: &Path) {
-    let mut doomed = staging.as_os_str().to_os_string();
-    doomed.push("-discarded");
-    let doomed = PathBuf::from(doomed);
+    let doomed = with_suffix(staging, "-discarded");
     let gone = if std::fs::rename(staging, &doomed).is_ok() { doomed } else { staging.to_path_buf() };
     let _ = std::fs::remove_dir_all(gone);
 }

@@ -93,6 +93,12 @@ impl Engine for GpuEngine<'_> {
     }
 }
 
+/// The adapter's largest storage buffer (bytes).
+fn largest_binding(ctx: &GpuContext) -> u64 {
+    let limits = ctx.device.limits();
+    limits.max_storage_buffer_binding_size.min(limits.max_buffer_size)
+}
+
 /// How many submissions a batch's dispatches are grouped into (progress updates between).
 const SUBMISSIONS_PER_BATCH: u32 = 20;
 
@@ -240,7 +246,7 @@ impl EnsembleEngine {
     /// The largest batch the adapter's limits allow.
     pub fn max_batch(&self, ctx: &GpuContext, poincare_capacity: usize) -> usize {
         let limits = ctx.device.limits();
-        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let binding = largest_binding(ctx);
         let per_state = std::mem::size_of::<GpuInstance>() as u64;
         let per_ring = 8 * poincare_capacity.max(1) as u64;
         let by_memory = (binding / per_state).min(binding / per_ring);

@@ -45,7 +45,9 @@ pub struct SweepPlan {
     pub density: Option<DensitySpec>,
 }
 
-fn linspace(key: &str, from: f64, to: f64, count: usize) -> Result<Vec<f64>> {
+/// Checks one grid axis (`sweep.<key>_from`, `_to`, `_count`): finite, not inverted, not
+/// empty, and a single value only once.
+fn check_axis(key: &str, from: f64, to: f64, count: usize) -> Result<()> {
     for (k, v) in [("from", from), ("to", to)] {
         if !v.is_finite() {
             return Err(Error::invalid(format!("sweep.{key}_{k}"), format!("{v} is not a finite number")));
@@ -66,10 +68,15 @@ fn linspace(key: &str, from: f64, to: f64, count: usize) -> Result<Vec<f64>> {
             format!("{count} points over an empty range (from = to = {from}) repeat one value; use a count of 1"),
         ));
     }
+    Ok(())
+}
+
+/// `count` evenly spaced values from `from` to `to` (an axis `check_axis` accepted).
+fn linspace(from: f64, to: f64, count: usize) -> Vec<f64> {
     if count == 1 {
-        return Ok(vec![from]);
+        return vec![from];
     }
-    Ok((0..count).map(|k| from + (to - from) * k as f64 / (count - 1) as f64).collect())
+    (0..count).map(|k| from + (to - from) * k as f64 / (count - 1) as f64).collect()
 }
 
 /// The model of one parameter value.
@@ -208,14 +215,9 @@ fn check_step_resolves(model: &Model, dt_s: f64) -> Result<()> {
 /// Validates `[sweep]` and builds the coefficient blocks and instances.
 pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let s = &config.sweep;
-    // The ranges first, then the sizes, and only then is anything allocated.
-    linspace("speed", s.speed_from_m_s, s.speed_to_m_s, 1)?;
-    linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, 1)?;
-    for (key, count) in [("sweep.speed_count", s.speed_count), ("sweep.beta0_count", s.beta0_count)] {
-        if count == 0 {
-            return Err(Error::invalid(key, "the grid is empty (count = 0)"));
-        }
-    }
+    // The axes first, then the sizes, and only then is anything allocated.
+    check_axis("speed", s.speed_from_m_s, s.speed_to_m_s, s.speed_count)?;
+    check_axis("beta0", s.beta0_from_deg, s.beta0_to_deg, s.beta0_count)?;
     let a = config.flow.speed_of_sound_m_s;
     if s.speed_from_m_s <= a {
         return Err(Error::invalid(
@@ -277,8 +279,8 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         }
     }
     check_sizes(config)?;
-    let speeds_m_s = linspace("speed", s.speed_from_m_s, s.speed_to_m_s, s.speed_count)?;
-    let beta0_deg = linspace("beta0", s.beta0_from_deg, s.beta0_to_deg, s.beta0_count)?;
+    let speeds_m_s = linspace(s.speed_from_m_s, s.speed_to_m_s, s.speed_count);
+    let beta0_deg = linspace(s.beta0_from_deg, s.beta0_to_deg, s.beta0_count);
     let beta0_rad: Vec<f64> = beta0_deg.iter().map(|d| d.to_radians()).collect();
     let parameter_values: Vec<Option<f64>> = match &s.parameter {
         None => vec![None],

@@ -30,16 +30,29 @@ struct SharedBuffers {
     trace_slots: u32,
 }
 
-/// The adapter's largest storage buffer (bytes).
-fn largest_binding(ctx: &GpuContext) -> u64 {
-    let limits = ctx.device.limits();
-    limits.max_storage_buffer_binding_size.min(limits.max_buffer_size)
+/// Refuses a buffer of `bytes` beyond the adapter's largest storage buffer, blaming `key`;
+/// `advice` (empty, or ": what to change") ends the message.
+fn check_fits(key: &str, bytes: u64, binding: u64, what: String, advice: &str) -> Result<()> {
+    if bytes <= binding {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        key,
+        format!(
+            "{what} need {bytes} bytes on the GPU, beyond the adapter's largest storage buffer ({binding} bytes){advice}"
+        ),
+    ))
 }
 
 impl SharedBuffers {
     fn new(ctx: &GpuContext, spec: &EnsembleSpec<'_>, plan: &BatchPlan) -> Result<Self> {
         let device = &ctx.device;
         let binding = largest_binding(ctx);
+        if let Some(d) = spec.density {
+            let bytes = u64::from(d.rows) * u64::from(d.beta_bins) * 4;
+            let what = format!("{} rows x {} bins of the density", d.rows, d.beta_bins);
+            check_fits("sweep.density_beta_bins", bytes, binding, what, "")?;
+        }
         let coefficients: Vec<GpuCoefficients> = spec.coefficients.iter().map(GpuCoefficients::from_block).collect();
         let coef_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("ensemble.coefficients"),
@@ -57,15 +70,13 @@ impl SharedBuffers {
         let trace_len = (spec.reducer.total_steps() / u64::from(trace_every) + 1) as u32;
         let n_traces = plan.trace_slots();
         let trace_bytes = 2 * u64::from(n_traces) * u64::from(trace_len) * 16;
-        if trace_bytes > binding {
-            return Err(Error::invalid(
-                "sweep.record_traces",
-                format!(
-                    "{n_traces} traces of {trace_len} samples need {trace_bytes} bytes on the GPU, beyond the \
-                     adapter's largest storage buffer ({binding} bytes): trace fewer instances or raise sweep.trace_every"
-                ),
-            ));
-        }
+        check_fits(
+            "sweep.record_traces",
+            trace_bytes,
+            binding,
+            format!("{n_traces} traces of {trace_len} samples"),
+            ": trace fewer instances or raise sweep.trace_every",
+        )?;
         let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
         for (slot, x0) in &plan.traced {
             let at = 2 * (*slot * trace_len) as usize;
@@ -258,20 +269,6 @@ impl EnsembleEngine {
     ) -> Result<EnsembleOutput> {
         let start = Instant::now();
         let device = &ctx.device;
-        let binding = largest_binding(ctx);
-        if let Some(d) = spec.density {
-            let bytes = u64::from(d.rows) * u64::from(d.beta_bins) * 4;
-            if bytes > binding {
-                return Err(Error::invalid(
-                    "sweep.density_beta_bins",
-                    format!(
-                        "{} rows x {} bins of the density need {bytes} bytes on the GPU, beyond the adapter's largest \
-                         storage buffer ({binding} bytes)",
-                        d.rows, d.beta_bins
-                    ),
-                ));
-            }
-        }
         // Each instance checked, its trace slot noted, and grouped by variant (results go
         // back to their original positions).
         let plan = BatchPlan::new(spec, self.max_batch(ctx, spec.reducer.poincare_capacity))?;
