@@ -46,11 +46,18 @@ struct Coefficients {
     hinge_vector: vec4<f32>,
     // delta (rad), linear slope, outer slope, inner slope (N m/rad).
     hinge_params: vec4<f32>,
-    // x: signed cubic hinge coefficient (N m/rad^3), y: cubic pressure coefficient c3.
-    extra: vec4<f32>,
-    // x: hinge law code, y: aerodynamic order (1 or 3); the engine picks the pipeline
-    // whose HINGE_KIND and AERO_ORDER equal these, so the shader does not read them.
-    modes: vec4<u32>,
+    // Signed cubic hinge coefficient (N m/rad^3).
+    hinge_cubic: f32,
+    // The cubic pressure coefficient c3 (already inside `cubic_moments`; kept for reading).
+    cubic_pressure: f32,
+    _pad0: f32,
+    _pad1: f32,
+    // The engine picks the pipeline whose HINGE_KIND and AERO_ORDER equal these, so the
+    // shader does not read them.
+    hinge_kind: u32,
+    aero_order: u32,
+    _pad2: u32,
+    _pad3: u32,
     // x0 - x_f of the cubic-aero regions (wing, control surface), unused, unused.
     cubic_offsets: vec4<f32>,
     // Region r, monomial m at r * REGION_MONOMIALS + m, then the regions' common c2^3: the
@@ -94,10 +101,17 @@ struct Instance {
     windows: vec4<f32>,
     // first and last level-crossing time (s), unused, unused
     crossing: vec4<f32>,
-    // coefficient index, diverged step (0 = none), Poincare count, crossing count
-    counters: vec4<u32>,
-    // density row (airspeed bin), class, trace slot + 1 (0 = no trace), unused
-    extra: vec4<u32>,
+    coefficient_index: u32,
+    // 0 = not diverged
+    diverged_step: u32,
+    poincare_count: u32,
+    crossing_count: u32,
+    // airspeed bin of the density map
+    density_row: u32,
+    class_code: u32,
+    // trace slot + 1 (0 = no trace)
+    trace_slot: u32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
@@ -128,7 +142,9 @@ var<private> sumsq: vec3<f32>;
 var<private> sumsq_block: vec3<f32>;
 var<private> windows: vec4<f32>;
 var<private> crossing: vec2<f32>;
-var<private> counters: vec4<u32>;
+var<private> diverged_step: u32;
+var<private> poincare_count: u32;
+var<private> crossing_count: u32;
 // Level crossings of this dispatch, kept as (step, numerator, denominator) and turned into
 // times once at its end: the same operations as at the crossing, without a division in
 // every step (a masked division is paid by every lane on every step on a CPU rasteriser).
@@ -154,16 +170,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     var st = instances[index];
-    if (st.counters.y != 0u) {
+    if (st.diverged_step != 0u) {
         return; // diverged earlier: frozen
     }
-    c = coefficients[st.counters.x];
+    c = coefficients[st.coefficient_index];
     dt = params.dt;
     half_dt = dt * 0.5;
     sixth_dt = dt / 6.0;
     divergence_bound = params.divergence_bound;
-    density_row = st.extra.x;
-    trace_slot = st.extra.z;
+    density_row = st.density_row;
+    trace_slot = st.trace_slot;
     q = st.q.xyz;
     v = st.v.xyz;
     q_min = st.q_min.xyz;
@@ -172,9 +188,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     sumsq_block = st.sumsq_block.xyz;
     windows = st.windows;
     crossing = st.crossing.xy;
-    counters = st.counters;
+    diverged_step = st.diverged_step;
+    poincare_count = st.poincare_count;
+    crossing_count = st.crossing_count;
     ring_base = index * params.poincare_capacity;
-    ring_slot = counters.z % max(params.poincare_capacity, 1u);
+    ring_slot = poincare_count % max(params.poincare_capacity, 1u);
     first_cross_step = 0u;
     last_cross_step = 0u;
     kept_n = 0u;
@@ -185,7 +203,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var done = params.step_offset;
     // Each pass ends a segment strictly after `done` (see the bounds argument at the top).
     loop {
-        if (done >= end || counters.y != 0u) {
+        if (done >= end || diverged_step != 0u) {
             break;
         }
         if (done < transient) {
@@ -202,7 +220,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
                 record_segment(done, to, true);
             }
             done = to;
-            if (counters.y == 0u && (done - transient) % flush == 0u) {
+            if (diverged_step == 0u && (done - transient) % flush == 0u) {
                 sumsq = sumsq + sumsq_block;
                 sumsq_block = vec3<f32>(0.0);
             }
@@ -222,13 +240,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     st.sumsq_block = vec4<f32>(sumsq_block, 0.0);
     st.windows = windows;
     st.crossing = vec4<f32>(crossing, 0.0, 0.0);
-    st.counters = counters;
-    if (params.finalize != 0u || st.counters.y != 0u) {
+    st.diverged_step = diverged_step;
+    st.poincare_count = poincare_count;
+    st.crossing_count = crossing_count;
+    if (params.finalize != 0u || st.diverged_step != 0u) {
         st.sumsq = st.sumsq + st.sumsq_block;
         st.sumsq_block = vec4<f32>(0.0);
-        st.extra.y = classify(st);
+        st.class_code = classify(st);
     } else {
-        st.extra.y = CLASS_RUNNING;
+        st.class_code = CLASS_RUNNING;
     }
     instances[index] = st;
 }

@@ -21,7 +21,7 @@ fn region_of(beta: f32) -> f32 {
 fn hinge_moment_in_region(beta: f32, s: f32) -> f32 {
     let d = c.hinge_params.x;
     if (HINGE_KIND == HINGE_CUBIC) {
-        return c.hinge_params.y * beta + c.extra.x * beta * beta * beta;
+        return c.hinge_params.y * beta + c.hinge_cubic * beta * beta * beta;
     }
     if (HINGE_KIND == HINGE_LINEAR) {
         return c.hinge_params.y * beta;

@@ -61,7 +61,7 @@ fn store_kept() {
             // CPU rasteriser).
             ring_slot = select(ring_slot + 1u, 0u, ring_slot + 1u == capacity);
         }
-        counters.z = counters.z + 1u;
+        poincare_count = poincare_count + 1u;
         if (DENSITY) {
             let bins = params.density_beta_bins;
             let bin = (value - params.density_beta_lo) * params.density_beta_scale;
@@ -112,7 +112,7 @@ fn record_segment(first: u32, last: u32, late: bool) {
     let level = (windows.x + windows.y) / 2.0;
     var n = first + 1u;
     loop {
-        if (n > last || counters.y != 0u) {
+        if (n > last || diverged_step != 0u) {
             break;
         }
         // (n <= last here, so this cannot wrap.)
@@ -134,12 +134,12 @@ fn record_segment(first: u32, last: u32, late: bool) {
                 windows.w = max(windows.w, qn.z);
                 let crossed = q.z < level && qn.z >= level;
                 let at = vec3<f32>(f32(n - 1u), level - q.z, qn.z - q.z);
-                let first_time = crossed && counters.w == 0u;
+                let first_time = crossed && crossing_count == 0u;
                 first_cross = select(first_cross, at, first_time);
                 first_cross_step = select(first_cross_step, n, first_time);
                 last_cross = select(last_cross, at, crossed);
                 last_cross_step = select(last_cross_step, n, crossed);
-                counters.w = counters.w + select(0u, 1u, crossed);
+                crossing_count = crossing_count + select(0u, 1u, crossed);
             } else {
                 windows.x = min(windows.x, qn.z);
                 windows.y = max(windows.y, qn.z);
@@ -159,7 +159,7 @@ fn crossing_time(at: vec3<f32>) -> f32 {
 }
 
 fn classify(st: Instance) -> u32 {
-    if (st.counters.y != 0u) {
+    if (st.diverged_step != 0u) {
         return CLASS_DIVERGENT;
     }
     let amp_early = 0.5 * (st.windows.y - st.windows.x);

@@ -101,7 +101,7 @@ fn advance(n: u32) -> bool {
     // One test of the sum instead of six (as `Reducer::push`): a non-finite component
     // makes the sum non-finite, and finite ones overflow it only far beyond divergence.
     if (non_finite1(qn.x + qn.y + qn.z + vn.x + vn.y + vn.z) || abs(qn.z) > divergence_bound) {
-        counters.y = n;
+        diverged_step = n;
         return false;
     }
     return true;

@@ -107,7 +107,7 @@ impl GpuContext {
             features |= wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         }
         let desc = wgpu::DeviceDescriptor {
-            label: Some("wingsweep"),
+            label: Some("wingsweep.device"),
             required_features: features,
             required_limits: adapter.limits(),
             ..Default::default()
@@ -128,7 +128,7 @@ impl GpuContext {
     /// A buffer the CPU can map to read results back.
     pub fn readback_buffer(&self, size: u64) -> wgpu::Buffer {
         self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
+            label: Some("context.readback"),
             size,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
@@ -246,11 +246,12 @@ mod tests {
     /// Fills a read-back buffer from `value` in a submission of its own; returns its index.
     fn copy_into(ctx: &GpuContext, target: &wgpu::Buffer, value: u32) -> wgpu::SubmissionIndex {
         let source = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("source"),
+            label: Some("context.test.source"),
             contents: bytemuck::cast_slice(&[value; 64]),
             usage: wgpu::BufferUsages::COPY_SRC,
         });
-        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy") });
+        let mut encoder =
+            ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("context.test.copy") });
         encoder.copy_buffer_to_buffer(&source, 0, target, 0, 256);
         ctx.queue.submit([encoder.finish()])
     }

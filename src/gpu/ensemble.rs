@@ -22,7 +22,7 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
-use super::layout::{GpuCoefficients, GpuInstance, GpuParams};
+use super::layout::{binding, BindingKind, GpuCoefficients, GpuInstance, GpuParams, KernelBinding, KERNEL_BINDINGS};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
@@ -61,17 +61,21 @@ pub struct EnsembleEngine {
     direct_mapping: bool,
 }
 
-fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
+/// The bind group layout entry of one row of the binding table.
+fn layout_entry(b: &KernelBinding) -> wgpu::BindGroupLayoutEntry {
+    let ty = match b.kind {
+        BindingKind::StorageRead | BindingKind::StorageReadWrite => wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: b.kind == BindingKind::StorageRead },
             has_dynamic_offset: false,
             min_binding_size: None,
         },
-        count: None,
-    }
+        BindingKind::ParamsUniform => wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: true,
+            min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
+        },
+    };
+    wgpu::BindGroupLayoutEntry { binding: b.binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None }
 }
 
 /// The GPU engine of a context: an `EnsembleEngine` run through the `Engine` trait.
@@ -168,34 +172,19 @@ impl EnsembleEngine {
         let module = unsafe {
             device.create_shader_module_trusted(
                 wgpu::ShaderModuleDescriptor {
-                    label: Some("ensemble.wgsl"),
+                    label: Some("ensemble.module"),
                     source: wgpu::ShaderSource::Wgsl(ENSEMBLE_WGSL.into()),
                 },
                 checks,
             )
         };
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = KERNEL_BINDINGS.iter().map(layout_entry).collect();
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("ensemble"),
-            entries: &[
-                storage_entry(0, true),
-                storage_entry(1, false),
-                storage_entry(2, false),
-                storage_entry(3, false),
-                storage_entry(5, false),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 4,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: true,
-                        min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
-                    },
-                    count: None,
-                },
-            ],
+            label: Some("ensemble.bind_group_layout"),
+            entries: &entries,
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("ensemble"),
+            label: Some("ensemble.pipeline_layout"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
@@ -223,8 +212,9 @@ impl EnsembleEngine {
         }
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let constants = variant.constants(self.workgroup_size);
+        let label = format!("ensemble.pipeline.{variant:?}");
         let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("ensemble"),
+            label: Some(&label),
             layout: Some(&self.pipeline_layout),
             module: &self.module,
             entry_point: Some("main"),
@@ -353,17 +343,17 @@ fn gather_points(
 
 /// A decoded instance classified, with where it goes (`j`) and its GPU class and state.
 fn placed(raw: RawSummary, st: &GpuInstance, j: usize, th: &ClassifyThresholds, keep_raw: bool) -> Placed {
-    (j, keep_raw.then(|| raw.clone()), raw.classify(th), st.extra[1], final_state(st))
+    (j, keep_raw.then(|| raw.clone()), raw.classify(th), st.class_code, final_state(st))
 }
 
 /// How many of its Poincare points an instance's ring holds.
 fn kept_points(st: &GpuInstance, r: &ReducerOptions) -> usize {
-    (u64::from(st.counters[2])).min(r.poincare_capacity as u64) as usize
+    (u64::from(st.poincare_count)).min(r.poincare_capacity as u64) as usize
 }
 
 /// Appends the ring slots holding an instance's Poincare points to `out`, oldest first.
 fn push_slots(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut Vec<[f32; 2]>) {
-    let total = u64::from(st.counters[2]);
+    let total = u64::from(st.poincare_count);
     let cap = r.poincare_capacity;
     // A ring that wrapped starts at the slot the next point would take.
     let start = if total > cap as u64 && cap > 0 { (total % cap as u64) as usize } else { 0 };
@@ -377,7 +367,7 @@ fn push_slots(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut
 }
 
 fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -> RawSummary {
-    let diverged_step = u64::from(st.counters[1]);
+    let diverged_step = u64::from(st.diverged_step);
     let last_step = if diverged_step > 0 { diverged_step - 1 } else { r.total_steps() };
     let count = last_step.saturating_sub(r.transient_steps);
     let rms = |i: usize| {
@@ -395,8 +385,8 @@ fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -
         early: (f64::from(st.windows[0]), f64::from(st.windows[1])),
         late: (f64::from(st.windows[2]), f64::from(st.windows[3])),
         poincare,
-        poincare_count: u64::from(st.counters[2]),
-        crossings: (u64::from(st.counters[3]), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
+        poincare_count: u64::from(st.poincare_count),
+        crossings: (u64::from(st.crossing_count), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
     }
 }
 
@@ -658,7 +648,7 @@ mod tests {
         let states: Vec<GpuInstance> = (0..7u32)
             .map(|i| {
                 let mut st = GpuInstance::new([0.0; 6], 0, 0, None);
-                st.counters[2] = [0, 1, 3, 4, 5, 9, 2][i as usize];
+                st.poincare_count = [0, 1, 3, 4, 5, 9, 2][i as usize];
                 st.windows = [-1e-3, 2e-3, -1e-4, 3e-4];
                 st
             })

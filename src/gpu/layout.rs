@@ -7,6 +7,48 @@ use bytemuck::{Pod, Zeroable};
 use crate::analysis::ReducerOptions;
 use crate::model::rhs::{RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
+/// The class code of an instance that is still running (`CLASS_RUNNING` in the shader);
+/// the finished codes are `analysis::Class::code`.
+pub const CLASS_RUNNING: u32 = 3;
+
+/// How the ensemble kernel reads one of its bindings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BindingKind {
+    StorageRead,
+    StorageReadWrite,
+    /// A uniform at a dynamic offset, one `GpuParams` per dispatch.
+    ParamsUniform,
+}
+
+/// One binding of the ensemble kernel's group 0: its WGSL variable, number and kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KernelBinding {
+    pub name: &'static str,
+    pub binding: u32,
+    pub kind: BindingKind,
+}
+
+/// The binding numbers of `shaders/ensemble.wgsl`, by name.
+pub mod binding {
+    pub const COEFFICIENTS: u32 = 0;
+    pub const INSTANCES: u32 = 1;
+    pub const POINCARE: u32 = 2;
+    pub const DENSITY: u32 = 3;
+    pub const PARAMS: u32 = 4;
+    pub const TRACES: u32 = 5;
+}
+
+/// The one binding table: the bind group layout is built from it, and a test checks it
+/// against the bindings naga reads from the shader.
+pub const KERNEL_BINDINGS: [KernelBinding; 6] = [
+    KernelBinding { name: "coefficients", binding: binding::COEFFICIENTS, kind: BindingKind::StorageRead },
+    KernelBinding { name: "instances", binding: binding::INSTANCES, kind: BindingKind::StorageReadWrite },
+    KernelBinding { name: "poincare", binding: binding::POINCARE, kind: BindingKind::StorageReadWrite },
+    KernelBinding { name: "density", binding: binding::DENSITY, kind: BindingKind::StorageReadWrite },
+    KernelBinding { name: "params", binding: binding::PARAMS, kind: BindingKind::ParamsUniform },
+    KernelBinding { name: "traces", binding: binding::TRACES, kind: BindingKind::StorageReadWrite },
+];
+
 /// Matches WGSL `struct Coefficients` in `shaders/ensemble.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
@@ -19,10 +61,18 @@ pub struct GpuCoefficients {
     pub hinge_vector: [f32; 4],
     /// delta, linear, outer, inner.
     pub hinge_params: [f32; 4],
-    /// cubic hinge coefficient, cubic pressure coefficient, unused, unused.
-    pub extra: [f32; 4],
-    /// hinge law code, aero order, unused, unused.
-    pub modes: [u32; 4],
+    /// Signed cubic hinge coefficient (N m/rad^3).
+    pub hinge_cubic: f32,
+    /// The cubic pressure coefficient c3.
+    pub cubic_pressure: f32,
+    pub _pad0: f32,
+    pub _pad1: f32,
+    /// `model::rhs::hinge_code` of the hinge law.
+    pub hinge_kind: u32,
+    /// 1 or 3.
+    pub aero_order: u32,
+    pub _pad2: u32,
+    pub _pad3: u32,
     /// x0 - x_f of the wing and of the control surface, unused, unused.
     pub cubic_offsets: [f32; 4],
     /// Region r, monomial m at `r * REGION_MONOMIALS + m`, then the shared c2^3: the moment
@@ -41,8 +91,14 @@ impl GpuCoefficients {
             damping: columns(c.minv_damping),
             hinge_vector: [c.minv_hinge[0], c.minv_hinge[1], c.minv_hinge[2], c.airspeed_m_s],
             hinge_params: [c.hinge.delta_rad, c.hinge.linear_n_m_rad, c.hinge.outer_n_m_rad, c.hinge.inner_n_m_rad],
-            extra: [c.hinge.cubic_n_m_rad3, c.cubic_pressure, 0.0, 0.0],
-            modes: [c.hinge.kind, c.aero_order, 0, 0],
+            hinge_cubic: c.hinge.cubic_n_m_rad3,
+            cubic_pressure: c.cubic_pressure,
+            _pad0: 0.0,
+            _pad1: 0.0,
+            hinge_kind: c.hinge.kind,
+            aero_order: c.aero_order,
+            _pad2: 0,
+            _pad3: 0,
             cubic_offsets: [c.cubic[0].offset_m, c.cubic[1].offset_m, 0.0, 0.0],
             cubic_moments: std::array::from_fn(|k| {
                 if k < CUBIC_REGIONS * REGION_MONOMIALS {
@@ -125,10 +181,20 @@ pub struct GpuInstance {
     pub windows: [f32; 4],
     /// first and last level-crossing time.
     pub crossing: [f32; 4],
-    /// coefficient index, diverged step (0 = none), Poincare count, crossing count.
-    pub counters: [u32; 4],
-    /// density row, class code, trace slot + 1 (0 = none), unused.
-    pub extra: [u32; 4],
+    pub coefficient_index: u32,
+    /// The step at which it diverged (0 = not diverged).
+    pub diverged_step: u32,
+    /// Poincare points found so far (the ring keeps the last `poincare_capacity`).
+    pub poincare_count: u32,
+    /// Upward crossings of the late window's mid level.
+    pub crossing_count: u32,
+    /// The airspeed bin of the density map.
+    pub density_row: u32,
+    /// `analysis::Class::code` once finalized, `CLASS_RUNNING` before.
+    pub class_code: u32,
+    /// Trace slot + 1 (0 = no trace).
+    pub trace_slot: u32,
+    pub _pad: u32,
 }
 
 impl GpuInstance {
@@ -144,8 +210,14 @@ impl GpuInstance {
             sumsq_block: [0.0; 4],
             windows: [inf, -inf, inf, -inf],
             crossing: [0.0; 4],
-            counters: [coefficient_index, 0, 0, 0],
-            extra: [density_row, 3, trace_slot.map_or(0, |s| s + 1), 0],
+            coefficient_index,
+            diverged_step: 0,
+            poincare_count: 0,
+            crossing_count: 0,
+            density_row,
+            class_code: CLASS_RUNNING,
+            trace_slot: trace_slot.map_or(0, |s| s + 1),
+            _pad: 0,
         }
     }
 }
@@ -186,7 +258,22 @@ mod tests {
             &module,
             "Coefficients",
             GpuCoefficients,
-            [stiffness, damping, hinge_vector, hinge_params, extra, modes, cubic_offsets, cubic_moments]
+            [
+                stiffness,
+                damping,
+                hinge_vector,
+                hinge_params,
+                hinge_cubic,
+                cubic_pressure,
+                _pad0,
+                _pad1,
+                hinge_kind,
+                aero_order,
+                _pad2,
+                _pad3,
+                cubic_offsets,
+                cubic_moments
+            ]
         );
         check_layout!(
             &module,
@@ -219,7 +306,24 @@ mod tests {
             &module,
             "Instance",
             GpuInstance,
-            [q, v, q_min, q_max, sumsq, sumsq_block, windows, crossing, counters, extra]
+            [
+                q,
+                v,
+                q_min,
+                q_max,
+                sumsq,
+                sumsq_block,
+                windows,
+                crossing,
+                coefficient_index,
+                diverged_step,
+                poincare_count,
+                crossing_count,
+                density_row,
+                class_code,
+                trace_slot,
+                _pad
+            ]
         );
         // The workgroup size is an override: its default is the Rust constant, and a
         // pipeline constant replaces it.
@@ -239,6 +343,29 @@ mod tests {
             let ep = m.entry_points.iter().find(|e| e.name == "main").unwrap();
             assert_eq!(ep.workgroup_size, [size, 1, 1]);
         }
+        // The binding table is the shader's: every resource variable, its number and access.
+        let mut shader: Vec<(String, u32, BindingKind)> = module
+            .global_variables
+            .iter()
+            .filter_map(|(_, g)| {
+                let rb = g.binding.as_ref()?;
+                assert_eq!(rb.group, 0, "group of {:?}", g.name);
+                let kind = match g.space {
+                    naga::AddressSpace::Uniform => BindingKind::ParamsUniform,
+                    naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE) => {
+                        BindingKind::StorageReadWrite
+                    }
+                    naga::AddressSpace::Storage { .. } => BindingKind::StorageRead,
+                    other => panic!("unexpected address space {other:?}"),
+                };
+                Some((g.name.clone().unwrap(), rb.binding, kind))
+            })
+            .collect();
+        shader.sort_by_key(|b| b.1);
+        let table: Vec<(String, u32, BindingKind)> =
+            KERNEL_BINDINGS.iter().map(|b| (b.name.to_string(), b.binding, b.kind)).collect();
+        assert_eq!(shader, table);
+        assert_eq!(crate::gpu::shaders::module_u32(&module, "CLASS_RUNNING"), Some(CLASS_RUNNING));
         // The shader's own constants agree with Rust's.
         for (name, value) in [
             ("REGION_MONOMIALS", REGION_MONOMIALS as u32),

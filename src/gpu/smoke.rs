@@ -12,11 +12,11 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     let device = &ctx.device;
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("smoke.wgsl"),
+        label: Some("smoke.module"),
         source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()),
     });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("smoke"),
+        label: Some("smoke.pipeline"),
         layout: None,
         module: &module,
         entry_point: Some("main"),
@@ -25,29 +25,29 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     });
     let bytes = (n as u64) * 4;
     let input_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("smoke input"),
+        label: Some("smoke.input"),
         contents: bytemuck::cast_slice(&input),
         usage: wgpu::BufferUsages::STORAGE,
     });
     let output_buf = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("smoke output"),
+        label: Some("smoke.output"),
         size: bytes,
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         mapped_at_creation: false,
     });
     let readback = ctx.readback_buffer(bytes);
     let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("smoke"),
+        label: Some("smoke.bind_group"),
         layout: &pipeline.get_bind_group_layout(0),
         entries: &[
             wgpu::BindGroupEntry { binding: 0, resource: input_buf.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 1, resource: output_buf.as_entire_binding() },
         ],
     });
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("smoke") });
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("smoke.encoder") });
     {
-        let mut pass =
-            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("smoke"), timestamp_writes: None });
+        let mut pass = encoder
+            .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("smoke.pass"), timestamp_writes: None });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups(n.div_ceil(SMOKE_WORKGROUP_SIZE), 1, 1);

@@ -214,7 +214,7 @@ impl Collector {
         } else {
             out.summaries.extend((0..n).map(|i| gathered.raw(i).classify(th)));
         }
-        out.gpu_class.extend(states.iter().map(|st| st.extra[1]));
+        out.gpu_class.extend(states.iter().map(|st| st.class_code));
         out.final_states.extend(states.iter().map(final_state));
     }
 
@@ -433,13 +433,16 @@ impl EnsembleEngine {
             label: Some("ensemble.bind_group"),
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: shared.coefficients.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: states.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: rings.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: shared.density.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: shared.traces.as_entire_binding() },
                 wgpu::BindGroupEntry {
-                    binding: 4,
+                    binding: binding::COEFFICIENTS,
+                    resource: shared.coefficients.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry { binding: binding::INSTANCES, resource: states.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: binding::POINCARE, resource: rings.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: binding::DENSITY, resource: shared.density.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: binding::TRACES, resource: shared.traces.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: binding::PARAMS,
                     resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                         buffer: params,
                         offset: 0,
