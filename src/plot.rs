@@ -147,7 +147,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
     let ys = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
     let (y0, y1) = padded_range(ys.chain(panel.reference_y));
     let mut chart = ChartBuilder::on(area)
-        .caption(&panel.title, ("sans-serif", 22))
+        .caption(&panel.title, (FONT, 22))
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(80)
@@ -162,8 +162,8 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
         .y_label_formatter(&fy)
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
         .draw()
         .map_err(plot_error)?;
     if let Some(y) = panel.reference_y {
@@ -222,7 +222,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .label_font(("sans-serif", 15))
+            .label_font((FONT, 15))
             .position(corner)
             .draw()
             .map_err(plot_error)?;
@@ -280,14 +280,39 @@ pub fn legend_corner(
     best.0
 }
 
+/// The one font family the figures use.
+pub const FONT: &str = "sans-serif";
+
+/// Registers the embedded DejaVu Sans as `FONT` (once per process): the figures need no
+/// font installed and read no font configuration.
+fn register_fonts() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+            && plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(plot_error("the embedded font could not be read"))
+    }
+}
+
+/// A white canvas over an RGB8 buffer of `size` pixels, with the font registered.
+pub fn canvas(rgb: &mut [u8], size: (u32, u32)) -> Result<DrawingArea<BitMapBackend<'_>, Shift>> {
+    register_fonts()?;
+    let root = BitMapBackend::with_buffer(rgb, size).into_drawing_area();
+    root.fill(&WHITE).map_err(plot_error)?;
+    Ok(root)
+}
+
 /// Renders panels stacked vertically under a figure title; returns PNG bytes.
 pub fn render_panels(title: &str, panels: &[Panel], width: u32, panel_height: u32) -> Result<Vec<u8>> {
     let height = panel_height * panels.len().max(1) as u32 + 40;
     let mut rgb = vec![0u8; (width * height * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_error)?;
-        let root = root.titled(title, ("sans-serif", 26)).map_err(plot_error)?;
+        let root = canvas(&mut rgb, (width, height))?;
+        let root = root.titled(title, (FONT, 26)).map_err(plot_error)?;
         let areas = root.split_evenly((panels.len().max(1), 1));
         for (area, panel) in areas.iter().zip(panels) {
             draw_panel(area, panel)?;
@@ -376,7 +401,7 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
         .margin_bottom(60)
         .margin_right(10)
         .y_label_area_size(70)
-        .caption(label, ("sans-serif", 15))
+        .caption(label, (FONT, 15))
         .build_cartesian_2d(0.0..1.0, axis(vmin, vmin + span)?)
         .map_err(plot_error)?;
     let fy = move |v: &f64| tick_label(*v, span);
@@ -384,7 +409,7 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
         .disable_x_mesh()
         .disable_x_axis()
         .y_label_formatter(&fy)
-        .label_style(("sans-serif", 13))
+        .label_style((FONT, 13))
         .draw()
         .map_err(plot_error)?;
     let n = 100;
@@ -405,7 +430,7 @@ fn draw_category_key(area: &DrawingArea<BitMapBackend<'_>, Shift>, cats: &[(Stri
     for (k, (name, c)) in cats.iter().enumerate() {
         let y = top + 24 * k as i32;
         area.draw(&Rectangle::new([(x, y), (x + 18, y + 14)], c.filled())).map_err(plot_error)?;
-        area.draw(&Text::new(name.as_str(), (x + 26, y - 1), ("sans-serif", 15))).map_err(plot_error)?;
+        area.draw(&Text::new(name.as_str(), (x + 26, y - 1), (FONT, 15))).map_err(plot_error)?;
     }
     Ok(())
 }
@@ -439,9 +464,8 @@ pub fn render_heatmaps(
         }
     };
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_error)?;
-        let root = root.titled(title, ("sans-serif", 24)).map_err(plot_error)?;
+        let root = canvas(&mut rgb, (width, height))?;
+        let root = root.titled(title, (FONT, 24)).map_err(plot_error)?;
         // The colour bar or the category key sits beside the maps, never over their cells.
         let bar_w = 130;
         let (main, bar) = root.split_horizontally(width - bar_w);
@@ -449,7 +473,7 @@ pub fn render_heatmaps(
             let (x0, x1) = (m.x_edges[0], m.x_edges[m.x_edges.len() - 1]);
             let (y0, y1) = (m.y_edges[0], m.y_edges[m.y_edges.len() - 1]);
             let mut chart = ChartBuilder::on(area)
-                .caption(&m.title, ("sans-serif", 19))
+                .caption(&m.title, (FONT, 19))
                 .margin(12)
                 .x_label_area_size(45)
                 .y_label_area_size(80)
@@ -465,8 +489,8 @@ pub fn render_heatmaps(
                 .y_label_formatter(&fy)
                 .x_desc(m.x_label.as_str())
                 .y_desc(m.y_label.as_str())
-                .label_style(("sans-serif", 15))
-                .axis_desc_style(("sans-serif", 17))
+                .label_style((FONT, 15))
+                .axis_desc_style((FONT, 17))
                 .draw()
                 .map_err(plot_error)?;
             let mut cells = Vec::new();
@@ -486,7 +510,7 @@ pub fn render_heatmaps(
             CellColours::Continuous { label } if vmin_found.is_finite() => draw_colour_bar(&bar, vmin, span, label)?,
             CellColours::Continuous { label } => {
                 for (k, line) in [label.as_str(), "no cell has", "a value"].iter().enumerate() {
-                    bar.draw(&Text::new(*line, (8, 52 + 20 * k as i32), ("sans-serif", 15))).map_err(plot_error)?;
+                    bar.draw(&Text::new(*line, (8, 52 + 20 * k as i32), (FONT, 15))).map_err(plot_error)?;
                 }
             }
             CellColours::Categories(cats) => draw_category_key(&bar, cats)?,

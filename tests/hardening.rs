@@ -237,18 +237,20 @@ fn a_file_size_limit_is_a_one_line_error_that_leaves_nothing() {
 }
 
 #[test]
-fn without_fonts_the_tables_and_summary_are_kept_and_the_failed_figures_named() {
+fn figures_are_drawn_with_the_embedded_font_whatever_the_machine_s_font_configuration() {
+    // An empty font configuration (no font at all, to a program that asks fontconfig):
+    // the figures still come, since their font is in the binary.
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     std::fs::write(d.join("fonts.conf"), "<?xml version=\"1.0\"?><fontconfig></fontconfig>\n").unwrap();
     std::fs::write(d.join("s.toml"), sweep_toml((2000.0, 2100.0, 2), (1.0, 2.0, 2), 0.3, "", "")).unwrap();
     let mut c = command(d, &["sweep", "--config", "s.toml", "--backend", "cpu", "--out", "R"]);
-    c.env("FONTCONFIG_FILE", d.join("fonts.conf"));
+    c.env("FONTCONFIG_FILE", d.join("fonts.conf")).env("FONTCONFIG_PATH", d);
     let o = run_bounded(c);
-    assert_one_line_error(&o, &["bifurcation.png", "sensitivity.png", "amplitude_map.png", "font"]);
-    let names = listing(&d.join("R"));
-    for f in ["instances.csv", "bifurcation.csv", "density.csv", "summary.json"] {
-        assert!(names.iter().any(|n| n == f), "{f} lost: {names:?}");
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["bifurcation.png", "sensitivity.png", "amplitude_map.png"] {
+        let png = std::fs::read(d.join("R").join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "{f}: {} bytes", png.len());
     }
 }
 

@@ -127,3 +127,17 @@ fn every_module_uses_only_the_layers_below_it() {
         assert!(uses.contains_key(*layer), "LAYERS names {layer}, which src/ does not have");
     }
 }
+
+#[test]
+fn the_build_links_no_system_font_library() {
+    // The figures' font is embedded (plotters' ab_glyph): no fontconfig or freetype, at
+    // build time or at run time, on any machine.
+    let lock = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock")).unwrap();
+    let banned = ["yeslogic-fontconfig-sys", "servo-fontconfig", "freetype-sys", "freetype-rs", "font-kit"];
+    for line in lock.lines() {
+        if let Some(name) = line.strip_prefix("name = ") {
+            let name = name.trim_matches('"');
+            assert!(!banned.contains(&name), "{name} is in Cargo.lock");
+        }
+    }
+}

@@ -249,12 +249,11 @@ fn field_figure(
     let (w, hgt) = (1200u32, 760u32);
     let mut rgb = vec![0u8; (w * hgt * 3) as usize];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (w, hgt)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
+        let root = plot::canvas(&mut rgb, (w, hgt))?;
         let root = root
             .titled(
                 &format!("Temperature field {} over the planform, expanded outline x{mag}", field.as_str()),
-                ("sans-serif", 24),
+                (plot::FONT, 24),
             )
             .map_err(plot_err)?;
         let (main, bar) = root.split_horizontally(1040);
@@ -269,8 +268,8 @@ fn field_figure(
             .configure_mesh()
             .x_desc("Span y (m)")
             .y_desc("Chord x (m), leading edge at 0")
-            .label_style(("sans-serif", 15))
-            .axis_desc_style(("sans-serif", 17))
+            .label_style((plot::FONT, 15))
+            .axis_desc_style((plot::FONT, 17))
             .draw()
             .map_err(plot_err)?;
         chart
@@ -323,7 +322,7 @@ fn field_figure(
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .label_font(("sans-serif", 15))
+            .label_font((plot::FONT, 15))
             .position(SeriesLabelPosition::LowerRight)
             .draw()
             .map_err(plot_err)?;
