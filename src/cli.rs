@@ -211,7 +211,7 @@ pub enum Job {
     Simulate(app::SimulateJob),
     Sweep(app::SweepJob),
     Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
-    Accuracy { source: ConfigSource, transient_s: f64, record_s: f64, out: PathBuf },
+    Accuracy(app::AccuracyJob),
     Reproduce { quick: bool, out: PathBuf },
     Info,
 }
@@ -228,11 +228,8 @@ impl Cli {
         }
         Ok(match self.command {
             Command::Flutter { config, from, to, step, thermal, out } => {
-                let source = source(config);
-                let model = wingsweep::model::Model::from_config(&source.load_with_thermal(thermal)?)?;
                 let range = ScanRange { from_m_s: from, to_m_s: to, step_m_s: step };
-                range.validate(&model)?;
-                Job::Flutter(FlutterJob { source, thermal, range, out_dir: out })
+                Job::Flutter(FlutterJob::new(source(config), thermal, range, out)?)
             }
             Command::Model { config, thermal, json } => {
                 let source = source(config);
@@ -240,32 +237,11 @@ impl Cli {
                 Job::Model { source, thermal, json }
             }
             Command::ThermalScan { config, from, to, steps, speed_from, speed_to, speed_step, out } => {
-                let source = source(config);
-                let model = wingsweep::model::Model::cold(&source.load()?)?;
                 let range = ScanRange { from_m_s: speed_from, to_m_s: speed_to, step_m_s: speed_step };
-                range.validate(&model).map_err(|e| match e {
-                    wingsweep::Error::Invalid { key, reason } => {
-                        wingsweep::Error::invalid(format!("speed-{key}"), reason)
-                    }
-                    e => e,
-                })?;
-                let job = app::ThermalScanJob { source, from, to, steps, range, out_dir: out };
-                job.validate()?;
-                Job::ThermalScan(job)
+                Job::ThermalScan(app::ThermalScanJob::new(source(config), (from, to, steps), range, out)?)
             }
             Command::Field { config, thermal, magnification, out } => {
-                let source = source(config);
-                source.load_with_thermal(thermal)?;
-                if let Some(m) = magnification {
-                    if !(m.is_finite() && m > 0.0) {
-                        return Err(wingsweep::Error::invalid(
-                            "magnification",
-                            format!("{m} must be a positive number"),
-                        )
-                        .into());
-                    }
-                }
-                Job::Field(app::FieldJob { source, thermal, magnification, out_dir: out })
+                Job::Field(app::FieldJob::new(source(config), thermal, magnification, out)?)
             }
             Command::Simulate {
                 config,
@@ -280,40 +256,10 @@ impl Cli {
                 max_step_s,
                 out,
             } => {
-                let source = source(config);
-                let model = wingsweep::model::Model::from_config(&source.load()?)?;
-                let from_beta0 = initial_state.is_none();
-                let initial_state = match initial_state {
-                    Some(v) if v.len() != 6 => {
-                        let why = format!("{} values given; six are needed: gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s)", v.len());
-                        return Err(wingsweep::Error::invalid("initial-state", why).into());
-                    }
-                    Some(v) => [v[0], v[1], v[2], v[3], v[4], v[5]],
-                    None => [0.0, 0.0, beta0_deg.to_radians(), 0.0, 0.0, 0.0],
-                };
-                if from_beta0 {
-                    if !beta0_deg.is_finite() {
-                        return Err(wingsweep::Error::invalid(
-                            "beta0-deg",
-                            format!("{beta0_deg} is not a finite number"),
-                        )
-                        .into());
-                    }
-                    wingsweep::analysis::ClassifyThresholds::default()
-                        .check_initial_beta("beta0-deg", initial_state[2])?;
-                }
-                let job = app::SimulateJob {
-                    source,
-                    airspeed_m_s: speed,
-                    initial_state,
-                    duration_s,
-                    transient_s: transient_s.unwrap_or(0.5 * duration_s),
-                    sample_dt_s: dt_s,
-                    dopri: wingsweep::reference::DopriOptions { rtol, atol, max_step_s, ..Default::default() },
-                    out_dir: out,
-                };
-                job.validate(&model)?;
-                Job::Simulate(job)
+                let start = initial_state.map_or(app::Start::Beta0Deg(beta0_deg), app::Start::State);
+                let dopri = wingsweep::reference::DopriOptions { rtol, atol, max_step_s, ..Default::default() };
+                let windows = (duration_s, transient_s, dt_s);
+                Job::Simulate(app::SimulateJob::new(source(config), speed, &start, windows, dopri, out)?)
             }
             Command::Sweep { config, thermal, backend, strict, out } => {
                 let source = config.map(ConfigSource::File).unwrap_or(ConfigSource::EmbeddedSweep);
@@ -326,21 +272,7 @@ impl Cli {
                 Job::Bench { options, out }
             }
             Command::Accuracy { config, transient_s, record_s, out } => {
-                let source = source(config);
-                source.load()?;
-                if !(transient_s.is_finite() && transient_s >= 0.0) {
-                    return Err(wingsweep::Error::invalid(
-                        "transient-s",
-                        format!("{transient_s} must be a non-negative number"),
-                    )
-                    .into());
-                }
-                if !(record_s.is_finite() && record_s >= 0.01) {
-                    return Err(
-                        wingsweep::Error::invalid("record-s", format!("{record_s} must be at least 0.01 s")).into()
-                    );
-                }
-                Job::Accuracy { source, transient_s, record_s, out }
+                Job::Accuracy(app::AccuracyJob::new(source(config), transient_s, record_s, out)?)
             }
             Command::Reproduce { quick, out } => Job::Reproduce { quick, out },
             Command::Info => Job::Info,
@@ -358,9 +290,7 @@ impl Job {
             Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Sweep(job) => app::run_sweep(job)?,
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
-            Job::Accuracy { source, transient_s, record_s, out } => {
-                app::run_accuracy(&source, transient_s, record_s, &out)?
-            }
+            Job::Accuracy(job) => app::run_accuracy(&job)?,
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
             Job::Info => app::run_info()?,
         })

@@ -22,6 +22,15 @@ pub struct FlutterJob {
     pub out_dir: PathBuf,
 }
 
+impl FlutterJob {
+    /// The job, with the scan range checked against the model's flow.
+    pub fn new(source: ConfigSource, thermal: Option<FieldName>, range: ScanRange, out_dir: PathBuf) -> Result<Self> {
+        let model = Model::from_config(&source.load_with_thermal(thermal)?)?;
+        range.validate(&model)?;
+        Ok(FlutterJob { source, thermal, range, out_dir })
+    }
+}
+
 /// The default flutter scan: just above M = 1 to well past the hump mode's recovery.
 pub const DEFAULT_SCAN: ScanRange = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
 

@@ -17,7 +17,7 @@ use crate::gpu::{self, GpuContext};
 use crate::model::Model;
 
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
-pub use simulate::{run_simulate, SimulateJob};
+pub use simulate::{run_simulate, SimulateJob, Start};
 pub use sweep::{run_sweep, SweepJob};
 pub use thermal::{run_field, run_thermal_scan, FieldJob, ThermalScanJob};
 
@@ -189,13 +189,33 @@ pub fn run_bench(options: &crate::bench::BenchOptions, out_dir: &std::path::Path
     Ok(format!("{md}\nwrote {}", out_dir.display()))
 }
 
+/// Options of `wingsweep accuracy`.
+#[derive(Debug, Clone)]
+pub struct AccuracyJob {
+    pub source: ConfigSource,
+    pub transient_s: f64,
+    pub record_s: f64,
+    pub out_dir: std::path::PathBuf,
+}
+
+impl AccuracyJob {
+    /// The job, with its config loaded once to check it and the windows checked.
+    pub fn new(source: ConfigSource, transient_s: f64, record_s: f64, out_dir: std::path::PathBuf) -> Result<Self> {
+        source.load()?;
+        if !(transient_s.is_finite() && transient_s >= 0.0) {
+            return Err(crate::Error::invalid("transient-s", format!("{transient_s} must be a non-negative number")));
+        }
+        if !(record_s.is_finite() && record_s >= 0.01) {
+            return Err(crate::Error::invalid("record-s", format!("{record_s} must be at least 0.01 s")));
+        }
+        Ok(AccuracyJob { source, transient_s, record_s, out_dir })
+    }
+}
+
 /// `wingsweep accuracy`: writes `accuracy.csv` and `accuracy.png`, prints a table.
-pub fn run_accuracy(
-    source: &ConfigSource,
-    transient_s: f64,
-    record_s: f64,
-    out_dir: &std::path::Path,
-) -> Result<String> {
+pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
+    let AccuracyJob { source, transient_s, record_s, out_dir } = job;
+    let (transient_s, record_s, out_dir) = (*transient_s, *record_s, out_dir.as_path());
     use crate::plot::{Mark, Panel, Series};
     let config = source.load()?;
     let mut out = crate::output::OutputSet::prepare(out_dir)?;

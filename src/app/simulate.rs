@@ -34,7 +34,64 @@ pub const SIMULATE_BYTES_PER_RECORD_SAMPLE: f64 = 64.0;
 /// Most rows `timeseries.csv` gets (longer runs are decimated).
 pub const TIMESERIES_MAX_ROWS: u64 = 20_000;
 
+/// Where `simulate` starts: from rest at an initial control deflection, or a full state.
+#[derive(Debug, Clone)]
+pub enum Start {
+    Beta0Deg(f64),
+    /// gamma, theta, beta, gamma', theta', beta' (rad, rad/s), as given (six are needed).
+    State(Vec<f64>),
+}
+
+impl Start {
+    /// The initial state, checked (the `beta0-deg` or `initial-state` key named).
+    pub fn state(&self) -> Result<[f64; 6]> {
+        use crate::Error;
+        match self {
+            Start::State(v) if v.len() != 6 => {
+                let why = format!(
+                    "{} values given; six are needed: gamma,theta,beta,gamma_dot,theta_dot,beta_dot (rad, rad/s)",
+                    v.len()
+                );
+                Err(Error::invalid("initial-state", why))
+            }
+            Start::State(v) => Ok([v[0], v[1], v[2], v[3], v[4], v[5]]),
+            Start::Beta0Deg(deg) if !deg.is_finite() => {
+                Err(Error::invalid("beta0-deg", format!("{deg} is not a finite number")))
+            }
+            Start::Beta0Deg(deg) => {
+                let beta0_rad = deg.to_radians();
+                ClassifyThresholds::default().check_initial_beta("beta0-deg", beta0_rad)?;
+                Ok([0.0, 0.0, beta0_rad, 0.0, 0.0, 0.0])
+            }
+        }
+    }
+}
+
 impl SimulateJob {
+    /// The job, checked against its model. The transient defaults to half the duration.
+    pub fn new(
+        source: ConfigSource,
+        airspeed_m_s: f64,
+        start: &Start,
+        (duration_s, transient_s, sample_dt_s): (f64, Option<f64>, f64),
+        dopri: crate::reference::DopriOptions,
+        out_dir: PathBuf,
+    ) -> Result<Self> {
+        let model = Model::from_config(&source.load()?)?;
+        let job = SimulateJob {
+            source,
+            airspeed_m_s,
+            initial_state: start.state()?,
+            duration_s,
+            transient_s: transient_s.unwrap_or(0.5 * duration_s),
+            sample_dt_s,
+            dopri,
+            out_dir,
+        };
+        job.validate(&model)?;
+        Ok(job)
+    }
+
     /// Checks the numbers before any work.
     pub fn validate(&self, model: &Model) -> Result<()> {
         use crate::Error;

@@ -36,6 +36,23 @@ struct ScanRow {
 }
 
 impl ThermalScanJob {
+    /// The job, checked: the blend and the speed range (its keys prefixed `speed-`).
+    pub fn new(
+        source: ConfigSource,
+        (from, to, steps): (FieldName, FieldName, usize),
+        range: ScanRange,
+        out_dir: PathBuf,
+    ) -> Result<Self> {
+        let model = Model::cold(&source.load()?)?;
+        range.validate(&model).map_err(|e| match e {
+            Error::Invalid { key, reason } => Error::invalid(format!("speed-{key}"), reason),
+            e => e,
+        })?;
+        let job = ThermalScanJob { source, from, to, steps, range, out_dir };
+        job.validate()?;
+        Ok(job)
+    }
+
     pub fn validate(&self) -> Result<()> {
         if self.steps < 2 {
             return Err(Error::invalid("steps", format!("{} must be at least 2", self.steps)));
@@ -161,6 +178,24 @@ struct FieldRow {
     expanded_y0_m: f64,
     expanded_y1_m: f64,
     expanded_thickness_m: f64,
+}
+
+impl FieldJob {
+    /// The job, with its config loaded once to check it and the magnification checked.
+    pub fn new(
+        source: ConfigSource,
+        thermal: Option<FieldName>,
+        magnification: Option<f64>,
+        out_dir: PathBuf,
+    ) -> Result<Self> {
+        source.load_with_thermal(thermal)?;
+        if let Some(m) = magnification {
+            if !(m.is_finite() && m > 0.0) {
+                return Err(Error::invalid("magnification", format!("{m} must be a positive number")));
+            }
+        }
+        Ok(FieldJob { source, thermal, magnification, out_dir })
+    }
 }
 
 fn plot_err(e: impl std::fmt::Display) -> Error {
