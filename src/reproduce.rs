@@ -286,7 +286,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "6",
         "cold linear flutter speed",
-        "2157.7 m/s",
+        paper::says::COLD_FLUTTER,
         opt(uc, "m/s"),
         diff(uc, paper::COLD_FLUTTER_M_S, "m/s"),
         "the default set is calibrated to it (model.md section 6)",
@@ -294,7 +294,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "6",
         "hot (spike1) linear flutter speed",
-        "1901.6 m/s",
+        paper::says::HOT_FLUTTER,
         opt(uh, "m/s"),
         diff(uh, paper::HOT_FLUTTER_M_S, "m/s"),
         "the spike1 amplitudes are calibrated to it (configs/thermal_calibration.md)",
@@ -303,9 +303,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "6",
         "flutter speed drop from heating",
-        "257 m/s",
+        paper::says::HEATING_FLUTTER_DROP,
         opt(drop, "m/s"),
-        diff(drop, 257.0, "m/s"),
+        diff(drop, paper::HEATING_FLUTTER_DROP_M_S, "m/s"),
         "follows from the two calibrated speeds",
     ));
     trends.hot_flutter_below_cold = matches!((uc, uh), (Some(c), Some(h)) if h < c);
@@ -331,7 +331,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "8",
         "worst temperature field",
-        "spike1",
+        paper::says::WORST_FIELD,
         worst.map(|w| w.0.as_str().to_string()).unwrap_or_default(),
         if trends.spike1_worst_field { "same".into() } else { "differs".into() },
         &format!("spike1 concentrates the heat where the modulus falls fastest; {list}"),
@@ -394,7 +394,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "7",
         "hot structure at its flutter speed",
-        "neutral oscillation",
+        paper::says::HOT_AT_ITS_FLUTTER_SPEED,
         format!("{} (late/early amplitude {:.3})", hot7.class.as_str(), ratio(&hot7)),
         "-".into(),
         "at the located crossing the flutter mode has zero damping",
@@ -402,7 +402,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "7",
         "cold structure at the hot flutter speed",
-        "decays",
+        paper::says::COLD_AT_HOT_FLUTTER_SPEED,
         format!("{} (late/early amplitude {:.3})", cold7.class.as_str(), ratio(&cold7)),
         "-".into(),
         "the cold flutter speed is 256 m/s higher",
@@ -432,7 +432,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "9",
         "free-play LCO onset (hot)",
-        "1905 m/s",
+        paper::says::FREEPLAY_LCO_ONSET,
         opt(on_h, "m/s"),
         diff(on_h, paper::FREEPLAY_LCO_ONSET_M_S, "m/s"),
         "Table 1 is missing: the calibrated set reproduces the linear speeds, not the nonlinear onsets",
@@ -440,7 +440,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "9",
         "free-play LCO region end (hot)",
-        "2050 m/s",
+        paper::says::FREEPLAY_LCO_END,
         opt(end_h, "m/s"),
         diff(end_h, paper::FREEPLAY_LCO_END_M_S, "m/s"),
         "the highest LCO speed; the scan end means LCOs persist to the end of the scan",
@@ -448,7 +448,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "9",
         "free-play LCO amplitude bound (hot)",
-        "+-1.2e-4 rad",
+        paper::says::FREEPLAY_LCO_BOUND,
         bound.map(|b| format!("+-{b:.2e} rad")).unwrap_or_else(|| "no LCO".into()),
         bound
             .map(|b| format!("{:+.1} %", (b / paper::FREEPLAY_LCO_BOUND_RAD - 1.0) * 100.0))
@@ -459,7 +459,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "9",
         "LCO speed range, hot vs cold",
-        "140 vs 165 m/s",
+        paper::says::FREEPLAY_LCO_RANGES,
         format!("{} vs {}", opt(width(on_h, end_h), "m/s"), opt(width(on_c, end_c), "m/s")),
         "-".into(),
         "ranges are cut at the scan ends where the LCO persists",
@@ -478,8 +478,10 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     (cx.log)("Figs 10-12: free-play response and spectrum");
     let c10 = paper_config("fig10_12_freeplay_1920")?;
     let u10 = match on_h {
-        Some(o) if o > 1905.0 => 1920.0 + (o - 1905.0),
-        _ => 1920.0,
+        Some(o) if o > paper::FREEPLAY_LCO_ONSET_M_S => {
+            paper::FREEPLAY_RESPONSE_SPEED_M_S + (o - paper::FREEPLAY_LCO_ONSET_M_S)
+        }
+        _ => paper::FREEPLAY_RESPONSE_SPEED_M_S,
     };
     let d10 = cx.seconds(10.0);
     let (s10, beta10) = simulate(&c10, u10, [0.0, 0.0, 2e-4, 0.0, 0.0, 0.0], d10, 0.6 * d10)?;
@@ -491,15 +493,17 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "10-12",
         "free-play fundamental (hot)",
-        "49.4-49.6 Hz",
+        paper::says::FREEPLAY_FUNDAMENTAL,
         format!("{} at {u10:.0} m/s ({})", opt(s10.fundamental_hz, "Hz"), s10.class.as_str()),
-        s10.fundamental_hz.map(|f| format!("{:+.2} Hz", f - 49.5)).unwrap_or_else(|| "-".into()),
+        s10.fundamental_hz
+            .map(|f| format!("{:+.2} Hz", f - paper::FREEPLAY_FUNDAMENTAL_HZ))
+            .unwrap_or_else(|| "-".into()),
         "run where our LCO region sits (our onset is later), so at 1920 m/s + the onset shift",
     ));
     rows.push(row(
         "10-12",
         "harmonics",
-        "odd: ~150, 250, 350, 450 Hz",
+        paper::says::FREEPLAY_HARMONICS,
         pk.iter().map(|f| format!("{f:.0}")).collect::<Vec<_>>().join(", ") + " Hz",
         "-".into(),
         "a symmetric clipped oscillation has odd harmonics only",
@@ -571,25 +575,26 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "13",
         "bilinear LCO onset (hot)",
-        "1901 m/s",
+        paper::says::BILINEAR_LCO_ONSET,
         opt(on_b, "m/s"),
-        diff(on_b, 1901.0, "m/s"),
+        diff(on_b, paper::BILINEAR_LCO_ONSET_M_S, "m/s"),
         "from beta0 = 0.5 deg; the stiffer inner slope keeps small motions stable",
     ));
     rows.push(row(
         "13",
         "bilinear LCO end (hot)",
-        "1912 m/s, abrupt",
+        paper::says::BILINEAR_LCO_END,
         format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")),
-        diff(last_lco, 1912.0, "m/s"),
+        diff(last_lco, paper::BILINEAR_LCO_END_M_S, "m/s"),
         "beyond it the outer slope K_beta is linearly unstable",
     ));
     rows.push(row(
         "13-14",
         "bilinear peak amplitude, periodicity",
-        "0.002 rad, quasi-periodic",
+        paper::says::BILINEAR_PEAK,
         peak.map(|(a, d)| format!("{a:.2e} rad, {d} distinct Poincare values")).unwrap_or_else(|| "no LCO".into()),
-        peak.map(|p| format!("{:+.0} %", (p.0 / 0.002 - 1.0) * 100.0)).unwrap_or_else(|| "-".into()),
+        peak.map(|p| format!("{:+.0} %", (p.0 / paper::BILINEAR_PEAK_AMPLITUDE_RAD - 1.0) * 100.0))
+            .unwrap_or_else(|| "-".into()),
         "more than 2 distinct values means not a single loop",
     ));
     if let Some((u_peak, _)) = bil
@@ -599,7 +604,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .zip(&bil.summaries)
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
-        .min_by(|a, b| (a.0 - 1905.0).abs().total_cmp(&(b.0 - 1905.0).abs()))
+        .min_by(|a, b| {
+            (a.0 - paper::BILINEAR_PHASE_SPEED_M_S).abs().total_cmp(&(b.0 - paper::BILINEAR_PHASE_SPEED_M_S).abs())
+        })
     {
         let d = cx.seconds(10.0);
         let st =
@@ -629,28 +636,28 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let c15 = paper_config("fig15_16_cubic_hardening")?;
     let d15 = if quick { 60.0 } else { 300.0 };
     let x15 = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];
-    let (s15, beta15) = simulate(&c15, 1920.0, x15, d15, 0.8 * d15)?;
+    let (s15, beta15) = simulate(&c15, paper::HARDENING_RESPONSE_SPEED_M_S, x15, d15, 0.8 * d15)?;
     let amp15 = s15.q_max_rad[2];
     let t_lco = beta15.iter().find(|(_, b)| b.abs() >= 0.9 * amp15).map(|p| p.0);
     let mut lin15 = c15.clone();
     lin15.hinge = crate::config::HingeConfig::default();
     lin15.thermal.field = FieldName::None;
-    let (_, beta_lin) = simulate(&lin15, 1920.0, x15, d15.min(60.0), 0.5 * d15.min(60.0))?;
+    let (_, beta_lin) = simulate(&lin15, paper::HARDENING_RESPONSE_SPEED_M_S, x15, d15.min(60.0), 0.5 * d15.min(60.0))?;
     let t_settle = beta_lin.iter().rev().find(|(_, b)| b.abs() > 0.05 * x15[2]).map(|p| p.0);
     trends.cubic_lco_later_than_linear_settles =
         matches!((t_lco, t_settle), (Some(a), Some(b)) if a > b) && s15.class == Class::Lco;
     rows.push(row(
         "15",
         "cubic hardening: time to the LCO",
-        "~220 s",
+        paper::says::HARDENING_TIME_TO_LCO,
         opt(t_lco, "s"),
-        diff(t_lco, 220.0, "s"),
+        diff(t_lco, paper::HARDENING_TIME_TO_LCO_S, "s"),
         "K_c is not given; growth time depends on the speed above flutter and beta0",
     ));
     rows.push(row(
         "15",
         "linear settling time",
-        "within 50 s",
+        paper::says::LINEAR_SETTLING,
         opt(t_settle, "s"),
         "-".into(),
         "cold linear structure at the same speed, beta within 5 % of beta0",
@@ -658,15 +665,15 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "15-16",
         "cubic hardening LCO amplitude",
-        "~1 rad",
+        paper::says::HARDENING_LCO_AMPLITUDE,
         format!("{amp15:.3} rad ({})", s15.class.as_str()),
-        format!("{:+.0} %", (amp15 - 1.0) * 100.0),
+        format!("{:+.0} %", (amp15 / paper::HARDENING_LCO_AMPLITUDE_RAD - 1.0) * 100.0),
         "K_c = 4e5 N m/rad^3 chosen for ~1 rad (configs/paper/fig15_16_cubic_hardening.toml)",
     ));
     figures.push((
         "fig15_cubic_hardening_response.png".into(),
         plot::render_panels(
-            "Fig 15: cubic hardening response at 1920 m/s (hot)",
+            &format!("Fig 15: cubic hardening response at {:.0} m/s (hot)", paper::HARDENING_RESPONSE_SPEED_M_S),
             &[beta_time_panel("beta", &[("hardening", &beta15)])],
             1100,
             450,
@@ -690,7 +697,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "16",
         "cubic hardening LCO onset, hot and cold",
-        "hot below cold (heat lowers the boundary)",
+        paper::says::HARDENING_ONSET_HOT_COLD,
         format!("{} hot, {} cold", opt(on16h, "m/s"), opt(on16c, "m/s")),
         on16h.zip(on16c).map(|(h, c)| format!("{:+.1} m/s", h - c)).unwrap_or_else(|| "-".into()),
         "the hardening LCO starts at each structure's linear flutter speed",
@@ -722,7 +729,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "17",
         "softening: LCO branch",
-        "stable, amplitude grows with speed",
+        paper::says::SOFTENING_BRANCH,
         match (lco_amps.first(), lco_amps.last()) {
             (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0),
             _ => "no LCO".into(),
@@ -733,8 +740,8 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let asym = lco_amps.iter().map(|a| (a.1 - a.2).abs() / a.1).fold(0.0, f64::max);
     rows.push(row(
         "17-18",
-        "softening: two coexisting branches above 1998 m/s",
-        "bounds 0.5/0.6 to -0.4/-0.3 rad and mirror",
+        paper::says::SOFTENING_TWO_BRANCHES_ITEM,
+        paper::says::SOFTENING_TWO_BRANCHES,
         format!("largest asymmetry of max and -min: {:.1} %", asym * 100.0),
         "-".into(),
         "our model's laws are odd in beta, so a branch and its mirror coexist; asymmetric bounds did not appear",
@@ -750,7 +757,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     ));
 
     let mut resp18 = Vec::new();
-    for u in [2015.0, 2013.0] {
+    for u in paper::SOFTENING_RESPONSE_SPEEDS_M_S {
         let d = cx.seconds(10.0);
         let (_, b) = simulate(&soft.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         resp18.push(beta_time_panel(&format!("{u:.0} m/s"), &[("beta", &b)]));
@@ -771,7 +778,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
         .collect();
-    rows.push(row("20", "third-order aero: amplitude versus speed", "grows with speed", match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading). The cubic term's sign and size are tested against the linear Kt force for static rotations and against brute-force quadrature, so a sign error is ruled out; whether the paper's own parameters (Table 1, missing) give its rising trend is open"));
+    rows.push(row("20", "third-order aero: amplitude versus speed", paper::says::THIRD_ORDER_AMPLITUDE, match (a3.first(), a3.last()) { (Some(a), Some(z)) => format!("{:.3} rad at {:.0} m/s to {:.3} rad at {:.0} m/s", a.1, a.0, z.1, z.0), _ => "no LCO".into() }, "-".into(), "differs: here the amplitude falls with speed; the cubic pressure term grows like (U theta)^3, so a smaller motion balances the linear instability at higher speed (our reading). The cubic term's sign and size are tested against the linear Kt force for static rotations and against brute-force quadrature, so a sign error is ruled out; whether the paper's own parameters (Table 1, missing) give its rising trend is open"));
     figures.push((
         "fig20_third_order_bifurcation.png".into(),
         plot::render_panels(
@@ -784,11 +791,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
 
     {
         let d = cx.seconds(10.0);
-        let (_, b) = simulate(&aero3.plan.config, 1950.0, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
+        let u = paper::THIRD_ORDER_RESPONSE_SPEED_M_S;
+        let (_, b) = simulate(&aero3.plan.config, u, [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0], d, 0.5 * d)?;
         figures.push((
             "fig21_third_order_response.png".into(),
             plot::render_panels(
-                "Fig 21: third-order aero response at 1950 m/s (hot, linear hinge)",
+                &format!("Fig 21: third-order aero response at {u:.0} m/s (hot, linear hinge)"),
                 &[beta_time_panel("beta", &[("beta", &b)])],
                 1100,
                 420,
@@ -806,7 +814,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "22",
         "free-play onset shift with third-order aero",
-        "1901 -> 1905 m/s (+4)",
+        paper::says::THIRD_ORDER_FREEPLAY_SHIFT,
         format!("{} -> {}", opt(on_h, "m/s"), opt(on_22, "m/s")),
         on_h.zip(on_22).map(|(a, b)| format!("{:+.1} m/s", b - a)).unwrap_or_else(|| "-".into()),
         "same grid as Fig 9 with order = 3",
@@ -821,7 +829,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     rows.push(row(
         "9, 13",
         "LCO amplitude when delta doubles (free-play, bilinear)",
-        "proportional to delta",
+        paper::says::AMPLITUDE_WITH_DELTA,
         format!("x{r_fp:.5}, x{r_bl:.5}"),
         "-".into(),
         "piecewise-linear and homogeneous with first-order aero",

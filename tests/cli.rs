@@ -20,7 +20,7 @@ fn flutter_with_no_arguments_reports_the_default_set_and_writes_three_files() {
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("flutter.json")).unwrap()).unwrap();
     let first = &json["crossings"][0];
     assert_eq!(first["kind"], "flutter");
-    assert!((first["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
+    assert!((first["speed_m_s"].as_f64().unwrap() - wingsweep::paper::COLD_FLUTTER_M_S).abs() < 0.05);
     assert!((first["frequency_hz"].as_f64().unwrap() - 52.87).abs() < 0.02);
     let mut rdr = csv::Reader::from_path(out.join("modes.csv")).unwrap();
     assert_eq!(
@@ -288,8 +288,10 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     );
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("fl/flutter.json")).unwrap()).unwrap();
-    assert!((j["cold"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 2157.7).abs() < 0.05);
-    assert!((j["hot"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - 1901.6).abs() < 0.5);
+    assert!(
+        (j["cold"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - wingsweep::paper::COLD_FLUTTER_M_S).abs() < 0.05
+    );
+    assert!((j["hot"]["first_flutter"]["speed_m_s"].as_f64().unwrap() - wingsweep::paper::HOT_FLUTTER_M_S).abs() < 0.5);
     assert_eq!(j["crossings"][0]["kind"], "flutter");
     let structures: std::collections::BTreeSet<String> = csv::Reader::from_path(dir.path().join("fl/modes.csv"))
         .unwrap()
@@ -307,7 +309,7 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
         csv::Reader::from_path(dir.path().join("ts/thermal_scan.csv")).unwrap().records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 3);
     let speeds: Vec<f64> = rows.iter().map(|r| r[3].parse().unwrap()).collect();
-    assert!((speeds[2] - 1901.6).abs() < 0.5 && speeds[0] > speeds[2], "{speeds:?}");
+    assert!((speeds[2] - wingsweep::paper::HOT_FLUTTER_M_S).abs() < 0.5 && speeds[0] > speeds[2], "{speeds:?}");
     assert_eq!(&std::fs::read(dir.path().join("ts/thermal_scan.png")).unwrap()[1..4], b"PNG");
 
     let o = wingsweep(dir.path(), &["field", "--thermal", "spike1", "--out", "fd"]);
