@@ -96,6 +96,11 @@ impl ReducerOptions {
     pub fn total_steps(&self) -> u64 {
         self.transient_steps + self.record_steps
     }
+
+    /// The step whose end is at `t_s` (a time the run reached: a multiple of dt).
+    pub fn step_at(&self, t_s: f64) -> u64 {
+        (t_s / self.dt_s).round() as u64
+    }
 }
 
 /// Response class.

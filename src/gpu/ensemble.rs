@@ -23,6 +23,7 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 
 use super::layout::{binding, BindingKind, GpuCoefficients, GpuInstance, GpuParams, KernelBinding, KERNEL_BINDINGS};
+use super::narrow::f32s_of;
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
@@ -242,7 +243,7 @@ impl EnsembleEngine {
         let by_memory = (binding / per_state).min(binding / per_ring);
         let by_dispatch =
             u64::from(limits.max_compute_workgroups_per_dimension).pow(2) * u64::from(self.workgroup_size);
-        by_memory.min(by_dispatch).max(1) as usize
+        usize::try_from(by_memory.min(by_dispatch).max(1)).unwrap_or(usize::MAX)
     }
 }
 
@@ -269,12 +270,7 @@ fn write_states(out: wgpu::WriteOnly<'_, [u8]>, chunk: &[usize], instances: &[En
     // One write-only slot per instance (a slot can move to another thread; a slice cannot).
     let write = |(slot, &j): (wgpu::WriteOnly<'_, [u8; INSTANCE_BYTES]>, &usize)| {
         let i = &instances[j];
-        slot.write(bytemuck::cast(GpuInstance::new(
-            i.x0.map(|v| v as f32),
-            i.coefficient_index,
-            i.density_row,
-            i.trace_slot,
-        )));
+        slot.write(bytemuck::cast(GpuInstance::new(f32s_of(i.x0), i.coefficient_index, i.density_row, i.trace_slot)));
     };
     if chunk.len() >= PARALLEL_DECODE_MIN {
         let slots: Vec<_> = slots.into_iter().collect();
@@ -348,15 +344,15 @@ fn placed(raw: RawSummary, st: &GpuInstance, j: usize, th: &ClassifyThresholds, 
 
 /// How many of its Poincare points an instance's ring holds.
 fn kept_points(st: &GpuInstance, r: &ReducerOptions) -> usize {
-    (u64::from(st.poincare_count)).min(r.poincare_capacity as u64) as usize
+    r.poincare_capacity.min(usize::try_from(st.poincare_count).unwrap_or(usize::MAX))
 }
 
 /// Appends the ring slots holding an instance's Poincare points to `out`, oldest first.
 fn push_slots(st: &GpuInstance, ring: &[[f32; 2]], r: &ReducerOptions, out: &mut Vec<[f32; 2]>) {
-    let total = u64::from(st.poincare_count);
+    let total = usize::try_from(st.poincare_count).unwrap_or(usize::MAX);
     let cap = r.poincare_capacity;
     // A ring that wrapped starts at the slot the next point would take.
-    let start = if total > cap as u64 && cap > 0 { (total % cap as u64) as usize } else { 0 };
+    let start = if total > cap && cap > 0 { total % cap } else { 0 };
     let kept = kept_points(st, r);
     if start + kept <= cap {
         out.extend_from_slice(&ring[start..start + kept]);
@@ -391,6 +387,7 @@ fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -
 }
 
 #[cfg(test)]
+#[allow(clippy::cast_possible_truncation)]
 mod tests {
     use super::*;
     use crate::analysis::{Class, ReducerOptions};

@@ -4,7 +4,9 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use super::narrow::{f32_of, u32_of};
 use crate::analysis::ReducerOptions;
+use crate::error::Result;
 use crate::model::rhs::{RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
 /// The class code of an instance that is still running (`CLASS_RUNNING` in the shader);
@@ -139,30 +141,30 @@ pub struct GpuParams {
 
 impl GpuParams {
     /// The parameters shared by every dispatch of a run (step window left zero).
-    pub fn for_run(r: &ReducerOptions, n_instances: u32, density: Option<(f64, f64, u32)>) -> Self {
+    pub fn for_run(r: &ReducerOptions, n_instances: u32, density: Option<(f64, f64, u32)>) -> Result<Self> {
         let (lo, hi, bins) = density.unwrap_or((0.0, 1.0, 0));
-        GpuParams {
-            dt: r.dt_s as f32,
-            divergence_bound: r.thresholds.divergence_bound_rad as f32,
-            density_beta_lo: lo as f32,
-            density_beta_scale: if bins > 0 { (f64::from(bins) / (hi - lo)) as f32 } else { 0.0 },
+        Ok(GpuParams {
+            dt: f32_of(r.dt_s),
+            divergence_bound: f32_of(r.thresholds.divergence_bound_rad),
+            density_beta_lo: f32_of(lo),
+            density_beta_scale: if bins > 0 { f32_of(f64::from(bins) / (hi - lo)) } else { 0.0 },
             step_offset: 0,
             steps: 0,
-            transient_steps: r.transient_steps as u32,
-            record_steps: r.record_steps as u32,
+            transient_steps: u32_of(r.transient_steps, "transient steps")?,
+            record_steps: u32_of(r.record_steps, "record steps")?,
             n_instances,
-            poincare_capacity: r.poincare_capacity as u32,
+            poincare_capacity: u32_of(r.poincare_capacity, "poincare capacity")?,
             density_beta_bins: bins,
-            flush_interval: r.flush_interval as u32,
-            amplitude_floor: r.thresholds.amplitude_floor_rad as f32,
-            decay_ratio: r.thresholds.decay_ratio as f32,
-            growth_ratio: r.thresholds.growth_ratio as f32,
+            flush_interval: u32_of(r.flush_interval, "flush interval")?,
+            amplitude_floor: f32_of(r.thresholds.amplitude_floor_rad),
+            decay_ratio: f32_of(r.thresholds.decay_ratio),
+            growth_ratio: f32_of(r.thresholds.growth_ratio),
             finalize: 0,
             trace_every: 1,
             trace_len: 0,
             _pad0: 0,
             _pad1: 0,
-        }
+        })
     }
 }
 
@@ -223,6 +225,7 @@ impl GpuInstance {
 }
 
 #[cfg(test)]
+#[allow(clippy::cast_possible_truncation)]
 mod tests {
     use super::*;
     use crate::gpu::shaders::{validate_wgsl, ENSEMBLE_WGSL, ENSEMBLE_WORKGROUP_SIZE};

@@ -65,6 +65,7 @@ pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleI
 }
 
 #[cfg(test)]
+#[allow(clippy::cast_possible_truncation)]
 mod tests {
     #[test]
     fn every_shader_file_sits_beside_a_rust_twin_and_the_ensemble_joins_its_parts() {

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::*;
+use crate::gpu::narrow::{f32s_of, u32_of, usize_of};
 
 /// How the host's time went, batch by batch (see `EnsembleTiming`).
 struct Clock {
@@ -67,7 +68,7 @@ impl SharedBuffers {
             mapped_at_creation: false,
         });
         let trace_every = spec.trace_every.max(1);
-        let trace_len = (spec.reducer.total_steps() / u64::from(trace_every) + 1) as u32;
+        let trace_len = u32_of(spec.reducer.total_steps() / u64::from(trace_every) + 1, "trace length")?;
         let n_traces = plan.trace_slots();
         let trace_bytes = 2 * u64::from(n_traces) * u64::from(trace_len) * 16;
         check_fits(
@@ -80,8 +81,9 @@ impl SharedBuffers {
         let mut trace_init = vec![[0f32; 4]; (2 * n_traces.max(1) * if n_traces > 0 { trace_len } else { 1 }) as usize];
         for (slot, x0) in &plan.traced {
             let at = 2 * (*slot * trace_len) as usize;
-            trace_init[at] = [x0[0] as f32, x0[1] as f32, x0[2] as f32, 0.0];
-            trace_init[at + 1] = [x0[3] as f32, x0[4] as f32, x0[5] as f32, 0.0];
+            let x = f32s_of(*x0);
+            trace_init[at] = [x[0], x[1], x[2], 0.0];
+            trace_init[at + 1] = [x[3], x[4], x[5], 0.0];
         }
         let trace_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("ensemble.traces"),
@@ -133,12 +135,13 @@ impl SharedBuffers {
                 .zip(summaries)
                 .find(|(i, _)| i.trace_slot == Some(slot))
                 .and_then(|(_, s)| s.diverged_at_s)
-                .map_or(total_steps, |t| (t / r.dt_s).round() as u64 - 1)
+                .map_or(total_steps, |t| r.step_at(t) - 1)
         };
         let trace_len = self.trace_len as usize;
         Ok((0..self.trace_slots)
             .map(|slot| {
-                let samples = (last_step(slot) / u64::from(trace_every) + 1).min(trace_len as u64) as usize;
+                let samples =
+                    trace_len.min(usize::try_from(last_step(slot) / u64::from(trace_every) + 1).unwrap_or(usize::MAX));
                 (0..samples)
                     .map(|m| {
                         let at = 2 * (slot as usize * trace_len + m);
@@ -316,7 +319,7 @@ impl EnsembleEngine {
     ) -> Result<BatchBuffers> {
         let device = &ctx.device;
         let r = &spec.reducer;
-        let n = chunk.len() as u32;
+        let n = u32_of(chunk.len(), "batch instances")?;
         let direct = self.direct_mapping;
         // Mapped directly (unified memory) the GPU reads the states where they are written
         // and the CPU reads the results where the GPU left them; otherwise wgpu stages the
@@ -346,7 +349,7 @@ impl EnsembleEngine {
             usage: wgpu::BufferUsages::STORAGE | mappable,
             mapped_at_creation: false,
         });
-        let (params, stride, dispatches) = self.dispatch_params(ctx, spec, shared, n);
+        let (params, stride, dispatches) = self.dispatch_params(ctx, spec, shared, n)?;
         let bind = self.bind_group(ctx, shared, &states, &rings, &params);
         let per_submission = dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
         let submissions = dispatches.div_ceil(per_submission);
@@ -389,27 +392,27 @@ impl EnsembleEngine {
         spec: &EnsembleSpec<'_>,
         shared: &SharedBuffers,
         n: u32,
-    ) -> (wgpu::Buffer, u64, u32) {
+    ) -> Result<(wgpu::Buffer, u64, u32)> {
         let r = &spec.reducer;
         let total_steps = r.total_steps();
         let per = u64::from(spec.steps_per_dispatch);
-        let dispatches = total_steps.div_ceil(per) as u32;
+        let dispatches = u32_of(total_steps.div_ceil(per), "dispatches")?;
         let align = u64::from(ctx.device.limits().min_uniform_buffer_offset_alignment);
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
         let density = spec.density.map(|d| (d.beta_lo_rad, d.beta_hi_rad, d.beta_bins));
         let trace_len = if shared.trace_slots > 0 { shared.trace_len } else { 0 };
-        let base = GpuParams { trace_every: spec.trace_every.max(1), trace_len, ..GpuParams::for_run(r, n, density) };
-        let mut bytes = vec![0u8; (stride * u64::from(dispatches)) as usize];
+        let base = GpuParams { trace_every: spec.trace_every.max(1), trace_len, ..GpuParams::for_run(r, n, density)? };
+        let mut bytes = vec![0u8; usize_of(stride * u64::from(dispatches), "dispatch parameter bytes")?];
         for d in 0..dispatches {
             let offset = u64::from(d) * per;
             let steps = (total_steps - offset).min(per);
             let p = GpuParams {
-                step_offset: offset as u32,
-                steps: steps as u32,
+                step_offset: u32_of(offset, "step offset")?,
+                steps: u32_of(steps, "steps per dispatch")?,
                 finalize: u32::from(d + 1 == dispatches),
                 ..base
             };
-            let at = (stride * u64::from(d)) as usize;
+            let at = usize_of(stride * u64::from(d), "dispatch parameter offset")?;
             bytes[at..at + std::mem::size_of::<GpuParams>()].copy_from_slice(bytemuck::bytes_of(&p));
         }
         let buffer = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -417,7 +420,7 @@ impl EnsembleEngine {
             contents: &bytes,
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        (buffer, stride, dispatches)
+        Ok((buffer, stride, dispatches))
     }
 
     /// The bind group of one batch (the bindings of `shaders/ensemble.wgsl`).
@@ -469,7 +472,8 @@ impl EnsembleEngine {
         let pipeline = self.pipeline(ctx, variant)?;
         let first_submit = Instant::now();
         clock.timing.host_setup_s += first_submit.duration_since(clock.phase_end).as_secs_f64();
-        let (last_index, last_work) = self.submit(ctx, spec, &pipeline, chunk.len() as u32, bufs, clock, progress)?;
+        let (last_index, last_work) =
+            self.submit(ctx, spec, &pipeline, u32_of(chunk.len(), "batch instances")?, bufs, clock, progress)?;
         // The timestamps are resolved in a submission of their own, queued behind the last
         // one. (On lavapipe that submit returns only 0.25-0.5 ms after the kernel has ended;
         // resolving them in the last submission measured the same. Hence timestamps only
@@ -493,7 +497,7 @@ impl EnsembleEngine {
             let (states, ring) = if bufs.readback.is_none() {
                 (views[0], views[1])
             } else {
-                views[0].split_at(bufs.state_bytes as usize)
+                views[0].split_at(usize_of(bufs.state_bytes, "state bytes")?)
             };
             let states: &[GpuInstance] =
                 bytemuck::try_cast_slice(states).map_err(|e| Error::Gpu(format!("read-back states: {e}")))?;
@@ -558,7 +562,7 @@ impl EnsembleEngine {
                 });
                 pass.set_pipeline(pipeline);
                 for d in s * per_submission..((s + 1) * per_submission).min(bufs.dispatches) {
-                    pass.set_bind_group(0, &bufs.bind, &[(bufs.stride * u64::from(d)) as u32]);
+                    pass.set_bind_group(0, &bufs.bind, &[u32_of(bufs.stride * u64::from(d), "dynamic offset")?]);
                     pass.dispatch_workgroups(gx, gy, 1);
                     clock.timing.dispatches += 1;
                 }
