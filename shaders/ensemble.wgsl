@@ -89,6 +89,19 @@ struct Params {
     _pad1: u32,
 }
 
+// Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of ln|beta| at the turning
+// points of one half of the record window (`EnvelopeFit`, src/analysis/envelope.rs).
+struct Envelope {
+    n: f32,
+    mean_t: f32,
+    mean_y: f32,
+    c_tt: f32,
+    c_ty: f32,
+    c_yy: f32,
+    _pad0: f32,
+    _pad1: f32,
+}
+
 // Mirrors `GpuInstance` (src/gpu/layout.rs).
 struct Instance {
     q: vec4<f32>,
@@ -112,6 +125,8 @@ struct Instance {
     // trace slot + 1 (0 = no trace)
     trace_slot: u32,
     _pad: u32,
+    envelope_early: Envelope,
+    envelope_late: Envelope,
 }
 
 @group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
@@ -145,6 +160,8 @@ var<private> crossing: vec2<f32>;
 var<private> diverged_step: u32;
 var<private> poincare_count: u32;
 var<private> crossing_count: u32;
+var<private> envelope_early: Envelope;
+var<private> envelope_late: Envelope;
 // Level crossings of this dispatch, kept as (step, numerator, denominator) and turned into
 // times once at its end: the same operations as at the crossing, without a division in
 // every step (a masked division is paid by every lane on every step on a CPU rasteriser).
@@ -191,6 +208,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     diverged_step = st.diverged_step;
     poincare_count = st.poincare_count;
     crossing_count = st.crossing_count;
+    envelope_early = st.envelope_early;
+    envelope_late = st.envelope_late;
     ring_base = index * params.poincare_capacity;
     ring_slot = poincare_count % max(params.poincare_capacity, 1u);
     first_cross_step = 0u;
@@ -243,6 +262,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     st.diverged_step = diverged_step;
     st.poincare_count = poincare_count;
     st.crossing_count = crossing_count;
+    st.envelope_early = envelope_early;
+    st.envelope_late = envelope_late;
     if (params.finalize != 0u || st.diverged_step != 0u) {
         st.sumsq = st.sumsq + st.sumsq_block;
         st.sumsq_block = vec4<f32>(0.0);

@@ -40,15 +40,42 @@ fn record(n: u32, event: bool) {
     kept_n = select(kept_n, n, event);
 }
 
+// `EnvelopeFit::push` (src/analysis/envelope.rs): Welford's updates of the fit of
+// ln|beta| against the time from the record window's start.
+fn envelope_pushed(e: Envelope, t: f32, beta: f32) -> Envelope {
+    var r = e;
+    let y = log(abs(beta));
+    let n = e.n + 1.0;
+    let dt_mean = t - e.mean_t;
+    r.mean_t = e.mean_t + dt_mean / n;
+    let dy = y - e.mean_y;
+    r.mean_y = e.mean_y + dy / n;
+    r.c_tt = e.c_tt + dt_mean * (t - r.mean_t);
+    r.c_ty = e.c_ty + dt_mean * (y - r.mean_y);
+    r.c_yy = e.c_yy + dy * (y - r.mean_y);
+    r.n = n;
+    return r;
+}
+
 // The kept turning point, if any, interpolated within its step (maxima and minima of beta)
-// and stored in the Poincare ring: the same operations `Reducer::record` makes at the step.
-fn store_kept() {
+// and stored in the Poincare ring and the envelope fit of its half of the record window:
+// the same operations `Reducer::record` makes at the step.
+fn store_kept(late: bool) {
     if (kept_n != 0u) {
         let v0 = kept.y;
         let v1 = kept.w;
         let s = v0 / (v0 - v1);
         let value = hermite(kept.x, v0 * dt, kept.z, v1 * dt, s);
         let t = (f32(kept_n - 1u) + s) * dt;
+        let t_record = (f32(kept_n - 1u - params.transient_steps) + s) * dt;
+        // (Turning points below the amplitude floor carry no envelope: left out.)
+        if (abs(value) >= params.amplitude_floor) {
+            if (late) {
+                envelope_late = envelope_pushed(envelope_late, t_record, value);
+            } else {
+                envelope_early = envelope_pushed(envelope_early, t_record, value);
+            }
+        }
         let capacity = params.poincare_capacity;
         if (capacity > 0u) {
             // A maximum (beta_dot turned down) has a positive time, a minimum a negative one.
@@ -149,7 +176,7 @@ fn record_segment(first: u32, last: u32, late: bool) {
             v = vn;
             n = n + 1u;
         }
-        store_kept();
+        store_kept(late);
     }
 }
 

@@ -340,6 +340,9 @@ pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
 pub enum CellColours {
     /// Continuous values on the viridis scale (`ramp`), with a colour bar named `label`.
     Continuous { label: String },
+    /// Signed values on the diverging scale (`diverging`), centred on 0 and symmetric:
+    /// from -limit to +limit (values beyond drawn at the ends), with a colour bar.
+    Diverging { label: String, limit: f64 },
     /// Integer categories with their legend names and colours.
     Categories(Vec<(String, RGBColor)>),
 }
@@ -361,6 +364,38 @@ pub struct HeatMap {
 pub fn ramp(f: f64) -> RGBColor {
     use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
     ViridisRGB.get_color(f.clamp(0.0, 1.0))
+}
+
+/// A colour of CIELAB (D65) as sRGB, each channel clamped to the gamut.
+fn lab_to_srgb(l: f64, a: f64, b: f64) -> RGBColor {
+    let inv = |t: f64| if t > 6.0 / 29.0 { t * t * t } else { 3.0 * (6.0f64 / 29.0).powi(2) * (t - 4.0 / 29.0) };
+    let fy = (l + 16.0) / 116.0;
+    let (x, y, z) = (0.95047 * inv(fy + a / 500.0), inv(fy), 1.08883 * inv(fy - b / 200.0));
+    let linear = [
+        3.2406 * x - 1.5372 * y - 0.4986 * z,
+        -0.9689 * x + 1.8758 * y + 0.0415 * z,
+        0.0557 * x - 0.2040 * y + 1.0570 * z,
+    ];
+    let gamma = |c: f64| {
+        let c = c.clamp(0.0, 1.0);
+        let v = if c <= 0.0031308 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+        (v * 255.0).round() as u8
+    };
+    RGBColor(gamma(linear[0]), gamma(linear[1]), gamma(linear[2]))
+}
+
+/// The diverging colour scale for signed values, f in [0, 1] with 0.5 the zero: blue,
+/// through a light neutral grey, to red. Interpolated in CIELAB, so the lightness rises
+/// evenly from each end to the centre and is the same at f and 1 - f: the sign is read
+/// from the hue, the size from the lightness.
+pub fn diverging(f: f64) -> RGBColor {
+    const COLD: [f64; 3] = [35.0, 15.0, -55.0];
+    const CENTRE: [f64; 3] = [96.0, 0.0, 0.0];
+    const WARM: [f64; 3] = [35.0, 55.0, 40.0];
+    let f = f.clamp(0.0, 1.0);
+    let (from, to, u) = if f < 0.5 { (COLD, CENTRE, 2.0 * f) } else { (CENTRE, WARM, 2.0 * f - 1.0) };
+    let mix = |k: usize| from[k] + (to[k] - from[k]) * u;
+    lab_to_srgb(mix(0), mix(1), mix(2))
 }
 
 /// Edges around cell centres (midpoints, extended by half a cell at the ends).
@@ -393,8 +428,13 @@ pub fn finite_scale(vmin: f64, vmax: f64) -> (f64, f64) {
     }
 }
 
-/// A vertical colour bar of `ramp` from `vmin` to `vmin + span`, captioned `label`.
-pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, span: f64, label: &str) -> Result<()> {
+/// A vertical colour bar of `scale` from `vmin` to `vmin + span`, captioned `label`.
+pub fn draw_colour_bar(
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    (vmin, span): (f64, f64),
+    label: &str,
+    scale: fn(f64) -> RGBColor,
+) -> Result<()> {
     let (vmin, span) = finite_scale(vmin, vmin + span);
     let mut cb = ChartBuilder::on(area)
         .margin_top(40)
@@ -415,7 +455,7 @@ pub fn draw_colour_bar(area: &DrawingArea<BitMapBackend<'_>, Shift>, vmin: f64, 
     let n = 100;
     cb.draw_series((0..n).map(|k| {
         let (a, b) = (vmin + span * k as f64 / n as f64, vmin + span * (k + 1) as f64 / n as f64);
-        Rectangle::new([(0.0, a), (1.0, b)], ramp(k as f64 / n as f64).filled())
+        Rectangle::new([(0.0, a), (1.0, b)], scale((k as f64 + 0.5) / n as f64).filled())
     }))
     .map_err(plot_error)?;
     Ok(())
@@ -453,13 +493,17 @@ pub fn render_heatmaps(
     // A map with no finite value (every instance divergent or at rest) is drawn blank
     // over a unit scale: plotters' key points never end on an infinite range.
     let vmin_found = vmin;
-    let (vmin, span) = finite_scale(vmin, vmax);
+    let (vmin, span) = match colours {
+        CellColours::Diverging { limit, .. } => finite_scale(-limit.abs(), limit.abs()),
+        _ => finite_scale(vmin, vmax),
+    };
     let colour_of = |v: f64| -> Option<RGBColor> {
         if !v.is_finite() {
             return None;
         }
         match colours {
             CellColours::Continuous { .. } => Some(ramp((v - vmin) / span)),
+            CellColours::Diverging { .. } => Some(diverging((v - vmin) / span)),
             CellColours::Categories(c) => c.get(v as usize).map(|c| c.1),
         }
     };
@@ -507,8 +551,13 @@ pub fn render_heatmaps(
             chart.draw_series(cells).map_err(plot_error)?;
         }
         match colours {
-            CellColours::Continuous { label } if vmin_found.is_finite() => draw_colour_bar(&bar, vmin, span, label)?,
-            CellColours::Continuous { label } => {
+            CellColours::Continuous { label } if vmin_found.is_finite() => {
+                draw_colour_bar(&bar, (vmin, span), label, ramp)?
+            }
+            CellColours::Diverging { label, .. } if vmin_found.is_finite() => {
+                draw_colour_bar(&bar, (vmin, span), label, diverging)?
+            }
+            CellColours::Continuous { label } | CellColours::Diverging { label, .. } => {
                 for (k, line) in [label.as_str(), "no cell has", "a value"].iter().enumerate() {
                     bar.draw(&Text::new(*line, (8, 52 + 20 * k as i32), (FONT, 15))).map_err(plot_error)?;
                 }
@@ -592,6 +641,22 @@ mod tests {
         assert!(l[0] < 0.02 && l[20] > 0.7, "dark to light: {} .. {}", l[0], l[20]);
         assert_eq!(ramp(-1.0), ramp(0.0));
         assert_eq!(ramp(2.0), ramp(1.0));
+    }
+
+    #[test]
+    fn the_signed_scale_is_light_at_zero_and_equally_dark_at_both_ends() {
+        // Lightness rises steadily from each end to the centre, the same at f and 1 - f;
+        // the negative side is blue, the positive side red.
+        let l: Vec<f64> = (0..=20).map(|k| luminance(diverging(k as f64 / 20.0))).collect();
+        assert!(l[..=10].windows(2).all(|w| w[1] > w[0]) && l[10..].windows(2).all(|w| w[1] < w[0]), "{l:?}");
+        for k in 0..=10 {
+            assert!((l[k] - l[20 - k]).abs() < 0.01, "f = {}: {} vs {}", k as f64 / 20.0, l[k], l[20 - k]);
+        }
+        assert!(l[10] > 0.85 && l[0] < 0.15, "{} .. {}", l[0], l[10]);
+        let (cold, warm) = (diverging(0.0), diverging(1.0));
+        assert!(cold.2 > cold.0 && warm.0 > warm.2, "{cold:?} {warm:?}");
+        let grey = diverging(0.5);
+        assert!(grey.0.abs_diff(grey.1) <= 2 && grey.1.abs_diff(grey.2) <= 2, "{grey:?}");
     }
 
     #[test]

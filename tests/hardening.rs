@@ -508,6 +508,7 @@ const KEYS: &[&str] = &[
     "sweep.record_traces",
     "sweep.trace_every",
     "sweep.verify.amplitude_rtol",
+    "sweep.verify.envelope_growth_stderrs",
 ];
 
 /// Values a perturbation may give: extremes, wrong types, wrong lengths, and a few ordinary ones.

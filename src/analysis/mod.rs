@@ -6,11 +6,14 @@
 //! half. Over the record window: min, max and RMS of each DOF; Poincare points (beta
 //! where beta' changes sign, maxima and minima, located by linear interpolation of beta'
 //! and evaluated on the cubic Hermite interpolant of beta); the fundamental frequency
-//! from upward crossings, in the late half, of the early half's mid-level of beta.
+//! from upward crossings, in the late half, of the early half's mid-level of beta; the
+//! envelope growth rate from the turning points (`envelope`).
 
+pub mod envelope;
 mod points;
 pub mod spectrum;
 
+pub use envelope::{EnvelopeFit, EnvelopeGrowth};
 pub use points::{PoincarePoints, RingBlock};
 
 use num_traits::Float;
@@ -158,6 +161,8 @@ pub struct TrajectorySummary {
     pub fundamental_hz: Option<f64>,
     /// Distinct Poincare values (maxima and minima); 2 means a periodic one-loop LCO.
     pub poincare_distinct: usize,
+    /// The envelope growth rate over the record window (`envelope`).
+    pub envelope: EnvelopeGrowth,
 }
 
 /// The on-line reduction of one trajectory.
@@ -176,6 +181,8 @@ pub struct Reducer<'d, T> {
     ring_next: usize,
     poincare_count: u64,
     crossings: (u64, f64, f64),
+    /// The envelope fits of the early and the late half of the record window.
+    envelope: (EnvelopeFit<T>, EnvelopeFit<T>),
     diverged_at_step: Option<u64>,
     /// Bifurcation-density row: (beta lo, bins per rad, counts).
     density: Option<(T, T, &'d mut [u32])>,
@@ -198,6 +205,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             ring_next: 0,
             poincare_count: 0,
             crossings: (0, 0.0, 0.0),
+            envelope: (EnvelopeFit::default(), EnvelopeFit::default()),
             diverged_at_step: None,
             density: None,
         }
@@ -255,6 +263,11 @@ impl<'d, T: Float> Reducer<'d, T> {
             let s = v0 / (v0 - v1);
             let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
             let t = (T::from(n - 1).unwrap() + s) * dt;
+            let t_record = (T::from(k - 1).unwrap() + s) * dt;
+            if value.abs() >= T::from(self.opts.thresholds.amplitude_floor_rad).unwrap() {
+                let half = if early { &mut self.envelope.0 } else { &mut self.envelope.1 };
+                half.push(t_record, value);
+            }
             self.push_poincare(PoincarePoint {
                 t_s: t.to_f64().unwrap(),
                 beta_rad: value.to_f64().unwrap(),
@@ -319,6 +332,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             poincare: poincare.into(),
             poincare_count: self.poincare_count,
             crossings: self.crossings,
+            envelope: (self.envelope.0.to_f64(), self.envelope.1.to_f64()),
         }
     }
 }
@@ -337,6 +351,8 @@ pub struct RawSummary {
     pub poincare_count: u64,
     /// (count, first time, last time) of the level crossings.
     pub crossings: (u64, f64, f64),
+    /// The envelope fits of the early and the late half of the record window.
+    pub envelope: (EnvelopeFit<f64>, EnvelopeFit<f64>),
 }
 
 /// The cubic Hermite interpolant on [0, 1] with end values y0, y1 and end slopes m0, m1
@@ -426,6 +442,7 @@ impl RawSummary {
             poincare_count: self.poincare_count,
             fundamental_hz,
             poincare_distinct,
+            envelope: EnvelopeGrowth::from_halves(&self.envelope.0, &self.envelope.1),
         }
     }
 }
@@ -456,6 +473,28 @@ mod tests {
             }
         }
         r.finish()
+    }
+
+    #[test]
+    fn a_damped_or_growing_sine_gives_its_exponent_as_the_envelope_growth_rate() {
+        // The extrema of e^(sigma t) sin(w t) lie on C e^(sigma t): ln|beta| is exactly
+        // linear at the turning points, so the fit returns sigma, in each half too.
+        let w = 2.0 * std::f64::consts::PI * 9.0;
+        for sigma in [-1.3, -0.05, 0.0, 0.4] {
+            let s = feed(|t| {
+                let e = 1e-3 * (sigma * t).exp();
+                (e * (w * t).sin(), e * (sigma * (w * t).sin() + w * (w * t).cos()))
+            });
+            let g = s.envelope;
+            for (what, v) in [("window", g.per_s), ("early", g.early_per_s), ("late", g.late_per_s)] {
+                let v = v.unwrap_or_else(|| panic!("sigma {sigma}: no {what} fit"));
+                assert!((v - sigma).abs() < 2e-4, "sigma {sigma}: {what} {v}");
+            }
+            assert!(g.stderr_per_s.unwrap() < 1e-4, "{g:?}");
+        }
+        // At rest (below the amplitude floor): no fit at all.
+        let rest = feed(|t| (1e-12 * (w * t).sin(), 1e-12 * w * (w * t).cos()));
+        assert_eq!(rest.envelope.per_s, None);
     }
 
     #[test]

@@ -228,6 +228,10 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
             "poincare_beta_rad": s.poincare.iter().map(|p| p.beta_rad).collect::<Vec<_>>(),
             "poincare_count": s.poincare_count,
             "poincare_distinct": s.poincare_distinct,
+            "envelope_growth_per_s": s.envelope.per_s,
+            "envelope_growth_stderr_per_s": s.envelope.stderr_per_s,
+            "envelope_growth_early_per_s": s.envelope.early_per_s,
+            "envelope_growth_late_per_s": s.envelope.late_per_s,
             "steps_accepted": run.stats.steps_accepted,
             "steps_rejected": run.stats.steps_rejected,
             "events": run.stats.events,
@@ -238,7 +242,10 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
         }),
     )?;
     out.commit()?;
-    let f = s.fundamental_hz.map(|f| format!(", fundamental {f:.2} Hz")).unwrap_or_default();
+    let mut f = s.fundamental_hz.map(|f| format!(", fundamental {f:.2} Hz")).unwrap_or_default();
+    if let (Some(g), Some(se)) = (s.envelope.per_s, s.envelope.stderr_per_s) {
+        f += &format!(", envelope growth {g:.3e} +- {se:.1e} 1/s");
+    }
     // A run that diverged has no bounds to quote if it never reached the record window.
     let (lo, hi) = (s.q_min_rad[2], s.q_max_rad[2]);
     let motion = match s.diverged_at_s {

@@ -51,6 +51,9 @@ struct InstanceRow {
     fundamental_hz: Option<f64>,
     poincare_count: u64,
     poincare_distinct: usize,
+    /// The envelope growth rate sigma and its standard error (`analysis::envelope`).
+    envelope_growth_per_s: Option<f64>,
+    envelope_growth_stderr_per_s: Option<f64>,
     diverged_at_s: Option<f64>,
 }
 
@@ -123,6 +126,8 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         fundamental_hz: r.fundamental_hz,
         poincare_count: r.poincare_count,
         poincare_distinct: r.poincare_distinct,
+        envelope_growth_per_s: r.envelope.per_s,
+        envelope_growth_stderr_per_s: r.envelope.stderr_per_s,
         diverged_at_s: r.diverged_at_s,
     });
     let bif = p.meta.iter().zip(&run.summaries).flat_map(|(m, r)| {
@@ -180,6 +185,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     out.add_late("bifurcation.png", figures::bifurcation(&run))?;
     out.add_late("sensitivity.png", figures::sensitivity(&run))?;
     out.add_late("amplitude_map.png", figures::amplitude(&run))?;
+    out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
     let t = &run.timing;
     let counts = |c: crate::analysis::Class| run.summaries.iter().filter(|s| s.class == c).count();
     let (device, driver) = match &run.backend {

@@ -361,7 +361,7 @@ fn field_figure(
             .position(SeriesLabelPosition::LowerRight)
             .draw()
             .map_err(plot_err)?;
-        plot::draw_colour_bar(&bar, t_min, span, "T (K)")?;
+        plot::draw_colour_bar(&bar, (t_min, span), "T (K)", plot::ramp)?;
         root.present().map_err(plot_err)?;
     }
     plot::encode_png(&rgb, w, hgt)

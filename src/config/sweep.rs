@@ -57,11 +57,21 @@ pub struct VerifyTolerances {
     pub poincare_rtol: f64,
     /// Class disagreements allowed away from class boundaries.
     pub class_mismatches: usize,
+    /// The envelope growth rates of engine and reference may differ by this (1/s)...
+    pub envelope_growth_atol_per_s: f64,
+    /// ...plus this many of the reference fit's standard errors.
+    pub envelope_growth_stderrs: f64,
 }
 
 impl Default for VerifyTolerances {
     fn default() -> Self {
-        VerifyTolerances { amplitude_rtol: 1e-2, poincare_rtol: 5e-2, class_mismatches: 0 }
+        VerifyTolerances {
+            amplitude_rtol: 1e-2,
+            poincare_rtol: 5e-2,
+            class_mismatches: 0,
+            envelope_growth_atol_per_s: 1e-3,
+            envelope_growth_stderrs: 3.0,
+        }
     }
 }
 

@@ -383,6 +383,7 @@ fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -
         poincare,
         poincare_count: u64::from(st.poincare_count),
         crossings: (u64::from(st.crossing_count), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
+        envelope: (st.envelope_early.fit(), st.envelope_late.fit()),
     }
 }
 
@@ -471,6 +472,41 @@ mod tests {
         }
     }
 
+    /// How far the GPU's envelope growth rates may be from the mirror's: 1e-4/s, plus
+    /// 1e-5 of the rate, plus 1e-3 of the rate's standard error. The shader's `log` and
+    /// division are not the CPU's correctly rounded ones (WGSL allows 3 and 2.5 ULP); the
+    /// fit amplifies those roundings as it does the scatter of ln|beta|, most at turning
+    /// points near beta = 0. Measured on lavapipe: 4e-6/s apart at sigma = -16.4/s, and
+    /// 1.7e-4/s at -1.62 +- 9.6/s.
+    const ENVELOPE_GPU_MIRROR: (f64, f64, f64) = (1e-4, 1e-5, 1e-3);
+
+    /// The same turning points in each half's fit, and the rates within
+    /// `ENVELOPE_GPU_MIRROR`.
+    fn assert_envelopes_agree(i: usize, gr: &RawSummary, mr: &RawSummary) {
+        for (half, g, m) in [("early", &gr.envelope.0, &mr.envelope.0), ("late", &gr.envelope.1, &mr.envelope.1)] {
+            assert_eq!(g.n, m.n, "instance {i}: {half} envelope points");
+        }
+        let (g, m) =
+            (gr.clone().classify(&Default::default()).envelope, mr.clone().classify(&Default::default()).envelope);
+        for (what, a, b) in [
+            ("sigma", g.per_s, m.per_s),
+            ("early sigma", g.early_per_s, m.early_per_s),
+            ("late sigma", g.late_per_s, m.late_per_s),
+        ] {
+            match (a, b) {
+                (Some(a), Some(b)) => assert!(
+                    (a - b).abs()
+                        <= ENVELOPE_GPU_MIRROR.0
+                            + ENVELOPE_GPU_MIRROR.1 * b.abs()
+                            + ENVELOPE_GPU_MIRROR.2 * m.stderr_per_s.unwrap_or(0.0),
+                    "instance {i} {what}: {a:e} vs {b:e} 1/s (stderr {:?})",
+                    m.stderr_per_s
+                ),
+                (a, b) => assert_eq!(a.is_some(), b.is_some(), "instance {i} {what}: {a:?} vs {b:?}"),
+            }
+        }
+    }
+
     /// Two engines agree on one spec to the GPU-vs-mirror tolerances: final states,
     /// extrema, windows, RMS and level crossings to 1e-5 relative, the same Poincare rings
     /// and classes (and the GPU's own class code, where it has one), the density in all
@@ -504,6 +540,7 @@ mod tests {
                 close(gr.crossings.1, mr.crossings.1, "first crossing");
                 close(gr.crossings.2, mr.crossings.2, "last crossing");
             }
+            assert_envelopes_agree(i, gr, mr);
             assert_eq!(oa.summaries[i].class, ob.summaries[i].class, "instance {i} class");
             if let Some(code) = oa.gpu_class.get(i) {
                 assert_eq!(*code, ob.summaries[i].class.code(), "instance {i}: the shader's class code");

@@ -168,6 +168,35 @@ impl GpuParams {
     }
 }
 
+/// Matches WGSL `struct Envelope` in `shaders/ensemble.wgsl`: `analysis::EnvelopeFit` in f32.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
+pub struct GpuEnvelope {
+    pub n: f32,
+    pub mean_t: f32,
+    pub mean_y: f32,
+    pub c_tt: f32,
+    pub c_ty: f32,
+    pub c_yy: f32,
+    pub _pad0: f32,
+    pub _pad1: f32,
+}
+
+impl GpuEnvelope {
+    /// The fit it holds, in f64.
+    pub fn fit(&self) -> crate::analysis::EnvelopeFit<f64> {
+        let f = f64::from;
+        crate::analysis::EnvelopeFit {
+            n: f(self.n),
+            mean_t: f(self.mean_t),
+            mean_y: f(self.mean_y),
+            c_tt: f(self.c_tt),
+            c_ty: f(self.c_ty),
+            c_yy: f(self.c_yy),
+        }
+    }
+}
+
 /// Matches WGSL `struct Instance` in `shaders/ensemble.wgsl`: one wing's state and its
 /// running reduction.
 #[repr(C)]
@@ -197,6 +226,9 @@ pub struct GpuInstance {
     /// Trace slot + 1 (0 = no trace).
     pub trace_slot: u32,
     pub _pad: u32,
+    /// The envelope fits of the early and the late half of the record window.
+    pub envelope_early: GpuEnvelope,
+    pub envelope_late: GpuEnvelope,
 }
 
 impl GpuInstance {
@@ -220,6 +252,8 @@ impl GpuInstance {
             class_code: CLASS_RUNNING,
             trace_slot: trace_slot.map_or(0, |s| s + 1),
             _pad: 0,
+            envelope_early: GpuEnvelope::default(),
+            envelope_late: GpuEnvelope::default(),
         }
     }
 }
@@ -325,9 +359,12 @@ mod tests {
                 density_row,
                 class_code,
                 trace_slot,
-                _pad
+                _pad,
+                envelope_early,
+                envelope_late
             ]
         );
+        check_layout!(&module, "Envelope", GpuEnvelope, [n, mean_t, mean_y, c_tt, c_ty, c_yy, _pad0, _pad1]);
         // The workgroup size is an override: its default is the Rust constant, and a
         // pipeline constant replaces it.
         let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())

@@ -1,6 +1,6 @@
 //! The figures of a sweep: the bifurcation diagram (Poincare beta versus airspeed, one
 //! colour per beta0, or the on-GPU density when dense), the sensitivity map (class over
-//! airspeed x beta0) and the amplitude map.
+//! airspeed x beta0), the amplitude map and the envelope growth map.
 
 use plotters::style::RGBColor;
 
@@ -154,6 +154,63 @@ pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
         "LCO amplitude map",
         &maps,
         &CellColours::Continuous { label: "log10 amp (rad)".into() },
+        1200,
+        560,
+    )
+}
+
+/// The envelope map's colours reach their ends at this quantile of |sigma| among the
+/// significant rates (|sigma| above `ENVELOPE_SIGNIFICANT_STDERRS` standard errors; all
+/// rates when none is): larger ones are drawn at the ends. Scaled to every rate, the
+/// scatter of the many stationary LCOs (1e-6/s) would set the scale and every decay would
+/// be at its end; scaled to the largest, one noisy fit would wash every cell out.
+pub const ENVELOPE_SCALE_QUANTILE: f64 = 0.95;
+
+/// How many standard errors make a rate significant for the envelope map's scale.
+pub const ENVELOPE_SIGNIFICANT_STDERRS: f64 = 3.0;
+
+/// `envelope_growth.png`: the envelope growth rate sigma (1/s) of every instance on a
+/// diverging scale centred on 0 (blue decays, red grows; blank: divergent, or too few
+/// turning points above the amplitude floor for a fit).
+pub fn envelope_growth(run: &SweepRun) -> Result<Vec<u8>> {
+    let sigma = |s: &crate::analysis::TrajectorySummary| {
+        if s.class == Class::Divergent {
+            f64::NAN
+        } else {
+            s.envelope.per_s.unwrap_or(f64::NAN)
+        }
+    };
+    let sizes = |significant: bool| -> Vec<f64> {
+        let mut v: Vec<f64> = run
+            .summaries
+            .iter()
+            .filter(|s| {
+                !significant
+                    || s.envelope
+                        .per_s
+                        .zip(s.envelope.stderr_per_s)
+                        .is_some_and(|(v, se)| v.abs() > ENVELOPE_SIGNIFICANT_STDERRS * se)
+            })
+            .map(sigma)
+            .filter(|v| v.is_finite())
+            .map(f64::abs)
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let significant = sizes(true);
+    let sizes = if significant.is_empty() { sizes(false) } else { significant };
+    let limit = match sizes.len() {
+        0 => 1.0,
+        n => sizes[((n - 1) as f64 * ENVELOPE_SCALE_QUANTILE).round() as usize].max(f64::MIN_POSITIVE),
+    };
+    let shown = if (1e-2..1e3).contains(&limit) { format!("{limit:.3}") } else { format!("{limit:.2e}") };
+    let title = format!("sigma of beta (1/s), colours at +-{shown} and beyond (blank: divergent, or no fit)");
+    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len()).map(|pi| grid_map(run, pi, &title, sigma)).collect();
+    plot::render_heatmaps(
+        "Envelope growth rate over the record window",
+        &maps,
+        &CellColours::Diverging { label: "sigma (1/s)".into(), limit },
         1200,
         560,
     )

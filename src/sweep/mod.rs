@@ -273,7 +273,18 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     for (key, v) in [
         ("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol),
         ("sweep.verify.poincare_rtol", s.verify.poincare_rtol),
+        ("sweep.verify.envelope_growth_atol_per_s", s.verify.envelope_growth_atol_per_s),
     ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::invalid(key, format!("{v} must be a positive number")));
+        }
+    }
+    for (key, v) in [("sweep.verify.envelope_growth_stderrs", s.verify.envelope_growth_stderrs)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::invalid(key, format!("{v} must be a non-negative number")));
+        }
+    }
+    for (key, v) in [("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::invalid(key, format!("{v} must be a positive number")));
         }

@@ -28,6 +28,10 @@ pub struct VerifyRow {
     /// Where both are LCOs.
     pub amplitude_rel_err: Option<f64>,
     pub poincare_rel_err: Option<f64>,
+    /// |sigma engine - sigma reference| (1/s), where neither diverged and both have a fit...
+    pub envelope_growth_err_per_s: Option<f64>,
+    /// ...and what the tolerances allow it for this instance.
+    pub envelope_growth_allowed_per_s: Option<f64>,
     pub reference_steps: u64,
     pub reference_events: u64,
 }
@@ -43,6 +47,9 @@ pub struct Verification {
     pub class_mismatches_off_boundary: usize,
     pub max_amplitude_rel_err: Option<f64>,
     pub max_poincare_rel_err: Option<f64>,
+    pub max_envelope_growth_err_per_s: Option<f64>,
+    /// Rows whose envelope growth rates differ by more than allowed.
+    pub envelope_growth_failures: usize,
     pub tolerances: VerifyTolerances,
     pub reference_rtol: f64,
     pub passed: bool,
@@ -126,6 +133,14 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
             let (e, r) = (&run.summaries[i], &reference.summary);
             let both_lco = e.class == Class::Lco && r.class == Class::Lco;
             let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+            let sigma =
+                |s: &crate::analysis::TrajectorySummary| s.envelope.per_s.filter(|_| s.class != Class::Divergent);
+            let sigma_err = sigma(e).zip(sigma(r)).map(|(a, b)| (a - b).abs());
+            let allowed = r
+                .envelope
+                .stderr_per_s
+                .filter(|_| sigma_err.is_some())
+                .map(|se| tol.envelope_growth_atol_per_s + tol.envelope_growth_stderrs * se);
             Ok(VerifyRow {
                 instance: i,
                 speed_m_s: m.speed_m_s,
@@ -138,6 +153,8 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 reference_beta_max_rad: r.q_max_rad[2],
                 amplitude_rel_err: both_lco.then(|| rel(e.q_max_rad[2], r.q_max_rad[2])),
                 poincare_rel_err: both_lco.then(|| rel(poincare_range(e), poincare_range(r))),
+                envelope_growth_err_per_s: sigma_err,
+                envelope_growth_allowed_per_s: allowed,
                 reference_steps: reference.stats.steps_accepted,
                 reference_events: reference.stats.events,
             })
@@ -148,12 +165,15 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
     };
     let max_amplitude_rel_err = max(&|r| r.amplitude_rel_err);
     let max_poincare_rel_err = max(&|r| r.poincare_rel_err);
+    let max_envelope_growth_err_per_s = max(&|r| r.envelope_growth_err_per_s);
+    let envelope_growth_failures = rows.iter().filter(|r| r.envelope_growth_over()).count();
     let class_agreement = rows.iter().filter(|r| r.engine_class == r.reference_class).count();
     let class_mismatches_off_boundary =
         rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
     let passed = class_mismatches_off_boundary <= tol.class_mismatches
         && max_amplitude_rel_err.is_none_or(|e| e <= tol.amplitude_rtol)
-        && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol);
+        && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol)
+        && envelope_growth_failures == 0;
     Ok(Verification {
         samples: rows.len(),
         boundary_samples: rows.iter().filter(|r| r.boundary).count(),
@@ -162,11 +182,23 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         class_mismatches_off_boundary,
         max_amplitude_rel_err,
         max_poincare_rel_err,
+        max_envelope_growth_err_per_s,
+        envelope_growth_failures,
         tolerances: tol.clone(),
         reference_rtol: dopri.rtol,
         passed,
         rows,
     })
+}
+
+impl VerifyRow {
+    /// The envelope growth rates differ by more than allowed (NaN counts as more).
+    pub fn envelope_growth_over(&self) -> bool {
+        match (self.envelope_growth_err_per_s, self.envelope_growth_allowed_per_s) {
+            (Some(e), Some(a)) => e.is_nan() || e > a,
+            _ => false,
+        }
+    }
 }
 
 impl Verification {
@@ -181,12 +213,12 @@ impl Verification {
             "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
         );
-        s += "  instance  speed_m_s  beta0_deg  engine     reference  amp_rel_err  poincare_rel_err\n";
+        s += "  instance  speed_m_s  beta0_deg  engine     reference  amp_rel_err  poincare_rel_err  sigma_err_1_s\n";
         let shown = self.shown_rows();
         for r in shown.iter().map(|&i| &self.rows[i]) {
             let f = |v: Option<f64>| v.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into());
             s += &format!(
-                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:>11}  {:>16}{}\n",
+                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:>11}  {:>16}  {:>13}{}\n",
                 r.instance,
                 r.speed_m_s,
                 r.beta0_rad.to_degrees(),
@@ -194,6 +226,7 @@ impl Verification {
                 r.reference_class.as_str(),
                 f(r.amplitude_rel_err),
                 f(r.poincare_rel_err),
+                f(r.envelope_growth_err_per_s),
                 if r.boundary { "  (boundary)" } else { "" }
             );
         }
@@ -205,7 +238,7 @@ impl Verification {
             );
         }
         s += &format!(
-            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}): {}",
+            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr: {}",
             self.class_agreement,
             self.samples,
             self.class_mismatches_off_boundary,
@@ -214,6 +247,10 @@ impl Verification {
             self.tolerances.amplitude_rtol,
             self.max_poincare_rel_err.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
             self.tolerances.poincare_rtol,
+            self.max_envelope_growth_err_per_s.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
+            self.envelope_growth_failures,
+            self.tolerances.envelope_growth_atol_per_s,
+            self.tolerances.envelope_growth_stderrs,
             if self.passed { "PASS" } else { "FAIL" }
         );
         s
@@ -236,7 +273,7 @@ impl Verification {
         };
         let (mut shown, mut rest): (Vec<usize>, Vec<usize>) = (0..self.rows.len()).partition(|&i| {
             let r = &self.rows[i];
-            r.engine_class != r.reference_class || score(r) > 1.0
+            r.engine_class != r.reference_class || score(r) > 1.0 || r.envelope_growth_over()
         });
         rest.sort_by(|&a, &b| score(&self.rows[b]).total_cmp(&score(&self.rows[a])).then(a.cmp(&b)));
         shown.extend(rest.into_iter().take(TABLE_ROWS.saturating_sub(shown.len())));
@@ -263,6 +300,8 @@ mod tests {
             class_mismatches_off_boundary: 0,
             max_amplitude_rel_err: None,
             max_poincare_rel_err: None,
+            max_envelope_growth_err_per_s: None,
+            envelope_growth_failures: 0,
             tolerances: VerifyTolerances::default(),
             reference_rtol: 1e-9,
             passed: false,
@@ -283,6 +322,8 @@ mod tests {
             reference_beta_max_rad: 0.1,
             amplitude_rel_err: Some(amplitude_rel_err),
             poincare_rel_err: Some(1e-6),
+            envelope_growth_err_per_s: Some(1e-6),
+            envelope_growth_allowed_per_s: Some(1e-3),
             reference_steps: 1,
             reference_events: 0,
         }
@@ -295,17 +336,19 @@ mod tests {
         rows[30].amplitude_rel_err = Some(0.5);
         rows[41].poincare_rel_err = Some(f64::NAN);
         rows[12].amplitude_rel_err = Some(5e-3);
+        rows[20].envelope_growth_err_per_s = Some(0.1);
+        assert!(rows[20].envelope_growth_over() && !rows[21].envelope_growth_over());
         let v = verification(rows);
         let shown = v.shown_rows();
         assert_eq!(shown.len(), TABLE_ROWS);
-        for i in [7, 12, 30, 41] {
+        for i in [7, 12, 20, 30, 41] {
             assert!(shown.contains(&i), "row {i} in {shown:?}");
         }
         assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
         // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
         let smallest_shown = shown
             .iter()
-            .filter(|&&i| ![7, 12, 30, 41].contains(&i))
+            .filter(|&&i| ![7, 12, 20, 30, 41].contains(&i))
             .map(|&i| v.rows[i].amplitude_rel_err.unwrap())
             .fold(f64::INFINITY, f64::min);
         let largest_hidden =
