@@ -80,13 +80,9 @@ struct Params {
     density_beta_bins: u32,
     flush_interval: u32,
     amplitude_floor: f32,
-    decay_ratio: f32,
-    growth_ratio: f32,
     finalize: u32,
     trace_every: u32,
     trace_len: u32,
-    _pad0: u32,
-    _pad1: u32,
 }
 
 // Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of ln|beta| at the turning
@@ -121,12 +117,15 @@ struct Instance {
     crossing_count: u32,
     // airspeed bin of the density map
     density_row: u32,
-    class_code: u32,
     // trace slot + 1 (0 = no trace)
     trace_slot: u32,
-    _pad: u32,
+    _pad0: u32,
+    _pad1: u32,
     envelope_early: Envelope,
     envelope_late: Envelope,
+    // The record window's latest turning point: time from the record start, beta, and 1
+    // once there is one (`Reducer::last_turn`).
+    last_turn: vec4<f32>,
 }
 
 @group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
@@ -162,6 +161,7 @@ var<private> poincare_count: u32;
 var<private> crossing_count: u32;
 var<private> envelope_early: Envelope;
 var<private> envelope_late: Envelope;
+var<private> last_turn: vec4<f32>;
 // Level crossings of this dispatch, kept as (step, numerator, denominator) and turned into
 // times once at its end: the same operations as at the crossing, without a division in
 // every step (a masked division is paid by every lane on every step on a CPU rasteriser).
@@ -210,6 +210,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     crossing_count = st.crossing_count;
     envelope_early = st.envelope_early;
     envelope_late = st.envelope_late;
+    last_turn = st.last_turn;
     ring_base = index * params.poincare_capacity;
     ring_slot = poincare_count % max(params.poincare_capacity, 1u);
     first_cross_step = 0u;
@@ -264,12 +265,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     st.crossing_count = crossing_count;
     st.envelope_early = envelope_early;
     st.envelope_late = envelope_late;
+    st.last_turn = last_turn;
+    // The host classifies from these accumulators (src/analysis/classify.rs).
     if (params.finalize != 0u || st.diverged_step != 0u) {
         st.sumsq = st.sumsq + st.sumsq_block;
         st.sumsq_block = vec4<f32>(0.0);
-        st.class_code = classify(st);
-    } else {
-        st.class_code = CLASS_RUNNING;
     }
     instances[index] = st;
 }

@@ -1,14 +1,10 @@
 // The on-line reduction of a trajectory: extrema and sums of squares, Poincare turning
 // points kept in event blocks into the ring, level crossings, the density, traces, the
-// transient and record segments, and the class. The twin of src/analysis/mod.rs
-// (`Reducer`, `RawSummary::classify`).
+// transient and record segments, and the envelope fits. The twin of src/analysis/mod.rs
+// (`Reducer`) and src/analysis/envelope.rs; the class is the host's (src/analysis/classify.rs).
 
 // Steps per event block of a record segment (`record_segment`).
 const EVENT_BLOCK: u32 = 32u;
-const CLASS_DECAY: u32 = 0u;
-const CLASS_LCO: u32 = 1u;
-const CLASS_DIVERGENT: u32 = 2u;
-const CLASS_RUNNING: u32 = 3u;
 
 fn hermite(y0: f32, m0: f32, y1: f32, m1: f32, s: f32) -> f32 {
     let s2 = s * s;
@@ -41,10 +37,10 @@ fn record(n: u32, event: bool) {
 }
 
 // `EnvelopeFit::push` (src/analysis/envelope.rs): Welford's updates of the fit of
-// ln|beta| against the time from the record window's start.
-fn envelope_pushed(e: Envelope, t: f32, beta: f32) -> Envelope {
+// ln(amplitude) against the time from the record window's start.
+fn envelope_pushed(e: Envelope, t: f32, amplitude: f32) -> Envelope {
     var r = e;
-    let y = log(abs(beta));
+    let y = log(amplitude);
     let n = e.n + 1.0;
     let dt_mean = t - e.mean_t;
     r.mean_t = e.mean_t + dt_mean / n;
@@ -68,14 +64,20 @@ fn store_kept(late: bool) {
         let value = hermite(kept.x, v0 * dt, kept.z, v1 * dt, s);
         let t = (f32(kept_n - 1u) + s) * dt;
         let t_record = (f32(kept_n - 1u - params.transient_steps) + s) * dt;
-        // (Turning points below the amplitude floor carry no envelope: left out.)
-        if (abs(value) >= params.amplitude_floor) {
-            if (late) {
-                envelope_late = envelope_pushed(envelope_late, t_record, value);
-            } else {
-                envelope_early = envelope_pushed(envelope_early, t_record, value);
+        // `Reducer::push_swing`: the half swing from the previous turning point, at their
+        // mid time (half swings below the amplitude floor carry no envelope: left out).
+        if (last_turn.z != 0.0) {
+            let swing = abs(value - last_turn.y) * 0.5;
+            if (swing >= params.amplitude_floor) {
+                let t_mid = (last_turn.x + t_record) * 0.5;
+                if (late) {
+                    envelope_late = envelope_pushed(envelope_late, t_mid, swing);
+                } else {
+                    envelope_early = envelope_pushed(envelope_early, t_mid, swing);
+                }
             }
         }
+        last_turn = vec4<f32>(t_record, value, 1.0, 0.0);
         let capacity = params.poincare_capacity;
         if (capacity > 0u) {
             // A maximum (beta_dot turned down) has a positive time, a minimum a negative one.
@@ -183,22 +185,4 @@ fn record_segment(first: u32, last: u32, late: bool) {
 fn crossing_time(at: vec3<f32>) -> f32 {
     let s = at.y / at.z;
     return (at.x + s) * dt;
-}
-
-fn classify(st: Instance) -> u32 {
-    if (st.diverged_step != 0u) {
-        return CLASS_DIVERGENT;
-    }
-    let amp_early = 0.5 * (st.windows.y - st.windows.x);
-    let amp_late = 0.5 * (st.windows.w - st.windows.z);
-    if (!(amp_late >= params.amplitude_floor)) {
-        return CLASS_DECAY;
-    }
-    if (amp_late < params.decay_ratio * amp_early) {
-        return CLASS_DECAY;
-    }
-    if (amp_late > params.growth_ratio * amp_early) {
-        return CLASS_DIVERGENT;
-    }
-    return CLASS_LCO;
 }

@@ -70,6 +70,9 @@ pub mod says {
     pub const THIRD_ORDER_AMPLITUDE: &str = "grows with speed";
     pub const THIRD_ORDER_FREEPLAY_SHIFT: &str = "1901 -> 1905 m/s (+4)";
     pub const AMPLITUDE_WITH_DELTA: &str = "proportional to delta";
+    pub const SENSITIVITY_CUBIC: &str = "onset unchanged by beta0";
+    pub const SENSITIVITY_BILINEAR: &str = "boundary 1915 -> 1912 m/s with any beta0";
+    pub const SENSITIVITY_FREEPLAY: &str = "boundary drops with |beta0|, asymmetric, decay pockets";
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! Paper reproduction: every result of the paper (model.md section 7) recomputed from the
+//! Paper reproduction: every result of the paper (docs/reproduction.md) recomputed from the
 //! configs in `configs/paper/`, compared with the paper's numbers in one table, with the
 //! trends the paper states checked. `--quick` shrinks the grids and durations for CI.
 
@@ -260,6 +260,12 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
 
 /// (lowest, highest) LCO speed of one beta0 row (decay pockets in between are counted by
 /// `SweepRun::lco_ranges`).
+/// How many instances of a sweep fall in each class, as "12 decay, 0 lco, ...".
+fn census(run: &SweepRun) -> String {
+    let count = |c: Class| run.summaries.iter().filter(|s| s.class == c).count();
+    Class::ALL.iter().map(|&c| format!("{} {}", count(c), c.as_str())).collect::<Vec<_>>().join(", ")
+}
+
 fn lco_band(run: &SweepRun, beta_index: usize) -> (Option<f64>, Option<f64>) {
     run.lco_ranges().get(beta_index).map_or((None, None), |r| (r.onset_m_s, r.end_m_s))
 }
@@ -289,7 +295,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         paper::says::COLD_FLUTTER,
         opt(uc, "m/s"),
         diff(uc, paper::COLD_FLUTTER_M_S, "m/s"),
-        "the default set is calibrated to it (model.md section 6)",
+        "the default set is calibrated to it (docs/model.md, the calibrated default set)",
     ));
     rows.push(row(
         "6",
@@ -453,7 +459,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         bound
             .map(|b| format!("{:+.1} %", (b / paper::FREEPLAY_LCO_BOUND_RAD - 1.0) * 100.0))
             .unwrap_or_else(|| "-".into()),
-        "the printed law's jump bounds the motion just outside delta, as model.md predicts",
+        "the printed law's jump bounds the motion just outside delta, as docs/model.md predicts",
     ));
     let width = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| b - a);
     rows.push(row(
@@ -576,9 +582,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "13",
         "bilinear LCO onset (hot)",
         paper::says::BILINEAR_LCO_ONSET,
-        opt(on_b, "m/s"),
+        format!("{} ({})", opt(on_b, "m/s"), census(&bil)),
         diff(on_b, paper::BILINEAR_LCO_ONSET_M_S, "m/s"),
-        "from beta0 = 0.5 deg; the stiffer inner slope keeps small motions stable",
+        "from beta0 = 0.5 deg over an 8 s run: below ~1900 m/s the envelope is still levelling off (unsettled; at 1898 m/s it settles onto an LCO after ~30 s), above it it grows (sigma = +0.09/s at 1902 m/s), so no envelope is stationary in this window; the earlier window-ratio rule called these LCOs",
     ));
     rows.push(row(
         "13",
@@ -586,7 +592,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         paper::says::BILINEAR_LCO_END,
         format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")),
         diff(last_lco, paper::BILINEAR_LCO_END_M_S, "m/s"),
-        "beyond it the outer slope K_beta is linearly unstable",
+        "beyond it the outer slope K_beta is linearly unstable; the growing motions below it reach the divergence bound later",
     ));
     rows.push(row(
         "13-14",
@@ -602,7 +608,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         .meta
         .iter()
         .zip(&bil.summaries)
-        .filter(|(_, s)| s.class == Class::Lco)
+        .filter(|(_, s)| s.class != Class::Divergent)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
         .min_by(|a, b| {
             (a.0 - paper::BILINEAR_PHASE_SPEED_M_S).abs().total_cmp(&(b.0 - paper::BILINEAR_PHASE_SPEED_M_S).abs())
@@ -735,7 +741,10 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             _ => "no LCO".into(),
         },
         "-".into(),
-        "the softening spring lets the amplitude grow until the effective stiffness balances",
+        &format!(
+            "the softening spring lets the amplitude grow until the effective stiffness balances; below the first speed the envelope is not yet stationary in the window ({})",
+            census(&soft)
+        ),
     ));
     let asym = lco_amps.iter().map(|a| (a.1 - a.2).abs() / a.1).fold(0.0, f64::max);
     rows.push(row(
@@ -859,10 +868,10 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         };
         let pockets: usize = ranges.iter().map(|r| r.decay_pockets).sum();
         let (paper, why) = match fig {
-            "23" => ("onset unchanged by beta0", "the hardening transient forgets beta0"),
-            "25" => ("boundary 1915 -> 1912 m/s with any beta0", "onset from the smallest and the largest |beta0|"),
+            "23" => (paper::says::SENSITIVITY_CUBIC, "the hardening transient forgets beta0"),
+            "25" => (paper::says::SENSITIVITY_BILINEAR, "onset from the smallest and the largest |beta0|"),
             _ => (
-                "boundary drops with |beta0|, asymmetric, decay pockets",
+                paper::says::SENSITIVITY_FREEPLAY,
                 "onsets at -5, 0(ish), +5 deg; pockets = decaying speeds inside the LCO range",
             ),
         };
@@ -871,10 +880,11 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             &format!("sensitivity ({})", name.trim_start_matches("fig23_26_sensitivity_")),
             paper,
             format!(
-                "onset {} at -5 deg, {} at the smallest beta0 > 0, {} at +5 deg; {pockets} decay pockets",
+                "onset {} at -5 deg, {} at the smallest beta0 > 0, {} at +5 deg; {pockets} decay pockets; {}",
                 opt(onset_at(-5.0), "m/s"),
                 opt(onset_at(0.0), "m/s"),
-                opt(onset_at(5.0), "m/s")
+                opt(onset_at(5.0), "m/s"),
+                census(&run)
             ),
             "-".into(),
             why,
@@ -893,7 +903,7 @@ impl Report {
         let mut s = format!(
             "# Reproduction of the paper's results\n\nRun {date} on {}{}. Produced by `wingsweep reproduce{}` from `configs/paper/`.\n\n\
              The paper's Table 1 is missing, so the default set is calibrated to the paper's linear flutter speeds (cold and hot); nonlinear \
-             onsets and amplitudes are targets for that calibrated set, and only the trends must hold (model.md section 7).\n\n",
+             onsets and amplitudes are targets for that calibrated set, and only the trends must hold (docs/model.md, the calibrated default set).\n\n",
             self.device,
             if self.quick { " (quick: reduced grids and durations)" } else { "" },
             if self.quick { " --quick" } else { "" }

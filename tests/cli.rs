@@ -149,7 +149,7 @@ fn simulate_writes_every_file_and_a_summary_with_the_required_keys() {
             "--beta0-deg",
             "0.02",
             "--duration-s",
-            "2",
+            "4",
             "--out",
             "sim",
         ],
@@ -332,7 +332,7 @@ fn thermal_commands_report_cold_and_hot_and_write_their_files() {
     );
 }
 
-const TINY_SWEEP: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1860.0\nspeed_to_m_s = 2000.0\nspeed_count = 8\nbeta0_from_deg = -1.0\nbeta0_to_deg = 1.0\nbeta0_count = 3\ntransient_s = 1.0\nduration_s = 1.5\nverify_samples = 4\nrecord_traces = [5]\ntrace_every = 100\n";
+const TINY_SWEEP: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1860.0\nspeed_to_m_s = 2000.0\nspeed_count = 8\nbeta0_from_deg = -1.0\nbeta0_to_deg = 1.0\nbeta0_count = 3\ntransient_s = 2.0\nduration_s = 3.0\nverify_samples = 4\nrecord_traces = [5]\ntrace_every = 100\n";
 
 fn sweep_in(dir: &Path, toml: &str, extra: &[&str]) -> Output {
     std::fs::write(dir.join("sweep.toml"), toml).unwrap();
@@ -367,7 +367,7 @@ fn sweep_writes_every_file_with_valid_contents() {
     let class_col = headers.iter().position(|h| h == "class").unwrap();
     let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 24);
-    assert!(rows.iter().all(|r| ["decay", "lco", "divergent"].contains(&&r[class_col])));
+    assert!(rows.iter().all(|r| ["decay", "lco", "growing", "divergent", "unsettled"].contains(&&r[class_col])));
     assert!(
         rows.iter().any(|r| &r[class_col] == "lco") && rows.iter().any(|r| &r[class_col] == "decay"),
         "both classes in the tiny sweep"
@@ -375,7 +375,7 @@ fn sweep_writes_every_file_with_valid_contents() {
     let bif = csv::Reader::from_path(out.join("bifurcation.csv")).unwrap().records().count();
     assert!(bif > 24, "{bif} Poincare points");
     assert!(csv::Reader::from_path(out.join("density.csv")).unwrap().records().count() > 0);
-    assert_eq!(csv::Reader::from_path(out.join("traces.csv")).unwrap().records().count(), 151);
+    assert_eq!(csv::Reader::from_path(out.join("traces.csv")).unwrap().records().count(), 301);
     for png in ["bifurcation.png", "sensitivity.png", "amplitude_map.png"] {
         assert_eq!(&std::fs::read(out.join(png)).unwrap()[1..4], b"PNG", "{png}");
     }
@@ -397,7 +397,7 @@ fn sweep_writes_every_file_with_valid_contents() {
         assert!(!j[key].is_null(), "summary.json lacks {key}");
     }
     assert_eq!(j["instances"], 24);
-    assert_eq!(j["duration_s"].as_f64().unwrap(), 1.5);
+    assert_eq!(j["duration_s"].as_f64().unwrap(), 3.0);
     if j["backend"]["kind"] == "gpu" {
         // No tuning file in the test folder: the default size.
         assert_eq!(
@@ -430,7 +430,7 @@ fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
         ("speed_from_m_s = 2100.0\n", &["sweep.speed_to", "inverted"]),
         ("dt_s = 0.0\n", &["sweep.dt_s", "positive"]),
         ("dt_s = -1e-4\n", &["sweep.dt_s"]),
-        ("transient_s = 2.0\n", &["sweep.transient_s", "longer than the run"]),
+        ("transient_s = 3.0\n", &["sweep.transient_s", "longer than the run"]),
         ("speed_from_m_s = 300.0\n", &["sweep.speed_from_m_s", "speed of sound"]),
         ("dt_s = nan\n", &["sweep.dt_s"]),
         ("record_traces = [99]\n", &["sweep.record_traces", "does not exist"]),

@@ -49,15 +49,16 @@ fn classes(out: &Path) -> BTreeMap<String, u64> {
 #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
 fn sweeps_where_every_instance_diverges_one_diverges_or_all_rest_finish_with_a_complete_result() {
     let dir = tempfile::tempdir().unwrap();
-    // The cold linear wing flutters at 2158 m/s: at 2600-2700 m/s every instance diverges.
-    let all_divergent = sweep_toml((2600.0, 2700.0, 3), (1.0, 2.0, 2), 0.3, "", "");
+    // The cold linear wing flutters at 2158 m/s: at 2600-2700 m/s every instance passes the
+    // divergence bound within 1.5 s (over 0.3 s they are still `growing`).
+    let all_divergent = sweep_toml((2600.0, 2700.0, 3), (1.0, 2.0, 2), 1.5, "", "");
     for backend in ["cpu", "gpu"] {
         let out = format!("div_{backend}");
         let o = sweep_run(dir.path(), &all_divergent, backend, &out);
         assert_complete_sweep(&o, &dir.path().join(&out));
         assert_eq!(classes(&dir.path().join(&out))["divergent"], 6, "{backend}");
     }
-    let one = sweep_toml((2600.0, 2600.0, 1), (1.0, 1.0, 1), 0.3, "", "");
+    let one = sweep_toml((2600.0, 2600.0, 1), (1.0, 1.0, 1), 1.5, "", "");
     let o = sweep_run(dir.path(), &one, "cpu", "one");
     assert_complete_sweep(&o, &dir.path().join("one"));
     assert_eq!(classes(&dir.path().join("one"))["divergent"], 1);
@@ -509,6 +510,8 @@ const KEYS: &[&str] = &[
     "sweep.trace_every",
     "sweep.verify.amplitude_rtol",
     "sweep.verify.envelope_growth_stderrs",
+    "sweep.classify.stationary_per_s",
+    "sweep.classify.decay_straightness",
 ];
 
 /// Values a perturbation may give: extremes, wrong types, wrong lengths, and a few ordinary ones.

@@ -1,7 +1,13 @@
-//! The envelope growth rate: the least-squares slope sigma (1/s) of ln|beta| at the turning
-//! points of the record window against their time, with its standard error. One
-//! definition for every integrator: `EnvelopeFit::push` is what `Reducer` and the shader
-//! (`store_kept` in shaders/reduce.wgsl) do at each turning point, in this operation order.
+//! The envelope growth rate: the least-squares slope sigma (1/s) of the log of the
+//! envelope at the record window's turning points against time, with its standard error.
+//! The envelope at a turning point is its half swing from the previous one,
+//! |beta_k - beta_(k-1)| / 2, placed at their mid time: unlike |beta_k| it does not see an
+//! offset (a free-play or bilinear motion need not be centred on 0; a control surface at
+//! rest inside the dead zone sits anywhere in it), and for e^(sigma t) sin(w t) its log is
+//! exactly linear with slope sigma. Half swings below the amplitude floor are left out.
+//! One definition for every integrator: `Reducer::push_swing` and `EnvelopeFit::push` are
+//! what the shader (`store_kept` in shaders/reduce.wgsl) does at each turning point, in
+//! this operation order.
 //!
 //! The fit is accumulated on line with Welford's updates (means and centred co-moments),
 //! not as raw sums: over a 30 s window the raw sums of t^2 would lose f32's digits. Each
@@ -11,9 +17,9 @@
 use num_traits::Float;
 use serde::Serialize;
 
-/// The on-line fit of y = ln|beta| against t (s from the record window's start). Turning
-/// points below the amplitude floor are left out (the caller's test): they carry no
-/// envelope, only rounding, and a trajectory at rest has no fit.
+/// The on-line fit of y = ln(amplitude) against t (s from the record window's start).
+/// Amplitudes below the floor are left out by the caller: they carry no envelope, only
+/// rounding, and a trajectory at rest has no fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvelopeFit<T> {
     /// Points so far (a float, as the shader keeps it: exact below 2^24).
@@ -34,9 +40,9 @@ impl<T: Float> Default for EnvelopeFit<T> {
 }
 
 impl<T: Float> EnvelopeFit<T> {
-    /// Adds the turning point of value `beta` (nonzero) at time `t` (s from the record start).
-    pub fn push(&mut self, t: T, beta: T) {
-        let y = beta.abs().ln();
+    /// Adds the envelope `amplitude` (positive) at time `t` (s from the record start).
+    pub fn push(&mut self, t: T, amplitude: T) {
+        let y = amplitude.ln();
         let n = self.n + T::one();
         let dt = t - self.mean_t;
         self.mean_t = self.mean_t + dt / n;
@@ -145,13 +151,11 @@ mod tests {
 
     #[test]
     fn an_exponential_envelope_gives_its_rate_with_zero_error() {
-        // beta at the turning points of e^(sigma t) sin(w t), alternating in sign.
         let sigma = -0.37;
         let mut fit = EnvelopeFit::<f64>::default();
         for k in 0..200 {
             let t = 0.01 * k as f64;
-            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-            fit.push(t, sign * 0.02 * (sigma * t).exp());
+            fit.push(t, 0.02 * (sigma * t).exp());
         }
         assert_relative_eq!(fit.slope_per_s().unwrap(), sigma, max_relative = 1e-12);
         assert!(fit.stderr_per_s().unwrap() < 1e-7, "{:?}", fit.stderr_per_s());

@@ -9,10 +9,12 @@
 //! from upward crossings, in the late half, of the early half's mid-level of beta; the
 //! envelope growth rate from the turning points (`envelope`).
 
+pub mod classify;
 pub mod envelope;
 mod points;
 pub mod spectrum;
 
+pub use classify::Periodicity;
 pub use envelope::{EnvelopeFit, EnvelopeGrowth};
 pub use points::{PoincarePoints, RingBlock};
 
@@ -24,12 +26,15 @@ use serde::Serialize;
 pub struct ClassifyThresholds {
     /// |beta| above this, or a non-finite state, is divergence.
     pub divergence_bound_rad: f64,
-    /// A late-half beta amplitude below this is decay.
+    /// A late-half beta amplitude below this is decay; turning points below it are left
+    /// out of the envelope fit.
     pub amplitude_floor_rad: f64,
-    /// Late/early amplitude below this is decay.
-    pub decay_ratio: f64,
-    /// Late/early amplitude above this is unbounded growth (divergent).
-    pub growth_ratio: f64,
+    /// An envelope growth rate within this of 0 is stationary (1/s).
+    pub stationary_per_s: f64,
+    /// A rate beyond `stationary_per_s` by this many standard errors is significant.
+    pub significance_stderrs: f64,
+    /// A decay is steady when the late half falls at least this fraction as fast as the early.
+    pub decay_straightness: f64,
     /// Poincare values closer than this fraction of the amplitude count as one.
     pub periodicity_tolerance: f64,
 }
@@ -39,8 +44,9 @@ impl Default for ClassifyThresholds {
         ClassifyThresholds {
             divergence_bound_rad: 1.5,
             amplitude_floor_rad: 1e-8,
-            decay_ratio: 0.95,
-            growth_ratio: 1.5,
+            stationary_per_s: 5e-3,
+            significance_stderrs: 3.0,
+            decay_straightness: 0.8,
             periodicity_tolerance: 1e-3,
         }
     }
@@ -112,24 +118,22 @@ impl ReducerOptions {
 pub enum Class {
     Decay,
     Lco,
+    Growing,
     Divergent,
+    Unsettled,
 }
 
 impl Class {
+    /// Every class, in the order the maps and tables list them.
+    pub const ALL: [Class; 5] = [Class::Decay, Class::Lco, Class::Growing, Class::Divergent, Class::Unsettled];
+
     pub fn as_str(&self) -> &'static str {
         match self {
             Class::Decay => "decay",
             Class::Lco => "lco",
+            Class::Growing => "growing",
             Class::Divergent => "divergent",
-        }
-    }
-
-    /// Numeric code shared with the shader.
-    pub fn code(&self) -> u32 {
-        match self {
-            Class::Decay => 0,
-            Class::Lco => 1,
-            Class::Divergent => 2,
+            Class::Unsettled => "unsettled",
         }
     }
 }
@@ -161,6 +165,8 @@ pub struct TrajectorySummary {
     pub fundamental_hz: Option<f64>,
     /// Distinct Poincare values (maxima and minima); 2 means a periodic one-loop LCO.
     pub poincare_distinct: usize,
+    /// What an LCO's Poincare set repeats (`None` for other classes, or too few points).
+    pub periodicity: Option<Periodicity>,
     /// The envelope growth rate over the record window (`envelope`).
     pub envelope: EnvelopeGrowth,
 }
@@ -183,6 +189,8 @@ pub struct Reducer<'d, T> {
     crossings: (u64, f64, f64),
     /// The envelope fits of the early and the late half of the record window.
     envelope: (EnvelopeFit<T>, EnvelopeFit<T>),
+    /// The record window's latest turning point: (time from the record start, beta).
+    last_turn: Option<(T, T)>,
     diverged_at_step: Option<u64>,
     /// Bifurcation-density row: (beta lo, bins per rad, counts).
     density: Option<(T, T, &'d mut [u32])>,
@@ -206,6 +214,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             poincare_count: 0,
             crossings: (0, 0.0, 0.0),
             envelope: (EnvelopeFit::default(), EnvelopeFit::default()),
+            last_turn: None,
             diverged_at_step: None,
             density: None,
         }
@@ -264,10 +273,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
             let t = (T::from(n - 1).unwrap() + s) * dt;
             let t_record = (T::from(k - 1).unwrap() + s) * dt;
-            if value.abs() >= T::from(self.opts.thresholds.amplitude_floor_rad).unwrap() {
-                let half = if early { &mut self.envelope.0 } else { &mut self.envelope.1 };
-                half.push(t_record, value);
-            }
+            self.push_swing(t_record, value, early);
             self.push_poincare(PoincarePoint {
                 t_s: t.to_f64().unwrap(),
                 beta_rad: value.to_f64().unwrap(),
@@ -290,6 +296,20 @@ impl<'d, T: Float> Reducer<'d, T> {
                 self.crossings = (count + 1, if count == 0 { t } else { first }, t);
             }
         }
+    }
+
+    /// The half swing from the previous turning point to this one, at their mid time, into
+    /// the envelope fit of this point's half of the window (`envelope`).
+    fn push_swing(&mut self, t_record: T, value: T, early: bool) {
+        let half = T::from(0.5).unwrap();
+        if let Some((t0, b0)) = self.last_turn {
+            let swing = (value - b0).abs() * half;
+            if swing >= T::from(self.opts.thresholds.amplitude_floor_rad).unwrap() {
+                let fit = if early { &mut self.envelope.0 } else { &mut self.envelope.1 };
+                fit.push((t0 + t_record) * half, swing);
+            }
+        }
+        self.last_turn = Some((t_record, value));
     }
 
     fn push_poincare(&mut self, p: PoincarePoint) {
@@ -388,8 +408,8 @@ pub fn distinct_count(values: &mut [f64], tol: f64) -> usize {
 /// each GPU run; a heap buffer each would cost more than the classification).
 const DISTINCT_ON_STACK: usize = 64;
 
-/// `distinct_count` of the maxima plus that of the minima among `points`, in one pass.
-fn distinct_turning_points(points: &PoincarePoints, tol: f64) -> usize {
+/// `distinct_count` of the maxima and that of the minima among `points`, in one pass.
+fn distinct_turning_points(points: &PoincarePoints, tol: f64) -> (usize, usize) {
     if points.len() <= DISTINCT_ON_STACK {
         let (mut maxima, mut minima) = ([0.0; DISTINCT_ON_STACK], [0.0; DISTINCT_ON_STACK]);
         let (mut n_max, mut n_min) = (0, 0);
@@ -402,32 +422,26 @@ fn distinct_turning_points(points: &PoincarePoints, tol: f64) -> usize {
                 n_min += 1;
             }
         }
-        distinct_count(&mut maxima[..n_max], tol) + distinct_count(&mut minima[..n_min], tol)
+        (distinct_count(&mut maxima[..n_max], tol), distinct_count(&mut minima[..n_min], tol))
     } else {
         let (maxima, minima): (Vec<_>, Vec<_>) = points.iter().partition(|p| p.maximum);
         let values = |v: Vec<PoincarePoint>| v.into_iter().map(|p| p.beta_rad).collect::<Vec<_>>();
-        distinct_count(&mut values(maxima), tol) + distinct_count(&mut values(minima), tol)
+        (distinct_count(&mut values(maxima), tol), distinct_count(&mut values(minima), tol))
     }
 }
 
 impl RawSummary {
-    /// Applies the class definitions.
-    // `!(a >= b)` is meant: a NaN amplitude counts as below the floor.
-    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    /// Applies the class definitions (`classify`).
     pub fn classify(self, th: &ClassifyThresholds) -> TrajectorySummary {
         let amp_early = 0.5 * (self.early.1 - self.early.0);
         let amp_late = 0.5 * (self.late.1 - self.late.0);
-        let class = if self.diverged_at_s.is_some() {
-            Class::Divergent
-        } else if !(amp_late >= th.amplitude_floor_rad) || amp_late < th.decay_ratio * amp_early {
-            Class::Decay
-        } else if amp_late > th.growth_ratio * amp_early {
-            Class::Divergent
-        } else {
-            Class::Lco
-        };
+        let envelope = EnvelopeGrowth::from_halves(&self.envelope.0, &self.envelope.1);
+        let class = classify::class_of(self.diverged_at_s.is_some(), amp_late, &envelope, th);
         let tol = th.periodicity_tolerance * amp_late.max(th.amplitude_floor_rad);
-        let poincare_distinct = distinct_turning_points(&self.poincare, tol);
+        let (maxima, minima) = distinct_turning_points(&self.poincare, tol);
+        let poincare_distinct = maxima + minima;
+        let periodicity =
+            (class == Class::Lco).then(|| Periodicity::from_distinct(maxima, minima, self.poincare.len())).flatten();
         let (count, first, last) = self.crossings;
         let fundamental_hz = (count >= 2 && last > first).then(|| (count - 1) as f64 / (last - first));
         TrajectorySummary {
@@ -442,7 +456,8 @@ impl RawSummary {
             poincare_count: self.poincare_count,
             fundamental_hz,
             poincare_distinct,
-            envelope: EnvelopeGrowth::from_halves(&self.envelope.0, &self.envelope.1),
+            periodicity,
+            envelope,
         }
     }
 }
@@ -520,8 +535,10 @@ mod tests {
         let decay = feed(|t| ((-3.0 * t).exp() * (w * t).sin(), (-3.0 * t).exp() * w * (w * t).cos()));
         assert_eq!(decay.class, Class::Decay);
         let grow = feed(|t| (1e-3 * (3.0 * t).exp() * (w * t).sin(), 1e-3 * (3.0 * t).exp() * w * (w * t).cos()));
-        assert_eq!(grow.class, Class::Divergent);
+        // Bounded so far, growing at 3/s: growing, not divergent.
+        assert_eq!(grow.class, Class::Growing);
         assert_eq!(grow.diverged_at_s, None);
+        assert!((grow.envelope.per_s.unwrap() - 3.0).abs() < 1e-3, "{:?}", grow.envelope);
         let blow = feed(|t| (t * t, 2.0 * t));
         assert_eq!(blow.class, Class::Divergent);
         let t = blow.diverged_at_s.unwrap();
@@ -547,7 +564,7 @@ mod tests {
                 distinct_count(&mut v, 1e-6)
             };
             assert_eq!((naive(true), naive(false)), (3, 2), "len {len}");
-            assert_eq!(distinct_turning_points(&points.clone().into(), 1e-6), 5, "len {len}");
+            assert_eq!(distinct_turning_points(&points.clone().into(), 1e-6), (3, 2), "len {len}");
             // The same points as a GPU ring stores them (t signed by the kind, f32), less
             // the first: at t = 0 a maximum cannot carry its sign.
             let slots = points
@@ -556,7 +573,7 @@ mod tests {
                 .collect::<Vec<_>>();
             let ring = PoincarePoints::of_ring_block(&RingBlock::new(slots), 1..len);
             assert_eq!(ring.iter().filter(|p| p.maximum).count(), (len - 1) / 2, "len {len}");
-            assert_eq!(distinct_turning_points(&ring, 1e-6), 5, "len {len}");
+            assert_eq!(distinct_turning_points(&ring, 1e-6), (3, 2), "len {len}");
         }
     }
 

@@ -228,6 +228,7 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
             "poincare_beta_rad": s.poincare.iter().map(|p| p.beta_rad).collect::<Vec<_>>(),
             "poincare_count": s.poincare_count,
             "poincare_distinct": s.poincare_distinct,
+            "periodicity": s.periodicity,
             "envelope_growth_per_s": s.envelope.per_s,
             "envelope_growth_stderr_per_s": s.envelope.stderr_per_s,
             "envelope_growth_early_per_s": s.envelope.early_per_s,

@@ -51,6 +51,8 @@ struct InstanceRow {
     fundamental_hz: Option<f64>,
     poincare_count: u64,
     poincare_distinct: usize,
+    /// `period-n` or `aperiodic`, for LCOs.
+    periodicity: Option<String>,
     /// The envelope growth rate sigma and its standard error (`analysis::envelope`).
     envelope_growth_per_s: Option<f64>,
     envelope_growth_stderr_per_s: Option<f64>,
@@ -126,6 +128,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         fundamental_hz: r.fundamental_hz,
         poincare_count: r.poincare_count,
         poincare_distinct: r.poincare_distinct,
+        periodicity: r.periodicity.map(|p| p.name()),
         envelope_growth_per_s: r.envelope.per_s,
         envelope_growth_stderr_per_s: r.envelope.stderr_per_s,
         diverged_at_s: r.diverged_at_s,
@@ -218,7 +221,10 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             "instance_steps": t.instance_steps,
             "instance_steps_per_s": t.instance_steps / t.kernel_s.max(1e-12),
             "end_to_end_instance_steps_per_s": t.instance_steps / t.wall_s.max(1e-12),
-            "classes": {"decay": counts(crate::analysis::Class::Decay), "lco": counts(crate::analysis::Class::Lco), "divergent": counts(crate::analysis::Class::Divergent)},
+            "classes": crate::analysis::Class::ALL
+                .iter()
+                .map(|&c| (c.as_str().to_string(), json!(counts(c))))
+                .collect::<serde_json::Map<_, _>>(),
             "lco_ranges": run.lco_ranges(),
             "thresholds": p.reducer.thresholds,
             "verification": verification,
@@ -238,10 +244,12 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         )
     };
     let line = format!(
-        "{n} instances on {device}: {} decay, {} lco, {} divergent; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
-        counts(crate::analysis::Class::Decay),
-        counts(crate::analysis::Class::Lco),
-        counts(crate::analysis::Class::Divergent),
+        "{n} instances on {device}: {}; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
+        crate::analysis::Class::ALL
+            .iter()
+            .map(|&c| format!("{} {}", counts(c), c.as_str()))
+            .collect::<Vec<_>>()
+            .join(", "),
         t.instance_steps / t.kernel_s.max(1e-12),
         match (&run.backend, t.kernel_time_from_timestamps) {
             (BackendUsed::Gpu { .. }, true) => "kernel",

@@ -75,6 +75,35 @@ impl Default for VerifyTolerances {
     }
 }
 
+/// `[sweep.classify]`: the thresholds of the class rules (src/analysis/classify.rs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClassifyConfig {
+    /// A late-half amplitude below this is decay; smaller half swings are left out of the
+    /// envelope fit (rad).
+    pub amplitude_floor_rad: f64,
+    /// An envelope growth rate within this of 0 is stationary (1/s).
+    pub stationary_per_s: f64,
+    /// A rate beyond `stationary_per_s` by this many standard errors is significant.
+    pub significance_stderrs: f64,
+    /// A decay is steady when the late half falls at least this fraction as fast as the early.
+    pub decay_straightness: f64,
+    /// Poincare values closer than this fraction of the amplitude count as one.
+    pub periodicity_tolerance: f64,
+}
+
+impl Default for ClassifyConfig {
+    fn default() -> Self {
+        ClassifyConfig {
+            amplitude_floor_rad: 1e-8,
+            stationary_per_s: 5e-3,
+            significance_stderrs: 3.0,
+            decay_straightness: 0.8,
+            periodicity_tolerance: 1e-3,
+        }
+    }
+}
+
 /// A sweep: airspeeds x initial control deflections (x an optional parameter axis).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -111,6 +140,7 @@ pub struct SweepConfig {
     /// this many spread evenly over them.
     pub verify_boundary_limit: usize,
     pub verify: VerifyTolerances,
+    pub classify: ClassifyConfig,
     /// Instances (indices into instances.csv) whose decimated trajectories are kept.
     pub record_traces: Vec<usize>,
     /// Keep every this many steps of a recorded trace.
@@ -139,6 +169,7 @@ impl Default for SweepConfig {
             verify_samples: 16,
             verify_boundary_limit: 256,
             verify: VerifyTolerances::default(),
+            classify: ClassifyConfig::default(),
             record_traces: Vec::new(),
             trace_every: 10,
             backend: Backend::Auto,

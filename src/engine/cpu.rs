@@ -121,7 +121,6 @@ fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>, trace_slots: usize) ->
     let mut out = EnsembleOutput {
         summaries: Vec::with_capacity(marched.len()),
         raw: Vec::new(),
-        gpu_class: Vec::new(),
         final_states: Vec::with_capacity(marched.len()),
         density: None,
         traces: Vec::new(),

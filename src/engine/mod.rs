@@ -102,8 +102,6 @@ pub struct EnsembleOutput {
     pub summaries: Vec<TrajectorySummary>,
     /// The raw accumulators behind them, only when the spec asks (`keep_raw`).
     pub raw: Vec<RawSummary>,
-    /// The class code the shader computed for each instance.
-    pub gpu_class: Vec<u32>,
     /// The final states (for checks against the CPU mirror).
     pub final_states: Vec<[f32; 6]>,
     pub density: Option<Vec<u32>>,

@@ -249,7 +249,7 @@ impl EnsembleEngine {
 
 /// One instance's results with its position among the spec's instances: (position, raw
 /// accumulators if kept, summary, GPU class code, final state).
-type Placed = (usize, Option<RawSummary>, TrajectorySummary, u32, [f32; 6]);
+type Placed = (usize, Option<RawSummary>, TrajectorySummary, [f32; 6]);
 
 /// A batch decodes this many instances at a time, their Poincare points in one block: the
 /// unit of work on the thread pool.
@@ -339,7 +339,7 @@ fn gather_points(
 
 /// A decoded instance classified, with where it goes (`j`) and its GPU class and state.
 fn placed(raw: RawSummary, st: &GpuInstance, j: usize, th: &ClassifyThresholds, keep_raw: bool) -> Placed {
-    (j, keep_raw.then(|| raw.clone()), raw.classify(th), st.class_code, final_state(st))
+    (j, keep_raw.then(|| raw.clone()), raw.classify(th), final_state(st))
 }
 
 /// How many of its Poincare points an instance's ring holds.
@@ -509,7 +509,7 @@ mod tests {
 
     /// Two engines agree on one spec to the GPU-vs-mirror tolerances: final states,
     /// extrema, windows, RMS and level crossings to 1e-5 relative, the same Poincare rings
-    /// and classes (and the GPU's own class code, where it has one), the density in all
+    /// and classes, the density in all
     /// but 1 % of its counts. Returns the second engine's output.
     fn assert_engines_agree(a: &dyn Engine, b: &dyn Engine, spec: &EnsembleSpec<'_>) -> EnsembleOutput {
         let oa = a.run(spec, &mut |_, _| {}).unwrap();
@@ -542,9 +542,6 @@ mod tests {
             }
             assert_envelopes_agree(i, gr, mr);
             assert_eq!(oa.summaries[i].class, ob.summaries[i].class, "instance {i} class");
-            if let Some(code) = oa.gpu_class.get(i) {
-                assert_eq!(*code, ob.summaries[i].class.code(), "instance {i}: the shader's class code");
-            }
         }
         if let (Some(da), Some(db)) = (&oa.density, &ob.density) {
             let diff: i64 = da.iter().zip(db).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs()).sum();
@@ -670,7 +667,6 @@ mod tests {
             assert_eq!(one.final_states, other.final_states);
             assert_eq!(one.raw, other.raw);
             assert_eq!(one.summaries, other.summaries);
-            assert_eq!(one.gpu_class, other.gpu_class);
             assert_eq!(one.density, other.density);
         }
     }
@@ -763,13 +759,11 @@ mod tests {
                 assert!(other.raw.is_empty());
                 assert_eq!(base.summaries, other.summaries);
                 assert_eq!(base.final_states, other.final_states);
-                assert_eq!(base.gpu_class, other.gpu_class);
             }
             for other in runs.iter().skip(1).chain([&small]) {
                 assert_eq!(base.final_states, other.final_states);
                 assert_eq!(base.raw, other.raw);
                 assert_eq!(base.summaries, other.summaries);
-                assert_eq!(base.gpu_class, other.gpu_class);
                 assert_eq!(base.density, other.density);
             }
             // The summaries are the classified raw accumulators, each in its place.
@@ -855,13 +849,13 @@ mod tests {
         let r = ReducerOptions::from_durations(1e-4, 0.5, 1.5, 8);
         let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
         let t = out.raw[1].diverged_at_s.expect("linear flutter at 2600 m/s diverges");
-        assert_eq!(out.gpu_class[1], Class::Divergent.code());
+        assert_eq!(out.summaries[1].class, Class::Divergent);
         let mirror = rk4::simulate_instance(&c[1].cast::<f32>(), [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], &r);
         assert_eq!(mirror.diverged_at_s, Some(t), "divergence time matches the mirror");
         let solo = eng.run(ctx, &spec(&c, &inst[..1], r), |_, _| {}).unwrap();
         assert_eq!(out.raw[0], solo.raw[0]);
         assert_eq!(out.raw[2], solo.raw[0]);
-        assert_eq!(out.gpu_class[0], Class::Decay.code());
+        assert_eq!(out.summaries[0].class, Class::Decay);
     }
 
     #[test]
@@ -906,7 +900,7 @@ mod tests {
             assert_eq!(reference[0].class, Class::Lco);
             assert_eq!(reference[1].class, Class::Decay);
             for i in 0..2 {
-                assert_eq!(out.gpu_class[i], reference[i].class.code(), "dt {dt}: instance {i} class");
+                assert_eq!(out.summaries[i].class, reference[i].class, "dt {dt}: instance {i} class");
             }
             let gpu_amp = out.raw[0].q_max_rad[2];
             let err = (gpu_amp - reference[0].q_max_rad[2]).abs() / reference[0].q_max_rad[2];

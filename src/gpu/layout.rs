@@ -9,10 +9,6 @@ use crate::analysis::ReducerOptions;
 use crate::error::Result;
 use crate::model::rhs::{RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
-/// The class code of an instance that is still running (`CLASS_RUNNING` in the shader);
-/// the finished codes are `analysis::Class::code`.
-pub const CLASS_RUNNING: u32 = 3;
-
 /// How the ensemble kernel reads one of its bindings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BindingKind {
@@ -130,13 +126,9 @@ pub struct GpuParams {
     pub density_beta_bins: u32,
     pub flush_interval: u32,
     pub amplitude_floor: f32,
-    pub decay_ratio: f32,
-    pub growth_ratio: f32,
     pub finalize: u32,
     pub trace_every: u32,
     pub trace_len: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
 }
 
 impl GpuParams {
@@ -157,13 +149,9 @@ impl GpuParams {
             density_beta_bins: bins,
             flush_interval: u32_of(r.flush_interval, "flush interval")?,
             amplitude_floor: f32_of(r.thresholds.amplitude_floor_rad),
-            decay_ratio: f32_of(r.thresholds.decay_ratio),
-            growth_ratio: f32_of(r.thresholds.growth_ratio),
             finalize: 0,
             trace_every: 1,
             trace_len: 0,
-            _pad0: 0,
-            _pad1: 0,
         })
     }
 }
@@ -221,14 +209,16 @@ pub struct GpuInstance {
     pub crossing_count: u32,
     /// The airspeed bin of the density map.
     pub density_row: u32,
-    /// `analysis::Class::code` once finalized, `CLASS_RUNNING` before.
-    pub class_code: u32,
     /// Trace slot + 1 (0 = no trace).
     pub trace_slot: u32,
-    pub _pad: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
     /// The envelope fits of the early and the late half of the record window.
     pub envelope_early: GpuEnvelope,
     pub envelope_late: GpuEnvelope,
+    /// The record window's latest turning point: time from the record start, beta, 1 once
+    /// there is one, unused.
+    pub last_turn: [f32; 4],
 }
 
 impl GpuInstance {
@@ -249,11 +239,12 @@ impl GpuInstance {
             poincare_count: 0,
             crossing_count: 0,
             density_row,
-            class_code: CLASS_RUNNING,
             trace_slot: trace_slot.map_or(0, |s| s + 1),
-            _pad: 0,
+            _pad0: 0,
+            _pad1: 0,
             envelope_early: GpuEnvelope::default(),
             envelope_late: GpuEnvelope::default(),
+            last_turn: [0.0; 4],
         }
     }
 }
@@ -330,13 +321,9 @@ mod tests {
                 density_beta_bins,
                 flush_interval,
                 amplitude_floor,
-                decay_ratio,
-                growth_ratio,
                 finalize,
                 trace_every,
-                trace_len,
-                _pad0,
-                _pad1
+                trace_len
             ]
         );
         check_layout!(
@@ -357,11 +344,12 @@ mod tests {
                 poincare_count,
                 crossing_count,
                 density_row,
-                class_code,
                 trace_slot,
-                _pad,
+                _pad0,
+                _pad1,
                 envelope_early,
-                envelope_late
+                envelope_late,
+                last_turn
             ]
         );
         check_layout!(&module, "Envelope", GpuEnvelope, [n, mean_t, mean_y, c_tt, c_ty, c_yy, _pad0, _pad1]);
@@ -405,7 +393,6 @@ mod tests {
         let table: Vec<(String, u32, BindingKind)> =
             KERNEL_BINDINGS.iter().map(|b| (b.name.to_string(), b.binding, b.kind)).collect();
         assert_eq!(shader, table);
-        assert_eq!(crate::gpu::shaders::module_u32(&module, "CLASS_RUNNING"), Some(CLASS_RUNNING));
         // The shader's own constants agree with Rust's.
         for (name, value) in [
             ("REGION_MONOMIALS", REGION_MONOMIALS as u32),
@@ -419,9 +406,6 @@ mod tests {
             ("HINGE_FREEPLAY_AS_PRINTED", crate::model::rhs::hinge_code::FREEPLAY_AS_PRINTED),
             ("HINGE_BILINEAR", crate::model::rhs::hinge_code::BILINEAR),
             ("HINGE_CUBIC", crate::model::rhs::hinge_code::CUBIC),
-            ("CLASS_DECAY", crate::analysis::Class::Decay.code()),
-            ("CLASS_LCO", crate::analysis::Class::Lco.code()),
-            ("CLASS_DIVERGENT", crate::analysis::Class::Divergent.code()),
         ] {
             assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(value), "{name}");
         }

@@ -77,7 +77,7 @@ mod tests {
         assert_eq!(files.len(), SHADER_TWINS.len(), "a shader without a twin in SHADER_TWINS: {files:?}");
         // Every part's functions are in the joined module.
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("the joined ensemble module is valid");
-        for f in ["acceleration", "kink_split_step", "record_segment", "classify"] {
+        for f in ["acceleration", "kink_split_step", "record_segment", "envelope_pushed"] {
             assert!(module.functions.iter().any(|(_, g)| g.name.as_deref() == Some(f)), "{f}");
         }
         assert!(module.entry_points.iter().any(|e| e.name == "main"));

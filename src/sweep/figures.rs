@@ -9,11 +9,14 @@ use crate::analysis::Class;
 use crate::error::Result;
 use crate::plot::{self, CellColours, HeatMap, Mark, Panel, Series};
 
-/// Class colours of the sensitivity map: decay, LCO, divergent.
-pub const CLASS_COLOURS: [(Class, RGBColor); 3] = [
-    (Class::Decay, RGBColor(70, 130, 200)),
-    (Class::Lco, RGBColor(250, 160, 30)),
-    (Class::Divergent, RGBColor(200, 30, 40)),
+/// Class colours of the sensitivity map, from the Okabe-Ito palette (told apart with
+/// each common colour-vision deficiency): blue, orange, reddish purple, vermillion, grey.
+pub const CLASS_COLOURS: [(Class, RGBColor); 5] = [
+    (Class::Decay, RGBColor(0, 114, 178)),
+    (Class::Lco, RGBColor(230, 159, 0)),
+    (Class::Growing, RGBColor(204, 121, 167)),
+    (Class::Divergent, RGBColor(213, 94, 0)),
+    (Class::Unsettled, RGBColor(153, 153, 153)),
 ];
 
 /// Most instances drawn as scatter points; denser sweeps use the density map.

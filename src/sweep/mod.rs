@@ -213,6 +213,35 @@ fn check_step_resolves(model: &Model, dt_s: f64) -> Result<()> {
 }
 
 /// Validates `[sweep]` and builds the coefficient blocks and instances.
+/// The class rules' thresholds of a `[sweep.classify]` table (the divergence bound fixed).
+pub fn classify_thresholds(c: &crate::config::ClassifyConfig) -> crate::analysis::ClassifyThresholds {
+    crate::analysis::ClassifyThresholds {
+        amplitude_floor_rad: c.amplitude_floor_rad,
+        stationary_per_s: c.stationary_per_s,
+        significance_stderrs: c.significance_stderrs,
+        decay_straightness: c.decay_straightness,
+        periodicity_tolerance: c.periodicity_tolerance,
+        ..Default::default()
+    }
+}
+
+/// Each `[sweep.classify]` threshold inside the range its rule can use.
+fn check_classify(c: &crate::config::ClassifyConfig) -> Result<()> {
+    let checks: [(&str, f64, f64, f64); 5] = [
+        ("sweep.classify.amplitude_floor_rad", c.amplitude_floor_rad, 1e-30, 1e-2),
+        ("sweep.classify.stationary_per_s", c.stationary_per_s, 1e-12, 10.0),
+        ("sweep.classify.significance_stderrs", c.significance_stderrs, 0.0, 100.0),
+        ("sweep.classify.decay_straightness", c.decay_straightness, 1e-3, 1.0),
+        ("sweep.classify.periodicity_tolerance", c.periodicity_tolerance, 1e-12, 0.5),
+    ];
+    for (key, v, lo, hi) in checks {
+        if !(v >= lo && v <= hi) {
+            return Err(Error::invalid(key, format!("{v} must lie in [{lo:e}, {hi:e}]")));
+        }
+    }
+    Ok(())
+}
+
 pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let s = &config.sweep;
     // The axes first, then the sizes, and only then is anything allocated.
@@ -289,6 +318,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
             return Err(Error::invalid(key, format!("{v} must be a positive number")));
         }
     }
+    check_classify(&s.classify)?;
     check_sizes(config)?;
     let speeds_m_s = linspace(s.speed_from_m_s, s.speed_to_m_s, s.speed_count);
     let beta0_deg = linspace(s.beta0_from_deg, s.beta0_to_deg, s.beta0_count);
@@ -342,8 +372,10 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
             }
         }
     }
-    let reducer =
-        ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity);
+    let reducer = ReducerOptions {
+        thresholds: classify_thresholds(&s.classify),
+        ..ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity)
+    };
     let density = (s.density_beta_bins > 0).then(|| DensitySpec {
         rows: coefficients.len() as u32,
         beta_bins: s.density_beta_bins,
@@ -496,6 +528,17 @@ impl SweepRun {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_classify_table_s_defaults_are_the_rules_defaults_and_bad_values_are_refused() {
+        let c = crate::config::ClassifyConfig::default();
+        assert_eq!(classify_thresholds(&c), crate::analysis::ClassifyThresholds::default());
+        let mut cfg = WingConfig::embedded_sweep_default();
+        assert_eq!(plan(&cfg).unwrap().reducer.thresholds, classify_thresholds(&cfg.sweep.classify));
+        cfg.sweep.classify.decay_straightness = 1.5;
+        let e = plan(&cfg).err().unwrap().to_string();
+        assert!(e.contains("sweep.classify.decay_straightness"), "{e}");
+    }
 
     #[test]
     fn the_embedded_default_sweep_is_the_hot_freeplay_map_of_the_issue() {

@@ -171,7 +171,6 @@ impl Collector {
         let mut out = EnsembleOutput {
             summaries: Vec::new(),
             raw: Vec::new(),
-            gpu_class: Vec::new(),
             final_states: Vec::new(),
             density: None,
             traces: Vec::new(),
@@ -179,7 +178,6 @@ impl Collector {
         };
         if in_order {
             out.summaries.reserve(n);
-            out.gpu_class.reserve(n);
             out.final_states.reserve(n);
         }
         let placed = Vec::with_capacity(if in_order { 0 } else { n });
@@ -217,7 +215,6 @@ impl Collector {
         } else {
             out.summaries.extend((0..n).map(|i| gathered.raw(i).classify(th)));
         }
-        out.gpu_class.extend(states.iter().map(|st| st.class_code));
         out.final_states.extend(states.iter().map(final_state));
     }
 
@@ -226,10 +223,9 @@ impl Collector {
         if !self.in_order {
             self.placed.sort_unstable_by_key(|p| p.0);
             debug_assert!(self.placed.iter().enumerate().all(|(i, p)| p.0 == i));
-            for (_, raw, summary, class, state) in self.placed {
+            for (_, raw, summary, state) in self.placed {
                 self.out.raw.extend(raw);
                 self.out.summaries.push(summary);
-                self.out.gpu_class.push(class);
                 self.out.final_states.push(state);
             }
         }
