@@ -61,6 +61,8 @@ pub struct VerifyTolerances {
     pub envelope_growth_atol_per_s: f64,
     /// ...plus this many of the reference fit's standard errors.
     pub envelope_growth_stderrs: f64,
+    /// Samples whose reference class changes when its record window doubles, allowed.
+    pub window_sensitive: usize,
 }
 
 impl Default for VerifyTolerances {
@@ -71,6 +73,7 @@ impl Default for VerifyTolerances {
             class_mismatches: 0,
             envelope_growth_atol_per_s: 1e-3,
             envelope_growth_stderrs: 3.0,
+            window_sensitive: 0,
         }
     }
 }

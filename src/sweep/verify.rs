@@ -23,6 +23,8 @@ pub struct VerifyRow {
     pub boundary: bool,
     pub engine_class: Class,
     pub reference_class: Class,
+    /// The reference's class over a record window twice as long.
+    pub reference_long_class: Class,
     pub engine_beta_max_rad: f64,
     pub reference_beta_max_rad: f64,
     /// Where both are LCOs.
@@ -45,6 +47,8 @@ pub struct Verification {
     pub boundary_candidates: usize,
     pub class_agreement: usize,
     pub class_mismatches_off_boundary: usize,
+    /// Samples whose reference class changes when the record window doubles.
+    pub window_sensitive: usize,
     pub max_amplitude_rel_err: Option<f64>,
     pub max_poincare_rel_err: Option<f64>,
     pub max_envelope_growth_err_per_s: Option<f64>,
@@ -115,6 +119,11 @@ fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
 
 /// Recomputes the sample (`n` spread instances, at most `boundary_limit` boundary ones)
 /// with the reference and compares.
+/// The same run with its record window twice as long (the transient unchanged).
+pub fn doubled_window(r: &crate::analysis::ReducerOptions) -> crate::analysis::ReducerOptions {
+    crate::analysis::ReducerOptions { record_steps: 2 * r.record_steps, ..*r }
+}
+
 pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyTolerances) -> Result<Verification> {
     let (picks, boundary_candidates) = select(run, n, boundary_limit);
     let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };
@@ -127,6 +136,13 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 &run.plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
                 &run.plan.reducer,
+                &dopri,
+                |_, _, _| {},
+            )?;
+            let long = run_reference(
+                &run.plan.coefficients[inst.coefficient_index as usize],
+                inst.x0,
+                &doubled_window(&run.plan.reducer),
                 &dopri,
                 |_, _, _| {},
             )?;
@@ -149,6 +165,7 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 boundary,
                 engine_class: e.class,
                 reference_class: r.class,
+                reference_long_class: long.summary.class,
                 engine_beta_max_rad: e.q_max_rad[2],
                 reference_beta_max_rad: r.q_max_rad[2],
                 amplitude_rel_err: both_lco.then(|| rel(e.q_max_rad[2], r.q_max_rad[2])),
@@ -170,7 +187,9 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
     let class_agreement = rows.iter().filter(|r| r.engine_class == r.reference_class).count();
     let class_mismatches_off_boundary =
         rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
+    let window_sensitive = rows.iter().filter(|r| r.reference_long_class != r.reference_class).count();
     let passed = class_mismatches_off_boundary <= tol.class_mismatches
+        && window_sensitive <= tol.window_sensitive
         && max_amplitude_rel_err.is_none_or(|e| e <= tol.amplitude_rtol)
         && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol)
         && envelope_growth_failures == 0;
@@ -180,6 +199,7 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         boundary_candidates,
         class_agreement,
         class_mismatches_off_boundary,
+        window_sensitive,
         max_amplitude_rel_err,
         max_poincare_rel_err,
         max_envelope_growth_err_per_s,
@@ -213,17 +233,18 @@ impl Verification {
             "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
         );
-        s += "  instance  speed_m_s  beta0_deg  engine     reference  amp_rel_err  poincare_rel_err  sigma_err_1_s\n";
+        s += "  instance  speed_m_s  beta0_deg  engine     reference  ref_2x_win  amp_rel_err  poincare_rel_err  sigma_err_1_s\n";
         let shown = self.shown_rows();
         for r in shown.iter().map(|&i| &self.rows[i]) {
             let f = |v: Option<f64>| v.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into());
             s += &format!(
-                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:>11}  {:>16}  {:>13}{}\n",
+                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:<10}  {:>11}  {:>16}  {:>13}{}\n",
                 r.instance,
                 r.speed_m_s,
                 r.beta0_rad.to_degrees(),
                 r.engine_class.as_str(),
                 r.reference_class.as_str(),
+                r.reference_long_class.as_str(),
                 f(r.amplitude_rel_err),
                 f(r.poincare_rel_err),
                 f(r.envelope_growth_err_per_s),
@@ -238,11 +259,13 @@ impl Verification {
             );
         }
         s += &format!(
-            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr: {}",
+            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}), window-sensitive {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr: {}",
             self.class_agreement,
             self.samples,
             self.class_mismatches_off_boundary,
             self.tolerances.class_mismatches,
+            self.window_sensitive,
+            self.tolerances.window_sensitive,
             self.max_amplitude_rel_err.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
             self.tolerances.amplitude_rtol,
             self.max_poincare_rel_err.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
@@ -273,7 +296,10 @@ impl Verification {
         };
         let (mut shown, mut rest): (Vec<usize>, Vec<usize>) = (0..self.rows.len()).partition(|&i| {
             let r = &self.rows[i];
-            r.engine_class != r.reference_class || score(r) > 1.0 || r.envelope_growth_over()
+            r.engine_class != r.reference_class
+                || r.reference_long_class != r.reference_class
+                || score(r) > 1.0
+                || r.envelope_growth_over()
         });
         rest.sort_by(|&a, &b| score(&self.rows[b]).total_cmp(&score(&self.rows[a])).then(a.cmp(&b)));
         shown.extend(rest.into_iter().take(TABLE_ROWS.saturating_sub(shown.len())));
@@ -298,6 +324,7 @@ mod tests {
             boundary_candidates: 0,
             class_agreement: rows.iter().filter(|r| r.engine_class == r.reference_class).count(),
             class_mismatches_off_boundary: 0,
+            window_sensitive: 0,
             max_amplitude_rel_err: None,
             max_poincare_rel_err: None,
             max_envelope_growth_err_per_s: None,
@@ -318,6 +345,7 @@ mod tests {
             boundary: false,
             engine_class: Class::Lco,
             reference_class: Class::Lco,
+            reference_long_class: Class::Lco,
             engine_beta_max_rad: 0.1,
             reference_beta_max_rad: 0.1,
             amplitude_rel_err: Some(amplitude_rel_err),
@@ -337,18 +365,19 @@ mod tests {
         rows[41].poincare_rel_err = Some(f64::NAN);
         rows[12].amplitude_rel_err = Some(5e-3);
         rows[20].envelope_growth_err_per_s = Some(0.1);
+        rows[25].reference_long_class = Class::Unsettled;
         assert!(rows[20].envelope_growth_over() && !rows[21].envelope_growth_over());
         let v = verification(rows);
         let shown = v.shown_rows();
         assert_eq!(shown.len(), TABLE_ROWS);
-        for i in [7, 12, 20, 30, 41] {
+        for i in [7, 12, 20, 25, 30, 41] {
             assert!(shown.contains(&i), "row {i} in {shown:?}");
         }
         assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
         // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
         let smallest_shown = shown
             .iter()
-            .filter(|&&i| ![7, 12, 20, 30, 41].contains(&i))
+            .filter(|&&i| ![7, 12, 20, 25, 30, 41].contains(&i))
             .map(|&i| v.rows[i].amplitude_rel_err.unwrap())
             .fold(f64::INFINITY, f64::min);
         let largest_hidden =
