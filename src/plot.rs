@@ -356,7 +356,13 @@ pub struct HeatMap {
     pub x_edges: Vec<f64>,
     pub y_edges: Vec<f64>,
     pub values: Vec<Vec<f64>>,
+    /// Cells drawn in `GREYED` instead of their value's colour (`greyed[iy][ix]`; empty:
+    /// none), e.g. instances whose value is not settled.
+    pub greyed: Vec<Vec<bool>>,
 }
+
+/// The colour of a greyed-out cell.
+pub const GREYED: RGBColor = RGBColor(190, 190, 190);
 
 /// The continuous colour scale for magnitudes: viridis (perceptually uniform, from dark
 /// blue through green to yellow, readable in grey and by colour-blind readers) for f in
@@ -540,7 +546,8 @@ pub fn render_heatmaps(
             let mut cells = Vec::new();
             for (iy, row) in m.values.iter().enumerate() {
                 for (ix, &v) in row.iter().enumerate() {
-                    if let Some(c) = colour_of(v) {
+                    let grey = m.greyed.get(iy).and_then(|g| g.get(ix)).copied().unwrap_or(false);
+                    if let Some(c) = if grey { Some(GREYED) } else { colour_of(v) } {
                         cells.push(Rectangle::new(
                             [(m.x_edges[ix], m.y_edges[iy]), (m.x_edges[ix + 1], m.y_edges[iy + 1])],
                             c.filled(),

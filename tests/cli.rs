@@ -582,7 +582,8 @@ fn a_class_that_changes_with_a_doubled_window_is_window_sensitive_and_fails_stri
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     let s = stdout(&o);
     assert!(s.contains("unsettled  unsettled  lco") && s.contains("window-sensitive 1 (allowed 0)"), "{s}");
-    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("ws/summary.json")).unwrap()).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("ws/summary.json")).unwrap()).unwrap();
     assert_eq!(j["verification"]["window_sensitive"], 1);
     assert_eq!(j["verification"]["rows"][0]["reference_long_class"], "lco");
     // Allowed one, the same run passes.

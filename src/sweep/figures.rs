@@ -83,6 +83,7 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
             y_label: "beta (rad)".into(),
             x_edges: x_edges.clone(),
             y_edges: y_edges.clone(),
+            greyed: Vec::new(),
             values: (0..bins)
                 .map(|b| {
                     (0..n_s)
@@ -123,6 +124,7 @@ fn grid_map(
         x_edges: plot::edges_from_centres(&p.speeds_m_s),
         y_edges: plot::edges_from_centres(&beta_deg),
         values,
+        greyed: Vec::new(),
     }
 }
 
@@ -144,13 +146,19 @@ pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
 pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
     let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
         .map(|pi| {
-            grid_map(run, pi, "Late-window amplitude of beta (blank: divergent, or at rest throughout)", |s| {
+            let title = "Late-window amplitude of beta (grey: not settled; blank: divergent, or at rest)";
+            let mut map = grid_map(run, pi, title, |s| {
                 if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) {
                     f64::NAN
                 } else {
                     s.beta_late_amplitude_rad.log10()
                 }
-            })
+            });
+            // Growing or unsettled: an amplitude of the window, not of the motion's end.
+            let unsettled =
+                grid_map(run, pi, "", |s| if matches!(s.class, Class::Growing | Class::Unsettled) { 1.0 } else { 0.0 });
+            map.greyed = unsettled.values.iter().map(|row| row.iter().map(|&v| v == 1.0).collect()).collect();
+            map
         })
         .collect();
     plot::render_heatmaps(
