@@ -85,8 +85,8 @@ struct Params {
     trace_len: u32,
 }
 
-// Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of ln|beta| at the turning
-// points of one half of the record window (`EnvelopeFit`, src/analysis/envelope.rs).
+// Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of the log half swing at the
+// turning points of one half of the record window (`EnvelopeFit`, src/analysis/envelope.rs).
 struct Envelope {
     n: f32,
     mean_t: f32,
