@@ -103,7 +103,7 @@ impl Ctx<'_> {
         config.sweep.verify_samples = 0;
         let plan = sweep::plan(&config)?;
         (self.log)(&format!("  sweep: {} instances", plan.instances.len()));
-        sweep::execute(plan, self.gpu, None, |_, _| {})
+        sweep::execute(plan, self.gpu, None, |_, _| {}, |_, _| {})
     }
 
     /// The same sweep hot (as configured) and cold (no heating) over `cold_speeds_m_s`.
@@ -584,7 +584,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         paper::says::BILINEAR_LCO_ONSET,
         format!("{} ({})", opt(on_b, "m/s"), census(&bil)),
         diff(on_b, paper::BILINEAR_LCO_ONSET_M_S, "m/s"),
-        "from beta0 = 0.5 deg over an 8 s run: below ~1900 m/s the envelope is still levelling off (unsettled; at 1898 m/s it settles onto an LCO after ~30 s), above it it grows (sigma = +0.09/s at 1902 m/s), so no envelope is stationary in this window; the earlier window-ratio rule called these LCOs",
+        "from beta0 = 0.5 deg, classes after settling (8 s, then passes up to 300 s): below ~1900 m/s the envelope levels off slowly (unsettled over 8 s; at 1898 m/s an LCO after ~30 s), above the hot linear flutter speed it grows (sigma = +0.09/s at 1902 m/s) until it diverges; the earlier 8 s window-ratio rule called those growing motions LCOs up to 1906 m/s",
     ));
     rows.push(row(
         "13",
@@ -592,7 +592,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         paper::says::BILINEAR_LCO_END,
         format!("{} (divergent from {})", opt(last_lco, "m/s"), opt(first_div, "m/s")),
         diff(last_lco, paper::BILINEAR_LCO_END_M_S, "m/s"),
-        "beyond it the outer slope K_beta is linearly unstable; the growing motions below it reach the divergence bound later",
+        "our band ends at the hot linear flutter speed (1901.6 m/s): beyond it the outer slope K_beta is linearly unstable and every motion grows until it diverges",
     ));
     rows.push(row(
         "13-14",
@@ -742,7 +742,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         },
         "-".into(),
         &format!(
-            "the softening spring lets the amplitude grow until the effective stiffness balances; below the first speed the envelope is not yet stationary in the window ({})",
+            "the softening spring lets the amplitude grow until the effective stiffness balances (classes after settling: {})",
             census(&soft)
         ),
     ));

@@ -573,7 +573,7 @@ fn reproduce_quick_writes_the_report_and_its_figures() {
 
 /// The hot bilinear wing at 1898 m/s from beta0 = 0.5 deg levels off onto an LCO slowly:
 /// over 13-18 s its envelope is still bending (unsettled), over 13-23 s it is stationary.
-const LEVELLING_BILINEAR: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1898.0\nspeed_to_m_s = 1898.0\nspeed_count = 1\nbeta0_from_deg = 0.5\nbeta0_to_deg = 0.5\nbeta0_count = 1\ntransient_s = 13.0\nduration_s = 18.0\nverify_samples = 1\n";
+const LEVELLING_BILINEAR: &str = "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"bilinear\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 1.0\ninner_stiffness_ratio = 2.0\n[sweep]\nspeed_from_m_s = 1898.0\nspeed_to_m_s = 1898.0\nspeed_count = 1\nbeta0_from_deg = 0.5\nbeta0_to_deg = 0.5\nbeta0_count = 1\ntransient_s = 13.0\nduration_s = 18.0\nverify_samples = 1\n[sweep.settle]\nmax_duration_s = 0.0\n";
 
 #[test]
 fn a_class_that_changes_with_a_doubled_window_is_window_sensitive_and_fails_strict() {
@@ -588,6 +588,7 @@ fn a_class_that_changes_with_a_doubled_window_is_window_sensitive_and_fails_stri
     assert_eq!(j["verification"]["rows"][0]["reference_long_class"], "lco");
     // Allowed one, the same run passes.
     let allowed = format!("{LEVELLING_BILINEAR}[sweep.verify]\nwindow_sensitive = 1\n");
+    // (Settling off above: run on, the instance settles, and nothing is window-sensitive.)
     let o = sweep_in(dir.path(), &allowed, &["--backend", "cpu", "--strict", "--out", "ws2"]);
     assert!(o.status.success(), "{}", stdout(&o));
 }

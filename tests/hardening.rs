@@ -578,7 +578,10 @@ proptest::proptest! {
         match o.status.code() {
             Some(0) => {
                 let names = listing(&dir.path().join("o"));
-                proptest::prop_assert!(SWEEP_FILES.iter().all(|f| names.iter().any(|n| n == f)), "{toml}\nincomplete result {names:?}");
+                // (No density asked, no density.csv.)
+                let density_off = toml.contains("density_beta_bins = 0\n");
+                let expected = SWEEP_FILES.iter().filter(|f| !(density_off && **f == "density.csv"));
+                proptest::prop_assert!(expected.clone().all(|f| names.iter().any(|n| n == f)), "{toml}\nincomplete result {names:?}");
             }
             Some(1) => {
                 let e = stderr(&o);

@@ -44,6 +44,8 @@ struct InstanceRow {
     beta0_rad: f64,
     parameter: Option<f64>,
     class: &'static str,
+    /// Simulated time at the end of the instance's last window (longer once settling ran it on).
+    duration_s: f64,
     /// Empty when the instance diverged before the record window.
     beta_min_rad: Option<f64>,
     beta_max_rad: Option<f64>,
@@ -103,25 +105,36 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let duration = plan.reducer.total_steps() as f64 * plan.reducer.dt_s;
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
-    let run = sweep::execute(plan, ctx.as_ref(), fallback, |done, total| {
-        let f = done / total;
-        pb.set_position((f * 1000.0) as u64);
-        let rate = done / started.elapsed().as_secs_f64().max(1e-9);
-        pb.set_message(format!(
-            "{n} instances, t = {:.2} of {duration:.2} s, {rate:.3e} instance-steps/s",
-            f * duration
-        ));
-    })?;
+    // (pass, instances, its duration): the settling passes change it.
+    let pass = std::sync::Mutex::new((1usize, n, duration));
+    let extend_s = config.sweep.settle.extend_s(config.sweep.duration_s - config.sweep.transient_s);
+    let run = sweep::execute(
+        plan,
+        ctx.as_ref(),
+        fallback,
+        |done, total| {
+            let f = done / total;
+            pb.set_position((f * 1000.0) as u64);
+            let (p, k, d) = *pass.lock().unwrap_or_else(|e| e.into_inner());
+            let rate = done / started.elapsed().as_secs_f64().max(1e-9);
+            pb.set_message(format!(
+                "pass {p}: {k} instances, t = {:.2} of {d:.2} s, {rate:.3e} instance-steps/s",
+                f * d
+            ));
+        },
+        |p, k| *pass.lock().unwrap_or_else(|e| e.into_inner()) = (p, k, extend_s),
+    )?;
     pb.finish_and_clear();
     let s = &config.sweep;
     let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify)?;
     let p = &run.plan;
     // Both tables go to their files row by row, never whole in memory.
-    let rows = p.meta.iter().zip(&run.summaries).map(|(m, r)| InstanceRow {
+    let rows = p.meta.iter().zip(&run.summaries).zip(&run.durations_s).map(|((m, r), &duration_s)| InstanceRow {
         speed_m_s: m.speed_m_s,
         beta0_rad: m.beta0_rad,
         parameter: m.parameter,
         class: r.class.as_str(),
+        duration_s,
         beta_min_rad: Some(r.q_min_rad[2]).filter(|v| v.is_finite()),
         beta_max_rad: Some(r.q_max_rad[2]).filter(|v| v.is_finite()),
         beta_rms_rad: Some(r.q_rms_rad[2]).filter(|v| v.is_finite()),
@@ -226,6 +239,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
                 .map(|&c| (c.as_str().to_string(), json!(counts(c))))
                 .collect::<serde_json::Map<_, _>>(),
             "lco_ranges": run.lco_ranges(),
+            "settle": run.settle,
             "thresholds": p.reducer.thresholds,
             "verification": verification,
         }),

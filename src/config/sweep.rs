@@ -107,6 +107,35 @@ impl Default for ClassifyConfig {
     }
 }
 
+/// `[sweep.settle]`: run the instances that are `growing` or `unsettled` on, a pass of
+/// `extend_s` at a time, until they settle or have run `max_duration_s` in all.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SettleConfig {
+    /// The longest an instance runs, all passes together (s); `duration_s` or less: off.
+    pub max_duration_s: f64,
+    /// Each further pass runs this long (s), at least the record window; its last record
+    /// window is the instance's new window. Left out: the longer of 10 s and the record
+    /// window.
+    pub extend_s: Option<f64>,
+}
+
+impl Default for SettleConfig {
+    fn default() -> Self {
+        SettleConfig { max_duration_s: 300.0, extend_s: None }
+    }
+}
+
+/// The default length of a settling pass when `extend_s` is left out (s).
+pub const DEFAULT_EXTEND_S: f64 = 10.0;
+
+impl SettleConfig {
+    /// The length of each further pass for a record window of `record_s`.
+    pub fn extend_s(&self, record_s: f64) -> f64 {
+        self.extend_s.unwrap_or(DEFAULT_EXTEND_S.max(record_s))
+    }
+}
+
 /// A sweep: airspeeds x initial control deflections (x an optional parameter axis).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -144,6 +173,7 @@ pub struct SweepConfig {
     pub verify_boundary_limit: usize,
     pub verify: VerifyTolerances,
     pub classify: ClassifyConfig,
+    pub settle: SettleConfig,
     /// Instances (indices into instances.csv) whose decimated trajectories are kept.
     pub record_traces: Vec<usize>,
     /// Keep every this many steps of a recorded trace.
@@ -173,6 +203,7 @@ impl Default for SweepConfig {
             verify_boundary_limit: 256,
             verify: VerifyTolerances::default(),
             classify: ClassifyConfig::default(),
+            settle: SettleConfig::default(),
             record_traces: Vec::new(),
             trace_every: 10,
             backend: Backend::Auto,

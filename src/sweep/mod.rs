@@ -3,6 +3,7 @@
 //! mirror, and verified against the f64 reference (`verify`). `figures` draws the maps.
 
 pub mod figures;
+pub mod settle;
 pub mod verify;
 
 use serde::Serialize;
@@ -319,6 +320,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         }
     }
     check_classify(&s.classify)?;
+    settle::check(&s.settle, s.duration_s, s.duration_s - s.transient_s)?;
     check_sizes(config)?;
     let speeds_m_s = linspace(s.speed_from_m_s, s.speed_to_m_s, s.speed_count);
     let beta0_deg = linspace(s.beta0_from_deg, s.beta0_to_deg, s.beta0_count);
@@ -412,6 +414,10 @@ pub struct SweepRun {
     pub traces: Vec<Vec<TraceSample>>,
     pub timing: EnsembleTiming,
     pub backend: BackendUsed,
+    /// Each instance's simulated time at the end of its last window (s).
+    pub durations_s: Vec<f64>,
+    /// The settling passes, when `[sweep.settle]` asked for any.
+    pub settle: Option<settle::SettleReport>,
 }
 
 impl SweepPlan {
@@ -431,12 +437,14 @@ impl SweepPlan {
     }
 }
 
-/// Runs the plan on the GPU engine (`ctx` given) or on the CPU mirror engine.
+/// Runs the plan on the GPU engine (`ctx` given) or on the CPU mirror engine, then the
+/// settling passes (`settle`); `on_pass(pass, instances)` hears each further pass.
 pub fn execute(
     plan: SweepPlan,
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
     mut progress: impl FnMut(f64, f64) + Send,
+    mut on_pass: impl FnMut(usize, usize),
 ) -> Result<SweepRun> {
     let (engine, backend): (Box<dyn Engine + '_>, BackendUsed) = match ctx {
         Some(ctx) => {
@@ -452,13 +460,33 @@ pub fn execute(
             (Box::new(CpuMirrorEngine), BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason })
         }
     };
-    let out = engine.run(&plan.ensemble_spec(), &mut progress)?;
+    let spec = plan.ensemble_spec();
+    let out = engine.run(&spec, &mut progress)?;
+    let s = &plan.config.sweep;
+    let (mut summaries, mut final_states) = (out.summaries, out.final_states);
+    let mut durations_s = vec![s.duration_s; summaries.len()];
+    let settle = (s.settle.max_duration_s > s.duration_s)
+        .then(|| {
+            settle::run_on(
+                engine.as_ref(),
+                &spec,
+                &s.settle,
+                &mut summaries,
+                &mut final_states,
+                &mut durations_s,
+                &mut progress,
+                &mut on_pass,
+            )
+        })
+        .transpose()?;
     Ok(SweepRun {
-        summaries: out.summaries,
+        summaries,
         density: out.density,
         traces: out.traces,
         timing: out.timing,
         backend,
+        durations_s,
+        settle,
         plan,
     })
 }
@@ -488,6 +516,14 @@ pub struct LcoRange {
 }
 
 impl SweepRun {
+    /// The reduction that gives instance `i`'s last window from its start: the first
+    /// pass's, with the transient lengthened by the settling passes it ran.
+    pub fn reducer_of(&self, i: usize) -> ReducerOptions {
+        let r = self.plan.reducer;
+        let total = (self.durations_s[i] / r.dt_s).round() as u64;
+        ReducerOptions { transient_steps: total.saturating_sub(r.record_steps).max(r.transient_steps), ..r }
+    }
+
     /// LCO onset and end per beta0 (and parameter value).
     pub fn lco_ranges(&self) -> Vec<LcoRange> {
         let p = &self.plan;

@@ -132,17 +132,18 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         .map(|&(i, boundary)| {
             let inst = &run.plan.instances[i];
             let m = &run.plan.meta[i];
+            let reducer = run.reducer_of(i);
             let reference = run_reference(
                 &run.plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
-                &run.plan.reducer,
+                &reducer,
                 &dopri,
                 |_, _, _| {},
             )?;
             let long = run_reference(
                 &run.plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
-                &doubled_window(&run.plan.reducer),
+                &doubled_window(&reducer),
                 &dopri,
                 |_, _, _| {},
             )?;

@@ -1,0 +1,266 @@
+//! Run until settled: after the first pass, the instances that are `growing` or
+//! `unsettled` go on from their final state, a pass of `extend_s` at a time, packed into
+//! new batches of only those instances, until they settle or have run `max_duration_s` in
+//! all. Each pass's last record window (as long as the first pass's) is the instance's new
+//! window: its class, bounds and Poincare points are that window's.
+//!
+//! The state goes on exactly: the engines integrate in f32, and the next pass starts from
+//! the f32 state the last one ended on. The reduction starts afresh for each pass's
+//! window, which lies wholly inside that pass (`extend_s` is at least the record window).
+//! The bifurcation density (`density.csv`) is the first pass's.
+
+use serde::Serialize;
+
+use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
+use crate::config::SettleConfig;
+use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
+use crate::error::{Error, Result};
+
+/// Whether a class asks for more time.
+pub fn needs_more(class: Class) -> bool {
+    matches!(class, Class::Growing | Class::Unsettled)
+}
+
+/// Instances whose window ended at one duration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SettleBin {
+    /// Simulated time at the end of the instances' last window (s).
+    pub duration_s: f64,
+    /// Of them, settled (any class but `growing` and `unsettled`)...
+    pub settled: usize,
+    /// ...and still growing or unsettled (only in the last bin, at `max_duration_s`).
+    pub unsettled: usize,
+}
+
+/// What the settling passes did (`summary.json`, `settle`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SettleReport {
+    pub max_duration_s: f64,
+    pub extend_s: f64,
+    /// Passes run, the first one included.
+    pub passes: usize,
+    /// Instances run on past the first pass.
+    pub extended: usize,
+    /// Instances still growing or unsettled when they stopped.
+    pub unsettled_left: usize,
+    /// Every instance by the duration at which its last window ended.
+    pub settling_time_histogram: Vec<SettleBin>,
+    /// Engine time of the passes after the first.
+    pub extension_timing: EnsembleTiming,
+}
+
+/// Checks `[sweep.settle]` against the run's windows (`record_s` long, first pass
+/// `duration_s`).
+pub fn check(s: &SettleConfig, duration_s: f64, record_s: f64) -> Result<()> {
+    if !s.max_duration_s.is_finite() || s.max_duration_s < 0.0 {
+        return Err(Error::invalid(
+            "sweep.settle.max_duration_s",
+            format!("{} must be a number >= 0", s.max_duration_s),
+        ));
+    }
+    let extend_s = s.extend_s(record_s);
+    if s.max_duration_s > duration_s && !(extend_s.is_finite() && extend_s >= record_s) {
+        return Err(Error::invalid(
+            "sweep.settle.extend_s",
+            format!(
+                "{extend_s} s must be at least the record window (duration_s - transient_s = {record_s} s), so each pass holds its own window"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The reducer of a further pass: `extend_s` long, its record window as long as `first`'s.
+fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
+    let steps = (extend_s / first.dt_s).round() as u64;
+    ReducerOptions { transient_steps: steps.saturating_sub(first.record_steps), ..*first }
+}
+
+/// Runs the further passes on `engine`: `summaries`, `final_states` and `durations_s`
+/// (each instance's simulated time so far) are updated in place. `on_pass(pass, n)` hears
+/// each pass's number and instance count before it runs.
+#[allow(clippy::too_many_arguments)]
+pub fn run_on(
+    engine: &dyn Engine,
+    first: &EnsembleSpec<'_>,
+    settle: &SettleConfig,
+    summaries: &mut [TrajectorySummary],
+    final_states: &mut [[f32; 6]],
+    durations_s: &mut [f64],
+    progress: &mut (dyn FnMut(f64, f64) + Send),
+    on_pass: &mut dyn FnMut(usize, usize),
+) -> Result<SettleReport> {
+    let record_s = first.reducer.record_steps as f64 * first.reducer.dt_s;
+    let extend_s = settle.extend_s(record_s);
+    let reducer = pass_reducer(&first.reducer, extend_s);
+    let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
+    let mut passes = 1;
+    let mut extended = vec![false; summaries.len()];
+    let mut timing = EnsembleTiming::default();
+    loop {
+        // (A hair of slack: durations are sums of the pass lengths.)
+        let pending: Vec<usize> = (0..summaries.len())
+            .filter(|&i| {
+                needs_more(summaries[i].class) && durations_s[i] + pass_s <= settle.max_duration_s * (1.0 + 1e-12)
+            })
+            .collect();
+        if pending.is_empty() {
+            break;
+        }
+        passes += 1;
+        on_pass(passes, pending.len());
+        let instances: Vec<EnsembleInstance> = pending
+            .iter()
+            .map(|&i| EnsembleInstance { x0: final_states[i].map(f64::from), trace_slot: None, ..first.instances[i] })
+            .collect();
+        let spec = EnsembleSpec { instances: &instances, reducer, density: None, keep_raw: false, ..first.clone() };
+        let out = engine.run(&spec, progress)?;
+        for ((&i, mut s), state) in pending.iter().zip(out.summaries).zip(out.final_states) {
+            if let Some(t) = s.diverged_at_s.as_mut() {
+                *t += durations_s[i];
+            }
+            summaries[i] = s;
+            final_states[i] = state;
+            durations_s[i] += pass_s;
+            extended[i] = true;
+        }
+        add_timing(&mut timing, &out.timing);
+    }
+    Ok(SettleReport {
+        max_duration_s: settle.max_duration_s,
+        extend_s,
+        passes,
+        extended: extended.iter().filter(|&&e| e).count(),
+        unsettled_left: summaries.iter().filter(|s| needs_more(s.class)).count(),
+        settling_time_histogram: histogram(summaries, durations_s),
+        extension_timing: timing,
+    })
+}
+
+fn add_timing(sum: &mut EnsembleTiming, t: &EnsembleTiming) {
+    sum.wall_s += t.wall_s;
+    sum.kernel_s += t.kernel_s;
+    sum.kernel_time_from_timestamps = t.kernel_time_from_timestamps;
+    sum.batches += t.batches;
+    sum.dispatches += t.dispatches;
+    sum.instance_steps += t.instance_steps;
+    sum.host_setup_s += t.host_setup_s;
+    sum.host_queue_s += t.host_queue_s;
+    sum.host_decode_s += t.host_decode_s;
+    sum.host_finish_s += t.host_finish_s;
+}
+
+/// One bin per distinct duration (they are the first pass's plus whole passes).
+fn histogram(summaries: &[TrajectorySummary], durations_s: &[f64]) -> Vec<SettleBin> {
+    let mut bins: Vec<SettleBin> = Vec::new();
+    let mut order: Vec<usize> = (0..durations_s.len()).collect();
+    order.sort_by(|&a, &b| durations_s[a].total_cmp(&durations_s[b]));
+    for i in order {
+        let d = durations_s[i];
+        if bins.last().is_none_or(|b| (b.duration_s - d).abs() > 1e-9 * d.abs().max(1.0)) {
+            bins.push(SettleBin { duration_s: d, settled: 0, unsettled: 0 });
+        }
+        let bin = bins.last_mut().expect("pushed above");
+        if needs_more(summaries[i].class) {
+            bin.unsettled += 1;
+        } else {
+            bin.settled += 1;
+        }
+    }
+    bins
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WingConfig;
+    use crate::engine::CpuMirrorEngine;
+
+    /// The hot bilinear wing at 1898 m/s from beta0 = 0.5 deg, 8 s: still levelling off.
+    fn levelling() -> WingConfig {
+        let text = include_str!("../../configs/paper/fig13_14_bilinear.toml");
+        let mut c = WingConfig::from_toml_str(text, "fig13_14_bilinear.toml").unwrap();
+        let s = &mut c.sweep;
+        (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1898.0, 1898.0, 1);
+        (s.beta0_from_deg, s.beta0_to_deg, s.beta0_count) = (0.5, 0.5, 1);
+        c
+    }
+
+    fn settle_run(c: &WingConfig, settle: SettleConfig) -> (TrajectorySummary, f64, SettleReport) {
+        settle_on(&CpuMirrorEngine, c, settle)
+    }
+
+    fn settle_on(engine: &dyn Engine, c: &WingConfig, settle: SettleConfig) -> (TrajectorySummary, f64, SettleReport) {
+        let plan = super::super::plan(c).unwrap();
+        let spec = plan.ensemble_spec();
+        let out = engine.run(&spec, &mut |_, _| {}).unwrap();
+        let (mut summaries, mut states) = (out.summaries, out.final_states);
+        let mut durations = vec![c.sweep.duration_s; summaries.len()];
+        let mut passes = Vec::new();
+        let report =
+            run_on(engine, &spec, &settle, &mut summaries, &mut states, &mut durations, &mut |_, _| {}, &mut |p, n| {
+                passes.push((p, n))
+            })
+            .unwrap();
+        assert_eq!(passes.len(), report.passes - 1);
+        (summaries.remove(0), durations[0], report)
+    }
+
+    #[test]
+    fn a_levelling_instance_runs_on_until_its_envelope_is_stationary() {
+        let c = levelling();
+        let (first, _, _) = settle_run(&c, SettleConfig { max_duration_s: 0.0, extend_s: None });
+        assert_eq!(first.class, Class::Unsettled);
+        let (s, duration, report) = settle_run(&c, SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0) });
+        assert_eq!(s.class, Class::Lco, "{:?}", s.envelope);
+        assert!(duration > 8.0 && duration <= 60.0, "{duration}");
+        assert_eq!((report.extended, report.unsettled_left), (1, 0));
+        assert_eq!(report.settling_time_histogram, vec![SettleBin { duration_s: duration, settled: 1, unsettled: 0 }]);
+        // Stopped short of settling: still unsettled, at the longest duration allowed.
+        let (s, duration, report) = settle_run(&c, SettleConfig { max_duration_s: 13.0, extend_s: Some(5.0) });
+        assert_eq!((s.class, duration, report.unsettled_left), (Class::Unsettled, 13.0, 1));
+    }
+
+    #[test]
+    fn the_paper_s_cubic_hardening_case_settles_under_the_default_settling() {
+        // Fig 15: the paper's hot hardening wing reaches its LCO about 220 s after leaving
+        // beta = 0.01 rad. In the calibrated set it does at 1920 m/s in 3 s; this close to
+        // the hot flutter speed (1901.59 m/s) its growth is slow enough to take as long:
+        // at 1901.64 m/s the f64 reference first comes within 10 % of the LCO bound at
+        // 199.8 s (`simulate`).
+        let text = include_str!("../../configs/paper/fig15_16_cubic_hardening.toml");
+        let mut c = WingConfig::from_toml_str(text, "fig15_16_cubic_hardening.toml").unwrap();
+        let s = &mut c.sweep;
+        (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1901.64, 1901.64, 1);
+        let beta0_deg = 0.01f64.to_degrees();
+        (s.beta0_from_deg, s.beta0_to_deg, s.beta0_count) = (beta0_deg, beta0_deg, 1);
+        let (s, duration, report) = settle_run(&c, SettleConfig::default());
+        assert_eq!(s.class, Class::Lco, "after {duration} s: {:?}", s.envelope);
+        assert!(duration > 150.0, "{duration} s: {report:?}");
+        assert!(s.q_max_rad[2] > 0.5, "{:?}", s.q_max_rad);
+    }
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn the_gpu_settles_as_the_mirror_does() {
+        let ctx = crate::gpu::GpuContext::new().expect("a GPU adapter");
+        let gpu = crate::gpu::ensemble::GpuEngine::new(&ctx).unwrap();
+        let settle = SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0) };
+        let (g, dg, rg) = settle_on(&gpu, &levelling(), settle.clone());
+        let (m, dm, rm) = settle_run(&levelling(), settle);
+        assert_eq!((g.class, dg, rg.passes), (m.class, dm, rm.passes));
+        let rel = (g.q_max_rad[2] - m.q_max_rad[2]).abs() / m.q_max_rad[2];
+        assert!(rel < 1e-4, "beta max {} vs {}", g.q_max_rad[2], m.q_max_rad[2]);
+    }
+
+    #[test]
+    fn extension_passes_must_hold_their_window() {
+        let e = check(&SettleConfig { max_duration_s: 30.0, extend_s: Some(1.0) }, 8.0, 2.0).unwrap_err().to_string();
+        assert!(e.contains("sweep.settle.extend_s") && e.contains("record window"), "{e}");
+        assert!(check(&SettleConfig { max_duration_s: 8.0, extend_s: Some(1.0) }, 8.0, 2.0).is_ok(), "off");
+        assert!(check(&SettleConfig { max_duration_s: f64::NAN, extend_s: None }, 8.0, 2.0).is_err());
+        // Left out, a pass is 10 s, or the record window where that is longer.
+        assert_eq!((SettleConfig::default().extend_s(2.0), SettleConfig::default().extend_s(20.0)), (10.0, 20.0));
+        assert!(check(&SettleConfig::default(), 30.0, 20.0).is_ok());
+    }
+}
