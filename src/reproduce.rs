@@ -260,12 +260,6 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
 
 /// (lowest, highest) LCO speed of one beta0 row (decay pockets in between are counted by
 /// `SweepRun::lco_ranges`).
-/// How many instances of a sweep fall in each class, as "12 decay, 0 lco, ...".
-fn census(run: &SweepRun) -> String {
-    let count = |c: Class| run.summaries.iter().filter(|s| s.class == c).count();
-    Class::ALL.iter().map(|&c| format!("{} {}", count(c), c.as_str())).collect::<Vec<_>>().join(", ")
-}
-
 fn lco_band(run: &SweepRun, beta_index: usize) -> (Option<f64>, Option<f64>) {
     run.lco_ranges().get(beta_index).map_or((None, None), |r| (r.onset_m_s, r.end_m_s))
 }
@@ -582,7 +576,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "13",
         "bilinear LCO onset (hot)",
         paper::says::BILINEAR_LCO_ONSET,
-        format!("{} ({})", opt(on_b, "m/s"), census(&bil)),
+        format!("{} ({})", opt(on_b, "m/s"), bil.census()),
         diff(on_b, paper::BILINEAR_LCO_ONSET_M_S, "m/s"),
         "from beta0 = 0.5 deg, classes after settling (8 s, then passes up to 300 s): below ~1900 m/s the envelope levels off slowly (unsettled over 8 s; at 1898 m/s an LCO after ~30 s), above the hot linear flutter speed it grows (sigma = +0.09/s at 1902 m/s) until it diverges; the earlier 8 s window-ratio rule called those growing motions LCOs up to 1906 m/s",
     ));
@@ -743,7 +737,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "-".into(),
         &format!(
             "the softening spring lets the amplitude grow until the effective stiffness balances (classes after settling: {})",
-            census(&soft)
+            soft.census()
         ),
     ));
     let asym = lco_amps.iter().map(|a| (a.1 - a.2).abs() / a.1).fold(0.0, f64::max);
@@ -884,7 +878,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
                 opt(onset_at(-5.0), "m/s"),
                 opt(onset_at(0.0), "m/s"),
                 opt(onset_at(5.0), "m/s"),
-                census(&run)
+                run.census()
             ),
             "-".into(),
             why,

@@ -203,7 +203,6 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     out.add_late("amplitude_map.png", figures::amplitude(&run))?;
     out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
     let t = &run.timing;
-    let counts = |c: crate::analysis::Class| run.summaries.iter().filter(|s| s.class == c).count();
     let (device, driver) = match &run.backend {
         BackendUsed::Gpu { adapter, .. } => {
             (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info))
@@ -234,9 +233,10 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             "instance_steps": t.instance_steps,
             "instance_steps_per_s": t.instance_steps / t.kernel_s.max(1e-12),
             "end_to_end_instance_steps_per_s": t.instance_steps / t.wall_s.max(1e-12),
-            "classes": crate::analysis::Class::ALL
-                .iter()
-                .map(|&c| (c.as_str().to_string(), json!(counts(c))))
+            "classes": run
+                .class_counts()
+                .into_iter()
+                .map(|(c, k)| (c.as_str().to_string(), json!(k)))
                 .collect::<serde_json::Map<_, _>>(),
             "lco_ranges": run.lco_ranges(),
             "settle": run.settle,
@@ -259,11 +259,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     };
     let line = format!(
         "{n} instances on {device}: {}; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
-        crate::analysis::Class::ALL
-            .iter()
-            .map(|&c| format!("{} {}", counts(c), c.as_str()))
-            .collect::<Vec<_>>()
-            .join(", "),
+        run.census(),
         t.instance_steps / t.kernel_s.max(1e-12),
         match (&run.backend, t.kernel_time_from_timestamps) {
             (BackendUsed::Gpu { .. }, true) => "kernel",

@@ -173,15 +173,15 @@ pub struct GpuEnvelope {
 impl GpuEnvelope {
     /// The fit it holds, in f64.
     pub fn fit(&self) -> crate::analysis::EnvelopeFit<f64> {
-        let f = f64::from;
-        crate::analysis::EnvelopeFit {
-            n: f(self.n),
-            mean_t: f(self.mean_t),
-            mean_y: f(self.mean_y),
-            c_tt: f(self.c_tt),
-            c_ty: f(self.c_ty),
-            c_yy: f(self.c_yy),
-        }
+        let e = crate::analysis::EnvelopeFit {
+            n: self.n,
+            mean_t: self.mean_t,
+            mean_y: self.mean_y,
+            c_tt: self.c_tt,
+            c_ty: self.c_ty,
+            c_yy: self.c_yy,
+        };
+        e.to_f64()
     }
 }
 

@@ -103,6 +103,24 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
 }
 
+/// `value` of each instance of parameter value `pi` on the beta0 x airspeed grid
+/// (`[beta_index][speed_index]`), `fill` where there is none.
+fn grid_values<T: Clone>(
+    run: &SweepRun,
+    pi: usize,
+    fill: T,
+    value: impl Fn(&crate::analysis::TrajectorySummary) -> T,
+) -> Vec<Vec<T>> {
+    let p = &run.plan;
+    let mut values = vec![vec![fill; p.speeds_m_s.len()]; p.beta0_rad.len()];
+    for (m, s) in p.meta.iter().zip(&run.summaries) {
+        if m.parameter_index == pi {
+            values[m.beta_index][m.speed_index] = value(s);
+        }
+    }
+    values
+}
+
 fn grid_map(
     run: &SweepRun,
     pi: usize,
@@ -110,12 +128,7 @@ fn grid_map(
     value: impl Fn(&crate::analysis::TrajectorySummary) -> f64,
 ) -> HeatMap {
     let p = &run.plan;
-    let mut values = vec![vec![f64::NAN; p.speeds_m_s.len()]; p.beta0_rad.len()];
-    for (m, s) in p.meta.iter().zip(&run.summaries) {
-        if m.parameter_index == pi {
-            values[m.beta_index][m.speed_index] = value(s);
-        }
-    }
+    let values = grid_values(run, pi, f64::NAN, value);
     let beta_deg: Vec<f64> = p.beta0_rad.iter().map(|b| b.to_degrees()).collect();
     HeatMap {
         title: format!("{title}{}", parameter_title(run, pi)),
@@ -155,9 +168,7 @@ pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
                 }
             });
             // Growing or unsettled: an amplitude of the window, not of the motion's end.
-            let unsettled =
-                grid_map(run, pi, "", |s| if matches!(s.class, Class::Growing | Class::Unsettled) { 1.0 } else { 0.0 });
-            map.greyed = unsettled.values.iter().map(|row| row.iter().map(|&v| v == 1.0).collect()).collect();
+            map.greyed = grid_values(run, pi, false, |s| super::settle::needs_more(s.class));
             map
         })
         .collect();

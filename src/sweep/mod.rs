@@ -516,6 +516,17 @@ pub struct LcoRange {
 }
 
 impl SweepRun {
+    /// How many instances fall in each class, in `Class::ALL`'s order.
+    pub fn class_counts(&self) -> Vec<(crate::analysis::Class, usize)> {
+        let count = |c| self.summaries.iter().filter(|s| s.class == c).count();
+        crate::analysis::Class::ALL.iter().map(|&c| (c, count(c))).collect()
+    }
+
+    /// The class counts as one phrase: "12 decay, 0 lco, ...".
+    pub fn census(&self) -> String {
+        self.class_counts().iter().map(|(c, n)| format!("{n} {}", c.as_str())).collect::<Vec<_>>().join(", ")
+    }
+
     /// The reduction that gives instance `i`'s last window from its start: the first
     /// pass's, with the transient lengthened by the settling passes it ran.
     pub fn reducer_of(&self, i: usize) -> ReducerOptions {
