@@ -34,6 +34,7 @@ override HINGE_KIND: u32 = HINGE_FREEPLAY_STANDARD;
 override AERO_ORDER: u32 = 1u;
 override TRACES: bool = false;
 override DENSITY: bool = false;
+override LYAPUNOV: bool = false;
 
 // Mirrors `GpuCoefficients` (src/gpu/layout.rs).
 struct Coefficients {
@@ -83,6 +84,10 @@ struct Params {
     finalize: u32,
     trace_every: u32,
     trace_len: u32,
+    lyapunov_renorm_steps: u32,
+    lyapunov_separation: f32,
+    lyapunov_rate_weight_s: f32,
+    _pad0: u32,
 }
 
 // Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of the log half swing at the
@@ -126,6 +131,12 @@ struct Instance {
     // The record window's latest turning point: time from the record start, beta, and 1
     // once there is one (`Reducer::last_turn`).
     last_turn: vec4<f32>,
+    // The Lyapunov shadow (`Lyapunov`, src/analysis/lyapunov.rs): angles and the sum of
+    // the logs of its growth; rates and the separation after the last renormalisation; the
+    // fit of that sum over the record window.
+    shadow_q: vec4<f32>,
+    shadow_v: vec4<f32>,
+    lyapunov: Envelope,
 }
 
 @group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
@@ -179,6 +190,16 @@ var<private> ring_slot: u32;
 // and the step (0 = none; steps are 1-based).
 var<private> kept: vec4<f32>;
 var<private> kept_n: u32;
+// The Lyapunov shadow (only where LYAPUNOV): its state, the sum of the logs of its growth,
+// the separation after the last renormalisation, the fit, the rate weight of the norm, and
+// the steps left to the next renormalisation.
+var<private> sq: vec3<f32>;
+var<private> sv: vec3<f32>;
+var<private> log_sum: f32;
+var<private> separation: f32;
+var<private> lyapunov: Envelope;
+var<private> rate_weight: f32;
+var<private> renorm_left: u32;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -216,6 +237,19 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     first_cross_step = 0u;
     last_cross_step = 0u;
     kept_n = 0u;
+    if (LYAPUNOV) {
+        rate_weight = params.lyapunov_rate_weight_s;
+        let every = params.lyapunov_renorm_steps;
+        renorm_left = every - params.step_offset % every;
+        sq = st.shadow_q.xyz;
+        sv = st.shadow_v.xyz;
+        log_sum = st.shadow_q.w;
+        separation = st.shadow_v.w;
+        lyapunov = st.lyapunov;
+        if (params.step_offset == 0u) {
+            shadow_started();
+        }
+    }
     let transient = params.transient_steps;
     let half_record = params.record_steps / 2u;
     let flush = params.flush_interval;
@@ -266,6 +300,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     st.envelope_early = envelope_early;
     st.envelope_late = envelope_late;
     st.last_turn = last_turn;
+    if (LYAPUNOV) {
+        st.shadow_q = vec4<f32>(sq, log_sum);
+        st.shadow_v = vec4<f32>(sv, separation);
+        st.lyapunov = lyapunov;
+    }
     // The host classifies from these accumulators (src/analysis/classify.rs).
     if (params.finalize != 0u || st.diverged_step != 0u) {
         st.sumsq = st.sumsq + st.sumsq_block;

@@ -1,7 +1,8 @@
 // The on-line reduction of a trajectory: extrema and sums of squares, Poincare turning
 // points kept in event blocks into the ring, level crossings, the density, traces, the
-// transient and record segments, and the envelope fits. The twin of src/analysis/mod.rs
-// (`Reducer`) and src/analysis/envelope.rs; the class is the host's (src/analysis/classify.rs).
+// transient and record segments, the envelope fits and the Lyapunov shadow. The twin of
+// src/analysis/mod.rs (`Reducer`), src/analysis/envelope.rs and src/analysis/lyapunov.rs;
+// the class is the host's (src/analysis/classify.rs).
 
 // Steps per event block of a record segment (`record_segment`).
 const EVENT_BLOCK: u32 = 32u;
@@ -36,11 +37,10 @@ fn record(n: u32, event: bool) {
     kept_n = select(kept_n, n, event);
 }
 
-// `EnvelopeFit::push` (src/analysis/envelope.rs): Welford's updates of the fit of
-// ln(amplitude) against the time from the record window's start.
-fn envelope_pushed(e: Envelope, t: f32, amplitude: f32) -> Envelope {
+// `EnvelopeFit::push_log` (src/analysis/envelope.rs): Welford's updates of a fit of y
+// against t (the time from the record window's start).
+fn fit_pushed(e: Envelope, t: f32, y: f32) -> Envelope {
     var r = e;
-    let y = log(amplitude);
     let n = e.n + 1.0;
     let dt_mean = t - e.mean_t;
     r.mean_t = e.mean_t + dt_mean / n;
@@ -51,6 +51,11 @@ fn envelope_pushed(e: Envelope, t: f32, amplitude: f32) -> Envelope {
     r.c_yy = e.c_yy + dy * (y - r.mean_y);
     r.n = n;
     return r;
+}
+
+// `EnvelopeFit::push`: the fit of ln(amplitude).
+fn envelope_pushed(e: Envelope, t: f32, amplitude: f32) -> Envelope {
+    return fit_pushed(e, t, log(amplitude));
 }
 
 // The kept turning point, if any, interpolated within its step (maxima and minima of beta)
@@ -115,6 +120,64 @@ fn trace(n: u32) {
     }
 }
 
+// `lyapunov::distance` (src/analysis/lyapunov.rs): the weighted distance of the shadow.
+fn shadow_distance() -> f32 {
+    let dq = sq - q;
+    let dv = sv - v;
+    let a = dq.x * dq.x + dq.y * dq.y + dq.z * dq.z;
+    let b = dv.x * dv.x + dv.y * dv.y + dv.z * dv.z;
+    return sqrt(a + rate_weight * rate_weight * b);
+}
+
+// `lyapunov::initial`: the shadow the separation away along (1, 1, 1, 1/w, 1/w, 1/w) / sqrt(6).
+fn shadow_started() {
+    let a = params.lyapunov_separation * 0.408248290463863;
+    let b = a / rate_weight;
+    sq = q + vec3<f32>(a);
+    sv = v + vec3<f32>(b);
+    separation = shadow_distance();
+}
+
+// `Lyapunov::renormalise` at step n: the growth into the sum (and, in the record window,
+// the fit), and the shadow pulled back; a non-finite shadow starts afresh.
+fn shadow_renormalised(n: u32) {
+    let norm = shadow_distance();
+    if (!non_finite1(norm) && norm > 0.0) {
+        log_sum = log_sum + log(norm / separation);
+        if (n > params.transient_steps) {
+            let t = f32(n - params.transient_steps) * dt;
+            lyapunov = fit_pushed(lyapunov, t, log_sum);
+        }
+        let scale = params.lyapunov_separation / norm;
+        sq = q + (sq - q) * scale;
+        sv = v + (sv - v) * scale;
+    } else {
+        shadow_started();
+    }
+    separation = shadow_distance();
+}
+
+// `Lyapunov::after_step`, after step n is taken up (the instance at (q, v)): the shadow's
+// own step, through (qn, vn), and the renormalisation when one is due.
+fn shadow_step(n: u32) {
+    if (LYAPUNOV) {
+        let mq = q;
+        let mv = v;
+        q = sq;
+        v = sv;
+        step_only();
+        sq = qn;
+        sv = vn;
+        q = mq;
+        v = mv;
+        renorm_left = renorm_left - 1u;
+        if (renorm_left == 0u) {
+            renorm_left = params.lyapunov_renorm_steps;
+            shadow_renormalised(n);
+        }
+    }
+}
+
 // Steps `first + 1 ..= last`, all in the transient.
 fn transient_segment(first: u32, last: u32) {
     for (var n = first + 1u; n <= last; n = n + 1u) {
@@ -124,6 +187,7 @@ fn transient_segment(first: u32, last: u32) {
         trace(n);
         q = qn;
         v = vn;
+        shadow_step(n);
     }
 }
 
@@ -176,6 +240,7 @@ fn record_segment(first: u32, last: u32, late: bool) {
             trace(n);
             q = qn;
             v = vn;
+            shadow_step(n);
             n = n + 1u;
         }
         store_kept(late);

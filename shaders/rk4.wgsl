@@ -76,10 +76,9 @@ fn non_finite1(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) == 0x7f800000u;
 }
 
-// One RK4 step (as rk4_step; split at the jumps of the printed free-play law, as
-// kink_split_step) from (q, v) into (qn, vn); step n is the 1-based index of the step.
-// False, with the step recorded, when the new state is not finite or beyond the bound.
-fn advance(n: u32) -> bool {
+// One RK4 step (as `step`: split at the jumps of the printed free-play law, as
+// kink_split_step) from (q, v) into (qn, vn).
+fn step_only() {
     if (HINGE_KIND == HINGE_FREEPLAY_AS_PRINTED) {
         kink_split_step();
     } else {
@@ -98,6 +97,12 @@ fn advance(n: u32) -> bool {
         qn = q + sixth * (v + 2.0 * (v2 + v3) + v4);
         vn = v + sixth * (a1 + 2.0 * (a2 + a3) + a4);
     }
+}
+
+// `step_only`, then the divergence check; step n is the 1-based index of the step.
+// False, with the step recorded, when the new state is not finite or beyond the bound.
+fn advance(n: u32) -> bool {
+    step_only();
     // One test of the sum instead of six (as `Reducer::push`): a non-finite component
     // makes the sum non-finite, and finite ones overflow it only far beyond divergence.
     if (non_finite1(qn.x + qn.y + qn.z + vn.x + vn.y + vn.z) || abs(qn.z) > divergence_bound) {

@@ -42,7 +42,11 @@ impl<T: Float> Default for EnvelopeFit<T> {
 impl<T: Float> EnvelopeFit<T> {
     /// Adds the envelope `amplitude` (positive) at time `t` (s from the record start).
     pub fn push(&mut self, t: T, amplitude: T) {
-        let y = amplitude.ln();
+        self.push_log(t, amplitude.ln());
+    }
+
+    /// Adds the point (t, y).
+    pub fn push_log(&mut self, t: T, y: T) {
         let n = self.n + T::one();
         let dt = t - self.mean_t;
         self.mean_t = self.mean_t + dt / n;

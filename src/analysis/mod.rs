@@ -11,11 +11,13 @@
 
 pub mod classify;
 pub mod envelope;
+pub mod lyapunov;
 mod points;
 pub mod spectrum;
 
 pub use classify::Periodicity;
 pub use envelope::{EnvelopeFit, EnvelopeGrowth};
+pub use lyapunov::{LyapunovExponent, LyapunovOptions};
 pub use points::{PoincarePoints, RingBlock};
 
 use num_traits::Float;
@@ -84,6 +86,8 @@ pub struct ReducerOptions {
     /// dispatches cannot change the result).
     pub flush_interval: u64,
     pub thresholds: ClassifyThresholds,
+    /// Also measure the largest Lyapunov exponent (`lyapunov`).
+    pub lyapunov: Option<LyapunovOptions>,
 }
 
 /// Default `flush_interval`.
@@ -99,6 +103,7 @@ impl ReducerOptions {
             poincare_capacity,
             flush_interval: FLUSH_INTERVAL,
             thresholds: ClassifyThresholds::default(),
+            lyapunov: None,
         }
     }
 
@@ -169,6 +174,8 @@ pub struct TrajectorySummary {
     pub periodicity: Option<Periodicity>,
     /// The envelope growth rate over the record window (`envelope`).
     pub envelope: EnvelopeGrowth,
+    /// The largest Lyapunov exponent over the record window, where it was asked for.
+    pub lyapunov: Option<LyapunovExponent>,
 }
 
 /// The on-line reduction of one trajectory.
@@ -353,6 +360,7 @@ impl<'d, T: Float> Reducer<'d, T> {
             poincare_count: self.poincare_count,
             crossings: self.crossings,
             envelope: (self.envelope.0.to_f64(), self.envelope.1.to_f64()),
+            lyapunov: None,
         }
     }
 }
@@ -373,6 +381,8 @@ pub struct RawSummary {
     pub crossings: (u64, f64, f64),
     /// The envelope fits of the early and the late half of the record window.
     pub envelope: (EnvelopeFit<f64>, EnvelopeFit<f64>),
+    /// The fit of the cumulative separation growth (`lyapunov`), where it was measured.
+    pub lyapunov: Option<EnvelopeFit<f64>>,
 }
 
 /// The cubic Hermite interpolant on [0, 1] with end values y0, y1 and end slopes m0, m1
@@ -458,6 +468,7 @@ impl RawSummary {
             poincare_distinct,
             periodicity,
             envelope,
+            lyapunov: self.lyapunov.as_ref().map(LyapunovExponent::of_fit),
         }
     }
 }
@@ -474,6 +485,7 @@ mod tests {
             poincare_capacity: 16,
             flush_interval: 64,
             thresholds: ClassifyThresholds::default(),
+            lyapunov: None,
         }
     }
 

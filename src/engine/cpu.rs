@@ -51,16 +51,13 @@ fn march_one(
     if let Some((lo, scale)) = density {
         reducer = reducer.with_density((lo, scale, &mut counts));
     }
-    let mut last = x0;
-    rk4::march(block, x0, r.dt_s as f32, r.total_steps(), |n, x| {
-        last = *x;
-        let go = reducer.push(n, x);
-        if go && n % trace_every == 0 {
+    let (last, lyapunov) = rk4::march_reduced(block, x0, r, &mut reducer, |n, x| {
+        if n % trace_every == 0 {
             trace.push((n as f64 * r.dt_s, *x));
         }
-        go
     });
-    let raw = reducer.finish_raw();
+    let mut raw = reducer.finish_raw();
+    raw.lyapunov = lyapunov;
     (raw, counts, Some(trace), last)
 }
 

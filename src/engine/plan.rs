@@ -19,12 +19,14 @@ pub struct KernelVariant {
     pub traces: bool,
     /// `DENSITY`: the run accumulates the bifurcation density.
     pub density: bool,
+    /// `LYAPUNOV`: the run measures the largest Lyapunov exponent (a shadow per instance).
+    pub lyapunov: bool,
 }
 
 impl KernelVariant {
     /// The variant an instance of coefficient block `c` needs.
-    pub fn for_block(c: &RhsCoefficients<f64>, traced: bool, density: bool) -> Self {
-        KernelVariant { hinge_kind: c.hinge.kind, aero_order: c.aero_order, traces: traced, density }
+    pub fn for_block(c: &RhsCoefficients<f64>, traced: bool, density: bool, lyapunov: bool) -> Self {
+        KernelVariant { hinge_kind: c.hinge.kind, aero_order: c.aero_order, traces: traced, density, lyapunov }
     }
 }
 
@@ -60,7 +62,11 @@ impl BatchPlan {
         let block_variants: Vec<[KernelVariant; 2]> = spec
             .coefficients
             .iter()
-            .map(|c| [false, true].map(|traced| KernelVariant::for_block(c, traced, spec.density.is_some())))
+            .map(|c| {
+                [false, true].map(|traced| {
+                    KernelVariant::for_block(c, traced, spec.density.is_some(), spec.reducer.lyapunov.is_some())
+                })
+            })
             .collect();
         let mut groups: Vec<(KernelVariant, Vec<usize>)> = Vec::new();
         let mut traced = Vec::new();

@@ -37,13 +37,14 @@ pub use crate::engine::{
 use crate::error::{Error, Result};
 
 impl KernelVariant {
-    fn constants(&self, workgroup_size: u32) -> [(&'static str, f64); 5] {
+    fn constants(&self, workgroup_size: u32) -> [(&'static str, f64); 6] {
         [
             ("WORKGROUP_SIZE", f64::from(workgroup_size)),
             ("HINGE_KIND", f64::from(self.hinge_kind)),
             ("AERO_ORDER", f64::from(self.aero_order)),
             ("TRACES", if self.traces { 1.0 } else { 0.0 }),
             ("DENSITY", if self.density { 1.0 } else { 0.0 }),
+            ("LYAPUNOV", if self.lyapunov { 1.0 } else { 0.0 }),
         ]
     }
 }
@@ -384,6 +385,7 @@ fn raw_summary(st: &GpuInstance, r: &ReducerOptions, poincare: PoincarePoints) -
         poincare_count: u64::from(st.poincare_count),
         crossings: (u64::from(st.crossing_count), f64::from(st.crossing[0]), f64::from(st.crossing[1])),
         envelope: (st.envelope_early.fit(), st.envelope_late.fit()),
+        lyapunov: r.lyapunov.map(|_| st.lyapunov.fit()),
     }
 }
 
@@ -566,6 +568,52 @@ mod tests {
         let with_crossings = mirror.raw.iter().filter(|m| m.crossings.0 > 0).count();
         assert!(with_crossings >= inst.len() / 2, "only {with_crossings} instances cross their mid level");
         assert!(mirror.raw.iter().filter(|s| s.poincare_count > 4).count() >= inst.len() / 2, "the rings should wrap");
+    }
+
+    /// How far the GPU's Lyapunov exponent may be from the mirror's: 2e-3/s plus half its
+    /// standard error. The shadow is 1e-5 from the instance, and the two engines' f32
+    /// states part by about 1e-5 of their size (their roundings differ: fused multiply-adds,
+    /// the shader's `log` and division), up to 1e-2 of the separation on the larger
+    /// motions here: part of the scatter the standard error measures. Measured on
+    /// lavapipe over a 0.6 s window: at most 0.4 standard errors apart (0.022/s at
+    /// 0.15 +- 0.054/s).
+    const LYAPUNOV_GPU_MIRROR: (f64, f64) = (2e-3, 0.5);
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn the_gpu_measures_the_lyapunov_exponent_as_the_mirror_does() {
+        let (ctx, eng) = engine();
+        let gpu = GpuEngine { ctx, ensemble: eng };
+        let mut c = blocks();
+        for hinge in [
+            crate::zoo::paper_freeplay(FreeplayLaw::AsPrinted),
+            HingeConfig {
+                kind: HingeKind::Bilinear,
+                delta_rad: Some(crate::paper::FREEPLAY_DELTA_RAD),
+                outer_stiffness_ratio: Some(2.0),
+                inner_stiffness_ratio: Some(0.5),
+                ..Default::default()
+            },
+        ] {
+            let m = Model::from_config(&WingConfig { hinge, ..crate::zoo::scaled_hot_wing() }).unwrap();
+            c.push(RhsCoefficients::from_model(&m, 1950.0).unwrap());
+        }
+        let inst = instances(60, c.len());
+        let mut r = ReducerOptions::from_durations(1e-4, 0.3, 0.6, 16);
+        r.lyapunov = Some(crate::analysis::LyapunovOptions::for_block(1e-4, &c[0]));
+        // 700 steps a dispatch: renormalisations (every 100) fall across dispatch ends.
+        let on_gpu = gpu.run(&spec(&c, &inst, r), &mut |_, _| {}).unwrap();
+        let mirror = crate::engine::CpuMirrorEngine.run(&spec(&c, &inst, r), &mut |_, _| {}).unwrap();
+        // The shadow leaves the instances alone: the same bits as without it.
+        let plain = gpu.run(&spec(&c, &inst, ReducerOptions { lyapunov: None, ..r }), &mut |_, _| {}).unwrap();
+        assert_eq!(plain.final_states, on_gpu.final_states);
+        assert!(plain.summaries.iter().all(|s| s.lyapunov.is_none()));
+        for (i, (g, m)) in on_gpu.summaries.iter().zip(&mirror.summaries).enumerate() {
+            let (g, m) = (g.lyapunov.unwrap(), m.lyapunov.unwrap());
+            let (a, b) = (g.per_s.expect("a GPU exponent"), m.per_s.expect("a mirror exponent"));
+            let allowed = LYAPUNOV_GPU_MIRROR.0 + LYAPUNOV_GPU_MIRROR.1 * m.stderr_per_s.unwrap();
+            assert!((a - b).abs() <= allowed, "instance {i}: lambda {a} vs {b} 1/s (stderr {:?})", m.stderr_per_s);
+        }
     }
 
     #[test]

@@ -129,6 +129,13 @@ pub struct GpuParams {
     pub finalize: u32,
     pub trace_every: u32,
     pub trace_len: u32,
+    /// Steps between the Lyapunov shadow's renormalisations (`analysis::lyapunov`).
+    pub lyapunov_renorm_steps: u32,
+    /// The separation the shadow is pulled back to (weighted norm).
+    pub lyapunov_separation: f32,
+    /// The weight of the rates in that norm (s).
+    pub lyapunov_rate_weight_s: f32,
+    pub _pad0: u32,
 }
 
 impl GpuParams {
@@ -152,6 +159,13 @@ impl GpuParams {
             finalize: 0,
             trace_every: 1,
             trace_len: 0,
+            lyapunov_renorm_steps: match r.lyapunov {
+                Some(l) => u32_of(l.renorm_steps, "lyapunov renormalisation steps")?,
+                None => 1,
+            },
+            lyapunov_separation: f32_of(r.lyapunov.map_or(0.0, |l| l.separation)),
+            lyapunov_rate_weight_s: f32_of(r.lyapunov.map_or(1.0, |l| l.rate_weight_s)),
+            _pad0: 0,
         })
     }
 }
@@ -219,6 +233,13 @@ pub struct GpuInstance {
     /// The record window's latest turning point: time from the record start, beta, 1 once
     /// there is one, unused.
     pub last_turn: [f32; 4],
+    /// The Lyapunov shadow (`analysis::lyapunov`): its angles and the sum of the logs of
+    /// its growth...
+    pub shadow_q: [f32; 4],
+    /// ...its rates and the separation after the last renormalisation...
+    pub shadow_v: [f32; 4],
+    /// ...and the fit of that sum against time over the record window.
+    pub lyapunov: GpuEnvelope,
 }
 
 impl GpuInstance {
@@ -245,6 +266,9 @@ impl GpuInstance {
             envelope_early: GpuEnvelope::default(),
             envelope_late: GpuEnvelope::default(),
             last_turn: [0.0; 4],
+            shadow_q: [0.0; 4],
+            shadow_v: [0.0; 4],
+            lyapunov: GpuEnvelope::default(),
         }
     }
 }
@@ -323,7 +347,11 @@ mod tests {
                 amplitude_floor,
                 finalize,
                 trace_every,
-                trace_len
+                trace_len,
+                lyapunov_renorm_steps,
+                lyapunov_separation,
+                lyapunov_rate_weight_s,
+                _pad0
             ]
         );
         check_layout!(
@@ -349,7 +377,10 @@ mod tests {
                 _pad1,
                 envelope_early,
                 envelope_late,
-                last_turn
+                last_turn,
+                shadow_q,
+                shadow_v,
+                lyapunov
             ]
         );
         check_layout!(&module, "Envelope", GpuEnvelope, [n, mean_t, mean_y, c_tt, c_ty, c_yy, _pad0, _pad1]);

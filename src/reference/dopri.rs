@@ -170,6 +170,16 @@ pub enum Flow {
     Stop,
 }
 
+/// The state `span_s` after `x0` (the system is autonomous).
+pub fn flow<S: PiecewiseSystem>(sys: &S, x0: State, span_s: f64, opts: &DopriOptions) -> Result<State> {
+    let mut end = x0;
+    integrate(sys, x0, span_s, opts, |d| {
+        end = d.eval(d.t1());
+        Flow::Continue
+    })?;
+    Ok(end)
+}
+
 /// Integrates from `t = 0` to `t_end`; `observe` sees every accepted step's dense output.
 pub fn integrate<S: PiecewiseSystem>(
     sys: &S,

@@ -5,6 +5,7 @@
 pub mod dopri;
 pub mod rk4;
 
+use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Reducer, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
@@ -28,6 +29,9 @@ pub fn run_reference(
     mut on_sample: impl FnMut(u64, f64, &[f64; 6]),
 ) -> Result<ReferenceRun> {
     let mut red = Reducer::<f64>::new(reducer, &x0);
+    let mut shadow =
+        reducer.lyapunov.map(|l| (Lyapunov::<f64>::new(&l, &x0, reducer.dt_s, reducer.transient_steps), l));
+    let mut failure = None;
     on_sample(0, 0.0, &x0);
     let dt = reducer.dt_s;
     let total = reducer.total_steps();
@@ -42,10 +46,20 @@ pub fn run_reference(
             if !red.push(n, &x) {
                 return dopri::Flow::Stop;
             }
+            if let Some((l, opts)) = shadow.as_mut().filter(|(l, _)| l.due(n)) {
+                if let Err(e) = shadow_to(c, l, opts.renorm_steps as f64 * dt, dopri) {
+                    failure = Some(e);
+                    return dopri::Flow::Stop;
+                }
+                l.renormalise(n, &x);
+            }
             n += 1;
         }
         dopri::Flow::Continue
     });
+    if let Some(e) = failure {
+        return Err(e);
+    }
     let stats = match result {
         Ok(s) => s,
         // A blow-up to non-finite values is divergence, as on the GPU.
@@ -55,7 +69,20 @@ pub fn run_reference(
         }
         Err(e) => return Err(e),
     };
-    Ok(ReferenceRun { summary: red.finish(), stats })
+    let mut raw = red.finish_raw();
+    raw.lyapunov = shadow.map(|(l, _)| l.fit());
+    Ok(ReferenceRun { summary: raw.classify(&reducer.thresholds), stats })
+}
+
+/// The shadow of the Lyapunov exponent marched `span_s` on by the reference; one that
+/// blows up becomes non-finite, and `renormalise` starts it afresh.
+fn shadow_to(c: &RhsCoefficients<f64>, l: &mut Lyapunov<f64>, span_s: f64, opts: &DopriOptions) -> Result<()> {
+    l.shadow = match dopri::flow(c, State::from(l.shadow), span_s, opts) {
+        Ok(x) => x.into(),
+        Err(crate::Error::Numerical(m)) if m.contains("non-finite") => [f64::NAN; 6],
+        Err(e) => return Err(e),
+    };
+    Ok(())
 }
 
 #[cfg(test)]

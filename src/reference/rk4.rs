@@ -4,7 +4,8 @@
 
 use num_traits::Float;
 
-use crate::analysis::{RawSummary, Reducer, ReducerOptions, TrajectorySummary};
+use crate::analysis::lyapunov::Lyapunov;
+use crate::analysis::{EnvelopeFit, RawSummary, Reducer, ReducerOptions, TrajectorySummary};
 use crate::model::rhs::{Region, RhsCoefficients};
 
 /// One classical RK4 step of `dt` of the state derivative `f`.
@@ -135,20 +136,41 @@ pub fn simulate_instance_raw<T: Float>(
     opts: &ReducerOptions,
     density: Option<(T, T, &mut [u32])>,
 ) -> ([T; 6], RawSummary) {
-    let dt = T::from(opts.dt_s).unwrap();
     let mut reducer = Reducer::<T>::new(opts, &x0);
     if let Some(d) = density {
         reducer = reducer.with_density(d);
     }
+    let (last, lyapunov) = march_reduced(c, x0, opts, &mut reducer, |_, _| {});
+    let mut raw = reducer.finish_raw();
+    raw.lyapunov = lyapunov;
+    (last, raw)
+}
+
+/// Marches one instance as the shader does: each state into `reducer`, then to `observe`
+/// (while the run goes on), then the shadow's step of the Lyapunov exponent where
+/// `opts.lyapunov` asks for it. The last state kept, and the exponent's fit.
+pub fn march_reduced<T: Float>(
+    c: &RhsCoefficients<T>,
+    x0: [T; 6],
+    opts: &ReducerOptions,
+    reducer: &mut Reducer<'_, T>,
+    mut observe: impl FnMut(u64, &[T; 6]),
+) -> ([T; 6], Option<EnvelopeFit<f64>>) {
+    let dt = T::from(opts.dt_s).unwrap();
+    let mut shadow = opts.lyapunov.map(|l| Lyapunov::new(&l, &x0, opts.dt_s, opts.transient_steps));
     let mut last = x0;
     march(c, x0, dt, opts.total_steps(), |n, x| {
         let go = reducer.push(n, x);
         if go {
             last = *x;
+            observe(n, x);
+            if let Some(l) = shadow.as_mut() {
+                l.after_step(n, x, |s| step(c, s, dt));
+            }
         }
         go
     });
-    (last, reducer.finish_raw())
+    (last, shadow.map(|l| l.fit()))
 }
 
 #[cfg(test)]
