@@ -421,6 +421,39 @@ fn sweep_writes_every_file_with_valid_contents() {
 }
 
 #[test]
+fn a_sweep_with_lyapunov_writes_the_exponent_its_map_and_its_verification() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml = format!("{TINY_SWEEP}lyapunov = true\n");
+    let o = sweep_in(dir.path(), &toml, &["--out", "ly"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("max lambda error"), "{}", stdout(&o));
+    let out = dir.path().join("ly");
+    let mut rdr = csv::Reader::from_path(out.join("instances.csv")).unwrap();
+    let headers: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    let col = |name: &str| headers.iter().position(|h| h == name).unwrap_or_else(|| panic!("no {name}"));
+    let (lambda, class) = (col("lyapunov_per_s"), col("class"));
+    let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
+    // Every instance that kept going has its exponent (a decay's may be positive over a
+    // window in which it still crosses the free-play kinks: the reference agrees).
+    for r in rows.iter().filter(|r| &r[class] != "divergent") {
+        let l: f64 = r[lambda].parse().unwrap_or_else(|_| panic!("lambda of {r:?}"));
+        assert!(l.is_finite(), "{r:?}");
+    }
+    assert_eq!(&std::fs::read(out.join("lyapunov_map.png")).unwrap()[1..4], b"PNG");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let v = &j["verification"];
+    assert_eq!((v["passed"].as_bool(), v["lyapunov_failures"].as_u64()), (Some(true), Some(0)), "{v}");
+    assert!(v["max_lyapunov_err_per_s"].as_f64().is_some(), "{v}");
+    // Off (the default), the column is there and empty, and there is no map.
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "plain"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plain = dir.path().join("plain");
+    let mut rdr = csv::Reader::from_path(plain.join("instances.csv")).unwrap();
+    assert!(rdr.records().all(|r| r.unwrap()[lambda].is_empty()));
+    assert!(!plain.join("lyapunov_map.png").exists());
+}
+
+#[test]
 fn bad_sweep_input_gets_a_clear_error_and_a_failed_run_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let with = |extra: &str| format!("{TINY_SWEEP}{extra}");

@@ -17,12 +17,16 @@
 //!
 //! The periodicity of an LCO comes from its Poincare set (the ring of the latest turning
 //! points): `period-n` when its maxima (or minima, whichever are more) take n <= 8
-//! distinct values, within `periodicity_tolerance` of the amplitude; `aperiodic` beyond
-//! (quasi-periodic or chaotic: the set alone cannot tell them apart).
+//! distinct values, within `periodicity_tolerance` of the amplitude; beyond that the set
+//! alone cannot tell a torus from a strange attractor, and the largest Lyapunov exponent
+//! lambda decides, where it was measured (`lyapunov = true`): `chaotic` when lambda is
+//! above `stationary_per_s` by more than `significance_stderrs` standard errors (nearby
+//! motions part), `quasi-periodic` when |lambda| is within that margin of 0, and
+//! `aperiodic` otherwise (and without lambda).
 
 use serde::Serialize;
 
-use super::{Class, ClassifyThresholds, EnvelopeGrowth};
+use super::{Class, ClassifyThresholds, EnvelopeGrowth, LyapunovExponent};
 
 /// Most distinct Poincare maxima an LCO's period is named for (`period-n`).
 pub const MAX_PERIOD: usize = 8;
@@ -59,8 +63,12 @@ pub fn class_of(diverged: bool, amp_late_rad: f64, g: &EnvelopeGrowth, th: &Clas
 pub enum Periodicity {
     /// n distinct maxima (1..=MAX_PERIOD): period-n.
     Period(usize),
-    /// More distinct values than `MAX_PERIOD`: quasi-periodic or chaotic.
+    /// More distinct values than `MAX_PERIOD`, and lambda unmeasured or undecided.
     Aperiodic,
+    /// Aperiodic with lambda 0 (within its margin): motion on a torus.
+    QuasiPeriodic,
+    /// Aperiodic with lambda significantly positive.
+    Chaotic,
 }
 
 impl Periodicity {
@@ -78,10 +86,25 @@ impl Periodicity {
         (points >= 4 * n).then_some(Periodicity::Period(n))
     }
 
+    /// An aperiodic set told apart by the Lyapunov exponent (see the module's rules).
+    pub fn with_lyapunov(self, lambda: Option<&LyapunovExponent>, th: &ClassifyThresholds) -> Self {
+        let Some((l, se)) = lambda.and_then(|l| l.per_s.zip(l.stderr_per_s)) else {
+            return self;
+        };
+        let margin = th.stationary_per_s + th.significance_stderrs * se;
+        match self {
+            Periodicity::Aperiodic if l > margin => Periodicity::Chaotic,
+            Periodicity::Aperiodic if l.abs() <= margin => Periodicity::QuasiPeriodic,
+            other => other,
+        }
+    }
+
     pub fn name(&self) -> String {
         match self {
             Periodicity::Period(n) => format!("period-{n}"),
             Periodicity::Aperiodic => "aperiodic".into(),
+            Periodicity::QuasiPeriodic => "quasi-periodic".into(),
+            Periodicity::Chaotic => "chaotic".into(),
         }
     }
 }
@@ -134,5 +157,21 @@ mod tests {
         assert_eq!(Periodicity::from_distinct(9, 9, 64), Some(Periodicity::Aperiodic));
         assert_eq!(Periodicity::from_distinct(0, 0, 0), None);
         assert_eq!(Periodicity::Period(2).name(), "period-2");
+    }
+
+    #[test]
+    fn the_lyapunov_exponent_tells_quasi_periodic_from_chaotic() {
+        let th = ClassifyThresholds::default();
+        let l = |per_s: f64, se: f64| LyapunovExponent { per_s: Some(per_s), stderr_per_s: Some(se) };
+        let of = |p: Periodicity, e: &LyapunovExponent| p.with_lyapunov(Some(e), &th);
+        assert_eq!(of(Periodicity::Aperiodic, &l(0.8, 0.01)), Periodicity::Chaotic);
+        assert_eq!(of(Periodicity::Aperiodic, &l(1e-3, 1e-3)), Periodicity::QuasiPeriodic);
+        // Positive, but inside its own uncertainty; negative (still contracting): undecided.
+        assert_eq!(of(Periodicity::Aperiodic, &l(0.05, 0.1)), Periodicity::QuasiPeriodic);
+        assert_eq!(of(Periodicity::Aperiodic, &l(-0.5, 0.01)), Periodicity::Aperiodic);
+        // A period is a period whatever lambda says, and nothing changes without lambda.
+        assert_eq!(of(Periodicity::Period(2), &l(0.8, 0.01)), Periodicity::Period(2));
+        assert_eq!(Periodicity::Aperiodic.with_lyapunov(None, &th), Periodicity::Aperiodic);
+        assert_eq!(Periodicity::Chaotic.name(), "chaotic");
     }
 }

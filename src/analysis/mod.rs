@@ -450,8 +450,11 @@ impl RawSummary {
         let tol = th.periodicity_tolerance * amp_late.max(th.amplitude_floor_rad);
         let (maxima, minima) = distinct_turning_points(&self.poincare, tol);
         let poincare_distinct = maxima + minima;
-        let periodicity =
-            (class == Class::Lco).then(|| Periodicity::from_distinct(maxima, minima, self.poincare.len())).flatten();
+        let lyapunov = self.lyapunov.as_ref().map(LyapunovExponent::of_fit);
+        let periodicity = (class == Class::Lco)
+            .then(|| Periodicity::from_distinct(maxima, minima, self.poincare.len()))
+            .flatten()
+            .map(|p| p.with_lyapunov(lyapunov.as_ref(), th));
         let (count, first, last) = self.crossings;
         let fundamental_hz = (count >= 2 && last > first).then(|| (count - 1) as f64 / (last - first));
         TrajectorySummary {
@@ -468,7 +471,7 @@ impl RawSummary {
             poincare_distinct,
             periodicity,
             envelope,
-            lyapunov: self.lyapunov.as_ref().map(LyapunovExponent::of_fit),
+            lyapunov,
         }
     }
 }

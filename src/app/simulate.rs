@@ -162,14 +162,17 @@ pub(crate) fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
 
 /// `wingsweep simulate`: one trajectory with the f64 reference and its analysis.
 pub fn run_simulate(job: &SimulateJob) -> Result<String> {
-    use crate::analysis::{spectrum, ReducerOptions};
+    use crate::analysis::{spectrum, LyapunovOptions, ReducerOptions};
     use crate::model::rhs::RhsCoefficients;
     let model = Model::from_config(&job.source.load()?)?;
     job.validate(&model)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let coefficients = RhsCoefficients::from_model(&model, job.airspeed_m_s)?;
-    let reducer =
-        ReducerOptions::from_durations(job.sample_dt_s, job.transient_s, job.duration_s - job.transient_s, 4096);
+    // One instance: the Lyapunov exponent's shadow costs little, so it is always measured.
+    let reducer = ReducerOptions {
+        lyapunov: Some(LyapunovOptions::for_block(job.sample_dt_s, &coefficients)),
+        ..ReducerOptions::from_durations(job.sample_dt_s, job.transient_s, job.duration_s - job.transient_s, 4096)
+    };
     let total = reducer.total_steps();
     let every = total.div_ceil(TIMESERIES_MAX_ROWS).max(1);
     let mut rows = Vec::new();
@@ -233,6 +236,8 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
             "envelope_growth_stderr_per_s": s.envelope.stderr_per_s,
             "envelope_growth_early_per_s": s.envelope.early_per_s,
             "envelope_growth_late_per_s": s.envelope.late_per_s,
+            "lyapunov_per_s": s.lyapunov.and_then(|l| l.per_s),
+            "lyapunov_stderr_per_s": s.lyapunov.and_then(|l| l.stderr_per_s),
             "steps_accepted": run.stats.steps_accepted,
             "steps_rejected": run.stats.steps_rejected,
             "events": run.stats.events,
@@ -246,6 +251,9 @@ pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     let mut f = s.fundamental_hz.map(|f| format!(", fundamental {f:.2} Hz")).unwrap_or_default();
     if let (Some(g), Some(se)) = (s.envelope.per_s, s.envelope.stderr_per_s) {
         f += &format!(", envelope growth {g:.3e} +- {se:.1e} 1/s");
+    }
+    if let Some((l, se)) = s.lyapunov.and_then(|l| l.per_s.zip(l.stderr_per_s)) {
+        f += &format!(", Lyapunov exponent {l:.3e} +- {se:.1e} 1/s");
     }
     // A run that diverged has no bounds to quote if it never reached the record window.
     let (lo, hi) = (s.q_min_rad[2], s.q_max_rad[2]);

@@ -58,6 +58,10 @@ struct InstanceRow {
     /// The envelope growth rate sigma and its standard error (`analysis::envelope`).
     envelope_growth_per_s: Option<f64>,
     envelope_growth_stderr_per_s: Option<f64>,
+    /// The largest Lyapunov exponent and its standard error (`analysis::lyapunov`; empty
+    /// unless `lyapunov = true`).
+    lyapunov_per_s: Option<f64>,
+    lyapunov_stderr_per_s: Option<f64>,
     diverged_at_s: Option<f64>,
 }
 
@@ -144,6 +148,8 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         periodicity: r.periodicity.map(|p| p.name()),
         envelope_growth_per_s: r.envelope.per_s,
         envelope_growth_stderr_per_s: r.envelope.stderr_per_s,
+        lyapunov_per_s: r.lyapunov.and_then(|l| l.per_s),
+        lyapunov_stderr_per_s: r.lyapunov.and_then(|l| l.stderr_per_s),
         diverged_at_s: r.diverged_at_s,
     });
     let bif = p.meta.iter().zip(&run.summaries).flat_map(|(m, r)| {
@@ -202,6 +208,9 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     out.add_late("sensitivity.png", figures::sensitivity(&run))?;
     out.add_late("amplitude_map.png", figures::amplitude(&run))?;
     out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
+    if run.plan.reducer.lyapunov.is_some() {
+        out.add_late("lyapunov_map.png", figures::lyapunov(&run))?;
+    }
     let t = &run.timing;
     let (device, driver) = match &run.backend {
         BackendUsed::Gpu { adapter, .. } => {

@@ -63,6 +63,10 @@ pub struct VerifyTolerances {
     pub envelope_growth_stderrs: f64,
     /// Samples whose reference class changes when its record window doubles, allowed.
     pub window_sensitive: usize,
+    /// The Lyapunov exponents of engine and reference may differ by this (1/s)...
+    pub lyapunov_atol_per_s: f64,
+    /// ...plus this many of the reference fit's standard errors.
+    pub lyapunov_stderrs: f64,
 }
 
 impl Default for VerifyTolerances {
@@ -74,6 +78,8 @@ impl Default for VerifyTolerances {
             envelope_growth_atol_per_s: 1e-3,
             envelope_growth_stderrs: 3.0,
             window_sensitive: 0,
+            lyapunov_atol_per_s: 1e-2,
+            lyapunov_stderrs: 3.0,
         }
     }
 }
@@ -174,6 +180,9 @@ pub struct SweepConfig {
     pub verify: VerifyTolerances,
     pub classify: ClassifyConfig,
     pub settle: SettleConfig,
+    /// Also measure each instance's largest Lyapunov exponent (`lyapunov_per_s`): a shadow
+    /// trajectory per instance, about twice the work.
+    pub lyapunov: bool,
     /// Instances (indices into instances.csv) whose decimated trajectories are kept.
     pub record_traces: Vec<usize>,
     /// Keep every this many steps of a recorded trace.
@@ -204,6 +213,7 @@ impl Default for SweepConfig {
             verify: VerifyTolerances::default(),
             classify: ClassifyConfig::default(),
             settle: SettleConfig::default(),
+            lyapunov: false,
             record_traces: Vec::new(),
             trace_every: 10,
             backend: Backend::Auto,

@@ -1,6 +1,6 @@
 //! The figures of a sweep: the bifurcation diagram (Poincare beta versus airspeed, one
 //! colour per beta0, or the on-GPU density when dense), the sensitivity map (class over
-//! airspeed x beta0), the amplitude map and the envelope growth map.
+//! airspeed x beta0), the amplitude map, the envelope growth map and the Lyapunov map.
 
 use plotters::style::RGBColor;
 
@@ -195,25 +195,71 @@ pub const ENVELOPE_SIGNIFICANT_STDERRS: f64 = 3.0;
 /// diverging scale centred on 0 (blue decays, red grows; blank: divergent, or too few
 /// turning points above the amplitude floor for a fit).
 pub fn envelope_growth(run: &SweepRun) -> Result<Vec<u8>> {
-    let sigma = |s: &crate::analysis::TrajectorySummary| {
-        if s.class == Class::Divergent {
-            f64::NAN
-        } else {
-            s.envelope.per_s.unwrap_or(f64::NAN)
-        }
+    let rate = RateMap {
+        figure: "Envelope growth rate over the record window",
+        what: "sigma of beta (1/s)",
+        label: "sigma (1/s)",
+        blank: "no fit",
     };
+    rate.render(run, |s| (s.envelope.per_s, s.envelope.stderr_per_s))
+}
+
+/// `lyapunov_map.png`: the largest Lyapunov exponent lambda (1/s) of every instance on the
+/// same diverging scale (blue: neighbouring motions close in; red: they part).
+pub fn lyapunov(run: &SweepRun) -> Result<Vec<u8>> {
+    let rate = RateMap {
+        figure: "Largest Lyapunov exponent over the record window",
+        what: "lambda (1/s)",
+        label: "lambda (1/s)",
+        blank: "not measured",
+    };
+    rate.render(run, |s| s.lyapunov.map_or((None, None), |l| (l.per_s, l.stderr_per_s)))
+}
+
+/// A signed rate (1/s) with its standard error, mapped on a diverging scale centred on 0.
+struct RateMap {
+    figure: &'static str,
+    what: &'static str,
+    label: &'static str,
+    /// What a blank cell means besides divergence.
+    blank: &'static str,
+}
+
+type Summary = crate::analysis::TrajectorySummary;
+
+impl RateMap {
+    fn render(&self, run: &SweepRun, rate: impl Fn(&Summary) -> (Option<f64>, Option<f64>)) -> Result<Vec<u8>> {
+        let value = |s: &Summary| if s.class == Class::Divergent { f64::NAN } else { rate(s).0.unwrap_or(f64::NAN) };
+        let limit = scale_limit(run, &value, &rate);
+        let shown = if (1e-2..1e3).contains(&limit) { format!("{limit:.3}") } else { format!("{limit:.2e}") };
+        let title = format!("{}, colours at +-{shown} and beyond (blank: divergent, or {})", self.what, self.blank);
+        let maps: Vec<HeatMap> =
+            (0..run.plan.parameter_values.len()).map(|pi| grid_map(run, pi, &title, value)).collect();
+        plot::render_heatmaps(
+            self.figure,
+            &maps,
+            &CellColours::Diverging { label: self.label.into(), limit },
+            1200,
+            560,
+        )
+    }
+}
+
+/// The `ENVELOPE_SCALE_QUANTILE` of |value| among the significant rates (all where none is).
+fn scale_limit(
+    run: &SweepRun,
+    value: &impl Fn(&Summary) -> f64,
+    rate: &impl Fn(&Summary) -> (Option<f64>, Option<f64>),
+) -> f64 {
     let sizes = |significant: bool| -> Vec<f64> {
         let mut v: Vec<f64> = run
             .summaries
             .iter()
             .filter(|s| {
-                !significant
-                    || s.envelope
-                        .per_s
-                        .zip(s.envelope.stderr_per_s)
-                        .is_some_and(|(v, se)| v.abs() > ENVELOPE_SIGNIFICANT_STDERRS * se)
+                let (r, se) = rate(s);
+                !significant || r.zip(se).is_some_and(|(v, se)| v.abs() > ENVELOPE_SIGNIFICANT_STDERRS * se)
             })
-            .map(sigma)
+            .map(value)
             .filter(|v| v.is_finite())
             .map(f64::abs)
             .collect();
@@ -222,18 +268,8 @@ pub fn envelope_growth(run: &SweepRun) -> Result<Vec<u8>> {
     };
     let significant = sizes(true);
     let sizes = if significant.is_empty() { sizes(false) } else { significant };
-    let limit = match sizes.len() {
+    match sizes.len() {
         0 => 1.0,
         n => sizes[((n - 1) as f64 * ENVELOPE_SCALE_QUANTILE).round() as usize].max(f64::MIN_POSITIVE),
-    };
-    let shown = if (1e-2..1e3).contains(&limit) { format!("{limit:.3}") } else { format!("{limit:.2e}") };
-    let title = format!("sigma of beta (1/s), colours at +-{shown} and beyond (blank: divergent, or no fit)");
-    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len()).map(|pi| grid_map(run, pi, &title, sigma)).collect();
-    plot::render_heatmaps(
-        "Envelope growth rate over the record window",
-        &maps,
-        &CellColours::Diverging { label: "sigma (1/s)".into(), limit },
-        1200,
-        560,
-    )
+    }
 }

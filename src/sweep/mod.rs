@@ -8,7 +8,7 @@ pub mod verify;
 
 use serde::Serialize;
 
-use crate::analysis::{ReducerOptions, TrajectorySummary};
+use crate::analysis::{LyapunovOptions, ReducerOptions, TrajectorySummary};
 use crate::config::{Backend, FieldName, SweepParameter, WingConfig};
 use crate::engine::{
     CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
@@ -304,12 +304,16 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         ("sweep.verify.amplitude_rtol", s.verify.amplitude_rtol),
         ("sweep.verify.poincare_rtol", s.verify.poincare_rtol),
         ("sweep.verify.envelope_growth_atol_per_s", s.verify.envelope_growth_atol_per_s),
+        ("sweep.verify.lyapunov_atol_per_s", s.verify.lyapunov_atol_per_s),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::invalid(key, format!("{v} must be a positive number")));
         }
     }
-    for (key, v) in [("sweep.verify.envelope_growth_stderrs", s.verify.envelope_growth_stderrs)] {
+    for (key, v) in [
+        ("sweep.verify.envelope_growth_stderrs", s.verify.envelope_growth_stderrs),
+        ("sweep.verify.lyapunov_stderrs", s.verify.lyapunov_stderrs),
+    ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(Error::invalid(key, format!("{v} must be a non-negative number")));
         }
@@ -376,6 +380,8 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     }
     let reducer = ReducerOptions {
         thresholds: classify_thresholds(&s.classify),
+        // The rate weight of the shadow's norm from the first block's structure.
+        lyapunov: coefficients.first().filter(|_| s.lyapunov).map(|c| LyapunovOptions::for_block(s.dt_s, c)),
         ..ReducerOptions::from_durations(s.dt_s, s.transient_s, s.duration_s - s.transient_s, s.poincare_capacity)
     };
     let density = (s.density_beta_bins > 0).then(|| DensitySpec {

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::SweepRun;
-use crate::analysis::Class;
+use crate::analysis::{Class, TrajectorySummary};
 use crate::config::VerifyTolerances;
 use crate::error::Result;
 use crate::reference::{run_reference, DopriOptions};
@@ -34,6 +34,10 @@ pub struct VerifyRow {
     pub envelope_growth_err_per_s: Option<f64>,
     /// ...and what the tolerances allow it for this instance.
     pub envelope_growth_allowed_per_s: Option<f64>,
+    /// |lambda engine - lambda reference| (1/s), where it was measured and neither diverged...
+    pub lyapunov_err_per_s: Option<f64>,
+    /// ...and what the tolerances allow it for this instance.
+    pub lyapunov_allowed_per_s: Option<f64>,
     pub reference_steps: u64,
     pub reference_events: u64,
 }
@@ -54,6 +58,9 @@ pub struct Verification {
     pub max_envelope_growth_err_per_s: Option<f64>,
     /// Rows whose envelope growth rates differ by more than allowed.
     pub envelope_growth_failures: usize,
+    pub max_lyapunov_err_per_s: Option<f64>,
+    /// Rows whose Lyapunov exponents differ by more than allowed.
+    pub lyapunov_failures: usize,
     pub tolerances: VerifyTolerances,
     pub reference_rtol: f64,
     pub passed: bool,
@@ -107,7 +114,7 @@ fn pick(
     (chosen.into_iter().collect(), candidates)
 }
 
-fn poincare_range(s: &crate::analysis::TrajectorySummary) -> f64 {
+fn poincare_range(s: &TrajectorySummary) -> f64 {
     let (lo, hi) =
         s.poincare.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.beta_rad), b.max(p.beta_rad)));
     if hi >= lo {
@@ -150,14 +157,22 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
             let (e, r) = (&run.summaries[i], &reference.summary);
             let both_lco = e.class == Class::Lco && r.class == Class::Lco;
             let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
-            let sigma =
-                |s: &crate::analysis::TrajectorySummary| s.envelope.per_s.filter(|_| s.class != Class::Divergent);
-            let sigma_err = sigma(e).zip(sigma(r)).map(|(a, b)| (a - b).abs());
-            let allowed = r
-                .envelope
-                .stderr_per_s
-                .filter(|_| sigma_err.is_some())
-                .map(|se| tol.envelope_growth_atol_per_s + tol.envelope_growth_stderrs * se);
+            let sigma = compared(
+                e,
+                r,
+                |s| s.envelope.per_s,
+                tol.envelope_growth_atol_per_s,
+                tol.envelope_growth_stderrs,
+                |s| s.envelope.stderr_per_s,
+            );
+            let lambda = compared(
+                e,
+                r,
+                |s| s.lyapunov.and_then(|l| l.per_s),
+                tol.lyapunov_atol_per_s,
+                tol.lyapunov_stderrs,
+                |s| s.lyapunov.and_then(|l| l.stderr_per_s),
+            );
             Ok(VerifyRow {
                 instance: i,
                 speed_m_s: m.speed_m_s,
@@ -171,8 +186,10 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 reference_beta_max_rad: r.q_max_rad[2],
                 amplitude_rel_err: both_lco.then(|| rel(e.q_max_rad[2], r.q_max_rad[2])),
                 poincare_rel_err: both_lco.then(|| rel(poincare_range(e), poincare_range(r))),
-                envelope_growth_err_per_s: sigma_err,
-                envelope_growth_allowed_per_s: allowed,
+                envelope_growth_err_per_s: sigma.0,
+                envelope_growth_allowed_per_s: sigma.1,
+                lyapunov_err_per_s: lambda.0,
+                lyapunov_allowed_per_s: lambda.1,
                 reference_steps: reference.stats.steps_accepted,
                 reference_events: reference.stats.events,
             })
@@ -185,6 +202,8 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
     let max_poincare_rel_err = max(&|r| r.poincare_rel_err);
     let max_envelope_growth_err_per_s = max(&|r| r.envelope_growth_err_per_s);
     let envelope_growth_failures = rows.iter().filter(|r| r.envelope_growth_over()).count();
+    let max_lyapunov_err_per_s = max(&|r| r.lyapunov_err_per_s);
+    let lyapunov_failures = rows.iter().filter(|r| r.lyapunov_over()).count();
     let class_agreement = rows.iter().filter(|r| r.engine_class == r.reference_class).count();
     let class_mismatches_off_boundary =
         rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
@@ -193,7 +212,8 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         && window_sensitive <= tol.window_sensitive
         && max_amplitude_rel_err.is_none_or(|e| e <= tol.amplitude_rtol)
         && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol)
-        && envelope_growth_failures == 0;
+        && envelope_growth_failures == 0
+        && lyapunov_failures == 0;
     Ok(Verification {
         samples: rows.len(),
         boundary_samples: rows.iter().filter(|r| r.boundary).count(),
@@ -205,6 +225,8 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
         max_poincare_rel_err,
         max_envelope_growth_err_per_s,
         envelope_growth_failures,
+        max_lyapunov_err_per_s,
+        lyapunov_failures,
         tolerances: tol.clone(),
         reference_rtol: dopri.rtol,
         passed,
@@ -212,13 +234,39 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
     })
 }
 
+/// A rate (1/s) of engine `e` and reference `r` compared: |difference| where both have it
+/// and neither diverged, and what `atol + stderrs * (the reference's standard error)` allows.
+fn compared(
+    e: &TrajectorySummary,
+    r: &TrajectorySummary,
+    rate: impl Fn(&TrajectorySummary) -> Option<f64>,
+    atol: f64,
+    stderrs: f64,
+    stderr: impl Fn(&TrajectorySummary) -> Option<f64>,
+) -> (Option<f64>, Option<f64>) {
+    let of = |s: &TrajectorySummary| rate(s).filter(|_| s.class != Class::Divergent);
+    let err = of(e).zip(of(r)).map(|(a, b)| (a - b).abs());
+    let allowed = stderr(r).filter(|_| err.is_some()).map(|se| atol + stderrs * se);
+    (err, allowed)
+}
+
+/// Over what is allowed (NaN counts as over).
+fn over(err: Option<f64>, allowed: Option<f64>) -> bool {
+    match (err, allowed) {
+        (Some(e), Some(a)) => e.is_nan() || e > a,
+        _ => false,
+    }
+}
+
 impl VerifyRow {
     /// The envelope growth rates differ by more than allowed (NaN counts as more).
     pub fn envelope_growth_over(&self) -> bool {
-        match (self.envelope_growth_err_per_s, self.envelope_growth_allowed_per_s) {
-            (Some(e), Some(a)) => e.is_nan() || e > a,
-            _ => false,
-        }
+        over(self.envelope_growth_err_per_s, self.envelope_growth_allowed_per_s)
+    }
+
+    /// The Lyapunov exponents differ by more than allowed (NaN counts as more).
+    pub fn lyapunov_over(&self) -> bool {
+        over(self.lyapunov_err_per_s, self.lyapunov_allowed_per_s)
     }
 }
 
@@ -234,12 +282,12 @@ impl Verification {
             "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
         );
-        s += "  instance  speed_m_s  beta0_deg  engine     reference  ref_2x_win  amp_rel_err  poincare_rel_err  sigma_err_1_s\n";
+        s += "  instance  speed_m_s  beta0_deg  engine     reference  ref_2x_win  amp_rel_err  poincare_rel_err  sigma_err_1_s  lambda_err_1_s\n";
         let shown = self.shown_rows();
         for r in shown.iter().map(|&i| &self.rows[i]) {
             let f = |v: Option<f64>| v.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into());
             s += &format!(
-                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:<10}  {:>11}  {:>16}  {:>13}{}\n",
+                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:<10}  {:>11}  {:>16}  {:>13}  {:>14}{}\n",
                 r.instance,
                 r.speed_m_s,
                 r.beta0_rad.to_degrees(),
@@ -249,6 +297,7 @@ impl Verification {
                 f(r.amplitude_rel_err),
                 f(r.poincare_rel_err),
                 f(r.envelope_growth_err_per_s),
+                f(r.lyapunov_err_per_s),
                 if r.boundary { "  (boundary)" } else { "" }
             );
         }
@@ -260,7 +309,7 @@ impl Verification {
             );
         }
         s += &format!(
-            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}), window-sensitive {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr: {}",
+            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}), window-sensitive {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr{}: {}",
             self.class_agreement,
             self.samples,
             self.class_mismatches_off_boundary,
@@ -275,9 +324,21 @@ impl Verification {
             self.envelope_growth_failures,
             self.tolerances.envelope_growth_atol_per_s,
             self.tolerances.envelope_growth_stderrs,
+            self.lyapunov_line(),
             if self.passed { "PASS" } else { "FAIL" }
         );
         s
+    }
+
+    /// The Lyapunov part of the table's last line (only where it was measured).
+    fn lyapunov_line(&self) -> String {
+        match self.max_lyapunov_err_per_s {
+            Some(v) => format!(
+                "; max lambda error {v:.2e} 1/s, {} beyond {:.0e} 1/s + {} stderr",
+                self.lyapunov_failures, self.tolerances.lyapunov_atol_per_s, self.tolerances.lyapunov_stderrs
+            ),
+            None => String::new(),
+        }
     }
 
     /// The rows `table` prints, in instance order: all of them up to `TABLE_ROWS`; beyond
@@ -301,6 +362,7 @@ impl Verification {
                 || r.reference_long_class != r.reference_class
                 || score(r) > 1.0
                 || r.envelope_growth_over()
+                || r.lyapunov_over()
         });
         rest.sort_by(|&a, &b| score(&self.rows[b]).total_cmp(&score(&self.rows[a])).then(a.cmp(&b)));
         shown.extend(rest.into_iter().take(TABLE_ROWS.saturating_sub(shown.len())));
@@ -330,6 +392,8 @@ mod tests {
             max_poincare_rel_err: None,
             max_envelope_growth_err_per_s: None,
             envelope_growth_failures: 0,
+            max_lyapunov_err_per_s: None,
+            lyapunov_failures: 0,
             tolerances: VerifyTolerances::default(),
             reference_rtol: 1e-9,
             passed: false,
@@ -353,6 +417,8 @@ mod tests {
             poincare_rel_err: Some(1e-6),
             envelope_growth_err_per_s: Some(1e-6),
             envelope_growth_allowed_per_s: Some(1e-3),
+            lyapunov_err_per_s: None,
+            lyapunov_allowed_per_s: None,
             reference_steps: 1,
             reference_events: 0,
         }
@@ -367,18 +433,20 @@ mod tests {
         rows[12].amplitude_rel_err = Some(5e-3);
         rows[20].envelope_growth_err_per_s = Some(0.1);
         rows[25].reference_long_class = Class::Unsettled;
+        (rows[33].lyapunov_err_per_s, rows[33].lyapunov_allowed_per_s) = (Some(0.2), Some(0.01));
         assert!(rows[20].envelope_growth_over() && !rows[21].envelope_growth_over());
+        assert!(rows[33].lyapunov_over() && !rows[34].lyapunov_over());
         let v = verification(rows);
         let shown = v.shown_rows();
         assert_eq!(shown.len(), TABLE_ROWS);
-        for i in [7, 12, 20, 25, 30, 41] {
+        for i in [7, 12, 20, 25, 30, 33, 41] {
             assert!(shown.contains(&i), "row {i} in {shown:?}");
         }
         assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
         // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
         let smallest_shown = shown
             .iter()
-            .filter(|&&i| ![7, 12, 20, 25, 30, 41].contains(&i))
+            .filter(|&&i| ![7, 12, 20, 25, 30, 33, 41].contains(&i))
             .map(|&i| v.rows[i].amplitude_rel_err.unwrap())
             .fold(f64::INFINITY, f64::min);
         let largest_hidden =
