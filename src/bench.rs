@@ -199,8 +199,13 @@ pub struct BenchReport {
     /// Kernel seconds of each interleaved pair (first order, third order), in the order
     /// they ran.
     pub third_order_cost_ratio_pairs_s: Vec<[f64; 2]>,
-    /// The instance count `third_order_cost_ratio` was measured at.
+    /// The instance count `third_order_cost_ratio` (and `lyapunov_cost_ratio`) was measured at.
     pub third_order_cost_ratio_instances: usize,
+    /// The first-order kernel with the Lyapunov shadow (`lyapunov = true`) over the plain
+    /// one, per step, measured as `third_order_cost_ratio`...
+    pub lyapunov_cost_ratio: f64,
+    /// ...from these pairs (plain, with the shadow).
+    pub lyapunov_cost_ratio_pairs_s: Vec<[f64; 2]>,
     /// The workgroup size the cases ran with (see `workgroup_source`).
     pub workgroup_size: u32,
     /// The first-order kernel at each candidate workgroup size the adapter allows.
@@ -696,20 +701,24 @@ const COST_RATIO_MIN_PAIRS: u32 = 7;
 /// in bursts of about a second that can fall on one half of a pair (a single pair's ratio
 /// read 2.2 to 3.4 in one run here), so the least disturbed run of each order is the
 /// estimate, as for the rates in the table.
-fn cost_ratio_pairs(ctx: &GpuContext, engine: &EnsembleEngine, n: usize, opts: &BenchOptions) -> Result<Vec<[f64; 2]>> {
-    let reducer = reducer_for(opts.dt_s, opts.steps);
-    let (first, third) = (case_blocks(1)?, case_blocks(3)?);
-    let inst = instances(n, first.len());
+fn cost_ratio_pairs(
+    ctx: &GpuContext,
+    engine: &EnsembleEngine,
+    n: usize,
+    opts: &BenchOptions,
+    [a, b]: [(&[RhsCoefficients<f64>], ReducerOptions); 2],
+) -> Result<Vec<[f64; 2]>> {
+    let inst = instances(n, a.0.len());
     let mut pairs = Vec::new();
     for _ in 0..opts.repeats.max(COST_RATIO_MIN_PAIRS) {
-        let t1 = engine.run(ctx, &kernel_spec(&first, &inst, reducer), |_, _| {})?.timing.kernel_s;
-        let t3 = engine.run(ctx, &kernel_spec(&third, &inst, reducer), |_, _| {})?.timing.kernel_s;
-        pairs.push([t1, t3]);
+        let ta = engine.run(ctx, &kernel_spec(a.0, &inst, a.1), |_, _| {})?.timing.kernel_s;
+        let tb = engine.run(ctx, &kernel_spec(b.0, &inst, b.1), |_, _| {})?.timing.kernel_s;
+        pairs.push([ta, tb]);
     }
     Ok(pairs)
 }
 
-/// The fastest third-order time over the fastest first-order time (see `cost_ratio_pairs`).
+/// The fastest second run over the fastest first (see `cost_ratio_pairs`).
 pub fn cost_ratio_of(pairs: &[[f64; 2]]) -> f64 {
     let best = |k: usize| pairs.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
     best(1) / best(0)
@@ -749,9 +758,20 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         _ => (None, None),
     };
     let ratio_instances = opts.largest_instances()?.min(COST_RATIO_MAX_INSTANCES);
-    let pairs = cost_ratio_pairs(ctx, &engine, ratio_instances, opts)?;
+    let reducer = reducer_for(opts.dt_s, opts.steps);
+    let (first_blocks, third_blocks) = (case_blocks(1)?, case_blocks(3)?);
+    let pairs =
+        cost_ratio_pairs(ctx, &engine, ratio_instances, opts, [(&first_blocks, reducer), (&third_blocks, reducer)])?;
     let ratio = cost_ratio_of(&pairs);
     log(&format!("third order over first order, the fastest of {} interleaved runs of each at {ratio_instances} instances: {ratio:.2}x per step", pairs.len()));
+    let lyapunov = ReducerOptions {
+        lyapunov: Some(crate::analysis::LyapunovOptions::for_block(opts.dt_s, &first_blocks[0])),
+        ..reducer
+    };
+    let lyapunov_pairs =
+        cost_ratio_pairs(ctx, &engine, ratio_instances, opts, [(&first_blocks, reducer), (&first_blocks, lyapunov)])?;
+    let lyapunov_ratio = cost_ratio_of(&lyapunov_pairs);
+    log(&format!("the Lyapunov shadow, first order, the fastest of {} interleaved runs with and without it: {lyapunov_ratio:.2}x per step", lyapunov_pairs.len()));
     probe.full_spell(ctx)?;
     let (ceiling, probe_chains) = probe.ceiling();
     for r in probe.rows() {
@@ -781,6 +801,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         third_order_cost_ratio: ratio,
         third_order_cost_ratio_pairs_s: pairs,
         third_order_cost_ratio_instances: ratio_instances,
+        lyapunov_cost_ratio: lyapunov_ratio,
+        lyapunov_cost_ratio_pairs_s: lyapunov_pairs,
         workgroup_size: engine.workgroup_size(),
         workgroup_source: engine.workgroup_source().to_string(),
         workgroup_scan: scan,
@@ -856,6 +878,12 @@ impl BenchReport {
             self.third_order_cost_ratio_instances,
             self.third_order_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::INFINITY, f64::min),
             self.third_order_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::NEG_INFINITY, f64::max),
+        );
+        s += &format!(
+            "\nThe Lyapunov exponent (`lyapunov = true`) costs {:.2}x the plain first-order kernel per step (measured alike; the pairs' own ratios {:.2}-{:.2}).\n",
+            self.lyapunov_cost_ratio,
+            self.lyapunov_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::INFINITY, f64::min),
+            self.lyapunov_cost_ratio_pairs_s.iter().map(|p| p[1] / p[0]).fold(f64::NEG_INFINITY, f64::max),
         );
         s += &format!("\nWorkgroup size (first-order kernel; the cases above ran with {}, {}):\n\n| workgroup size | instances x steps | GPU kernel (inst-steps/s) |\n|---|---|---|\n", self.workgroup_size, self.workgroup_source);
         for r in &self.workgroup_scan {

@@ -533,6 +533,14 @@ fn bench_writes_its_report_with_the_required_keys() {
         wingsweep::bench::cost_ratio_of(&pairs),
         max_relative = 1e-12
     );
+    // The Lyapunov shadow's cost, measured alike: a second march per step, so more.
+    let pairs: Vec<[f64; 2]> = serde_json::from_value(j["lyapunov_cost_ratio_pairs_s"].clone()).unwrap();
+    assert!(pairs.len() >= 7 && pairs.iter().flatten().all(|t| *t > 0.0), "{pairs:?}");
+    approx::assert_relative_eq!(
+        j["lyapunov_cost_ratio"].as_f64().unwrap(),
+        wingsweep::bench::cost_ratio_of(&pairs),
+        max_relative = 1e-12
+    );
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.
     let cpu_adapter = j["adapter"].as_str().unwrap().contains("llvmpipe");
     assert!(j["direct_mapping"].as_bool() == Some(true) || !cpu_adapter, "{}", j["direct_mapping"]);
