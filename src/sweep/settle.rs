@@ -7,7 +7,8 @@
 //! The state goes on exactly: the engines integrate in f32, and the next pass starts from
 //! the f32 state the last one ended on. The reduction starts afresh for each pass's
 //! window, which lies wholly inside that pass (`extend_s` is at least the record window).
-//! The bifurcation density (`density.csv`) is the first pass's.
+//! The bifurcation density (`density.csv`) is the first pass's: the further passes count
+//! theirs too, into their own buffer, and drop it.
 
 use serde::Serialize;
 
@@ -113,7 +114,9 @@ pub fn run_on(
             .iter()
             .map(|&i| EnsembleInstance { x0: final_states[i].map(f64::from), trace_slot: None, ..first.instances[i] })
             .collect();
-        let spec = EnsembleSpec { instances: &instances, reducer, density: None, keep_raw: false, ..first.clone() };
+        // The density stays on (and its counts are dropped): the passes then run the first
+        // pass's pipeline, where one without it would be compiled anew (0.3-0.8 s on lavapipe).
+        let spec = EnsembleSpec { instances: &instances, reducer, keep_raw: false, ..first.clone() };
         let out = engine.run(&spec, progress)?;
         for ((&i, mut s), state) in pending.iter().zip(out.summaries).zip(out.final_states) {
             if let Some(t) = s.diverged_at_s.as_mut() {
