@@ -178,7 +178,8 @@ pub struct TrajectorySummary {
     pub lyapunov: Option<LyapunovExponent>,
 }
 
-/// The on-line reduction of one trajectory.
+/// The on-line reduction of one trajectory: the per-step accumulators here, the rare
+/// events (turning points, level crossings) in `Events`.
 #[derive(Debug)]
 pub struct Reducer<'d, T> {
     opts: ReducerOptions,
@@ -190,6 +191,15 @@ pub struct Reducer<'d, T> {
     count: u64,
     early: (T, T),
     late: (T, T),
+    events: Events<'d, T>,
+    diverged_at_step: Option<u64>,
+}
+
+/// What a trajectory's turning points and level crossings leave: the Poincare ring, the
+/// crossings, the envelope fits, the density row. Shared by the scalar `Reducer` and the
+/// CPU engine's lanes (`engine::lanes`), which call the same methods with the same values.
+#[derive(Debug)]
+pub struct Events<'d, T> {
     ring: Vec<PoincarePoint>,
     ring_next: usize,
     poincare_count: u64,
@@ -198,9 +208,126 @@ pub struct Reducer<'d, T> {
     envelope: (EnvelopeFit<T>, EnvelopeFit<T>),
     /// The record window's latest turning point: (time from the record start, beta).
     last_turn: Option<(T, T)>,
-    diverged_at_step: Option<u64>,
     /// Bifurcation-density row: (beta lo, bins per rad, counts).
     density: Option<(T, T, &'d mut [u32])>,
+}
+
+impl<'d, T: Float> Events<'d, T> {
+    pub fn new(opts: &ReducerOptions) -> Self {
+        Events {
+            ring: Vec::with_capacity(opts.poincare_capacity),
+            ring_next: 0,
+            poincare_count: 0,
+            crossings: (0, 0.0, 0.0),
+            envelope: (EnvelopeFit::default(), EnvelopeFit::default()),
+            last_turn: None,
+            density: None,
+        }
+    }
+
+    /// Also bins every Poincare value into a density row, as the shader does.
+    pub fn with_density(mut self, density: (T, T, &'d mut [u32])) -> Self {
+        self.density = Some(density);
+        self
+    }
+
+    /// A turning point of beta in record step `k` (run step `n`), from (b0, v0) before it
+    /// to (beta, v1) after; `early`: in the first half of the window.
+    #[allow(clippy::too_many_arguments)]
+    pub fn turned(&mut self, opts: &ReducerOptions, k: u64, n: u64, b0: T, v0: T, beta: T, v1: T, early: bool) {
+        let dt = T::from(opts.dt_s).unwrap();
+        let s = v0 / (v0 - v1);
+        let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
+        let t = (T::from(n - 1).unwrap() + s) * dt;
+        let t_record = (T::from(k - 1).unwrap() + s) * dt;
+        self.push_swing(opts, t_record, value, early);
+        self.push_poincare(
+            opts,
+            PoincarePoint { t_s: t.to_f64().unwrap(), beta_rad: value.to_f64().unwrap(), maximum: v0 > T::zero() },
+        );
+        if let Some((lo, scale, counts)) = self.density.as_mut() {
+            let bin = (value - *lo) * *scale;
+            if bin >= T::zero() && bin < T::from(counts.len()).unwrap() {
+                counts[bin.to_usize().unwrap()] += 1;
+            }
+        }
+    }
+
+    /// An upward crossing of `level` in run step `n`, from b0 to beta.
+    pub fn crossed(&mut self, opts: &ReducerOptions, n: u64, level: T, b0: T, beta: T) {
+        let dt = T::from(opts.dt_s).unwrap();
+        let s = (level - b0) / (beta - b0);
+        let t = ((T::from(n - 1).unwrap() + s) * dt).to_f64().unwrap();
+        let (count, first, _) = self.crossings;
+        self.crossings = (count + 1, if count == 0 { t } else { first }, t);
+    }
+
+    /// The half swing from the previous turning point to this one, at their mid time, into
+    /// the envelope fit of this point's half of the window (`envelope`).
+    fn push_swing(&mut self, opts: &ReducerOptions, t_record: T, value: T, early: bool) {
+        let half = T::from(0.5).unwrap();
+        if let Some((t0, b0)) = self.last_turn {
+            let swing = (value - b0).abs() * half;
+            if swing >= T::from(opts.thresholds.amplitude_floor_rad).unwrap() {
+                let fit = if early { &mut self.envelope.0 } else { &mut self.envelope.1 };
+                fit.push((t0 + t_record) * half, swing);
+            }
+        }
+        self.last_turn = Some((t_record, value));
+    }
+
+    fn push_poincare(&mut self, opts: &ReducerOptions, p: PoincarePoint) {
+        self.poincare_count += 1;
+        let cap = opts.poincare_capacity;
+        if cap == 0 {
+            return;
+        }
+        if self.ring.len() < cap {
+            self.ring.push(p);
+        } else {
+            self.ring[self.ring_next] = p;
+        }
+        self.ring_next = (self.ring_next + 1) % cap;
+    }
+}
+
+/// The per-step accumulators of one trajectory at its end, in f32 or f64.
+pub struct Accumulated<T> {
+    pub diverged_at_step: Option<u64>,
+    pub min: [T; 3],
+    pub max: [T; 3],
+    pub sumsq: [T; 3],
+    pub sumsq_block: [T; 3],
+    pub count: u64,
+    pub early: (T, T),
+    pub late: (T, T),
+}
+
+impl<T: Float> Accumulated<T> {
+    /// The raw reduction of these accumulators and `events`.
+    pub fn raw(self, opts: &ReducerOptions, events: Events<'_, T>) -> RawSummary {
+        let f = |v: T| v.to_f64().unwrap();
+        let sumsq: [T; 3] = std::array::from_fn(|i| self.sumsq[i] + self.sumsq_block[i]);
+        let wrapped = events.ring.len() == opts.poincare_capacity && opts.poincare_capacity > 0;
+        // The ring itself becomes the summary's block (no copy).
+        let mut poincare = events.ring;
+        if wrapped {
+            poincare.rotate_left(events.ring_next);
+        }
+        RawSummary {
+            diverged_at_s: self.diverged_at_step.map(|n| n as f64 * opts.dt_s),
+            q_min_rad: self.min.map(f),
+            q_max_rad: self.max.map(f),
+            q_rms_rad: sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
+            early: (f(self.early.0), f(self.early.1)),
+            late: (f(self.late.0), f(self.late.1)),
+            poincare: poincare.into(),
+            poincare_count: events.poincare_count,
+            crossings: events.crossings,
+            envelope: (events.envelope.0.to_f64(), events.envelope.1.to_f64()),
+            lyapunov: None,
+        }
+    }
 }
 
 impl<'d, T: Float> Reducer<'d, T> {
@@ -216,20 +343,14 @@ impl<'d, T: Float> Reducer<'d, T> {
             count: 0,
             early: (inf, -inf),
             late: (inf, -inf),
-            ring: Vec::with_capacity(opts.poincare_capacity),
-            ring_next: 0,
-            poincare_count: 0,
-            crossings: (0, 0.0, 0.0),
-            envelope: (EnvelopeFit::default(), EnvelopeFit::default()),
-            last_turn: None,
+            events: Events::new(opts),
             diverged_at_step: None,
-            density: None,
         }
     }
 
     /// Also bins every Poincare value into a density row, as the shader does.
     pub fn with_density(mut self, density: (T, T, &'d mut [u32])) -> Self {
-        self.density = Some(density);
+        self.events = self.events.with_density(density);
         self
     }
 
@@ -271,66 +392,19 @@ impl<'d, T: Float> Reducer<'d, T> {
         } else {
             self.late = (self.late.0.min(beta), self.late.1.max(beta));
         }
-        let dt = T::from(self.opts.dt_s).unwrap();
         let (b0, v0, v1) = (self.prev[2], self.prev[5], x[5]);
         let turned_down = v0 > T::zero() && v1 <= T::zero();
         let turned_up = v0 < T::zero() && v1 >= T::zero();
         if turned_down || turned_up {
-            let s = v0 / (v0 - v1);
-            let value = hermite(b0, v0 * dt, beta, v1 * dt, s);
-            let t = (T::from(n - 1).unwrap() + s) * dt;
-            let t_record = (T::from(k - 1).unwrap() + s) * dt;
-            self.push_swing(t_record, value, early);
-            self.push_poincare(PoincarePoint {
-                t_s: t.to_f64().unwrap(),
-                beta_rad: value.to_f64().unwrap(),
-                maximum: turned_down,
-            });
-            if let Some((lo, scale, counts)) = self.density.as_mut() {
-                let bin = (value - *lo) * *scale;
-                if bin >= T::zero() && bin < T::from(counts.len()).unwrap() {
-                    counts[bin.to_usize().unwrap()] += 1;
-                }
-            }
+            self.events.turned(&self.opts, k, n, b0, v0, beta, v1, early);
         }
         if !early {
             let two = T::from(2.0).unwrap();
             let level = (self.early.0 + self.early.1) / two;
             if b0 < level && beta >= level {
-                let s = (level - b0) / (beta - b0);
-                let t = ((T::from(n - 1).unwrap() + s) * dt).to_f64().unwrap();
-                let (count, first, _) = self.crossings;
-                self.crossings = (count + 1, if count == 0 { t } else { first }, t);
+                self.events.crossed(&self.opts, n, level, b0, beta);
             }
         }
-    }
-
-    /// The half swing from the previous turning point to this one, at their mid time, into
-    /// the envelope fit of this point's half of the window (`envelope`).
-    fn push_swing(&mut self, t_record: T, value: T, early: bool) {
-        let half = T::from(0.5).unwrap();
-        if let Some((t0, b0)) = self.last_turn {
-            let swing = (value - b0).abs() * half;
-            if swing >= T::from(self.opts.thresholds.amplitude_floor_rad).unwrap() {
-                let fit = if early { &mut self.envelope.0 } else { &mut self.envelope.1 };
-                fit.push((t0 + t_record) * half, swing);
-            }
-        }
-        self.last_turn = Some((t_record, value));
-    }
-
-    fn push_poincare(&mut self, p: PoincarePoint) {
-        self.poincare_count += 1;
-        let cap = self.opts.poincare_capacity;
-        if cap == 0 {
-            return;
-        }
-        if self.ring.len() < cap {
-            self.ring.push(p);
-        } else {
-            self.ring[self.ring_next] = p;
-        }
-        self.ring_next = (self.ring_next + 1) % cap;
     }
 
     /// The summary, classified.
@@ -341,27 +415,17 @@ impl<'d, T: Float> Reducer<'d, T> {
 
     /// The raw accumulators, as the GPU reads them back.
     pub fn finish_raw(self) -> RawSummary {
-        let f = |v: T| v.to_f64().unwrap();
-        let sumsq: [T; 3] = std::array::from_fn(|i| self.sumsq[i] + self.sumsq_block[i]);
-        let wrapped = self.ring.len() == self.opts.poincare_capacity && self.opts.poincare_capacity > 0;
-        // The ring itself becomes the summary's block (no copy).
-        let mut poincare = self.ring;
-        if wrapped {
-            poincare.rotate_left(self.ring_next);
-        }
-        RawSummary {
-            diverged_at_s: self.diverged_at_step.map(|n| n as f64 * self.opts.dt_s),
-            q_min_rad: self.min.map(f),
-            q_max_rad: self.max.map(f),
-            q_rms_rad: sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
-            early: (f(self.early.0), f(self.early.1)),
-            late: (f(self.late.0), f(self.late.1)),
-            poincare: poincare.into(),
-            poincare_count: self.poincare_count,
-            crossings: self.crossings,
-            envelope: (self.envelope.0.to_f64(), self.envelope.1.to_f64()),
-            lyapunov: None,
-        }
+        let acc = Accumulated {
+            diverged_at_step: self.diverged_at_step,
+            min: self.min,
+            max: self.max,
+            sumsq: self.sumsq,
+            sumsq_block: self.sumsq_block,
+            count: self.count,
+            early: self.early,
+            late: self.late,
+        };
+        acc.raw(&self.opts, self.events)
     }
 }
 
