@@ -163,6 +163,9 @@ pub struct CaseResult {
     pub gpu: Vec<GpuRow>,
     pub cpu_single_instance_steps_per_s: f64,
     pub cpu_rayon_instance_steps_per_s: f64,
+    /// The CPU engine (`engine::CpuMirrorEngine`: the vector kernel where it applies) on
+    /// all cores, the fastest of `repeats` runs (see `cpu_engine_rate`).
+    pub cpu_engine_instance_steps_per_s: f64,
     pub reference_instance_steps_per_s: f64,
     /// At the largest instance count.
     pub gpu_over_cpu_single: f64,
@@ -190,6 +193,7 @@ pub struct BenchReport {
     pub gpu_instance_steps_per_s: f64,
     pub cpu_single_instance_steps_per_s: f64,
     pub cpu_rayon_instance_steps_per_s: f64,
+    pub cpu_engine_instance_steps_per_s: f64,
     pub kernel_flop_per_step: f64,
     pub kernel_fraction_of_fma_peak: f64,
     /// Third-order over first-order kernel time per step: the fastest third-order run of
@@ -659,6 +663,7 @@ fn run_case(
         ));
     });
     let cpu_rayon = many.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
+    let cpu_engine = cpu_engine_rate(&blocks, &reducer, opts, order)?;
     let refs = instances(opts.reference_instances, blocks.len());
     let t = Instant::now();
     for i in &refs {
@@ -671,7 +676,7 @@ fn run_case(
         )?);
     }
     let reference = refs.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
-    log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); f64 reference {reference:.3e} instance-steps/s"));
+    log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); CPU engine {cpu_engine:.3e} (all cores); f64 reference {reference:.3e} instance-steps/s"));
     let top = gpu.last().map(|r| r.gpu_instance_steps_per_s).unwrap_or(f64::NAN);
     Ok(CaseResult {
         case: if order == 3 { "third_order_aero_freeplay".into() } else { "first_order_aero_freeplay".into() },
@@ -679,6 +684,7 @@ fn run_case(
         gpu,
         cpu_single_instance_steps_per_s: cpu_single,
         cpu_rayon_instance_steps_per_s: cpu_rayon,
+        cpu_engine_instance_steps_per_s: cpu_engine,
         reference_instance_steps_per_s: reference,
         gpu_over_cpu_single: top / cpu_single,
         gpu_over_cpu_rayon: top / cpu_rayon,
@@ -686,6 +692,28 @@ fn run_case(
         // Filled in by `run` once the probe's last spell is in.
         kernel_fraction_of_fma_peak: f64::NAN,
     })
+}
+
+/// The CPU engine's rate: the fastest of `repeats` whole runs through the `Engine` trait,
+/// as `--backend cpu` runs a sweep, at the largest instance count for first-order aero
+/// (the vector kernel) and at `cpu_rayon_instances` for third order (the scalar mirror,
+/// instance by instance, so as long as the rayon row).
+fn cpu_engine_rate(
+    blocks: &[RhsCoefficients<f64>],
+    reducer: &ReducerOptions,
+    opts: &BenchOptions,
+    order: u8,
+) -> Result<f64> {
+    let n = if order == 3 { opts.cpu_rayon_instances } else { opts.largest_instances()? };
+    let inst = instances(n, blocks.len());
+    let spec = ensemble_spec(blocks, &inst, *reducer);
+    let mut best = f64::INFINITY;
+    for _ in 0..opts.repeats {
+        let t = Instant::now();
+        std::hint::black_box(crate::engine::Engine::run(&crate::engine::CpuMirrorEngine, &spec, &mut |_, _| {})?);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(n as f64 * reducer.total_steps() as f64 / best)
 }
 
 /// The cost-ratio runs stop at this many instances (enough to fill any adapter, and
@@ -796,6 +824,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         gpu_instance_steps_per_s: first.gpu.last().unwrap().gpu_instance_steps_per_s,
         cpu_single_instance_steps_per_s: first.cpu_single_instance_steps_per_s,
         cpu_rayon_instance_steps_per_s: first.cpu_rayon_instance_steps_per_s,
+        cpu_engine_instance_steps_per_s: first.cpu_engine_instance_steps_per_s,
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,

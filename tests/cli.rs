@@ -500,6 +500,7 @@ fn bench_writes_its_report_with_the_required_keys() {
         "gpu_instance_steps_per_s",
         "cpu_single_instance_steps_per_s",
         "cpu_rayon_instance_steps_per_s",
+        "cpu_engine_instance_steps_per_s",
         "fma_probe_flop_per_s",
         "kernel_flop_per_step",
         "kernel_fraction_of_fma_peak",

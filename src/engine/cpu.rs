@@ -1,7 +1,10 @@
-//! The CPU f32 mirror as an engine: every instance marched by `reference::rk4` in f32, in
-//! the shader's operation order, on all cores (rayon), with the same reduction, density
-//! and traces as the GPU engine. It serves `--backend cpu`, the fallback without an
-//! adapter, and the checks of the shader against it.
+//! The CPU f32 mirror as an engine: every instance marched in f32 in the shader's
+//! operation order, on all cores (rayon over blocks), with the same reduction, density and
+//! traces as the GPU engine. Blocks of `lanes::LANES` instances go through the vector
+//! kernel (`lanes`, bit-identical to the scalar `reference::rk4` mirror) where it applies,
+//! the rest through the scalar mirror one by one. It serves `--backend cpu`, the fallback
+//! without an adapter, settling, the verification's engine side, and the checks of the
+//! shader against it.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -9,8 +12,9 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::lanes::{self, LANES};
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
-use crate::analysis::{RawSummary, Reducer, ReducerOptions};
+use crate::analysis::{Events, RawSummary, Reducer, ReducerOptions};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 use crate::reference::rk4;
@@ -78,13 +82,20 @@ impl Engine for CpuMirrorEngine {
         let done = AtomicUsize::new(0);
         let progress = Mutex::new(progress);
         let trace_every = u64::from(spec.trace_every.max(1));
-        let marched: Vec<Marched> = spec
-            .instances
+        let tasks = tasks(spec);
+        let mut marched: Vec<(usize, Marched)> = tasks
             .par_iter()
-            .map(|inst| {
-                let m = march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every);
-                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
-                if k.is_multiple_of(64) || k == total {
+            .flat_map_iter(|task| {
+                let m = match task {
+                    Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row),
+                    &Task::Scalar(i) => {
+                        let inst = &spec.instances[i];
+                        vec![(i, march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every))]
+                    }
+                };
+                let before = done.fetch_add(m.len(), Ordering::Relaxed);
+                let k = before + m.len();
+                if k / 64 > before / 64 || k == total {
                     if let Ok(mut p) = progress.lock() {
                         (*p)(k as f64 * per_instance, total as f64 * per_instance);
                     }
@@ -92,6 +103,8 @@ impl Engine for CpuMirrorEngine {
                 m
             })
             .collect();
+        marched.sort_unstable_by_key(|m| m.0);
+        let marched: Vec<Marched> = marched.into_iter().map(|m| m.1).collect();
         let mut out = gather(spec, marched, plan.trace_slots() as usize);
         let wall = start.elapsed().as_secs_f64();
         out.timing = EnsembleTiming {
@@ -105,6 +118,62 @@ impl Engine for CpuMirrorEngine {
         };
         Ok(out)
     }
+}
+
+/// A piece of work: up to `LANES` instances of one hinge law through the vector kernel,
+/// or one instance through the scalar mirror.
+enum Task {
+    Lanes(u32, Vec<usize>),
+    Scalar(usize),
+}
+
+/// The instances cut into tasks: those the vector kernel handles (`lanes::handles`, not
+/// traced) in blocks of `LANES` per hinge law, in their order; the rest one by one.
+fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
+    let mut by_law: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    let mut tasks = Vec::new();
+    for (i, inst) in spec.instances.iter().enumerate() {
+        let c = &spec.coefficients[inst.coefficient_index as usize];
+        if inst.trace_slot.is_none() && lanes::handles(c, &spec.reducer) {
+            by_law.entry(c.hinge.kind).or_default().push(i);
+        } else {
+            tasks.push(Task::Scalar(i));
+        }
+    }
+    for (kind, all) in by_law {
+        tasks.extend(all.chunks(LANES).map(|c| Task::Lanes(kind, c.to_vec())));
+    }
+    tasks
+}
+
+/// The instances `chunk` (at most `LANES`, all of hinge law `kind`) through the vector
+/// kernel; a short chunk fills its spare lanes with its last instance, whose copies are
+/// dropped.
+fn march_lanes(
+    kind: u32,
+    chunk: &[usize],
+    spec: &EnsembleSpec<'_>,
+    blocks: &[RhsCoefficients<f32>],
+    row: Option<DensityRow>,
+) -> Vec<(usize, Marched)> {
+    let at = |l: usize| &spec.instances[chunk[l.min(chunk.len() - 1)]];
+    let lane_blocks: [&RhsCoefficients<f32>; LANES] =
+        std::array::from_fn(|l| &blocks[at(l).coefficient_index as usize]);
+    let x0: [[f32; 6]; LANES] = std::array::from_fn(|l| at(l).x0.map(|v| v as f32));
+    let bins = row.map_or(0, |d| d.bins);
+    let mut counts: Vec<Vec<u32>> = (0..LANES).map(|_| vec![0u32; bins]).collect();
+    let events = counts
+        .iter_mut()
+        .map(|c| {
+            let e = Events::new(&spec.reducer);
+            match row {
+                Some(d) => e.with_density((d.lo, d.scale, c.as_mut_slice())),
+                None => e,
+            }
+        })
+        .collect();
+    let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events);
+    chunk.iter().zip(results).zip(counts).map(|((&i, (raw, last)), counts)| (i, (raw, counts, None, last))).collect()
 }
 
 /// The instances' results in their order: summaries classified, density rows summed,

@@ -5,6 +5,7 @@
 //! for every engine, and is pure.
 
 pub mod cpu;
+pub mod lanes;
 pub mod plan;
 
 use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};

@@ -1,0 +1,448 @@
+//! The CPU engine's vectorised kernel: `LANES` instances marched together, structure of
+//! arrays, each quantity a `[f32; LANES]` with the lanes innermost, so the compiler turns
+//! every operation into one vector instruction.
+//!
+//! Each lane performs the scalar mirror's operations (`reference::rk4`, `Reducer::push`)
+//! in the same order: Rust never contracts a multiply and an add into an FMA, nor
+//! reassociates, so a vectorised lane rounds as the scalar code does and its results are
+//! the mirror's to the bit (a test checks it). Per-lane control flow becomes a select:
+//! the hinge region, divergence (a lane that diverges keeps its last state and stops
+//! reducing while the others go on). The rare per-lane events, turning points and level
+//! crossings, go to the scalar `Events` of that lane, the same code the mirror runs.
+//!
+//! Runtime dispatch: `march` is compiled for AVX-512, AVX2+FMA and AVX besides the
+//! baseline by `multiversion`, which picks the best the CPU has on first call. A binary
+//! built with default flags therefore still gets the wide vectors. (FMA is enabled for the
+//! target but never used: there is no contraction to use it.)
+//!
+//! What runs here: first-order aerodynamics with a hinge law without jumps, without the
+//! Lyapunov shadow. The rest (third-order aero, the printed free-play law's split step,
+//! the shadow, traced instances) goes through the scalar mirror, instance by instance.
+
+use multiversion::multiversion;
+
+use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
+use crate::model::rhs::{hinge_code, RhsCoefficients};
+
+/// Instances per vector block.
+pub const LANES: usize = 16;
+
+type Lanes = [f32; LANES];
+
+#[inline(always)]
+fn lanes(mut f: impl FnMut(usize) -> f32) -> Lanes {
+    let mut out = [0.0; LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = f(l);
+    }
+    out
+}
+
+/// `N` rows of lanes (`std::array::from_fn` is not inlined into the vector clones of
+/// `march_law`, and a call out of them runs the baseline code).
+#[inline(always)]
+fn rows<const N: usize>(mut f: impl FnMut(usize) -> Lanes) -> [Lanes; N] {
+    let mut out = [[0.0; LANES]; N];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = f(i);
+    }
+    out
+}
+
+/// Whether the lanes kernel marches instances of block `c` under reduction `r`.
+pub fn handles(c: &RhsCoefficients<f64>, r: &ReducerOptions) -> bool {
+    c.aero_order != 3 && !c.hinge.has_jumps() && r.lyapunov.is_none()
+}
+
+/// The coefficient blocks of a vector block's lanes, structure of arrays.
+struct LaneCoefficients {
+    /// `minv_stiffness[i][j]` of each lane.
+    k: [[Lanes; 3]; 3],
+    c: [[Lanes; 3]; 3],
+    h: [Lanes; 3],
+    delta: Lanes,
+    linear: Lanes,
+    outer: Lanes,
+    inner: Lanes,
+    cubic: Lanes,
+}
+
+impl LaneCoefficients {
+    fn new(blocks: &[&RhsCoefficients<f32>; LANES]) -> Self {
+        let m = |f: &dyn Fn(&RhsCoefficients<f32>) -> f32| lanes(|l| f(blocks[l]));
+        LaneCoefficients {
+            k: std::array::from_fn(|i| std::array::from_fn(|j| m(&|b| b.minv_stiffness[i][j]))),
+            c: std::array::from_fn(|i| std::array::from_fn(|j| m(&|b| b.minv_damping[i][j]))),
+            h: std::array::from_fn(|i| m(&|b| b.minv_hinge[i])),
+            delta: m(&|b| b.hinge.delta_rad),
+            linear: m(&|b| b.hinge.linear_n_m_rad),
+            outer: m(&|b| b.hinge.outer_n_m_rad),
+            inner: m(&|b| b.hinge.inner_n_m_rad),
+            cubic: m(&|b| b.hinge.cubic_n_m_rad3),
+        }
+    }
+}
+
+/// `HingeLaw::moment` of each lane (law `KIND`), in its operation order. The region is
+/// computed without branches (a branch per lane would keep the lanes scalar): its sign
+/// is exactly the `T::from(region)` of the scalar law, and the formula of each region is
+/// computed and selected.
+#[inline(always)]
+fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
+    lanes(|l| {
+        let (b, d) = (beta[l], c.delta[l]);
+        let (above, below) = (b > d, b < -d);
+        let s = (i32::from(above) - i32::from(below)) as f32;
+        let outside = above | below;
+        match KIND {
+            hinge_code::FREEPLAY_STANDARD => {
+                let v = c.outer[l] * (b - s * d);
+                if outside {
+                    v
+                } else {
+                    0.0
+                }
+            }
+            hinge_code::BILINEAR => {
+                let v = c.outer[l] * b + s * (c.inner[l] - c.outer[l]) * d;
+                if outside {
+                    v
+                } else {
+                    c.inner[l] * b
+                }
+            }
+            hinge_code::CUBIC => c.linear[l] * b + c.cubic[l] * b * b * b,
+            _ => c.linear[l] * b,
+        }
+    })
+}
+
+/// Row `i` of `RhsCoefficients::acceleration_in_region` (first-order aero) in each lane,
+/// for the hinge moments `m`.
+#[inline(always)]
+fn acceleration(c: &LaneCoefficients, x: &[Lanes; 6], m: &Lanes, i: usize) -> Lanes {
+    let (k, d, h) = (&c.k[i], &c.c[i], &c.h[i]);
+    lanes(|l| {
+        let stiff = k[0][l] * x[0][l] + k[1][l] * x[1][l] + k[2][l] * x[2][l];
+        let damp = d[0][l] * x[3][l] + d[1][l] * x[4][l] + d[2][l] * x[5][l];
+        0.0 - stiff - damp - h[l] * m[l]
+    })
+}
+
+/// `RhsCoefficients::derivative` of each lane. (One level of closure only, in `lanes`:
+/// a closure left out of line runs the baseline code, not the vector clone's.)
+#[inline(always)]
+fn derivative<const KIND: u32>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [Lanes; 6] {
+    let m = moment::<KIND>(c, &x[2]);
+    [x[3], x[4], x[5], acceleration(c, x, &m, 0), acceleration(c, x, &m, 1), acceleration(c, x, &m, 2)]
+}
+
+/// `x + h k` in each lane.
+#[inline(always)]
+fn axpy(x: &Lanes, h: f32, k: &Lanes) -> Lanes {
+    lanes(|l| x[l] + h * k[l])
+}
+
+/// `x + h k` for the whole state.
+#[inline(always)]
+fn stage(x: &[Lanes; 6], h: f32, k: &[Lanes; 6]) -> [Lanes; 6] {
+    [
+        axpy(&x[0], h, &k[0]),
+        axpy(&x[1], h, &k[1]),
+        axpy(&x[2], h, &k[2]),
+        axpy(&x[3], h, &k[3]),
+        axpy(&x[4], h, &k[4]),
+        axpy(&x[5], h, &k[5]),
+    ]
+}
+
+/// The RK4 combination of one component in each lane.
+#[inline(always)]
+fn combined(x: &Lanes, sixth: f32, k1: &Lanes, k2: &Lanes, k3: &Lanes, k4: &Lanes) -> Lanes {
+    lanes(|l| x[l] + sixth * (k1[l] + 2.0 * (k2[l] + k3[l]) + k4[l]))
+}
+
+/// `rk4_step` of each lane.
+#[inline(always)]
+fn rk4<const KIND: u32>(c: &LaneCoefficients, x: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+    let half = dt * 0.5;
+    let sixth = dt / 6.0;
+    let k1 = derivative::<KIND>(c, x);
+    let k2 = derivative::<KIND>(c, &stage(x, half, &k1));
+    let k3 = derivative::<KIND>(c, &stage(x, half, &k2));
+    let k4 = derivative::<KIND>(c, &stage(x, dt, &k3));
+    let r = |i: usize| combined(&x[i], sixth, &k1[i], &k2[i], &k3[i], &k4[i]);
+    [r(0), r(1), r(2), r(3), r(4), r(5)]
+}
+
+/// `if alive { new } else { old }` lane by lane.
+#[inline(always)]
+fn keep(alive: &[bool; LANES], old: &mut Lanes, new: &Lanes) {
+    for l in 0..LANES {
+        old[l] = if alive[l] { new[l] } else { old[l] };
+    }
+}
+
+/// The per-step accumulators of `Reducer`, one lane each.
+struct LaneReducer {
+    prev: [Lanes; 6],
+    min: [Lanes; 3],
+    max: [Lanes; 3],
+    sumsq: [Lanes; 3],
+    sumsq_block: [Lanes; 3],
+    /// Record steps of the live lanes...
+    count: u64,
+    /// ...and of each lane where it diverged.
+    count_at_end: [u64; LANES],
+    early: (Lanes, Lanes),
+    late: (Lanes, Lanes),
+    alive: [bool; LANES],
+    diverged_at_step: [Option<u64>; LANES],
+}
+
+impl LaneReducer {
+    fn new(x0: &[Lanes; 6]) -> Self {
+        let inf = f32::INFINITY;
+        LaneReducer {
+            prev: *x0,
+            min: [[inf; LANES]; 3],
+            max: [[-inf; LANES]; 3],
+            sumsq: [[0.0; LANES]; 3],
+            sumsq_block: [[0.0; LANES]; 3],
+            count: 0,
+            count_at_end: [0; LANES],
+            early: ([inf; LANES], [-inf; LANES]),
+            late: ([inf; LANES], [-inf; LANES]),
+            alive: [true; LANES],
+            diverged_at_step: [None; LANES],
+        }
+    }
+
+    /// `Reducer::push` of step `n` in each live lane: false once no lane is live. The
+    /// common case (no lane diverges, no turning point, no crossing) takes no branch per
+    /// lane: masks are computed for all lanes, and only a lane whose mask is set is
+    /// visited.
+    #[inline(always)]
+    fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, x: &[Lanes; 6]) -> bool {
+        let bound = opts.thresholds.divergence_bound_rad as f32;
+        let mut bad = [false; LANES];
+        for l in 0..LANES {
+            let sum = x[0][l] + x[1][l] + x[2][l] + x[3][l] + x[4][l] + x[5][l];
+            bad[l] = self.alive[l] & (!sum.is_finite() | (x[2][l].abs() > bound));
+        }
+        if bad.iter().any(|&b| b) {
+            for l in (0..LANES).filter(|&l| bad[l]) {
+                self.alive[l] = false;
+                self.diverged_at_step[l] = Some(n);
+                self.count_at_end[l] = self.count;
+            }
+            if !self.alive.iter().any(|&a| a) {
+                return false;
+            }
+        }
+        if n > opts.transient_steps {
+            self.record(opts, events, n - opts.transient_steps, n, x);
+        }
+        for i in 0..6 {
+            keep(&self.alive, &mut self.prev[i], &x[i]);
+        }
+        true
+    }
+
+    /// `Reducer::record` in each live lane.
+    #[inline(always)]
+    fn record(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], k: u64, n: u64, x: &[Lanes; 6]) {
+        let alive = self.alive;
+        for i in 0..3 {
+            let (mn, mx, sq) = (&mut self.min[i], &mut self.max[i], &mut self.sumsq_block[i]);
+            let v = &x[i];
+            for l in 0..LANES {
+                let (a, b, c) = (mn[l].min(v[l]), mx[l].max(v[l]), sq[l] + v[l] * v[l]);
+                mn[l] = if alive[l] { a } else { mn[l] };
+                mx[l] = if alive[l] { b } else { mx[l] };
+                sq[l] = if alive[l] { c } else { sq[l] };
+            }
+        }
+        if k.is_multiple_of(opts.flush_interval) {
+            for i in 0..3 {
+                let (s, b) = (&mut self.sumsq[i], &mut self.sumsq_block[i]);
+                for l in 0..LANES {
+                    let total = s[l] + b[l];
+                    s[l] = if alive[l] { total } else { s[l] };
+                    b[l] = if alive[l] { 0.0 } else { b[l] };
+                }
+            }
+        }
+        // Every live lane records this step: one count for them all.
+        self.count += 1;
+        let beta = &x[2];
+        let early = k <= opts.record_steps / 2;
+        let window = if early { &mut self.early } else { &mut self.late };
+        for l in 0..LANES {
+            let (lo, hi) = (window.0[l].min(beta[l]), window.1[l].max(beta[l]));
+            window.0[l] = if alive[l] { lo } else { window.0[l] };
+            window.1[l] = if alive[l] { hi } else { window.1[l] };
+        }
+        let (b0, v0, v1) = (&self.prev[2], &self.prev[5], &x[5]);
+        let mut turned = [false; LANES];
+        for l in 0..LANES {
+            let down = (v0[l] > 0.0) & (v1[l] <= 0.0);
+            let up = (v0[l] < 0.0) & (v1[l] >= 0.0);
+            turned[l] = alive[l] & (down | up);
+        }
+        if turned.iter().any(|&t| t) {
+            for l in (0..LANES).filter(|&l| turned[l]) {
+                events[l].turned(opts, k, n, b0[l], v0[l], beta[l], v1[l], early);
+            }
+        }
+        if !early {
+            let mut crossed = [false; LANES];
+            let mut level = [0.0; LANES];
+            for l in 0..LANES {
+                level[l] = (self.early.0[l] + self.early.1[l]) / 2.0;
+                crossed[l] = alive[l] & (b0[l] < level[l]) & (beta[l] >= level[l]);
+            }
+            if crossed.iter().any(|&c| c) {
+                for l in (0..LANES).filter(|&l| crossed[l]) {
+                    events[l].crossed(opts, n, level[l], b0[l], beta[l]);
+                }
+            }
+        }
+    }
+}
+
+/// One vector block's results: each lane's raw reduction and final state.
+pub type LaneResults = Vec<(RawSummary, [f32; 6])>;
+
+/// Marches `LANES` instances (the blocks `blocks[l]`, all of hinge law `kind`, from
+/// `x0[l]`) through `opts`, each lane's events into `events[l]`.
+pub fn march(
+    kind: u32,
+    blocks: &[&RhsCoefficients<f32>; LANES],
+    x0: &[[f32; 6]; LANES],
+    opts: &ReducerOptions,
+    events: Vec<Events<'_, f32>>,
+) -> LaneResults {
+    let c = LaneCoefficients::new(blocks);
+    match kind {
+        hinge_code::FREEPLAY_STANDARD => march_law::<{ hinge_code::FREEPLAY_STANDARD }>(&c, x0, opts, events),
+        hinge_code::BILINEAR => march_law::<{ hinge_code::BILINEAR }>(&c, x0, opts, events),
+        hinge_code::CUBIC => march_law::<{ hinge_code::CUBIC }>(&c, x0, opts, events),
+        _ => march_law::<{ hinge_code::LINEAR }>(&c, x0, opts, events),
+    }
+}
+
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma", "x86_64+avx"))]
+fn march_law<const KIND: u32>(
+    c: &LaneCoefficients,
+    x0: &[[f32; 6]; LANES],
+    opts: &ReducerOptions,
+    mut events: Vec<Events<'_, f32>>,
+) -> LaneResults {
+    let dt = opts.dt_s as f32;
+    let mut x: [Lanes; 6] = rows(|i| lanes(|l| x0[l][i]));
+    let mut red = LaneReducer::new(&x);
+    for n in 1..=opts.total_steps() {
+        let y = rk4::<KIND>(c, &x, dt);
+        if !red.push(opts, &mut events, n, &y) {
+            break;
+        }
+        // A lane that diverged keeps its last state (the mirror's `last`).
+        for i in 0..6 {
+            keep(&red.alive, &mut x[i], &y[i]);
+        }
+    }
+    events
+        .into_iter()
+        .enumerate()
+        .map(|(l, e)| {
+            let pick = |v: &[Lanes; 3]| [v[0][l], v[1][l], v[2][l]];
+            let acc = Accumulated {
+                diverged_at_step: red.diverged_at_step[l],
+                min: pick(&red.min),
+                max: pick(&red.max),
+                sumsq: pick(&red.sumsq),
+                sumsq_block: pick(&red.sumsq_block),
+                count: if red.alive[l] { red.count } else { red.count_at_end[l] },
+                early: (red.early.0[l], red.early.1[l]),
+                late: (red.late.0[l], red.late.1[l]),
+            };
+            (acc.raw(opts, e), std::array::from_fn(|i| x[i][l]))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
+    use crate::model::Model;
+    use crate::reference::rk4;
+
+    /// Blocks of every law the kernel takes, at speeds that decay, cycle and diverge.
+    fn blocks() -> Vec<RhsCoefficients<f64>> {
+        let piece = |kind: HingeKind| HingeConfig {
+            kind,
+            delta_rad: Some(1e-3),
+            outer_stiffness_ratio: Some(2.0),
+            inner_stiffness_ratio: (kind == HingeKind::Bilinear).then_some(0.5),
+            ..Default::default()
+        };
+        let hinges = [
+            HingeConfig::default(),
+            HingeConfig { freeplay_law: Some(FreeplayLaw::Standard), ..piece(HingeKind::Freeplay) },
+            piece(HingeKind::Bilinear),
+            HingeConfig { kind: HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(1e6), ..Default::default() },
+        ];
+        let mut out = Vec::new();
+        for hinge in hinges {
+            let m = Model::from_config(&WingConfig { hinge, ..crate::zoo::scaled_hot_wing() }).unwrap();
+            for u in [1850.0, 1950.0, 2150.0, 4000.0] {
+                out.push(RhsCoefficients::from_model(&m, u).unwrap());
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_lane_is_the_scalar_mirror_to_the_bit() {
+        let blocks = blocks();
+        let b32: Vec<RhsCoefficients<f32>> = blocks.iter().map(|c| c.cast()).collect();
+        let mut r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
+        r.flush_interval = 64;
+        let (lo, scale) = (-0.05f32, 20.0f32 / 0.1);
+        let mut diverged = 0;
+        for law in 0..4 {
+            // The lanes cycle through four speeds with different initial states; lanes 3
+            // and 7 are kicked past the divergence bound while the others go on.
+            let ids: Vec<(usize, [f32; 6])> = (0..LANES)
+                .map(|l| {
+                    let kick = match l {
+                        3 => 5000.0,
+                        7 => 600.0,
+                        _ => 0.0,
+                    };
+                    let x0 = [0.0, 0.002 * (l as f32 - 3.0), 0.02 + 0.01 * (l / 4) as f32, 0.0, 0.0, kick];
+                    (law * 4 + l % 4, x0)
+                })
+                .collect();
+            let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[ids[l].0]);
+            let x0: [[f32; 6]; LANES] = std::array::from_fn(|l| ids[l].1);
+            let mut counts = vec![vec![0u32; 20]; LANES];
+            let events =
+                counts.iter_mut().map(|c| Events::new(&r).with_density((lo, scale, c.as_mut_slice()))).collect();
+            let out = march(b32[ids[0].0].hinge.kind, &lane_blocks, &x0, &r, events);
+            for (l, (raw, last)) in out.iter().enumerate() {
+                let mut want_counts = vec![0u32; 20];
+                let (want_last, want) =
+                    rk4::simulate_instance_raw(lane_blocks[l], x0[l], &r, Some((lo, scale, &mut want_counts)));
+                assert_eq!(format!("{raw:?}"), format!("{want:?}"), "law {law} lane {l}");
+                assert_eq!(last.map(f32::to_bits), want_last.map(f32::to_bits), "law {law} lane {l}: final state");
+                assert_eq!(counts[l], want_counts, "law {law} lane {l}: density");
+                diverged += usize::from(raw.diverged_at_s.is_some());
+                assert!(raw.poincare_count > 8 || raw.diverged_at_s.is_some(), "the rings should wrap: {raw:?}");
+            }
+        }
+        assert!(diverged >= 4, "the kicked lanes diverge while their neighbours go on: {diverged}");
+    }
+}
