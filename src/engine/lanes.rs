@@ -15,9 +15,10 @@
 //! built with default flags therefore still gets the wide vectors. (FMA is enabled for the
 //! target but never used: there is no contraction to use it.)
 //!
-//! What runs here: first-order aerodynamics with a hinge law without jumps, without the
-//! Lyapunov shadow. The rest (third-order aero, the printed free-play law's split step,
-//! the shadow, traced instances) goes through the scalar mirror, instance by instance.
+//! What runs here: first-order aerodynamics, every hinge law (the printed free-play law's
+//! split step with masks, `printed_step`), without the Lyapunov shadow. The rest
+//! (third-order aero, the shadow, traced instances) goes through the scalar mirror,
+//! instance by instance.
 
 use multiversion::multiversion;
 
@@ -51,7 +52,7 @@ fn rows<const N: usize>(mut f: impl FnMut(usize) -> Lanes) -> [Lanes; N] {
 
 /// Whether the lanes kernel marches instances of block `c` under reduction `r`.
 pub fn handles(c: &RhsCoefficients<f64>, r: &ReducerOptions) -> bool {
-    c.aero_order != 3 && !c.hinge.has_jumps() && r.lyapunov.is_none()
+    c.aero_order != 3 && r.lyapunov.is_none()
 }
 
 /// The coefficient blocks of a vector block's lanes, structure of arrays.
@@ -173,6 +174,115 @@ fn rk4<const KIND: u32>(c: &LaneCoefficients, x: &[Lanes; 6], dt: f32) -> [Lanes
     let k4 = derivative::<KIND>(c, &stage(x, dt, &k3));
     let r = |i: usize| combined(&x[i], sixth, &k1[i], &k2[i], &k3[i], &k4[i]);
     [r(0), r(1), r(2), r(3), r(4), r(5)]
+}
+
+/// `HingeLaw::moment_in_region` of the printed free-play law in each lane, the region's
+/// sign `s` held (-1, 0 or 1).
+#[inline(always)]
+fn printed_moment_held(c: &LaneCoefficients, beta: &Lanes, s: &Lanes) -> Lanes {
+    lanes(|l| {
+        let v = c.outer[l] * (beta[l] + s[l] * c.delta[l]);
+        if s[l] == 0.0 {
+            0.0
+        } else {
+            v
+        }
+    })
+}
+
+/// `derivative_in_region` of the printed law, the region held in each lane.
+#[inline(always)]
+fn printed_derivative_held(c: &LaneCoefficients, x: &[Lanes; 6], s: &Lanes) -> [Lanes; 6] {
+    let m = printed_moment_held(c, &x[2], s);
+    [x[3], x[4], x[5], acceleration(c, x, &m, 0), acceleration(c, x, &m, 1), acceleration(c, x, &m, 2)]
+}
+
+/// `x + h k` for the whole state, `h` per lane.
+#[inline(always)]
+fn stage_per_lane(x: &[Lanes; 6], h: &Lanes, k: &[Lanes; 6]) -> [Lanes; 6] {
+    let a = |i: usize| lanes(|l| x[i][l] + h[l] * k[i][l]);
+    [a(0), a(1), a(2), a(3), a(4), a(5)]
+}
+
+/// `rk4_step_in_region` of the printed law in each lane: step `h` and region `s` per lane.
+#[inline(always)]
+fn printed_rk4_held(c: &LaneCoefficients, x: &[Lanes; 6], h: &Lanes, s: &Lanes) -> [Lanes; 6] {
+    let half = lanes(|l| h[l] * 0.5);
+    let sixth = lanes(|l| h[l] / 6.0);
+    let k1 = printed_derivative_held(c, x, s);
+    let k2 = printed_derivative_held(c, &stage_per_lane(x, &half, &k1), s);
+    let k3 = printed_derivative_held(c, &stage_per_lane(x, &half, &k2), s);
+    let k4 = printed_derivative_held(c, &stage_per_lane(x, h, &k3), s);
+    let r = |i: usize| lanes(|l| x[i][l] + sixth[l] * (k1[i][l] + 2.0 * (k2[i][l] + k3[i][l]) + k4[i][l]));
+    [r(0), r(1), r(2), r(3), r(4), r(5)]
+}
+
+/// The sign of `region_of` in each lane.
+#[inline(always)]
+fn region_sign(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
+    lanes(|l| (i32::from(beta[l] > c.delta[l]) - i32::from(beta[l] < -c.delta[l])) as f32)
+}
+
+/// `if mask { new } else { old }` for the whole state.
+#[inline(always)]
+fn select_state(mask: &[bool; LANES], new: &[Lanes; 6], old: &[Lanes; 6]) -> [Lanes; 6] {
+    let a = |i: usize| lanes(|l| if mask[l] { new[i][l] } else { old[i][l] });
+    [a(0), a(1), a(2), a(3), a(4), a(5)]
+}
+
+/// `kink_split_step` in each lane, as the shader does it: every lane takes the held-region
+/// step; the lanes that left their region (the few near a jump) are split at it while the
+/// others are done, so a block pays for the splits only when one of its lanes crosses.
+#[inline(always)]
+fn printed_step(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+    let mut x = *x0;
+    let mut left = [dt; LANES];
+    let mut s = region_sign(c, &x[2]);
+    let mut out = *x0;
+    let mut open = [true; LANES];
+    for _ in 0..crate::reference::rk4::MAX_KINK_SPLITS {
+        let y = printed_rk4_held(c, &x, &left, &s);
+        let landed = region_sign(c, &y[2]);
+        let mut done = [false; LANES];
+        for l in 0..LANES {
+            let finite = y.iter().all(|v| v[l].is_finite());
+            done[l] = open[l] & ((landed[l] == s[l]) | !finite);
+        }
+        out = select_state(&done, &y, &out);
+        for l in 0..LANES {
+            open[l] &= !done[l];
+        }
+        if !open.iter().any(|&o| o) {
+            return out;
+        }
+        // Out of the gap through the boundary on y's side, or from outside into the gap.
+        let boundary = lanes(|l| {
+            let d = c.delta[l];
+            let side = if s[l] == 0.0 { landed[l] } else { s[l] };
+            if side > 0.0 {
+                d
+            } else {
+                -d
+            }
+        });
+        let next = lanes(|l| if s[l] == 0.0 { landed[l] } else { 0.0 });
+        let h0 = lanes(|l| left[l] * ((boundary[l] - x[2][l]) / (y[2][l] - x[2][l])));
+        let m0 = printed_rk4_held(c, &x, &h0, &s);
+        let h = lanes(|l| {
+            let newton = h0[l] - (m0[2][l] - boundary[l]) / m0[5][l];
+            if newton.is_finite() {
+                newton.max(0.0).min(left[l])
+            } else {
+                0.0
+            }
+        });
+        let moved = printed_rk4_held(c, &x, &h, &s);
+        x = select_state(&open, &moved, &x);
+        left = lanes(|l| if open[l] { left[l] - h[l] } else { left[l] });
+        s = lanes(|l| if open[l] { next[l] } else { s[l] });
+    }
+    let last = printed_rk4_held(c, &x, &left, &s);
+    select_state(&open, &last, &out)
 }
 
 /// `if alive { new } else { old }` lane by lane.
@@ -326,6 +436,7 @@ pub fn march(
     let c = LaneCoefficients::new(blocks);
     match kind {
         hinge_code::FREEPLAY_STANDARD => march_law::<{ hinge_code::FREEPLAY_STANDARD }>(&c, x0, opts, events),
+        hinge_code::FREEPLAY_AS_PRINTED => march_law::<{ hinge_code::FREEPLAY_AS_PRINTED }>(&c, x0, opts, events),
         hinge_code::BILINEAR => march_law::<{ hinge_code::BILINEAR }>(&c, x0, opts, events),
         hinge_code::CUBIC => march_law::<{ hinge_code::CUBIC }>(&c, x0, opts, events),
         _ => march_law::<{ hinge_code::LINEAR }>(&c, x0, opts, events),
@@ -343,7 +454,7 @@ fn march_law<const KIND: u32>(
     let mut x: [Lanes; 6] = rows(|i| lanes(|l| x0[l][i]));
     let mut red = LaneReducer::new(&x);
     for n in 1..=opts.total_steps() {
-        let y = rk4::<KIND>(c, &x, dt);
+        let y = if KIND == hinge_code::FREEPLAY_AS_PRINTED { printed_step(c, &x, dt) } else { rk4::<KIND>(c, &x, dt) };
         if !red.push(opts, &mut events, n, &y) {
             break;
         }
@@ -391,6 +502,7 @@ mod tests {
         let hinges = [
             HingeConfig::default(),
             HingeConfig { freeplay_law: Some(FreeplayLaw::Standard), ..piece(HingeKind::Freeplay) },
+            HingeConfig { freeplay_law: Some(FreeplayLaw::AsPrinted), ..piece(HingeKind::Freeplay) },
             piece(HingeKind::Bilinear),
             HingeConfig { kind: HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(1e6), ..Default::default() },
         ];
@@ -412,7 +524,7 @@ mod tests {
         r.flush_interval = 64;
         let (lo, scale) = (-0.05f32, 20.0f32 / 0.1);
         let mut diverged = 0;
-        for law in 0..4 {
+        for law in 0..5 {
             // The lanes cycle through four speeds with different initial states; lanes 3
             // and 7 are kicked past the divergence bound while the others go on.
             let ids: Vec<(usize, [f32; 6])> = (0..LANES)
@@ -443,6 +555,6 @@ mod tests {
                 assert!(raw.poincare_count > 8 || raw.diverged_at_s.is_some(), "the rings should wrap: {raw:?}");
             }
         }
-        assert!(diverged >= 4, "the kicked lanes diverge while their neighbours go on: {diverged}");
+        assert!(diverged >= 5, "the kicked lanes diverge while their neighbours go on: {diverged}");
     }
 }
