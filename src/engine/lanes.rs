@@ -16,12 +16,13 @@
 //! target but never used: there is no contraction to use it.)
 //!
 //! What runs here: first-order aerodynamics, every hinge law (the printed free-play law's
-//! split step with masks, `printed_step`), without the Lyapunov shadow. The rest
-//! (third-order aero, the shadow, traced instances) goes through the scalar mirror,
-//! instance by instance.
+//! split step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
+//! lanes too). The rest (third-order aero, traced instances) goes through the scalar
+//! mirror, instance by instance.
 
 use multiversion::multiversion;
 
+use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
 use crate::model::rhs::{hinge_code, RhsCoefficients};
 
@@ -51,8 +52,8 @@ fn rows<const N: usize>(mut f: impl FnMut(usize) -> Lanes) -> [Lanes; N] {
 }
 
 /// Whether the lanes kernel marches instances of block `c` under reduction `r`.
-pub fn handles(c: &RhsCoefficients<f64>, r: &ReducerOptions) -> bool {
-    c.aero_order != 3 && r.lyapunov.is_none()
+pub fn handles(c: &RhsCoefficients<f64>, _r: &ReducerOptions) -> bool {
+    c.aero_order != 3
 }
 
 /// The coefficient blocks of a vector block's lanes, structure of arrays.
@@ -451,10 +452,25 @@ fn march_law<const KIND: u32>(
     mut events: Vec<Events<'_, f32>>,
 ) -> LaneResults {
     let dt = opts.dt_s as f32;
+    let step = |x: &[Lanes; 6]| {
+        if KIND == hinge_code::FREEPLAY_AS_PRINTED {
+            printed_step(c, x, dt)
+        } else {
+            rk4::<KIND>(c, x, dt)
+        }
+    };
     let mut x: [Lanes; 6] = rows(|i| lanes(|l| x0[l][i]));
     let mut red = LaneReducer::new(&x);
+    // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
+    // lane by the scalar code when due.
+    let mut shadows: Option<(Vec<Lyapunov<f32>>, [Lanes; 6])> = opts.lyapunov.map(|lo| {
+        let per_lane: Vec<Lyapunov<f32>> =
+            (0..LANES).map(|l| Lyapunov::new(&lo, &x0[l], opts.dt_s, opts.transient_steps)).collect();
+        let s = rows(|i| lanes(|l| per_lane[l].shadow[i]));
+        (per_lane, s)
+    });
     for n in 1..=opts.total_steps() {
-        let y = if KIND == hinge_code::FREEPLAY_AS_PRINTED { printed_step(c, &x, dt) } else { rk4::<KIND>(c, &x, dt) };
+        let y = step(&x);
         if !red.push(opts, &mut events, n, &y) {
             break;
         }
@@ -462,11 +478,31 @@ fn march_law<const KIND: u32>(
         for i in 0..6 {
             keep(&red.alive, &mut x[i], &y[i]);
         }
+        if let Some((per_lane, s)) = shadows.as_mut() {
+            let moved = step(s);
+            for i in 0..6 {
+                keep(&red.alive, &mut s[i], &moved[i]);
+            }
+            if per_lane[0].due(n) {
+                for l in (0..LANES).filter(|&l| red.alive[l]) {
+                    per_lane[l].shadow = std::array::from_fn(|i| s[i][l]);
+                    per_lane[l].renormalise(n, &std::array::from_fn(|i| x[i][l]));
+                    for (i, row) in s.iter_mut().enumerate() {
+                        row[l] = per_lane[l].shadow[i];
+                    }
+                }
+            }
+        }
     }
+    let fits: Vec<Option<_>> = match &shadows {
+        Some((per_lane, _)) => per_lane.iter().map(|l| Some(l.fit())).collect(),
+        None => vec![None; LANES],
+    };
     events
         .into_iter()
+        .zip(fits)
         .enumerate()
-        .map(|(l, e)| {
+        .map(|(l, (e, fit))| {
             let pick = |v: &[Lanes; 3]| [v[0][l], v[1][l], v[2][l]];
             let acc = Accumulated {
                 diverged_at_step: red.diverged_at_step[l],
@@ -478,7 +514,9 @@ fn march_law<const KIND: u32>(
                 early: (red.early.0[l], red.early.1[l]),
                 late: (red.late.0[l], red.late.1[l]),
             };
-            (acc.raw(opts, e), std::array::from_fn(|i| x[i][l]))
+            let mut raw = acc.raw(opts, e);
+            raw.lyapunov = fit;
+            (raw, std::array::from_fn(|i| x[i][l]))
         })
         .collect()
 }
@@ -520,11 +558,14 @@ mod tests {
     fn every_lane_is_the_scalar_mirror_to_the_bit() {
         let blocks = blocks();
         let b32: Vec<RhsCoefficients<f32>> = blocks.iter().map(|c| c.cast()).collect();
-        let mut r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
-        r.flush_interval = 64;
+        let mut plain = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
+        plain.flush_interval = 64;
+        // And with the Lyapunov shadow, renormalised every 50 steps.
+        let shadow = crate::analysis::LyapunovOptions { renorm_steps: 50, separation: 1e-5, rate_weight_s: 2e-3 };
+        let with_shadow = ReducerOptions { lyapunov: Some(shadow), ..plain };
         let (lo, scale) = (-0.05f32, 20.0f32 / 0.1);
         let mut diverged = 0;
-        for law in 0..5 {
+        for (law, r) in (0..5).flat_map(|law| [(law, plain), (law, with_shadow)]) {
             // The lanes cycle through four speeds with different initial states; lanes 3
             // and 7 are kicked past the divergence bound while the others go on.
             let ids: Vec<(usize, [f32; 6])> = (0..LANES)
@@ -551,10 +592,11 @@ mod tests {
                 assert_eq!(format!("{raw:?}"), format!("{want:?}"), "law {law} lane {l}");
                 assert_eq!(last.map(f32::to_bits), want_last.map(f32::to_bits), "law {law} lane {l}: final state");
                 assert_eq!(counts[l], want_counts, "law {law} lane {l}: density");
+                assert_eq!(raw.lyapunov.is_some(), r.lyapunov.is_some(), "law {law} lane {l}: the shadow's fit");
                 diverged += usize::from(raw.diverged_at_s.is_some());
                 assert!(raw.poincare_count > 8 || raw.diverged_at_s.is_some(), "the rings should wrap: {raw:?}");
             }
         }
-        assert!(diverged >= 5, "the kicked lanes diverge while their neighbours go on: {diverged}");
+        assert!(diverged >= 10, "the kicked lanes diverge while their neighbours go on: {diverged}");
     }
 }
