@@ -663,7 +663,7 @@ fn run_case(
         ));
     });
     let cpu_rayon = many.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
-    let cpu_engine = cpu_engine_rate(&blocks, &reducer, opts, order)?;
+    let cpu_engine = cpu_engine_rate(&blocks, &reducer, opts)?;
     let refs = instances(opts.reference_instances, blocks.len());
     let t = Instant::now();
     for i in &refs {
@@ -695,16 +695,9 @@ fn run_case(
 }
 
 /// The CPU engine's rate: the fastest of `repeats` whole runs through the `Engine` trait,
-/// as `--backend cpu` runs a sweep, at the largest instance count for first-order aero
-/// (the vector kernel) and at `cpu_rayon_instances` for third order (the scalar mirror,
-/// instance by instance, so as long as the rayon row).
-fn cpu_engine_rate(
-    blocks: &[RhsCoefficients<f64>],
-    reducer: &ReducerOptions,
-    opts: &BenchOptions,
-    order: u8,
-) -> Result<f64> {
-    let n = if order == 3 { opts.cpu_rayon_instances } else { opts.largest_instances()? };
+/// as `--backend cpu` runs a sweep, at the largest instance count.
+fn cpu_engine_rate(blocks: &[RhsCoefficients<f64>], reducer: &ReducerOptions, opts: &BenchOptions) -> Result<f64> {
+    let n = opts.largest_instances()?;
     let inst = instances(n, blocks.len());
     let spec = ensemble_spec(blocks, &inst, *reducer);
     let mut best = f64::INFINITY;

@@ -120,27 +120,27 @@ impl Engine for CpuMirrorEngine {
     }
 }
 
-/// A piece of work: up to `LANES` instances of one hinge law through the vector kernel,
-/// or one instance through the scalar mirror.
+/// A piece of work: up to `LANES` instances of one hinge law and aero order through the
+/// vector kernel, or one (traced) instance through the scalar mirror.
 enum Task {
     Lanes(u32, Vec<usize>),
     Scalar(usize),
 }
 
-/// The instances cut into tasks: those the vector kernel handles (`lanes::handles`, not
-/// traced) in blocks of `LANES` per hinge law, in their order; the rest one by one.
+/// The instances cut into tasks: the untraced ones in blocks of `LANES` per hinge law and
+/// aero order, in their order; the traced ones one by one.
 fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
-    let mut by_law: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    let mut by_law: std::collections::BTreeMap<(u32, u32), Vec<usize>> = Default::default();
     let mut tasks = Vec::new();
     for (i, inst) in spec.instances.iter().enumerate() {
         let c = &spec.coefficients[inst.coefficient_index as usize];
-        if inst.trace_slot.is_none() && lanes::handles(c, &spec.reducer) {
-            by_law.entry(c.hinge.kind).or_default().push(i);
+        if inst.trace_slot.is_none() {
+            by_law.entry((c.hinge.kind, c.aero_order)).or_default().push(i);
         } else {
             tasks.push(Task::Scalar(i));
         }
     }
-    for (kind, all) in by_law {
+    for ((kind, _), all) in by_law {
         tasks.extend(all.chunks(LANES).map(|c| Task::Lanes(kind, c.to_vec())));
     }
     tasks

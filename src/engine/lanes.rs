@@ -15,16 +15,15 @@
 //! built with default flags therefore still gets the wide vectors. (FMA is enabled for the
 //! target but never used: there is no contraction to use it.)
 //!
-//! What runs here: first-order aerodynamics, every hinge law (the printed free-play law's
-//! split step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
-//! lanes too). The rest (third-order aero, traced instances) goes through the scalar
-//! mirror, instance by instance.
+//! What runs here: both aero orders, every hinge law (the printed free-play law's split
+//! step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
+//! lanes too). Only traced instances go through the scalar mirror, one by one.
 
 use multiversion::multiversion;
 
 use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
-use crate::model::rhs::{hinge_code, RhsCoefficients};
+use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
 /// Instances per vector block.
 pub const LANES: usize = 16;
@@ -51,11 +50,6 @@ fn rows<const N: usize>(mut f: impl FnMut(usize) -> Lanes) -> [Lanes; N] {
     out
 }
 
-/// Whether the lanes kernel marches instances of block `c` under reduction `r`.
-pub fn handles(c: &RhsCoefficients<f64>, _r: &ReducerOptions) -> bool {
-    c.aero_order != 3
-}
-
 /// The coefficient blocks of a vector block's lanes, structure of arrays.
 struct LaneCoefficients {
     /// `minv_stiffness[i][j]` of each lane.
@@ -67,6 +61,12 @@ struct LaneCoefficients {
     outer: Lanes,
     inner: Lanes,
     cubic: Lanes,
+    /// The third-order aero's cubic forms (`RhsCoefficients::cubic_aero_acceleration`):
+    /// airspeed, each region's x0 - x_f and moments (region, monomial, row), the shared c2^3.
+    airspeed: Lanes,
+    offset: [Lanes; CUBIC_REGIONS],
+    moments: [[[Lanes; 3]; REGION_MONOMIALS]; CUBIC_REGIONS],
+    c2_cubed: [Lanes; 3],
 }
 
 impl LaneCoefficients {
@@ -81,6 +81,12 @@ impl LaneCoefficients {
             outer: m(&|b| b.hinge.outer_n_m_rad),
             inner: m(&|b| b.hinge.inner_n_m_rad),
             cubic: m(&|b| b.hinge.cubic_n_m_rad3),
+            airspeed: m(&|b| b.airspeed_m_s),
+            offset: std::array::from_fn(|r| m(&|b| b.cubic[r].offset_m)),
+            moments: std::array::from_fn(|r| {
+                std::array::from_fn(|k| std::array::from_fn(|i| m(&|b| b.cubic[r].moments[k][i])))
+            }),
+            c2_cubed: std::array::from_fn(|i| m(&|b| b.cubic_c2_cubed[i])),
         }
     }
 }
@@ -122,21 +128,100 @@ fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
 /// Row `i` of `RhsCoefficients::acceleration_in_region` (first-order aero) in each lane,
 /// for the hinge moments `m`.
 #[inline(always)]
-fn acceleration(c: &LaneCoefficients, x: &[Lanes; 6], m: &Lanes, i: usize) -> Lanes {
+fn acceleration<const O3: bool>(
+    c: &LaneCoefficients,
+    x: &[Lanes; 6],
+    m: &Lanes,
+    aero3: &[[Lanes; 3]; 1],
+    i: usize,
+) -> Lanes {
     let (k, d, h) = (&c.k[i], &c.c[i], &c.h[i]);
+    let a3 = &aero3[0][i];
     lanes(|l| {
         let stiff = k[0][l] * x[0][l] + k[1][l] * x[1][l] + k[2][l] * x[2][l];
         let damp = d[0][l] * x[3][l] + d[1][l] * x[4][l] + d[2][l] * x[5][l];
-        0.0 - stiff - damp - h[l] * m[l]
+        let first = if O3 { a3[l] } else { 0.0 };
+        first - stiff - damp - h[l] * m[l]
     })
+}
+
+/// The c0, c1 monomials of one region in each lane, by index: 0 c0, 1 c1, 2 c0^2, 3 c0 c1,
+/// 4 c1^2, 5 c0^3, 6 c0^2 c1, 7 c0 c1^2, 8 c1^3 (as `cubic_aero_acceleration` forms them).
+#[inline(always)]
+fn monomials(c0: Lanes, c1: Lanes) -> [Lanes; 9] {
+    let c00 = lanes(|l| c0[l] * c0[l]);
+    let c01 = lanes(|l| c0[l] * c1[l]);
+    let c11 = lanes(|l| c1[l] * c1[l]);
+    [
+        c0,
+        c1,
+        c00,
+        c01,
+        c11,
+        lanes(|l| c00[l] * c0[l]),
+        lanes(|l| c00[l] * c1[l]),
+        lanes(|l| c01[l] * c1[l]),
+        lanes(|l| c11[l] * c1[l]),
+    ]
+}
+
+/// Row `i` of the cubic forms in each lane (`cubic_aero`), from the regions' monomials. (A
+/// loop: as a closure in `lanes` this body is too large to be inlined.)
+#[inline(always)]
+fn cubic_row(c: &LaneCoefficients, x: &[Lanes; 6], wing: &[Lanes; 9], surface: &[Lanes; 9], i: usize) -> Lanes {
+    let mut out = [0.0f32; LANES];
+    for l in 0..LANES {
+        let (w, v, mw, mv) = (wing, surface, &c.moments[0], &c.moments[1]);
+        // The wing's terms, then the surface's, each in the scalar order.
+        let mut p0 = 0.0f32 + mw[0][i][l] * w[5][l];
+        let mut p1 = 0.0f32 + mw[2][i][l] * w[2][l];
+        let mut p2 = 0.0f32 + mw[5][i][l] * w[0][l];
+        p0 += mw[1][i][l] * w[6][l];
+        p0 += mw[3][i][l] * w[7][l];
+        p0 += mw[6][i][l] * w[8][l];
+        p1 += mw[4][i][l] * w[3][l];
+        p1 += mw[7][i][l] * w[4][l];
+        p2 += mw[8][i][l] * w[1][l];
+        p0 += mv[0][i][l] * v[5][l];
+        p1 += mv[2][i][l] * v[2][l];
+        p2 += mv[5][i][l] * v[0][l];
+        p0 += mv[1][i][l] * v[6][l];
+        p0 += mv[3][i][l] * v[7][l];
+        p0 += mv[6][i][l] * v[8][l];
+        p1 += mv[4][i][l] * v[3][l];
+        p1 += mv[7][i][l] * v[4][l];
+        p2 += mv[8][i][l] * v[1][l];
+        let c2 = x[3][l];
+        let c22 = c2 * c2;
+        let q2 = p2 + c.c2_cubed[i][l] * c2;
+        out[l] = p0 + p1 * c2 + q2 * c22;
+    }
+    out
+}
+
+/// `RhsCoefficients::cubic_aero_acceleration` in each lane, in its operation order (zeros
+/// unless `O3`).
+#[inline(always)]
+fn cubic_aero<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [[Lanes; 3]; 1] {
+    if !O3 {
+        return [[[0.0; LANES]; 3]];
+    }
+    let u = &c.airspeed;
+    let wing = monomials(lanes(|l| u[l] * x[1][l] + c.offset[0][l] * x[4][l]), x[4]);
+    let surface =
+        monomials(lanes(|l| u[l] * (x[1][l] + x[2][l]) + c.offset[1][l] * x[4][l]), lanes(|l| x[4][l] + x[5][l]));
+    let row = |i: usize| cubic_row(c, x, &wing, &surface, i);
+    [[row(0), row(1), row(2)]]
 }
 
 /// `RhsCoefficients::derivative` of each lane. (One level of closure only, in `lanes`:
 /// a closure left out of line runs the baseline code, not the vector clone's.)
 #[inline(always)]
-fn derivative<const KIND: u32>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [Lanes; 6] {
+fn derivative<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [Lanes; 6] {
     let m = moment::<KIND>(c, &x[2]);
-    [x[3], x[4], x[5], acceleration(c, x, &m, 0), acceleration(c, x, &m, 1), acceleration(c, x, &m, 2)]
+    let a3 = cubic_aero::<O3>(c, x);
+    let a = |i: usize| acceleration::<O3>(c, x, &m, &a3, i);
+    [x[3], x[4], x[5], a(0), a(1), a(2)]
 }
 
 /// `x + h k` in each lane.
@@ -166,13 +251,13 @@ fn combined(x: &Lanes, sixth: f32, k1: &Lanes, k2: &Lanes, k3: &Lanes, k4: &Lane
 
 /// `rk4_step` of each lane.
 #[inline(always)]
-fn rk4<const KIND: u32>(c: &LaneCoefficients, x: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+fn rk4<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
     let half = dt * 0.5;
     let sixth = dt / 6.0;
-    let k1 = derivative::<KIND>(c, x);
-    let k2 = derivative::<KIND>(c, &stage(x, half, &k1));
-    let k3 = derivative::<KIND>(c, &stage(x, half, &k2));
-    let k4 = derivative::<KIND>(c, &stage(x, dt, &k3));
+    let k1 = derivative::<KIND, O3>(c, x);
+    let k2 = derivative::<KIND, O3>(c, &stage(x, half, &k1));
+    let k3 = derivative::<KIND, O3>(c, &stage(x, half, &k2));
+    let k4 = derivative::<KIND, O3>(c, &stage(x, dt, &k3));
     let r = |i: usize| combined(&x[i], sixth, &k1[i], &k2[i], &k3[i], &k4[i]);
     [r(0), r(1), r(2), r(3), r(4), r(5)]
 }
@@ -193,9 +278,11 @@ fn printed_moment_held(c: &LaneCoefficients, beta: &Lanes, s: &Lanes) -> Lanes {
 
 /// `derivative_in_region` of the printed law, the region held in each lane.
 #[inline(always)]
-fn printed_derivative_held(c: &LaneCoefficients, x: &[Lanes; 6], s: &Lanes) -> [Lanes; 6] {
+fn printed_derivative_held<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], s: &Lanes) -> [Lanes; 6] {
     let m = printed_moment_held(c, &x[2], s);
-    [x[3], x[4], x[5], acceleration(c, x, &m, 0), acceleration(c, x, &m, 1), acceleration(c, x, &m, 2)]
+    let a3 = cubic_aero::<O3>(c, x);
+    let a = |i: usize| acceleration::<O3>(c, x, &m, &a3, i);
+    [x[3], x[4], x[5], a(0), a(1), a(2)]
 }
 
 /// `x + h k` for the whole state, `h` per lane.
@@ -207,13 +294,13 @@ fn stage_per_lane(x: &[Lanes; 6], h: &Lanes, k: &[Lanes; 6]) -> [Lanes; 6] {
 
 /// `rk4_step_in_region` of the printed law in each lane: step `h` and region `s` per lane.
 #[inline(always)]
-fn printed_rk4_held(c: &LaneCoefficients, x: &[Lanes; 6], h: &Lanes, s: &Lanes) -> [Lanes; 6] {
+fn printed_rk4_held<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], h: &Lanes, s: &Lanes) -> [Lanes; 6] {
     let half = lanes(|l| h[l] * 0.5);
     let sixth = lanes(|l| h[l] / 6.0);
-    let k1 = printed_derivative_held(c, x, s);
-    let k2 = printed_derivative_held(c, &stage_per_lane(x, &half, &k1), s);
-    let k3 = printed_derivative_held(c, &stage_per_lane(x, &half, &k2), s);
-    let k4 = printed_derivative_held(c, &stage_per_lane(x, h, &k3), s);
+    let k1 = printed_derivative_held::<O3>(c, x, s);
+    let k2 = printed_derivative_held::<O3>(c, &stage_per_lane(x, &half, &k1), s);
+    let k3 = printed_derivative_held::<O3>(c, &stage_per_lane(x, &half, &k2), s);
+    let k4 = printed_derivative_held::<O3>(c, &stage_per_lane(x, h, &k3), s);
     let r = |i: usize| lanes(|l| x[i][l] + sixth[l] * (k1[i][l] + 2.0 * (k2[i][l] + k3[i][l]) + k4[i][l]));
     [r(0), r(1), r(2), r(3), r(4), r(5)]
 }
@@ -235,14 +322,14 @@ fn select_state(mask: &[bool; LANES], new: &[Lanes; 6], old: &[Lanes; 6]) -> [La
 /// step; the lanes that left their region (the few near a jump) are split at it while the
 /// others are done, so a block pays for the splits only when one of its lanes crosses.
 #[inline(always)]
-fn printed_step(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
     let mut x = *x0;
     let mut left = [dt; LANES];
     let mut s = region_sign(c, &x[2]);
     let mut out = *x0;
     let mut open = [true; LANES];
     for _ in 0..crate::reference::rk4::MAX_KINK_SPLITS {
-        let y = printed_rk4_held(c, &x, &left, &s);
+        let y = printed_rk4_held::<O3>(c, &x, &left, &s);
         let landed = region_sign(c, &y[2]);
         let mut done = [false; LANES];
         for l in 0..LANES {
@@ -268,7 +355,7 @@ fn printed_step(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
         });
         let next = lanes(|l| if s[l] == 0.0 { landed[l] } else { 0.0 });
         let h0 = lanes(|l| left[l] * ((boundary[l] - x[2][l]) / (y[2][l] - x[2][l])));
-        let m0 = printed_rk4_held(c, &x, &h0, &s);
+        let m0 = printed_rk4_held::<O3>(c, &x, &h0, &s);
         let h = lanes(|l| {
             let newton = h0[l] - (m0[2][l] - boundary[l]) / m0[5][l];
             if newton.is_finite() {
@@ -277,12 +364,12 @@ fn printed_step(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
                 0.0
             }
         });
-        let moved = printed_rk4_held(c, &x, &h, &s);
+        let moved = printed_rk4_held::<O3>(c, &x, &h, &s);
         x = select_state(&open, &moved, &x);
         left = lanes(|l| if open[l] { left[l] - h[l] } else { left[l] });
         s = lanes(|l| if open[l] { next[l] } else { s[l] });
     }
-    let last = printed_rk4_held(c, &x, &left, &s);
+    let last = printed_rk4_held::<O3>(c, &x, &left, &s);
     select_state(&open, &last, &out)
 }
 
@@ -435,17 +522,27 @@ pub fn march(
     events: Vec<Events<'_, f32>>,
 ) -> LaneResults {
     let c = LaneCoefficients::new(blocks);
+    let third = blocks[0].aero_order == 3;
+    macro_rules! law {
+        ($kind:expr) => {
+            if third {
+                march_law::<{ $kind }, true>(&c, x0, opts, events)
+            } else {
+                march_law::<{ $kind }, false>(&c, x0, opts, events)
+            }
+        };
+    }
     match kind {
-        hinge_code::FREEPLAY_STANDARD => march_law::<{ hinge_code::FREEPLAY_STANDARD }>(&c, x0, opts, events),
-        hinge_code::FREEPLAY_AS_PRINTED => march_law::<{ hinge_code::FREEPLAY_AS_PRINTED }>(&c, x0, opts, events),
-        hinge_code::BILINEAR => march_law::<{ hinge_code::BILINEAR }>(&c, x0, opts, events),
-        hinge_code::CUBIC => march_law::<{ hinge_code::CUBIC }>(&c, x0, opts, events),
-        _ => march_law::<{ hinge_code::LINEAR }>(&c, x0, opts, events),
+        hinge_code::FREEPLAY_STANDARD => law!(hinge_code::FREEPLAY_STANDARD),
+        hinge_code::FREEPLAY_AS_PRINTED => law!(hinge_code::FREEPLAY_AS_PRINTED),
+        hinge_code::BILINEAR => law!(hinge_code::BILINEAR),
+        hinge_code::CUBIC => law!(hinge_code::CUBIC),
+        _ => law!(hinge_code::LINEAR),
     }
 }
 
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma", "x86_64+avx"))]
-fn march_law<const KIND: u32>(
+fn march_law<const KIND: u32, const O3: bool>(
     c: &LaneCoefficients,
     x0: &[[f32; 6]; LANES],
     opts: &ReducerOptions,
@@ -454,9 +551,9 @@ fn march_law<const KIND: u32>(
     let dt = opts.dt_s as f32;
     let step = |x: &[Lanes; 6]| {
         if KIND == hinge_code::FREEPLAY_AS_PRINTED {
-            printed_step(c, x, dt)
+            printed_step::<O3>(c, x, dt)
         } else {
-            rk4::<KIND>(c, x, dt)
+            rk4::<KIND, O3>(c, x, dt)
         }
     };
     let mut x: [Lanes; 6] = rows(|i| lanes(|l| x0[l][i]));
@@ -545,10 +642,14 @@ mod tests {
             HingeConfig { kind: HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(1e6), ..Default::default() },
         ];
         let mut out = Vec::new();
-        for hinge in hinges {
-            let m = Model::from_config(&WingConfig { hinge, ..crate::zoo::scaled_hot_wing() }).unwrap();
-            for u in [1850.0, 1950.0, 2150.0, 4000.0] {
-                out.push(RhsCoefficients::from_model(&m, u).unwrap());
+        for order in [1, 3] {
+            for hinge in hinges.clone() {
+                let mut cfg = WingConfig { hinge, ..crate::zoo::scaled_hot_wing() };
+                cfg.aero.order = order;
+                let m = Model::from_config(&cfg).unwrap();
+                for u in [1850.0, 1950.0, 2150.0, 4000.0] {
+                    out.push(RhsCoefficients::from_model(&m, u).unwrap());
+                }
             }
         }
         out
@@ -565,7 +666,8 @@ mod tests {
         let with_shadow = ReducerOptions { lyapunov: Some(shadow), ..plain };
         let (lo, scale) = (-0.05f32, 20.0f32 / 0.1);
         let mut diverged = 0;
-        for (law, r) in (0..5).flat_map(|law| [(law, plain), (law, with_shadow)]) {
+        // Each hinge law at both aero orders, with and without the shadow.
+        for (law, r) in (0..10).flat_map(|law| [(law, plain), (law, with_shadow)]) {
             // The lanes cycle through four speeds with different initial states; lanes 3
             // and 7 are kicked past the divergence bound while the others go on.
             let ids: Vec<(usize, [f32; 6])> = (0..LANES)
@@ -597,6 +699,6 @@ mod tests {
                 assert!(raw.poincare_count > 8 || raw.diverged_at_s.is_some(), "the rings should wrap: {raw:?}");
             }
         }
-        assert!(diverged >= 10, "the kicked lanes diverge while their neighbours go on: {diverged}");
+        assert!(diverged >= 20, "the kicked lanes diverge while their neighbours go on: {diverged}");
     }
 }
