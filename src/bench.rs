@@ -778,6 +778,19 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         },
         _ => (None, None),
     };
+    // `auto`'s record: the engines' whole-run rates on the first-order case (the GPU's end
+    // to end at the largest count, beside the CPU engine's there).
+    if let (Some(path), Some(top)) = (crate::gpu::tuning::tuning_path(), first.gpu.last()) {
+        let rates = crate::gpu::tuning::BackendRates {
+            gpu_instance_steps_per_s: top.end_to_end_instance_steps_per_s,
+            cpu_engine_instance_steps_per_s: first.cpu_engine_instance_steps_per_s,
+            cpu_threads: rayon::current_num_threads(),
+            measured_by: "bench".into(),
+        };
+        if let Err(e) = crate::gpu::tuning::record_backends(&path, &ctx.summary, rates) {
+            log(&format!("warning: the backend rates were not recorded: {e}"));
+        }
+    }
     let ratio_instances = opts.largest_instances()?.min(COST_RATIO_MAX_INSTANCES);
     let reducer = reducer_for(opts.dt_s, opts.steps);
     let (first_blocks, third_blocks) = (case_blocks(1)?, case_blocks(3)?);

@@ -103,7 +103,8 @@ impl Ctx<'_> {
         config.sweep.verify_samples = 0;
         let plan = sweep::plan(&config)?;
         (self.log)(&format!("  sweep: {} instances", plan.instances.len()));
-        sweep::execute(plan, self.gpu, None, |_, _| {}, |_, _| {})
+        let reason = "reproduce: the engine chosen for the whole report".to_string();
+        sweep::execute(plan, self.gpu, None, reason, |_, _| {}, |_, _| {})
     }
 
     /// The same sweep hot (as configured) and cold (no heating) over `cold_speeds_m_s`.
@@ -268,7 +269,7 @@ fn lco_band(run: &SweepRun, beta_index: usize) -> (Option<f64>, Option<f64>) {
 pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> Result<Report> {
     let device = gpu
         .map(|g| g.summary.to_string())
-        .unwrap_or_else(|| format!("CPU f32 mirror ({} threads)", rayon::current_num_threads()));
+        .unwrap_or_else(|| format!("CPU engine ({} threads)", rayon::current_num_threads()));
     let mut cx = Ctx { quick, gpu, log };
     let mut rows = Vec::new();
     let mut trends = Trends::default();

@@ -398,6 +398,15 @@ fn sweep_writes_every_file_with_valid_contents() {
     }
     assert_eq!(j["instances"], 24);
     assert_eq!(j["duration_s"].as_f64().unwrap(), 3.0);
+    // `auto` says why it chose its engine; on a software adapter it compared both, and
+    // recorded the rates in the tuning file.
+    let why = j["backend"]["reason"].as_str().unwrap_or_default();
+    assert!(why.starts_with("auto: "), "{}", j["backend"]);
+    if why.contains("software adapter") {
+        let t: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join("tuning.json")).unwrap()).unwrap();
+        assert!(t["backends"].as_object().is_some_and(|b| !b.is_empty()), "{t}");
+    }
     if j["backend"]["kind"] == "gpu" {
         // No tuning file in the test folder: the default size.
         assert_eq!(

@@ -269,10 +269,11 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
 /// `wingsweep reproduce`: every paper result into `REPRODUCTION.md` and its figures.
 pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
-    let (ctx, fallback) = crate::sweep::open_backend(crate::config::Backend::Auto)?;
-    if let Some(reason) = &fallback {
-        crate::console::note(&format!("warning: no GPU adapter ({reason}); sweeps run on the CPU f32 mirror"));
+    let choice = crate::sweep::backend::choose(crate::config::Backend::Auto)?;
+    if let Some(reason) = &choice.fallback {
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); sweeps run on the CPU engine"));
     }
+    let ctx = choice.ctx;
     let report = crate::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
     let date = report_date();
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;

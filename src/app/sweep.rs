@@ -101,10 +101,11 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let config = plan.config.clone();
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let backend = job.backend.unwrap_or(config.sweep.backend);
-    let (ctx, fallback) = sweep::open_backend(backend)?;
-    if let Some(reason) = &fallback {
-        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU f32 mirror instead"));
+    let choice = sweep::backend::choose(backend)?;
+    if let Some(reason) = &choice.fallback {
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
     }
+    let (ctx, fallback) = (choice.ctx, choice.fallback);
     let n = plan.instances.len();
     let duration = plan.reducer.total_steps() as f64 * plan.reducer.dt_s;
     let pb = progress_bar(1000, "sweep");
@@ -116,6 +117,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         plan,
         ctx.as_ref(),
         fallback,
+        choice.reason,
         |done, total| {
             let f = done / total;
             pb.set_position((f * 1000.0) as u64);
@@ -216,7 +218,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         BackendUsed::Gpu { adapter, .. } => {
             (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info))
         }
-        BackendUsed::Cpu { threads, .. } => (format!("CPU f32 mirror ({threads} threads)"), String::new()),
+        BackendUsed::Cpu { threads, .. } => (format!("CPU engine ({threads} threads)"), String::new()),
     };
     out.add_json(
         "summary.json",
@@ -273,7 +275,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         match (&run.backend, t.kernel_time_from_timestamps) {
             (BackendUsed::Gpu { .. }, true) => "kernel",
             (BackendUsed::Gpu { .. }, false) => "kernel with read-back",
-            (BackendUsed::Cpu { .. }, _) => "CPU mirror",
+            (BackendUsed::Cpu { .. }, _) => "CPU engine",
         },
         started.elapsed().as_secs_f64(),
         if verification.passed { "passed" } else { "FAILED" },

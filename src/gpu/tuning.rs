@@ -27,12 +27,28 @@ pub struct TunedAdapter {
     pub rates: BTreeMap<u32, f64>,
 }
 
+/// What `auto` compares on a software adapter: the GPU engine and the CPU engine on the
+/// same first-order work, whole runs (instance-steps/s), measured on this machine.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackendRates {
+    pub gpu_instance_steps_per_s: f64,
+    pub cpu_engine_instance_steps_per_s: f64,
+    /// The CPU engine's threads when measured (another count measures again).
+    pub cpu_threads: usize,
+    /// `bench`, or the short calibration a sweep ran.
+    pub measured_by: String,
+}
+
 /// The whole file: one entry per adapter key (`adapter_key`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TuningFile {
     #[serde(default)]
     pub adapters: BTreeMap<String, TunedAdapter>,
+    /// Per adapter key, the backend rates `auto` chooses by (`sweep::backend`).
+    #[serde(default)]
+    pub backends: BTreeMap<String, BackendRates>,
 }
 
 /// Adapter, backend and driver: a driver update re-tunes.
@@ -145,19 +161,31 @@ pub fn fastest(rates: &[(u32, f64)]) -> Option<u32> {
 /// Records the scan of `bench` for `adapter` in the tuning file (other adapters kept).
 pub fn record(path: &Path, adapter: &AdapterSummary, rates: &[(u32, f64)]) -> Result<u32> {
     let best = fastest(rates).ok_or_else(|| Error::invalid("workgroup scan", "no sizes measured"))?;
-    // A cache that cannot be read as one is replaced, not kept in the way.
-    let mut file = match TuningFile::load(path) {
-        Ok(f) => f,
-        Err(e @ Error::Invalid { .. }) => {
-            log::warn!("replacing the unreadable tuning file: {e}");
-            TuningFile::default()
-        }
-        Err(e) => return Err(e),
-    };
+    let mut file = load_or_replace(path)?;
     file.adapters
         .insert(adapter_key(adapter), TunedAdapter { workgroup_size: best, rates: rates.iter().copied().collect() });
     file.save(path)?;
     Ok(best)
+}
+
+/// The file at `path`; one that cannot be read as a tuning file is replaced, not kept in
+/// the way.
+fn load_or_replace(path: &Path) -> Result<TuningFile> {
+    match TuningFile::load(path) {
+        Ok(f) => Ok(f),
+        Err(e @ Error::Invalid { .. }) => {
+            log::warn!("replacing the unreadable tuning file: {e}");
+            Ok(TuningFile::default())
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Records the backend rates measured on `adapter`'s machine.
+pub fn record_backends(path: &Path, adapter: &AdapterSummary, rates: BackendRates) -> Result<()> {
+    let mut file = load_or_replace(path)?;
+    file.backends.insert(adapter_key(adapter), rates);
+    file.save(path)
 }
 
 #[cfg(test)]

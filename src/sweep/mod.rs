@@ -2,6 +2,7 @@
 //! planned into coefficient blocks and instances, run on the GPU engine or on the CPU f32
 //! mirror, and verified against the f64 reference (`verify`). `figures` draws the maps.
 
+pub mod backend;
 pub mod figures;
 pub mod settle;
 pub mod verify;
@@ -9,7 +10,7 @@ pub mod verify;
 use serde::Serialize;
 
 use crate::analysis::{LyapunovOptions, ReducerOptions, TrajectorySummary};
-use crate::config::{Backend, FieldName, SweepParameter, WingConfig};
+use crate::config::{FieldName, SweepParameter, WingConfig};
 use crate::engine::{
     CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
 };
@@ -407,8 +408,18 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum BackendUsed {
-    Gpu { adapter: AdapterSummary, workgroup_size: u32, workgroup_source: crate::gpu::tuning::WorkgroupSource },
-    Cpu { threads: usize, fallback_reason: Option<String> },
+    Gpu {
+        adapter: AdapterSummary,
+        workgroup_size: u32,
+        workgroup_source: crate::gpu::tuning::WorkgroupSource,
+        /// Why this engine (`backend::choose`).
+        reason: String,
+    },
+    Cpu {
+        threads: usize,
+        fallback_reason: Option<String>,
+        reason: String,
+    },
 }
 
 /// A finished sweep.
@@ -449,6 +460,7 @@ pub fn execute(
     plan: SweepPlan,
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
+    reason: String,
     mut progress: impl FnMut(f64, f64) + Send,
     mut on_pass: impl FnMut(usize, usize),
 ) -> Result<SweepRun> {
@@ -459,12 +471,14 @@ pub fn execute(
                 adapter: ctx.summary.clone(),
                 workgroup_size: gpu.ensemble.workgroup_size(),
                 workgroup_source: gpu.ensemble.workgroup_source().clone(),
+                reason,
             };
             (Box::new(gpu), backend)
         }
-        None => {
-            (Box::new(CpuMirrorEngine), BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason })
-        }
+        None => (
+            Box::new(CpuMirrorEngine),
+            BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason, reason },
+        ),
     };
     let spec = plan.ensemble_spec();
     let out = engine.run(&spec, &mut progress)?;
@@ -495,19 +509,6 @@ pub fn execute(
         settle,
         plan,
     })
-}
-
-/// Opens the GPU the backend asks for: `Ok(None)` means run on the CPU (with the reason
-/// when it is a fallback).
-pub fn open_backend(backend: Backend) -> Result<(Option<GpuContext>, Option<String>)> {
-    match backend {
-        Backend::Cpu => Ok((None, None)),
-        Backend::Gpu => Ok((Some(GpuContext::new()?), None)),
-        Backend::Auto => match GpuContext::new() {
-            Ok(c) => Ok((Some(c), None)),
-            Err(e) => Ok((None, Some(e.to_string()))),
-        },
-    }
 }
 
 /// LCO onset (lowest LCO speed) and end (highest LCO speed) for one beta0 row.
