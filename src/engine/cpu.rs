@@ -1,8 +1,8 @@
 //! The CPU f32 mirror as an engine: every instance marched in f32 in the shader's
 //! operation order, on all cores (rayon over blocks), with the same reduction, density and
 //! traces as the GPU engine. Blocks of `lanes::LANES` instances go through the vector
-//! kernel (`lanes`, bit-identical to the scalar `reference::rk4` mirror) where it applies,
-//! the rest through the scalar mirror one by one. It serves `--backend cpu`, the fallback
+//! kernel (`lanes`, bit-identical to the scalar `reference::rk4` mirror), the traced
+//! instances through the scalar mirror one by one. It serves `--backend cpu`, the fallback
 //! without an adapter, settling, the verification's engine side, and the checks of the
 //! shader against it.
 
@@ -31,8 +31,14 @@ struct DensityRow {
     bins: usize,
 }
 
-/// One instance's results: raw accumulators, density counts, trace and final state.
-type Marched = (RawSummary, Vec<u32>, Option<Vec<TraceSample>>, [f32; 6]);
+/// One instance's results: raw accumulators, density counts (its non-zero bins only: a
+/// million instances' full rows would take gigabytes), trace and final state.
+type Marched = (RawSummary, Vec<(u32, u32)>, Option<Vec<TraceSample>>, [f32; 6]);
+
+/// The non-zero bins of a density row, as (bin, count).
+fn nonzero(counts: &[u32]) -> Vec<(u32, u32)> {
+    counts.iter().enumerate().filter(|c| *c.1 > 0).map(|(b, &c)| (b as u32, c)).collect()
+}
 
 fn march_one(
     inst: &EnsembleInstance,
@@ -48,7 +54,7 @@ fn march_one(
     if inst.trace_slot.is_none() {
         let density = density.map(|(lo, scale)| (lo, scale, counts.as_mut_slice()));
         let (last, raw) = rk4::simulate_instance_raw(block, x0, r, density);
-        return (raw, counts, None, last);
+        return (raw, nonzero(&counts), None, last);
     }
     let mut trace = vec![(0.0, x0)];
     let mut reducer = Reducer::<f32>::new(r, &x0);
@@ -62,7 +68,7 @@ fn march_one(
     });
     let mut raw = reducer.finish_raw();
     raw.lyapunov = lyapunov;
-    (raw, counts, Some(trace), last)
+    (raw, nonzero(&counts), Some(trace), last)
 }
 
 impl Engine for CpuMirrorEngine {
@@ -146,7 +152,7 @@ fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
     tasks
 }
 
-/// The instances `chunk` (at most `LANES`, all of hinge law `kind`) through the vector
+/// The instances `chunk` (at most `LANES`, all of hinge law `kind` and one aero order) through the vector
 /// kernel; a short chunk fills its spare lanes with its last instance, whose copies are
 /// dropped.
 fn march_lanes(
@@ -173,7 +179,7 @@ fn march_lanes(
         })
         .collect();
     let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events);
-    chunk.iter().zip(results).zip(counts).map(|((&i, (raw, last)), counts)| (i, (raw, counts, None, last))).collect()
+    chunk.iter().zip(results).zip(counts).map(|((&i, (raw, last)), c)| (i, (raw, nonzero(&c), None, last))).collect()
 }
 
 /// The instances' results in their order: summaries classified, density rows summed,
@@ -195,8 +201,8 @@ fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>, trace_slots: usize) ->
     for (inst, (raw, counts, trace, last)) in spec.instances.iter().zip(marched) {
         if let Some(d) = density.as_mut() {
             let row = &mut d[inst.density_row as usize * bins..][..bins];
-            for (a, b) in row.iter_mut().zip(&counts) {
-                *a += b;
+            for &(b, c) in &counts {
+                row[b as usize] += c;
             }
         }
         if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
