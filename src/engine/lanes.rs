@@ -10,7 +10,7 @@
 //! reducing while the others go on). The rare per-lane events, turning points and level
 //! crossings, go to the scalar `Events` of that lane, the same code the mirror runs.
 //!
-//! Runtime dispatch: `march` is compiled for AVX-512, AVX2+FMA and AVX besides the
+//! Runtime dispatch: `march_law` is compiled for AVX-512, AVX2+FMA and AVX besides the
 //! baseline by `multiversion`, which picks the best the CPU has on first call. A binary
 //! built with default flags therefore still gets the wide vectors. (FMA is enabled for the
 //! target but never used: there is no contraction to use it.)
@@ -25,11 +25,13 @@ use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
 use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
-/// Instances per vector block.
+/// Instances per vector block: 16 ran twice as fast as 8 here (AVX-512), 32 spilled
+/// (docs/performance.md).
 pub const LANES: usize = 16;
 
 type Lanes = [f32; LANES];
 
+/// A quantity of every lane (`f` must inline: see `rows`).
 #[inline(always)]
 fn lanes(mut f: impl FnMut(usize) -> f32) -> Lanes {
     let mut out = [0.0; LANES];
