@@ -580,7 +580,12 @@ fn bench_writes_its_report_with_the_required_keys() {
     let (key, entry) = entries.iter().next().unwrap();
     assert!(key.starts_with(j["adapter"].as_str().unwrap()), "{key}");
     assert_eq!(entry["workgroup_size"].as_u64(), Some(best));
-    let o = sweep_in(dir.path(), TINY_SWEEP, &["--out", "tuned"]);
+    // And the engines' rates, which `auto` chooses by.
+    let rates = &tuning["backends"][key.as_str()];
+    assert_eq!(rates["measured_by"], "bench", "{tuning}");
+    assert!(rates["cpu_engine_instance_steps_per_s"].as_f64().unwrap() > 0.0, "{tuning}");
+    // (The GPU engine asked for: `auto` may take the CPU engine on a software adapter.)
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--backend", "gpu", "--out", "tuned"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("tuned/summary.json")).unwrap()).unwrap();
