@@ -163,7 +163,7 @@ pub struct CaseResult {
     pub gpu: Vec<GpuRow>,
     pub cpu_single_instance_steps_per_s: f64,
     pub cpu_rayon_instance_steps_per_s: f64,
-    /// The CPU engine (`engine::CpuMirrorEngine`: the vector kernel where it applies) on
+    /// The CPU engine (`engine::CpuMirrorEngine`: the vector kernel) on
     /// all cores, the fastest of `repeats` runs (see `cpu_engine_rate`).
     pub cpu_engine_instance_steps_per_s: f64,
     pub reference_instance_steps_per_s: f64,
@@ -284,24 +284,14 @@ pub fn reducer_for(dt_s: f64, steps: u64) -> ReducerOptions {
     ReducerOptions::from_durations(dt_s, half_s, half_s, 16)
 }
 
-/// The benchmark's ensemble: `inst` over `blocks`, no density, no traces, 2000 steps per
-/// dispatch, no timestamp queries, as a sweep runs it (also used by `benches/`).
+/// The benchmark's ensemble: `inst` over `blocks` as a sweep runs it
+/// (`EnsembleSpec::plain`; also used by `benches/`).
 pub fn ensemble_spec<'a>(
     blocks: &'a [RhsCoefficients<f64>],
     inst: &'a [EnsembleInstance],
     reducer: ReducerOptions,
 ) -> EnsembleSpec<'a> {
-    EnsembleSpec {
-        coefficients: blocks,
-        instances: inst,
-        reducer,
-        density: None,
-        steps_per_dispatch: 2000,
-        max_batch_instances: None,
-        trace_every: 1,
-        keep_raw: false,
-        kernel_timestamps: false,
-    }
+    EnsembleSpec::plain(blocks, inst, reducer)
 }
 
 /// `ensemble_spec` with the kernel timed by timestamp queries (where the adapter has them).

@@ -137,7 +137,7 @@ impl<T: Float> Lyapunov<T> {
     /// state one step), and the renormalisation when one is due.
     pub fn after_step(&mut self, n: u64, x: &[T; 6], step: impl Fn(&[T; 6]) -> [T; 6]) {
         self.shadow = step(&self.shadow);
-        if n.is_multiple_of(self.opts.renorm_steps) {
+        if self.due(n) {
             self.renormalise(n, x);
         }
     }
@@ -145,6 +145,11 @@ impl<T: Float> Lyapunov<T> {
     /// Whether step `n` ends with a renormalisation.
     pub fn due(&self, n: u64) -> bool {
         n.is_multiple_of(self.opts.renorm_steps)
+    }
+
+    /// Steps between renormalisations.
+    pub fn renorm_steps(&self) -> u64 {
+        self.opts.renorm_steps
     }
 
     /// At step `n` (the instance at `x`, the shadow marched to the same time): the growth

@@ -375,14 +375,6 @@ fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) 
     select_state(&open, &last, &out)
 }
 
-/// `if alive { new } else { old }` lane by lane.
-#[inline(always)]
-fn keep(alive: &[bool; LANES], old: &mut Lanes, new: &Lanes) {
-    for l in 0..LANES {
-        old[l] = if alive[l] { new[l] } else { old[l] };
-    }
-}
-
 /// The per-step accumulators of `Reducer`, one lane each.
 struct LaneReducer {
     prev: [Lanes; 6],
@@ -443,9 +435,7 @@ impl LaneReducer {
         if n > opts.transient_steps {
             self.record(opts, events, n - opts.transient_steps, n, x);
         }
-        for i in 0..6 {
-            keep(&self.alive, &mut self.prev[i], &x[i]);
-        }
+        self.prev = select_state(&self.alive, x, &self.prev);
         true
     }
 
@@ -574,14 +564,10 @@ fn march_law<const KIND: u32, const O3: bool>(
             break;
         }
         // A lane that diverged keeps its last state (the mirror's `last`).
-        for i in 0..6 {
-            keep(&red.alive, &mut x[i], &y[i]);
-        }
+        x = select_state(&red.alive, &y, &x);
         if let Some((per_lane, s)) = shadows.as_mut() {
             let moved = step(s);
-            for i in 0..6 {
-                keep(&red.alive, &mut s[i], &moved[i]);
-            }
+            *s = select_state(&red.alive, &moved, s);
             if per_lane[0].due(n) {
                 for l in (0..LANES).filter(|&l| red.alive[l]) {
                     per_lane[l].shadow = std::array::from_fn(|i| s[i][l]);

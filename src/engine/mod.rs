@@ -66,6 +66,29 @@ pub struct EnsembleSpec<'a> {
     pub kernel_timestamps: bool,
 }
 
+impl<'a> EnsembleSpec<'a> {
+    /// `instances` over `coefficients` through `reducer`, as a sweep runs them, with no
+    /// density, no traces, 2000 steps per dispatch and no timestamp queries (`bench` and
+    /// `auto`'s calibration measure this).
+    pub fn plain(
+        coefficients: &'a [RhsCoefficients<f64>],
+        instances: &'a [EnsembleInstance],
+        reducer: ReducerOptions,
+    ) -> Self {
+        EnsembleSpec {
+            coefficients,
+            instances,
+            reducer,
+            density: None,
+            steps_per_dispatch: 2000,
+            max_batch_instances: None,
+            trace_every: 1,
+            keep_raw: false,
+            kernel_timestamps: false,
+        }
+    }
+}
+
 /// One sample of a trace: time and state.
 pub type TraceSample = (f64, [f32; 6]);
 

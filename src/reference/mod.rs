@@ -29,8 +29,7 @@ pub fn run_reference(
     mut on_sample: impl FnMut(u64, f64, &[f64; 6]),
 ) -> Result<ReferenceRun> {
     let mut red = Reducer::<f64>::new(reducer, &x0);
-    let mut shadow =
-        reducer.lyapunov.map(|l| (Lyapunov::<f64>::new(&l, &x0, reducer.dt_s, reducer.transient_steps), l));
+    let mut shadow = reducer.lyapunov.map(|l| Lyapunov::<f64>::new(&l, &x0, reducer.dt_s, reducer.transient_steps));
     let mut failure = None;
     on_sample(0, 0.0, &x0);
     let dt = reducer.dt_s;
@@ -46,8 +45,8 @@ pub fn run_reference(
             if !red.push(n, &x) {
                 return dopri::Flow::Stop;
             }
-            if let Some((l, opts)) = shadow.as_mut().filter(|(l, _)| l.due(n)) {
-                if let Err(e) = shadow_to(c, l, opts.renorm_steps as f64 * dt, dopri) {
+            if let Some(l) = shadow.as_mut().filter(|l| l.due(n)) {
+                if let Err(e) = shadow_to(c, l, l.renorm_steps() as f64 * dt, dopri) {
                     failure = Some(e);
                     return dopri::Flow::Stop;
                 }
@@ -70,7 +69,7 @@ pub fn run_reference(
         Err(e) => return Err(e),
     };
     let mut raw = red.finish_raw();
-    raw.lyapunov = shadow.map(|(l, _)| l.fit());
+    raw.lyapunov = shadow.map(|l| l.fit());
     Ok(ReferenceRun { summary: raw.classify(&reducer.thresholds), stats })
 }
 

@@ -122,17 +122,7 @@ pub fn calibrate(ctx: &GpuContext) -> Result<BackendRates> {
         })
         .collect();
     let half_s = CALIBRATION_STEPS as f64 * 1e-4 / 2.0;
-    let spec = EnsembleSpec {
-        coefficients: &blocks,
-        instances: &instances,
-        reducer: ReducerOptions::from_durations(1e-4, half_s, half_s, 16),
-        density: None,
-        steps_per_dispatch: 2000,
-        max_batch_instances: None,
-        trace_every: 1,
-        keep_raw: false,
-        kernel_timestamps: false,
-    };
+    let spec = EnsembleSpec::plain(&blocks, &instances, ReducerOptions::from_durations(1e-4, half_s, half_s, 16));
     let gpu = GpuEngine::new(ctx)?;
     gpu.run(&spec, &mut |_, _| {})?;
     let work = CALIBRATION_INSTANCES as f64 * spec.reducer.total_steps() as f64;
