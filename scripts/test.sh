@@ -32,6 +32,21 @@ if ! command -v strace >/dev/null 2>&1; then
     fi
 fi
 
+# The store's client test opens a sweep's Zarr store with xarray: a venv with xarray and
+# zarr from PyPI, made once under target/ (tests/studies.rs; under CI a missing one fails).
+client_venv="${WINGSWEEP_CLIENT_VENV:-target/client-venv}"
+if ! "$client_venv/bin/python" -c "import xarray, zarr" >/dev/null 2>&1; then
+    if command -v python3 >/dev/null 2>&1; then
+        echo "making the Python client venv ($client_venv: xarray, zarr)" >&2
+        mkdir -p "$(dirname "$client_venv")"
+        python3 -m venv "$client_venv" && "$client_venv/bin/pip" install -q "xarray>=2024.10" "zarr>=3" ||
+            echo "warning: the client venv could not be made; the xarray test will skip (or fail with CI=true)" >&2
+    else
+        echo "warning: no python3; the xarray test will skip (or fail with CI=true)" >&2
+    fi
+fi
+export WINGSWEEP_CLIENT_PYTHON="${WINGSWEEP_CLIENT_PYTHON:-$PWD/$client_venv/bin/python}"
+
 # The binary switches Mesa's device-select layer off itself (src/main.rs); the library's
 # GPU tests run in the test harness, so it is switched off here for them (headless it
 # prints a false "error: XDG_RUNTIME_DIR is invalid" line per adapter enumeration).

@@ -197,6 +197,17 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Converts a sweep's Zarr store (`results.zarr`) to its CSV tables.
+    Export {
+        /// The store, e.g. out/results.zarr.
+        store: PathBuf,
+        /// Write instances.csv, bifurcation.csv and density.csv.
+        #[arg(long)]
+        csv: bool,
+        /// Output folder; a `csv` folder beside the store when absent.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -213,6 +224,7 @@ pub enum Job {
     Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
     Accuracy(app::AccuracyJob),
     Reproduce { quick: bool, out: PathBuf },
+    Export(app::ExportJob),
     Info,
 }
 
@@ -275,6 +287,7 @@ impl Cli {
                 Job::Accuracy(app::AccuracyJob::new(source(config), transient_s, record_s, out)?)
             }
             Command::Reproduce { quick, out } => Job::Reproduce { quick, out },
+            Command::Export { store, csv, out } => Job::Export(app::ExportJob::new(store, csv, out)?),
             Command::Info => Job::Info,
         })
     }
@@ -292,6 +305,7 @@ impl Job {
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
             Job::Accuracy(job) => app::run_accuracy(&job)?,
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
+            Job::Export(job) => app::run_export(&job)?,
             Job::Info => app::run_info()?,
         })
     }

@@ -67,6 +67,8 @@ pub struct OutputSet {
     failed: Vec<(String, String)>,
     id: u64,
     committed: bool,
+    /// Folders of the set written by others (`add_dir`), synced at `commit`.
+    dirs: Vec<PathBuf>,
 }
 
 fn io_error<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
@@ -222,6 +224,7 @@ impl OutputSet {
             failed: Vec::new(),
             id,
             committed: false,
+            dirs: Vec::new(),
         })
     }
 
@@ -308,10 +311,35 @@ impl OutputSet {
         file.sync_all().map_err(io_error("cannot write", &dest))
     }
 
+    /// Streams rows as CSV under the given header, never whole in memory: for tables whose
+    /// columns depend on the run (a row is a tuple of flat structs and lists of scalars).
+    pub fn add_table(
+        &mut self,
+        name: &str,
+        header: &[String],
+        rows: impl IntoIterator<Item = impl Serialize>,
+    ) -> Result<()> {
+        let path = self.staged_path(name)?;
+        let dest = self.target.join(name);
+        write_table(&path, &dest, header, rows)
+    }
+
+    /// A folder of the set for a writer that makes its own files (the Zarr store); its
+    /// files are synced at `commit` like the rest.
+    pub fn add_dir(&mut self, name: &str) -> Result<PathBuf> {
+        let path = self.staged_path(name)?;
+        std::fs::create_dir(&path).map_err(io_error("cannot write", &self.target.join(name)))?;
+        self.dirs.push(path.clone());
+        Ok(path)
+    }
+
     /// Writes the marker, then puts the set in place in one rename (or one atomic swap with
     /// the earlier set, which is then deleted). Returns the files' final paths; when a late
     /// product failed, everything else is in place and the failure is the error.
     pub fn commit(mut self) -> Result<Vec<PathBuf>> {
+        for dir in std::mem::take(&mut self.dirs) {
+            sync_tree(&dir)?;
+        }
         self.files.sort();
         let manifest = Manifest {
             tool: "wingsweep",
@@ -460,6 +488,43 @@ pub fn install_signal_cleanup() -> Result<()> {
         })
         .map_err(|e| Error::Output { path: "signal handler".into(), reason: e.to_string() })?;
     Ok(())
+}
+
+/// Streams `rows` as CSV under `header` into `path` (`dest` names it in errors), synced.
+pub fn write_table(
+    path: &Path,
+    dest: &Path,
+    header: &[String],
+    rows: impl IntoIterator<Item = impl Serialize>,
+) -> Result<()> {
+    let out_err = |e: csv::Error| Error::Output { path: dest.to_path_buf(), reason: e.to_string() };
+    let file = File::create(path).map_err(io_error("cannot write", dest))?;
+    let mut w = csv::WriterBuilder::new().has_headers(false).from_writer(BufWriter::new(file));
+    w.write_record(header).map_err(out_err)?;
+    for row in rows {
+        w.serialize(row).map_err(out_err)?;
+    }
+    let buffered = w.into_inner().map_err(|e| Error::Output { path: dest.to_path_buf(), reason: e.to_string() })?;
+    let file = buffered.into_inner().map_err(|e| Error::Io {
+        action: "cannot write",
+        path: dest.to_path_buf(),
+        cause: e.into_error(),
+    })?;
+    file.sync_all().map_err(io_error("cannot write", dest))
+}
+
+/// Syncs every file and folder under `dir`, the folders after their contents.
+fn sync_tree(dir: &Path) -> Result<()> {
+    let entries = std::fs::read_dir(dir).map_err(io_error("cannot read", dir))?;
+    for entry in entries {
+        let path = entry.map_err(io_error("cannot read", dir))?.path();
+        if path.is_dir() {
+            sync_tree(&path)?;
+        } else {
+            File::open(&path).and_then(|f| f.sync_all()).map_err(io_error("cannot write", &path))?;
+        }
+    }
+    File::open(dir).and_then(|d| d.sync_all()).map_err(io_error("cannot write", dir))
 }
 
 /// Writes one file atomically (a temporary beside it, then a rename): for single files

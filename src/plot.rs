@@ -17,6 +17,8 @@ pub enum Mark {
     Line,
     Dashed,
     Dots,
+    /// A line with a dot at each point (a lone point still shows).
+    LinePoints,
 }
 
 /// One labelled data series.
@@ -73,7 +75,8 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         return (0.0, 1.0);
     }
     if hi - lo <= f64::EPSILON * hi.abs().max(1.0) {
-        let pad = 0.5 * hi.abs().max(1e-12);
+        // One value: 5 % of it either side (an enum axis's position 0 gets +-0.5).
+        let pad = if hi == 0.0 { 0.5 } else { 0.05 * hi.abs() };
         return (lo - pad, hi + pad);
     }
     let pad = 0.05 * (hi - lo);
@@ -186,6 +189,12 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
             Mark::Line => chart
                 .draw_series(LineSeries::new(line.iter().copied(), colour.stroke_width(width)))
                 .map_err(plot_error)?,
+            Mark::LinePoints => {
+                chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 4, colour.filled()))).map_err(plot_error)?;
+                chart
+                    .draw_series(LineSeries::new(line.iter().copied(), colour.stroke_width(width)))
+                    .map_err(plot_error)?
+            }
             Mark::Dashed => chart
                 .draw_series(DashedLineSeries::new(line.iter().copied(), 8, 5, colour.stroke_width(width)))
                 .map_err(plot_error)?,
@@ -202,7 +211,9 @@ fn draw_panel(area: &DrawingArea<BitMapBackend<'_>, Shift>, panel: &Panel) -> Re
                     plotters::element::DashedPathElement::new(vec![(x, y), (x + 20, y)], 6, 3, colour.stroke_width(3))
                         .into_dyn()
                 }
-                Mark::Line => PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)).into_dyn(),
+                Mark::Line | Mark::LinePoints => {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)).into_dyn()
+                }
             }
         });
     }
@@ -308,18 +319,53 @@ pub fn canvas(rgb: &mut [u8], size: (u32, u32)) -> Result<DrawingArea<BitMapBack
 
 /// Renders panels stacked vertically under a figure title; returns PNG bytes.
 pub fn render_panels(title: &str, panels: &[Panel], width: u32, panel_height: u32) -> Result<Vec<u8>> {
-    let height = panel_height * panels.len().max(1) as u32 + 40;
+    let grid = SmallMultiples::of(panels.len(), width, panel_height);
+    let (width, height) = grid.size(0);
     let mut rgb = vec![0u8; (width * height * 3) as usize];
     {
         let root = canvas(&mut rgb, (width, height))?;
         let root = root.titled(title, (FONT, 26)).map_err(plot_error)?;
-        let areas = root.split_evenly((panels.len().max(1), 1));
+        let areas = root.split_evenly((grid.rows, grid.columns));
         for (area, panel) in areas.iter().zip(panels) {
             draw_panel(area, panel)?;
         }
         root.present().map_err(plot_error)?;
     }
     encode_png(&rgb, width, height)
+}
+
+/// How a figure lays out its panels: stacked in one column up to
+/// `SmallMultiples::STACKED`, else a grid of smaller panels about as wide as it is tall.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SmallMultiples {
+    pub rows: usize,
+    pub columns: usize,
+    /// One panel's size (px).
+    pub panel: (u32, u32),
+}
+
+impl SmallMultiples {
+    /// Most panels stacked in one column at full width.
+    pub const STACKED: usize = 3;
+    /// One panel of a grid (px).
+    pub const GRID_PANEL: (u32, u32) = (560, 420);
+
+    pub fn of(panels: usize, width: u32, panel_height: u32) -> Self {
+        let n = panels.max(1);
+        if n <= Self::STACKED {
+            return SmallMultiples { rows: n, columns: 1, panel: (width, panel_height) };
+        }
+        let columns = (n as f64).sqrt().ceil() as usize;
+        SmallMultiples { rows: n.div_ceil(columns), columns, panel: Self::GRID_PANEL }
+    }
+
+    /// The figure's size with a key `key_width` wide beside the panels and the title above.
+    pub fn size(&self, key_width: u32) -> (u32, u32) {
+        if self.columns == 1 {
+            return (self.panel.0, self.panel.1 * self.rows as u32 + 40);
+        }
+        (self.panel.0 * self.columns as u32 + key_width, self.panel.1 * self.rows as u32 + 40)
+    }
 }
 
 /// Encodes an RGB8 buffer as PNG.
@@ -489,7 +535,8 @@ pub fn render_heatmaps(
     width: u32,
     map_height: u32,
 ) -> Result<Vec<u8>> {
-    let height = map_height * maps.len().max(1) as u32 + 40;
+    let grid = SmallMultiples::of(maps.len(), width, map_height);
+    let (width, height) = grid.size(130);
     let mut rgb = vec![0u8; (width * height * 3) as usize];
     let (vmin, vmax) = maps
         .iter()
@@ -519,11 +566,12 @@ pub fn render_heatmaps(
         // The colour bar or the category key sits beside the maps, never over their cells.
         let bar_w = 130;
         let (main, bar) = root.split_horizontally(width - bar_w);
-        for (area, m) in main.split_evenly((maps.len().max(1), 1)).iter().zip(maps) {
+        for (area, m) in main.split_evenly((grid.rows, grid.columns)).iter().zip(maps) {
             let (x0, x1) = (m.x_edges[0], m.x_edges[m.x_edges.len() - 1]);
             let (y0, y1) = (m.y_edges[0], m.y_edges[m.y_edges.len() - 1]);
+            let caption = if grid.columns > 1 { 16 } else { 19 };
             let mut chart = ChartBuilder::on(area)
-                .caption(&m.title, (FONT, 19))
+                .caption(&m.title, (FONT, caption))
                 .margin(12)
                 .x_label_area_size(45)
                 .y_label_area_size(80)

@@ -88,16 +88,27 @@ fn a_degenerate_structure_is_refused_in_one_line_and_the_softest_accepted_one_co
     assert_complete_sweep(&o, &dir.path().join("out"));
 }
 
-/// The result's files and their bytes, `summary.json` only by name (it holds wall times);
-/// empty when the folder is missing.
+/// The result's files and their bytes, those in its folders (the store) by their paths,
+/// `summary.json` and the store's root metadata only by name (they hold wall times and the
+/// device); empty when the folder is missing.
 fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    if !dir.exists() {
-        return BTreeMap::new();
+    let mut out = BTreeMap::new();
+    if dir.exists() {
+        add_files(dir, "", &mut out);
     }
-    listing(dir)
-        .into_iter()
-        .map(|n| (n.clone(), if n == "summary.json" { Vec::new() } else { std::fs::read(dir.join(&n)).unwrap() }))
-        .collect()
+    out
+}
+
+fn add_files(dir: &Path, prefix: &str, out: &mut BTreeMap<String, Vec<u8>>) {
+    for n in listing(dir) {
+        let (path, name) = (dir.join(&n), format!("{prefix}{n}"));
+        if path.is_dir() {
+            add_files(&path, &format!("{name}/"), out);
+        } else {
+            let timed = name == "summary.json" || name == "results.zarr/zarr.json";
+            out.insert(name, if timed { Vec::new() } else { std::fs::read(&path).unwrap() });
+        }
+    }
 }
 
 #[test]
@@ -121,7 +132,9 @@ fn after_sigkill_at_any_rename_unlink_mkdir_or_fsync_the_folder_holds_the_old_se
     assert_ne!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
     for calls in ["rename,renameat,renameat2", "unlink,unlinkat,rmdir", "mkdir,mkdirat", "fsync,fdatasync"] {
         let mut finished = false;
-        for n in 1..=60 {
+        // Each file of the set (the store's too) is synced, each folder made: about 90
+        // fsyncs and 30 mkdirs for these tiny sweeps.
+        for n in 1..=400 {
             assert!(run("a.toml", "R").status.success());
             let mut c = Command::new(&strace);
             c.current_dir(d).env("WINGSWEEP_TUNING_FILE", d.join("tuning.json"));
@@ -296,7 +309,7 @@ fn a_second_run_with_fewer_files_leaves_none_of_the_first_run_s_and_empty_tables
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!listing(&d.join("R")).contains(&"traces.csv".to_string()), "the first run's traces.csv stayed");
     let density = std::fs::read_to_string(d.join("R/density.csv")).unwrap();
-    assert_eq!(density, "speed_m_s,parameter,beta_lo_rad,beta_hi_rad,count\n");
+    assert_eq!(density, "speed_m_s,beta_lo_rad,beta_hi_rad,count\n");
 }
 
 #[test]
@@ -509,6 +522,8 @@ const KEYS: &[&str] = &[
     "sweep.record_traces",
     "sweep.trace_every",
     "sweep.lyapunov",
+    "sweep.axes",
+    "sweep.outputs",
     "sweep.verify.amplitude_rtol",
     "sweep.verify.lyapunov_atol_per_s",
     "sweep.verify.envelope_growth_stderrs",
@@ -544,6 +559,11 @@ const VALUES: &[&str] = &[
     "[1, 2, 3, 4, 5, 6, 7]",
     "[[300, 70], [400]]",
     "{}",
+    "[\"zarr\", \"csv\"]",
+    "[{ key = \"hinge.delta_rad\", values = [1e-4, 2e-4] }]",
+    "[{ key = \"thermal.field\", values = [\"hot1\", \"x\"] }]",
+    "[{ key = \"springs.stiffness_scale\", from = 0.5, to = 2.0, count = 3, spacing = \"log\" }]",
+    "[{ key = \"initial_state.theta_rad\", values = [0.0, 1e300] }]",
 ];
 
 /// The tiny base sweep with each (key, value) of `changes` set.

@@ -1,6 +1,7 @@
 //! The commands the binary runs, as library functions over validated inputs: each returns
 //! the one-line summary the binary prints, and writes its files through an `OutputSet`.
 
+pub mod export;
 pub mod flutter;
 pub mod simulate;
 pub mod sweep;
@@ -16,6 +17,7 @@ use crate::error::Result;
 use crate::gpu::{self, GpuContext};
 use crate::model::Model;
 
+pub use export::{run_export, ExportJob};
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
 pub use simulate::{run_simulate, SimulateJob, Start};
 pub use sweep::{run_sweep, SweepJob};

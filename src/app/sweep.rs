@@ -7,10 +7,10 @@ use serde_json::json;
 
 use super::simulate::progress_bar;
 use super::ConfigSource;
-use crate::config::{Backend, FieldName};
+use crate::config::{Backend, FieldName, OutputKind, WingConfig};
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
-use crate::sweep::{self, figures, verify, BackendUsed};
+use crate::sweep::{self, figures, tables, verify, BackendUsed};
 
 /// Options of `wingsweep sweep`, with the validated plan.
 #[derive(Debug, Clone)]
@@ -39,51 +39,6 @@ impl SweepJob {
 }
 
 #[derive(serde::Serialize, Default)]
-struct InstanceRow {
-    speed_m_s: f64,
-    beta0_rad: f64,
-    parameter: Option<f64>,
-    class: &'static str,
-    /// Simulated time at the end of the instance's last window (longer once settling ran it on).
-    duration_s: f64,
-    /// Empty when the instance diverged before the record window.
-    beta_min_rad: Option<f64>,
-    beta_max_rad: Option<f64>,
-    beta_rms_rad: Option<f64>,
-    fundamental_hz: Option<f64>,
-    poincare_count: u64,
-    poincare_distinct: usize,
-    /// `period-n` or `aperiodic`, for LCOs.
-    periodicity: Option<String>,
-    /// The envelope growth rate sigma and its standard error (`analysis::envelope`).
-    envelope_growth_per_s: Option<f64>,
-    envelope_growth_stderr_per_s: Option<f64>,
-    /// The largest Lyapunov exponent and its standard error (`analysis::lyapunov`; empty
-    /// unless `lyapunov = true`).
-    lyapunov_per_s: Option<f64>,
-    lyapunov_stderr_per_s: Option<f64>,
-    diverged_at_s: Option<f64>,
-}
-
-#[derive(serde::Serialize, Default)]
-struct BifurcationRow {
-    speed_m_s: f64,
-    beta0_rad: f64,
-    parameter: Option<f64>,
-    beta_rad: f64,
-    maximum: bool,
-}
-
-#[derive(serde::Serialize, Default)]
-struct DensityRow {
-    speed_m_s: f64,
-    parameter: Option<f64>,
-    beta_lo_rad: f64,
-    beta_hi_rad: f64,
-    count: u32,
-}
-
-#[derive(serde::Serialize, Default)]
 struct TraceRow {
     instance: usize,
     t_s: f64,
@@ -95,10 +50,37 @@ struct TraceRow {
     beta_dot_rad_s: f32,
 }
 
+/// The store's root attributes: the resolved config as TOML, the version, the device and
+/// the step and durations.
+fn store_attributes(
+    config: &WingConfig,
+    run: &sweep::SweepRun,
+    source: &str,
+) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let toml =
+        toml::to_string(config).map_err(|e| Error::Numerical(format!("cannot write the config as TOML: {e}")))?;
+    let r = &run.plan.reducer;
+    let attrs = json!({
+        "title": "wingsweep sweep",
+        "config_source": source,
+        "config_toml": toml,
+        "wingsweep_version": env!("CARGO_PKG_VERSION"),
+        "device": run.backend.device(),
+        "backend": run.backend,
+        "dt_s": r.dt_s,
+        "transient_s": r.transient_steps as f64 * r.dt_s,
+        "duration_s": r.total_steps() as f64 * r.dt_s,
+        "record_window_s": r.record_steps as f64 * r.dt_s,
+        "settle_max_duration_s": config.sweep.settle.max_duration_s,
+    });
+    Ok(attrs.as_object().cloned().unwrap_or_default())
+}
+
 /// Runs the sweep; returns the verification table and the summary line.
 pub fn run_sweep(job: SweepJob) -> Result<String> {
     let plan = job.plan;
     let config = plan.config.clone();
+    let source_name = job.source.describe();
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let backend = job.backend.unwrap_or(config.sweep.backend);
     let choice = sweep::backend::choose(backend)?;
@@ -134,57 +116,28 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let s = &config.sweep;
     let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify)?;
     let p = &run.plan;
-    // Both tables go to their files row by row, never whole in memory.
-    let rows = p.meta.iter().zip(&run.summaries).zip(&run.durations_s).map(|((m, r), &duration_s)| InstanceRow {
-        speed_m_s: m.speed_m_s,
-        beta0_rad: m.beta0_rad,
-        parameter: m.parameter,
-        class: r.class.as_str(),
-        duration_s,
-        beta_min_rad: Some(r.q_min_rad[2]).filter(|v| v.is_finite()),
-        beta_max_rad: Some(r.q_max_rad[2]).filter(|v| v.is_finite()),
-        beta_rms_rad: Some(r.q_rms_rad[2]).filter(|v| v.is_finite()),
-        fundamental_hz: r.fundamental_hz,
-        poincare_count: r.poincare_count,
-        poincare_distinct: r.poincare_distinct,
-        periodicity: r.periodicity.map(|p| p.name()),
-        envelope_growth_per_s: r.envelope.per_s,
-        envelope_growth_stderr_per_s: r.envelope.stderr_per_s,
-        lyapunov_per_s: r.lyapunov.and_then(|l| l.per_s),
-        lyapunov_stderr_per_s: r.lyapunov.and_then(|l| l.stderr_per_s),
-        diverged_at_s: r.diverged_at_s,
-    });
-    let bif = p.meta.iter().zip(&run.summaries).flat_map(|(m, r)| {
-        r.poincare.iter().map(move |q| BifurcationRow {
-            speed_m_s: m.speed_m_s,
-            beta0_rad: m.beta0_rad,
-            parameter: m.parameter,
-            beta_rad: q.beta_rad,
-            maximum: q.maximum,
-        })
-    });
-    out.add_csv::<InstanceRow>("instances.csv", rows)?;
-    out.add_csv::<BifurcationRow>("bifurcation.csv", bif)?;
-    if let (Some(d), Some(counts)) = (p.density, &run.density) {
-        let bins = d.beta_bins as usize;
-        let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
-        let n_s = p.speeds_m_s.len();
-        let rows: Vec<DensityRow> = counts
-            .iter()
-            .enumerate()
-            .filter(|(_, &c)| c > 0)
-            .map(|(k, &c)| {
-                let (row, b) = (k / bins, k % bins);
-                DensityRow {
-                    speed_m_s: p.speeds_m_s[row % n_s],
-                    parameter: p.parameter_values[row / n_s],
-                    beta_lo_rad: d.beta_lo_rad + b as f64 * bw,
-                    beta_hi_rad: d.beta_lo_rad + (b + 1) as f64 * bw,
-                    count: c,
-                }
-            })
-            .collect();
-        out.add_csv::<DensityRow>("density.csv", rows)?;
+    let writes = |kind| s.writes(kind, n);
+    if writes(OutputKind::Zarr) {
+        let dir = out.add_dir(sweep::store::STORE_NAME)?;
+        sweep::store::write(&run, &dir, store_attributes(&config, &run, &source_name)?)?;
+    }
+    // The tables go to their files row by row, never whole in memory.
+    let keys = p.axes.keys();
+    if writes(OutputKind::Csv) {
+        out.add_table(
+            "instances.csv",
+            &tables::columns::<tables::At, tables::InstanceRow>(&keys),
+            run.instance_rows(),
+        )?;
+        out.add_table(
+            "bifurcation.csv",
+            &tables::columns::<tables::At, tables::BifurcationRow>(&keys),
+            run.bifurcation_rows(),
+        )?;
+        if p.density.is_some() {
+            let header = tables::columns::<tables::SpeedAt, tables::DensityRow>(&keys);
+            out.add_table("density.csv", &header, run.density_rows())?;
+        }
     }
     if !run.traces.is_empty() {
         let rows: Vec<TraceRow> = s
@@ -206,19 +159,23 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             .collect();
         out.add_csv::<TraceRow>("traces.csv", rows)?;
     }
-    out.add_late("bifurcation.png", figures::bifurcation(&run))?;
-    out.add_late("sensitivity.png", figures::sensitivity(&run))?;
-    out.add_late("amplitude_map.png", figures::amplitude(&run))?;
-    out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
-    if run.plan.reducer.lyapunov.is_some() {
-        out.add_late("lyapunov_map.png", figures::lyapunov(&run))?;
+    if writes(OutputKind::Figures) {
+        out.add_late("bifurcation.png", figures::bifurcation(&run))?;
+        out.add_late("sensitivity.png", figures::sensitivity(&run))?;
+        out.add_late("amplitude_map.png", figures::amplitude(&run))?;
+        out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
+        if run.plan.reducer.lyapunov.is_some() {
+            out.add_late("lyapunov_map.png", figures::lyapunov(&run))?;
+        }
+        if !run.plan.axes.axes.is_empty() {
+            out.add_late("onset.png", figures::onset(&run))?;
+        }
     }
     let t = &run.timing;
-    let (device, driver) = match &run.backend {
-        BackendUsed::Gpu { adapter, .. } => {
-            (adapter.name.clone(), format!("{} {}", adapter.driver, adapter.driver_info))
-        }
-        BackendUsed::Cpu { threads, .. } => (format!("CPU engine ({threads} threads)"), String::new()),
+    let device = run.backend.device();
+    let driver = match &run.backend {
+        BackendUsed::Gpu { adapter, .. } => format!("{} {}", adapter.driver, adapter.driver_info),
+        BackendUsed::Cpu { .. } => String::new(),
     };
     out.add_json(
         "summary.json",
@@ -230,7 +187,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             "instances": n,
             "speeds_m_s": p.speeds_m_s,
             "beta0_rad": p.beta0_rad,
-            "parameter": s.parameter,
+            "axes": p.axes.axes.iter().map(|a| json!({"key": a.key, "values": a.values})).collect::<Vec<_>>(),
             "dt_s": p.reducer.dt_s,
             "transient_s": p.reducer.transient_steps as f64 * p.reducer.dt_s,
             "duration_s": duration,

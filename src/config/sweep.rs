@@ -39,13 +39,76 @@ impl SweepParameter {
     }
 }
 
-/// The optional third axis of a sweep.
+/// The older form of one further axis (`sweep.parameter`), kept working: it is the axis
+/// `[[sweep.axes]] key = name, values = values`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParameterAxis {
     pub name: SweepParameter,
     pub values: Vec<f64>,
 }
+
+/// One value of a sweep axis: a number, or the name of an enum key's choice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum AxisValue {
+    Number(f64),
+    Text(String),
+}
+
+impl std::fmt::Display for AxisValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AxisValue::Number(v) => write!(f, "{v}"),
+            AxisValue::Text(t) => write!(f, "\"{t}\""),
+        }
+    }
+}
+
+/// How `from`..`to` is divided into `count` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Spacing {
+    #[default]
+    Linear,
+    /// Evenly in the logarithm (both ends positive).
+    Log,
+}
+
+/// `[[sweep.axes]]`: one further dimension of the grid over a model key (`hinge.delta_rad`,
+/// `thermal.field`) or an initial-state component (`initial_state.theta_rad`), given as
+/// `values` or as `from`, `to`, `count` and `spacing`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisConfig {
+    pub key: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<Vec<AxisValue>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing: Option<Spacing>,
+}
+
+/// One kind of result a sweep writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputKind {
+    /// `results.zarr`: every per-instance field as an array over the grid.
+    Zarr,
+    /// `instances.csv`, `bifurcation.csv`, `density.csv`.
+    Csv,
+    /// The maps and the bifurcation diagram (PNG).
+    Figures,
+}
+
+/// Sweeps up to this many instances write CSV too when `outputs` is left out: 1e5
+/// instances make about 90 MB of `bifurcation.csv` at 16 Poincare points each.
+pub const CSV_DEFAULT_MAX_INSTANCES: usize = 100_000;
 
 /// Agreement the built-in verification requires (`--strict` fails beyond it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -156,8 +219,16 @@ pub struct SweepConfig {
     /// beta is replaced by each beta0.
     #[serde(deserialize_with = "exact::initial_state")]
     pub initial_state: [f64; 6],
+    /// The older single further axis; `axes` is the general form.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub parameter: Option<ParameterAxis>,
+    /// Further grid dimensions after airspeed and beta0, the first the slowest.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub axes: Vec<AxisConfig>,
+    /// What the sweep writes besides `summary.json`. Left out: the store and the figures,
+    /// and the CSV tables up to `CSV_DEFAULT_MAX_INSTANCES` instances.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<Vec<OutputKind>>,
     /// RK4 step.
     pub dt_s: f64,
     /// Transient excluded from the reductions.
@@ -190,6 +261,16 @@ pub struct SweepConfig {
     pub backend: Backend,
 }
 
+impl SweepConfig {
+    /// Whether a sweep of `instances` writes `kind`.
+    pub fn writes(&self, kind: OutputKind, instances: usize) -> bool {
+        match &self.outputs {
+            Some(list) => list.contains(&kind),
+            None => kind != OutputKind::Csv || instances <= CSV_DEFAULT_MAX_INSTANCES,
+        }
+    }
+}
+
 impl Default for SweepConfig {
     fn default() -> Self {
         SweepConfig {
@@ -201,6 +282,8 @@ impl Default for SweepConfig {
             beta0_count: 11,
             initial_state: [0.0; 6],
             parameter: None,
+            axes: Vec::new(),
+            outputs: None,
             dt_s: crate::config::DEFAULT_DT_S,
             transient_s: 3.0,
             duration_s: 4.0,

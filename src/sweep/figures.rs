@@ -6,6 +6,7 @@ use plotters::style::RGBColor;
 
 use super::SweepRun;
 use crate::analysis::Class;
+use crate::config::AxisValue;
 use crate::error::Result;
 use crate::plot::{self, CellColours, HeatMap, Mark, Panel, Series};
 
@@ -22,10 +23,47 @@ pub const CLASS_COLOURS: [(Class, RGBColor); 5] = [
 /// Most instances drawn as scatter points; denser sweeps use the density map.
 const SCATTER_LIMIT: usize = 20_000;
 
-fn parameter_title(run: &SweepRun, pi: usize) -> String {
-    match (&run.plan.config.sweep.parameter, run.plan.parameter_values[pi]) {
-        (Some(axis), Some(v)) => format!(", {} = {v}", axis.name.as_str()),
-        _ => String::new(),
+/// Most panels of one figure over the further axes' points (small multiples).
+pub const MAX_PANELS: usize = 16;
+
+/// The points of the further axes a figure draws: all of them up to `MAX_PANELS`, else
+/// that many spread evenly from the first to the last.
+pub fn panel_points(run: &SweepRun) -> Vec<usize> {
+    let n = run.plan.axes.point_count();
+    if n <= MAX_PANELS {
+        return (0..n).collect();
+    }
+    (0..MAX_PANELS).map(|k| k * (n - 1) / (MAX_PANELS - 1)).collect()
+}
+
+/// Whether a figure's panels are small multiples on a grid (more than a stacked column).
+fn gridded(run: &SweepRun) -> bool {
+    panel_points(run).len() > plot::SmallMultiples::STACKED
+}
+
+/// A panel's title: `what` with ", key = value, ..." of point `pi`; on a grid only the
+/// values, in the axes' order (the figure's title names the keys: `figure_title`).
+fn panel_title(run: &SweepRun, pi: usize, what: &str) -> String {
+    let axes = &run.plan.axes;
+    if gridded(run) {
+        let short = |v: &AxisValue| match v {
+            AxisValue::Number(x) => format!("{x}"),
+            AxisValue::Text(t) => t.clone(),
+        };
+        return axes.values(pi).into_iter().map(short).collect::<Vec<_>>().join(", ");
+    }
+    match axes.label(pi) {
+        l if l.is_empty() => what.to_string(),
+        l => format!("{what}, {l}"),
+    }
+}
+
+/// A figure's title: `head`, and on a grid also what each panel shows and its keys.
+fn figure_title(run: &SweepRun, head: &str, what: &str) -> String {
+    if gridded(run) {
+        format!("{head}: {what}; panels at {}", run.plan.axes.keys().join(", "))
+    } else {
+        head.to_string()
     }
 }
 
@@ -38,7 +76,8 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
         p.reducer.transient_steps as f64 * p.reducer.dt_s
     );
     if scatter || run.density.is_none() {
-        let panels: Vec<Panel> = (0..p.parameter_values.len())
+        let panels: Vec<Panel> = panel_points(run)
+            .into_iter()
             .map(|pi| {
                 let series = p
                     .beta0_rad
@@ -50,7 +89,7 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                             .meta
                             .iter()
                             .zip(&run.summaries)
-                            .filter(|(m, _)| m.beta_index == bi && m.parameter_index == pi)
+                            .filter(|(m, _)| m.beta_index == bi && m.point_index == pi)
                             .flat_map(|(m, s)| s.poincare.iter().map(move |q| (m.speed_m_s, q.beta_rad)))
                             .collect(),
                         mark: Mark::Dots,
@@ -58,7 +97,7 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                     })
                     .collect();
                 Panel {
-                    title: format!("Poincare points{}", parameter_title(run, pi)),
+                    title: panel_title(run, pi, "Poincare points"),
                     x_label: "Airspeed (m/s)".into(),
                     y_label: "beta (rad)".into(),
                     series,
@@ -67,7 +106,7 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                 }
             })
             .collect();
-        return plot::render_panels(&head, &panels, 1200, 600);
+        return plot::render_panels(&figure_title(run, &head, "Poincare points"), &panels, 1200, 600);
     }
     let d = p.density.expect("density on");
     let counts = run.density.as_ref().expect("density read back");
@@ -76,9 +115,10 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let y_edges: Vec<f64> = (0..=bins).map(|k| d.beta_lo_rad + k as f64 * bw).collect();
     let x_edges = plot::edges_from_centres(&p.speeds_m_s);
     let n_s = p.speeds_m_s.len();
-    let maps: Vec<HeatMap> = (0..p.parameter_values.len())
+    let maps: Vec<HeatMap> = panel_points(run)
+        .into_iter()
         .map(|pi| HeatMap {
-            title: format!("Poincare-point density (all beta0){}", parameter_title(run, pi)),
+            title: panel_title(run, pi, "Poincare-point density (all beta0)"),
             x_label: "Airspeed (m/s)".into(),
             y_label: "beta (rad)".into(),
             x_edges: x_edges.clone(),
@@ -100,10 +140,11 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                 .collect(),
         })
         .collect();
+    let head = figure_title(run, &head, "Poincare-point density (all beta0)");
     plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
 }
 
-/// `value` of each instance of parameter value `pi` on the beta0 x airspeed grid
+/// `value` of each instance of point `pi` on the beta0 x airspeed grid
 /// (`[beta_index][speed_index]`), `fill` where there is none.
 fn grid_values<T: Clone>(
     run: &SweepRun,
@@ -114,7 +155,7 @@ fn grid_values<T: Clone>(
     let p = &run.plan;
     let mut values = vec![vec![fill; p.speeds_m_s.len()]; p.beta0_rad.len()];
     for (m, s) in p.meta.iter().zip(&run.summaries) {
-        if m.parameter_index == pi {
+        if m.point_index == pi {
             values[m.beta_index][m.speed_index] = value(s);
         }
     }
@@ -131,7 +172,7 @@ fn grid_map(
     let values = grid_values(run, pi, f64::NAN, value);
     let beta_deg: Vec<f64> = p.beta0_rad.iter().map(|b| b.to_degrees()).collect();
     HeatMap {
-        title: format!("{title}{}", parameter_title(run, pi)),
+        title: panel_title(run, pi, title),
         x_label: "Airspeed (m/s)".into(),
         y_label: "Initial control deflection beta0 (deg)".into(),
         x_edges: plot::edges_from_centres(&p.speeds_m_s),
@@ -143,13 +184,15 @@ fn grid_map(
 
 /// `sensitivity.png`: the class of every instance.
 pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
-    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
+    let maps: Vec<HeatMap> = panel_points(run)
+        .into_iter()
         .map(|pi| {
             grid_map(run, pi, "Response class", |s| CLASS_COLOURS.iter().position(|c| c.0 == s.class).unwrap() as f64)
         })
         .collect();
     let cats = CellColours::Categories(CLASS_COLOURS.iter().map(|(c, col)| (c.as_str().to_string(), *col)).collect());
-    plot::render_heatmaps("Sensitivity to the initial control deflection", &maps, &cats, 1200, 560)
+    let head = figure_title(run, "Sensitivity to the initial control deflection", "response class");
+    plot::render_heatmaps(&head, &maps, &cats, 1200, 560)
 }
 
 /// `amplitude_map.png`: log10 of the late-window beta amplitude (divergent instances and
@@ -157,9 +200,10 @@ pub fn sensitivity(run: &SweepRun) -> Result<Vec<u8>> {
 // `!(a > 0)` is meant: a NaN amplitude is left blank too.
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
-    let maps: Vec<HeatMap> = (0..run.plan.parameter_values.len())
+    let title = "Late-window amplitude of beta (grey: not settled; blank: divergent, or at rest)";
+    let maps: Vec<HeatMap> = panel_points(run)
+        .into_iter()
         .map(|pi| {
-            let title = "Late-window amplitude of beta (grey: not settled; blank: divergent, or at rest)";
             let mut map = grid_map(run, pi, title, |s| {
                 if s.class == Class::Divergent || !(s.beta_late_amplitude_rad > 0.0) {
                     f64::NAN
@@ -173,7 +217,7 @@ pub fn amplitude(run: &SweepRun) -> Result<Vec<u8>> {
         })
         .collect();
     plot::render_heatmaps(
-        "LCO amplitude map",
+        &figure_title(run, "LCO amplitude map", title),
         &maps,
         &CellColours::Continuous { label: "log10 amp (rad)".into() },
         1200,
@@ -233,10 +277,9 @@ impl RateMap {
         let limit = scale_limit(run, &value, &rate);
         let shown = if (1e-2..1e3).contains(&limit) { format!("{limit:.3}") } else { format!("{limit:.2e}") };
         let title = format!("{}, colours at +-{shown} and beyond (blank: divergent, or {})", self.what, self.blank);
-        let maps: Vec<HeatMap> =
-            (0..run.plan.parameter_values.len()).map(|pi| grid_map(run, pi, &title, value)).collect();
+        let maps: Vec<HeatMap> = panel_points(run).into_iter().map(|pi| grid_map(run, pi, &title, value)).collect();
         plot::render_heatmaps(
-            self.figure,
+            &figure_title(run, self.figure, &title),
             &maps,
             &CellColours::Diverging { label: self.label.into(), limit },
             1200,
@@ -272,4 +315,82 @@ fn scale_limit(
         0 => 1.0,
         n => sizes[((n - 1) as f64 * ENVELOPE_SCALE_QUANTILE).round() as usize].max(f64::MIN_POSITIVE),
     }
+}
+
+/// Most beta0 lines in the onset figure (evenly spread over the beta0 values).
+const ONSET_LINES: usize = 12;
+
+/// The beta0 indices the onset figure draws a line for.
+fn onset_beta_indices(n: usize) -> Vec<usize> {
+    if n <= ONSET_LINES {
+        return (0..n).collect();
+    }
+    (0..ONSET_LINES).map(|k| k * (n - 1) / (ONSET_LINES - 1)).collect()
+}
+
+/// An axis's label: its key with its unit, or with its names' positions for an enum axis.
+fn axis_label(axis: &super::axes::Axis) -> String {
+    let names: Vec<String> = axis
+        .values
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| matches!(v, AxisValue::Text(_)))
+        .map(|(i, v)| format!("{i} = {v}"))
+        .collect();
+    match (names.is_empty(), super::axes::unit_of(&axis.key)) {
+        (false, _) => format!("{} ({})", axis.key, names.join(", ")),
+        (true, "1") => axis.key.clone(),
+        (true, u) => format!("{} ({u})", axis.key),
+    }
+}
+
+/// The onset against axis `k`, one line per beta0, the other axes at their first values.
+fn onset_panel(run: &SweepRun, ranges: &[super::LcoRange], k: usize) -> Panel {
+    let p = &run.plan;
+    let axis = &p.axes.axes[k];
+    let nb = p.beta0_rad.len();
+    let along: Vec<usize> = (0..p.axes.point_count())
+        .filter(|&pt| p.axes.coords(pt).iter().enumerate().all(|(j, &c)| j == k || c == 0))
+        .collect();
+    let x_of = |i: usize| match &axis.values[i] {
+        AxisValue::Number(v) => *v,
+        AxisValue::Text(_) => i as f64,
+    };
+    let series = onset_beta_indices(nb)
+        .into_iter()
+        .map(|bi| Series {
+            label: format!("beta0 = {:.2} deg", p.beta0_rad[bi].to_degrees()),
+            points: along
+                .iter()
+                .filter_map(|&pt| Some((x_of(p.axes.coords(pt)[k]), ranges[pt * nb + bi].onset_m_s?)))
+                .collect(),
+            mark: Mark::LinePoints,
+            colour: None,
+        })
+        .collect();
+    let others: Vec<String> = (p.axes.axes.iter().enumerate())
+        .filter(|&(j, _)| j != k)
+        .map(|(_, a)| format!("{} = {}", a.key, a.values[0]))
+        .collect();
+    let title = match others.is_empty() {
+        true => format!("LCO onset against {}", axis.key),
+        false => format!("LCO onset against {} ({})", axis.key, others.join(", ")),
+    };
+    Panel {
+        title,
+        x_label: axis_label(axis),
+        y_label: "LCO onset airspeed (m/s)".into(),
+        series,
+        markers_x: vec![],
+        reference_y: None,
+    }
+}
+
+/// `onset.png`, for sweeps with further axes: the LCO onset speed against each axis, one
+/// line per beta0 (at most `ONSET_LINES`), the other axes at their first values (named in
+/// the panel's title). An enum axis is drawn at its values' positions 0, 1, ...
+pub fn onset(run: &SweepRun) -> Result<Vec<u8>> {
+    let ranges = run.lco_ranges();
+    let panels: Vec<Panel> = (0..run.plan.axes.axes.len()).map(|k| onset_panel(run, &ranges, k)).collect();
+    plot::render_panels("LCO onset speed over the further axes (no point: no LCO on the grid)", &panels, 1200, 520)
 }

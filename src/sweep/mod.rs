@@ -1,16 +1,19 @@
-//! Sweeps: grids of airspeed x initial control deflection (x an optional model parameter),
+//! Sweeps: grids of airspeed x initial control deflection (x further axes over model keys),
 //! planned into coefficient blocks and instances, run on the GPU engine or on the CPU f32
 //! mirror, and verified against the f64 reference (`verify`). `figures` draws the maps.
 
+pub mod axes;
 pub mod backend;
 pub mod figures;
 pub mod settle;
+pub mod store;
+pub mod tables;
 pub mod verify;
 
 use serde::Serialize;
 
 use crate::analysis::{LyapunovOptions, ReducerOptions, TrajectorySummary};
-use crate::config::{FieldName, SweepParameter, WingConfig};
+use crate::config::WingConfig;
 use crate::engine::{
     CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
 };
@@ -27,10 +30,10 @@ pub use crate::config::DEFAULT_DT_S;
 pub struct InstanceMeta {
     pub speed_m_s: f64,
     pub beta0_rad: f64,
-    pub parameter: Option<f64>,
     pub speed_index: usize,
     pub beta_index: usize,
-    pub parameter_index: usize,
+    /// The grid point over the further axes (`SweepPlan::axes`; 0 without axes).
+    pub point_index: usize,
 }
 
 /// A validated sweep, ready to run.
@@ -39,7 +42,8 @@ pub struct SweepPlan {
     pub config: WingConfig,
     pub speeds_m_s: Vec<f64>,
     pub beta0_rad: Vec<f64>,
-    pub parameter_values: Vec<Option<f64>>,
+    /// The further axes after airspeed and beta0.
+    pub axes: axes::Axes,
     pub coefficients: Vec<RhsCoefficients<f64>>,
     pub instances: Vec<EnsembleInstance>,
     pub meta: Vec<InstanceMeta>,
@@ -81,40 +85,6 @@ fn linspace(from: f64, to: f64, count: usize) -> Vec<f64> {
     (0..count).map(|k| from + (to - from) * k as f64 / (count - 1) as f64).collect()
 }
 
-/// The model of one parameter value.
-fn model_for(config: &WingConfig, parameter: Option<(SweepParameter, f64)>) -> Result<Model> {
-    let mut c = config.clone();
-    match parameter {
-        None => {}
-        Some((SweepParameter::HingeDelta, v)) => {
-            if c.hinge.delta_rad.is_none() {
-                return Err(Error::invalid(
-                    "sweep.parameter",
-                    "hinge.delta_rad can only be swept for a free-play or bilinear hinge",
-                ));
-            }
-            c.hinge.delta_rad = Some(v);
-        }
-        Some((SweepParameter::BlendWeight, v)) => {
-            let b = c.thermal.blend.as_mut().filter(|_| c.thermal.field == FieldName::Blend).ok_or_else(|| {
-                Error::invalid(
-                    "sweep.parameter",
-                    "thermal.blend.weight can only be swept with thermal.field = \"blend\"",
-                )
-            })?;
-            b.weight = v;
-        }
-        Some((SweepParameter::StiffnessScale, v)) => c.springs.stiffness_scale = v,
-    }
-    c.validate().map_err(|e| match e {
-        Error::Invalid { key, reason } => {
-            Error::invalid("sweep.parameter", format!("value makes `{key}` invalid: {reason}"))
-        }
-        e => e,
-    })?;
-    Model::from_config(&c)
-}
-
 /// The most instances one sweep may have (the engine indexes them in 31 bits).
 pub const MAX_INSTANCES: f64 = (u32::MAX / 2) as f64;
 
@@ -153,16 +123,16 @@ impl HostBytes {
 
 /// Counts and sizes before anything is allocated: the grid's size from its counts, duplicate
 /// trace indices, and the memory the run plans for against the budget, the largest part named.
-fn check_sizes(config: &WingConfig) -> Result<()> {
+fn check_sizes(config: &WingConfig, axes: &axes::Axes) -> Result<()> {
     let s = &config.sweep;
-    let n_parameter = s.parameter.as_ref().map_or(1, |a| a.values.len().max(1)) as f64;
+    let n_parameter = axes.point_count_f64();
     let instances = s.speed_count as f64 * s.beta0_count as f64 * n_parameter;
     let count = crate::budget::human_count;
     if instances > MAX_INSTANCES {
         return Err(Error::invalid(
             "sweep",
             format!(
-                "{} instances ({} speeds x {} beta0 x {n_parameter} parameter values) exceed the engine's limit of {}: use fewer, or split the grid",
+                "{} instances ({} speeds x {} beta0 x {n_parameter} points of the further axes) exceed the engine's limit of {}: use fewer, or split the grid",
                 count(instances),
                 s.speed_count,
                 s.beta0_count,
@@ -326,56 +296,43 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     }
     check_classify(&s.classify)?;
     settle::check(&s.settle, s.duration_s, s.duration_s - s.transient_s)?;
-    check_sizes(config)?;
+    let axes = axes::Axes::resolve(s)?;
+    check_sizes(config, &axes)?;
+    axes.check_each(config)?;
     let speeds_m_s = linspace(s.speed_from_m_s, s.speed_to_m_s, s.speed_count);
     let beta0_deg = linspace(s.beta0_from_deg, s.beta0_to_deg, s.beta0_count);
     let beta0_rad: Vec<f64> = beta0_deg.iter().map(|d| d.to_radians()).collect();
-    let parameter_values: Vec<Option<f64>> = match &s.parameter {
-        None => vec![None],
-        Some(axis) => {
-            if axis.values.is_empty() {
-                return Err(Error::invalid("sweep.parameter.values", "the parameter axis is empty"));
-            }
-            if let Some(v) = axis.values.iter().find(|v| !v.is_finite()) {
-                return Err(Error::invalid("sweep.parameter.values", format!("{v} is not a finite number")));
-            }
-            axis.values.iter().map(|&v| Some(v)).collect()
-        }
-    };
-    let n_instances = speeds_m_s.len() * beta0_rad.len() * parameter_values.len();
+    let n_points = axes.point_count();
+    let n_instances = speeds_m_s.len() * beta0_rad.len() * n_points;
     if let Some(&i) = s.record_traces.iter().find(|&&i| i >= n_instances) {
         return Err(Error::invalid(
             "sweep.record_traces",
             format!("instance {i} does not exist (the sweep has {n_instances})"),
         ));
     }
-    let mut coefficients = Vec::with_capacity(speeds_m_s.len() * parameter_values.len());
-    for p in &parameter_values {
-        let model = model_for(config, s.parameter.as_ref().map(|a| a.name).zip(*p))?;
+    let mut coefficients = Vec::with_capacity(speeds_m_s.len() * n_points);
+    let mut initial_states = Vec::with_capacity(n_points);
+    for point in 0..n_points {
+        let (c, x0) = axes.apply(config, s.initial_state, point)?;
+        let model = Model::from_config(&c)?;
         check_step_resolves(&model, s.dt_s)?;
         for &u in &speeds_m_s {
             coefficients.push(RhsCoefficients::from_model(&model, u)?);
         }
+        initial_states.push(x0);
     }
     let mut instances = Vec::with_capacity(n_instances);
     let mut meta = Vec::with_capacity(n_instances);
-    for (pi, p) in parameter_values.iter().enumerate() {
+    for (point_index, x_point) in initial_states.iter().enumerate() {
         for (si, &u) in speeds_m_s.iter().enumerate() {
             for (bi, &b) in beta0_rad.iter().enumerate() {
-                let mut x0 = s.initial_state;
+                let mut x0 = *x_point;
                 x0[2] = b;
-                let row = (pi * speeds_m_s.len() + si) as u32;
+                let row = (point_index * speeds_m_s.len() + si) as u32;
                 let index = instances.len();
                 let trace_slot = s.record_traces.iter().position(|&t| t == index).map(|k| k as u32);
                 instances.push(EnsembleInstance { coefficient_index: row, x0, density_row: row, trace_slot });
-                meta.push(InstanceMeta {
-                    speed_m_s: u,
-                    beta0_rad: b,
-                    parameter: *p,
-                    speed_index: si,
-                    beta_index: bi,
-                    parameter_index: pi,
-                });
+                meta.push(InstanceMeta { speed_m_s: u, beta0_rad: b, speed_index: si, beta_index: bi, point_index });
             }
         }
     }
@@ -395,7 +352,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         config: config.clone(),
         speeds_m_s,
         beta0_rad,
-        parameter_values,
+        axes,
         coefficients,
         instances,
         meta,
@@ -420,6 +377,16 @@ pub enum BackendUsed {
         fallback_reason: Option<String>,
         reason: String,
     },
+}
+
+impl BackendUsed {
+    /// The device in words: the adapter's name, or "CPU engine (N threads)".
+    pub fn device(&self) -> String {
+        match self {
+            BackendUsed::Gpu { adapter, .. } => adapter.name.clone(),
+            BackendUsed::Cpu { threads, .. } => format!("CPU engine ({threads} threads)"),
+        }
+    }
 }
 
 /// A finished sweep.
@@ -515,7 +482,8 @@ pub fn execute(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LcoRange {
     pub beta0_rad: f64,
-    pub parameter: Option<f64>,
+    /// The grid point over the further axes (`SweepPlan::axes`).
+    pub point: usize,
     pub onset_m_s: Option<f64>,
     pub end_m_s: Option<f64>,
     /// Speeds above the onset that decay again (pockets of decay).
@@ -542,18 +510,18 @@ impl SweepRun {
         ReducerOptions { transient_steps: total.saturating_sub(r.record_steps).max(r.transient_steps), ..r }
     }
 
-    /// LCO onset and end per beta0 (and parameter value).
+    /// LCO onset and end per beta0 (and point of the further axes).
     pub fn lco_ranges(&self) -> Vec<LcoRange> {
         let p = &self.plan;
         let mut out = Vec::new();
-        for (pi, pv) in p.parameter_values.iter().enumerate() {
+        for pi in 0..p.axes.point_count() {
             for (bi, &b) in p.beta0_rad.iter().enumerate() {
                 let classes: Vec<(f64, crate::analysis::Class)> = self
                     .plan
                     .meta
                     .iter()
                     .zip(&self.summaries)
-                    .filter(|(m, _)| m.parameter_index == pi && m.beta_index == bi)
+                    .filter(|(m, _)| m.point_index == pi && m.beta_index == bi)
                     .map(|(m, s)| (m.speed_m_s, s.class))
                     .collect();
                 let lco: Vec<f64> =
@@ -566,13 +534,7 @@ impl SweepRun {
                     }
                     _ => 0,
                 };
-                out.push(LcoRange {
-                    beta0_rad: b,
-                    parameter: *pv,
-                    onset_m_s: onset,
-                    end_m_s: end,
-                    decay_pockets: pockets,
-                });
+                out.push(LcoRange { beta0_rad: b, point: pi, onset_m_s: onset, end_m_s: end, decay_pockets: pockets });
             }
         }
         out
@@ -597,7 +559,7 @@ mod tests {
     #[test]
     fn the_embedded_default_sweep_is_the_hot_freeplay_map_of_the_issue() {
         let c = WingConfig::embedded_sweep_default();
-        assert_eq!(c.thermal.field, FieldName::Spike1);
+        assert_eq!(c.thermal.field, crate::config::FieldName::Spike1);
         assert_eq!(c.hinge.kind, crate::config::HingeKind::Freeplay);
         let p = plan(&c).unwrap();
         assert_eq!((p.speeds_m_s[0], *p.speeds_m_s.last().unwrap()), (1850.0, 2100.0));
@@ -606,7 +568,7 @@ mod tests {
                 && (p.beta0_rad.last().unwrap() - 5f64.to_radians()).abs() < 1e-15
         );
         assert_eq!(p.instances.len(), p.speeds_m_s.len() * p.beta0_rad.len());
-        // Instances are ordered (parameter, speed, beta0), as `verify::select` assumes.
+        // Instances are ordered (point, speed, beta0), as `verify::select` assumes.
         assert_eq!(p.meta[1].beta_index, 1);
         assert_eq!(p.meta[p.beta0_rad.len()].speed_index, 1);
     }
@@ -632,19 +594,50 @@ mod tests {
     }
 
     #[test]
-    fn a_parameter_axis_multiplies_the_grid() {
+    fn the_older_parameter_axis_still_multiplies_the_grid() {
+        use crate::config::{ParameterAxis, SweepParameter};
         let mut c = WingConfig::embedded_sweep_default();
         c.sweep.speed_count = 3;
         c.sweep.beta0_count = 2;
-        c.sweep.parameter =
-            Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
+        c.sweep.parameter = Some(ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
         let p = plan(&c).unwrap();
         assert_eq!(p.instances.len(), 12);
         assert_eq!(p.coefficients.len(), 6);
         assert_eq!(p.coefficients[3].hinge.delta_rad, 2e-4);
-        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::BlendWeight, values: vec![0.5] });
-        assert!(plan(&c).unwrap_err().to_string().contains("thermal.field = \"blend\""));
-        c.sweep.parameter = Some(crate::config::ParameterAxis { name: SweepParameter::HingeDelta, values: vec![-1.0] });
+        assert_eq!(p.axes.keys(), vec!["hinge.delta_rad"]);
+        c.sweep.parameter = Some(ParameterAxis { name: SweepParameter::BlendWeight, values: vec![0.5] });
+        assert!(plan(&c).unwrap_err().to_string().contains("thermal.blend"));
+        c.sweep.parameter = Some(ParameterAxis { name: SweepParameter::HingeDelta, values: vec![-1.0] });
         assert!(plan(&c).unwrap_err().to_string().contains("hinge.delta_rad"));
+    }
+
+    #[test]
+    fn axes_over_model_keys_and_the_initial_state_make_one_block_row_per_point_and_speed() {
+        use crate::config::{AxisConfig, AxisValue};
+        let mut c = WingConfig::embedded_sweep_default();
+        c.sweep.speed_count = 2;
+        c.sweep.beta0_count = 3;
+        let axis = |key: &str, v: Vec<AxisValue>| AxisConfig {
+            key: key.into(),
+            values: Some(v),
+            from: None,
+            to: None,
+            count: None,
+            spacing: None,
+        };
+        c.sweep.axes = vec![
+            axis("hinge.delta_rad", vec![AxisValue::Number(1e-4), AxisValue::Number(3e-4)]),
+            axis("initial_state.theta_rad", vec![AxisValue::Number(0.0), AxisValue::Number(0.02)]),
+        ];
+        let p = plan(&c).unwrap();
+        assert_eq!((p.instances.len(), p.coefficients.len()), (24, 8));
+        // Point 3 is (delta 3e-4, theta 0.02): its instances start at 3 x 2 x 3.
+        let i = 18;
+        assert_eq!(p.meta[i].point_index, 3);
+        assert_eq!(p.coefficients[p.instances[i].coefficient_index as usize].hinge.delta_rad, 3e-4);
+        assert_eq!(p.instances[i].x0[1], 0.02);
+        c.sweep.parameter =
+            Some(crate::config::ParameterAxis { name: crate::config::SweepParameter::HingeDelta, values: vec![1e-4] });
+        assert!(plan(&c).unwrap_err().to_string().contains("[[sweep.axes]]"));
     }
 }

@@ -18,7 +18,8 @@ pub struct VerifyRow {
     pub instance: usize,
     pub speed_m_s: f64,
     pub beta0_rad: f64,
-    pub parameter: Option<f64>,
+    /// The grid point over the further axes (`SweepPlan::axes`).
+    pub point: usize,
     /// Next to a class boundary along airspeed.
     pub boundary: bool,
     pub engine_class: Class,
@@ -87,7 +88,7 @@ fn pick(
 ) -> (Vec<(usize, bool)>, usize) {
     let mut boundary = Vec::new();
     for (i, m) in meta.iter().enumerate() {
-        // Instances are ordered (parameter, speed, beta0): the next speed is n_beta on.
+        // Instances are ordered (point, speed, beta0): the next speed is n_beta on.
         let j = i + n_beta;
         if m.speed_index + 1 < n_speeds && classes[i] != classes[j] {
             boundary.push(i);
@@ -177,7 +178,7 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 instance: i,
                 speed_m_s: m.speed_m_s,
                 beta0_rad: m.beta0_rad,
-                parameter: m.parameter,
+                point: m.point_index,
                 boundary,
                 engine_class: e.class,
                 reference_class: r.class,
@@ -406,7 +407,7 @@ mod tests {
             instance,
             speed_m_s: 1900.0,
             beta0_rad: 0.01,
-            parameter: None,
+            point: 0,
             boundary: false,
             engine_class: Class::Lco,
             reference_class: Class::Lco,
@@ -465,16 +466,15 @@ mod tests {
         assert!(!short.table().contains("more rows"));
     }
 
-    /// Instances on an n_speeds x n_beta grid (one parameter value), speed-major.
+    /// Instances on an n_speeds x n_beta grid (one point), speed-major.
     fn grid(n_speeds: usize, n_beta: usize) -> Vec<InstanceMeta> {
         (0..n_speeds * n_beta)
             .map(|i| InstanceMeta {
                 speed_m_s: 2000.0 + (i / n_beta) as f64,
                 beta0_rad: 0.0,
-                parameter: None,
                 speed_index: i / n_beta,
                 beta_index: i % n_beta,
-                parameter_index: 0,
+                point_index: 0,
             })
             .collect()
     }

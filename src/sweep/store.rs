@@ -1,0 +1,639 @@
+//! The sweep's primary result: a Zarr v3 store (`results.zarr`) that xarray opens.
+//!
+//! Every per-instance field is an array over the grid's dimensions, named after what they
+//! sweep: `speed_m_s`, `beta0_rad`, then each further axis by its config key
+//! (`hinge.delta_rad`). Each dimension has a coordinate array of the same name with
+//! `units` and `long_name`. The kept Poincare points add a trailing `poincare` dimension,
+//! NaN-padded; the density is its own array over airspeed, the further axes and its beta
+//! bins. The class and the periodicity are small integers with CF-style `flag_values` and
+//! `flag_meanings`. The root group's attributes hold the resolved config (TOML), the
+//! version, the device, the step and the durations.
+//!
+//! Arrays are chunked along the grid's dimensions (`INSTANCES_PER_CHUNK` instances a
+//! chunk, the trailing dimensions whole) and gzip-compressed (a pure-Rust codec that
+//! zarr-python reads without plugins). The root's `zarr.json` also carries the arrays'
+//! metadata consolidated inline, as zarr-python writes it, so `xarray.open_zarr` needs no
+//! listing of the store.
+//!
+//! `read_tables` reads a store back into the rows of `tables`, for `wingsweep export`.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use serde_json::{json, Map, Value};
+use zarrs::array::{data_type, Array, ArrayBuilder, DataType, FillValue};
+use zarrs::filesystem::FilesystemStore;
+use zarrs::group::GroupBuilder;
+
+use super::tables::{self, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
+use super::SweepRun;
+use crate::analysis::{Class, TrajectorySummary};
+use crate::config::AxisValue;
+use crate::error::{Error, Result};
+
+/// The store's folder name inside a result folder.
+pub const STORE_NAME: &str = "results.zarr";
+
+/// Instances a chunk holds (its trailing dimensions whole): 0.5 MB of one f64 field,
+/// 8 MB of the Poincare points at 16 per instance, before compression.
+pub const INSTANCES_PER_CHUNK: u64 = 1 << 16;
+
+/// gzip's level: 5 of 9 (level 9 took twice the time for a few per cent).
+const GZIP_LEVEL: u32 = 5;
+
+/// The store's version of its own layout, in the root attributes.
+pub const LAYOUT_VERSION: u32 = 1;
+
+type Store = FilesystemStore;
+
+fn store_error(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Output { path: path.to_path_buf(), reason: e.to_string() }
+}
+
+/// One f64 field of `instances.csv`: its array's name, long name and units, how the run
+/// gives it, and where a read-back row takes it. NaN stands for an empty cell.
+struct F64Field {
+    name: &'static str,
+    long_name: &'static str,
+    units: &'static str,
+    get: fn(&TrajectorySummary, f64) -> Option<f64>,
+    set: fn(&mut InstanceRow, Option<f64>),
+}
+
+fn finite(v: f64) -> Option<f64> {
+    Some(v).filter(|v| v.is_finite())
+}
+
+const F64_FIELDS: [F64Field; 7] = [
+    F64Field {
+        name: "duration_s",
+        long_name: "simulated time at the end of the last record window",
+        units: "s",
+        get: |_, d| Some(d),
+        set: |r, v| r.duration_s = v.unwrap_or(f64::NAN),
+    },
+    F64Field {
+        name: "beta_min_rad",
+        long_name: "least control rotation beta over the record window",
+        units: "rad",
+        get: |s, _| finite(s.q_min_rad[2]),
+        set: |r, v| r.beta_min_rad = v,
+    },
+    F64Field {
+        name: "beta_max_rad",
+        long_name: "greatest control rotation beta over the record window",
+        units: "rad",
+        get: |s, _| finite(s.q_max_rad[2]),
+        set: |r, v| r.beta_max_rad = v,
+    },
+    F64Field {
+        name: "beta_rms_rad",
+        long_name: "RMS of the control rotation beta over the record window",
+        units: "rad",
+        get: |s, _| finite(s.q_rms_rad[2]),
+        set: |r, v| r.beta_rms_rad = v,
+    },
+    F64Field {
+        name: "fundamental_hz",
+        long_name: "fundamental frequency of beta",
+        units: "Hz",
+        get: |s, _| s.fundamental_hz,
+        set: |r, v| r.fundamental_hz = v,
+    },
+    F64Field {
+        name: "envelope_growth_per_s",
+        long_name: "envelope growth rate sigma of beta",
+        units: "1/s",
+        get: |s, _| s.envelope.per_s,
+        set: |r, v| r.envelope_growth_per_s = v,
+    },
+    F64Field {
+        name: "envelope_growth_stderr_per_s",
+        long_name: "standard error of the envelope growth rate",
+        units: "1/s",
+        get: |s, _| s.envelope.stderr_per_s,
+        set: |r, v| r.envelope_growth_stderr_per_s = v,
+    },
+];
+
+const LYAPUNOV_FIELDS: [F64Field; 2] = [
+    F64Field {
+        name: "lyapunov_per_s",
+        long_name: "largest Lyapunov exponent lambda",
+        units: "1/s",
+        get: |s, _| s.lyapunov.and_then(|l| l.per_s),
+        set: |r, v| r.lyapunov_per_s = v,
+    },
+    F64Field {
+        name: "lyapunov_stderr_per_s",
+        long_name: "standard error of the largest Lyapunov exponent",
+        units: "1/s",
+        get: |s, _| s.lyapunov.and_then(|l| l.stderr_per_s),
+        set: |r, v| r.lyapunov_stderr_per_s = v,
+    },
+];
+
+const DIVERGED_FIELD: F64Field = F64Field {
+    name: "diverged_at_s",
+    long_name: "time the motion passed the divergence bound",
+    units: "s",
+    get: |s, _| s.diverged_at_s,
+    set: |r, v| r.diverged_at_s = v,
+};
+
+/// The chunk shape of a grid `shape`: whole trailing dimensions while they fit in `per_chunk`
+/// elements, then as much of the next as fits, then 1s.
+pub fn chunk_shape(shape: &[u64], per_chunk: u64) -> Vec<u64> {
+    let mut room = per_chunk.max(1);
+    let mut out = vec![1; shape.len()];
+    for (c, &n) in out.iter_mut().zip(shape).rev() {
+        *c = n.clamp(1, room.max(1));
+        room /= (*c).max(1);
+        if *c < n {
+            break;
+        }
+    }
+    out
+}
+
+/// The grid's dimensions: names and sizes.
+struct Grid {
+    names: Vec<String>,
+    shape: Vec<u64>,
+    chunks: Vec<u64>,
+    /// `order[k]` is the instance at the store's k-th grid position (C order).
+    order: Vec<usize>,
+}
+
+impl Grid {
+    fn of(run: &SweepRun) -> Self {
+        let p = &run.plan;
+        let (ns, nb, np) = (p.speeds_m_s.len(), p.beta0_rad.len(), p.axes.point_count());
+        let mut names = vec!["speed_m_s".to_string(), "beta0_rad".to_string()];
+        names.extend(p.axes.axes.iter().map(|a| a.key.clone()));
+        let mut shape = vec![ns as u64, nb as u64];
+        shape.extend(p.axes.axes.iter().map(|a| a.values.len() as u64));
+        let mut order = Vec::with_capacity(ns * nb * np);
+        for s in 0..ns {
+            for b in 0..nb {
+                order.extend((0..np).map(|pt| (pt * ns + s) * nb + b));
+            }
+        }
+        let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK);
+        Grid { names, shape, chunks, order }
+    }
+
+    /// The grid with a trailing dimension `name` of `n`, chunked whole.
+    fn with_trailing(&self, name: &str, n: u64) -> (Vec<String>, Vec<u64>, Vec<u64>) {
+        let mut names = self.names.clone();
+        names.push(name.to_string());
+        let (mut shape, mut chunks) = (self.shape.clone(), self.chunks.clone());
+        shape.push(n);
+        chunks.push(n);
+        (names, shape, chunks)
+    }
+}
+
+/// Writes arrays into one store.
+struct Writer {
+    store: Arc<Store>,
+    path: std::path::PathBuf,
+    /// Each array's metadata, for the root's consolidated copy.
+    written: Map<String, Value>,
+}
+
+/// What one array is: its dimensions, chunks, type, fill and attributes.
+struct Spec<'a> {
+    name: &'a str,
+    dims: &'a [String],
+    shape: &'a [u64],
+    chunks: &'a [u64],
+    data_type: DataType,
+    fill: FillValue,
+    attributes: Value,
+}
+
+impl Writer {
+    fn array(&mut self, s: Spec<'_>) -> Result<Array<Store>> {
+        let gzip = zarrs::array::codec::GzipCodec::new(GZIP_LEVEL).map_err(|e| store_error(&self.path, e))?;
+        let attributes = s.attributes.as_object().cloned().unwrap_or_default();
+        let array = ArrayBuilder::new(s.shape.to_vec(), s.chunks.to_vec(), s.data_type, s.fill)
+            .bytes_to_bytes_codecs(vec![Arc::new(gzip)])
+            // Chunk keys `c.0.1` in the array's folder: no folder per chunk index.
+            .chunk_key_encoding_default_separator(zarrs::array::ChunkKeySeparator::Dot)
+            .dimension_names(Some(s.dims.to_vec()))
+            .attributes(attributes)
+            .build(self.store.clone(), &format!("/{}", s.name))
+            .map_err(|e| store_error(&self.path, format!("array {}: {e}", s.name)))?;
+        array.store_metadata().map_err(|e| store_error(&self.path, format!("array {}: {e}", s.name)))?;
+        let meta = serde_json::to_value(array.metadata()).map_err(|e| store_error(&self.path, e))?;
+        self.written.insert(s.name.to_string(), meta);
+        Ok(array)
+    }
+
+    fn put<T: zarrs::array::Element>(&mut self, s: Spec<'_>, data: Vec<T>) -> Result<()> {
+        let name = s.name.to_string();
+        let array = self.array(s)?;
+        array
+            .store_array_subset(&array.subset_all(), data)
+            .map_err(|e| store_error(&self.path, format!("array {name}: {e}")))
+    }
+
+    /// A coordinate: a one-dimensional array named after its dimension.
+    fn coordinate(&mut self, name: &str, values: &[AxisValue], long_name: &str) -> Result<()> {
+        let dims = [name.to_string()];
+        let n = [values.len() as u64];
+        let attributes = json!({"units": super::axes::unit_of(name), "long_name": long_name});
+        if values.iter().all(|v| matches!(v, AxisValue::Number(_))) {
+            let data: Vec<f64> =
+                values.iter().map(|v| if let AxisValue::Number(x) = v { *x } else { f64::NAN }).collect();
+            let spec = Spec {
+                name,
+                dims: &dims,
+                shape: &n,
+                chunks: &n,
+                data_type: data_type::float64(),
+                fill: FillValue::from(f64::NAN),
+                attributes,
+            };
+            return self.put(spec, data);
+        }
+        let data: Vec<String> =
+            values.iter().map(|v| if let AxisValue::Text(t) = v { t.clone() } else { v.to_string() }).collect();
+        let spec = Spec {
+            name,
+            dims: &dims,
+            shape: &n,
+            chunks: &n,
+            data_type: data_type::string(),
+            fill: FillValue::from(""),
+            attributes,
+        };
+        self.put(spec, data)
+    }
+}
+
+/// Writes `run`'s store into the new folder `dir`, with `attributes` on its root group.
+pub fn write(run: &SweepRun, dir: &Path, attributes: Map<String, Value>) -> Result<()> {
+    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+    let mut w = Writer { store: store.clone(), path: dir.to_path_buf(), written: Map::new() };
+    let grid = Grid::of(run);
+    write_coordinates(&mut w, run)?;
+    write_fields(&mut w, run, &grid)?;
+    write_poincare(&mut w, run, &grid)?;
+    write_density(&mut w, run)?;
+    let mut root = attributes;
+    root.insert("wingsweep_store_layout".into(), json!(LAYOUT_VERSION));
+    GroupBuilder::new()
+        .attributes(root)
+        .build(store, "/")
+        .and_then(|g| g.store_metadata().map_err(Into::into))
+        .map_err(|e| store_error(dir, e))?;
+    consolidate(dir, w.written)
+}
+
+/// Adds the arrays' metadata to the root's `zarr.json`, inline, as zarr-python consolidates.
+fn consolidate(dir: &Path, arrays: Map<String, Value>) -> Result<()> {
+    let path = dir.join("zarr.json");
+    let text = std::fs::read(&path).map_err(|e| store_error(&path, e))?;
+    let mut root: Value = serde_json::from_slice(&text).map_err(|e| store_error(&path, e))?;
+    root["consolidated_metadata"] = json!({"kind": "inline", "must_understand": false, "metadata": arrays});
+    let bytes = serde_json::to_vec_pretty(&root).map_err(|e| store_error(&path, e))?;
+    std::fs::write(&path, bytes).map_err(|e| store_error(&path, e))
+}
+
+fn write_coordinates(w: &mut Writer, run: &SweepRun) -> Result<()> {
+    let p = &run.plan;
+    let num = |v: &[f64]| v.iter().map(|&x| AxisValue::Number(x)).collect::<Vec<_>>();
+    w.coordinate("speed_m_s", &num(&p.speeds_m_s), "airspeed")?;
+    w.coordinate("beta0_rad", &num(&p.beta0_rad), "initial control deflection beta0")?;
+    for a in &p.axes.axes {
+        w.coordinate(&a.key, &a.values, &format!("the model key {}", a.key))?;
+    }
+    Ok(())
+}
+
+fn class_attributes() -> Value {
+    let names: Vec<&str> = Class::ALL.iter().map(|c| c.as_str()).collect();
+    json!({
+        "long_name": "response class",
+        "flag_values": (0..names.len() as u8).collect::<Vec<_>>(),
+        "flag_meanings": names.join(" "),
+    })
+}
+
+fn write_fields(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
+    let s = &run.summaries;
+    let spec = |name, data_type, fill, attributes| Spec {
+        name,
+        dims: &g.names,
+        shape: &g.shape,
+        chunks: &g.chunks,
+        data_type,
+        fill,
+        attributes,
+    };
+    let class: Vec<u8> =
+        g.order.iter().map(|&i| Class::ALL.iter().position(|&c| c == s[i].class).unwrap_or(0) as u8).collect();
+    w.put(spec("class", data_type::uint8(), FillValue::from(255u8), class_attributes()), class)?;
+    let names = tables::periodicity_names();
+    let periodicity: Vec<u8> = g.order.iter().map(|&i| tables::periodicity_code(s[i].periodicity)).collect();
+    let attrs = json!({
+        "long_name": "what an LCO's Poincare set repeats",
+        "flag_values": (0..names.len() as u8).collect::<Vec<_>>(),
+        "flag_meanings": names.join(" "),
+    });
+    w.put(spec("periodicity", data_type::uint8(), FillValue::from(0u8), attrs), periodicity)?;
+    let counts: Vec<u64> = g.order.iter().map(|&i| s[i].poincare_count).collect();
+    let attrs = json!({"long_name": "Poincare points seen in the record window", "units": "1"});
+    w.put(spec("poincare_count", data_type::uint64(), FillValue::from(0u64), attrs), counts)?;
+    let distinct: Vec<u64> = g.order.iter().map(|&i| s[i].poincare_distinct as u64).collect();
+    let attrs = json!({"long_name": "distinct Poincare values (maxima and minima)", "units": "1"});
+    w.put(spec("poincare_distinct", data_type::uint64(), FillValue::from(0u64), attrs), distinct)?;
+    for f in f64_fields(run.plan.reducer.lyapunov.is_some()) {
+        let data: Vec<f64> = g.order.iter().map(|&i| (f.get)(&s[i], run.durations_s[i]).unwrap_or(f64::NAN)).collect();
+        let attrs = json!({"long_name": f.long_name, "units": f.units});
+        w.put(spec(f.name, data_type::float64(), FillValue::from(f64::NAN), attrs), data)?;
+    }
+    Ok(())
+}
+
+/// The f64 fields a store has: the Lyapunov pair only when it was measured.
+fn f64_fields(lyapunov: bool) -> Vec<&'static F64Field> {
+    let mut out: Vec<&F64Field> = F64_FIELDS.iter().collect();
+    if lyapunov {
+        out.extend(LYAPUNOV_FIELDS.iter());
+    }
+    out.push(&DIVERGED_FIELD);
+    out
+}
+
+fn write_poincare(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
+    let k = run.plan.reducer.poincare_capacity;
+    let (dims, shape, chunks) = g.with_trailing("poincare", k as u64);
+    let mut beta = vec![f64::NAN; g.order.len() * k];
+    let mut maximum = vec![0u8; g.order.len() * k];
+    for (pos, &i) in g.order.iter().enumerate() {
+        for (j, q) in run.summaries[i].poincare.iter().take(k).enumerate() {
+            beta[pos * k + j] = q.beta_rad;
+            maximum[pos * k + j] = u8::from(q.maximum);
+        }
+    }
+    let attrs = json!({"long_name": "beta at the kept Poincare points (beta_dot = 0), oldest first, NaN-padded", "units": "rad"});
+    let spec = |name, data_type, fill, attributes| Spec {
+        name,
+        dims: &dims,
+        shape: &shape,
+        chunks: &chunks,
+        data_type,
+        fill,
+        attributes,
+    };
+    w.put(spec("poincare_beta_rad", data_type::float64(), FillValue::from(f64::NAN), attrs), beta)?;
+    let attrs = json!({"long_name": "the Poincare point is a maximum of beta (1) or a minimum (0)", "flag_values": [0, 1], "flag_meanings": "minimum maximum"});
+    w.put(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs), maximum)
+}
+
+fn write_density(w: &mut Writer, run: &SweepRun) -> Result<()> {
+    let p = &run.plan;
+    let (Some(d), Some(counts)) = (p.density, &run.density) else { return Ok(()) };
+    let bins = d.beta_bins as usize;
+    let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
+    let centres: Vec<AxisValue> = (0..bins).map(|b| AxisValue::Number(d.beta_lo_rad + (b as f64 + 0.5) * bw)).collect();
+    w.coordinate("density_beta_rad", &centres, "centre of a density bin of beta")?;
+    let mut dims = vec!["speed_m_s".to_string()];
+    dims.extend(p.axes.axes.iter().map(|a| a.key.clone()));
+    dims.push("density_beta_rad".into());
+    let mut shape = vec![p.speeds_m_s.len() as u64];
+    shape.extend(p.axes.axes.iter().map(|a| a.values.len() as u64));
+    shape.push(bins as u64);
+    let (ns, np) = (p.speeds_m_s.len(), p.axes.point_count());
+    let mut data = Vec::with_capacity(counts.len());
+    for s in 0..ns {
+        for pt in 0..np {
+            let row = pt * ns + s;
+            data.extend_from_slice(&counts[row * bins..(row + 1) * bins]);
+        }
+    }
+    let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK * 16);
+    let attrs = json!({
+        "long_name": "Poincare points of all beta0 per beta bin",
+        "units": "1",
+        "beta_lo_rad": d.beta_lo_rad,
+        "beta_hi_rad": d.beta_hi_rad,
+    });
+    let spec = Spec {
+        name: "density",
+        dims: &dims,
+        shape: &shape,
+        chunks: &chunks,
+        data_type: data_type::uint32(),
+        fill: FillValue::from(0u32),
+        attributes: attrs,
+    };
+    w.put(spec, data)
+}
+
+/// A table row read back: its place, its axes' values and its fields.
+pub type Row<P, R> = (P, Vec<AxisValue>, R);
+
+/// A store read back: its grid and the rows of its three tables, in instance order.
+#[derive(Debug, Clone)]
+pub struct StoredTables {
+    /// The further axes' keys.
+    pub keys: Vec<String>,
+    pub instances: Vec<Row<At, InstanceRow>>,
+    pub bifurcation: Vec<Row<At, BifurcationRow>>,
+    /// None without a density.
+    pub density: Option<Vec<Row<SpeedAt, DensityRow>>>,
+}
+
+/// Reads one array whole.
+fn read<T: zarrs::array::ElementOwned>(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<T>> {
+    let array =
+        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))?;
+    array
+        .retrieve_array_subset::<Vec<T>>(&array.subset_all())
+        .map_err(|e| store_error(dir, format!("array {name}: {e}")))
+}
+
+fn exists(dir: &Path, name: &str) -> bool {
+    dir.join(name).join("zarr.json").is_file()
+}
+
+/// A coordinate's values: numbers, or names.
+fn read_coordinate(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<AxisValue>> {
+    let array =
+        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))?;
+    if array.data_type() == &data_type::string() {
+        let v: Vec<String> = read(store, dir, name)?;
+        return Ok(v.into_iter().map(AxisValue::Text).collect());
+    }
+    let v: Vec<f64> = read(store, dir, name)?;
+    Ok(v.into_iter().map(AxisValue::Number).collect())
+}
+
+/// A store's grid: its further axes, airspeeds and beta0 values.
+struct StoredGrid {
+    axes: super::axes::Axes,
+    speeds: Vec<f64>,
+    beta0: Vec<f64>,
+}
+
+impl StoredGrid {
+    fn read(store: &Arc<Store>, dir: &Path) -> Result<Self> {
+        let class = Array::open(store.clone(), "/class").map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let dims: Vec<String> =
+            class.dimension_names().clone().unwrap_or_default().into_iter().map(|d| d.unwrap_or_default()).collect();
+        if dims.len() < 2 || dims[0] != "speed_m_s" || dims[1] != "beta0_rad" {
+            return Err(store_error(dir, "array class has no speed_m_s x beta0_rad dimensions: not a wingsweep store"));
+        }
+        let coords: Vec<Vec<AxisValue>> = dims.iter().map(|d| read_coordinate(store, dir, d)).collect::<Result<_>>()?;
+        let number = |v: &AxisValue| if let AxisValue::Number(x) = v { *x } else { f64::NAN };
+        Ok(StoredGrid {
+            axes: super::axes::Axes::from_values(dims[2..].iter().cloned().zip(coords[2..].iter().cloned()).collect()),
+            speeds: coords[0].iter().map(number).collect(),
+            beta0: coords[1].iter().map(number).collect(),
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.speeds.len() * self.beta0.len() * self.axes.point_count()
+    }
+
+    /// Instance `i`'s position in the store's C order (`Grid::order` inverted).
+    fn position(&self, i: usize) -> usize {
+        let cells = self.speeds.len() * self.beta0.len();
+        (i % cells) * self.axes.point_count() + i / cells
+    }
+
+    /// Instance `i`'s place and its axes' values.
+    fn at(&self, i: usize) -> (At, Vec<AxisValue>) {
+        let (ns, nb) = (self.speeds.len(), self.beta0.len());
+        let at = At { speed_m_s: self.speeds[(i / nb) % ns], beta0_rad: self.beta0[i % nb] };
+        (at, self.axes.values(i / (ns * nb)).into_iter().cloned().collect())
+    }
+}
+
+/// The per-instance arrays of a store, whole.
+struct StoredFields {
+    class: Vec<u8>,
+    periodicity: Vec<u8>,
+    counts: Vec<u64>,
+    distinct: Vec<u64>,
+    fields: Vec<&'static F64Field>,
+    values: Vec<Vec<f64>>,
+}
+
+impl StoredFields {
+    fn read(store: &Arc<Store>, dir: &Path) -> Result<Self> {
+        let fields = f64_fields(exists(dir, "lyapunov_per_s"));
+        Ok(StoredFields {
+            class: read(store, dir, "class")?,
+            periodicity: read(store, dir, "periodicity")?,
+            counts: read(store, dir, "poincare_count")?,
+            distinct: read(store, dir, "poincare_distinct")?,
+            values: fields.iter().map(|f| read(store, dir, f.name)).collect::<Result<_>>()?,
+            fields,
+        })
+    }
+
+    /// The row at store position `k`.
+    fn row(&self, k: usize, periodicity_names: &[String]) -> InstanceRow {
+        let mut row = InstanceRow {
+            class: Class::ALL.get(self.class[k] as usize).map_or("unknown", |c| c.as_str()),
+            poincare_count: self.counts[k],
+            poincare_distinct: self.distinct[k] as usize,
+            periodicity: Some(self.periodicity[k])
+                .filter(|&c| c > 0)
+                .and_then(|c| periodicity_names.get(c as usize).cloned()),
+            ..Default::default()
+        };
+        for (f, v) in self.fields.iter().zip(&self.values) {
+            (f.set)(&mut row, finite(v[k]));
+        }
+        row
+    }
+}
+
+/// Reads a store `write` made back into its tables' rows.
+pub fn read_tables(dir: &Path) -> Result<StoredTables> {
+    if !dir.join("zarr.json").is_file() {
+        return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
+    }
+    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+    let grid = StoredGrid::read(&store, dir)?;
+    let fields = StoredFields::read(&store, dir)?;
+    let names = tables::periodicity_names();
+    let beta: Vec<f64> = read(&store, dir, "poincare_beta_rad")?;
+    let maximum: Vec<u8> = read(&store, dir, "poincare_maximum")?;
+    let n = grid.len();
+    let k = beta.len().checked_div(n).unwrap_or(0);
+    let mut instances = Vec::with_capacity(n);
+    let mut bifurcation = Vec::new();
+    for i in 0..n {
+        let (pos, (at, values)) = (grid.position(i), grid.at(i));
+        for j in pos * k..(pos + 1) * k {
+            if !beta[j].is_nan() {
+                let point = BifurcationRow { beta_rad: beta[j], maximum: maximum[j] == 1 };
+                bifurcation.push((at, values.clone(), point));
+            }
+        }
+        instances.push((at, values, fields.row(pos, &names)));
+    }
+    let density = read_density(&store, dir, &grid.speeds, &grid.axes)?;
+    Ok(StoredTables { keys: grid.axes.keys().into_iter().map(String::from).collect(), instances, bifurcation, density })
+}
+
+fn read_density(
+    store: &Arc<Store>,
+    dir: &Path,
+    speeds: &[f64],
+    axes: &super::axes::Axes,
+) -> Result<Option<Vec<Row<SpeedAt, DensityRow>>>> {
+    if !exists(dir, "density") {
+        return Ok(None);
+    }
+    let array = Array::open(store.clone(), "/density").map_err(|e| store_error(dir, format!("array density: {e}")))?;
+    let bound = |key: &str| {
+        array
+            .attributes()
+            .get(key)
+            .and_then(Value::as_f64)
+            .ok_or_else(|| store_error(dir, format!("array density has no {key}")))
+    };
+    let (lo, hi) = (bound("beta_lo_rad")?, bound("beta_hi_rad")?);
+    let bins = *array.shape().last().unwrap_or(&0) as usize;
+    let counts: Vec<u32> = read(store, dir, "density")?;
+    let bw = (hi - lo) / bins as f64;
+    let np = axes.point_count();
+    let mut rows = Vec::new();
+    for pt in 0..np {
+        let vals: Vec<AxisValue> = axes.values(pt).into_iter().cloned().collect();
+        for (s, &speed_m_s) in speeds.iter().enumerate() {
+            let base = (s * np + pt) * bins;
+            for b in 0..bins {
+                let count = counts[base + b];
+                if count > 0 {
+                    let cell =
+                        DensityRow { beta_lo_rad: lo + b as f64 * bw, beta_hi_rad: lo + (b + 1) as f64 * bw, count };
+                    rows.push((SpeedAt { speed_m_s }, vals.clone(), cell));
+                }
+            }
+        }
+    }
+    Ok(Some(rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_keep_the_trailing_dimensions_whole_while_they_fit() {
+        assert_eq!(chunk_shape(&[251, 81], 1 << 16), vec![251, 81]);
+        assert_eq!(chunk_shape(&[1000, 100, 10], 1 << 16), vec![65, 100, 10]);
+        assert_eq!(chunk_shape(&[10, 100_000], 1 << 16), vec![1, 65_536]);
+        assert_eq!(chunk_shape(&[3, 0], 8), vec![3, 1]);
+    }
+}

@@ -1,0 +1,188 @@
+//! Parameter studies end to end: further axes over model keys and the initial state, the
+//! Zarr store, its export back to CSV, and a real client (xarray) reading the store.
+
+// Tests say on stderr what they skip.
+#![allow(clippy::print_stderr)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::*;
+
+/// A 2 x 2 x 2 x 2 study over a model key, a spaced key, an enum key and an initial state,
+/// on a 3 x 2 grid of airspeed and beta0: 96 instances.
+fn four_axis_study(backend: &str) -> String {
+    let axes = "[[sweep.axes]]\nkey = \"hinge.delta_rad\"\nvalues = [5e-5, 1e-4]\n\n\
+                [[sweep.axes]]\nkey = \"springs.stiffness_scale\"\nfrom = 0.9\nto = 1.1\ncount = 2\n\n\
+                [[sweep.axes]]\nkey = \"thermal.field\"\nvalues = [\"spike1\", \"hot1\"]\n\n\
+                [[sweep.axes]]\nkey = \"initial_state.theta_rad\"\nvalues = [0.0, 0.01]\n";
+    let extra = format!("verify_samples = 2\nverify_boundary_limit = 4\nbackend = \"{backend}\"\nsettle = {{ max_duration_s = 0.0 }}\n{axes}");
+    let sections =
+        "[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\nfreeplay_law = \"standard\"\n";
+    sweep_toml((1890.0, 1910.0, 3), (0.5, 1.0, 2), 0.6, &extra, sections)
+}
+
+fn run_study(dir: &Path, toml: &str, extra_args: &[&str]) -> PathBuf {
+    std::fs::write(dir.join("study.toml"), toml).unwrap();
+    let mut args = vec!["sweep", "--config", "study.toml"];
+    args.extend_from_slice(extra_args);
+    let o = wingsweep(dir, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    dir.join("out")
+}
+
+/// The Python with xarray and zarr that scripts/test.sh makes, or None (printed as
+/// skipped) outside CI; under CI a missing one fails.
+fn client_python() -> Option<PathBuf> {
+    let python = std::env::var_os("WINGSWEEP_CLIENT_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target/client-venv/bin/python"));
+    let works = Command::new(&python).args(["-c", "import xarray, zarr"]).output().is_ok_and(|o| o.status.success());
+    if !works {
+        assert!(
+            std::env::var("CI").is_err(),
+            "{} cannot import xarray and zarr; under CI it is required (scripts/test.sh makes the venv)",
+            python.display()
+        );
+        eprintln!("SKIPPED: the xarray client check ({} cannot import xarray and zarr)", python.display());
+        return None;
+    }
+    Some(python)
+}
+
+/// Opens the store with xarray and checks it against instances.csv (tests/client/check_store.py).
+fn check_with_xarray(out: &Path) {
+    let Some(python) = client_python() else { return };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/client/check_store.py");
+    let o = Command::new(python)
+        .arg(script)
+        .arg(out.join("results.zarr"))
+        .arg(out.join("instances.csv"))
+        .output()
+        .expect("python runs");
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).starts_with("ok: "), "{}", stdout(&o));
+}
+
+/// `wingsweep export` of the store gives the sweep's own CSV tables, byte for byte.
+fn assert_export_equals_the_tables(dir: &Path, out: &Path) {
+    let o = wingsweep(dir, &["export", "out/results.zarr", "--csv", "--out", "exported"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for table in ["instances.csv", "bifurcation.csv", "density.csv"] {
+        let (a, b) =
+            (std::fs::read(out.join(table)).unwrap(), std::fs::read(dir.join("exported").join(table)).unwrap());
+        assert!(a == b, "{table} differs after export");
+    }
+}
+
+#[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+fn a_four_axis_study_runs_on_the_gpu_into_a_store_that_xarray_opens_and_export_reproduces() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_study(dir.path(), &four_axis_study("gpu"), &[]);
+    let mut rdr = csv::Reader::from_path(out.join("instances.csv")).unwrap();
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(
+        header[..7],
+        [
+            "speed_m_s",
+            "beta0_rad",
+            "hinge.delta_rad",
+            "springs.stiffness_scale",
+            "thermal.field",
+            "initial_state.theta_rad",
+            "class"
+        ]
+    );
+    let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 96);
+    // Instances run point by point, the last axis the fastest: the second point's first
+    // instance (after 3 x 2) has theta0 = 0.01.
+    assert_eq!((&rows[0][5], &rows[6][5], &rows[12][4]), ("0.0", "0.01", "hot1"));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["axes"].as_array().unwrap().len(), 4);
+    assert_eq!(summary["axes"][1]["values"], serde_json::json!([0.9, 1.1]));
+    assert_eq!(summary["lco_ranges"].as_array().unwrap().len(), 2 * 16);
+    // 16 points: the class map is 16 small multiples on a 4 x 4 grid.
+    let png = std::fs::read(out.join("sensitivity.png")).unwrap();
+    let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
+    assert_eq!(width, 4 * wingsweep::plot::SmallMultiples::GRID_PANEL.0 + 130);
+    assert_export_equals_the_tables(dir.path(), &out);
+    check_with_xarray(&out);
+}
+
+#[test]
+fn a_study_on_the_cpu_engine_writes_a_store_that_xarray_opens_and_export_reproduces() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_study(dir.path(), &four_axis_study("cpu"), &[]);
+    assert!(out.join("results.zarr/zarr.json").is_file());
+    assert_export_equals_the_tables(dir.path(), &out);
+    check_with_xarray(&out);
+}
+
+#[test]
+fn outputs_choose_what_a_sweep_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    let study = four_axis_study("cpu").replace("verify_samples = 2", "verify_samples = 2\noutputs = [\"zarr\"]");
+    let out = run_study(dir.path(), &study, &[]);
+    assert_eq!(listing(&out), [".wingsweep-result.json", "results.zarr", "summary.json"]);
+    let study = four_axis_study("cpu").replace("verify_samples = 2", "verify_samples = 2\noutputs = [\"csv\"]");
+    let out = run_study(dir.path(), &study, &[]);
+    assert_eq!(
+        listing(&out),
+        [".wingsweep-result.json", "bifurcation.csv", "density.csv", "instances.csv", "summary.json"]
+    );
+}
+
+#[test]
+fn the_older_parameter_axis_still_runs_and_its_column_is_named_by_its_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = "backend = \"cpu\"\nverify_samples = 1\nsettle = { max_duration_s = 0.0 }\nparameter = { name = \"hinge.delta_rad\", values = [1e-4, 2e-4] }";
+    let sections = "[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n";
+    let out = run_study(dir.path(), &sweep_toml((1900.0, 1910.0, 2), (1.0, 1.0, 1), 0.3, extra, sections), &[]);
+    let text = std::fs::read_to_string(out.join("instances.csv")).unwrap();
+    assert!(text.starts_with("speed_m_s,beta0_rad,hinge.delta_rad,class,"), "{text}");
+    assert_eq!(text.lines().count(), 1 + 4);
+}
+
+#[test]
+fn bad_axes_and_bad_stores_get_one_line_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = |name: &str, axis: &str, needles: &[&str]| {
+        let toml = sweep_toml((1900.0, 1910.0, 2), (1.0, 1.0, 1), 0.3, &format!("backend = \"cpu\"\n{axis}"), "");
+        std::fs::write(dir.path().join(name), toml).unwrap();
+        assert_one_line_error(&wingsweep(dir.path(), &["sweep", "--config", name]), needles);
+    };
+    // The default hinge is linear: a free-play width is not its key.
+    bad(
+        "a.toml",
+        "[[sweep.axes]]\nkey = \"hinge.delta_rad\"\nvalues = [1e-4]",
+        &["sweep.axes[0]", "hinge.delta_rad = 0.0001", "not used by kind"],
+    );
+    bad(
+        "b.toml",
+        "[[sweep.axes]]\nkey = \"springs.stiffness_scale\"\nvalues = [1.0, -2.0]",
+        &["sweep.axes[0]", "springs.stiffness_scale = -2"],
+    );
+    bad(
+        "c.toml",
+        "[[sweep.axes]]\nkey = \"flow.density\"\nvalues = [1.0]",
+        &["sweep.axes[0]", "flow.density", "unknown field"],
+    );
+    bad(
+        "d.toml",
+        "[[sweep.axes]]\nkey = \"aero.order\"\nvalues = [1, 2]",
+        &["sweep.axes[0]", "aero.order = 2", "is not 1 or 3"],
+    );
+    bad(
+        "e.toml",
+        "[[sweep.axes]]\nkey = \"springs.stiffness_scale\"\nfrom = 0.0\nto = 1.0\ncount = 3\nspacing = \"log\"",
+        &["sweep.axes[0]", "spacing = \"log\""],
+    );
+    let o = wingsweep(dir.path(), &["export", "nowhere.zarr", "--csv"]);
+    assert_one_line_error(&o, &["nowhere.zarr", "not a Zarr store"]);
+    let o = wingsweep(dir.path(), &["export", "nowhere.zarr"]);
+    assert_one_line_error(&o, &["--csv"]);
+}
