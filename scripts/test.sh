@@ -32,14 +32,14 @@ if ! command -v strace >/dev/null 2>&1; then
     fi
 fi
 
-# The store's client test opens a sweep's Zarr store with xarray: a venv with xarray and
-# zarr from PyPI, made once under target/ (tests/studies.rs; under CI a missing one fails).
+# The store's client test opens a sweep's Zarr store with xarray: a venv with xarray,
+# zarr and SALib from PyPI, made once under target/ (tests/studies.rs; under CI a missing one fails).
 client_venv="${WINGSWEEP_CLIENT_VENV:-target/client-venv}"
-if ! "$client_venv/bin/python" -c "import xarray, zarr" >/dev/null 2>&1; then
+if ! "$client_venv/bin/python" -c "import xarray, zarr, SALib" >/dev/null 2>&1; then
     if command -v python3 >/dev/null 2>&1; then
-        echo "making the Python client venv ($client_venv: xarray, zarr)" >&2
+        echo "making the Python client venv ($client_venv: xarray, zarr, SALib)" >&2
         mkdir -p "$(dirname "$client_venv")"
-        python3 -m venv "$client_venv" && "$client_venv/bin/pip" install -q "xarray>=2024.10" "zarr>=3" ||
+        python3 -m venv "$client_venv" && "$client_venv/bin/pip" install -q "xarray>=2024.10" "zarr>=3" "salib>=1.4" ||
             echo "warning: the client venv could not be made; the xarray test will skip (or fail with CI=true)" >&2
     else
         echo "warning: no python3; the xarray test will skip (or fail with CI=true)" >&2

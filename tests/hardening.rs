@@ -524,6 +524,7 @@ const KEYS: &[&str] = &[
     "sweep.lyapunov",
     "sweep.axes",
     "sweep.outputs",
+    "sweep.sample",
     "sweep.verify.amplitude_rtol",
     "sweep.verify.lyapunov_atol_per_s",
     "sweep.verify.envelope_growth_stderrs",
@@ -564,6 +565,8 @@ const VALUES: &[&str] = &[
     "[{ key = \"thermal.field\", values = [\"hot1\", \"x\"] }]",
     "[{ key = \"springs.stiffness_scale\", from = 0.5, to = 2.0, count = 3, spacing = \"log\" }]",
     "[{ key = \"initial_state.theta_rad\", values = [0.0, 1e300] }]",
+    "{ method = \"sobol\", count = 4, ranges = { \"springs.stiffness_scale\" = { from = 0.9, to = 1.1 } } }",
+    "{ method = \"saltelli\", count = 2, ranges = { \"initial_state.theta_rad\" = { from = 0.0, to = 1e300 } } }",
 ];
 
 /// The tiny base sweep with each (key, value) of `changes` set.

@@ -24,6 +24,20 @@ fn four_axis_study(backend: &str) -> String {
     sweep_toml((1890.0, 1910.0, 3), (0.5, 1.0, 2), 0.6, &extra, sections)
 }
 
+/// A sampled design of `count` over a free-play width and the stiffness scale, on a
+/// 3 x 1 grid of airspeed and beta0 (3 instances a sample).
+fn design_study(method: &str, count: usize, backend: &str) -> String {
+    let extra = format!(
+        "verify_samples = 2\nverify_boundary_limit = 4\nbackend = \"{backend}\"\nsettle = {{ max_duration_s = 0.0 }}\n\n\
+         [sweep.sample]\nmethod = \"{method}\"\ncount = {count}\nseed = 1\n\n[sweep.sample.ranges]\n\
+         \"hinge.delta_rad\" = {{ from = 5e-5, to = 2e-4, distribution = \"log_uniform\" }}\n\
+         \"springs.stiffness_scale\" = {{ from = 0.95, to = 1.05 }}\n"
+    );
+    let sections =
+        "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n";
+    sweep_toml((1880.0, 1940.0, 3), (1.0, 1.0, 1), 0.6, &extra, sections)
+}
+
 fn run_study(dir: &Path, toml: &str, extra_args: &[&str]) -> PathBuf {
     std::fs::write(dir.join("study.toml"), toml).unwrap();
     let mut args = vec!["sweep", "--config", "study.toml"];
@@ -39,14 +53,15 @@ fn client_python() -> Option<PathBuf> {
     let python = std::env::var_os("WINGSWEEP_CLIENT_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target/client-venv/bin/python"));
-    let works = Command::new(&python).args(["-c", "import xarray, zarr"]).output().is_ok_and(|o| o.status.success());
+    let works =
+        Command::new(&python).args(["-c", "import xarray, zarr, SALib"]).output().is_ok_and(|o| o.status.success());
     if !works {
         assert!(
             std::env::var("CI").is_err(),
-            "{} cannot import xarray and zarr; under CI it is required (scripts/test.sh makes the venv)",
+            "{} cannot import xarray, zarr and SALib; under CI it is required (scripts/test.sh makes the venv)",
             python.display()
         );
-        eprintln!("SKIPPED: the xarray client check ({} cannot import xarray and zarr)", python.display());
+        eprintln!("SKIPPED: the Python client check ({} cannot import xarray, zarr and SALib)", python.display());
         return None;
     }
     Some(python)
@@ -66,11 +81,20 @@ fn check_with_xarray(out: &Path) {
     assert!(stdout(&o).starts_with("ok: "), "{}", stdout(&o));
 }
 
+/// SALib's indices of the study's own outputs against the study's (tests/client/check_salib.py).
+fn check_with_salib(out: &Path) {
+    let Some(python) = client_python() else { return };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/client/check_salib.py");
+    let o = Command::new(python).arg(script).arg(out).output().expect("python runs");
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
+}
+
 /// `wingsweep export` of the store gives the sweep's own CSV tables, byte for byte.
 fn assert_export_equals_the_tables(dir: &Path, out: &Path) {
     let o = wingsweep(dir, &["export", "out/results.zarr", "--csv", "--out", "exported"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for table in ["instances.csv", "bifurcation.csv", "density.csv"] {
+    let tables = ["instances.csv", "bifurcation.csv", "density.csv", "points.csv"];
+    for table in tables.into_iter().filter(|t| out.join(t).is_file()) {
         let (a, b) =
             (std::fs::read(out.join(table)).unwrap(), std::fs::read(dir.join("exported").join(table)).unwrap());
         assert!(a == b, "{table} differs after export");
@@ -132,7 +156,7 @@ fn outputs_choose_what_a_sweep_writes() {
     let out = run_study(dir.path(), &study, &[]);
     assert_eq!(
         listing(&out),
-        [".wingsweep-result.json", "bifurcation.csv", "density.csv", "instances.csv", "summary.json"]
+        [".wingsweep-result.json", "bifurcation.csv", "density.csv", "instances.csv", "points.csv", "summary.json"]
     );
 }
 
@@ -181,8 +205,78 @@ fn bad_axes_and_bad_stores_get_one_line_naming_the_problem() {
         "[[sweep.axes]]\nkey = \"springs.stiffness_scale\"\nfrom = 0.0\nto = 1.0\ncount = 3\nspacing = \"log\"",
         &["sweep.axes[0]", "spacing = \"log\""],
     );
+    let design = |name: &str, sample: &str, needles: &[&str]| {
+        let toml = sweep_toml((1900.0, 1910.0, 2), (1.0, 1.0, 1), 0.3, &format!("backend = \"cpu\"\n{sample}"), "");
+        std::fs::write(dir.path().join(name), toml).unwrap();
+        assert_one_line_error(&wingsweep(dir.path(), &["sweep", "--config", name]), needles);
+    };
+    design(
+        "f.toml",
+        "[sweep.sample]\nmethod = \"sobol\"\ncount = 8\n[sweep.sample.ranges]\n\"springs.stiffness_scale\" = { from = 1.0, to = 0.5 }",
+        &["sweep.sample.ranges.\"springs.stiffness_scale\".to"],
+    );
+    design(
+        "g.toml",
+        "[sweep.sample]\nmethod = \"sobol\"\ncount = 8\n[sweep.sample.ranges]\n\"flow.density\" = { from = 0.5, to = 1.0 }",
+        &["sweep.sample.ranges.\"flow.density\"", "unknown field"],
+    );
+    design(
+        "h.toml",
+        "[sweep.sample]\nmethod = \"halton\"\ncount = 8\n[sweep.sample.ranges]\n\"springs.stiffness_scale\" = { from = 0.5, to = 1.0 }",
+        &["halton"],
+    );
     let o = wingsweep(dir.path(), &["export", "nowhere.zarr", "--csv"]);
     assert_one_line_error(&o, &["nowhere.zarr", "not a Zarr store"]);
     let o = wingsweep(dir.path(), &["export", "nowhere.zarr"]);
     assert_one_line_error(&o, &["--csv"]);
+}
+
+#[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+fn a_256_sample_sobol_study_runs_on_the_gpu_into_a_store_that_xarray_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_study(dir.path(), &design_study("sobol", 256, "gpu"), &[]);
+    let text = std::fs::read_to_string(out.join("instances.csv")).unwrap();
+    assert!(text.starts_with("speed_m_s,beta0_rad,sample,hinge.delta_rad,springs.stiffness_scale,class,"), "{text}");
+    assert_eq!(text.lines().count(), 1 + 256 * 3);
+    let points: Vec<csv::StringRecord> =
+        csv::Reader::from_path(out.join("points.csv")).unwrap().records().map(Result::unwrap).collect();
+    assert_eq!(points.len(), 256);
+    for p in &points {
+        let (delta, scale): (f64, f64) = (p[1].parse().unwrap(), p[2].parse().unwrap());
+        assert!((5e-5..=2e-4).contains(&delta) && (0.95..=1.05).contains(&scale), "{p:?}");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let design = &summary["design"];
+    assert_eq!(design["samples"], 256);
+    assert!(design["sobol"].is_null());
+    // A stiffer structure flutters later, whatever the free-play: the flutter speed rises
+    // with the stiffness scale in rank, one for one.
+    let rho = design["spearman"][1]["flutter_speed_m_s"].as_f64().unwrap();
+    assert!(rho > 0.999, "Spearman rho of the flutter speed with the stiffness scale {rho}");
+    for figure in ["onset_distribution.png", "onset_scatter.png", "sensitivity.png"] {
+        assert!(out.join(figure).is_file(), "{figure}");
+    }
+    assert_export_equals_the_tables(dir.path(), &out);
+    check_with_xarray(&out);
+}
+
+#[test]
+fn a_saltelli_study_s_sobol_indices_are_salib_s_on_the_same_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_study(dir.path(), &design_study("saltelli", 32, "cpu"), &[]);
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let sobol = &summary["design"]["sobol"];
+    assert_eq!(sobol["keys"], serde_json::json!(["hinge.delta_rad", "springs.stiffness_scale"]));
+    // The linear flutter speed does not see the free-play: all its variance is the
+    // stiffness scale's (the estimators' scatter at 32 base rows aside).
+    let s1 = &sobol["flutter_speed_m_s"]["first_order"];
+    assert!(s1[0].as_f64().unwrap().abs() < 1e-12 && s1[1].as_f64().unwrap() > 0.8, "{sobol}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("points.csv")).unwrap().lines().count(),
+        1 + 32 * 4,
+        "a Saltelli design of 2 keys has 4 samples a base row"
+    );
+    check_with_salib(&out);
+    assert_export_equals_the_tables(dir.path(), &out);
 }

@@ -29,7 +29,8 @@ impl ExportJob {
     }
 }
 
-/// Writes `instances.csv`, `bifurcation.csv` and (with a density) `density.csv`.
+/// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
+/// further axes `points.csv`.
 pub fn run_export(job: &ExportJob) -> Result<String> {
     let t = store::read_tables(&job.store)?;
     let mut out = OutputSet::prepare(&job.out)?;
@@ -38,6 +39,9 @@ pub fn run_export(job: &ExportJob) -> Result<String> {
     out.add_table("bifurcation.csv", &columns::<At, BifurcationRow>(&keys), &t.bifurcation)?;
     if let Some(d) = &t.density {
         out.add_table("density.csv", &columns::<SpeedAt, DensityRow>(&keys), d)?;
+    }
+    if let Some(points) = &t.points {
+        out.add_table("points.csv", &super::sweep::point_columns(&keys), points)?;
     }
     out.commit()?;
     Ok(format!(

@@ -32,7 +32,7 @@ impl FlutterJob {
 }
 
 /// The default flutter scan: just above M = 1 to well past the hump mode's recovery.
-pub const DEFAULT_SCAN: ScanRange = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
+pub use crate::linear::DEFAULT_SCAN;
 
 #[derive(serde::Serialize, Default)]
 struct ModeRow {

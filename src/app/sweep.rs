@@ -50,6 +50,13 @@ struct TraceRow {
     beta_dot_rad_s: f32,
 }
 
+/// `points.csv`'s columns: the axes' cells, then the point's results.
+pub fn point_columns(keys: &[&str]) -> Vec<String> {
+    let mut h: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+    h.extend(tables::header_of::<sweep::study::PointRow>());
+    h
+}
+
 /// The store's root attributes: the resolved config as TOML, the version, the device and
 /// the step and durations.
 fn store_attributes(
@@ -122,7 +129,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         sweep::store::write(&run, &dir, store_attributes(&config, &run, &source_name)?)?;
     }
     // The tables go to their files row by row, never whole in memory.
-    let keys = p.axes.keys();
+    let keys = p.axes.column_keys();
     if writes(OutputKind::Csv) {
         out.add_table(
             "instances.csv",
@@ -137,6 +144,9 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         if p.density.is_some() {
             let header = tables::columns::<tables::SpeedAt, tables::DensityRow>(&keys);
             out.add_table("density.csv", &header, run.density_rows())?;
+        }
+        if !p.axes.axes.is_empty() {
+            out.add_table("points.csv", &point_columns(&keys), run.point_rows())?;
         }
     }
     if !run.traces.is_empty() {
@@ -167,7 +177,10 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         if run.plan.reducer.lyapunov.is_some() {
             out.add_late("lyapunov_map.png", figures::lyapunov(&run))?;
         }
-        if !run.plan.axes.axes.is_empty() {
+        if run.plan.axes.sampled().is_some() {
+            out.add_late("onset_distribution.png", figures::onset_distribution(&run))?;
+            out.add_late("onset_scatter.png", figures::onset_scatter(&run))?;
+        } else if !run.plan.axes.axes.is_empty() {
             out.add_late("onset.png", figures::onset(&run))?;
         }
     }
@@ -207,6 +220,8 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
                 .map(|(c, k)| (c.as_str().to_string(), json!(k)))
                 .collect::<serde_json::Map<_, _>>(),
             "lco_ranges": run.lco_ranges(),
+            "flutter_speeds_m_s": p.flutter_speeds_m_s,
+            "design": run.design_report(),
             "settle": run.settle,
             "thresholds": p.reducer.thresholds,
             "verification": verification,

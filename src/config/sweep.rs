@@ -54,6 +54,9 @@ pub struct ParameterAxis {
 pub enum AxisValue {
     Number(f64),
     Text(String),
+    /// An index, such as a design's sample number (never read from a config: a TOML
+    /// integer is a `Number`).
+    Index(u64),
 }
 
 impl std::fmt::Display for AxisValue {
@@ -61,6 +64,7 @@ impl std::fmt::Display for AxisValue {
         match self {
             AxisValue::Number(v) => write!(f, "{v}"),
             AxisValue::Text(t) => write!(f, "\"{t}\""),
+            AxisValue::Index(i) => write!(f, "{i}"),
         }
     }
 }
@@ -92,6 +96,61 @@ pub struct AxisConfig {
     pub count: Option<usize>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spacing: Option<Spacing>,
+}
+
+/// How `[sweep.sample]` draws its points in the unit hypercube.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleMethod {
+    /// An Owen-scrambled Sobol sequence (`seed` picks the scramble).
+    Sobol,
+    /// One point in each of `count` equal strata of every key, the strata paired at random.
+    LatinHypercube,
+    /// Independent uniform draws.
+    Random,
+    /// Saltelli's design for first-order and total Sobol indices: `count` base rows, each
+    /// giving A, one row per key with that key from B, then B (`count` x (keys + 2) samples).
+    Saltelli,
+}
+
+/// How one sampled key is distributed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Distribution {
+    #[default]
+    Uniform,
+    /// Uniform in the logarithm (both bounds positive).
+    LogUniform,
+    /// A normal distribution of `mean` and `std`, truncated to [from, to].
+    Normal,
+}
+
+/// The range of one sampled key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleRange {
+    pub from: f64,
+    pub to: f64,
+    #[serde(default)]
+    pub distribution: Distribution,
+    /// For `normal`: the mean and the standard deviation before truncation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
+}
+
+/// `[sweep.sample]`: a sampled design over model keys (and initial-state components), each
+/// sample one structure swept over airspeed x beta0; the keys in sorted order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleConfig {
+    pub method: SampleMethod,
+    /// Samples (for `saltelli`: base rows).
+    pub count: usize,
+    #[serde(default)]
+    pub seed: u64,
+    pub ranges: std::collections::BTreeMap<String, SampleRange>,
 }
 
 /// One kind of result a sweep writes.
@@ -225,6 +284,9 @@ pub struct SweepConfig {
     /// Further grid dimensions after airspeed and beta0, the first the slowest.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub axes: Vec<AxisConfig>,
+    /// A sampled design: one more dimension, `sample`, after the axes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample: Option<SampleConfig>,
     /// What the sweep writes besides `summary.json`. Left out: the store and the figures,
     /// and the CSV tables up to `CSV_DEFAULT_MAX_INSTANCES` instances.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -283,6 +345,7 @@ impl Default for SweepConfig {
             initial_state: [0.0; 6],
             parameter: None,
             axes: Vec::new(),
+            sample: None,
             outputs: None,
             dt_s: crate::config::DEFAULT_DT_S,
             transient_s: 3.0,

@@ -15,6 +15,9 @@ pub const CROSSING_TOLERANCE_M_S: f64 = 1e-5;
 /// A root whose imaginary part is below this (rad/s) is treated as real.
 const REAL_ROOT_TOLERANCE_RAD_S: f64 = 1e-7;
 
+/// The scan `wingsweep flutter` runs by default, and a sweep's per-point flutter speed.
+pub const DEFAULT_SCAN: ScanRange = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
+
 /// The speed range of a flutter scan.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ScanRange {

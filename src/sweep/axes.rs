@@ -32,12 +32,26 @@ pub const INITIAL_STATE_KEYS: [(&str, usize); 5] = [
 pub const MAX_AXIS_VALUES: usize = 1 << 20;
 
 /// What an axis changes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 enum Target {
     Model,
     /// This component of the initial state.
     Initial(usize),
+    /// The `sample` dimension of a sampled design: sample i sets each key to its i-th value.
+    Sample(Vec<SampledKey>),
 }
+
+/// One key of a sampled design, with every sample's value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampledKey {
+    pub key: String,
+    /// The initial-state component it sets, or None for a model key.
+    initial: Option<usize>,
+    pub values: Vec<f64>,
+}
+
+/// The sampled dimension's name.
+pub const SAMPLE_DIM: &str = "sample";
 
 /// One further dimension of the grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -105,7 +119,7 @@ impl Axis {
             ));
         }
         for v in &values {
-            match (v, target) {
+            match (v, &target) {
                 (AxisValue::Number(x), _) if !x.is_finite() => {
                     return Err(axis_error(k, format!("`{}` = {x} is not a finite number", a.key)))
                 }
@@ -177,6 +191,7 @@ fn set_key(config: &WingConfig, key: &str, value: &AxisValue) -> std::result::Re
         }
         (AxisValue::Number(v), _) => toml::Value::Float(*v),
         (AxisValue::Text(t), _) => toml::Value::String(t.clone()),
+        (AxisValue::Index(i), _) => toml::Value::Integer(i64::try_from(*i).map_err(|e| e.to_string())?),
     };
     table.insert(last.to_string(), new);
     let mut c = WingConfig::deserialize(root).map_err(|e| e.message().trim().to_string())?;
@@ -218,7 +233,53 @@ impl Axes {
             }
             axes.push(axis);
         }
+        if let Some(c) = &s.sample {
+            axes.push(sample_axis(c, &axes)?);
+        }
         Ok(Axes { axes })
+    }
+
+    /// The sampled design's keys and values, when the sweep has one.
+    pub fn sampled(&self) -> Option<&[SampledKey]> {
+        self.axes.iter().find_map(|a| match &a.target {
+            Target::Sample(keys) => Some(keys.as_slice()),
+            _ => None,
+        })
+    }
+
+    /// The table columns of the axes: each axis's key, and after `sample` each sampled key.
+    pub fn column_keys(&self) -> Vec<&str> {
+        let mut out = Vec::new();
+        for a in &self.axes {
+            out.push(a.key.as_str());
+            if let Target::Sample(keys) = &a.target {
+                out.extend(keys.iter().map(|k| k.key.as_str()));
+            }
+        }
+        out
+    }
+
+    /// Point `point`'s table cells, in `column_keys`' order.
+    pub fn cells(&self, point: usize) -> Vec<AxisValue> {
+        let mut out = Vec::new();
+        for (a, i) in self.axes.iter().zip(self.coords(point)) {
+            out.push(a.values[i].clone());
+            if let Target::Sample(keys) = &a.target {
+                out.extend(keys.iter().map(|k| AxisValue::Number(k.values[i])));
+            }
+        }
+        out
+    }
+
+    /// Axes read back from a store, the sampled keys (if any) with the `sample` axis.
+    pub fn from_store(axes: Vec<(String, Vec<AxisValue>)>, sampled: Vec<(String, Vec<f64>)>) -> Axes {
+        let keys: Vec<SampledKey> =
+            sampled.into_iter().map(|(key, values)| SampledKey { key, initial: None, values }).collect();
+        let mut out = Axes::from_values(axes);
+        if let Some(a) = out.axes.iter_mut().find(|a| a.key == SAMPLE_DIM) {
+            a.target = Target::Sample(keys);
+        }
+        out
     }
 
     /// Axes read back from a store: each key with its values (what they change is not
@@ -270,12 +331,15 @@ impl Axes {
         let mut x0 = base;
         let values = self.values(point);
         for (k, (a, v)) in self.axes.iter().zip(&values).enumerate() {
-            match (a.target, v) {
-                (Target::Initial(i), AxisValue::Number(x)) => x0[i] = *x,
-                (Target::Initial(_), AxisValue::Text(_)) => unreachable!("refused by Axis::resolve"),
+            match (&a.target, v) {
+                (Target::Initial(i), AxisValue::Number(x)) => x0[*i] = *x,
+                (Target::Initial(_), AxisValue::Text(_) | AxisValue::Index(_)) => {
+                    unreachable!("refused by Axis::resolve, never read from a config")
+                }
                 (Target::Model, _) => {
                     c = set_key(&c, &a.key, v).map_err(|why| axis_error(k, format!("{} = {v}: {why}", a.key)))?
                 }
+                (Target::Sample(keys), _) => c = apply_sample(c, &mut x0, keys, self.coords(point)[k])?,
             }
         }
         let c = validated(c).map_err(|why| {
@@ -291,6 +355,7 @@ impl Axes {
     pub fn check_each(&self, config: &WingConfig) -> Result<()> {
         for (k, a) in self.axes.iter().enumerate() {
             if a.target != Target::Model {
+                // A sample's values are checked with its point (`apply`).
                 continue;
             }
             for v in &a.values {
@@ -307,6 +372,48 @@ impl Axes {
     fn blamed(&self, why: &str) -> Option<usize> {
         self.axes.iter().position(|a| why.contains(&format!("`{}`", a.key)))
     }
+}
+
+/// The `sample` axis of a `[sweep.sample]` design, its keys checked as axes' keys are.
+fn sample_axis(c: &crate::config::SampleConfig, axes: &[Axis]) -> Result<Axis> {
+    let design = super::sample::design(c)?;
+    let mut keys = Vec::with_capacity(design.keys.len());
+    for (k, key) in design.keys.iter().enumerate() {
+        let name = format!("sweep.sample.ranges.\"{key}\"");
+        let target = target_of(k, key).map_err(|e| match e {
+            Error::Invalid { reason, .. } => Error::invalid(&name, reason),
+            e => e,
+        })?;
+        if axes.iter().any(|a| a.key == *key) {
+            return Err(Error::invalid(&name, format!("`{key}` is an axis too; vary it one way")));
+        }
+        let initial = match target {
+            Target::Initial(i) => Some(i),
+            _ => None,
+        };
+        keys.push(SampledKey { key: key.clone(), initial, values: design.rows.iter().map(|r| r[k]).collect() });
+    }
+    let values = (0..design.rows.len() as u64).map(AxisValue::Index).collect();
+    Ok(Axis { key: SAMPLE_DIM.to_string(), values, target: Target::Sample(keys) })
+}
+
+/// Sample `i`'s values set into the config and the initial state.
+fn apply_sample(mut c: WingConfig, x0: &mut [f64; 6], keys: &[SampledKey], i: usize) -> Result<WingConfig> {
+    for k in keys {
+        let v = k.values[i];
+        match k.initial {
+            Some(component) => x0[component] = v,
+            None => {
+                c = set_key(&c, &k.key, &AxisValue::Number(v)).map_err(|why| {
+                    Error::invalid(
+                        format!("sweep.sample.ranges.\"{}\"", k.key),
+                        format!("sample {i}, {} = {v}: {why}", k.key),
+                    )
+                })?
+            }
+        }
+    }
+    Ok(c)
 }
 
 /// The unit of a key, from its name's suffix (the config's convention), "1" for none.

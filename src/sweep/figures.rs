@@ -49,6 +49,7 @@ fn panel_title(run: &SweepRun, pi: usize, what: &str) -> String {
         let short = |v: &AxisValue| match v {
             AxisValue::Number(x) => format!("{x}"),
             AxisValue::Text(t) => t.clone(),
+            AxisValue::Index(i) => i.to_string(),
         };
         return axes.values(pi).into_iter().map(short).collect::<Vec<_>>().join(", ");
     }
@@ -354,7 +355,7 @@ fn onset_panel(run: &SweepRun, ranges: &[super::LcoRange], k: usize) -> Panel {
         .collect();
     let x_of = |i: usize| match &axis.values[i] {
         AxisValue::Number(v) => *v,
-        AxisValue::Text(_) => i as f64,
+        AxisValue::Text(_) | AxisValue::Index(_) => i as f64,
     };
     let series = onset_beta_indices(nb)
         .into_iter()
@@ -393,4 +394,128 @@ pub fn onset(run: &SweepRun) -> Result<Vec<u8>> {
     let ranges = run.lco_ranges();
     let panels: Vec<Panel> = (0..run.plan.axes.axes.len()).map(|k| onset_panel(run, &ranges, k)).collect();
     plot::render_panels("LCO onset speed over the further axes (no point: no LCO on the grid)", &panels, 1200, 520)
+}
+
+/// The empirical CDF of the values present, as a step line (x ascending, y in (0, 1]).
+fn ecdf(values: &[Option<f64>]) -> Vec<(f64, f64)> {
+    let mut v: Vec<f64> = values.iter().flatten().copied().collect();
+    v.sort_by(f64::total_cmp);
+    let n = values.len().max(1) as f64;
+    let mut out = Vec::with_capacity(2 * v.len());
+    for (k, &x) in v.iter().enumerate() {
+        out.push((x, k as f64 / n));
+        out.push((x, (k + 1) as f64 / n));
+    }
+    out
+}
+
+/// A histogram of the values present as a step outline over `bins` equal bins.
+fn histogram(values: &[Option<f64>], bins: usize) -> Vec<(f64, f64)> {
+    let v: Vec<f64> = values.iter().flatten().copied().collect();
+    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+    if v.is_empty() {
+        return Vec::new();
+    }
+    let width = if hi > lo { (hi - lo) / bins as f64 } else { 1.0 };
+    let mut counts = vec![0usize; bins];
+    for x in &v {
+        counts[(((x - lo) / width) as usize).min(bins - 1)] += 1;
+    }
+    let mut out = vec![(lo, 0.0)];
+    for (b, &c) in counts.iter().enumerate() {
+        let (a, z) = (lo + b as f64 * width, lo + (b + 1) as f64 * width);
+        out.extend([(a, c as f64), (z, c as f64)]);
+    }
+    out.push((lo + bins as f64 * width, 0.0));
+    out
+}
+
+/// Bins of the onset histogram: about the square root of the samples, 5 to 40.
+fn histogram_bins(samples: usize) -> usize {
+    ((samples as f64).sqrt().round() as usize).clamp(5, 40)
+}
+
+/// `onset_distribution.png`, for sampled designs: the empirical CDF of the LCO onset and of
+/// the linear flutter speed over the samples (each reaching the fraction of samples that
+/// have one), and the onset's histogram.
+pub fn onset_distribution(run: &SweepRun) -> Result<Vec<u8>> {
+    let onset = run.lco_onset_min_m_s();
+    let flutter = &run.plan.flutter_speeds_m_s;
+    let n = onset.len();
+    let with = onset.iter().flatten().count();
+    let ecdfs = Panel {
+        title: format!("Empirical CDF over {n} samples ({with} with an LCO on the grid)"),
+        x_label: "Airspeed (m/s)".into(),
+        y_label: "Fraction of samples".into(),
+        series: vec![
+            Series {
+                label: "LCO onset (lowest over beta0)".into(),
+                points: ecdf(&onset),
+                mark: Mark::Line,
+                colour: Some(0),
+            },
+            Series { label: "linear flutter speed".into(), points: ecdf(flutter), mark: Mark::Dashed, colour: Some(1) },
+        ],
+        markers_x: vec![],
+        reference_y: None,
+    };
+    let hist = Panel {
+        title: "Histogram of the LCO onset".into(),
+        x_label: "LCO onset airspeed (m/s)".into(),
+        y_label: "Samples".into(),
+        series: vec![Series {
+            label: "LCO onset (lowest over beta0)".into(),
+            points: histogram(&onset, histogram_bins(with)),
+            mark: Mark::Line,
+            colour: Some(0),
+        }],
+        markers_x: vec![],
+        reference_y: None,
+    };
+    plot::render_panels("LCO onset speed over the sampled design", &[ecdfs, hist], 1200, 520)
+}
+
+/// `onset_scatter.png`, for sampled designs: the LCO onset and the flutter speed against
+/// each sampled key, with Spearman's rank correlation of each in the panel's title.
+pub fn onset_scatter(run: &SweepRun) -> Result<Vec<u8>> {
+    let p = &run.plan;
+    let Some(keys) = p.axes.sampled() else { return plot::render_panels("no sampled design", &[], 1200, 520) };
+    let onset = run.lco_onset_min_m_s();
+    let report = run.design_report();
+    let sample_of = |pt: usize| p.axes.coords(pt).last().copied().unwrap_or(0);
+    let shown = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.3}"));
+    let panels: Vec<Panel> = keys
+        .iter()
+        .enumerate()
+        .map(|(k, key)| {
+            let x = |pt: usize| key.values[sample_of(pt)];
+            let pairs = |y: &[Option<f64>]| -> Vec<(f64, f64)> {
+                y.iter().enumerate().filter_map(|(pt, v)| v.map(|v| (x(pt), v))).collect()
+            };
+            let r = report.as_ref().and_then(|r| r.spearman.get(k));
+            let unit = super::axes::unit_of(&key.key);
+            Panel {
+                title: format!(
+                    "{}: Spearman rho {} (onset), {} (flutter)",
+                    key.key,
+                    shown(r.and_then(|r| r.lco_onset_min_m_s)),
+                    shown(r.and_then(|r| r.flutter_speed_m_s))
+                ),
+                x_label: if unit == "1" { key.key.clone() } else { format!("{} ({unit})", key.key) },
+                y_label: "Airspeed (m/s)".into(),
+                series: vec![
+                    Series { label: "LCO onset".into(), points: pairs(&onset), mark: Mark::Dots, colour: Some(0) },
+                    Series {
+                        label: "linear flutter speed".into(),
+                        points: pairs(&p.flutter_speeds_m_s),
+                        mark: Mark::Dots,
+                        colour: Some(1),
+                    },
+                ],
+                markers_x: vec![],
+                reference_y: None,
+            }
+        })
+        .collect();
+    plot::render_panels("LCO onset and flutter speed against each sampled key", &panels, 1200, 480)
 }

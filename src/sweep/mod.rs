@@ -5,8 +5,10 @@
 pub mod axes;
 pub mod backend;
 pub mod figures;
+pub mod sample;
 pub mod settle;
 pub mod store;
+pub mod study;
 pub mod tables;
 pub mod verify;
 
@@ -44,6 +46,9 @@ pub struct SweepPlan {
     pub beta0_rad: Vec<f64>,
     /// The further axes after airspeed and beta0.
     pub axes: axes::Axes,
+    /// Each point's linear flutter speed (the first flutter crossing of
+    /// `linear::DEFAULT_SCAN`), None where it has none in that range.
+    pub flutter_speeds_m_s: Vec<Option<f64>>,
     pub coefficients: Vec<RhsCoefficients<f64>>,
     pub instances: Vec<EnsembleInstance>,
     pub meta: Vec<InstanceMeta>,
@@ -184,6 +189,17 @@ fn check_step_resolves(model: &Model, dt_s: f64) -> Result<()> {
     ))
 }
 
+/// A structure's linear flutter speed over `linear::DEFAULT_SCAN` (from just above the
+/// speed of sound where that is higher), None without a flutter crossing in it.
+fn flutter_speed(model: &Model) -> Result<Option<f64>> {
+    let mut range = crate::linear::DEFAULT_SCAN;
+    range.from_m_s = range.from_m_s.max(1.001 * model.flow.speed_of_sound_m_s);
+    if range.from_m_s >= range.to_m_s {
+        return Ok(None);
+    }
+    Ok(crate::linear::scan(model, range)?.first_flutter().map(|c| c.speed_m_s))
+}
+
 /// Validates `[sweep]` and builds the coefficient blocks and instances.
 /// The class rules' thresholds of a `[sweep.classify]` table (the divergence bound fixed).
 pub fn classify_thresholds(c: &crate::config::ClassifyConfig) -> crate::analysis::ClassifyThresholds {
@@ -312,10 +328,12 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     }
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * n_points);
     let mut initial_states = Vec::with_capacity(n_points);
+    let mut flutter_speeds_m_s = Vec::with_capacity(n_points);
     for point in 0..n_points {
         let (c, x0) = axes.apply(config, s.initial_state, point)?;
         let model = Model::from_config(&c)?;
         check_step_resolves(&model, s.dt_s)?;
+        flutter_speeds_m_s.push(flutter_speed(&model)?);
         for &u in &speeds_m_s {
             coefficients.push(RhsCoefficients::from_model(&model, u)?);
         }
@@ -353,6 +371,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         speeds_m_s,
         beta0_rad,
         axes,
+        flutter_speeds_m_s,
         coefficients,
         instances,
         meta,

@@ -25,6 +25,7 @@ use zarrs::array::{data_type, Array, ArrayBuilder, DataType, FillValue};
 use zarrs::filesystem::FilesystemStore;
 use zarrs::group::GroupBuilder;
 
+use super::axes::SAMPLE_DIM;
 use super::tables::{self, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
 use super::SweepRun;
 use crate::analysis::{Class, TrajectorySummary};
@@ -200,6 +201,8 @@ struct Writer {
     path: std::path::PathBuf,
     /// Each array's metadata, for the root's consolidated copy.
     written: Map<String, Value>,
+    /// The sampled keys, named (CF's `coordinates`) on every array over `sample`.
+    coordinates: Option<String>,
 }
 
 /// What one array is: its dimensions, chunks, type, fill and attributes.
@@ -216,7 +219,12 @@ struct Spec<'a> {
 impl Writer {
     fn array(&mut self, s: Spec<'_>) -> Result<Array<Store>> {
         let gzip = zarrs::array::codec::GzipCodec::new(GZIP_LEVEL).map_err(|e| store_error(&self.path, e))?;
-        let attributes = s.attributes.as_object().cloned().unwrap_or_default();
+        let mut attributes = s.attributes.as_object().cloned().unwrap_or_default();
+        if let Some(c) =
+            self.coordinates.as_ref().filter(|_| s.dims.len() > 1 && s.dims.iter().any(|d| d == SAMPLE_DIM))
+        {
+            attributes.insert("coordinates".into(), json!(c));
+        }
         let array = ArrayBuilder::new(s.shape.to_vec(), s.chunks.to_vec(), s.data_type, s.fill)
             .bytes_to_bytes_codecs(vec![Arc::new(gzip)])
             // Chunk keys `c.0.1` in the array's folder: no folder per chunk index.
@@ -244,6 +252,19 @@ impl Writer {
         let dims = [name.to_string()];
         let n = [values.len() as u64];
         let attributes = json!({"units": super::axes::unit_of(name), "long_name": long_name});
+        if values.iter().all(|v| matches!(v, AxisValue::Index(_))) {
+            let data: Vec<u64> = values.iter().map(|v| if let AxisValue::Index(i) = v { *i } else { 0 }).collect();
+            let spec = Spec {
+                name,
+                dims: &dims,
+                shape: &n,
+                chunks: &n,
+                data_type: data_type::uint64(),
+                fill: FillValue::from(0u64),
+                attributes,
+            };
+            return self.put(spec, data);
+        }
         if values.iter().all(|v| matches!(v, AxisValue::Number(_))) {
             let data: Vec<f64> =
                 values.iter().map(|v| if let AxisValue::Number(x) = v { *x } else { f64::NAN }).collect();
@@ -276,12 +297,15 @@ impl Writer {
 /// Writes `run`'s store into the new folder `dir`, with `attributes` on its root group.
 pub fn write(run: &SweepRun, dir: &Path, attributes: Map<String, Value>) -> Result<()> {
     let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
-    let mut w = Writer { store: store.clone(), path: dir.to_path_buf(), written: Map::new() };
+    let coordinates =
+        run.plan.axes.sampled().map(|keys| keys.iter().map(|k| k.key.as_str()).collect::<Vec<_>>().join(" "));
+    let mut w = Writer { store: store.clone(), path: dir.to_path_buf(), written: Map::new(), coordinates };
     let grid = Grid::of(run);
     write_coordinates(&mut w, run)?;
     write_fields(&mut w, run, &grid)?;
     write_poincare(&mut w, run, &grid)?;
     write_density(&mut w, run)?;
+    write_points(&mut w, run)?;
     let mut root = attributes;
     root.insert("wingsweep_store_layout".into(), json!(LAYOUT_VERSION));
     GroupBuilder::new()
@@ -308,9 +332,72 @@ fn write_coordinates(w: &mut Writer, run: &SweepRun) -> Result<()> {
     w.coordinate("speed_m_s", &num(&p.speeds_m_s), "airspeed")?;
     w.coordinate("beta0_rad", &num(&p.beta0_rad), "initial control deflection beta0")?;
     for a in &p.axes.axes {
-        w.coordinate(&a.key, &a.values, &format!("the model key {}", a.key))?;
+        let long_name =
+            if a.key == SAMPLE_DIM { "sample of the design".to_string() } else { format!("the model key {}", a.key) };
+        w.coordinate(&a.key, &a.values, &long_name)?;
+    }
+    for k in p.axes.sampled().unwrap_or_default() {
+        let dims = [SAMPLE_DIM.to_string()];
+        let n = [k.values.len() as u64];
+        let attributes =
+            json!({"units": super::axes::unit_of(&k.key), "long_name": format!("the sampled model key {}", k.key)});
+        let spec = Spec {
+            name: &k.key,
+            dims: &dims,
+            shape: &n,
+            chunks: &n,
+            data_type: data_type::float64(),
+            fill: FillValue::from(f64::NAN),
+            attributes,
+        };
+        w.put(spec, k.values.clone())?;
     }
     Ok(())
+}
+
+/// Per point of the further axes: the flutter speed and the lowest LCO onset, and the
+/// onset per beta0 (only with further axes).
+fn write_points(w: &mut Writer, run: &SweepRun) -> Result<()> {
+    let p = &run.plan;
+    if p.axes.axes.is_empty() {
+        return Ok(());
+    }
+    let dims: Vec<String> = p.axes.keys().into_iter().map(String::from).collect();
+    let shape: Vec<u64> = p.axes.axes.iter().map(|a| a.values.len() as u64).collect();
+    let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK);
+    let nan = |v: &[Option<f64>]| v.iter().map(|x| x.unwrap_or(f64::NAN)).collect::<Vec<_>>();
+    let spec = |name, long_name: &str| Spec {
+        name,
+        dims: &dims,
+        shape: &shape,
+        chunks: &chunks,
+        data_type: data_type::float64(),
+        fill: FillValue::from(f64::NAN),
+        attributes: json!({"long_name": long_name, "units": "m/s"}),
+    };
+    w.put(spec("flutter_speed_m_s", "linear flutter speed (NaN: none in 400-4000 m/s)"), nan(&p.flutter_speeds_m_s))?;
+    w.put(
+        spec("lco_onset_min_m_s", "lowest airspeed of the grid with an LCO at any beta0"),
+        nan(&run.lco_onset_min_m_s()),
+    )?;
+    let mut dims_b = vec!["beta0_rad".to_string()];
+    dims_b.extend(dims.iter().cloned());
+    let mut shape_b = vec![p.beta0_rad.len() as u64];
+    shape_b.extend(&shape);
+    let chunks_b = chunk_shape(&shape_b, INSTANCES_PER_CHUNK);
+    let (nb, np) = (p.beta0_rad.len(), p.axes.point_count());
+    let ranges = run.lco_ranges();
+    let onset: Vec<f64> = (0..nb * np).map(|k| ranges[(k % np) * nb + k / np].onset_m_s.unwrap_or(f64::NAN)).collect();
+    let spec = Spec {
+        name: "lco_onset_m_s",
+        dims: &dims_b,
+        shape: &shape_b,
+        chunks: &chunks_b,
+        data_type: data_type::float64(),
+        fill: FillValue::from(f64::NAN),
+        attributes: json!({"long_name": "lowest airspeed of the grid with an LCO at this beta0", "units": "m/s"}),
+    };
+    w.put(spec, onset)
 }
 
 fn class_attributes() -> Value {
@@ -434,6 +521,9 @@ fn write_density(w: &mut Writer, run: &SweepRun) -> Result<()> {
     w.put(spec, data)
 }
 
+/// A row of `points.csv`: the point's axis cells and its results.
+pub type PointRows = (Vec<AxisValue>, super::study::PointRow);
+
 /// A table row read back: its place, its axes' values and its fields.
 pub type Row<P, R> = (P, Vec<AxisValue>, R);
 
@@ -446,6 +536,8 @@ pub struct StoredTables {
     pub bifurcation: Vec<Row<At, BifurcationRow>>,
     /// None without a density.
     pub density: Option<Vec<Row<SpeedAt, DensityRow>>>,
+    /// `points.csv`'s rows; None without further axes.
+    pub points: Option<Vec<PointRows>>,
 }
 
 /// Reads one array whole.
@@ -469,6 +561,10 @@ fn read_coordinate(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<Axi
         let v: Vec<String> = read(store, dir, name)?;
         return Ok(v.into_iter().map(AxisValue::Text).collect());
     }
+    if array.data_type() == &data_type::uint64() {
+        let v: Vec<u64> = read(store, dir, name)?;
+        return Ok(v.into_iter().map(AxisValue::Index).collect());
+    }
     let v: Vec<f64> = read(store, dir, name)?;
     Ok(v.into_iter().map(AxisValue::Number).collect())
 }
@@ -490,8 +586,14 @@ impl StoredGrid {
         }
         let coords: Vec<Vec<AxisValue>> = dims.iter().map(|d| read_coordinate(store, dir, d)).collect::<Result<_>>()?;
         let number = |v: &AxisValue| if let AxisValue::Number(x) = v { *x } else { f64::NAN };
+        let sampled_keys = class.attributes().get("coordinates").and_then(Value::as_str).unwrap_or_default();
+        let sampled: Vec<(String, Vec<f64>)> = sampled_keys
+            .split_whitespace()
+            .map(|k| Ok((k.to_string(), read(store, dir, k)?)))
+            .collect::<Result<_>>()?;
+        let axes = dims[2..].iter().cloned().zip(coords[2..].iter().cloned()).collect();
         Ok(StoredGrid {
-            axes: super::axes::Axes::from_values(dims[2..].iter().cloned().zip(coords[2..].iter().cloned()).collect()),
+            axes: super::axes::Axes::from_store(axes, sampled),
             speeds: coords[0].iter().map(number).collect(),
             beta0: coords[1].iter().map(number).collect(),
         })
@@ -507,11 +609,11 @@ impl StoredGrid {
         (i % cells) * self.axes.point_count() + i / cells
     }
 
-    /// Instance `i`'s place and its axes' values.
+    /// Instance `i`'s place and its axes' cells.
     fn at(&self, i: usize) -> (At, Vec<AxisValue>) {
         let (ns, nb) = (self.speeds.len(), self.beta0.len());
         let at = At { speed_m_s: self.speeds[(i / nb) % ns], beta0_rad: self.beta0[i % nb] };
-        (at, self.axes.values(i / (ns * nb)).into_iter().cloned().collect())
+        (at, self.axes.cells(i / (ns * nb)))
     }
 }
 
@@ -582,7 +684,26 @@ pub fn read_tables(dir: &Path) -> Result<StoredTables> {
         instances.push((at, values, fields.row(pos, &names)));
     }
     let density = read_density(&store, dir, &grid.speeds, &grid.axes)?;
-    Ok(StoredTables { keys: grid.axes.keys().into_iter().map(String::from).collect(), instances, bifurcation, density })
+    let points = read_points(&store, dir, &grid.axes)?;
+    let keys = grid.axes.column_keys().into_iter().map(String::from).collect();
+    Ok(StoredTables { keys, instances, bifurcation, density, points })
+}
+
+/// The per-point arrays back as `points.csv`'s rows.
+fn read_points(store: &Arc<Store>, dir: &Path, axes: &super::axes::Axes) -> Result<Option<Vec<PointRows>>> {
+    if axes.axes.is_empty() || !exists(dir, "flutter_speed_m_s") {
+        return Ok(None);
+    }
+    let flutter: Vec<f64> = read(store, dir, "flutter_speed_m_s")?;
+    let onset: Vec<f64> = read(store, dir, "lco_onset_min_m_s")?;
+    let rows = (0..axes.point_count())
+        .map(|pt| {
+            let row =
+                super::study::PointRow { flutter_speed_m_s: finite(flutter[pt]), lco_onset_min_m_s: finite(onset[pt]) };
+            (axes.cells(pt), row)
+        })
+        .collect();
+    Ok(Some(rows))
 }
 
 fn read_density(
@@ -609,7 +730,7 @@ fn read_density(
     let np = axes.point_count();
     let mut rows = Vec::new();
     for pt in 0..np {
-        let vals: Vec<AxisValue> = axes.values(pt).into_iter().cloned().collect();
+        let vals: Vec<AxisValue> = axes.cells(pt);
         for (s, &speed_m_s) in speeds.iter().enumerate() {
             let base = (s * np + pt) * bins;
             for b in 0..bins {

@@ -124,23 +124,23 @@ pub fn periodicity_names() -> Vec<String> {
     names
 }
 
-type Row<'a, R> = (At, Vec<&'a AxisValue>, R);
+type Row<R> = (At, Vec<AxisValue>, R);
 
 impl SweepRun {
     /// `instances.csv`'s rows, in instance order.
-    pub fn instance_rows(&self) -> impl Iterator<Item = Row<'_, InstanceRow>> + '_ {
+    pub fn instance_rows(&self) -> impl Iterator<Item = Row<InstanceRow>> + '_ {
         let p = &self.plan;
         p.meta.iter().zip(&self.summaries).zip(&self.durations_s).map(|((m, r), &d)| {
-            (At { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad }, p.axes.values(m.point_index), InstanceRow::of(r, d))
+            (At { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad }, p.axes.cells(m.point_index), InstanceRow::of(r, d))
         })
     }
 
     /// `bifurcation.csv`'s rows: each instance's kept Poincare points, oldest first.
-    pub fn bifurcation_rows(&self) -> impl Iterator<Item = Row<'_, BifurcationRow>> + '_ {
+    pub fn bifurcation_rows(&self) -> impl Iterator<Item = Row<BifurcationRow>> + '_ {
         let p = &self.plan;
         p.meta.iter().zip(&self.summaries).flat_map(move |(m, r)| {
             let at = At { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad };
-            let values = p.axes.values(m.point_index);
+            let values = p.axes.cells(m.point_index);
             r.poincare
                 .iter()
                 .map(move |q| (at, values.clone(), BifurcationRow { beta_rad: q.beta_rad, maximum: q.maximum }))
@@ -148,7 +148,7 @@ impl SweepRun {
     }
 
     /// `density.csv`'s rows: the non-empty bins, by (point, airspeed, bin).
-    pub fn density_rows(&self) -> Vec<(SpeedAt, Vec<&AxisValue>, DensityRow)> {
+    pub fn density_rows(&self) -> Vec<(SpeedAt, Vec<AxisValue>, DensityRow)> {
         let p = &self.plan;
         let (Some(d), Some(counts)) = (p.density, &self.density) else { return Vec::new() };
         let bins = d.beta_bins as usize;
@@ -165,7 +165,7 @@ impl SweepRun {
                     beta_hi_rad: d.beta_lo_rad + (b + 1) as f64 * bw,
                     count,
                 };
-                (SpeedAt { speed_m_s: p.speeds_m_s[row % n_s] }, p.axes.values(row / n_s), cell)
+                (SpeedAt { speed_m_s: p.speeds_m_s[row % n_s] }, p.axes.cells(row / n_s), cell)
             })
             .collect()
     }

@@ -30,10 +30,18 @@ def main(store, table):
     with open(table, newline="") as f:
         rows = list(csv.DictReader(f))
     header = list(rows[0].keys())
-    axes = header[2 : header.index("class")]
-    dims = ("speed_m_s", "beta0_rad", *axes)
-    if ds["class"].dims != dims:
-        fail(f"class has dims {ds['class'].dims}, instances.csv says {dims}")
+    columns = header[2 : header.index("class")]
+    dims = ds["class"].dims
+    # A design's sampled keys are coordinates along `sample` (CF `coordinates`), each a
+    # column after `sample` in the tables.
+    # (xarray moves the attribute into the variable's encoding when it decodes it.)
+    sampled = ds["class"].encoding.get("coordinates", ds["class"].attrs.get("coordinates", "")).split()
+    expected = [c for d in dims[2:] for c in ([d, *sampled] if d == "sample" else [d])]
+    if dims[:2] != ("speed_m_s", "beta0_rad") or columns != expected:
+        fail(f"class has dims {dims} and coordinates {sampled}, instances.csv has columns {columns}")
+    for key in sampled:
+        if ds[key].dims != ("sample",) or key not in ds.coords:
+            fail(f"sampled key {key} is not a coordinate along sample")
     for d in dims:
         if d not in ds.coords:
             fail(f"no coordinate {d}")
@@ -62,6 +70,8 @@ def main(store, table):
         values = ds[d].values
         if values.dtype.kind == "f":
             index[d] = {float(v): k for k, v in enumerate(values)}
+        elif values.dtype.kind == "u":
+            index[d] = {int(v): k for k, v in enumerate(values)}
         else:
             index[d] = {str(v): k for k, v in enumerate(values)}
     loaded = {name: ds[name].values for name in ("class", "duration_s", "beta_max_rad", "beta_rms_rad",
@@ -70,11 +80,15 @@ def main(store, table):
     for r, row in enumerate(rows):
         at = []
         for d in dims:
-            key = float(row[d]) if ds[d].values.dtype.kind == "f" else row[d]
+            kind = ds[d].values.dtype.kind
+            key = float(row[d]) if kind == "f" else int(row[d]) if kind == "u" else row[d]
             if key not in index[d]:
                 fail(f"row {r}: {d} = {row[d]} is not a coordinate value")
             at.append(index[d][key])
         at = tuple(at)
+        for key in sampled:
+            if float(ds[key].values[at[dims.index("sample")]]) != float(row[key]):
+                fail(f"row {r}: {key} {ds[key].values[at[dims.index('sample')]]} against {row[key]}")
         if meanings[loaded["class"][at]] != row["class"]:
             fail(f"row {r}: class {meanings[loaded['class'][at]]} against {row['class']}")
         for name in ("duration_s", "beta_max_rad", "beta_rms_rad", "envelope_growth_per_s"):

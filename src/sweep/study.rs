@@ -1,0 +1,143 @@
+//! What a study says per point of its further axes (per sample of a design): the linear
+//! flutter speed and the LCO onset, and for a sampled design the rank correlation of both
+//! with each sampled key and, on a Saltelli design, their Sobol indices.
+//!
+//! The LCO onset of a point (`lco_onset_min_m_s`) is the lowest airspeed of the grid at
+//! which any beta0 gives an LCO: where the map's LCO region begins. The onset per beta0 is
+//! in `SweepRun::lco_ranges` and in the store (`lco_onset_m_s`).
+
+use serde::Serialize;
+
+use super::sample::{sobol_indices, spearman, SobolIndices};
+use super::SweepRun;
+use crate::config::{AxisValue, SampleMethod};
+
+/// One row of `points.csv` (after the point's axis cells).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct PointRow {
+    pub flutter_speed_m_s: Option<f64>,
+    pub lco_onset_min_m_s: Option<f64>,
+}
+
+impl SweepRun {
+    /// Each point's lowest LCO onset over beta0 (None where no beta0 gives an LCO).
+    pub fn lco_onset_min_m_s(&self) -> Vec<Option<f64>> {
+        let nb = self.plan.beta0_rad.len();
+        let ranges = self.lco_ranges();
+        (0..self.plan.axes.point_count())
+            .map(|pt| ranges[pt * nb..(pt + 1) * nb].iter().filter_map(|r| r.onset_m_s).reduce(f64::min))
+            .collect()
+    }
+
+    /// `points.csv`'s rows, by point.
+    pub fn point_rows(&self) -> Vec<(Vec<AxisValue>, PointRow)> {
+        let onsets = self.lco_onset_min_m_s();
+        (0..self.plan.axes.point_count())
+            .map(|pt| {
+                let row =
+                    PointRow { flutter_speed_m_s: self.plan.flutter_speeds_m_s[pt], lco_onset_min_m_s: onsets[pt] };
+                (self.plan.axes.cells(pt), row)
+            })
+            .collect()
+    }
+}
+
+/// Spearman's rho of the onset and of the flutter speed with one sampled key, over the
+/// samples where each exists.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KeyCorrelation {
+    pub key: String,
+    pub lco_onset_min_m_s: Option<f64>,
+    pub flutter_speed_m_s: Option<f64>,
+}
+
+/// Sobol indices of one output, or why there are none.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Indices {
+    Computed(SobolIndices),
+    NotComputed { not_computed: String },
+}
+
+/// The Sobol indices of a Saltelli design's outputs, per sampled key (in `keys`' order).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SobolReport {
+    pub keys: Vec<String>,
+    pub flutter_speed_m_s: Indices,
+    pub lco_onset_min_m_s: Indices,
+}
+
+/// What a sampled design's outputs say of its keys.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DesignReport {
+    pub method: SampleMethod,
+    pub samples: usize,
+    /// Samples with an LCO onset on the grid, and with a flutter speed in the scan.
+    pub with_onset: usize,
+    pub with_flutter: usize,
+    pub spearman: Vec<KeyCorrelation>,
+    /// Only for `method = "saltelli"`.
+    pub sobol: Option<SobolReport>,
+}
+
+/// Spearman's rho over the pairs where `y` exists.
+fn rho(x: &[f64], y: &[Option<f64>]) -> Option<f64> {
+    let (xs, ys): (Vec<f64>, Vec<f64>) = x.iter().zip(y).filter_map(|(&a, b)| b.map(|b| (a, b))).unzip();
+    spearman(&xs, &ys)
+}
+
+/// The indices of `y`, or why not: a missing value breaks the design's pairing.
+fn indices(y: &[Option<f64>], d: usize, what: &str) -> Indices {
+    let missing = y.iter().filter(|v| v.is_none()).count();
+    if missing > 0 {
+        return Indices::NotComputed {
+            not_computed: format!(
+                "{missing} of {} samples have no {what}; widen the grid so every sample has one",
+                y.len()
+            ),
+        };
+    }
+    let v: Vec<f64> = y.iter().flatten().copied().collect();
+    match sobol_indices(&v, d) {
+        Some(s) => Indices::Computed(s),
+        None => Indices::NotComputed { not_computed: "not a Saltelli design's length".into() },
+    }
+}
+
+impl SweepRun {
+    /// The design's report when the sweep has a sampled design (the design is the only
+    /// further axis then, or the correlations are over every point).
+    pub fn design_report(&self) -> Option<DesignReport> {
+        let p = &self.plan;
+        let keys = p.axes.sampled()?;
+        let method = p.config.sweep.sample.as_ref()?.method;
+        let onset = self.lco_onset_min_m_s();
+        let flutter = &p.flutter_speeds_m_s;
+        let sample_of = |pt: usize| p.axes.coords(pt).last().copied().unwrap_or(0);
+        let spearman = keys
+            .iter()
+            .map(|k| {
+                let x: Vec<f64> = (0..onset.len()).map(|pt| k.values[sample_of(pt)]).collect();
+                KeyCorrelation {
+                    key: k.key.clone(),
+                    lco_onset_min_m_s: rho(&x, &onset),
+                    flutter_speed_m_s: rho(&x, flutter),
+                }
+            })
+            .collect();
+        let single = p.axes.axes.len() == 1;
+        let sobol = (method == SampleMethod::Saltelli && single).then(|| SobolReport {
+            keys: keys.iter().map(|k| k.key.clone()).collect(),
+            flutter_speed_m_s: indices(flutter, keys.len(), "flutter speed in the scan"),
+            lco_onset_min_m_s: indices(&onset, keys.len(), "LCO onset on the grid"),
+        });
+        Some(DesignReport {
+            method,
+            samples: onset.len(),
+            with_onset: onset.iter().flatten().count(),
+            with_flutter: flutter.iter().flatten().count(),
+            spearman,
+            sobol,
+        })
+    }
+}
