@@ -95,8 +95,9 @@ pub const MAX_INSTANCES: f64 = (u32::MAX / 2) as f64;
 
 /// Host memory a sweep plans for, in its three parts. Per instance: its input, grid
 /// position, summary and GPU state, and per Poincare point a host and a device copy, the
-/// f64 reference's points included (the 100 400-instance sweep measured 0.8 KB an instance
-/// at 16 points). The density: device, read-back and host copies. Traces: samples and rows.
+/// f64 reference's points included (measured 0.64-1.28 KB an instance at 16 points: the
+/// test below), and the store's copy of the Poincare points while it writes them. The
+/// density: device, read-back and host copies. Traces: samples and rows.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HostBytes {
     pub instances: f64,
@@ -110,8 +111,12 @@ impl HostBytes {
         let per_instance = (std::mem::size_of::<EnsembleInstance>()
             + std::mem::size_of::<InstanceMeta>()
             + std::mem::size_of::<TrajectorySummary>()) as f64
-            + 128.0
-            + 32.0 * s.poincare_capacity as f64;
+            // Allocator and figure slack: measured at 1e6 instances, below.
+            + 256.0
+            + 32.0 * s.poincare_capacity as f64
+            // The store's copy of its largest array while it is written: the Poincare points
+            // (f64) and their maximum flags (u8).
+            + 9.0 * s.poincare_capacity as f64;
         let per_block = 2.0 * std::mem::size_of::<RhsCoefficients<f64>>() as f64;
         let samples_per_trace = s.duration_s / s.dt_s / f64::from(s.trace_every.max(1)) + 1.0;
         HostBytes {
@@ -592,9 +597,10 @@ mod tests {
         assert_eq!(p.meta[p.beta0_rad.len()].speed_index, 1);
     }
 
-    /// Measured on lavapipe, peak RSS of the default sweep's model at 4 and at 100 400
-    /// instances (GPU and CPU runs, the larger of the two): (200 - 136) MB / 100 400.
-    const MEASURED_BYTES_PER_INSTANCE: f64 = 640.0;
+    /// Measured with the CPU engine, peak RSS of the default sweep's model over 0.05 s at
+    /// 1e5 and 1e6 instances (store and figures, no CSV): (1292 - 139) MB / 9e5 = 1.28 KB.
+    /// (The default sweep's own 8 s runs measured 0.64 KB an instance, at 4 and 100 400.)
+    const MEASURED_BYTES_PER_INSTANCE: f64 = 1280.0;
 
     #[test]
     fn the_memory_estimate_covers_the_measured_need_an_instance_without_doubling_it() {
