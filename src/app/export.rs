@@ -41,7 +41,7 @@ pub fn run_export(job: &ExportJob) -> Result<String> {
         out.add_table("density.csv", &columns::<SpeedAt, DensityRow>(&keys), d)?;
     }
     if let Some(points) = &t.points {
-        out.add_table("points.csv", &super::sweep::point_columns(&keys), points)?;
+        out.add_table("points.csv", &crate::sweep::study::point_columns(&keys), points)?;
     }
     out.commit()?;
     Ok(format!(

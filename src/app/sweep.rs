@@ -50,13 +50,6 @@ struct TraceRow {
     beta_dot_rad_s: f32,
 }
 
-/// `points.csv`'s columns: the axes' cells, then the point's results.
-pub fn point_columns(keys: &[&str]) -> Vec<String> {
-    let mut h: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
-    h.extend(tables::header_of::<sweep::study::PointRow>());
-    h
-}
-
 /// The store's root attributes: the resolved config as TOML, the version, the device and
 /// the step and durations.
 fn store_attributes(
@@ -122,67 +115,17 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     pb.finish_and_clear();
     let s = &config.sweep;
     let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify)?;
-    let p = &run.plan;
     let writes = |kind| s.writes(kind, n);
     if writes(OutputKind::Zarr) {
         let dir = out.add_dir(sweep::store::STORE_NAME)?;
         sweep::store::write(&run, &dir, store_attributes(&config, &run, &source_name)?)?;
     }
-    // The tables go to their files row by row, never whole in memory.
-    let keys = p.axes.column_keys();
     if writes(OutputKind::Csv) {
-        out.add_table(
-            "instances.csv",
-            &tables::columns::<tables::At, tables::InstanceRow>(&keys),
-            run.instance_rows(),
-        )?;
-        out.add_table(
-            "bifurcation.csv",
-            &tables::columns::<tables::At, tables::BifurcationRow>(&keys),
-            run.bifurcation_rows(),
-        )?;
-        if p.density.is_some() {
-            let header = tables::columns::<tables::SpeedAt, tables::DensityRow>(&keys);
-            out.add_table("density.csv", &header, run.density_rows())?;
-        }
-        if !p.axes.axes.is_empty() {
-            out.add_table("points.csv", &point_columns(&keys), run.point_rows())?;
-        }
+        write_tables(&mut out, &run)?;
     }
-    if !run.traces.is_empty() {
-        let rows: Vec<TraceRow> = s
-            .record_traces
-            .iter()
-            .zip(&run.traces)
-            .flat_map(|(&i, t)| {
-                t.iter().map(move |(time, x)| TraceRow {
-                    instance: i,
-                    t_s: *time,
-                    gamma_rad: x[0],
-                    theta_rad: x[1],
-                    beta_rad: x[2],
-                    gamma_dot_rad_s: x[3],
-                    theta_dot_rad_s: x[4],
-                    beta_dot_rad_s: x[5],
-                })
-            })
-            .collect();
-        out.add_csv::<TraceRow>("traces.csv", rows)?;
-    }
+    write_traces(&mut out, &run)?;
     if writes(OutputKind::Figures) {
-        out.add_late("bifurcation.png", figures::bifurcation(&run))?;
-        out.add_late("sensitivity.png", figures::sensitivity(&run))?;
-        out.add_late("amplitude_map.png", figures::amplitude(&run))?;
-        out.add_late("envelope_growth.png", figures::envelope_growth(&run))?;
-        if run.plan.reducer.lyapunov.is_some() {
-            out.add_late("lyapunov_map.png", figures::lyapunov(&run))?;
-        }
-        if run.plan.axes.sampled().is_some() {
-            out.add_late("onset_distribution.png", figures::onset_distribution(&run))?;
-            out.add_late("onset_scatter.png", figures::onset_scatter(&run))?;
-        } else if !run.plan.axes.axes.is_empty() {
-            out.add_late("onset.png", figures::onset(&run))?;
-        }
+        write_figures(&mut out, &run)?;
     }
     let t = &run.timing;
     let device = run.backend.device();
@@ -190,43 +133,13 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         BackendUsed::Gpu { adapter, .. } => format!("{} {}", adapter.driver, adapter.driver_info),
         BackendUsed::Cpu { .. } => String::new(),
     };
-    out.add_json(
-        "summary.json",
-        &json!({
-            "config": job.source.describe(),
-            "device": device,
-            "driver": driver,
-            "backend": run.backend,
-            "instances": n,
-            "speeds_m_s": p.speeds_m_s,
-            "beta0_rad": p.beta0_rad,
-            "axes": p.axes.axes.iter().map(|a| json!({"key": a.key, "values": a.values})).collect::<Vec<_>>(),
-            "dt_s": p.reducer.dt_s,
-            "transient_s": p.reducer.transient_steps as f64 * p.reducer.dt_s,
-            "duration_s": duration,
-            "steps": p.reducer.total_steps(),
-            "wall_time_s": started.elapsed().as_secs_f64(),
-            "engine_wall_time_s": t.wall_s,
-            "kernel_time_s": t.kernel_s,
-            "kernel_time_from_timestamps": t.kernel_time_from_timestamps,
-            "batches": t.batches,
-            "dispatches": t.dispatches,
-            "instance_steps": t.instance_steps,
-            "instance_steps_per_s": t.instance_steps / t.kernel_s.max(1e-12),
-            "end_to_end_instance_steps_per_s": t.instance_steps / t.wall_s.max(1e-12),
-            "classes": run
-                .class_counts()
-                .into_iter()
-                .map(|(c, k)| (c.as_str().to_string(), json!(k)))
-                .collect::<serde_json::Map<_, _>>(),
-            "lco_ranges": run.lco_ranges(),
-            "flutter_speeds_m_s": p.flutter_speeds_m_s,
-            "design": run.design_report(),
-            "settle": run.settle,
-            "thresholds": p.reducer.thresholds,
-            "verification": verification,
-        }),
-    )?;
+    let facts = RunFacts {
+        source: job.source.describe(),
+        device: device.clone(),
+        driver,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    out.add_json("summary.json", &summary(&run, &facts, &verification))?;
     out.commit()?;
     let table = verification.table();
     crate::console::print_stdout(&table)?;
@@ -260,4 +173,118 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         )));
     }
     Ok(line)
+}
+
+/// `instances.csv`, `bifurcation.csv`, `density.csv` and (with further axes) `points.csv`,
+/// row by row, never whole in memory.
+fn write_tables(out: &mut OutputSet, run: &sweep::SweepRun) -> Result<()> {
+    let p = &run.plan;
+    let keys = p.axes.column_keys();
+    out.add_table("instances.csv", &tables::columns::<tables::At, tables::InstanceRow>(&keys), run.instance_rows())?;
+    out.add_table(
+        "bifurcation.csv",
+        &tables::columns::<tables::At, tables::BifurcationRow>(&keys),
+        run.bifurcation_rows(),
+    )?;
+    if p.density.is_some() {
+        let header = tables::columns::<tables::SpeedAt, tables::DensityRow>(&keys);
+        out.add_table("density.csv", &header, run.density_rows())?;
+    }
+    if !p.axes.axes.is_empty() {
+        out.add_table("points.csv", &sweep::study::point_columns(&keys), run.point_rows())?;
+    }
+    Ok(())
+}
+
+/// `traces.csv`, for `record_traces`.
+fn write_traces(out: &mut OutputSet, run: &sweep::SweepRun) -> Result<()> {
+    if run.traces.is_empty() {
+        return Ok(());
+    }
+    let rows: Vec<TraceRow> = run
+        .plan
+        .config
+        .sweep
+        .record_traces
+        .iter()
+        .zip(&run.traces)
+        .flat_map(|(&i, t)| {
+            t.iter().map(move |(time, x)| TraceRow {
+                instance: i,
+                t_s: *time,
+                gamma_rad: x[0],
+                theta_rad: x[1],
+                beta_rad: x[2],
+                gamma_dot_rad_s: x[3],
+                theta_dot_rad_s: x[4],
+                beta_dot_rad_s: x[5],
+            })
+        })
+        .collect();
+    out.add_csv::<TraceRow>("traces.csv", rows)
+}
+
+/// The figures (each may fail alone: `add_late`).
+fn write_figures(out: &mut OutputSet, run: &sweep::SweepRun) -> Result<()> {
+    out.add_late("bifurcation.png", figures::bifurcation(run))?;
+    out.add_late("sensitivity.png", figures::sensitivity(run))?;
+    out.add_late("amplitude_map.png", figures::amplitude(run))?;
+    out.add_late("envelope_growth.png", figures::envelope_growth(run))?;
+    if run.plan.reducer.lyapunov.is_some() {
+        out.add_late("lyapunov_map.png", figures::lyapunov(run))?;
+    }
+    if run.plan.axes.sampled().is_some() {
+        out.add_late("onset_distribution.png", figures::onset_distribution(run))?;
+        out.add_late("onset_scatter.png", figures::onset_scatter(run))?;
+    } else if !run.plan.axes.axes.is_empty() {
+        out.add_late("onset.png", figures::onset(run))?;
+    }
+    Ok(())
+}
+
+/// What `summary.json` says of the run besides the run itself.
+struct RunFacts {
+    source: String,
+    device: String,
+    driver: String,
+    wall_s: f64,
+}
+
+/// `summary.json`.
+fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verification) -> serde_json::Value {
+    let (p, t) = (&run.plan, &run.timing);
+    json!({
+        "config": f.source,
+        "device": f.device,
+        "driver": f.driver,
+        "backend": run.backend,
+        "instances": p.instances.len(),
+        "speeds_m_s": p.speeds_m_s,
+        "beta0_rad": p.beta0_rad,
+        "axes": p.axes.axes.iter().map(|a| json!({"key": a.key, "values": a.values})).collect::<Vec<_>>(),
+        "dt_s": p.reducer.dt_s,
+        "transient_s": p.reducer.transient_steps as f64 * p.reducer.dt_s,
+        "duration_s": p.reducer.total_steps() as f64 * p.reducer.dt_s,
+        "steps": p.reducer.total_steps(),
+        "wall_time_s": f.wall_s,
+        "engine_wall_time_s": t.wall_s,
+        "kernel_time_s": t.kernel_s,
+        "kernel_time_from_timestamps": t.kernel_time_from_timestamps,
+        "batches": t.batches,
+        "dispatches": t.dispatches,
+        "instance_steps": t.instance_steps,
+        "instance_steps_per_s": t.instance_steps / t.kernel_s.max(1e-12),
+        "end_to_end_instance_steps_per_s": t.instance_steps / t.wall_s.max(1e-12),
+        "classes": run
+            .class_counts()
+            .into_iter()
+            .map(|(c, k)| (c.as_str().to_string(), json!(k)))
+            .collect::<serde_json::Map<_, _>>(),
+        "lco_ranges": run.lco_ranges(),
+        "flutter_speeds_m_s": p.flutter_speeds_m_s,
+        "design": run.design_report(),
+        "settle": run.settle,
+        "thresholds": p.reducer.thresholds,
+        "verification": verification,
+    })
 }

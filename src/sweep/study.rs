@@ -19,6 +19,13 @@ pub struct PointRow {
     pub lco_onset_min_m_s: Option<f64>,
 }
 
+/// `points.csv`'s columns: the axes' cells (`Axes::column_keys`), then the point's results.
+pub fn point_columns(keys: &[&str]) -> Vec<String> {
+    let mut h: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+    h.extend(super::tables::header_of::<PointRow>());
+    h
+}
+
 impl SweepRun {
     /// Each point's lowest LCO onset over beta0 (None where no beta0 gives an LCO).
     pub fn lco_onset_min_m_s(&self) -> Vec<Option<f64>> {
