@@ -280,3 +280,22 @@ fn a_saltelli_study_s_sobol_indices_are_salib_s_on_the_same_samples() {
     check_with_salib(&out);
     assert_export_equals_the_tables(dir.path(), &out);
 }
+
+#[test]
+fn a_store_with_the_lyapunov_fields_and_no_density_exports_its_tables_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = "backend = \"cpu\"\nverify_samples = 1\nsettle = { max_duration_s = 0.0 }\nlyapunov = true\ndensity_beta_bins = 0\n\
+                 [[sweep.axes]]\nkey = \"hinge.outer_stiffness_ratio\"\nvalues = [1.5, 2.0]";
+    let sections = "[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n";
+    let out = run_study(dir.path(), &sweep_toml((1900.0, 1910.0, 2), (1.0, 2.0, 2), 0.6, extra, sections), &[]);
+    assert!(out.join("results.zarr/lyapunov_per_s/zarr.json").is_file());
+    assert!(!out.join("results.zarr/density").exists() && !out.join("density.csv").exists());
+    let mut rdr = csv::Reader::from_path(out.join("instances.csv")).unwrap();
+    let column = rdr.headers().unwrap().iter().position(|h| h == "lyapunov_per_s").unwrap();
+    for row in rdr.records().map(Result::unwrap) {
+        assert!(row[column].parse::<f64>().is_ok(), "lyapunov_per_s {:?}", &row[column]);
+    }
+    assert_export_equals_the_tables(dir.path(), &out);
+    assert!(!dir.path().join("exported/density.csv").exists());
+    check_with_xarray(&out);
+}
