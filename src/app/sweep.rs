@@ -154,8 +154,9 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         )
     };
     let line = format!(
-        "{n} instances on {device}: {}; {onset}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
+        "{n} instances on {device}: {}; {onset}{}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
         run.census(),
+        run.design_report().map_or(String::new(), |d| format!("; {}", d.phrase())),
         t.instance_steps / t.kernel_s.max(1e-12),
         match (&run.backend, t.kernel_time_from_timestamps) {
             (BackendUsed::Gpu { .. }, true) => "kernel",

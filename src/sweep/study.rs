@@ -87,6 +87,31 @@ pub struct DesignReport {
     pub sobol: Option<SobolReport>,
 }
 
+impl DesignReport {
+    /// One phrase for the summary line: the samples, and the onset's first-order Sobol
+    /// indices where computed, else its rank correlations.
+    pub fn phrase(&self) -> String {
+        let head = format!("{} samples ({} with an LCO onset)", self.samples, self.with_onset);
+        let by_key = |pairs: Vec<(&str, Option<f64>)>| {
+            pairs
+                .into_iter()
+                .map(|(k, v)| format!("{k} {}", v.map_or("-".into(), |v| format!("{v:.2}"))))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match &self.sobol {
+            Some(SobolReport { keys, lco_onset_min_m_s: Indices::Computed(s), .. }) => {
+                let pairs = keys.iter().map(String::as_str).zip(s.first_order.iter().map(|&v| Some(v))).collect();
+                format!("{head}, onset Sobol S1: {}", by_key(pairs))
+            }
+            _ => {
+                let pairs = self.spearman.iter().map(|c| (c.key.as_str(), c.lco_onset_min_m_s)).collect();
+                format!("{head}, onset Spearman rho: {}", by_key(pairs))
+            }
+        }
+    }
+}
+
 /// Spearman's rho over the pairs where `y` exists.
 fn rho(x: &[f64], y: &[Option<f64>]) -> Option<f64> {
     let (xs, ys): (Vec<f64>, Vec<f64>) = x.iter().zip(y).filter_map(|(&a, b)| b.map(|b| (a, b))).unzip();
