@@ -221,6 +221,11 @@ fn bad_axes_and_bad_stores_get_one_line_naming_the_problem() {
         &["sweep.sample.ranges.\"flow.density\"", "unknown field"],
     );
     design(
+        "i.toml",
+        "[sweep.sample]\nmethod = \"random\"\ncount = 8\n[sweep.sample.ranges]\n\"hinge.outer_stiffness_ratio\" = { from = -1.0, to = -0.5 }",
+        &["sweep.sample", "sample 0 (hinge.outer_stiffness_ratio = -", "not used by kind"],
+    );
+    design(
         "h.toml",
         "[sweep.sample]\nmethod = \"halton\"\ncount = 8\n[sweep.sample.ranges]\n\"springs.stiffness_scale\" = { from = 0.5, to = 1.0 }",
         &["halton"],

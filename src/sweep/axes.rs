@@ -345,6 +345,11 @@ impl Axes {
         let c = validated(c).map_err(|why| {
             let at = if self.axes.len() == 1 { String::new() } else { format!(" at {}", self.label(point)) };
             let k = self.blamed(&why).unwrap_or(0);
+            if let Target::Sample(keys) = &self.axes[k].target {
+                let i = self.coords(point)[k];
+                let drawn: Vec<String> = keys.iter().map(|s| format!("{} = {}", s.key, s.values[i])).collect();
+                return Error::invalid("sweep.sample", format!("sample {i} ({}){at} makes {why}", drawn.join(", ")));
+            }
             axis_error(k, format!("{} = {}{at} makes {why}", self.axes[k].key, values[k]))
         })?;
         Ok((c, x0))
@@ -368,9 +373,13 @@ impl Axes {
         Ok(())
     }
 
-    /// The axis a validation message names by its key, if one does.
+    /// The axis a validation message names by its key (or one of its sampled keys), if one does.
     fn blamed(&self, why: &str) -> Option<usize> {
-        self.axes.iter().position(|a| why.contains(&format!("`{}`", a.key)))
+        let named = |key: &str| why.contains(&format!("`{key}`"));
+        self.axes.iter().position(|a| match &a.target {
+            Target::Sample(keys) => keys.iter().any(|k| named(&k.key)),
+            _ => named(&a.key),
+        })
     }
 }
 
