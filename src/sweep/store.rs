@@ -457,6 +457,8 @@ fn f64_fields(lyapunov: bool) -> Vec<&'static F64Field> {
 
 fn write_poincare(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
     let k = run.plan.reducer.poincare_capacity;
+    let slots: Vec<AxisValue> = (0..k as u64).map(AxisValue::Index).collect();
+    w.coordinate("poincare", &slots, "kept Poincare point of the record window, oldest first")?;
     let (dims, shape, chunks) = g.with_trailing("poincare", k as u64);
     let mut beta = vec![f64::NAN; g.order.len() * k];
     let mut maximum = vec![0u8; g.order.len() * k];

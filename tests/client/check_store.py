@@ -48,6 +48,9 @@ def main(store, table):
         for attr in ("units", "long_name"):
             if attr not in ds[d].attrs:
                 fail(f"coordinate {d} has no {attr}")
+    for d in ds.sizes:
+        if d not in ds.coords or "long_name" not in ds[d].attrs:
+            fail(f"dimension {d} has no coordinate with a long_name")
     if ds["speed_m_s"].attrs["units"] != "m/s" or ds["beta0_rad"].attrs["units"] != "rad":
         fail("speed and beta0 units")
     for attr in ("config_toml", "wingsweep_version", "device", "dt_s", "transient_s", "duration_s"):
