@@ -12,6 +12,7 @@ pub mod study;
 pub mod tables;
 pub mod verify;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::analysis::{LyapunovOptions, ReducerOptions, TrajectorySummary};
@@ -194,6 +195,25 @@ fn check_step_resolves(model: &Model, dt_s: f64) -> Result<()> {
     ))
 }
 
+/// One point's structure: its coefficient block per airspeed, its initial state and its
+/// flutter speed.
+struct PointBlocks {
+    coefficients: Vec<RhsCoefficients<f64>>,
+    x0: [f64; 6],
+    flutter_speed_m_s: Option<f64>,
+}
+
+impl PointBlocks {
+    fn build(config: &WingConfig, axes: &axes::Axes, speeds_m_s: &[f64], point: usize) -> Result<Self> {
+        let s = &config.sweep;
+        let (c, x0) = axes.apply(config, s.initial_state, point)?;
+        let model = Model::from_config(&c)?;
+        check_step_resolves(&model, s.dt_s)?;
+        let coefficients = speeds_m_s.iter().map(|&u| RhsCoefficients::from_model(&model, u)).collect::<Result<_>>()?;
+        Ok(PointBlocks { coefficients, x0, flutter_speed_m_s: flutter_speed(&model)? })
+    }
+}
+
 /// A structure's linear flutter speed over `linear::DEFAULT_SCAN` (from just above the
 /// speed of sound where that is higher), None without a flutter crossing in it.
 fn flutter_speed(model: &Model) -> Result<Option<f64>> {
@@ -331,18 +351,17 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
             format!("instance {i} does not exist (the sweep has {n_instances})"),
         ));
     }
+    // Each point's structure on all cores; the first bad point (in point order) is named.
+    let built: Vec<Result<PointBlocks>> =
+        (0..n_points).into_par_iter().map(|point| PointBlocks::build(config, &axes, &speeds_m_s, point)).collect();
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * n_points);
     let mut initial_states = Vec::with_capacity(n_points);
     let mut flutter_speeds_m_s = Vec::with_capacity(n_points);
-    for point in 0..n_points {
-        let (c, x0) = axes.apply(config, s.initial_state, point)?;
-        let model = Model::from_config(&c)?;
-        check_step_resolves(&model, s.dt_s)?;
-        flutter_speeds_m_s.push(flutter_speed(&model)?);
-        for &u in &speeds_m_s {
-            coefficients.push(RhsCoefficients::from_model(&model, u)?);
-        }
-        initial_states.push(x0);
+    for b in built {
+        let b = b?;
+        coefficients.extend(b.coefficients);
+        initial_states.push(b.x0);
+        flutter_speeds_m_s.push(b.flutter_speed_m_s);
     }
     let mut instances = Vec::with_capacity(n_instances);
     let mut meta = Vec::with_capacity(n_instances);
