@@ -557,15 +557,13 @@ impl SweepRun {
     pub fn lco_ranges(&self) -> Vec<LcoRange> {
         let p = &self.plan;
         let mut out = Vec::new();
+        let (ns, nb) = (p.speeds_m_s.len(), p.beta0_rad.len());
         for pi in 0..p.axes.point_count() {
             for (bi, &b) in p.beta0_rad.iter().enumerate() {
-                let classes: Vec<(f64, crate::analysis::Class)> = self
-                    .plan
-                    .meta
-                    .iter()
-                    .zip(&self.summaries)
-                    .filter(|(m, _)| m.point_index == pi && m.beta_index == bi)
-                    .map(|(m, s)| (m.speed_m_s, s.class))
+                // Instances run (point, speed, beta0): this row's are nb apart.
+                let classes: Vec<(f64, crate::analysis::Class)> = (0..ns)
+                    .map(|si| (pi * ns + si) * nb + bi)
+                    .map(|i| (p.meta[i].speed_m_s, self.summaries[i].class))
                     .collect();
                 let lco: Vec<f64> =
                     classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
