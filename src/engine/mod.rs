@@ -43,6 +43,23 @@ pub struct DensitySpec {
     pub beta_hi_rad: f64,
 }
 
+impl DensitySpec {
+    /// One bin's width (rad).
+    pub fn bin_width_rad(&self) -> f64 {
+        (self.beta_hi_rad - self.beta_lo_rad) / f64::from(self.beta_bins)
+    }
+
+    /// Bin `b`'s lower edge (rad); `b = beta_bins` gives the upper end.
+    pub fn edge_rad(&self, b: usize) -> f64 {
+        self.beta_lo_rad + b as f64 * self.bin_width_rad()
+    }
+
+    /// Bin `b`'s centre (rad).
+    pub fn centre_rad(&self, b: usize) -> f64 {
+        self.beta_lo_rad + (b as f64 + 0.5) * self.bin_width_rad()
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct EnsembleSpec<'a> {

@@ -247,6 +247,17 @@ impl Axes {
         })
     }
 
+    /// Point `point`'s sample of the design (its index along `sample`), when there is one.
+    pub fn sample_index(&self, point: usize) -> Option<usize> {
+        let k = self.axes.iter().position(|a| matches!(a.target, Target::Sample(_)))?;
+        Some(self.coords(point)[k])
+    }
+
+    /// Sampled key `key`'s value at point `point`, when the sweep has a design.
+    pub fn sampled_value(&self, key: &SampledKey, point: usize) -> f64 {
+        self.sample_index(point).map_or(f64::NAN, |i| key.values[i])
+    }
+
     /// The table columns of the axes: each axis's key, and after `sample` each sampled key.
     pub fn column_keys(&self) -> Vec<&str> {
         let mut out = Vec::new();

@@ -112,8 +112,7 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let d = p.density.expect("density on");
     let counts = run.density.as_ref().expect("density read back");
     let bins = d.beta_bins as usize;
-    let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
-    let y_edges: Vec<f64> = (0..=bins).map(|k| d.beta_lo_rad + k as f64 * bw).collect();
+    let y_edges: Vec<f64> = (0..=bins).map(|k| d.edge_rad(k)).collect();
     let x_edges = plot::edges_from_centres(&p.speeds_m_s);
     let n_s = p.speeds_m_s.len();
     let maps: Vec<HeatMap> = panel_points(run)
@@ -338,10 +337,18 @@ fn axis_label(axis: &super::axes::Axis) -> String {
         .filter(|(_, v)| matches!(v, AxisValue::Text(_)))
         .map(|(i, v)| format!("{i} = {v}"))
         .collect();
-    match (names.is_empty(), super::axes::unit_of(&axis.key)) {
-        (false, _) => format!("{} ({})", axis.key, names.join(", ")),
-        (true, "1") => axis.key.clone(),
-        (true, u) => format!("{} ({u})", axis.key),
+    if names.is_empty() {
+        key_label(&axis.key)
+    } else {
+        format!("{} ({})", axis.key, names.join(", "))
+    }
+}
+
+/// A key as an axis label, with its unit where it has one.
+fn key_label(key: &str) -> String {
+    match super::axes::unit_of(key) {
+        "1" => key.to_string(),
+        u => format!("{key} ({u})"),
     }
 }
 
@@ -482,18 +489,16 @@ pub fn onset_scatter(run: &SweepRun) -> Result<Vec<u8>> {
     let Some(keys) = p.axes.sampled() else { return plot::render_panels("no sampled design", &[], 1200, 520) };
     let onset = run.lco_onset_min_m_s();
     let report = run.design_report();
-    let sample_of = |pt: usize| p.axes.coords(pt).last().copied().unwrap_or(0);
     let shown = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.3}"));
     let panels: Vec<Panel> = keys
         .iter()
         .enumerate()
         .map(|(k, key)| {
-            let x = |pt: usize| key.values[sample_of(pt)];
+            let x = |pt: usize| p.axes.sampled_value(key, pt);
             let pairs = |y: &[Option<f64>]| -> Vec<(f64, f64)> {
                 y.iter().enumerate().filter_map(|(pt, v)| v.map(|v| (x(pt), v))).collect()
             };
             let r = report.as_ref().and_then(|r| r.spearman.get(k));
-            let unit = super::axes::unit_of(&key.key);
             Panel {
                 title: format!(
                     "{}: Spearman rho {} (onset), {} (flutter)",
@@ -501,7 +506,7 @@ pub fn onset_scatter(run: &SweepRun) -> Result<Vec<u8>> {
                     shown(r.and_then(|r| r.lco_onset_min_m_s)),
                     shown(r.and_then(|r| r.flutter_speed_m_s))
                 ),
-                x_label: if unit == "1" { key.key.clone() } else { format!("{} ({unit})", key.key) },
+                x_label: key_label(&key.key),
                 y_label: "Airspeed (m/s)".into(),
                 series: vec![
                     Series { label: "LCO onset".into(), points: pairs(&onset), mark: Mark::Dots, colour: Some(0) },

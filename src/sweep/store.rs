@@ -184,6 +184,11 @@ impl Grid {
         Grid { names, shape, chunks, order }
     }
 
+    /// The further axes' dimensions: their names and sizes (after airspeed and beta0).
+    fn axes(&self) -> (&[String], &[u64]) {
+        (&self.names[2..], &self.shape[2..])
+    }
+
     /// The grid with a trailing dimension `name` of `n`, chunked whole.
     fn with_trailing(&self, name: &str, n: u64) -> (Vec<String>, Vec<u64>, Vec<u64>) {
         let mut names = self.names.clone();
@@ -247,50 +252,34 @@ impl Writer {
             .map_err(|e| store_error(&self.path, format!("array {name}: {e}")))
     }
 
+    /// A one-dimensional array along the dimension `dim`.
+    fn vector<T: zarrs::array::Element>(
+        &mut self,
+        name: &str,
+        dim: &str,
+        data: Vec<T>,
+        (data_type, fill): (DataType, FillValue),
+        attributes: Value,
+    ) -> Result<()> {
+        let (dims, n) = ([dim.to_string()], [data.len() as u64]);
+        self.put(Spec { name, dims: &dims, shape: &n, chunks: &n, data_type, fill, attributes }, data)
+    }
+
     /// A coordinate: a one-dimensional array named after its dimension.
     fn coordinate(&mut self, name: &str, values: &[AxisValue], long_name: &str) -> Result<()> {
-        let dims = [name.to_string()];
-        let n = [values.len() as u64];
         let attributes = json!({"units": super::axes::unit_of(name), "long_name": long_name});
         if values.iter().all(|v| matches!(v, AxisValue::Index(_))) {
             let data: Vec<u64> = values.iter().map(|v| if let AxisValue::Index(i) = v { *i } else { 0 }).collect();
-            let spec = Spec {
-                name,
-                dims: &dims,
-                shape: &n,
-                chunks: &n,
-                data_type: data_type::uint64(),
-                fill: FillValue::from(0u64),
-                attributes,
-            };
-            return self.put(spec, data);
+            return self.vector(name, name, data, (data_type::uint64(), FillValue::from(0u64)), attributes);
         }
         if values.iter().all(|v| matches!(v, AxisValue::Number(_))) {
             let data: Vec<f64> =
                 values.iter().map(|v| if let AxisValue::Number(x) = v { *x } else { f64::NAN }).collect();
-            let spec = Spec {
-                name,
-                dims: &dims,
-                shape: &n,
-                chunks: &n,
-                data_type: data_type::float64(),
-                fill: FillValue::from(f64::NAN),
-                attributes,
-            };
-            return self.put(spec, data);
+            return self.vector(name, name, data, (data_type::float64(), FillValue::from(f64::NAN)), attributes);
         }
         let data: Vec<String> =
             values.iter().map(|v| if let AxisValue::Text(t) = v { t.clone() } else { v.to_string() }).collect();
-        let spec = Spec {
-            name,
-            dims: &dims,
-            shape: &n,
-            chunks: &n,
-            data_type: data_type::string(),
-            fill: FillValue::from(""),
-            attributes,
-        };
-        self.put(spec, data)
+        self.vector(name, name, data, (data_type::string(), FillValue::from("")), attributes)
     }
 }
 
@@ -304,8 +293,8 @@ pub fn write(run: &SweepRun, dir: &Path, attributes: Map<String, Value>) -> Resu
     write_coordinates(&mut w, run)?;
     write_fields(&mut w, run, &grid)?;
     write_poincare(&mut w, run, &grid)?;
-    write_density(&mut w, run)?;
-    write_points(&mut w, run)?;
+    write_density(&mut w, run, &grid)?;
+    write_points(&mut w, run, &grid)?;
     let mut root = attributes;
     root.insert("wingsweep_store_layout".into(), json!(LAYOUT_VERSION));
     GroupBuilder::new()
@@ -337,39 +326,28 @@ fn write_coordinates(w: &mut Writer, run: &SweepRun) -> Result<()> {
         w.coordinate(&a.key, &a.values, &long_name)?;
     }
     for k in p.axes.sampled().unwrap_or_default() {
-        let dims = [SAMPLE_DIM.to_string()];
-        let n = [k.values.len() as u64];
         let attributes =
             json!({"units": super::axes::unit_of(&k.key), "long_name": format!("the sampled model key {}", k.key)});
-        let spec = Spec {
-            name: &k.key,
-            dims: &dims,
-            shape: &n,
-            chunks: &n,
-            data_type: data_type::float64(),
-            fill: FillValue::from(f64::NAN),
-            attributes,
-        };
-        w.put(spec, k.values.clone())?;
+        let nan = (data_type::float64(), FillValue::from(f64::NAN));
+        w.vector(&k.key, SAMPLE_DIM, k.values.clone(), nan, attributes)?;
     }
     Ok(())
 }
 
 /// Per point of the further axes: the flutter speed and the lowest LCO onset, and the
 /// onset per beta0 (only with further axes).
-fn write_points(w: &mut Writer, run: &SweepRun) -> Result<()> {
+fn write_points(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
     let p = &run.plan;
     if p.axes.axes.is_empty() {
         return Ok(());
     }
-    let dims: Vec<String> = p.axes.keys().into_iter().map(String::from).collect();
-    let shape: Vec<u64> = p.axes.axes.iter().map(|a| a.values.len() as u64).collect();
-    let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK);
+    let (dims, shape) = g.axes();
+    let chunks = chunk_shape(shape, INSTANCES_PER_CHUNK);
     let nan = |v: &[Option<f64>]| v.iter().map(|x| x.unwrap_or(f64::NAN)).collect::<Vec<_>>();
     let spec = |name, long_name: &str| Spec {
         name,
-        dims: &dims,
-        shape: &shape,
+        dims,
+        shape,
         chunks: &chunks,
         data_type: data_type::float64(),
         fill: FillValue::from(f64::NAN),
@@ -383,7 +361,7 @@ fn write_points(w: &mut Writer, run: &SweepRun) -> Result<()> {
     let mut dims_b = vec!["beta0_rad".to_string()];
     dims_b.extend(dims.iter().cloned());
     let mut shape_b = vec![p.beta0_rad.len() as u64];
-    shape_b.extend(&shape);
+    shape_b.extend(shape);
     let chunks_b = chunk_shape(&shape_b, INSTANCES_PER_CHUNK);
     let (nb, np) = (p.beta0_rad.len(), p.axes.point_count());
     let ranges = run.lco_ranges();
@@ -483,19 +461,15 @@ fn write_poincare(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
     w.put(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs), maximum)
 }
 
-fn write_density(w: &mut Writer, run: &SweepRun) -> Result<()> {
+fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
     let p = &run.plan;
     let (Some(d), Some(counts)) = (p.density, &run.density) else { return Ok(()) };
     let bins = d.beta_bins as usize;
-    let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
-    let centres: Vec<AxisValue> = (0..bins).map(|b| AxisValue::Number(d.beta_lo_rad + (b as f64 + 0.5) * bw)).collect();
+    let centres: Vec<AxisValue> = (0..bins).map(|b| AxisValue::Number(d.centre_rad(b))).collect();
     w.coordinate("density_beta_rad", &centres, "centre of a density bin of beta")?;
-    let mut dims = vec!["speed_m_s".to_string()];
-    dims.extend(p.axes.axes.iter().map(|a| a.key.clone()));
-    dims.push("density_beta_rad".into());
-    let mut shape = vec![p.speeds_m_s.len() as u64];
-    shape.extend(p.axes.axes.iter().map(|a| a.values.len() as u64));
-    shape.push(bins as u64);
+    let (axis_dims, axis_shape) = g.axes();
+    let dims: Vec<String> = [&g.names[..1], axis_dims, &["density_beta_rad".to_string()]].concat();
+    let shape: Vec<u64> = [&g.shape[..1], axis_shape, &[bins as u64]].concat();
     let (ns, np) = (p.speeds_m_s.len(), p.axes.point_count());
     let mut data = Vec::with_capacity(counts.len());
     for s in 0..ns {
@@ -725,27 +699,17 @@ fn read_density(
             .and_then(Value::as_f64)
             .ok_or_else(|| store_error(dir, format!("array density has no {key}")))
     };
-    let (lo, hi) = (bound("beta_lo_rad")?, bound("beta_hi_rad")?);
-    let bins = *array.shape().last().unwrap_or(&0) as usize;
+    let bins = *array.shape().last().unwrap_or(&0);
+    let d = crate::engine::DensitySpec {
+        rows: 0,
+        beta_bins: u32::try_from(bins).map_err(|e| store_error(dir, format!("array density: {e}")))?,
+        beta_lo_rad: bound("beta_lo_rad")?,
+        beta_hi_rad: bound("beta_hi_rad")?,
+    };
     let counts: Vec<u32> = read(store, dir, "density")?;
-    let bw = (hi - lo) / bins as f64;
     let np = axes.point_count();
-    let mut rows = Vec::new();
-    for pt in 0..np {
-        let vals: Vec<AxisValue> = axes.cells(pt);
-        for (s, &speed_m_s) in speeds.iter().enumerate() {
-            let base = (s * np + pt) * bins;
-            for b in 0..bins {
-                let count = counts[base + b];
-                if count > 0 {
-                    let cell =
-                        DensityRow { beta_lo_rad: lo + b as f64 * bw, beta_hi_rad: lo + (b + 1) as f64 * bw, count };
-                    rows.push((SpeedAt { speed_m_s }, vals.clone(), cell));
-                }
-            }
-        }
-    }
-    Ok(Some(rows))
+    let bins = bins as usize;
+    Ok(Some(tables::density_rows(speeds, axes, &d, |pt, s, b| counts[(s * np + pt) * bins + b])))
 }
 
 #[cfg(test)]

@@ -145,11 +145,10 @@ impl SweepRun {
         let method = p.config.sweep.sample.as_ref()?.method;
         let onset = self.lco_onset_min_m_s();
         let flutter = &p.flutter_speeds_m_s;
-        let sample_of = |pt: usize| p.axes.coords(pt).last().copied().unwrap_or(0);
         let spearman = keys
             .iter()
             .map(|k| {
-                let x: Vec<f64> = (0..onset.len()).map(|pt| k.values[sample_of(pt)]).collect();
+                let x: Vec<f64> = (0..onset.len()).map(|pt| p.axes.sampled_value(k, pt)).collect();
                 KeyCorrelation {
                     key: k.key.clone(),
                     lco_onset_min_m_s: rho(&x, &onset),

@@ -151,24 +151,33 @@ impl SweepRun {
     pub fn density_rows(&self) -> Vec<(SpeedAt, Vec<AxisValue>, DensityRow)> {
         let p = &self.plan;
         let (Some(d), Some(counts)) = (p.density, &self.density) else { return Vec::new() };
-        let bins = d.beta_bins as usize;
-        let bw = (d.beta_hi_rad - d.beta_lo_rad) / bins as f64;
-        let n_s = p.speeds_m_s.len();
-        counts
-            .iter()
-            .enumerate()
-            .filter(|(_, &c)| c > 0)
-            .map(|(k, &count)| {
-                let (row, b) = (k / bins, k % bins);
-                let cell = DensityRow {
-                    beta_lo_rad: d.beta_lo_rad + b as f64 * bw,
-                    beta_hi_rad: d.beta_lo_rad + (b + 1) as f64 * bw,
-                    count,
-                };
-                (SpeedAt { speed_m_s: p.speeds_m_s[row % n_s] }, p.axes.cells(row / n_s), cell)
-            })
-            .collect()
+        let (ns, bins) = (p.speeds_m_s.len(), d.beta_bins as usize);
+        density_rows(&p.speeds_m_s, &p.axes, &d, |pt, s, b| counts[(pt * ns + s) * bins + b])
     }
+}
+
+/// The non-empty density bins as rows, by (point, airspeed, bin); `count(point, speed,
+/// bin)` reads the counts wherever they are (the run's rows or the store's array).
+pub fn density_rows(
+    speeds_m_s: &[f64],
+    axes: &super::axes::Axes,
+    d: &crate::engine::DensitySpec,
+    count: impl Fn(usize, usize, usize) -> u32,
+) -> Vec<(SpeedAt, Vec<AxisValue>, DensityRow)> {
+    let mut rows = Vec::new();
+    for pt in 0..axes.point_count() {
+        let cells = axes.cells(pt);
+        for (s, &speed_m_s) in speeds_m_s.iter().enumerate() {
+            for b in 0..d.beta_bins as usize {
+                let count = count(pt, s, b);
+                if count > 0 {
+                    let cell = DensityRow { beta_lo_rad: d.edge_rad(b), beta_hi_rad: d.edge_rad(b + 1), count };
+                    rows.push((SpeedAt { speed_m_s }, cells.clone(), cell));
+                }
+            }
+        }
+    }
+    rows
 }
 
 #[cfg(test)]
