@@ -333,6 +333,15 @@ impl OutputSet {
         Ok(path)
     }
 
+    /// Takes a folder of `add_dir` out of the set again (a store made only to be read
+    /// back), and deletes it.
+    pub fn remove_dir(&mut self, name: &str) -> Result<()> {
+        let path = self.staging.join(checked_name(name)?);
+        self.dirs.retain(|d| d != &path);
+        self.files.retain(|f| f != name);
+        std::fs::remove_dir_all(&path).map_err(io_error("cannot delete", &self.target.join(name)))
+    }
+
     /// Writes the marker, then puts the set in place in one rename (or one atomic swap with
     /// the earlier set, which is then deleted). Returns the files' final paths; when a late
     /// product failed, everything else is in place and the failure is the error.
@@ -456,8 +465,21 @@ impl Drop for OutputSet {
     }
 }
 
-/// Removes every active staging folder and the folders made for them (a signal's cleanup).
+/// Held by a writer that makes folders as it writes (the Zarr store's chunks: its
+/// filesystem store creates each file's folders), for one write at a time: a signal's
+/// cleanup waits for that write to end and then lets no other begin, so no writer can make
+/// a staging folder again after it was discarded.
+static STAGING_WRITES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// Holds off a signal's cleanup for one write (`STAGING_WRITES`).
+pub fn hold_staging() -> std::sync::RwLockReadGuard<'static, ()> {
+    STAGING_WRITES.read().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Removes every active staging folder and the folders made for them (a signal's cleanup;
+/// the process ends after it, with the writers held off: `hold_staging`).
 pub fn discard_all_active() {
+    std::mem::forget(STAGING_WRITES.write().unwrap_or_else(|e| e.into_inner()));
     let active = std::mem::take(&mut *lock_active());
     for a in active {
         discard(&a.staging);

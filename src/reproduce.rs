@@ -102,9 +102,9 @@ impl Ctx<'_> {
         }
         config.sweep.verify_samples = 0;
         let plan = sweep::plan(&config)?;
-        (self.log)(&format!("  sweep: {} instances", plan.instances.len()));
+        (self.log)(&format!("  sweep: {} instances", plan.instance_count()));
         let reason = "reproduce: the engine chosen for the whole report".to_string();
-        sweep::execute(plan, self.gpu, None, reason, |_, _| {}, |_, _| {})
+        sweep::execute(plan, self.gpu, None, reason, |_| {})
     }
 
     /// The same sweep hot (as configured) and cold (no heating) over `cold_speeds_m_s`.
@@ -238,10 +238,7 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
         .map(|(bi, b)| Series {
             label: format!("beta0 = {:.3} deg", b.to_degrees()),
             points: run
-                .plan
-                .meta
-                .iter()
-                .zip(&run.summaries)
+                .held_summaries()
                 .filter(|(m, _)| m.beta_index == bi)
                 .flat_map(|(m, s)| s.poincare.iter().map(move |p| (m.speed_m_s, p.beta_rad)))
                 .collect(),
@@ -425,8 +422,8 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let (on_h, end_h) = lco_band(&hot9, 0);
     let (on_c, end_c) = lco_band(&cold9, 0);
     let bound = hot9
-        .summaries
-        .iter()
+        .held_summaries()
+        .map(|(_, s)| s)
         .filter(|s| s.class == Class::Lco)
         .map(|s| s.q_max_rad[2])
         .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
@@ -558,18 +555,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     let bil = cx.sweep(c13)?;
     let (on_b, _) = lco_band(&bil, 0);
     let last_lco = bil
-        .plan
-        .meta
-        .iter()
-        .zip(&bil.summaries)
+        .held_summaries()
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, _)| m.speed_m_s)
         .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
-    let first_div =
-        bil.plan.meta.iter().zip(&bil.summaries).find(|(_, s)| s.class == Class::Divergent).map(|(m, _)| m.speed_m_s);
+    let first_div = bil.held_summaries().find(|(_, s)| s.class == Class::Divergent).map(|(m, _)| m.speed_m_s);
     let peak = bil
-        .summaries
-        .iter()
+        .held_summaries()
+        .map(|(_, s)| s)
         .filter(|s| s.class == Class::Lco)
         .map(|s| (s.q_max_rad[2], s.poincare_distinct))
         .fold(None, |m: Option<(f64, usize)>, v| Some(m.map_or(v, |m| if v.0 > m.0 { v } else { m })));
@@ -599,10 +592,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "more than 2 distinct values means not a single loop",
     ));
     if let Some((u_peak, _)) = bil
-        .plan
-        .meta
-        .iter()
-        .zip(&bil.summaries)
+        .held_summaries()
         .filter(|(_, s)| s.class != Class::Divergent)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
         .min_by(|a, b| {
@@ -717,10 +707,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     (cx.log)("Figs 17-18: cubic softening");
     let soft = cx.sweep(paper_config("fig17_18_cubic_softening")?)?;
     let lco_amps: Vec<(f64, f64, f64)> = soft
-        .plan
-        .meta
-        .iter()
-        .zip(&soft.summaries)
+        .held_summaries()
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2], -s.q_min_rad[2]))
         .collect();
@@ -775,10 +762,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     (cx.log)("Figs 20-21: third-order aero");
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
     let a3: Vec<(f64, f64)> = aero3
-        .plan
-        .meta
-        .iter()
-        .zip(&aero3.summaries)
+        .held_summaries()
         .filter(|(_, s)| s.class == Class::Lco)
         .map(|(m, s)| (m.speed_m_s, s.q_max_rad[2]))
         .collect();

@@ -29,11 +29,9 @@ impl ExportJob {
     }
 }
 
-/// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
-/// further axes `points.csv`.
-pub fn run_export(job: &ExportJob) -> Result<String> {
-    let t = store::read_tables(&job.store)?;
-    let mut out = OutputSet::prepare(&job.out)?;
+/// Adds `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
+/// further axes `points.csv`, to `out` (`wingsweep sweep` writes its CSV this way too).
+pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
     let keys: Vec<&str> = t.keys.iter().map(String::as_str).collect();
     out.add_table("instances.csv", &columns::<At, InstanceRow>(&keys), &t.instances)?;
     out.add_table("bifurcation.csv", &columns::<At, BifurcationRow>(&keys), &t.bifurcation)?;
@@ -43,6 +41,15 @@ pub fn run_export(job: &ExportJob) -> Result<String> {
     if let Some(points) = &t.points {
         out.add_table("points.csv", &crate::sweep::study::point_columns(&keys), points)?;
     }
+    Ok(())
+}
+
+/// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
+/// further axes `points.csv`.
+pub fn run_export(job: &ExportJob) -> Result<String> {
+    let t = store::read_tables(&job.store)?;
+    let mut out = OutputSet::prepare(&job.out)?;
+    add_tables(&mut out, &t)?;
     out.commit()?;
     Ok(format!(
         "exported {} instances and {} Poincare points from {} to {}",

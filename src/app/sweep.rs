@@ -10,7 +10,7 @@ use super::ConfigSource;
 use crate::config::{Backend, FieldName, OutputKind, WingConfig};
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
-use crate::sweep::{self, figures, tables, verify, BackendUsed};
+use crate::sweep::{self, figures, verify, BackendUsed};
 
 /// Options of `wingsweep sweep`, with the validated plan.
 #[derive(Debug, Clone)]
@@ -76,7 +76,25 @@ fn store_attributes(
     Ok(attrs.as_object().cloned().unwrap_or_default())
 }
 
+/// The progress bar's message: the group, the pass, how far it is and how fast.
+fn progress_message(p: &sweep::stream::Progress, elapsed_s: f64) -> String {
+    let group = if p.groups > 1 { format!("group {} of {}, ", p.group, p.groups) } else { String::new() };
+    format!(
+        "{group}pass {}: {} instances, t = {:.2} of {:.2} s, {:.3e} instance-steps/s",
+        p.pass,
+        p.pass_instances,
+        p.pass_fraction * p.pass_duration_s,
+        p.pass_duration_s,
+        p.instance_steps / elapsed_s.max(1e-9)
+    )
+}
+
 /// Runs the sweep; returns the verification table and the summary line.
+///
+/// The results stream into the store (`sweep::stream`) as the groups finish; the
+/// verification reads its instances back from it and the CSV tables are exported from it,
+/// so no stage holds every instance's results. Without `zarr` in `outputs` the store is
+/// made all the same, and deleted before the results are put in place.
 pub fn run_sweep(job: SweepJob) -> Result<String> {
     let plan = job.plan;
     let config = plan.config.clone();
@@ -87,41 +105,29 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     if let Some(reason) = &choice.fallback {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
     }
-    let (ctx, fallback) = (choice.ctx, choice.fallback);
-    let n = plan.instances.len();
-    let duration = plan.reducer.total_steps() as f64 * plan.reducer.dt_s;
+    let n = plan.instance_count();
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
-    // (pass, instances, its duration): the settling passes change it.
-    let pass = std::sync::Mutex::new((1usize, n, duration));
-    let extend_s = config.sweep.settle.extend_s(config.sweep.duration_s - config.sweep.transient_s);
-    let run = sweep::execute(
-        plan,
-        ctx.as_ref(),
-        fallback,
-        choice.reason,
-        |done, total| {
-            let f = done / total;
-            pb.set_position((f * 1000.0) as u64);
-            let (p, k, d) = *pass.lock().unwrap_or_else(|e| e.into_inner());
-            let rate = done / started.elapsed().as_secs_f64().max(1e-9);
-            pb.set_message(format!(
-                "pass {p}: {k} instances, t = {:.2} of {d:.2} s, {rate:.3e} instance-steps/s",
-                f * d
-            ));
-        },
-        |p, k| *pass.lock().unwrap_or_else(|e| e.into_inner()) = (p, k, extend_s),
-    )?;
+    let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason)?;
+    let store_dir = out.add_dir(sweep::store::STORE_NAME)?;
+    let (run, writer) =
+        sweep::stream::run(plan, engine.as_ref(), sweep::stream::GROUP_INSTANCES, used, &store_dir, &mut |p| {
+            pb.set_position((p.fraction * 1000.0) as u64);
+            pb.set_message(progress_message(p, started.elapsed().as_secs_f64()));
+        })?;
+    drop(engine);
     pb.finish_and_clear();
+    writer.finish(&run, store_attributes(&config, &run, &source_name)?)?;
     let s = &config.sweep;
-    let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify)?;
+    let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify, |picks| {
+        sweep::store::engine_sides(&store_dir, &run.plan, &run.classes, picks)
+    })?;
     let writes = |kind| s.writes(kind, n);
-    if writes(OutputKind::Zarr) {
-        let dir = out.add_dir(sweep::store::STORE_NAME)?;
-        sweep::store::write(&run, &dir, store_attributes(&config, &run, &source_name)?)?;
-    }
     if writes(OutputKind::Csv) {
-        write_tables(&mut out, &run)?;
+        super::export::add_tables(&mut out, &sweep::store::read_tables(&store_dir)?)?;
+    }
+    if !writes(OutputKind::Zarr) {
+        out.remove_dir(sweep::store::STORE_NAME)?;
     }
     write_traces(&mut out, &run)?;
     if writes(OutputKind::Figures) {
@@ -174,27 +180,6 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         )));
     }
     Ok(line)
-}
-
-/// `instances.csv`, `bifurcation.csv`, `density.csv` and (with further axes) `points.csv`,
-/// row by row, never whole in memory.
-fn write_tables(out: &mut OutputSet, run: &sweep::SweepRun) -> Result<()> {
-    let p = &run.plan;
-    let keys = p.axes.column_keys();
-    out.add_table("instances.csv", &tables::columns::<tables::At, tables::InstanceRow>(&keys), run.instance_rows())?;
-    out.add_table(
-        "bifurcation.csv",
-        &tables::columns::<tables::At, tables::BifurcationRow>(&keys),
-        run.bifurcation_rows(),
-    )?;
-    if p.density.is_some() {
-        let header = tables::columns::<tables::SpeedAt, tables::DensityRow>(&keys);
-        out.add_table("density.csv", &header, run.density_rows())?;
-    }
-    if !p.axes.axes.is_empty() {
-        out.add_table("points.csv", &sweep::study::point_columns(&keys), run.point_rows())?;
-    }
-    Ok(())
 }
 
 /// `traces.csv`, for `record_traces`.
@@ -259,7 +244,7 @@ fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verificat
         "device": f.device,
         "driver": f.driver,
         "backend": run.backend,
-        "instances": p.instances.len(),
+        "instances": p.instance_count(),
         "speeds_m_s": p.speeds_m_s,
         "beta0_rad": p.beta0_rad,
         "axes": p.axes.axes.iter().map(|a| json!({"key": a.key, "values": a.values})).collect::<Vec<_>>(),

@@ -136,6 +136,22 @@ pub struct EnsembleTiming {
     pub host_finish_s: f64,
 }
 
+impl EnsembleTiming {
+    /// Adds another run's timing (its batches after these).
+    pub fn add(&mut self, t: &EnsembleTiming) {
+        self.wall_s += t.wall_s;
+        self.kernel_s += t.kernel_s;
+        self.kernel_time_from_timestamps = t.kernel_time_from_timestamps;
+        self.batches += t.batches;
+        self.dispatches += t.dispatches;
+        self.instance_steps += t.instance_steps;
+        self.host_setup_s += t.host_setup_s;
+        self.host_queue_s += t.host_queue_s;
+        self.host_decode_s += t.host_decode_s;
+        self.host_finish_s += t.host_finish_s;
+    }
+}
+
 /// The reductions read back.
 #[derive(Debug, Clone)]
 pub struct EnsembleOutput {

@@ -26,14 +26,116 @@ const SCATTER_LIMIT: usize = 20_000;
 /// Most panels of one figure over the further axes' points (small multiples).
 pub const MAX_PANELS: usize = 16;
 
+/// Most cells the map figures keep, over all their panels: beyond it every panel draws
+/// every k-th airspeed and beta0 (the least k that fits). A map of more cells than its
+/// panel has pixels shows no more; the store holds every instance.
+pub const MAX_MAP_CELLS: usize = 1 << 19;
+
 /// The points of the further axes a figure draws: all of them up to `MAX_PANELS`, else
 /// that many spread evenly from the first to the last.
-pub fn panel_points(run: &SweepRun) -> Vec<usize> {
-    let n = run.plan.axes.point_count();
+fn panel_points_of(n: usize) -> Vec<usize> {
     if n <= MAX_PANELS {
         return (0..n).collect();
     }
     (0..MAX_PANELS).map(|k| k * (n - 1) / (MAX_PANELS - 1)).collect()
+}
+
+/// The panels' points (`panel_points_of`).
+pub fn panel_points(run: &SweepRun) -> Vec<usize> {
+    run.cells.points.clone()
+}
+
+/// What the figures show of one instance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    pub class: Class,
+    pub beta_late_amplitude_rad: f64,
+    pub envelope: crate::analysis::EnvelopeGrowth,
+    pub lyapunov: Option<crate::analysis::LyapunovExponent>,
+    /// Its kept Poincare betas, where the bifurcation diagram draws points (small sweeps).
+    pub poincare_beta_rad: Vec<f64>,
+}
+
+/// The instances the figures draw, gathered as a run goes (`stream`): on each panel's
+/// point, the drawn airspeeds x beta0 values (every one up to `MAX_MAP_CELLS`).
+#[derive(Debug, Clone)]
+pub struct Cells {
+    /// The panels' points of the further axes.
+    pub points: Vec<usize>,
+    /// The airspeed and beta0 indices drawn.
+    pub speeds: Vec<usize>,
+    pub betas: Vec<usize>,
+    /// Whether the bifurcation diagram draws Poincare points (else the density).
+    pub scatter: bool,
+    panel_of: Vec<Option<u32>>,
+    column_of: Vec<Option<u32>>,
+    row_of: Vec<Option<u32>>,
+    cells: Vec<Option<Cell>>,
+}
+
+/// Every `stride`-th of `0..n`.
+fn strided(n: usize, stride: usize) -> (Vec<usize>, Vec<Option<u32>>) {
+    let kept: Vec<usize> = (0..n).step_by(stride.max(1)).collect();
+    let mut index = vec![None; n];
+    for (k, &i) in kept.iter().enumerate() {
+        index[i] = Some(k as u32);
+    }
+    (kept, index)
+}
+
+impl Cells {
+    pub fn new(p: &super::SweepPlan) -> Self {
+        let points = panel_points_of(p.axes.point_count());
+        let (ns, nb) = (p.speeds_m_s.len(), p.beta0_rad.len());
+        let budget = (MAX_MAP_CELLS / points.len().max(1)).max(1);
+        let stride = (1..).find(|k| ns.div_ceil(*k) * nb.div_ceil(*k) <= budget).unwrap_or(1);
+        let (speeds, column_of) = strided(ns, stride);
+        let (betas, row_of) = strided(nb, stride);
+        let mut panel_of = vec![None; p.axes.point_count()];
+        for (k, &pt) in points.iter().enumerate() {
+            panel_of[pt] = Some(k as u32);
+        }
+        let n = points.len() * speeds.len() * betas.len();
+        Cells {
+            scatter: p.instance_count() <= SCATTER_LIMIT && nb <= 12,
+            points,
+            speeds,
+            betas,
+            panel_of,
+            column_of,
+            row_of,
+            cells: vec![None; n],
+        }
+    }
+
+    fn slot(&self, point: usize, speed: usize, beta: usize) -> Option<usize> {
+        let (k, c, r) = (self.panel_of[point]?, self.column_of[speed]?, self.row_of[beta]?);
+        Some((k as usize * self.betas.len() + r as usize) * self.speeds.len() + c as usize)
+    }
+
+    /// Keeps instance `i`'s cell if a figure draws it.
+    pub fn take(&mut self, p: &super::SweepPlan, i: usize, s: &crate::analysis::TrajectorySummary, _duration_s: f64) {
+        let m = p.meta(i);
+        if let Some(slot) = self.slot(m.point_index, m.speed_index, m.beta_index) {
+            self.cells[slot] = Some(Cell {
+                class: s.class,
+                beta_late_amplitude_rad: s.beta_late_amplitude_rad,
+                envelope: s.envelope,
+                lyapunov: s.lyapunov,
+                poincare_beta_rad: if self.scatter { s.poincare.iter().map(|q| q.beta_rad).collect() } else { vec![] },
+            });
+        }
+    }
+
+    /// The cell of (point, airspeed index, beta0 index), where it is drawn and ran.
+    pub fn get(&self, point: usize, speed: usize, beta: usize) -> Option<&Cell> {
+        self.cells[self.slot(point, speed, beta)?].as_ref()
+    }
+
+    /// Every kept cell.
+    pub fn all(&self) -> impl Iterator<Item = &Cell> {
+        self.cells.iter().flatten()
+    }
 }
 
 /// Whether a figure's panels are small multiples on a grid (more than a stacked column).
@@ -71,7 +173,7 @@ fn figure_title(run: &SweepRun, head: &str, what: &str) -> String {
 /// `bifurcation.png`.
 pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let p = &run.plan;
-    let scatter = p.instances.len() <= SCATTER_LIMIT && p.beta0_rad.len() <= 12;
+    let scatter = run.cells.scatter;
     let head = format!(
         "Bifurcation diagram: beta at beta_dot = 0 after {} s",
         p.reducer.transient_steps as f64 * p.reducer.dt_s
@@ -86,12 +188,9 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                     .enumerate()
                     .map(|(bi, b)| Series {
                         label: format!("beta0 = {:.2} deg", b.to_degrees()),
-                        points: p
-                            .meta
-                            .iter()
-                            .zip(&run.summaries)
-                            .filter(|(m, _)| m.beta_index == bi && m.point_index == pi)
-                            .flat_map(|(m, s)| s.poincare.iter().map(move |q| (m.speed_m_s, q.beta_rad)))
+                        points: (0..p.speeds_m_s.len())
+                            .filter_map(|si| Some((p.speeds_m_s[si], run.cells.get(pi, si, bi)?)))
+                            .flat_map(|(u, c)| c.poincare_beta_rad.iter().map(move |&b| (u, b)))
                             .collect(),
                         mark: Mark::Dots,
                         colour: None,
@@ -144,38 +243,26 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
 }
 
-/// `value` of each instance of point `pi` on the beta0 x airspeed grid
-/// (`[beta_index][speed_index]`), `fill` where there is none.
-fn grid_values<T: Clone>(
-    run: &SweepRun,
-    pi: usize,
-    fill: T,
-    value: impl Fn(&crate::analysis::TrajectorySummary) -> T,
-) -> Vec<Vec<T>> {
-    let p = &run.plan;
-    let mut values = vec![vec![fill; p.speeds_m_s.len()]; p.beta0_rad.len()];
-    for (m, s) in p.meta.iter().zip(&run.summaries) {
-        if m.point_index == pi {
-            values[m.beta_index][m.speed_index] = value(s);
-        }
-    }
-    values
+/// `value` of each drawn instance of point `pi` on the drawn beta0 x airspeed grid
+/// (`[beta row][speed column]`), `fill` where there is none.
+fn grid_values<T: Clone>(run: &SweepRun, pi: usize, fill: T, value: impl Fn(&Cell) -> T) -> Vec<Vec<T>> {
+    let c = &run.cells;
+    c.betas
+        .iter()
+        .map(|&bi| c.speeds.iter().map(|&si| c.get(pi, si, bi).map_or(fill.clone(), &value)).collect())
+        .collect()
 }
 
-fn grid_map(
-    run: &SweepRun,
-    pi: usize,
-    title: &str,
-    value: impl Fn(&crate::analysis::TrajectorySummary) -> f64,
-) -> HeatMap {
-    let p = &run.plan;
+fn grid_map(run: &SweepRun, pi: usize, title: &str, value: impl Fn(&Cell) -> f64) -> HeatMap {
+    let (p, c) = (&run.plan, &run.cells);
     let values = grid_values(run, pi, f64::NAN, value);
-    let beta_deg: Vec<f64> = p.beta0_rad.iter().map(|b| b.to_degrees()).collect();
+    let speeds: Vec<f64> = c.speeds.iter().map(|&s| p.speeds_m_s[s]).collect();
+    let beta_deg: Vec<f64> = c.betas.iter().map(|&b| p.beta0_rad[b].to_degrees()).collect();
     HeatMap {
         title: panel_title(run, pi, title),
         x_label: "Airspeed (m/s)".into(),
         y_label: "Initial control deflection beta0 (deg)".into(),
-        x_edges: plot::edges_from_centres(&p.speeds_m_s),
+        x_edges: plot::edges_from_centres(&speeds),
         y_edges: plot::edges_from_centres(&beta_deg),
         values,
         greyed: Vec::new(),
@@ -269,7 +356,7 @@ struct RateMap {
     blank: &'static str,
 }
 
-type Summary = crate::analysis::TrajectorySummary;
+type Summary = Cell;
 
 impl RateMap {
     fn render(&self, run: &SweepRun, rate: impl Fn(&Summary) -> (Option<f64>, Option<f64>)) -> Result<Vec<u8>> {
@@ -296,8 +383,8 @@ fn scale_limit(
 ) -> f64 {
     let sizes = |significant: bool| -> Vec<f64> {
         let mut v: Vec<f64> = run
-            .summaries
-            .iter()
+            .cells
+            .all()
             .filter(|s| {
                 let (r, se) = rate(s);
                 !significant || r.zip(se).is_some_and(|(v, se)| v.abs() > ENVELOPE_SIGNIFICANT_STDERRS * se)

@@ -5,9 +5,11 @@
 pub mod axes;
 pub mod backend;
 pub mod figures;
+pub mod layout;
 pub mod sample;
 pub mod settle;
 pub mod store;
+pub mod stream;
 pub mod study;
 pub mod tables;
 pub mod verify;
@@ -15,7 +17,7 @@ pub mod verify;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::analysis::{LyapunovOptions, ReducerOptions, TrajectorySummary};
+use crate::analysis::{Class, LyapunovOptions, ReducerOptions, TrajectorySummary};
 use crate::config::WingConfig;
 use crate::engine::{
     CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
@@ -51,8 +53,10 @@ pub struct SweepPlan {
     /// `linear::DEFAULT_SCAN`), None where it has none in that range.
     pub flutter_speeds_m_s: Vec<Option<f64>>,
     pub coefficients: Vec<RhsCoefficients<f64>>,
-    pub instances: Vec<EnsembleInstance>,
-    pub meta: Vec<InstanceMeta>,
+    /// Each point's initial state (beta set per instance from `beta0_rad`). The instances
+    /// themselves are made when they run (`instance`, `meta`): none is held for the whole
+    /// sweep.
+    pub point_x0: Vec<[f64; 6]>,
     pub reducer: ReducerOptions,
     pub density: Option<DensitySpec>,
 }
@@ -355,28 +359,13 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     let built: Vec<Result<PointBlocks>> =
         (0..n_points).into_par_iter().map(|point| PointBlocks::build(config, &axes, &speeds_m_s, point)).collect();
     let mut coefficients = Vec::with_capacity(speeds_m_s.len() * n_points);
-    let mut initial_states = Vec::with_capacity(n_points);
+    let mut point_x0 = Vec::with_capacity(n_points);
     let mut flutter_speeds_m_s = Vec::with_capacity(n_points);
     for b in built {
         let b = b?;
         coefficients.extend(b.coefficients);
-        initial_states.push(b.x0);
+        point_x0.push(b.x0);
         flutter_speeds_m_s.push(b.flutter_speed_m_s);
-    }
-    let mut instances = Vec::with_capacity(n_instances);
-    let mut meta = Vec::with_capacity(n_instances);
-    for (point_index, x_point) in initial_states.iter().enumerate() {
-        for (si, &u) in speeds_m_s.iter().enumerate() {
-            for (bi, &b) in beta0_rad.iter().enumerate() {
-                let mut x0 = *x_point;
-                x0[2] = b;
-                let row = (point_index * speeds_m_s.len() + si) as u32;
-                let index = instances.len();
-                let trace_slot = s.record_traces.iter().position(|&t| t == index).map(|k| k as u32);
-                instances.push(EnsembleInstance { coefficient_index: row, x0, density_row: row, trace_slot });
-                meta.push(InstanceMeta { speed_m_s: u, beta0_rad: b, speed_index: si, beta_index: bi, point_index });
-            }
-        }
     }
     let reducer = ReducerOptions {
         thresholds: classify_thresholds(&s.classify),
@@ -397,8 +386,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
         axes,
         flutter_speeds_m_s,
         coefficients,
-        instances,
-        meta,
+        point_x0,
         reducer,
         density,
     })
@@ -436,22 +424,82 @@ impl BackendUsed {
 #[derive(Debug, Clone)]
 pub struct SweepRun {
     pub plan: SweepPlan,
-    pub summaries: Vec<TrajectorySummary>,
+    /// Every instance's class, in instance order (one byte an instance).
+    pub classes: Vec<Class>,
+    /// Every instance's summary and duration, where the run kept them (`execute`); None
+    /// where they went into a store as the run went (`stream::run`).
+    pub held: Option<Held>,
+    /// What the figures draw, gathered as the run went.
+    pub cells: figures::Cells,
     pub density: Option<Vec<u32>>,
     pub traces: Vec<Vec<TraceSample>>,
     pub timing: EnsembleTiming,
     pub backend: BackendUsed,
-    /// Each instance's simulated time at the end of its last window (s).
-    pub durations_s: Vec<f64>,
     /// The settling passes, when `[sweep.settle]` asked for any.
     pub settle: Option<settle::SettleReport>,
 }
 
+/// Every instance's summary and the simulated time at the end of its last window (s).
+#[derive(Debug, Clone)]
+pub struct Held {
+    pub summaries: Vec<TrajectorySummary>,
+    pub durations_s: Vec<f64>,
+}
+
 impl SweepPlan {
-    pub fn ensemble_spec(&self) -> EnsembleSpec<'_> {
+    /// The sweep's instances: airspeeds x beta0 x points.
+    pub fn instance_count(&self) -> usize {
+        self.speeds_m_s.len() * self.beta0_rad.len() * self.axes.point_count()
+    }
+
+    /// Where instance `i` sits. Instances are ordered (point, airspeed, beta0).
+    pub fn meta(&self, i: usize) -> InstanceMeta {
+        let (ns, nb) = (self.speeds_m_s.len(), self.beta0_rad.len());
+        let (speed_index, beta_index) = ((i / nb) % ns, i % nb);
+        InstanceMeta {
+            speed_m_s: self.speeds_m_s[speed_index],
+            beta0_rad: self.beta0_rad[beta_index],
+            speed_index,
+            beta_index,
+            point_index: i / (ns * nb),
+        }
+    }
+
+    /// Instance `i` as the engines take it.
+    pub fn instance(&self, i: usize) -> EnsembleInstance {
+        let m = self.meta(i);
+        let mut x0 = self.point_x0[m.point_index];
+        x0[2] = m.beta0_rad;
+        let row = (m.point_index * self.speeds_m_s.len() + m.speed_index) as u32;
+        let trace_slot = self.config.sweep.record_traces.iter().position(|&t| t == i).map(|k| k as u32);
+        EnsembleInstance { coefficient_index: row, x0, density_row: row, trace_slot }
+    }
+
+    /// The store's grid: (airspeed, beta0, each further axis) sizes.
+    pub fn store_shape(&self) -> Vec<u64> {
+        let mut shape = vec![self.speeds_m_s.len() as u64, self.beta0_rad.len() as u64];
+        shape.extend(self.axes.axes.iter().map(|a| a.values.len() as u64));
+        shape
+    }
+
+    /// The instance at store position `k` (`layout`).
+    pub fn instance_at(&self, k: usize) -> usize {
+        let (ns, nb, np) = (self.speeds_m_s.len(), self.beta0_rad.len(), self.axes.point_count());
+        let (cell, point) = (k / np, k % np);
+        (point * ns + cell / nb) * nb + cell % nb
+    }
+
+    /// The store position of instance `i` (`instance_at` inverted).
+    pub fn position_of(&self, i: usize) -> usize {
+        let cells = self.speeds_m_s.len() * self.beta0_rad.len();
+        (i % cells) * self.axes.point_count() + i / cells
+    }
+
+    /// A spec that runs `instances` as this sweep runs them.
+    pub fn ensemble_spec<'a>(&'a self, instances: &'a [EnsembleInstance]) -> EnsembleSpec<'a> {
         EnsembleSpec {
             coefficients: &self.coefficients,
-            instances: &self.instances,
+            instances,
             reducer: self.reducer,
             density: self.density,
             steps_per_dispatch: self.config.sweep.steps_per_dispatch,
@@ -462,19 +510,21 @@ impl SweepPlan {
             kernel_timestamps: false,
         }
     }
+
+    /// Every instance, in order (for small runs and tests).
+    pub fn instances(&self) -> Vec<EnsembleInstance> {
+        (0..self.instance_count()).map(|i| self.instance(i)).collect()
+    }
 }
 
-/// Runs the plan on the GPU engine (`ctx` given) or on the CPU mirror engine, then the
-/// settling passes (`settle`); `on_pass(pass, instances)` hears each further pass.
-pub fn execute(
-    plan: SweepPlan,
+/// The engine a sweep runs on: the GPU engine (`ctx` given) or the CPU engine, and what
+/// `summary.json` says of it.
+pub fn engine_for(
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
     reason: String,
-    mut progress: impl FnMut(f64, f64) + Send,
-    mut on_pass: impl FnMut(usize, usize),
-) -> Result<SweepRun> {
-    let (engine, backend): (Box<dyn Engine + '_>, BackendUsed) = match ctx {
+) -> Result<(Box<dyn Engine + '_>, BackendUsed)> {
+    Ok(match ctx {
         Some(ctx) => {
             let gpu = GpuEngine::new(ctx)?;
             let backend = BackendUsed::Gpu {
@@ -489,36 +539,48 @@ pub fn execute(
             Box::new(CpuMirrorEngine),
             BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason, reason },
         ),
-    };
-    let spec = plan.ensemble_spec();
-    let out = engine.run(&spec, &mut progress)?;
-    let s = &plan.config.sweep;
-    let (mut summaries, mut final_states) = (out.summaries, out.final_states);
-    let mut durations_s = vec![s.duration_s; summaries.len()];
-    let settle = (s.settle.max_duration_s > s.duration_s)
-        .then(|| {
-            settle::run_on(
-                engine.as_ref(),
-                &spec,
-                &s.settle,
-                &mut summaries,
-                &mut final_states,
-                &mut durations_s,
-                &mut progress,
-                &mut on_pass,
-            )
-        })
-        .transpose()?;
-    Ok(SweepRun {
-        summaries,
-        density: out.density,
-        traces: out.traces,
-        timing: out.timing,
-        backend,
-        durations_s,
-        settle,
-        plan,
     })
+}
+
+/// Runs the plan on the GPU engine (`ctx` given) or on the CPU engine, settling passes
+/// included, and keeps every instance's summary (`SweepRun::held`): for runs small enough
+/// to hold (the paper's reproduction, tests). `wingsweep sweep` streams (`stream::run`).
+pub fn execute(
+    plan: SweepPlan,
+    ctx: Option<&GpuContext>,
+    fallback_reason: Option<String>,
+    reason: String,
+    mut progress: impl FnMut(&stream::Progress) + Send,
+) -> Result<SweepRun> {
+    let (engine, backend) = engine_for(ctx, fallback_reason, reason)?;
+    let n = plan.instance_count();
+    let mut parts: Vec<stream::Group> = Vec::new();
+    let totals = stream::run_groups(
+        &plan,
+        engine.as_ref(),
+        stream::GROUP_INSTANCES,
+        &mut |g| {
+            parts.push(g);
+            Ok(())
+        },
+        &mut progress,
+    )?;
+    let mut summaries = Vec::with_capacity(n);
+    let mut durations_s = Vec::with_capacity(n);
+    let mut by_instance: Vec<(usize, TrajectorySummary, f64)> = parts
+        .into_iter()
+        .flat_map(|g| {
+            let first = g.positions.start;
+            g.summaries.into_iter().zip(g.durations_s).enumerate().map(move |(k, (s, d))| (first + k, s, d))
+        })
+        .map(|(k, s, d)| (plan.instance_at(k), s, d))
+        .collect();
+    by_instance.sort_unstable_by_key(|e| e.0);
+    for (_, s, d) in by_instance {
+        summaries.push(s);
+        durations_s.push(d);
+    }
+    Ok(totals.into_run(plan, backend, Some(Held { summaries, durations_s })))
 }
 
 /// LCO onset (lowest LCO speed) and end (highest LCO speed) for one beta0 row.
@@ -534,9 +596,20 @@ pub struct LcoRange {
 }
 
 impl SweepRun {
+    /// Each held instance's place and summary, in instance order (none when the run was
+    /// streamed: `held`).
+    pub fn held_summaries(&self) -> impl Iterator<Item = (InstanceMeta, &TrajectorySummary)> + '_ {
+        let summaries = self.held.as_ref().map_or(&[][..], |h| &h.summaries[..]);
+        summaries.iter().enumerate().map(|(i, s)| (self.plan.meta(i), s))
+    }
+
     /// How many instances fall in each class, in `Class::ALL`'s order.
     pub fn class_counts(&self) -> Vec<(crate::analysis::Class, usize)> {
-        let count = |c| self.summaries.iter().filter(|s| s.class == c).count();
+        let mut counts = [0usize; Class::ALL.len()];
+        for c in &self.classes {
+            counts[*c as usize] += 1;
+        }
+        let count = |c: Class| counts[c as usize];
         crate::analysis::Class::ALL.iter().map(|&c| (c, count(c))).collect()
     }
 
@@ -545,11 +618,12 @@ impl SweepRun {
         self.class_counts().iter().map(|(c, n)| format!("{n} {}", c.as_str())).collect::<Vec<_>>().join(", ")
     }
 
-    /// The reduction that gives instance `i`'s last window from its start: the first
-    /// pass's, with the transient lengthened by the settling passes it ran.
-    pub fn reducer_of(&self, i: usize) -> ReducerOptions {
+    /// The reduction that gives the last window of an instance that ran `duration_s` in
+    /// all, from its start: the first pass's, with the transient lengthened by the settling
+    /// passes it ran.
+    pub fn reducer_after(&self, duration_s: f64) -> ReducerOptions {
         let r = self.plan.reducer;
-        let total = (self.durations_s[i] / r.dt_s).round() as u64;
+        let total = (duration_s / r.dt_s).round() as u64;
         ReducerOptions { transient_steps: total.saturating_sub(r.record_steps).max(r.transient_steps), ..r }
     }
 
@@ -563,7 +637,7 @@ impl SweepRun {
                 // Instances run (point, speed, beta0): this row's are nb apart.
                 let classes: Vec<(f64, crate::analysis::Class)> = (0..ns)
                     .map(|si| (pi * ns + si) * nb + bi)
-                    .map(|i| (p.meta[i].speed_m_s, self.summaries[i].class))
+                    .map(|i| (p.speeds_m_s[(i / nb) % ns], self.classes[i]))
                     .collect();
                 let lco: Vec<f64> =
                     classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
@@ -608,10 +682,10 @@ mod tests {
             (p.beta0_rad[0] + 5f64.to_radians()).abs() < 1e-15
                 && (p.beta0_rad.last().unwrap() - 5f64.to_radians()).abs() < 1e-15
         );
-        assert_eq!(p.instances.len(), p.speeds_m_s.len() * p.beta0_rad.len());
+        assert_eq!(p.instance_count(), p.speeds_m_s.len() * p.beta0_rad.len());
         // Instances are ordered (point, speed, beta0), as `verify::select` assumes.
-        assert_eq!(p.meta[1].beta_index, 1);
-        assert_eq!(p.meta[p.beta0_rad.len()].speed_index, 1);
+        assert_eq!(p.meta(1).beta_index, 1);
+        assert_eq!(p.meta(p.beta0_rad.len()).speed_index, 1);
     }
 
     /// Measured with the CPU engine, peak RSS of the default sweep's model over 0.05 s at
@@ -643,7 +717,7 @@ mod tests {
         c.sweep.beta0_count = 2;
         c.sweep.parameter = Some(ParameterAxis { name: SweepParameter::HingeDelta, values: vec![1e-4, 2e-4] });
         let p = plan(&c).unwrap();
-        assert_eq!(p.instances.len(), 12);
+        assert_eq!(p.instance_count(), 12);
         assert_eq!(p.coefficients.len(), 6);
         assert_eq!(p.coefficients[3].hinge.delta_rad, 2e-4);
         assert_eq!(p.axes.keys(), vec!["hinge.delta_rad"]);
@@ -672,12 +746,12 @@ mod tests {
             axis("initial_state.theta_rad", vec![AxisValue::Number(0.0), AxisValue::Number(0.02)]),
         ];
         let p = plan(&c).unwrap();
-        assert_eq!((p.instances.len(), p.coefficients.len()), (24, 8));
+        assert_eq!((p.instance_count(), p.coefficients.len()), (24, 8));
         // Point 3 is (delta 3e-4, theta 0.02): its instances start at 3 x 2 x 3.
         let i = 18;
-        assert_eq!(p.meta[i].point_index, 3);
-        assert_eq!(p.coefficients[p.instances[i].coefficient_index as usize].hinge.delta_rad, 3e-4);
-        assert_eq!(p.instances[i].x0[1], 0.02);
+        assert_eq!(p.meta(i).point_index, 3);
+        assert_eq!(p.coefficients[p.instance(i).coefficient_index as usize].hinge.delta_rad, 3e-4);
+        assert_eq!(p.instance(i).x0[1], 0.02);
         c.sweep.parameter =
             Some(crate::config::ParameterAxis { name: crate::config::SweepParameter::HingeDelta, values: vec![1e-4] });
         assert!(plan(&c).unwrap_err().to_string().contains("[[sweep.axes]]"));

@@ -127,7 +127,7 @@ pub fn run_on(
             durations_s[i] += pass_s;
             extended[i] = true;
         }
-        add_timing(&mut timing, &out.timing);
+        timing.add(&out.timing);
     }
     Ok(SettleReport {
         max_duration_s: settle.max_duration_s,
@@ -140,17 +140,31 @@ pub fn run_on(
     })
 }
 
-fn add_timing(sum: &mut EnsembleTiming, t: &EnsembleTiming) {
-    sum.wall_s += t.wall_s;
-    sum.kernel_s += t.kernel_s;
-    sum.kernel_time_from_timestamps = t.kernel_time_from_timestamps;
-    sum.batches += t.batches;
-    sum.dispatches += t.dispatches;
-    sum.instance_steps += t.instance_steps;
-    sum.host_setup_s += t.host_setup_s;
-    sum.host_queue_s += t.host_queue_s;
-    sum.host_decode_s += t.host_decode_s;
-    sum.host_finish_s += t.host_finish_s;
+impl SettleReport {
+    /// Adds another group's passes (`stream`): the passes are the most any group ran.
+    pub fn merge(&mut self, other: SettleReport) {
+        self.passes = self.passes.max(other.passes);
+        self.extended += other.extended;
+        self.unsettled_left += other.unsettled_left;
+        self.extension_timing.add(&other.extension_timing);
+        let mut bins = std::mem::take(&mut self.settling_time_histogram);
+        bins.extend(other.settling_time_histogram);
+        bins.sort_by(|a, b| a.duration_s.total_cmp(&b.duration_s));
+        for b in bins {
+            match self.settling_time_histogram.last_mut() {
+                Some(last) if same_duration(last.duration_s, b.duration_s) => {
+                    last.settled += b.settled;
+                    last.unsettled += b.unsettled;
+                }
+                _ => self.settling_time_histogram.push(b),
+            }
+        }
+    }
+}
+
+/// Durations are sums of pass lengths: equal to a hair.
+fn same_duration(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * b.abs().max(1.0)
 }
 
 /// One bin per distinct duration (they are the first pass's plus whole passes).
@@ -160,7 +174,7 @@ fn histogram(summaries: &[TrajectorySummary], durations_s: &[f64]) -> Vec<Settle
     order.sort_by(|&a, &b| durations_s[a].total_cmp(&durations_s[b]));
     for i in order {
         let d = durations_s[i];
-        if bins.last().is_none_or(|b| (b.duration_s - d).abs() > 1e-9 * d.abs().max(1.0)) {
+        if bins.last().is_none_or(|b| !same_duration(b.duration_s, d)) {
             bins.push(SettleBin { duration_s: d, settled: 0, unsettled: 0 });
         }
         let bin = bins.last_mut().expect("pushed above");
@@ -195,7 +209,8 @@ mod tests {
 
     fn settle_on(engine: &dyn Engine, c: &WingConfig, settle: SettleConfig) -> (TrajectorySummary, f64, SettleReport) {
         let plan = super::super::plan(c).unwrap();
-        let spec = plan.ensemble_spec();
+        let instances = plan.instances();
+        let spec = plan.ensemble_spec(&instances);
         let out = engine.run(&spec, &mut |_, _| {}).unwrap();
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];

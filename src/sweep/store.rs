@@ -26,8 +26,11 @@ use zarrs::filesystem::FilesystemStore;
 use zarrs::group::GroupBuilder;
 
 use super::axes::SAMPLE_DIM;
+use super::layout::{self, chunk_shape};
+use super::stream::Group;
 use super::tables::{self, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
-use super::SweepRun;
+use super::verify::EngineSide;
+use super::{SweepPlan, SweepRun};
 use crate::analysis::{Class, TrajectorySummary};
 use crate::config::AxisValue;
 use crate::error::{Error, Result};
@@ -142,46 +145,20 @@ const DIVERGED_FIELD: F64Field = F64Field {
     set: |r, v| r.diverged_at_s = v,
 };
 
-/// The chunk shape of a grid `shape`: whole trailing dimensions while they fit in `per_chunk`
-/// elements, then as much of the next as fits, then 1s.
-pub fn chunk_shape(shape: &[u64], per_chunk: u64) -> Vec<u64> {
-    let mut room = per_chunk.max(1);
-    let mut out = vec![1; shape.len()];
-    for (c, &n) in out.iter_mut().zip(shape).rev() {
-        *c = n.clamp(1, room.max(1));
-        room /= (*c).max(1);
-        if *c < n {
-            break;
-        }
-    }
-    out
-}
-
-/// The grid's dimensions: names and sizes.
+/// The grid's dimensions: names, sizes and chunks.
 struct Grid {
     names: Vec<String>,
     shape: Vec<u64>,
     chunks: Vec<u64>,
-    /// `order[k]` is the instance at the store's k-th grid position (C order).
-    order: Vec<usize>,
 }
 
 impl Grid {
-    fn of(run: &SweepRun) -> Self {
-        let p = &run.plan;
-        let (ns, nb, np) = (p.speeds_m_s.len(), p.beta0_rad.len(), p.axes.point_count());
+    fn of(p: &SweepPlan) -> Self {
         let mut names = vec!["speed_m_s".to_string(), "beta0_rad".to_string()];
         names.extend(p.axes.axes.iter().map(|a| a.key.clone()));
-        let mut shape = vec![ns as u64, nb as u64];
-        shape.extend(p.axes.axes.iter().map(|a| a.values.len() as u64));
-        let mut order = Vec::with_capacity(ns * nb * np);
-        for s in 0..ns {
-            for b in 0..nb {
-                order.extend((0..np).map(|pt| (pt * ns + s) * nb + b));
-            }
-        }
+        let shape = p.store_shape();
         let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK);
-        Grid { names, shape, chunks, order }
+        Grid { names, shape, chunks }
     }
 
     /// The further axes' dimensions: their names and sizes (after airspeed and beta0).
@@ -283,26 +260,166 @@ impl Writer {
     }
 }
 
-/// Writes `run`'s store into the new folder `dir`, with `attributes` on its root group.
-pub fn write(run: &SweepRun, dir: &Path, attributes: Map<String, Value>) -> Result<()> {
-    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
-    let coordinates =
-        run.plan.axes.sampled().map(|keys| keys.iter().map(|k| k.key.as_str()).collect::<Vec<_>>().join(" "));
-    let mut w = Writer { store: store.clone(), path: dir.to_path_buf(), written: Map::new(), coordinates };
-    let grid = Grid::of(run);
-    write_coordinates(&mut w, run)?;
-    write_fields(&mut w, run, &grid)?;
-    write_poincare(&mut w, run, &grid)?;
-    write_density(&mut w, run, &grid)?;
-    write_points(&mut w, run, &grid)?;
-    let mut root = attributes;
-    root.insert("wingsweep_store_layout".into(), json!(LAYOUT_VERSION));
-    GroupBuilder::new()
-        .attributes(root)
-        .build(store, "/")
-        .and_then(|g| g.store_metadata().map_err(Into::into))
-        .map_err(|e| store_error(dir, e))?;
-    consolidate(dir, w.written)
+/// The per-instance arrays of a store being written, group by group (`stream`).
+pub struct StoreWriter {
+    w: Writer,
+    grid: Grid,
+    chunks: Vec<layout::Chunk>,
+    class: Array<Store>,
+    periodicity: Array<Store>,
+    counts: Array<Store>,
+    distinct: Array<Store>,
+    fields: Vec<(&'static F64Field, Array<Store>)>,
+    poincare_beta: Array<Store>,
+    poincare_maximum: Array<Store>,
+    capacity: usize,
+}
+
+impl StoreWriter {
+    /// Makes the store at the new folder `dir`: its coordinates, and every per-instance
+    /// array's metadata (their chunks come with the groups).
+    pub fn create(plan: &SweepPlan, dir: &Path) -> Result<Self> {
+        let _hold = crate::output::hold_staging();
+        let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+        let coordinates =
+            plan.axes.sampled().map(|keys| keys.iter().map(|k| k.key.as_str()).collect::<Vec<_>>().join(" "));
+        let mut w = Writer { store, path: dir.to_path_buf(), written: Map::new(), coordinates };
+        let grid = Grid::of(plan);
+        write_coordinates(&mut w, plan)?;
+        let spec = |name, data_type, fill, attributes| Spec {
+            name,
+            dims: &grid.names,
+            shape: &grid.shape,
+            chunks: &grid.chunks,
+            data_type,
+            fill,
+            attributes,
+        };
+        let class = w.array(spec("class", data_type::uint8(), FillValue::from(255u8), class_attributes()))?;
+        let names = tables::periodicity_names();
+        let attrs = json!({
+            "long_name": "what an LCO's Poincare set repeats",
+            "flag_values": (0..names.len() as u8).collect::<Vec<_>>(),
+            "flag_meanings": names.join(" "),
+        });
+        let periodicity = w.array(spec("periodicity", data_type::uint8(), FillValue::from(0u8), attrs))?;
+        let attrs = json!({"long_name": "Poincare points seen in the record window", "units": "1"});
+        let counts = w.array(spec("poincare_count", data_type::uint64(), FillValue::from(0u64), attrs))?;
+        let attrs = json!({"long_name": "distinct Poincare values (maxima and minima)", "units": "1"});
+        let distinct = w.array(spec("poincare_distinct", data_type::uint64(), FillValue::from(0u64), attrs))?;
+        let mut fields = Vec::new();
+        for f in f64_fields(plan.reducer.lyapunov.is_some()) {
+            let attrs = json!({"long_name": f.long_name, "units": f.units});
+            fields.push((f, w.array(spec(f.name, data_type::float64(), FillValue::from(f64::NAN), attrs))?));
+        }
+        let capacity = plan.reducer.poincare_capacity;
+        let slots: Vec<AxisValue> = (0..capacity as u64).map(AxisValue::Index).collect();
+        w.coordinate("poincare", &slots, "kept Poincare point of the record window, oldest first")?;
+        let (dims, shape, chunks) = grid.with_trailing("poincare", capacity as u64);
+        let spec = |name, data_type, fill, attributes| Spec {
+            name,
+            dims: &dims,
+            shape: &shape,
+            chunks: &chunks,
+            data_type,
+            fill,
+            attributes,
+        };
+        let attrs = json!({"long_name": "beta at the kept Poincare points (beta_dot = 0), oldest first, NaN-padded", "units": "rad"});
+        let poincare_beta =
+            w.array(spec("poincare_beta_rad", data_type::float64(), FillValue::from(f64::NAN), attrs))?;
+        let attrs = json!({"long_name": "the Poincare point is a maximum of beta (1) or a minimum (0)", "flag_values": [0, 1], "flag_meanings": "minimum maximum"});
+        let poincare_maximum = w.array(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs))?;
+        let chunks = layout::chunks(&grid.shape, &grid.chunks);
+        Ok(StoreWriter {
+            w,
+            grid,
+            chunks,
+            class,
+            periodicity,
+            counts,
+            distinct,
+            fields,
+            poincare_beta,
+            poincare_maximum,
+            capacity,
+        })
+    }
+
+    /// Writes a group's chunks (whole chunks: `layout::groups`).
+    pub fn write_group(&self, g: &Group) -> Result<()> {
+        let first = self.chunks.partition_point(|c| c.positions.start < g.positions.start);
+        for chunk in self.chunks[first..].iter().take_while(|c| c.positions.end <= g.positions.end) {
+            let local = chunk.positions.start - g.positions.start..chunk.positions.end - g.positions.start;
+            self.write_chunk(chunk, &g.summaries[local.clone()], &g.durations_s[local])?;
+        }
+        Ok(())
+    }
+
+    fn write_chunk(&self, chunk: &layout::Chunk, s: &[TrajectorySummary], durations_s: &[f64]) -> Result<()> {
+        let _hold = crate::output::hold_staging();
+        let index: Vec<u64> = chunk.start.iter().zip(&self.grid.chunks).map(|(a, c)| a / c).collect();
+        let code = |c: Class| Class::ALL.iter().position(|&k| k == c).unwrap_or(0) as u8;
+        self.put(&self.class, &index, s.iter().map(|r| code(r.class)).collect(), 255u8, 1)?;
+        let periodicity = s.iter().map(|r| tables::periodicity_code(r.periodicity)).collect();
+        self.put(&self.periodicity, &index, periodicity, 0u8, 1)?;
+        let counts: Vec<u64> = s.iter().map(|r| r.poincare_count).collect();
+        self.put(&self.counts, &index, counts, 0u64, 1)?;
+        self.put(&self.distinct, &index, s.iter().map(|r| r.poincare_distinct as u64).collect(), 0u64, 1)?;
+        for (f, array) in &self.fields {
+            let data: Vec<f64> = s.iter().zip(durations_s).map(|(r, &d)| (f.get)(r, d).unwrap_or(f64::NAN)).collect();
+            self.put(array, &index, data, f64::NAN, 1)?;
+        }
+        let k = self.capacity;
+        let mut beta = vec![f64::NAN; s.len() * k];
+        let mut maximum = vec![0u8; s.len() * k];
+        for (pos, r) in s.iter().enumerate() {
+            for (j, q) in r.poincare.iter().take(k).enumerate() {
+                beta[pos * k + j] = q.beta_rad;
+                maximum[pos * k + j] = u8::from(q.maximum);
+            }
+        }
+        let mut index = index;
+        index.push(0);
+        self.put(&self.poincare_beta, &index, beta, f64::NAN, k as u64)?;
+        self.put(&self.poincare_maximum, &index, maximum, 0u8, k as u64)
+    }
+
+    /// Stores one chunk of `per` elements an instance. An edge chunk's region is the first
+    /// part of the chunk in C order (only its cut dimension is short): the rest is fill.
+    fn put<T: zarrs::array::Element + Clone>(
+        &self,
+        array: &Array<Store>,
+        index: &[u64],
+        mut data: Vec<T>,
+        fill: T,
+        per: u64,
+    ) -> Result<()> {
+        let full: u64 = self.grid.chunks.iter().product();
+        data.resize((full * per) as usize, fill);
+        array.store_chunk(index, data).map_err(|e| self.error(array, e))
+    }
+
+    fn error(&self, array: &Array<Store>, e: impl std::fmt::Display) -> Error {
+        store_error(&self.w.path, format!("array {}: {e}", array.path()))
+    }
+
+    /// Completes the store after the run: the density, the per-point arrays, the root
+    /// group with `attributes`, and the consolidated metadata.
+    pub fn finish(mut self, run: &SweepRun, attributes: Map<String, Value>) -> Result<()> {
+        let _hold = crate::output::hold_staging();
+        write_density(&mut self.w, run, &self.grid)?;
+        write_points(&mut self.w, run, &self.grid)?;
+        let mut root = attributes;
+        root.insert("wingsweep_store_layout".into(), json!(LAYOUT_VERSION));
+        let dir = self.w.path.clone();
+        GroupBuilder::new()
+            .attributes(root)
+            .build(self.w.store.clone(), "/")
+            .and_then(|g| g.store_metadata().map_err(Into::into))
+            .map_err(|e| store_error(&dir, e))?;
+        consolidate(&dir, self.w.written)
+    }
 }
 
 /// Adds the arrays' metadata to the root's `zarr.json`, inline, as zarr-python consolidates.
@@ -315,8 +432,7 @@ fn consolidate(dir: &Path, arrays: Map<String, Value>) -> Result<()> {
     std::fs::write(&path, bytes).map_err(|e| store_error(&path, e))
 }
 
-fn write_coordinates(w: &mut Writer, run: &SweepRun) -> Result<()> {
-    let p = &run.plan;
+fn write_coordinates(w: &mut Writer, p: &SweepPlan) -> Result<()> {
     let num = |v: &[f64]| v.iter().map(|&x| AxisValue::Number(x)).collect::<Vec<_>>();
     w.coordinate("speed_m_s", &num(&p.speeds_m_s), "airspeed")?;
     w.coordinate("beta0_rad", &num(&p.beta0_rad), "initial control deflection beta0")?;
@@ -387,42 +503,6 @@ fn class_attributes() -> Value {
     })
 }
 
-fn write_fields(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
-    let s = &run.summaries;
-    let spec = |name, data_type, fill, attributes| Spec {
-        name,
-        dims: &g.names,
-        shape: &g.shape,
-        chunks: &g.chunks,
-        data_type,
-        fill,
-        attributes,
-    };
-    let class: Vec<u8> =
-        g.order.iter().map(|&i| Class::ALL.iter().position(|&c| c == s[i].class).unwrap_or(0) as u8).collect();
-    w.put(spec("class", data_type::uint8(), FillValue::from(255u8), class_attributes()), class)?;
-    let names = tables::periodicity_names();
-    let periodicity: Vec<u8> = g.order.iter().map(|&i| tables::periodicity_code(s[i].periodicity)).collect();
-    let attrs = json!({
-        "long_name": "what an LCO's Poincare set repeats",
-        "flag_values": (0..names.len() as u8).collect::<Vec<_>>(),
-        "flag_meanings": names.join(" "),
-    });
-    w.put(spec("periodicity", data_type::uint8(), FillValue::from(0u8), attrs), periodicity)?;
-    let counts: Vec<u64> = g.order.iter().map(|&i| s[i].poincare_count).collect();
-    let attrs = json!({"long_name": "Poincare points seen in the record window", "units": "1"});
-    w.put(spec("poincare_count", data_type::uint64(), FillValue::from(0u64), attrs), counts)?;
-    let distinct: Vec<u64> = g.order.iter().map(|&i| s[i].poincare_distinct as u64).collect();
-    let attrs = json!({"long_name": "distinct Poincare values (maxima and minima)", "units": "1"});
-    w.put(spec("poincare_distinct", data_type::uint64(), FillValue::from(0u64), attrs), distinct)?;
-    for f in f64_fields(run.plan.reducer.lyapunov.is_some()) {
-        let data: Vec<f64> = g.order.iter().map(|&i| (f.get)(&s[i], run.durations_s[i]).unwrap_or(f64::NAN)).collect();
-        let attrs = json!({"long_name": f.long_name, "units": f.units});
-        w.put(spec(f.name, data_type::float64(), FillValue::from(f64::NAN), attrs), data)?;
-    }
-    Ok(())
-}
-
 /// The f64 fields a store has: the Lyapunov pair only when it was measured.
 fn f64_fields(lyapunov: bool) -> Vec<&'static F64Field> {
     let mut out: Vec<&F64Field> = F64_FIELDS.iter().collect();
@@ -431,34 +511,6 @@ fn f64_fields(lyapunov: bool) -> Vec<&'static F64Field> {
     }
     out.push(&DIVERGED_FIELD);
     out
-}
-
-fn write_poincare(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
-    let k = run.plan.reducer.poincare_capacity;
-    let slots: Vec<AxisValue> = (0..k as u64).map(AxisValue::Index).collect();
-    w.coordinate("poincare", &slots, "kept Poincare point of the record window, oldest first")?;
-    let (dims, shape, chunks) = g.with_trailing("poincare", k as u64);
-    let mut beta = vec![f64::NAN; g.order.len() * k];
-    let mut maximum = vec![0u8; g.order.len() * k];
-    for (pos, &i) in g.order.iter().enumerate() {
-        for (j, q) in run.summaries[i].poincare.iter().take(k).enumerate() {
-            beta[pos * k + j] = q.beta_rad;
-            maximum[pos * k + j] = u8::from(q.maximum);
-        }
-    }
-    let attrs = json!({"long_name": "beta at the kept Poincare points (beta_dot = 0), oldest first, NaN-padded", "units": "rad"});
-    let spec = |name, data_type, fill, attributes| Spec {
-        name,
-        dims: &dims,
-        shape: &shape,
-        chunks: &chunks,
-        data_type,
-        fill,
-        attributes,
-    };
-    w.put(spec("poincare_beta_rad", data_type::float64(), FillValue::from(f64::NAN), attrs), beta)?;
-    let attrs = json!({"long_name": "the Poincare point is a maximum of beta (1) or a minimum (0)", "flag_values": [0, 1], "flag_meanings": "minimum maximum"});
-    w.put(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs), maximum)
 }
 
 fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
@@ -495,6 +547,57 @@ fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
         attributes: attrs,
     };
     w.put(spec, data)
+}
+
+/// The verification's engine side of the instances `picks` of `plan` (their classes in
+/// `classes`), read back from the store at `dir`: each chunk that holds one is read once.
+pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[usize]) -> Result<Vec<EngineSide>> {
+    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+    let grid = Grid::of(plan);
+    let chunks = layout::chunks(&grid.shape, &grid.chunks);
+    let mut by_chunk: std::collections::BTreeMap<usize, Vec<(usize, usize)>> = Default::default();
+    for (k, &i) in picks.iter().enumerate() {
+        let pos = plan.position_of(i);
+        by_chunk.entry(chunks.partition_point(|c| c.positions.end <= pos)).or_default().push((k, pos));
+    }
+    let open = |name: &str| {
+        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
+    };
+    let lyapunov = plan.reducer.lyapunov.is_some();
+    let mut names = vec!["duration_s", "beta_max_rad", "envelope_growth_per_s", "envelope_growth_stderr_per_s"];
+    if lyapunov {
+        names.extend(["lyapunov_per_s", "lyapunov_stderr_per_s"]);
+    }
+    let arrays: Vec<Array<Store>> = names.iter().map(|n| open(n)).collect::<Result<_>>()?;
+    let beta = open("poincare_beta_rad")?;
+    let k = plan.reducer.poincare_capacity;
+    let mut out: Vec<Option<EngineSide>> = vec![None; picks.len()];
+    for (c, list) in by_chunk {
+        let chunk = &chunks[c];
+        let index: Vec<u64> = chunk.start.iter().zip(&grid.chunks).map(|(a, c)| a / c).collect();
+        let values: Vec<Vec<f64>> = arrays
+            .iter()
+            .zip(&names)
+            .map(|(a, n)| a.retrieve_chunk::<Vec<f64>>(&index).map_err(|e| store_error(dir, format!("array {n}: {e}"))))
+            .collect::<Result<_>>()?;
+        let mut pindex = index.clone();
+        pindex.push(0);
+        let points: Vec<f64> =
+            beta.retrieve_chunk(&pindex).map_err(|e| store_error(dir, format!("array poincare_beta_rad: {e}")))?;
+        for (slot, pos) in list {
+            let j = pos - chunk.positions.start;
+            let v = |f: usize| finite(values[f][j]);
+            out[slot] = Some(EngineSide {
+                class: classes[picks[slot]],
+                duration_s: values[0][j],
+                beta_max_rad: values[1][j],
+                poincare_beta_rad: points[j * k..(j + 1) * k].iter().copied().filter(|b| !b.is_nan()).collect(),
+                envelope_per_s: (v(2), v(3)),
+                lyapunov_per_s: if lyapunov { (v(4), v(5)) } else { (None, None) },
+            });
+        }
+    }
+    out.into_iter().map(|e| e.ok_or_else(|| store_error(dir, "an instance to verify is outside the store"))).collect()
 }
 
 /// A row of `points.csv`: the point's axis cells and its results.
@@ -710,17 +813,4 @@ fn read_density(
     let np = axes.point_count();
     let bins = bins as usize;
     Ok(Some(tables::density_rows(speeds, axes, &d, |pt, s, b| counts[(s * np + pt) * bins + b])))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn chunks_keep_the_trailing_dimensions_whole_while_they_fit() {
-        assert_eq!(chunk_shape(&[251, 81], 1 << 16), vec![251, 81]);
-        assert_eq!(chunk_shape(&[1000, 100, 10], 1 << 16), vec![65, 100, 10]);
-        assert_eq!(chunk_shape(&[10, 100_000], 1 << 16), vec![1, 65_536]);
-        assert_eq!(chunk_shape(&[3, 0], 8), vec![3, 1]);
-    }
 }

@@ -6,7 +6,6 @@
 
 use serde::Serialize;
 
-use super::SweepRun;
 use crate::analysis::classify::MAX_PERIOD;
 use crate::analysis::{Periodicity, TrajectorySummary};
 use crate::config::AxisValue;
@@ -122,38 +121,6 @@ pub fn periodicity_names() -> Vec<String> {
     names.extend((1..=MAX_PERIOD).map(|n| Periodicity::Period(n).name()));
     names.extend([Periodicity::Aperiodic, Periodicity::QuasiPeriodic, Periodicity::Chaotic].map(|p| p.name()));
     names
-}
-
-type Row<R> = (At, Vec<AxisValue>, R);
-
-impl SweepRun {
-    /// `instances.csv`'s rows, in instance order.
-    pub fn instance_rows(&self) -> impl Iterator<Item = Row<InstanceRow>> + '_ {
-        let p = &self.plan;
-        p.meta.iter().zip(&self.summaries).zip(&self.durations_s).map(|((m, r), &d)| {
-            (At { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad }, p.axes.cells(m.point_index), InstanceRow::of(r, d))
-        })
-    }
-
-    /// `bifurcation.csv`'s rows: each instance's kept Poincare points, oldest first.
-    pub fn bifurcation_rows(&self) -> impl Iterator<Item = Row<BifurcationRow>> + '_ {
-        let p = &self.plan;
-        p.meta.iter().zip(&self.summaries).flat_map(move |(m, r)| {
-            let at = At { speed_m_s: m.speed_m_s, beta0_rad: m.beta0_rad };
-            let values = p.axes.cells(m.point_index);
-            r.poincare
-                .iter()
-                .map(move |q| (at, values.clone(), BifurcationRow { beta_rad: q.beta_rad, maximum: q.maximum }))
-        })
-    }
-
-    /// `density.csv`'s rows: the non-empty bins, by (point, airspeed, bin).
-    pub fn density_rows(&self) -> Vec<(SpeedAt, Vec<AxisValue>, DensityRow)> {
-        let p = &self.plan;
-        let (Some(d), Some(counts)) = (p.density, &self.density) else { return Vec::new() };
-        let (ns, bins) = (p.speeds_m_s.len(), d.beta_bins as usize);
-        density_rows(&p.speeds_m_s, &p.axes, &d, |pt, s, b| counts[(pt * ns + s) * bins + b])
-    }
 }
 
 /// The non-empty density bins as rows, by (point, airspeed, bin); `count(point, speed,

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::SweepRun;
 use crate::analysis::{Class, TrajectorySummary};
 use crate::config::VerifyTolerances;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::reference::{run_reference, DopriOptions};
 
 /// One verified instance.
@@ -73,24 +73,22 @@ pub struct Verification {
 /// airspeed, evenly thinned to `boundary_limit` where there are more, then evenly spaced
 /// instances up to `n` more.
 pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
-    let classes: Vec<Class> = run.summaries.iter().map(|s| s.class).collect();
-    pick(&classes, &run.plan.meta, run.plan.beta0_rad.len(), run.plan.speeds_m_s.len(), n, boundary_limit)
+    pick(&run.classes, run.plan.beta0_rad.len(), run.plan.speeds_m_s.len(), n, boundary_limit)
 }
 
-/// `select` on the instances' classes and grid positions.
+/// `select` on the instances' classes, ordered (point, airspeed, beta0).
 fn pick(
     classes: &[Class],
-    meta: &[super::InstanceMeta],
     n_beta: usize,
     n_speeds: usize,
     n: usize,
     boundary_limit: usize,
 ) -> (Vec<(usize, bool)>, usize) {
     let mut boundary = Vec::new();
-    for (i, m) in meta.iter().enumerate() {
-        // Instances are ordered (point, speed, beta0): the next speed is n_beta on.
+    for i in 0..classes.len() {
+        // The next speed is n_beta on.
         let j = i + n_beta;
-        if m.speed_index + 1 < n_speeds && classes[i] != classes[j] {
+        if (i / n_beta) % n_speeds + 1 < n_speeds && classes[i] != classes[j] {
             boundary.push(i);
             boundary.push(j);
         }
@@ -106,7 +104,7 @@ fn pick(
         boundary
     };
     let mut chosen: std::collections::BTreeMap<usize, bool> = kept.into_iter().map(|i| (i, true)).collect();
-    let total = meta.len();
+    let total = classes.len();
     let fill = n.min(total);
     for k in 0..fill {
         let i = ((k * total) / fill + total / (2 * fill)).min(total - 1);
@@ -115,9 +113,37 @@ fn pick(
     (chosen.into_iter().collect(), candidates)
 }
 
-fn poincare_range(s: &TrajectorySummary) -> f64 {
-    let (lo, hi) =
-        s.poincare.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.beta_rad), b.max(p.beta_rad)));
+/// What the verification compares of an engine's instance: from its summary
+/// (`EngineSide::of`), or read back from a store (`store::engine_sides`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineSide {
+    pub class: Class,
+    /// Simulated time at the end of its last window (s).
+    pub duration_s: f64,
+    pub beta_max_rad: f64,
+    /// Its kept Poincare betas (rad).
+    pub poincare_beta_rad: Vec<f64>,
+    /// sigma and its standard error (1/s).
+    pub envelope_per_s: (Option<f64>, Option<f64>),
+    /// lambda and its standard error (1/s), where measured.
+    pub lyapunov_per_s: (Option<f64>, Option<f64>),
+}
+
+impl EngineSide {
+    pub fn of(s: &TrajectorySummary, duration_s: f64) -> Self {
+        EngineSide {
+            class: s.class,
+            duration_s,
+            beta_max_rad: s.q_max_rad[2],
+            poincare_beta_rad: s.poincare.iter().map(|q| q.beta_rad).collect(),
+            envelope_per_s: (s.envelope.per_s, s.envelope.stderr_per_s),
+            lyapunov_per_s: s.lyapunov.map_or((None, None), |l| (l.per_s, l.stderr_per_s)),
+        }
+    }
+}
+
+fn poincare_range(betas: impl IntoIterator<Item = f64>) -> f64 {
+    let (lo, hi) = betas.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p), b.max(p)));
     if hi >= lo {
         hi - lo
     } else {
@@ -132,15 +158,33 @@ pub fn doubled_window(r: &crate::analysis::ReducerOptions) -> crate::analysis::R
     crate::analysis::ReducerOptions { record_steps: 2 * r.record_steps, ..*r }
 }
 
-pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyTolerances) -> Result<Verification> {
+/// `verify` of a run that holds its summaries (`execute`).
+pub fn verify_held(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyTolerances) -> Result<Verification> {
+    let held = run.held.as_ref().ok_or_else(|| Error::Numerical("the run holds no summaries to verify".into()))?;
+    verify(run, n, boundary_limit, tol, |picks| {
+        Ok(picks.iter().map(|&i| EngineSide::of(&held.summaries[i], held.durations_s[i])).collect())
+    })
+}
+
+/// `sides(picks)` gives the engine's side of each picked instance, in their order.
+pub fn verify(
+    run: &SweepRun,
+    n: usize,
+    boundary_limit: usize,
+    tol: &VerifyTolerances,
+    sides: impl FnOnce(&[usize]) -> Result<Vec<EngineSide>>,
+) -> Result<Verification> {
     let (picks, boundary_candidates) = select(run, n, boundary_limit);
+    let index: Vec<usize> = picks.iter().map(|p| p.0).collect();
+    let engine = sides(&index)?;
     let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };
     let rows: Vec<VerifyRow> = picks
         .par_iter()
-        .map(|&(i, boundary)| {
-            let inst = &run.plan.instances[i];
-            let m = &run.plan.meta[i];
-            let reducer = run.reducer_of(i);
+        .zip(&engine)
+        .map(|(&(i, boundary), e)| {
+            let inst = run.plan.instance(i);
+            let m = run.plan.meta(i);
+            let reducer = run.reducer_after(e.duration_s);
             let reference = run_reference(
                 &run.plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
@@ -155,24 +199,21 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 &dopri,
                 |_, _, _| {},
             )?;
-            let (e, r) = (&run.summaries[i], &reference.summary);
+            let r = &reference.summary;
             let both_lco = e.class == Class::Lco && r.class == Class::Lco;
             let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
             let sigma = compared(
-                e,
-                r,
-                |s| s.envelope.per_s,
+                (e.class, e.envelope_per_s.0),
+                (r.class, r.envelope.per_s, r.envelope.stderr_per_s),
                 tol.envelope_growth_atol_per_s,
                 tol.envelope_growth_stderrs,
-                |s| s.envelope.stderr_per_s,
             );
+            let r_lambda = r.lyapunov.map_or((None, None), |l| (l.per_s, l.stderr_per_s));
             let lambda = compared(
-                e,
-                r,
-                |s| s.lyapunov.and_then(|l| l.per_s),
+                (e.class, e.lyapunov_per_s.0),
+                (r.class, r_lambda.0, r_lambda.1),
                 tol.lyapunov_atol_per_s,
                 tol.lyapunov_stderrs,
-                |s| s.lyapunov.and_then(|l| l.stderr_per_s),
             );
             Ok(VerifyRow {
                 instance: i,
@@ -183,10 +224,15 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
                 engine_class: e.class,
                 reference_class: r.class,
                 reference_long_class: long.summary.class,
-                engine_beta_max_rad: e.q_max_rad[2],
+                engine_beta_max_rad: e.beta_max_rad,
                 reference_beta_max_rad: r.q_max_rad[2],
-                amplitude_rel_err: both_lco.then(|| rel(e.q_max_rad[2], r.q_max_rad[2])),
-                poincare_rel_err: both_lco.then(|| rel(poincare_range(e), poincare_range(r))),
+                amplitude_rel_err: both_lco.then(|| rel(e.beta_max_rad, r.q_max_rad[2])),
+                poincare_rel_err: both_lco.then(|| {
+                    rel(
+                        poincare_range(e.poincare_beta_rad.iter().copied()),
+                        poincare_range(r.poincare.iter().map(|q| q.beta_rad)),
+                    )
+                }),
                 envelope_growth_err_per_s: sigma.0,
                 envelope_growth_allowed_per_s: sigma.1,
                 lyapunov_err_per_s: lambda.0,
@@ -237,17 +283,16 @@ pub fn verify(run: &SweepRun, n: usize, boundary_limit: usize, tol: &VerifyToler
 
 /// A rate (1/s) of engine `e` and reference `r` compared: |difference| where both have it
 /// and neither diverged, and what `atol + stderrs * (the reference's standard error)` allows.
+/// `e` is the engine's (class, rate), `r` the reference's (class, rate, standard error).
 fn compared(
-    e: &TrajectorySummary,
-    r: &TrajectorySummary,
-    rate: impl Fn(&TrajectorySummary) -> Option<f64>,
+    e: (Class, Option<f64>),
+    r: (Class, Option<f64>, Option<f64>),
     atol: f64,
     stderrs: f64,
-    stderr: impl Fn(&TrajectorySummary) -> Option<f64>,
 ) -> (Option<f64>, Option<f64>) {
-    let of = |s: &TrajectorySummary| rate(s).filter(|_| s.class != Class::Divergent);
-    let err = of(e).zip(of(r)).map(|(a, b)| (a - b).abs());
-    let allowed = stderr(r).filter(|_| err.is_some()).map(|se| atol + stderrs * se);
+    let of = |class: Class, rate: Option<f64>| rate.filter(|_| class != Class::Divergent);
+    let err = of(e.0, e.1).zip(of(r.0, r.1)).map(|(a, b)| (a - b).abs());
+    let allowed = r.2.filter(|_| err.is_some()).map(|se| atol + stderrs * se);
     (err, allowed)
 }
 
@@ -379,7 +424,6 @@ const TABLE_ROWS: usize = 20;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sweep::InstanceMeta;
 
     fn verification(rows: Vec<VerifyRow>) -> Verification {
         Verification {
@@ -466,38 +510,26 @@ mod tests {
         assert!(!short.table().contains("more rows"));
     }
 
-    /// Instances on an n_speeds x n_beta grid (one point), speed-major.
-    fn grid(n_speeds: usize, n_beta: usize) -> Vec<InstanceMeta> {
-        (0..n_speeds * n_beta)
-            .map(|i| InstanceMeta {
-                speed_m_s: 2000.0 + (i / n_beta) as f64,
-                beta0_rad: 0.0,
-                speed_index: i / n_beta,
-                beta_index: i % n_beta,
-                point_index: 0,
-            })
-            .collect()
-    }
-
     #[test]
     fn boundaries_are_all_verified_up_to_the_limit_then_thinned_evenly() {
         let (n_speeds, n_beta) = (40, 50);
-        let meta = grid(n_speeds, n_beta);
+        // Instances on an n_speeds x n_beta grid (one point), speed-major.
+        let speed_index = |i: usize| i / n_beta;
         // Decay below speed index 10 and at odd indices above 30: speed indices 9, 10 and
         // 30..=39 sit beside a change, 12 per beta0 row.
         let class = |s: usize| if s < 10 || (s > 30 && s % 2 == 1) { Class::Decay } else { Class::Lco };
-        let classes: Vec<Class> = meta.iter().map(|m| class(m.speed_index)).collect();
+        let classes: Vec<Class> = (0..n_speeds * n_beta).map(|i| class(speed_index(i))).collect();
         let boundary_instances = 12 * n_beta;
-        let (all, candidates) = pick(&classes, &meta, n_beta, n_speeds, 16, usize::MAX);
+        let (all, candidates) = pick(&classes, n_beta, n_speeds, 16, usize::MAX);
         assert_eq!(candidates, boundary_instances);
         assert_eq!(all.iter().filter(|c| c.1).count(), boundary_instances);
         assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "sorted, no repeats");
         for &(i, b) in &all {
-            let s = meta[i].speed_index;
+            let s = speed_index(i);
             let beside = |t: usize| t < n_speeds && class(t) != class(s);
             assert_eq!(b, beside(s + 1) || (s > 0 && beside(s - 1)), "instance {i}");
         }
-        let (thin, candidates) = pick(&classes, &meta, n_beta, n_speeds, 16, 100);
+        let (thin, candidates) = pick(&classes, n_beta, n_speeds, 16, 100);
         assert_eq!(candidates, boundary_instances);
         let kept: Vec<usize> = thin.iter().filter(|c| c.1).map(|c| c.0).collect();
         assert_eq!(kept.len(), 100);

@@ -1,0 +1,290 @@
+//! A sweep run group by group (`layout`): each group of whole store chunks is marched,
+//! settled (`settle`) and handed on; what outlives it is one byte an instance (its class),
+//! the figures' cells (`figures::Cells`), the density, the traces and the timing.
+//!
+//! `run` hands each group to a writer thread that puts it into the Zarr store while the
+//! engine marches the next group, so the host holds at most about three groups' results
+//! (`GROUP_INSTANCES` each) however large the sweep: the one marching, the one queued and
+//! the one being written.
+
+use std::ops::Range;
+use std::path::Path;
+use std::sync::Mutex;
+
+use super::{figures, layout, settle, store, BackendUsed, SweepPlan, SweepRun};
+use crate::analysis::{Class, TrajectorySummary};
+use crate::engine::{Engine, EnsembleInstance, EnsembleTiming, TraceSample};
+use crate::error::{Error, Result};
+
+/// Instances a group holds at most (whole chunks; a chunk larger than this is one group).
+/// Four chunks of `store::INSTANCES_PER_CHUNK`: about 0.35 GB of results on the host, and
+/// enough instances to fill a large GPU (an H100 keeps 270 336 threads resident).
+pub const GROUP_INSTANCES: usize = 4 * store::INSTANCES_PER_CHUNK as usize;
+
+/// Where a run is, for the progress bar.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Progress {
+    /// Of the whole sweep (0..1), counting each group's first pass.
+    pub fraction: f64,
+    /// The group marching (from 1), of `groups`.
+    pub group: usize,
+    pub groups: usize,
+    /// The pass of that group (1 is the first; further ones settle).
+    pub pass: usize,
+    pub pass_instances: usize,
+    pub pass_duration_s: f64,
+    /// Of the pass (0..1).
+    pub pass_fraction: f64,
+    /// Instance-steps marched so far, every pass included.
+    pub instance_steps: f64,
+}
+
+/// One group's results, in the store's order from `positions.start`.
+#[derive(Debug, Clone)]
+pub struct Group {
+    pub positions: Range<usize>,
+    pub summaries: Vec<TrajectorySummary>,
+    pub durations_s: Vec<f64>,
+}
+
+/// What a run keeps of its groups.
+#[derive(Debug)]
+pub struct Totals {
+    classes: Vec<Class>,
+    cells: figures::Cells,
+    density: Option<Vec<u32>>,
+    traces: Vec<Vec<TraceSample>>,
+    timing: EnsembleTiming,
+    settle: Option<settle::SettleReport>,
+}
+
+impl Totals {
+    pub fn into_run(self, plan: SweepPlan, backend: BackendUsed, held: Option<super::Held>) -> SweepRun {
+        SweepRun {
+            plan,
+            classes: self.classes,
+            held,
+            cells: self.cells,
+            density: self.density,
+            traces: self.traces,
+            timing: self.timing,
+            backend,
+            settle: self.settle,
+        }
+    }
+
+    fn add_density(&mut self, d: Option<Vec<u32>>) {
+        match (&mut self.density, d) {
+            (Some(sum), Some(d)) => sum.iter_mut().zip(d).for_each(|(a, b)| *a += b),
+            (sum @ None, d) => *sum = d,
+            _ => {}
+        }
+    }
+
+    fn add_traces(&mut self, traces: Vec<Vec<TraceSample>>) {
+        if self.traces.len() < traces.len() {
+            self.traces.resize(traces.len(), Vec::new());
+        }
+        for (slot, t) in traces.into_iter().enumerate().filter(|(_, t)| !t.is_empty()) {
+            self.traces[slot] = t;
+        }
+    }
+}
+
+/// Marches `plan` group by group (of about `group_instances`: `GROUP_INSTANCES`) on
+/// `engine`, settling each group, and hands each to `sink` in the store's order.
+pub fn run_groups(
+    plan: &SweepPlan,
+    engine: &dyn Engine,
+    group_instances: usize,
+    sink: &mut dyn FnMut(Group) -> Result<()>,
+    progress: &mut (dyn FnMut(&Progress) + Send),
+) -> Result<Totals> {
+    let shape = plan.store_shape();
+    let chunks = layout::chunks(&shape, &layout::chunk_shape(&shape, store::INSTANCES_PER_CHUNK));
+    let groups = layout::groups(&chunks, group_instances);
+    let s = &plan.config.sweep;
+    let settling = s.settle.max_duration_s > s.duration_s;
+    let mut totals = Totals {
+        classes: vec![Class::Unsettled; plan.instance_count()],
+        cells: figures::Cells::new(plan),
+        density: None,
+        traces: Vec::new(),
+        timing: EnsembleTiming::default(),
+        settle: None,
+    };
+    let total = plan.instance_count() as f64;
+    let state = Mutex::new(Progress { groups: groups.len(), ..Default::default() });
+    let lock = || state.lock().unwrap_or_else(|e| e.into_inner());
+    let extend_s = s.settle.extend_s(s.duration_s - s.transient_s);
+    // Instance-steps of the passes before the one marching.
+    let steps_before = Mutex::new(0.0);
+    let before = || *steps_before.lock().unwrap_or_else(|e| e.into_inner());
+    let add_steps = |k: f64| *steps_before.lock().unwrap_or_else(|e| e.into_inner()) += k;
+    for (g, positions) in groups.into_iter().enumerate() {
+        let index: Vec<usize> = positions.clone().map(|k| plan.instance_at(k)).collect();
+        let instances: Vec<EnsembleInstance> = index.iter().map(|&i| plan.instance(i)).collect();
+        let spec = plan.ensemble_spec(&instances);
+        let done_before = positions.start as f64 / total;
+        let share = positions.len() as f64 / total;
+        {
+            let mut p = lock();
+            (p.group, p.pass, p.pass_instances, p.pass_duration_s) = (g + 1, 1, instances.len(), s.duration_s);
+        }
+        let mut report = |done: f64, all: f64| {
+            let f = (done / all.max(1e-300)).clamp(0.0, 1.0);
+            let mut p = lock();
+            p.pass_fraction = f;
+            if p.pass == 1 {
+                p.fraction = done_before + share * f;
+            }
+            p.instance_steps = before() + done;
+            progress(&p);
+        };
+        let out = engine.run(&spec, &mut report)?;
+        add_steps(out.timing.instance_steps);
+        totals.timing.add(&out.timing);
+        totals.add_density(out.density);
+        totals.add_traces(out.traces);
+        let (mut summaries, mut states) = (out.summaries, out.final_states);
+        let mut durations_s = vec![s.duration_s; summaries.len()];
+        if settling {
+            let mut on_pass = |pass: usize, n: usize| {
+                let mut p = lock();
+                (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) = (pass, n, extend_s, 0.0);
+            };
+            let r = settle::run_on(
+                engine,
+                &spec,
+                &s.settle,
+                &mut summaries,
+                &mut states,
+                &mut durations_s,
+                &mut report,
+                &mut on_pass,
+            )?;
+            add_steps(r.extension_timing.instance_steps);
+            match &mut totals.settle {
+                Some(sum) => sum.merge(r),
+                None => totals.settle = Some(r),
+            }
+        }
+        for ((&i, s), &d) in index.iter().zip(&summaries).zip(&durations_s) {
+            totals.classes[i] = s.class;
+            totals.cells.take(plan, i, s, d);
+        }
+        drop(instances);
+        sink(Group { positions, summaries, durations_s })?;
+    }
+    Ok(totals)
+}
+
+/// Runs the plan into a new store at `dir` in groups of about `group_instances`, writing
+/// each group while the next marches. The store's root attributes and its per-point
+/// arrays are written by `StoreWriter::finish`.
+pub fn run(
+    plan: SweepPlan,
+    engine: &dyn Engine,
+    group_instances: usize,
+    backend: BackendUsed,
+    dir: &Path,
+    progress: &mut (dyn FnMut(&Progress) + Send),
+) -> Result<(SweepRun, store::StoreWriter)> {
+    let writer = store::StoreWriter::create(&plan, dir)?;
+    // One group queued while one is written: the engine never waits on the disk unless
+    // the disk is slower than the engine.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Group>(1);
+    let (totals, writer) = std::thread::scope(|scope| {
+        let handle = scope.spawn(move || -> Result<store::StoreWriter> {
+            for g in rx {
+                writer.write_group(&g)?;
+            }
+            Ok(writer)
+        });
+        let mut sink = |g: Group| tx.send(g).map_err(|_| Error::Numerical("the store's writer stopped".into()));
+        let totals = run_groups(&plan, engine, group_instances, &mut sink, progress);
+        drop(tx);
+        let written = handle.join().unwrap_or_else(|_| Err(Error::Numerical("the store's writer panicked".into())));
+        // The writer's own error says more than "it stopped".
+        match (totals, written) {
+            (_, Err(e)) => Err(e),
+            (Err(e), _) => Err(e),
+            (Ok(t), Ok(w)) => Ok((t, w)),
+        }
+    })?;
+    Ok((totals.into_run(plan, backend, None), writer))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{SettleConfig, WingConfig};
+    use crate::engine::CpuMirrorEngine;
+    use crate::sweep::{tables::InstanceRow, verify::EngineSide};
+
+    /// 150 000 instances (three chunks, the last one short) over a short window, with
+    /// settling passes: enough to make groups, little enough to run in seconds.
+    fn three_chunks() -> WingConfig {
+        let mut c = WingConfig::embedded_sweep_default();
+        let s = &mut c.sweep;
+        (s.speed_count, s.beta0_count) = (300, 500);
+        (s.duration_s, s.transient_s) = (0.02, 0.01);
+        s.settle = SettleConfig { max_duration_s: 0.04, extend_s: Some(0.01) };
+        s.record_traces = vec![7, 149_999];
+        s.density_beta_bins = 40;
+        c
+    }
+
+    fn cpu() -> BackendUsed {
+        BackendUsed::Cpu { threads: 1, fallback_reason: None, reason: "test".into() }
+    }
+
+    #[test]
+    fn a_sweep_streamed_in_groups_stores_what_the_whole_run_holds() {
+        let plan = crate::sweep::plan(&three_chunks()).unwrap();
+        let shape = plan.store_shape();
+        let chunks = layout::chunks(&shape, &layout::chunk_shape(&shape, store::INSTANCES_PER_CHUNK));
+        assert_eq!(layout::groups(&chunks, store::INSTANCES_PER_CHUNK as usize).len(), 3);
+        let whole = crate::sweep::execute(plan.clone(), None, None, "test".into(), |_| {}).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.zarr");
+        std::fs::create_dir(&path).unwrap();
+        let mut groups = 0;
+        let (streamed, writer) =
+            run(plan, &CpuMirrorEngine, store::INSTANCES_PER_CHUNK as usize, cpu(), &path, &mut |p| {
+                groups = groups.max(p.group)
+            })
+            .unwrap();
+        assert_eq!(groups, 3);
+        writer.finish(&streamed, Default::default()).unwrap();
+        let held = whole.held.as_ref().unwrap();
+        assert!(streamed.held.is_none());
+        // What outlives the groups is what the whole run has.
+        assert_eq!(streamed.classes, whole.classes);
+        assert_eq!(streamed.classes, held.summaries.iter().map(|s| s.class).collect::<Vec<_>>());
+        assert_eq!((&streamed.density, &streamed.traces), (&whole.density, &whole.traces));
+        assert_eq!(streamed.traces.iter().filter(|t| !t.is_empty()).count(), 2);
+        let (a, b) = (streamed.settle.as_ref().unwrap(), whole.settle.as_ref().unwrap());
+        assert!(a.extended > 0 && a.passes > 1, "{a:?}");
+        assert_eq!((a.passes, a.extended, a.unsettled_left), (b.passes, b.extended, b.unsettled_left));
+        assert_eq!(a.settling_time_histogram, b.settling_time_histogram);
+        assert_eq!(streamed.lco_ranges(), whole.lco_ranges());
+        assert!(streamed.cells.all().eq(whole.cells.all()));
+        // The store holds every instance's row, as the whole run's summaries give it.
+        let t = store::read_tables(&path).unwrap();
+        assert_eq!(t.instances.len(), held.summaries.len());
+        for (i, (_, _, row)) in t.instances.iter().enumerate() {
+            assert_eq!(row, &InstanceRow::of(&held.summaries[i], held.durations_s[i]), "instance {i}");
+        }
+        let points: usize = held.summaries.iter().map(|s| s.poincare.len()).sum();
+        assert_eq!(t.bifurcation.len(), points);
+        // The verification reads the store back as the held summaries say.
+        let picks = [0, 1, 65_535, 65_536, 100_000, 149_999];
+        let sides = store::engine_sides(&path, &streamed.plan, &streamed.classes, &picks).unwrap();
+        for (&i, side) in picks.iter().zip(&sides) {
+            let mut expected = EngineSide::of(&held.summaries[i], held.durations_s[i]);
+            expected.beta_max_rad = if expected.beta_max_rad.is_finite() { expected.beta_max_rad } else { f64::NAN };
+            assert_eq!(format!("{side:?}"), format!("{expected:?}"), "instance {i}");
+        }
+    }
+}
