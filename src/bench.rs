@@ -104,7 +104,8 @@ impl BenchOptions {
         let config = crate::config::WingConfig::default();
         crate::budget::MemoryBudget::current()?.check(
             "bench",
-            crate::sweep::HostBytes::of(&config, largest, 1.0).total(),
+            // `bench` runs each count in one engine run, not in groups.
+            crate::sweep::HostBytes::of(&config, largest, 1.0, largest).total(),
             &format!("{} instances", crate::budget::human_count(largest)),
             "give smaller --instances",
         )

@@ -356,11 +356,21 @@ fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit
         |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
     let cases: Vec<(String, Vec<&str>, Vec<&str>)> = vec![
         (
+            // Streamed, an instance keeps one byte: 2e9 of them and two groups in flight
+            // exceed the 4 GB budget.
             sweep("", "")
-                .replace("speed_count = 3", "speed_count = 10000")
-                .replace("beta0_count = 2", "beta0_count = 10000"),
+                .replace("speed_count = 3", "speed_count = 40000")
+                .replace("beta0_count = 2", "beta0_count = 50000"),
             vec!["sweep"],
-            vec!["needs about", "1e8 instances", "budget 4 GB"],
+            vec!["needs about", "2e9 instances", "budget 4 GB"],
+        ),
+        (
+            // Every CSV row is read back from the store: 1e7 of them do not fit.
+            sweep("outputs = [\"csv\"]", "")
+                .replace("speed_count = 3", "speed_count = 10000")
+                .replace("beta0_count = 2", "beta0_count = 1000"),
+            vec!["sweep"],
+            vec!["needs about", "1e7 instances", "budget 4 GB", "write no CSV"],
         ),
         (
             sweep("", "").replace("speed_count = 3", "speed_count = 1000000000000"),

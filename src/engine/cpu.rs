@@ -110,8 +110,7 @@ impl Engine for CpuMirrorEngine {
             })
             .collect();
         marched.sort_unstable_by_key(|m| m.0);
-        let marched: Vec<Marched> = marched.into_iter().map(|m| m.1).collect();
-        let mut out = gather(spec, marched, plan.trace_slots() as usize);
+        let mut out = gather(spec, marched.into_iter().map(|m| m.1), plan.trace_slots() as usize);
         let wall = start.elapsed().as_secs_f64();
         out.timing = EnsembleTiming {
             wall_s: wall,
@@ -185,7 +184,11 @@ fn march_lanes(
 /// The instances' results in their order: summaries classified, density rows summed,
 /// traces by slot (`trace_slots` of them, as the GPU engine returns them; a slot no
 /// instance uses stays empty).
-fn gather(spec: &EnsembleSpec<'_>, marched: Vec<Marched>, trace_slots: usize) -> EnsembleOutput {
+fn gather(
+    spec: &EnsembleSpec<'_>,
+    marched: impl ExactSizeIterator<Item = Marched>,
+    trace_slots: usize,
+) -> EnsembleOutput {
     let th = spec.reducer.thresholds;
     let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
     let mut density = spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]);

@@ -114,7 +114,7 @@ impl Cells {
     }
 
     /// Keeps instance `i`'s cell if a figure draws it.
-    pub fn take(&mut self, p: &super::SweepPlan, i: usize, s: &crate::analysis::TrajectorySummary, _duration_s: f64) {
+    pub fn take(&mut self, p: &super::SweepPlan, i: usize, s: &crate::analysis::TrajectorySummary) {
         let m = p.meta(i);
         if let Some(slot) = self.slot(m.point_index, m.speed_index, m.beta_index) {
             self.cells[slot] = Some(Cell {

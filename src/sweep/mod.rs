@@ -98,41 +98,56 @@ fn linspace(from: f64, to: f64, count: usize) -> Vec<f64> {
 /// The most instances one sweep may have (the engine indexes them in 31 bits).
 pub const MAX_INSTANCES: f64 = (u32::MAX / 2) as f64;
 
-/// Host memory a sweep plans for, in its three parts. Per instance: its input, grid
-/// position, summary and GPU state, and per Poincare point a host and a device copy, the
-/// f64 reference's points included (measured 0.64-1.28 KB an instance at 16 points: the
-/// test below), and the store's copy of the Poincare points while it writes them. The
-/// density: device, read-back and host copies. Traces: samples and rows.
+/// Host memory of one instance of a group while it is marched and written
+/// (`stream`), before its Poincare points: its summary, input, state and chunk copies, and
+/// the allocator's slack around them (the CPU engine's plateau measured 4.5 KB per
+/// instance in flight, points included: the test below).
+pub const GROUP_BYTES_PER_INSTANCE: f64 = 4096.0;
+
+/// Host memory a sweep plans for, in its parts. The results stream into the store a group
+/// at a time, so only the class (one byte) is kept for every instance; two groups are in
+/// flight (one marched, one written), the figures keep a bounded set of cells, and the
+/// CSV tables, where they are written, are read back from the store whole.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HostBytes {
+    /// The class of every instance and the coefficient blocks (two copies).
     pub instances: f64,
+    /// Two groups in flight.
+    pub groups: f64,
+    /// The figures' cells.
+    pub cells: f64,
+    /// The CSV tables read back from the store (zero without CSV).
+    pub tables: f64,
+    /// The density: device, read-back and host copies.
     pub density: f64,
+    /// Traces: samples and rows.
     pub traces: f64,
 }
 
 impl HostBytes {
-    pub fn of(config: &WingConfig, instances: f64, blocks: f64) -> Self {
+    /// For `instances` over `blocks` coefficient blocks, in groups of `group` instances.
+    pub fn of(config: &WingConfig, instances: f64, blocks: f64, group: f64) -> Self {
         let s = &config.sweep;
-        let per_instance = (std::mem::size_of::<EnsembleInstance>()
-            + std::mem::size_of::<InstanceMeta>()
-            + std::mem::size_of::<TrajectorySummary>()) as f64
-            // Allocator and figure slack: measured at 1e6 instances, below.
-            + 256.0
-            + 32.0 * s.poincare_capacity as f64
-            // The store's copy of its largest array while it is written: the Poincare points
-            // (f64) and their maximum flags (u8).
-            + 9.0 * s.poincare_capacity as f64;
+        let points = s.poincare_capacity as f64;
         let per_block = 2.0 * std::mem::size_of::<RhsCoefficients<f64>>() as f64;
         let samples_per_trace = s.duration_s / s.dt_s / f64::from(s.trace_every.max(1)) + 1.0;
+        let csv = s.writes(crate::config::OutputKind::Csv, instances as usize);
+        let cell = std::mem::size_of::<figures::Cell>() as f64;
         HostBytes {
-            instances: instances * per_instance + blocks * per_block,
+            instances: instances + blocks * per_block,
+            // A host and a device copy of each Poincare point and the store's (41 bytes).
+            groups: 2.0 * instances.min(group) * (GROUP_BYTES_PER_INSTANCE + 41.0 * points),
+            cells: instances.min(figures::MAX_MAP_CELLS as f64) * cell,
+            // A row of instances.csv (about 200 bytes) and one of bifurcation.csv per point
+            // (60), with their axes' cells.
+            tables: if csv { instances * (200.0 + 60.0 * points) } else { 0.0 },
             density: 3.0 * 4.0 * blocks * f64::from(s.density_beta_bins),
             traces: s.record_traces.len() as f64 * samples_per_trace * 2.0 * std::mem::size_of::<TraceSample>() as f64,
         }
     }
 
     pub fn total(&self) -> f64 {
-        self.instances + self.density + self.traces
+        self.instances + self.groups + self.cells + self.tables + self.density + self.traces
     }
 }
 
@@ -160,20 +175,27 @@ fn check_sizes(config: &WingConfig, axes: &axes::Axes) -> Result<()> {
         return Err(Error::invalid("sweep.record_traces", format!("instance {i} is listed twice")));
     }
     let blocks = s.speed_count as f64 * n_parameter;
-    let need = HostBytes::of(config, instances, blocks);
-    let (for_what, advice) = if need.density >= need.instances.max(need.traces) {
+    // The larger group (a hardware GPU's): the engine is chosen after the plan.
+    let need = HostBytes::of(config, instances, blocks, stream::GROUP_INSTANCES as f64);
+    let per_instance = need.instances + need.groups + need.cells + need.tables;
+    let (for_what, advice) = if need.density >= per_instance.max(need.traces) {
         (
             format!("a density of {} rows x {} bins", count(blocks), s.density_beta_bins),
             "use a smaller sweep.density_beta_bins",
         )
-    } else if need.traces >= need.instances {
+    } else if need.traces >= per_instance {
         let samples = s.duration_s / s.dt_s / f64::from(s.trace_every);
         (
             format!("{} traces of {} samples", s.record_traces.len(), count(samples)),
             "trace fewer instances or raise sweep.trace_every",
         )
     } else {
-        (format!("{} instances", count(instances)), "use fewer instances or a smaller sweep.poincare_capacity")
+        let advice = if need.tables > 0.0 {
+            "write no CSV (leave \"csv\" out of sweep.outputs), or use fewer instances"
+        } else {
+            "use fewer instances or a smaller sweep.poincare_capacity"
+        };
+        (format!("{} instances", count(instances)), advice)
     };
     crate::budget::MemoryBudget::current()?.check("[sweep]", need.total(), &for_what, advice)
 }
@@ -688,25 +710,34 @@ mod tests {
         assert_eq!(p.meta(p.beta0_rad.len()).speed_index, 1);
     }
 
-    /// Measured with the CPU engine, peak RSS of the default sweep's model over 0.05 s at
-    /// 1e5 and 1e6 instances (store and figures, no CSV): (1292 - 139) MB / 9e5 = 1.28 KB.
-    /// (The default sweep's own 8 s runs measured 0.64 KB an instance, at 4 and 100 400.)
-    const MEASURED_BYTES_PER_INSTANCE: f64 = 1280.0;
+    /// Measured with the CPU engine (groups of one chunk), peak RSS of the default sweep's
+    /// model over 0.05 s, store and figures, no CSV: 667 MB at 1e6 instances and 754 MB at
+    /// 1e7, 142 MB at 1e5 (two groups, one of them short: `docs/performance.md`).
+    const MEASURED_PEAK_1E7_BYTES: f64 = 754e6;
+
+    /// What the process holds before its first group (binary, libraries, the plan).
+    const MEASURED_BASE_BYTES: f64 = 65e6;
 
     #[test]
-    fn the_memory_estimate_covers_the_measured_need_an_instance_without_doubling_it() {
-        let c = WingConfig::embedded_sweep_default();
-        let per = HostBytes::of(&c, 1e5, 0.0).instances / 1e5;
-        assert!(
-            (MEASURED_BYTES_PER_INSTANCE..=2.0 * MEASURED_BYTES_PER_INSTANCE).contains(&per),
-            "{per} bytes an instance"
-        );
+    fn the_memory_estimate_covers_the_measured_peak_without_doubling_it_and_is_flat_in_the_instances() {
+        let mut c = WingConfig::embedded_sweep_default();
+        c.sweep.outputs = Some(vec![crate::config::OutputKind::Zarr, crate::config::OutputKind::Figures]);
+        let group = stream::CPU_GROUP_INSTANCES as f64;
+        let at = |n: f64| HostBytes::of(&c, n, 2500.0, group).total();
+        let need = at(1e7) + MEASURED_BASE_BYTES;
+        assert!((MEASURED_PEAK_1E7_BYTES..=2.0 * MEASURED_PEAK_1E7_BYTES).contains(&need), "{need} bytes");
+        // Beyond two groups and the figures' cells, an instance adds its class byte.
+        assert_eq!(at(1e8) - at(1e7), 9e7);
+        // CSV reads every row back: that part grows with the instances.
+        c.sweep.outputs = None;
+        assert!(HostBytes::of(&c, 1e5, 0.0, group).tables > 1e5 * 1000.0);
+        assert_eq!(HostBytes::of(&c, 1e6, 0.0, group).tables, 0.0, "CSV is off above 1e5 by default");
         // Poincare points and density bins scale it as the buffers do.
         let mut big = c.clone();
         big.sweep.poincare_capacity = 4096;
-        assert!(HostBytes::of(&big, 1.0, 0.0).instances > 4096.0 * 16.0);
+        assert!(HostBytes::of(&big, 1.0, 0.0, group).groups > 4096.0 * 16.0);
         big.sweep.density_beta_bins = 1000;
-        assert_eq!(HostBytes::of(&big, 0.0, 10.0).density, 12.0 * 10.0 * 1000.0);
+        assert_eq!(HostBytes::of(&big, 0.0, 10.0, group).density, 12.0 * 10.0 * 1000.0);
     }
 
     #[test]

@@ -16,10 +16,23 @@ use crate::analysis::{Class, TrajectorySummary};
 use crate::engine::{Engine, EnsembleInstance, EnsembleTiming, TraceSample};
 use crate::error::{Error, Result};
 
-/// Instances a group holds at most (whole chunks; a chunk larger than this is one group).
-/// Four chunks of `store::INSTANCES_PER_CHUNK`: about 0.35 GB of results on the host, and
-/// enough instances to fill a large GPU (an H100 keeps 270 336 threads resident).
+/// Instances a group holds at most on a hardware GPU (whole chunks; a chunk larger than
+/// this is one group): four chunks of `store::INSTANCES_PER_CHUNK`, enough to fill a large
+/// GPU (an H100 keeps 270 336 threads resident).
 pub const GROUP_INSTANCES: usize = 4 * store::INSTANCES_PER_CHUNK as usize;
+
+/// A group on the CPU engine or a CPU rasteriser (lavapipe): one chunk, which keeps every
+/// core busy and halves the results in flight (about 1.2 KB an instance while it is
+/// marched and written: `docs/performance.md`).
+pub const CPU_GROUP_INSTANCES: usize = store::INSTANCES_PER_CHUNK as usize;
+
+/// The group size for the engine a run uses.
+pub fn group_instances(backend: &BackendUsed) -> usize {
+    match backend {
+        BackendUsed::Gpu { adapter, .. } if adapter.device_type != "Cpu" => GROUP_INSTANCES,
+        _ => CPU_GROUP_INSTANCES,
+    }
+}
 
 /// Where a run is, for the progress bar.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -73,11 +86,13 @@ impl Totals {
         }
     }
 
-    fn add_density(&mut self, d: Option<Vec<u32>>) {
-        match (&mut self.density, d) {
-            (Some(sum), Some(d)) => sum.iter_mut().zip(d).for_each(|(a, b)| *a += b),
-            (sum @ None, d) => *sum = d,
-            _ => {}
+    /// Adds a group's density, whose row `r` is the plan's row `rows[r]`.
+    fn add_density(&mut self, rows: &[u32], d: Option<Vec<u32>>) {
+        let (Some(sum), Some(d)) = (&mut self.density, d) else { return };
+        let bins = d.len() / rows.len().max(1);
+        for (&row, counts) in rows.iter().zip(d.chunks(bins.max(1))) {
+            let at = row as usize * bins;
+            sum[at..at + bins].iter_mut().zip(counts).for_each(|(a, b)| *a += b);
         }
     }
 
@@ -88,6 +103,40 @@ impl Totals {
         for (slot, t) in traces.into_iter().enumerate().filter(|(_, t)| !t.is_empty()) {
             self.traces[slot] = t;
         }
+    }
+}
+
+/// One group's work: its instances, over only the coefficient blocks they use (renumbered
+/// in the group), so a group's cost does not grow with the sweep's number of blocks.
+struct GroupWork {
+    /// The group's instances, in the store's order.
+    index: Vec<usize>,
+    instances: Vec<EnsembleInstance>,
+    /// The plan's block (and density row) of each of the group's blocks.
+    rows: Vec<u32>,
+    coefficients: Vec<crate::model::rhs::RhsCoefficients<f64>>,
+}
+
+impl GroupWork {
+    fn new(plan: &SweepPlan, positions: Range<usize>) -> Self {
+        let index: Vec<usize> = positions.map(|k| plan.instance_at(k)).collect();
+        let mut instances: Vec<EnsembleInstance> = index.iter().map(|&i| plan.instance(i)).collect();
+        let mut rows: Vec<u32> = instances.iter().map(|x| x.coefficient_index).collect();
+        rows.sort_unstable();
+        rows.dedup();
+        for x in &mut instances {
+            let local = rows.partition_point(|&r| r < x.coefficient_index) as u32;
+            (x.coefficient_index, x.density_row) = (local, local);
+        }
+        let coefficients = rows.iter().map(|&r| plan.coefficients[r as usize]).collect();
+        GroupWork { index, instances, rows, coefficients }
+    }
+
+    fn spec<'a>(&'a self, plan: &'a SweepPlan) -> crate::engine::EnsembleSpec<'a> {
+        let mut spec = plan.ensemble_spec(&self.instances);
+        spec.coefficients = &self.coefficients;
+        spec.density = plan.density.map(|d| crate::engine::DensitySpec { rows: self.rows.len() as u32, ..d });
+        spec
     }
 }
 
@@ -108,7 +157,7 @@ pub fn run_groups(
     let mut totals = Totals {
         classes: vec![Class::Unsettled; plan.instance_count()],
         cells: figures::Cells::new(plan),
-        density: None,
+        density: plan.density.map(|d| vec![0; d.rows as usize * d.beta_bins as usize]),
         traces: Vec::new(),
         timing: EnsembleTiming::default(),
         settle: None,
@@ -122,14 +171,13 @@ pub fn run_groups(
     let before = || *steps_before.lock().unwrap_or_else(|e| e.into_inner());
     let add_steps = |k: f64| *steps_before.lock().unwrap_or_else(|e| e.into_inner()) += k;
     for (g, positions) in groups.into_iter().enumerate() {
-        let index: Vec<usize> = positions.clone().map(|k| plan.instance_at(k)).collect();
-        let instances: Vec<EnsembleInstance> = index.iter().map(|&i| plan.instance(i)).collect();
-        let spec = plan.ensemble_spec(&instances);
+        let work = GroupWork::new(plan, positions.clone());
+        let spec = work.spec(plan);
         let done_before = positions.start as f64 / total;
         let share = positions.len() as f64 / total;
         {
             let mut p = lock();
-            (p.group, p.pass, p.pass_instances, p.pass_duration_s) = (g + 1, 1, instances.len(), s.duration_s);
+            (p.group, p.pass, p.pass_instances, p.pass_duration_s) = (g + 1, 1, work.index.len(), s.duration_s);
         }
         let mut report = |done: f64, all: f64| {
             let f = (done / all.max(1e-300)).clamp(0.0, 1.0);
@@ -144,7 +192,7 @@ pub fn run_groups(
         let out = engine.run(&spec, &mut report)?;
         add_steps(out.timing.instance_steps);
         totals.timing.add(&out.timing);
-        totals.add_density(out.density);
+        totals.add_density(&work.rows, out.density);
         totals.add_traces(out.traces);
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations_s = vec![s.duration_s; summaries.len()];
@@ -169,11 +217,11 @@ pub fn run_groups(
                 None => totals.settle = Some(r),
             }
         }
-        for ((&i, s), &d) in index.iter().zip(&summaries).zip(&durations_s) {
+        for (&i, s) in work.index.iter().zip(&summaries) {
             totals.classes[i] = s.class;
-            totals.cells.take(plan, i, s, d);
+            totals.cells.take(plan, i, s);
         }
-        drop(instances);
+        drop(work);
         sink(Group { positions, summaries, durations_s })?;
     }
     Ok(totals)
@@ -191,9 +239,9 @@ pub fn run(
     progress: &mut (dyn FnMut(&Progress) + Send),
 ) -> Result<(SweepRun, store::StoreWriter)> {
     let writer = store::StoreWriter::create(&plan, dir)?;
-    // One group queued while one is written: the engine never waits on the disk unless
-    // the disk is slower than the engine.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Group>(1);
+    // Handed over as the writer takes it: one group is written while the next marches,
+    // and the engine waits on the disk only where the disk is the slower.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Group>(0);
     let (totals, writer) = std::thread::scope(|scope| {
         let handle = scope.spawn(move || -> Result<store::StoreWriter> {
             for g in rx {
