@@ -356,9 +356,9 @@ fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit
         |sweep_extra: &str, sections: &str| sweep_toml((1900.0, 2000.0, 3), (1.0, 2.0, 2), 0.3, sweep_extra, sections);
     let cases: Vec<(String, Vec<&str>, Vec<&str>)> = vec![
         (
-            // Streamed, an instance keeps one byte: 2e9 of them and two groups in flight
-            // exceed the 4 GB budget.
-            sweep("", "")
+            // Streamed, an instance keeps one byte: 2e9 of them, and two groups of 128
+            // Poincare points an instance in flight, exceed the 4 GB budget.
+            sweep("poincare_capacity = 128", "")
                 .replace("speed_count = 3", "speed_count = 40000")
                 .replace("beta0_count = 2", "beta0_count = 50000"),
             vec!["sweep"],

@@ -100,9 +100,9 @@ pub const MAX_INSTANCES: f64 = (u32::MAX / 2) as f64;
 
 /// Host memory of one instance of a group while it is marched and written
 /// (`stream`), before its Poincare points: its summary, input, state and chunk copies, and
-/// the allocator's slack around them (the CPU engine's plateau measured 4.5 KB per
-/// instance in flight, points included: the test below).
-pub const GROUP_BYTES_PER_INSTANCE: f64 = 4096.0;
+/// the allocator's slack around them (the CPU engine's plateau measured about 1 KB per
+/// instance in flight over short windows: the test below).
+pub const GROUP_BYTES_PER_INSTANCE: f64 = 512.0;
 
 /// Host memory a sweep plans for, in its parts. The results stream into the store a group
 /// at a time, so only the class (one byte) is kept for every instance; two groups are in
@@ -711,9 +711,9 @@ mod tests {
     }
 
     /// Measured with the CPU engine (groups of one chunk), peak RSS of the default sweep's
-    /// model over 0.05 s, store and figures, no CSV: 667 MB at 1e6 instances and 754 MB at
-    /// 1e7, 142 MB at 1e5 (two groups, one of them short: `docs/performance.md`).
-    const MEASURED_PEAK_1E7_BYTES: f64 = 754e6;
+    /// model over 0.05 s, store and figures, no CSV: 295 MB at 1e7 instances, 246 MB at
+    /// 1e6, 143 MB at 1e5 (two groups, one of them short: `docs/performance.md`).
+    const MEASURED_PEAK_1E7_BYTES: f64 = 295e6;
 
     /// What the process holds before its first group (binary, libraries, the plan).
     const MEASURED_BASE_BYTES: f64 = 65e6;
