@@ -166,10 +166,15 @@ pub fn run_groups(
     let state = Mutex::new(Progress { groups: groups.len(), ..Default::default() });
     let lock = || state.lock().unwrap_or_else(|e| e.into_inner());
     let extend_s = s.settle.extend_s(s.duration_s - s.transient_s);
-    // Instance-steps of the passes before the one marching.
-    let steps_before = Mutex::new(0.0);
-    let before = || *steps_before.lock().unwrap_or_else(|e| e.into_inner());
-    let add_steps = |k: f64| *steps_before.lock().unwrap_or_else(|e| e.into_inner()) += k;
+    // Instance-steps of the passes before the one marching, and the total of that one
+    // (as its progress reports give it): a pass's total joins the first when the next
+    // pass begins or the group ends.
+    let steps = Mutex::new((0.0, 0.0));
+    let steps_lock = || steps.lock().unwrap_or_else(|e| e.into_inner());
+    let pass_ended = || {
+        let mut s = steps_lock();
+        *s = (s.0 + s.1, 0.0);
+    };
     for (g, positions) in groups.into_iter().enumerate() {
         let work = GroupWork::new(plan, positions.clone());
         let spec = work.spec(plan);
@@ -186,11 +191,12 @@ pub fn run_groups(
             if p.pass == 1 {
                 p.fraction = done_before + share * f;
             }
-            p.instance_steps = before() + done;
+            let mut st = steps_lock();
+            st.1 = all;
+            p.instance_steps = st.0 + done;
             progress(&p);
         };
         let out = engine.run(&spec, &mut report)?;
-        add_steps(out.timing.instance_steps);
         totals.timing.add(&out.timing);
         totals.add_density(&work.rows, out.density);
         totals.add_traces(out.traces);
@@ -198,6 +204,7 @@ pub fn run_groups(
         let mut durations_s = vec![s.duration_s; summaries.len()];
         if settling {
             let mut on_pass = |pass: usize, n: usize| {
+                pass_ended();
                 let mut p = lock();
                 (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) = (pass, n, extend_s, 0.0);
             };
@@ -211,12 +218,12 @@ pub fn run_groups(
                 &mut report,
                 &mut on_pass,
             )?;
-            add_steps(r.extension_timing.instance_steps);
             match &mut totals.settle {
                 Some(sum) => sum.merge(r),
                 None => totals.settle = Some(r),
             }
         }
+        pass_ended();
         for (&i, s) in work.index.iter().zip(&summaries) {
             totals.classes[i] = s.class;
             totals.cells.take(plan, i, s);
@@ -289,28 +296,56 @@ mod tests {
 
     #[test]
     fn a_sweep_streamed_in_groups_stores_what_the_whole_run_holds() {
+        streamed_equals_whole(None, &CpuMirrorEngine);
+    }
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn the_gpu_streamed_in_groups_stores_what_its_whole_run_holds() {
+        let ctx = crate::gpu::GpuContext::new().expect("a GPU adapter");
+        let gpu = crate::gpu::ensemble::GpuEngine::new(&ctx).unwrap();
+        streamed_equals_whole(Some(&ctx), &gpu);
+    }
+
+    /// The plan run whole on `ctx`'s engine (the CPU engine without one) against the same
+    /// run streamed in groups of one chunk on `engine`, the same engine.
+    fn streamed_equals_whole(ctx: Option<&crate::gpu::GpuContext>, engine: &dyn Engine) {
         let plan = crate::sweep::plan(&three_chunks()).unwrap();
         let shape = plan.store_shape();
         let chunks = layout::chunks(&shape, &layout::chunk_shape(&shape, store::INSTANCES_PER_CHUNK));
         assert_eq!(layout::groups(&chunks, store::INSTANCES_PER_CHUNK as usize).len(), 3);
-        let whole = crate::sweep::execute(plan.clone(), None, None, "test".into(), |_| {}).unwrap();
+        let whole = crate::sweep::execute(plan.clone(), ctx, None, "test".into(), |_| {}).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.zarr");
         std::fs::create_dir(&path).unwrap();
-        let mut groups = 0;
-        let (streamed, writer) =
-            run(plan, &CpuMirrorEngine, store::INSTANCES_PER_CHUNK as usize, cpu(), &path, &mut |p| {
-                groups = groups.max(p.group)
-            })
-            .unwrap();
+        let (mut groups, mut steps, mut fraction) = (0, 0.0f64, 0.0f64);
+        let (streamed, writer) = run(plan, engine, store::INSTANCES_PER_CHUNK as usize, cpu(), &path, &mut |p| {
+            (groups, steps, fraction) = (groups.max(p.group), steps.max(p.instance_steps), fraction.max(p.fraction))
+        })
+        .unwrap();
         assert_eq!(groups, 3);
+        // The progress counts every pass's instance-steps, and ends at the whole sweep.
+        let ext = streamed.settle.as_ref().unwrap().extension_timing.instance_steps;
+        assert_eq!(steps, streamed.timing.instance_steps + ext);
+        assert_eq!(fraction, 1.0);
         writer.finish(&streamed, Default::default()).unwrap();
         let held = whole.held.as_ref().unwrap();
         assert!(streamed.held.is_none());
         // What outlives the groups is what the whole run has.
         assert_eq!(streamed.classes, whole.classes);
         assert_eq!(streamed.classes, held.summaries.iter().map(|s| s.class).collect::<Vec<_>>());
-        assert_eq!((&streamed.density, &streamed.traces), (&whole.density, &whole.traces));
+        assert!(streamed.density == whole.density, "the densities differ");
+        let trace_lengths = |r: &SweepRun| r.traces.iter().map(Vec::len).collect::<Vec<_>>();
+        assert_eq!(trace_lengths(&streamed), trace_lengths(&whole));
+        for (slot, (a, b)) in streamed.traces.iter().zip(&whole.traces).enumerate() {
+            let first = a.iter().zip(b).position(|(x, y)| x != y);
+            assert!(
+                first.is_none(),
+                "trace {slot} differs from sample {first:?}: {:?} vs {:?}",
+                first.map(|k| a[k]),
+                first.map(|k| b[k])
+            );
+        }
         assert_eq!(streamed.traces.iter().filter(|t| !t.is_empty()).count(), 2);
         let (a, b) = (streamed.settle.as_ref().unwrap(), whole.settle.as_ref().unwrap());
         assert!(a.extended > 0 && a.passes > 1, "{a:?}");

@@ -129,19 +129,20 @@ impl SharedBuffers {
         encoder.copy_buffer_to_buffer(&self.traces, 0, &rb, 0, bytes);
         ctx.queue.submit([encoder.finish()]);
         let raw: Vec<[f32; 4]> = ctx.read_buffer(&rb)?;
+        // A slot no instance of the spec uses stays empty, as the CPU engine leaves it.
         let last_step = |slot: u32| {
             spec.instances
                 .iter()
                 .zip(summaries)
                 .find(|(i, _)| i.trace_slot == Some(slot))
-                .and_then(|(_, s)| s.diverged_at_s)
-                .map_or(total_steps, |t| r.step_at(t) - 1)
+                .map(|(_, s)| s.diverged_at_s.map_or(total_steps, |t| r.step_at(t) - 1))
         };
         let trace_len = self.trace_len as usize;
         Ok((0..self.trace_slots)
             .map(|slot| {
-                let samples =
-                    trace_len.min(usize::try_from(last_step(slot) / u64::from(trace_every) + 1).unwrap_or(usize::MAX));
+                let samples = last_step(slot).map_or(0, |last| {
+                    trace_len.min(usize::try_from(last / u64::from(trace_every) + 1).unwrap_or(usize::MAX))
+                });
                 (0..samples)
                     .map(|m| {
                         let at = 2 * (slot as usize * trace_len + m);
