@@ -313,23 +313,7 @@ impl StoreWriter {
             fields.push((f, w.array(spec(f.name, data_type::float64(), FillValue::from(f64::NAN), attrs))?));
         }
         let capacity = plan.reducer.poincare_capacity;
-        let slots: Vec<AxisValue> = (0..capacity as u64).map(AxisValue::Index).collect();
-        w.coordinate("poincare", &slots, "kept Poincare point of the record window, oldest first")?;
-        let (dims, shape, chunks) = grid.with_trailing("poincare", capacity as u64);
-        let spec = |name, data_type, fill, attributes| Spec {
-            name,
-            dims: &dims,
-            shape: &shape,
-            chunks: &chunks,
-            data_type,
-            fill,
-            attributes,
-        };
-        let attrs = json!({"long_name": "beta at the kept Poincare points (beta_dot = 0), oldest first, NaN-padded", "units": "rad"});
-        let poincare_beta =
-            w.array(spec("poincare_beta_rad", data_type::float64(), FillValue::from(f64::NAN), attrs))?;
-        let attrs = json!({"long_name": "the Poincare point is a maximum of beta (1) or a minimum (0)", "flag_values": [0, 1], "flag_meanings": "minimum maximum"});
-        let poincare_maximum = w.array(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs))?;
+        let (poincare_beta, poincare_maximum) = poincare_arrays(&mut w, &grid, capacity)?;
         let chunks = layout::chunks(&grid.shape, &grid.chunks);
         Ok(StoreWriter {
             w,
@@ -420,6 +404,28 @@ impl StoreWriter {
             .map_err(|e| store_error(&dir, e))?;
         consolidate(&dir, self.w.written)
     }
+}
+
+/// The kept Poincare points' arrays, over the grid and a trailing `poincare` dimension of
+/// `capacity`, and that dimension's coordinate.
+fn poincare_arrays(w: &mut Writer, grid: &Grid, capacity: usize) -> Result<(Array<Store>, Array<Store>)> {
+    let slots: Vec<AxisValue> = (0..capacity as u64).map(AxisValue::Index).collect();
+    w.coordinate("poincare", &slots, "kept Poincare point of the record window, oldest first")?;
+    let (dims, shape, chunks) = grid.with_trailing("poincare", capacity as u64);
+    let spec = |name, data_type, fill, attributes| Spec {
+        name,
+        dims: &dims,
+        shape: &shape,
+        chunks: &chunks,
+        data_type,
+        fill,
+        attributes,
+    };
+    let attrs = json!({"long_name": "beta at the kept Poincare points (beta_dot = 0), oldest first, NaN-padded", "units": "rad"});
+    let beta = w.array(spec("poincare_beta_rad", data_type::float64(), FillValue::from(f64::NAN), attrs))?;
+    let attrs = json!({"long_name": "the Poincare point is a maximum of beta (1) or a minimum (0)", "flag_values": [0, 1], "flag_meanings": "minimum maximum"});
+    let maximum = w.array(spec("poincare_maximum", data_type::uint8(), FillValue::from(0u8), attrs))?;
+    Ok((beta, maximum))
 }
 
 /// Adds the arrays' metadata to the root's `zarr.json`, inline, as zarr-python consolidates.

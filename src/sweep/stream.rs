@@ -3,9 +3,8 @@
 //! the figures' cells (`figures::Cells`), the density, the traces and the timing.
 //!
 //! `run` hands each group to a writer thread that puts it into the Zarr store while the
-//! engine marches the next group, so the host holds at most about three groups' results
-//! (`GROUP_INSTANCES` each) however large the sweep: the one marching, the one queued and
-//! the one being written.
+//! engine marches the next group, so the host holds about two groups' results however
+//! large the sweep: the one marching and the one being written.
 
 use std::ops::Range;
 use std::path::Path;
@@ -22,7 +21,7 @@ use crate::error::{Error, Result};
 pub const GROUP_INSTANCES: usize = 4 * store::INSTANCES_PER_CHUNK as usize;
 
 /// A group on the CPU engine or a CPU rasteriser (lavapipe): one chunk, which keeps every
-/// core busy and halves the results in flight (about 1.2 KB an instance while it is
+/// core busy with a quarter of the results in flight (about 1 KB an instance while it is
 /// marched and written: `docs/performance.md`).
 pub const CPU_GROUP_INSTANCES: usize = store::INSTANCES_PER_CHUNK as usize;
 
@@ -172,8 +171,8 @@ pub fn run_groups(
     let steps = Mutex::new((0.0, 0.0));
     let steps_lock = || steps.lock().unwrap_or_else(|e| e.into_inner());
     let pass_ended = || {
-        let mut s = steps_lock();
-        *s = (s.0 + s.1, 0.0);
+        let mut st = steps_lock();
+        *st = (st.0 + st.1, 0.0);
     };
     for (g, positions) in groups.into_iter().enumerate() {
         let work = GroupWork::new(plan, positions.clone());
@@ -369,5 +368,15 @@ mod tests {
             expected.beta_max_rad = if expected.beta_max_rad.is_finite() { expected.beta_max_rad } else { f64::NAN };
             assert_eq!(format!("{side:?}"), format!("{expected:?}"), "instance {i}");
         }
+        // And the whole verification, from the store, is the held run's.
+        let (n, limit, tol) = (16, 64, crate::config::VerifyTolerances::default());
+        let from_store = crate::sweep::verify::verify(&streamed, n, limit, &tol, |picks| {
+            store::engine_sides(&path, &streamed.plan, &streamed.classes, picks)
+        })
+        .unwrap();
+        let held_verification = crate::sweep::verify::verify_held(&whole, n, limit, &tol).unwrap();
+        assert!(from_store.samples >= n);
+        let json = |v| serde_json::to_value(v).unwrap();
+        assert_eq!(json(&from_store), json(&held_verification));
     }
 }

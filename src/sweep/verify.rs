@@ -151,8 +151,6 @@ fn poincare_range(betas: impl IntoIterator<Item = f64>) -> f64 {
     }
 }
 
-/// Recomputes the sample (`n` spread instances, at most `boundary_limit` boundary ones)
-/// with the reference and compares.
 /// The same run with its record window twice as long (the transient unchanged).
 pub fn doubled_window(r: &crate::analysis::ReducerOptions) -> crate::analysis::ReducerOptions {
     crate::analysis::ReducerOptions { record_steps: 2 * r.record_steps, ..*r }
@@ -166,7 +164,9 @@ pub fn verify_held(run: &SweepRun, n: usize, boundary_limit: usize, tol: &Verify
     })
 }
 
-/// `sides(picks)` gives the engine's side of each picked instance, in their order.
+/// Recomputes the sample (`n` spread instances, at most `boundary_limit` boundary ones)
+/// with the reference and compares; `sides(picks)` gives the engine's side of each picked
+/// instance, in their order.
 pub fn verify(
     run: &SweepRun,
     n: usize,
