@@ -117,6 +117,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     })?;
     drop(engine);
     pb.finish_and_clear();
+    let store_write_s = writer.busy_s();
     writer.finish(&run, store_attributes(&config, &run, &source_name)?)?;
     let s = &config.sweep;
     let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify, |picks| {
@@ -144,6 +145,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         device: device.clone(),
         driver,
         wall_s: started.elapsed().as_secs_f64(),
+        store_write_s,
     };
     out.add_json("summary.json", &summary(&run, &facts, &verification))?;
     out.commit()?;
@@ -234,6 +236,8 @@ struct RunFacts {
     device: String,
     driver: String,
     wall_s: f64,
+    /// The store's writer thread's time on the groups, beside the engine's.
+    store_write_s: f64,
 }
 
 /// `summary.json`.
@@ -254,6 +258,7 @@ fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verificat
         "steps": p.reducer.total_steps(),
         "wall_time_s": f.wall_s,
         "engine_wall_time_s": t.wall_s,
+        "store_write_time_s": f.store_write_s,
         "kernel_time_s": t.kernel_s,
         "kernel_time_from_timestamps": t.kernel_time_from_timestamps,
         "batches": t.batches,

@@ -273,6 +273,8 @@ pub struct StoreWriter {
     poincare_beta: Array<Store>,
     poincare_maximum: Array<Store>,
     capacity: usize,
+    /// Time spent writing groups (s).
+    busy_s: f64,
 }
 
 impl StoreWriter {
@@ -327,17 +329,25 @@ impl StoreWriter {
             poincare_beta,
             poincare_maximum,
             capacity,
+            busy_s: 0.0,
         })
     }
 
     /// Writes a group's chunks (whole chunks: `layout::groups`).
-    pub fn write_group(&self, g: &Group) -> Result<()> {
+    pub fn write_group(&mut self, g: &Group) -> Result<()> {
+        let started = std::time::Instant::now();
         let first = self.chunks.partition_point(|c| c.positions.start < g.positions.start);
         for chunk in self.chunks[first..].iter().take_while(|c| c.positions.end <= g.positions.end) {
             let local = chunk.positions.start - g.positions.start..chunk.positions.end - g.positions.start;
             self.write_chunk(chunk, &g.summaries[local.clone()], &g.durations_s[local])?;
         }
+        self.busy_s += started.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Time spent writing groups so far (s): beside the engine's, when they overlap.
+    pub fn busy_s(&self) -> f64 {
+        self.busy_s
     }
 
     fn write_chunk(&self, chunk: &layout::Chunk, s: &[TrajectorySummary], durations_s: &[f64]) -> Result<()> {

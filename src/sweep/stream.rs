@@ -244,7 +244,7 @@ pub fn run(
     dir: &Path,
     progress: &mut (dyn FnMut(&Progress) + Send),
 ) -> Result<(SweepRun, store::StoreWriter)> {
-    let writer = store::StoreWriter::create(&plan, dir)?;
+    let mut writer = store::StoreWriter::create(&plan, dir)?;
     // Handed over as the writer takes it: one group is written while the next marches,
     // and the engine waits on the disk only where the disk is the slower.
     let (tx, rx) = std::sync::mpsc::sync_channel::<Group>(0);
