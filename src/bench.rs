@@ -105,7 +105,7 @@ impl BenchOptions {
         crate::budget::MemoryBudget::current()?.check(
             "bench",
             // `bench` runs each count in one engine run, not in groups.
-            crate::sweep::HostBytes::of(&config, largest, 1.0, largest).total(),
+            crate::sweep::HostBytes::of(&config, largest, 1.0, largest, false).total(),
             &format!("{} instances", crate::budget::human_count(largest)),
             "give smaller --instances",
         )

@@ -365,9 +365,10 @@ fn sizes_that_cannot_fit_are_refused_before_work_with_the_estimate_and_the_limit
             vec!["needs about", "2e9 instances", "budget 4 GB"],
         ),
         (
-            // Every CSV row is read back from the store: 1e7 of them do not fit.
-            sweep("outputs = [\"csv\"]", "")
-                .replace("speed_count = 3", "speed_count = 10000")
+            // With further axes every CSV row is read back from the store: 1e7 of them do
+            // not fit (without, the rows stream a chunk at a time).
+            sweep("outputs = [\"csv\"]", "[[sweep.axes]]\nkey = \"hinge.delta_rad\"\nvalues = [1e-4, 2e-4]\n")
+                .replace("speed_count = 3", "speed_count = 5000")
                 .replace("beta0_count = 2", "beta0_count = 1000"),
             vec!["sweep"],
             vec!["needs about", "1e7 instances", "budget 4 GB", "write no CSV"],

@@ -44,17 +44,48 @@ pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
     Ok(())
 }
 
+/// Adds the tables of the store at `dir` to `out`: a store without further axes a chunk
+/// at a time (`store::ChunkRows`), any other whole. Returns how many instances and
+/// Poincare points the tables have.
+pub fn add_store_tables(out: &mut OutputSet, dir: &Path) -> Result<(usize, usize)> {
+    let Some(rows) = store::ChunkRows::open(dir)? else {
+        let t = store::read_tables(dir)?;
+        add_tables(out, &t)?;
+        return Ok((t.instances.len(), t.bifurcation.len()));
+    };
+    let keys: [&str; 0] = [];
+    let mut failed = None;
+    let mut counted = (0, 0);
+    let instances = (0..rows.chunk_count())
+        .map_while(|c| rows.instances(c).map_err(|e| failed = Some(e)).ok())
+        .flatten()
+        .inspect(|_| counted.0 += 1);
+    out.add_table("instances.csv", &columns::<At, InstanceRow>(&keys), instances)?;
+    if let Some(e) = failed.take() {
+        return Err(e);
+    }
+    let points = (0..rows.chunk_count())
+        .map_while(|c| rows.bifurcation(c).map_err(|e| failed = Some(e)).ok())
+        .flatten()
+        .inspect(|_| counted.1 += 1);
+    out.add_table("bifurcation.csv", &columns::<At, BifurcationRow>(&keys), points)?;
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if let Some(d) = rows.density()? {
+        out.add_table("density.csv", &columns::<SpeedAt, DensityRow>(&keys), d)?;
+    }
+    Ok(counted)
+}
+
 /// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
 /// further axes `points.csv`.
 pub fn run_export(job: &ExportJob) -> Result<String> {
-    let t = store::read_tables(&job.store)?;
     let mut out = OutputSet::prepare(&job.out)?;
-    add_tables(&mut out, &t)?;
+    let (instances, points) = add_store_tables(&mut out, &job.store)?;
     out.commit()?;
     Ok(format!(
-        "exported {} instances and {} Poincare points from {} to {}",
-        t.instances.len(),
-        t.bifurcation.len(),
+        "exported {instances} instances and {points} Poincare points from {} to {}",
         job.store.display(),
         job.out.display()
     ))

@@ -125,7 +125,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     })?;
     let writes = |kind| s.writes(kind, n);
     if writes(OutputKind::Csv) {
-        super::export::add_tables(&mut out, &sweep::store::read_tables(&store_dir)?)?;
+        super::export::add_store_tables(&mut out, &store_dir)?;
     }
     if !writes(OutputKind::Zarr) {
         out.remove_dir(sweep::store::STORE_NAME)?;

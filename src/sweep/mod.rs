@@ -107,7 +107,8 @@ pub const GROUP_BYTES_PER_INSTANCE: f64 = 512.0;
 /// Host memory a sweep plans for, in its parts. The results stream into the store a group
 /// at a time, so only the class (one byte) is kept for every instance; two groups are in
 /// flight (one marched, one written), the figures keep a bounded set of cells, and the
-/// CSV tables, where they are written, are read back from the store whole.
+/// CSV tables, where they are written for a sweep with further axes, are read back from
+/// the store whole (without further axes they stream a chunk at a time).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HostBytes {
     /// The class of every instance and the coefficient blocks (two copies).
@@ -116,7 +117,7 @@ pub struct HostBytes {
     pub groups: f64,
     /// The figures' cells.
     pub cells: f64,
-    /// The CSV tables read back from the store (zero without CSV).
+    /// The CSV tables read back from the store whole (zero without CSV or further axes).
     pub tables: f64,
     /// The density: device, read-back and host copies.
     pub density: f64,
@@ -125,13 +126,15 @@ pub struct HostBytes {
 }
 
 impl HostBytes {
-    /// For `instances` over `blocks` coefficient blocks, in groups of `group` instances.
-    pub fn of(config: &WingConfig, instances: f64, blocks: f64, group: f64) -> Self {
+    /// For `instances` over `blocks` coefficient blocks, in groups of `group` instances,
+    /// with or without further `axes`.
+    pub fn of(config: &WingConfig, instances: f64, blocks: f64, group: f64, axes: bool) -> Self {
         let s = &config.sweep;
         let points = s.poincare_capacity as f64;
         let per_block = 2.0 * std::mem::size_of::<RhsCoefficients<f64>>() as f64;
         let samples_per_trace = s.duration_s / s.dt_s / f64::from(s.trace_every.max(1)) + 1.0;
-        let csv = s.writes(crate::config::OutputKind::Csv, instances as usize);
+        // The CSV rows are read back whole only with further axes (`app::export`).
+        let csv_whole = s.writes(crate::config::OutputKind::Csv, instances as usize) && axes;
         let cell = std::mem::size_of::<figures::Cell>() as f64;
         HostBytes {
             instances: instances + blocks * per_block,
@@ -140,7 +143,7 @@ impl HostBytes {
             cells: instances.min(figures::MAX_MAP_CELLS as f64) * cell,
             // A row of instances.csv (about 200 bytes) and one of bifurcation.csv per point
             // (60), with their axes' cells.
-            tables: if csv { instances * (200.0 + 60.0 * points) } else { 0.0 },
+            tables: if csv_whole { instances * (200.0 + 60.0 * points) } else { 0.0 },
             density: 3.0 * 4.0 * blocks * f64::from(s.density_beta_bins),
             traces: s.record_traces.len() as f64 * samples_per_trace * 2.0 * std::mem::size_of::<TraceSample>() as f64,
         }
@@ -176,7 +179,7 @@ fn check_sizes(config: &WingConfig, axes: &axes::Axes) -> Result<()> {
     }
     let blocks = s.speed_count as f64 * n_parameter;
     // The larger group (a hardware GPU's): the engine is chosen after the plan.
-    let need = HostBytes::of(config, instances, blocks, stream::GROUP_INSTANCES as f64);
+    let need = HostBytes::of(config, instances, blocks, stream::GROUP_INSTANCES as f64, !axes.axes.is_empty());
     let per_instance = need.instances + need.groups + need.cells + need.tables;
     let (for_what, advice) = if need.density >= per_instance.max(need.traces) {
         (
@@ -723,21 +726,22 @@ mod tests {
         let mut c = WingConfig::embedded_sweep_default();
         c.sweep.outputs = Some(vec![crate::config::OutputKind::Zarr, crate::config::OutputKind::Figures]);
         let group = stream::CPU_GROUP_INSTANCES as f64;
-        let at = |n: f64| HostBytes::of(&c, n, 2500.0, group).total();
+        let at = |n: f64| HostBytes::of(&c, n, 2500.0, group, false).total();
         let need = at(1e7) + MEASURED_BASE_BYTES;
         assert!((MEASURED_PEAK_1E7_BYTES..=2.0 * MEASURED_PEAK_1E7_BYTES).contains(&need), "{need} bytes");
         // Beyond two groups and the figures' cells, an instance adds its class byte.
         assert_eq!(at(1e8) - at(1e7), 9e7);
-        // CSV reads every row back: that part grows with the instances.
+        // CSV with further axes reads every row back: that part grows with the instances.
         c.sweep.outputs = None;
-        assert!(HostBytes::of(&c, 1e5, 0.0, group).tables > 1e5 * 1000.0);
-        assert_eq!(HostBytes::of(&c, 1e6, 0.0, group).tables, 0.0, "CSV is off above 1e5 by default");
+        assert!(HostBytes::of(&c, 1e5, 0.0, group, true).tables > 1e5 * 1000.0);
+        assert_eq!(HostBytes::of(&c, 1e5, 0.0, group, false).tables, 0.0, "streamed a chunk at a time");
+        assert_eq!(HostBytes::of(&c, 1e6, 0.0, group, true).tables, 0.0, "CSV is off above 1e5 by default");
         // Poincare points and density bins scale it as the buffers do.
         let mut big = c.clone();
         big.sweep.poincare_capacity = 4096;
-        assert!(HostBytes::of(&big, 1.0, 0.0, group).groups > 4096.0 * 16.0);
+        assert!(HostBytes::of(&big, 1.0, 0.0, group, false).groups > 4096.0 * 16.0);
         big.sweep.density_beta_bins = 1000;
-        assert_eq!(HostBytes::of(&big, 0.0, 10.0, group).density, 12.0 * 10.0 * 1000.0);
+        assert_eq!(HostBytes::of(&big, 0.0, 10.0, group, false).density, 12.0 * 10.0 * 1000.0);
     }
 
     #[test]

@@ -735,6 +735,26 @@ impl StoredFields {
         })
     }
 
+    /// One chunk of each array (edge chunks padded: their positions come first).
+    fn read_chunk(store: &Arc<Store>, dir: &Path, index: &[u64]) -> Result<Self> {
+        let chunk = |name: &str| -> Result<Array<Store>> {
+            Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
+        };
+        fn get<T: zarrs::array::ElementOwned>(a: &Array<Store>, dir: &Path, index: &[u64]) -> Result<Vec<T>> {
+            a.retrieve_chunk(index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
+        }
+        let fields = f64_fields(exists(dir, "lyapunov_per_s"));
+        let values = fields.iter().map(|f| get(&chunk(f.name)?, dir, index)).collect::<Result<_>>()?;
+        Ok(StoredFields {
+            class: get(&chunk("class")?, dir, index)?,
+            periodicity: get(&chunk("periodicity")?, dir, index)?,
+            counts: get(&chunk("poincare_count")?, dir, index)?,
+            distinct: get(&chunk("poincare_distinct")?, dir, index)?,
+            values,
+            fields,
+        })
+    }
+
     /// The row at store position `k`.
     fn row(&self, k: usize, periodicity_names: &[String]) -> InstanceRow {
         let mut row = InstanceRow {
@@ -750,6 +770,96 @@ impl StoredFields {
             (f.set)(&mut row, finite(v[k]));
         }
         row
+    }
+}
+
+/// The rows of `instances.csv` and `bifurcation.csv` read a chunk at a time, for a store
+/// without further axes: its positions are the instances' order, so the tables stream
+/// with one chunk in memory (`read_tables` reads every row at once).
+pub struct ChunkRows {
+    store: Arc<Store>,
+    dir: std::path::PathBuf,
+    grid: StoredGrid,
+    chunk_shape: Vec<u64>,
+    chunks: Vec<layout::Chunk>,
+    names: Vec<String>,
+}
+
+impl ChunkRows {
+    /// None for a store with further axes.
+    pub fn open(dir: &Path) -> Result<Option<Self>> {
+        if !dir.join("zarr.json").is_file() {
+            return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
+        }
+        let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+        let grid = StoredGrid::read(&store, dir)?;
+        if !grid.axes.axes.is_empty() {
+            return Ok(None);
+        }
+        let class = Array::open(store.clone(), "/class").map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let chunk_shape: Vec<u64> = class
+            .chunk_shape(&[0, 0])
+            .map_err(|e| store_error(dir, format!("array class: {e}")))?
+            .iter()
+            .map(|n| n.get())
+            .collect();
+        let chunks = layout::chunks(class.shape(), &chunk_shape);
+        let names = tables::periodicity_names();
+        Ok(Some(ChunkRows { store, dir: dir.to_path_buf(), grid, chunk_shape, chunks, names }))
+    }
+
+    /// The chunks, in the store's order (the instances').
+    pub fn chunk_count(&self) -> usize {
+        self.chunks.len()
+    }
+
+    fn index(&self, c: usize) -> Vec<u64> {
+        self.chunks[c].start.iter().zip(&self.chunk_shape).map(|(a, n)| a / n).collect()
+    }
+
+    /// Chunk `c`'s rows of `instances.csv`.
+    pub fn instances(&self, c: usize) -> Result<Vec<Row<At, InstanceRow>>> {
+        let fields = StoredFields::read_chunk(&self.store, &self.dir, &self.index(c))?;
+        let chunk = &self.chunks[c];
+        Ok(chunk
+            .positions
+            .clone()
+            .enumerate()
+            .map(|(j, i)| {
+                let (at, values) = self.grid.at(i);
+                (at, values, fields.row(j, &self.names))
+            })
+            .collect())
+    }
+
+    /// `density.csv`'s rows (None without a density).
+    pub fn density(&self) -> Result<Option<Vec<Row<SpeedAt, DensityRow>>>> {
+        read_density(&self.store, &self.dir, &self.grid.speeds, &self.grid.axes)
+    }
+
+    /// Chunk `c`'s rows of `bifurcation.csv`.
+    pub fn bifurcation(&self, c: usize) -> Result<Vec<Row<At, BifurcationRow>>> {
+        let mut index = self.index(c);
+        index.push(0);
+        let get = |name: &str| {
+            Array::open(self.store.clone(), &format!("/{name}"))
+                .map_err(|e| store_error(&self.dir, format!("array {name}: {e}")))
+        };
+        let (beta_array, max_array) = (get("poincare_beta_rad")?, get("poincare_maximum")?);
+        let error = |e: zarrs::array::ArrayError| store_error(&self.dir, format!("array poincare: {e}"));
+        let beta: Vec<f64> = beta_array.retrieve_chunk(&index).map_err(error)?;
+        let maximum: Vec<u8> = max_array.retrieve_chunk(&index).map_err(error)?;
+        let k = *beta_array.shape().last().unwrap_or(&0) as usize;
+        let mut rows = Vec::new();
+        for (j, i) in self.chunks[c].positions.clone().enumerate() {
+            let (at, values) = self.grid.at(i);
+            for p in j * k..(j + 1) * k {
+                if !beta[p].is_nan() {
+                    rows.push((at, values.clone(), BifurcationRow { beta_rad: beta[p], maximum: maximum[p] == 1 }));
+                }
+            }
+        }
+        Ok(rows)
     }
 }
 

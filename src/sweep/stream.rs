@@ -360,6 +360,13 @@ mod tests {
         }
         let points: usize = held.summaries.iter().map(|s| s.poincare.len()).sum();
         assert_eq!(t.bifurcation.len(), points);
+        // Read a chunk at a time (the store has no further axes), the rows are the same.
+        let chunked = store::ChunkRows::open(&path).unwrap().expect("a store without further axes");
+        assert_eq!(chunked.chunk_count(), 3);
+        let rows: Vec<_> = (0..3).flat_map(|c| chunked.instances(c).unwrap()).collect();
+        assert!(rows == t.instances, "instance rows differ");
+        let points: Vec<_> = (0..3).flat_map(|c| chunked.bifurcation(c).unwrap()).collect();
+        assert!(points == t.bifurcation, "bifurcation rows differ");
         // The verification reads the store back as the held summaries say.
         let picks = [0, 1, 65_535, 65_536, 100_000, 149_999];
         let sides = store::engine_sides(&path, &streamed.plan, &streamed.classes, &picks).unwrap();
