@@ -21,9 +21,7 @@ impl ExportJob {
         if !csv {
             return Err(Error::invalid("export", "name the format to write: --csv"));
         }
-        if !store.join("zarr.json").is_file() {
-            return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", store.display())));
-        }
+        store::open_store(&store)?;
         let out = out.unwrap_or_else(|| store.parent().unwrap_or(Path::new(".")).join("csv"));
         Ok(ExportJob { store, out })
     }

@@ -34,6 +34,13 @@ pub struct Chunk {
     pub shape: Vec<u64>,
 }
 
+impl Chunk {
+    /// Its indices in the chunk grid of chunk shape `chunks`.
+    pub fn index(&self, chunks: &[u64]) -> Vec<u64> {
+        self.start.iter().zip(chunks).map(|(a, c)| a / c).collect()
+    }
+}
+
 /// The chunks of a grid `shape` cut by `chunk_shape`'s `chunks`, in the store's order.
 pub fn chunks(shape: &[u64], chunks: &[u64]) -> Vec<Chunk> {
     // The cut dimension: the last one not whole (0 when every one is).

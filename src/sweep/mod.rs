@@ -660,10 +660,8 @@ impl SweepRun {
         for pi in 0..p.axes.point_count() {
             for (bi, &b) in p.beta0_rad.iter().enumerate() {
                 // Instances run (point, speed, beta0): this row's are nb apart.
-                let classes: Vec<(f64, crate::analysis::Class)> = (0..ns)
-                    .map(|si| (pi * ns + si) * nb + bi)
-                    .map(|i| (p.speeds_m_s[(i / nb) % ns], self.classes[i]))
-                    .collect();
+                let classes: Vec<(f64, crate::analysis::Class)> =
+                    (0..ns).map(|si| (p.speeds_m_s[si], self.classes[(pi * ns + si) * nb + bi])).collect();
                 let lco: Vec<f64> =
                     classes.iter().filter(|c| c.1 == crate::analysis::Class::Lco).map(|c| c.0).collect();
                 let onset = lco.first().copied();

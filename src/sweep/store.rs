@@ -161,6 +161,11 @@ impl Grid {
         Grid { names, shape, chunks }
     }
 
+    /// Its chunks, in the store's order.
+    fn chunk_list(&self) -> Vec<layout::Chunk> {
+        layout::chunks(&self.shape, &self.chunks)
+    }
+
     /// The further axes' dimensions: their names and sizes (after airspeed and beta0).
     fn axes(&self) -> (&[String], &[u64]) {
         (&self.names[2..], &self.shape[2..])
@@ -175,6 +180,11 @@ impl Grid {
         chunks.push(n);
         (names, shape, chunks)
     }
+}
+
+/// The chunks of `plan`'s store, in its order (the units a sweep streams: `stream`).
+pub fn chunks(plan: &SweepPlan) -> Vec<layout::Chunk> {
+    Grid::of(plan).chunk_list()
 }
 
 /// Writes arrays into one store.
@@ -316,7 +326,7 @@ impl StoreWriter {
         }
         let capacity = plan.reducer.poincare_capacity;
         let (poincare_beta, poincare_maximum) = poincare_arrays(&mut w, &grid, capacity)?;
-        let chunks = layout::chunks(&grid.shape, &grid.chunks);
+        let chunks = grid.chunk_list();
         Ok(StoreWriter {
             w,
             grid,
@@ -352,7 +362,7 @@ impl StoreWriter {
 
     fn write_chunk(&self, chunk: &layout::Chunk, s: &[TrajectorySummary], durations_s: &[f64]) -> Result<()> {
         let _hold = crate::output::hold_staging();
-        let index: Vec<u64> = chunk.start.iter().zip(&self.grid.chunks).map(|(a, c)| a / c).collect();
+        let index = chunk.index(&self.grid.chunks);
         let code = |c: Class| Class::ALL.iter().position(|&k| k == c).unwrap_or(0) as u8;
         self.put(&self.class, &index, s.iter().map(|r| code(r.class)).collect(), 255u8, 1)?;
         let periodicity = s.iter().map(|r| tables::periodicity_code(r.periodicity)).collect();
@@ -568,17 +578,15 @@ fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
 /// The verification's engine side of the instances `picks` of `plan` (their classes in
 /// `classes`), read back from the store at `dir`: each chunk that holds one is read once.
 pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[usize]) -> Result<Vec<EngineSide>> {
-    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+    let store = open_store(dir)?;
     let grid = Grid::of(plan);
-    let chunks = layout::chunks(&grid.shape, &grid.chunks);
+    let chunks = grid.chunk_list();
     let mut by_chunk: std::collections::BTreeMap<usize, Vec<(usize, usize)>> = Default::default();
     for (k, &i) in picks.iter().enumerate() {
         let pos = plan.position_of(i);
         by_chunk.entry(chunks.partition_point(|c| c.positions.end <= pos)).or_default().push((k, pos));
     }
-    let open = |name: &str| {
-        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
-    };
+    let open = |name: &str| open_array(&store, dir, name);
     let lyapunov = plan.reducer.lyapunov.is_some();
     let mut names = vec!["duration_s", "beta_max_rad", "envelope_growth_per_s", "envelope_growth_stderr_per_s"];
     if lyapunov {
@@ -590,7 +598,7 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[us
     let mut out: Vec<Option<EngineSide>> = vec![None; picks.len()];
     for (c, list) in by_chunk {
         let chunk = &chunks[c];
-        let index: Vec<u64> = chunk.start.iter().zip(&grid.chunks).map(|(a, c)| a / c).collect();
+        let index = chunk.index(&grid.chunks);
         let values: Vec<Vec<f64>> = arrays
             .iter()
             .zip(&names)
@@ -635,10 +643,22 @@ pub struct StoredTables {
     pub points: Option<Vec<PointRows>>,
 }
 
+/// Opens the array `name` of the store at `dir`.
+fn open_array(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Array<Store>> {
+    Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
+}
+
+/// Opens the store at `dir`, refusing a folder that is not one.
+pub fn open_store(dir: &Path) -> Result<Arc<Store>> {
+    if !dir.join("zarr.json").is_file() {
+        return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
+    }
+    Ok(Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?))
+}
+
 /// Reads one array whole.
 fn read<T: zarrs::array::ElementOwned>(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<T>> {
-    let array =
-        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))?;
+    let array = open_array(store, dir, name)?;
     array
         .retrieve_array_subset::<Vec<T>>(&array.subset_all())
         .map_err(|e| store_error(dir, format!("array {name}: {e}")))
@@ -650,8 +670,7 @@ fn exists(dir: &Path, name: &str) -> bool {
 
 /// A coordinate's values: numbers, or names.
 fn read_coordinate(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<AxisValue>> {
-    let array =
-        Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))?;
+    let array = open_array(store, dir, name)?;
     if array.data_type() == &data_type::string() {
         let v: Vec<String> = read(store, dir, name)?;
         return Ok(v.into_iter().map(AxisValue::Text).collect());
@@ -673,7 +692,7 @@ struct StoredGrid {
 
 impl StoredGrid {
     fn read(store: &Arc<Store>, dir: &Path) -> Result<Self> {
-        let class = Array::open(store.clone(), "/class").map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let class = open_array(store, dir, "class")?;
         let dims: Vec<String> =
             class.dimension_names().clone().unwrap_or_default().into_iter().map(|d| d.unwrap_or_default()).collect();
         if dims.len() < 2 || dims[0] != "speed_m_s" || dims[1] != "beta0_rad" {
@@ -737,9 +756,7 @@ impl StoredFields {
 
     /// One chunk of each array (edge chunks padded: their positions come first).
     fn read_chunk(store: &Arc<Store>, dir: &Path, index: &[u64]) -> Result<Self> {
-        let chunk = |name: &str| -> Result<Array<Store>> {
-            Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
-        };
+        let chunk = |name: &str| open_array(store, dir, name);
         fn get<T: zarrs::array::ElementOwned>(a: &Array<Store>, dir: &Path, index: &[u64]) -> Result<Vec<T>> {
             a.retrieve_chunk(index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
         }
@@ -788,15 +805,12 @@ pub struct ChunkRows {
 impl ChunkRows {
     /// None for a store with further axes.
     pub fn open(dir: &Path) -> Result<Option<Self>> {
-        if !dir.join("zarr.json").is_file() {
-            return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
-        }
-        let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+        let store = open_store(dir)?;
         let grid = StoredGrid::read(&store, dir)?;
         if !grid.axes.axes.is_empty() {
             return Ok(None);
         }
-        let class = Array::open(store.clone(), "/class").map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let class = open_array(&store, dir, "class")?;
         let chunk_shape: Vec<u64> = class
             .chunk_shape(&[0, 0])
             .map_err(|e| store_error(dir, format!("array class: {e}")))?
@@ -814,7 +828,7 @@ impl ChunkRows {
     }
 
     fn index(&self, c: usize) -> Vec<u64> {
-        self.chunks[c].start.iter().zip(&self.chunk_shape).map(|(a, n)| a / n).collect()
+        self.chunks[c].index(&self.chunk_shape)
     }
 
     /// Chunk `c`'s rows of `instances.csv`.
@@ -841,10 +855,7 @@ impl ChunkRows {
     pub fn bifurcation(&self, c: usize) -> Result<Vec<Row<At, BifurcationRow>>> {
         let mut index = self.index(c);
         index.push(0);
-        let get = |name: &str| {
-            Array::open(self.store.clone(), &format!("/{name}"))
-                .map_err(|e| store_error(&self.dir, format!("array {name}: {e}")))
-        };
+        let get = |name: &str| open_array(&self.store, &self.dir, name);
         let (beta_array, max_array) = (get("poincare_beta_rad")?, get("poincare_maximum")?);
         let error = |e: zarrs::array::ArrayError| store_error(&self.dir, format!("array poincare: {e}"));
         let beta: Vec<f64> = beta_array.retrieve_chunk(&index).map_err(error)?;
@@ -865,10 +876,7 @@ impl ChunkRows {
 
 /// Reads a store `write` made back into its tables' rows.
 pub fn read_tables(dir: &Path) -> Result<StoredTables> {
-    if !dir.join("zarr.json").is_file() {
-        return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
-    }
-    let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
+    let store = open_store(dir)?;
     let grid = StoredGrid::read(&store, dir)?;
     let fields = StoredFields::read(&store, dir)?;
     let names = tables::periodicity_names();
@@ -920,7 +928,7 @@ fn read_density(
     if !exists(dir, "density") {
         return Ok(None);
     }
-    let array = Array::open(store.clone(), "/density").map_err(|e| store_error(dir, format!("array density: {e}")))?;
+    let array = open_array(store, dir, "density")?;
     let bound = |key: &str| {
         array
             .attributes()

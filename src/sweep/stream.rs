@@ -148,9 +148,7 @@ pub fn run_groups(
     sink: &mut dyn FnMut(Group) -> Result<()>,
     progress: &mut (dyn FnMut(&Progress) + Send),
 ) -> Result<Totals> {
-    let shape = plan.store_shape();
-    let chunks = layout::chunks(&shape, &layout::chunk_shape(&shape, store::INSTANCES_PER_CHUNK));
-    let groups = layout::groups(&chunks, group_instances);
+    let groups = layout::groups(&store::chunks(plan), group_instances);
     let s = &plan.config.sweep;
     let settling = s.settle.max_duration_s > s.duration_s;
     let mut totals = Totals {
@@ -310,9 +308,7 @@ mod tests {
     /// run streamed in groups of one chunk on `engine`, the same engine.
     fn streamed_equals_whole(ctx: Option<&crate::gpu::GpuContext>, engine: &dyn Engine) {
         let plan = crate::sweep::plan(&three_chunks()).unwrap();
-        let shape = plan.store_shape();
-        let chunks = layout::chunks(&shape, &layout::chunk_shape(&shape, store::INSTANCES_PER_CHUNK));
-        assert_eq!(layout::groups(&chunks, store::INSTANCES_PER_CHUNK as usize).len(), 3);
+        assert_eq!(layout::groups(&store::chunks(&plan), store::INSTANCES_PER_CHUNK as usize).len(), 3);
         let whole = crate::sweep::execute(plan.clone(), ctx, None, "test".into(), |_| {}).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.zarr");
