@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 use wingsweep::app::{self, ConfigSource, FlutterJob};
 use wingsweep::config::{Backend, FieldName};
 use wingsweep::linear::ScanRange;
+use wingsweep::sweep::shard::Shard;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -39,8 +40,63 @@ enum Command {
         #[arg(long)]
         strict: bool,
         /// Output folder (created if needed; results appear only when all are written).
+        /// With --shard: the folder the shards share, which `wingsweep finalize` completes.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Run one shard, I/N (from 0/N), of the sweep's chunks into the shared --out
+        /// folder; `auto` takes it from a Slurm array task (SLURM_ARRAY_TASK_ID and
+        /// SLURM_ARRAY_TASK_COUNT) or a Kubernetes indexed job (JOB_COMPLETION_INDEX of
+        /// --shard-count).
+        #[arg(long, value_name = "I/N|auto")]
+        shard: Option<String>,
+        /// The number of shards, for --shard auto in a Kubernetes indexed job.
+        #[arg(long, requires = "shard")]
+        shard_count: Option<usize>,
+        /// Skip the shard's chunks that are already complete (a requeued task).
+        #[arg(long, requires = "shard")]
+        resume: bool,
+    },
+    /// Completes a sharded sweep once every shard has ended: checks that every chunk is
+    /// there, merges the shards' records, verifies the whole sweep's sample, and writes
+    /// the store's remaining arrays, the tables, figures and summary.json into DIR.
+    Finalize {
+        /// The folder the shards shared (their --out).
+        dir: PathBuf,
+        /// Exit non-zero when the verification exceeds its tolerances.
+        #[arg(long)]
+        strict: bool,
+    },
+    /// Writes a Slurm array job that runs the sweep as --shards tasks, each
+    /// `wingsweep sweep --shard auto --resume`, and a finalize job chained after it; with
+    /// --submit, submits both with sbatch and prints their job ids.
+    Slurm {
+        /// The sweep's config (TOML).
+        #[arg(long)]
+        config: PathBuf,
+        /// Array tasks (shards).
+        #[arg(long)]
+        shards: usize,
+        /// The shared folder of the sharded sweep (on a file system every node sees).
+        #[arg(long)]
+        out: PathBuf,
+        /// Slurm partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// GPUs per task (`--gpus-per-task`); none asks for no GPU.
+        #[arg(long)]
+        gpus_per_task: Option<u32>,
+        /// Time limit of each task (Slurm's format, e.g. 2:00:00).
+        #[arg(long)]
+        time: Option<String>,
+        /// At most this many tasks at once (`--array=0-(N-1)%K`).
+        #[arg(long)]
+        max_running: Option<usize>,
+        /// auto, gpu or cpu for every task; overrides `sweep.backend`.
+        #[arg(long, value_enum)]
+        backend: Option<Backend>,
+        /// Submit the jobs with sbatch.
+        #[arg(long)]
+        submit: bool,
     },
     /// Linear flutter analysis: eigenvalues, frequency and damping versus airspeed.
     Flutter {
@@ -221,6 +277,8 @@ pub enum Job {
     Field(app::FieldJob),
     Simulate(app::SimulateJob),
     Sweep(app::SweepJob),
+    Finalize(app::FinalizeJob),
+    Slurm(app::slurm::SlurmJob),
     Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
     Accuracy(app::AccuracyJob),
     Reproduce { quick: bool, out: PathBuf },
@@ -273,9 +331,25 @@ impl Cli {
                 let windows = (duration_s, transient_s, dt_s);
                 Job::Simulate(app::SimulateJob::new(source(config), speed, &start, windows, dopri, out)?)
             }
-            Command::Sweep { config, thermal, backend, strict, out } => {
+            Command::Sweep { config, thermal, backend, strict, out, shard, shard_count, resume } => {
                 let source = config.map(ConfigSource::File).unwrap_or(ConfigSource::EmbeddedSweep);
-                Job::Sweep(app::SweepJob::new(source, thermal, backend, strict, out)?)
+                let mut job = app::SweepJob::new(source, thermal, backend, strict, out)?;
+                if let Some(text) = shard {
+                    let shard = match text.as_str() {
+                        "auto" => Shard::from_environment(shard_count, |k| std::env::var(k).ok())?,
+                        _ if shard_count.is_some() => {
+                            return Err(wingsweep::Error::invalid("--shard-count", "goes with --shard auto only").into())
+                        }
+                        _ => Shard::parse(&text)?,
+                    };
+                    job.shard = Some(app::ShardOptions { shard, resume });
+                }
+                Job::Sweep(job)
+            }
+            Command::Finalize { dir, strict } => Job::Finalize(app::FinalizeJob { dir, strict }),
+            Command::Slurm { config, shards, out, partition, gpus_per_task, time, max_running, backend, submit } => {
+                let options = app::slurm::SlurmOptions { partition, gpus_per_task, time, max_running, backend };
+                Job::Slurm(app::slurm::SlurmJob::new(config, shards, out, options, submit)?)
             }
             Command::Bench { instances, steps, repeats, out } => {
                 let options =
@@ -302,6 +376,8 @@ impl Job {
             Job::Field(job) => app::run_field(&job)?,
             Job::Simulate(job) => app::run_simulate(&job)?,
             Job::Sweep(job) => app::run_sweep(job)?,
+            Job::Finalize(job) => app::run_finalize(&job)?,
+            Job::Slurm(job) => app::slurm::run_slurm(&job)?,
             Job::Bench { options, out } => app::run_bench(&options, &out)?,
             Job::Accuracy(job) => app::run_accuracy(&job)?,
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,

@@ -45,6 +45,10 @@ pub enum Error {
     #[error("gpu: {0}")]
     Gpu(String),
 
+    /// A sharded sweep's folder cannot take this shard, or is not complete (`sweep::shard`).
+    #[error("sharded sweep {dir}: {reason}")]
+    Shards { dir: PathBuf, reason: String },
+
     /// A numerical procedure failed (singular matrix, no convergence).
     #[error("numerical failure: {0}")]
     Numerical(String),

@@ -69,6 +69,8 @@ pub struct OutputSet {
     committed: bool,
     /// Folders of the set written by others (`add_dir`), synced at `commit`.
     dirs: Vec<PathBuf>,
+    /// Set by `prepare_into`: what the target already holds of the set (kept as it is).
+    into: Option<Vec<String>>,
 }
 
 fn io_error<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
@@ -225,6 +227,32 @@ impl OutputSet {
             id,
             committed: false,
             dirs: Vec::new(),
+            into: None,
+        })
+    }
+
+    /// A set completed inside the existing folder `dir`, beside `kept` (entries `dir`
+    /// already holds, such as a sharded sweep's store): the new files are staged as by
+    /// `prepare`, and `commit` renames each into `dir`, the marker last. So the folder is
+    /// a result (carries `MARKER`) only once every file is in place; a run killed before
+    /// that leaves no marker, and running it again completes the set.
+    pub fn prepare_into(dir: &Path, kept: &[&str]) -> Result<Self> {
+        let target = dir.canonicalize().map_err(io_error("cannot resolve output folder", dir))?;
+        remove_stale_staging(&target);
+        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        let (staging, lock) = create_staging(&target, id)?;
+        lock_active().push(Active { id, staging: staging.clone(), created: Vec::new() });
+        Ok(OutputSet {
+            target,
+            staging,
+            _lock: lock,
+            created: Vec::new(),
+            files: Vec::new(),
+            failed: Vec::new(),
+            id,
+            committed: false,
+            dirs: Vec::new(),
+            into: Some(kept.iter().map(|k| k.to_string()).collect()),
         })
     }
 
@@ -350,21 +378,24 @@ impl OutputSet {
             sync_tree(&dir)?;
         }
         self.files.sort();
-        let manifest = Manifest {
-            tool: "wingsweep",
-            version: env!("CARGO_PKG_VERSION"),
-            files: &self.files,
-            failed: &self.failed,
-        };
+        let mut listed = self.files.clone();
+        listed.extend(self.into.iter().flatten().cloned());
+        listed.sort();
+        let manifest =
+            Manifest { tool: "wingsweep", version: env!("CARGO_PKG_VERSION"), files: &listed, failed: &self.failed };
         let mut bytes = serde_json::to_vec_pretty(&manifest)
             .map_err(|e| Error::Output { path: self.target.join(MARKER), reason: e.to_string() })?;
         bytes.push(b'\n');
-        let marker_path = self.staging.join(MARKER);
-        std::fs::write(&marker_path, bytes)
-            .and_then(|()| File::open(&marker_path)?.sync_all())
-            .map_err(io_error("cannot write", &marker_path))?;
-        File::open(&self.staging).and_then(|d| d.sync_all()).map_err(io_error("cannot write", &self.staging))?;
-        swap_into_place(&self.staging, &self.target)?;
+        if self.into.is_some() {
+            self.move_into_place(&bytes)?;
+        } else {
+            let marker_path = self.staging.join(MARKER);
+            std::fs::write(&marker_path, bytes)
+                .and_then(|()| File::open(&marker_path)?.sync_all())
+                .map_err(io_error("cannot write", &marker_path))?;
+            File::open(&self.staging).and_then(|d| d.sync_all()).map_err(io_error("cannot write", &self.staging))?;
+            swap_into_place(&self.staging, &self.target)?;
+        }
         self.committed = true;
         lock_active().retain(|a| a.id != self.id);
         if let Some(parent) = self.target.parent() {
@@ -375,6 +406,31 @@ impl OutputSet {
             return Err(Error::Incomplete { dir: self.target.clone(), failed: what.join("; ") });
         }
         Ok(self.files.iter().map(|f| self.target.join(f)).collect())
+    }
+}
+
+impl OutputSet {
+    /// `prepare_into`'s commit: the old marker out, each staged file renamed into the
+    /// target, the new marker (`marker`) last, the staging folder deleted.
+    fn move_into_place(&self, marker: &[u8]) -> Result<()> {
+        let marker_path = self.target.join(MARKER);
+        match std::fs::remove_file(&marker_path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(io_error("cannot delete", &marker_path)(e))
+            }
+            _ => {}
+        }
+        for name in &self.files {
+            let (from, to) = (self.staging.join(name), self.target.join(name));
+            if let Some(parent) = to.parent() {
+                std::fs::create_dir_all(parent).map_err(io_error("cannot create folder", parent))?;
+            }
+            std::fs::rename(&from, &to).map_err(io_error("cannot rename into", &to))?;
+        }
+        File::open(&self.target).and_then(|d| d.sync_all()).map_err(io_error("cannot write", &self.target))?;
+        write_file_atomically(&marker_path, marker)?;
+        let _ = std::fs::remove_dir_all(&self.staging);
+        Ok(())
     }
 }
 

@@ -526,6 +526,7 @@ const KEYS: &[&str] = &[
     "sweep.duration_s",
     "sweep.poincare_capacity",
     "sweep.steps_per_dispatch",
+    "sweep.chunk_instances",
     "sweep.density_beta_bins",
     "sweep.density_beta_limit_rad",
     "sweep.verify_samples",

@@ -3,7 +3,9 @@
 
 pub mod export;
 pub mod flutter;
+pub mod shard;
 pub mod simulate;
+pub mod slurm;
 pub mod sweep;
 pub mod thermal;
 
@@ -19,6 +21,7 @@ use crate::model::Model;
 
 pub use export::{run_export, ExportJob};
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
+pub use shard::{run_finalize, FinalizeJob, ShardOptions};
 pub use simulate::{run_simulate, SimulateJob, Start};
 pub use sweep::{run_sweep, SweepJob};
 pub use thermal::{run_field, run_thermal_scan, FieldJob, ThermalScanJob};

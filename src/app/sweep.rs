@@ -1,7 +1,7 @@
 //! `wingsweep sweep`: the main job. Plans the grid, runs it on the GPU (or the CPU
 //! mirror), verifies a sample against the f64 reference, and writes the tables and maps.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
@@ -22,6 +22,8 @@ pub struct SweepJob {
     /// Exit non-zero when the verification exceeds its tolerances.
     pub strict: bool,
     pub out_dir: PathBuf,
+    /// Run one shard of the sweep into a shared folder (`super::shard`).
+    pub shard: Option<super::shard::ShardOptions>,
 }
 
 impl SweepJob {
@@ -34,7 +36,7 @@ impl SweepJob {
         out_dir: PathBuf,
     ) -> Result<Self> {
         let plan = sweep::plan(&source.load_with_thermal(thermal)?)?;
-        Ok(SweepJob { source, plan, backend, strict, out_dir })
+        Ok(SweepJob { source, plan, backend, strict, out_dir, shard: None })
     }
 }
 
@@ -52,7 +54,7 @@ struct TraceRow {
 
 /// The store's root attributes: the resolved config as TOML, the version, the device and
 /// the step and durations.
-fn store_attributes(
+pub(super) fn store_attributes(
     config: &WingConfig,
     run: &sweep::SweepRun,
     source: &str,
@@ -77,7 +79,7 @@ fn store_attributes(
 }
 
 /// The progress bar's message: the group, the pass, how far it is and how fast.
-fn progress_message(p: &sweep::stream::Progress, elapsed_s: f64) -> String {
+pub(super) fn progress_message(p: &sweep::stream::Progress, elapsed_s: f64) -> String {
     let group = if p.groups > 1 { format!("group {} of {}, ", p.group, p.groups) } else { String::new() };
     format!(
         "{group}pass {}: {} instances, t = {:.2} of {:.2} s, {:.3e} instance-steps/s",
@@ -96,6 +98,9 @@ fn progress_message(p: &sweep::stream::Progress, elapsed_s: f64) -> String {
 /// so no stage holds every instance's results. Without `zarr` in `outputs` the store is
 /// made all the same, and deleted before the results are put in place.
 pub fn run_sweep(job: SweepJob) -> Result<String> {
+    if let Some(shard) = job.shard.clone() {
+        return super::shard::run_shard(job, &shard);
+    }
     let plan = job.plan;
     let config = plan.config.clone();
     let source_name = job.source.describe();
@@ -105,7 +110,6 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     if let Some(reason) = &choice.fallback {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
     }
-    let n = plan.instance_count();
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
     let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason)?;
@@ -119,35 +123,49 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     pb.finish_and_clear();
     let store_write_s = writer.busy_s();
     writer.finish(&run, store_attributes(&config, &run, &source_name)?)?;
-    let s = &config.sweep;
-    let verification = verify::verify(&run, s.verify_samples, s.verify_boundary_limit, &s.verify, |picks| {
-        sweep::store::engine_sides(&store_dir, &run.plan, &run.classes, picks)
+    let facts = RunFacts {
+        source: source_name,
+        wall_s: 0.0,
+        started,
+        store_write_s,
+        out_dir: job.out_dir,
+        strict: job.strict,
+        sharded: None,
+    };
+    write_results(out, &run, &store_dir, facts)
+}
+
+/// Everything after the store is complete, for one process (`run_sweep`) and for a
+/// sharded sweep's `finalize`: the verification (its instances read back from the store),
+/// the CSV tables, the traces, the figures and `summary.json`; then the commit, the
+/// table and the summary line.
+pub(super) fn write_results(
+    mut out: OutputSet,
+    run: &sweep::SweepRun,
+    store_dir: &Path,
+    mut facts: RunFacts,
+) -> Result<String> {
+    let s = &run.plan.config.sweep;
+    let n = run.plan.instance_count();
+    let verification = verify::verify(run, s.verify_samples, s.verify_boundary_limit, &s.verify, |picks| {
+        sweep::store::engine_sides(store_dir, &run.plan, &run.classes, picks)
     })?;
     let writes = |kind| s.writes(kind, n);
     if writes(OutputKind::Csv) {
-        super::export::add_store_tables(&mut out, &store_dir)?;
+        super::export::add_store_tables(&mut out, store_dir)?;
     }
-    if !writes(OutputKind::Zarr) {
+    // A sharded sweep keeps its store: it is where the shards met.
+    if !writes(OutputKind::Zarr) && facts.sharded.is_none() {
         out.remove_dir(sweep::store::STORE_NAME)?;
     }
-    write_traces(&mut out, &run)?;
+    write_traces(&mut out, run)?;
     if writes(OutputKind::Figures) {
-        write_figures(&mut out, &run)?;
+        write_figures(&mut out, run)?;
     }
     let t = &run.timing;
     let device = run.backend.device();
-    let driver = match &run.backend {
-        BackendUsed::Gpu { adapter, .. } => format!("{} {}", adapter.driver, adapter.driver_info),
-        BackendUsed::Cpu { .. } => String::new(),
-    };
-    let facts = RunFacts {
-        source: job.source.describe(),
-        device: device.clone(),
-        driver,
-        wall_s: started.elapsed().as_secs_f64(),
-        store_write_s,
-    };
-    out.add_json("summary.json", &summary(&run, &facts, &verification))?;
+    facts.wall_s = facts.started.elapsed().as_secs_f64();
+    out.add_json("summary.json", &summary(run, &facts, &verification))?;
     out.commit()?;
     let table = verification.table();
     crate::console::print_stdout(&table)?;
@@ -162,7 +180,8 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
         )
     };
     let line = format!(
-        "{n} instances on {device}: {}; {onset}{}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
+        "{n} instances on {device}{}: {}; {onset}{}; {:.3e} instance-steps/s ({}), {:.1} s; verification {}; wrote {}",
+        facts.sharded.as_ref().map_or(String::new(), |s| format!(" in {} shards", s["count"])),
         run.census(),
         run.design_report().map_or(String::new(), |d| format!("; {}", d.phrase())),
         t.instance_steps / t.kernel_s.max(1e-12),
@@ -171,14 +190,14 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
             (BackendUsed::Gpu { .. }, false) => "kernel with read-back",
             (BackendUsed::Cpu { .. }, _) => "CPU engine",
         },
-        started.elapsed().as_secs_f64(),
+        facts.wall_s,
         if verification.passed { "passed" } else { "FAILED" },
-        job.out_dir.display()
+        facts.out_dir.display()
     );
-    if job.strict && !verification.passed {
+    if facts.strict && !verification.passed {
         return Err(Error::Numerical(format!(
             "verification exceeded its tolerances (--strict); results are in {}",
-            job.out_dir.display()
+            facts.out_dir.display()
         )));
     }
     Ok(line)
@@ -231,22 +250,30 @@ fn write_figures(out: &mut OutputSet, run: &sweep::SweepRun) -> Result<()> {
 }
 
 /// What `summary.json` says of the run besides the run itself.
-struct RunFacts {
-    source: String,
-    device: String,
-    driver: String,
-    wall_s: f64,
+pub(super) struct RunFacts {
+    pub source: String,
+    /// Set at the end from `started`.
+    pub wall_s: f64,
+    pub started: std::time::Instant,
     /// The store's writer thread's time on the groups, beside the engine's.
-    store_write_s: f64,
+    pub store_write_s: f64,
+    pub out_dir: PathBuf,
+    pub strict: bool,
+    /// A sharded sweep's shards (their records), for `summary.json`'s `shards`.
+    pub sharded: Option<serde_json::Value>,
 }
 
 /// `summary.json`.
 fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verification) -> serde_json::Value {
     let (p, t) = (&run.plan, &run.timing);
-    json!({
+    let driver = match &run.backend {
+        BackendUsed::Gpu { adapter, .. } => format!("{} {}", adapter.driver, adapter.driver_info),
+        BackendUsed::Cpu { .. } => String::new(),
+    };
+    let mut doc = json!({
         "config": f.source,
-        "device": f.device,
-        "driver": f.driver,
+        "device": run.backend.device(),
+        "driver": driver,
         "backend": run.backend,
         "instances": p.instance_count(),
         "speeds_m_s": p.speeds_m_s,
@@ -277,5 +304,9 @@ fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verificat
         "settle": run.settle,
         "thresholds": p.reducer.thresholds,
         "verification": verification,
-    })
+    });
+    if let Some(shards) = &f.sharded {
+        doc["shards"] = shards.clone();
+    }
+    doc
 }

@@ -301,6 +301,9 @@ pub struct SweepConfig {
     pub poincare_capacity: usize,
     /// Steps per dispatch.
     pub steps_per_dispatch: u32,
+    /// Instances a chunk of the Zarr store holds at most: the unit the store is written,
+    /// read back and split into shards by (`--shard`).
+    pub chunk_instances: u64,
     /// Bins of the on-GPU bifurcation density along beta (0: off).
     pub density_beta_bins: u32,
     /// The density covers beta in [-limit, limit]; Poincare points outside are not counted.
@@ -352,6 +355,7 @@ impl Default for SweepConfig {
             duration_s: 4.0,
             poincare_capacity: 16,
             steps_per_dispatch: 2000,
+            chunk_instances: 1 << 16,
             density_beta_bins: 200,
             density_beta_limit_rad: 0.01,
             verify_samples: 16,

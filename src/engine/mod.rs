@@ -110,7 +110,7 @@ impl<'a> EnsembleSpec<'a> {
 pub type TraceSample = (f64, [f32; 6]);
 
 /// Timing of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct EnsembleTiming {
     /// Wall time of the whole run, uploads and readbacks included.
     pub wall_s: f64,

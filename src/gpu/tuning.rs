@@ -89,7 +89,7 @@ impl TuningFile {
 }
 
 /// Where an engine's workgroup size came from.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[serde(tag = "source", rename_all = "snake_case")]
 pub enum WorkgroupSource {
     Environment,

@@ -2,12 +2,14 @@
 //! planned into coefficient blocks and instances, run on the GPU engine or on the CPU f32
 //! mirror, and verified against the f64 reference (`verify`). `figures` draws the maps.
 
+pub mod atomic_store;
 pub mod axes;
 pub mod backend;
 pub mod figures;
 pub mod layout;
 pub mod sample;
 pub mod settle;
+pub mod shard;
 pub mod store;
 pub mod stream;
 pub mod study;
@@ -332,6 +334,12 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
     if s.steps_per_dispatch == 0 {
         return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
     }
+    if !(1..=1 << 24).contains(&s.chunk_instances) {
+        return Err(Error::invalid(
+            "sweep.chunk_instances",
+            format!("{} must be from 1 to {} (2^24)", s.chunk_instances, 1u64 << 24),
+        ));
+    }
     if s.trace_every == 0 {
         return Err(Error::invalid("sweep.trace_every", "must be at least 1"));
     }
@@ -418,7 +426,7 @@ pub fn plan(config: &WingConfig) -> Result<SweepPlan> {
 }
 
 /// Which engine ran.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum BackendUsed {
     Gpu {
@@ -472,6 +480,15 @@ pub struct Held {
 }
 
 impl SweepPlan {
+    /// The reduction that gives the last window of an instance that ran `duration_s` in
+    /// all, from its start: the first pass's, with the transient lengthened by the settling
+    /// passes it ran.
+    pub fn reducer_after(&self, duration_s: f64) -> ReducerOptions {
+        let r = self.reducer;
+        let total = (duration_s / r.dt_s).round() as u64;
+        ReducerOptions { transient_steps: total.saturating_sub(r.record_steps).max(r.transient_steps), ..r }
+    }
+
     /// The sweep's instances: airspeeds x beta0 x points.
     pub fn instance_count(&self) -> usize {
         self.speeds_m_s.len() * self.beta0_rad.len() * self.axes.point_count()
@@ -583,6 +600,7 @@ pub fn execute(
     let totals = stream::run_groups(
         &plan,
         engine.as_ref(),
+        &store::chunks(&plan),
         stream::GROUP_INSTANCES,
         &mut |g| {
             parts.push(g);
@@ -647,9 +665,7 @@ impl SweepRun {
     /// all, from its start: the first pass's, with the transient lengthened by the settling
     /// passes it ran.
     pub fn reducer_after(&self, duration_s: f64) -> ReducerOptions {
-        let r = self.plan.reducer;
-        let total = (duration_s / r.dt_s).round() as u64;
-        ReducerOptions { transient_steps: total.saturating_sub(r.record_steps).max(r.transient_steps), ..r }
+        self.plan.reducer_after(duration_s)
     }
 
     /// LCO onset and end per beta0 (and point of the further axes).

@@ -23,7 +23,7 @@ pub fn needs_more(class: Class) -> bool {
 }
 
 /// Instances whose window ended at one duration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct SettleBin {
     /// Simulated time at the end of the instances' last window (s).
     pub duration_s: f64,
@@ -34,7 +34,7 @@ pub struct SettleBin {
 }
 
 /// What the settling passes did (`summary.json`, `settle`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct SettleReport {
     pub max_duration_s: f64,
     pub extend_s: f64,

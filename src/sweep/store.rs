@@ -9,7 +9,7 @@
 //! `flag_meanings`. The root group's attributes hold the resolved config (TOML), the
 //! version, the device, the step and the durations.
 //!
-//! Arrays are chunked along the grid's dimensions (`INSTANCES_PER_CHUNK` instances a
+//! Arrays are chunked along the grid's dimensions (`sweep.chunk_instances` instances a
 //! chunk, the trailing dimensions whole) and gzip-compressed (a pure-Rust codec that
 //! zarr-python reads without plugins). The root's `zarr.json` also carries the arrays'
 //! metadata consolidated inline, as zarr-python writes it, so `xarray.open_zarr` needs no
@@ -22,7 +22,6 @@ use std::sync::Arc;
 
 use serde_json::{json, Map, Value};
 use zarrs::array::{data_type, Array, ArrayBuilder, DataType, FillValue};
-use zarrs::filesystem::FilesystemStore;
 use zarrs::group::GroupBuilder;
 
 use super::axes::SAMPLE_DIM;
@@ -38,7 +37,7 @@ use crate::error::{Error, Result};
 /// The store's folder name inside a result folder.
 pub const STORE_NAME: &str = "results.zarr";
 
-/// Instances a chunk holds (its trailing dimensions whole): 0.5 MB of one f64 field,
+/// Instances a chunk holds by default (`sweep.chunk_instances`; its trailing dimensions whole): 0.5 MB of one f64 field,
 /// 8 MB of the Poincare points at 16 per instance, before compression.
 pub const INSTANCES_PER_CHUNK: u64 = 1 << 16;
 
@@ -46,9 +45,10 @@ pub const INSTANCES_PER_CHUNK: u64 = 1 << 16;
 const GZIP_LEVEL: u32 = 5;
 
 /// The store's version of its own layout, in the root attributes.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
-type Store = FilesystemStore;
+/// Every write whole or absent (`atomic_store`).
+pub type Store = super::atomic_store::AtomicStore;
 
 fn store_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Output { path: path.to_path_buf(), reason: e.to_string() }
@@ -68,7 +68,7 @@ fn finite(v: f64) -> Option<f64> {
     Some(v).filter(|v| v.is_finite())
 }
 
-const F64_FIELDS: [F64Field; 7] = [
+const F64_FIELDS: [F64Field; 8] = [
     F64Field {
         name: "duration_s",
         long_name: "simulated time at the end of the last record window",
@@ -118,6 +118,15 @@ const F64_FIELDS: [F64Field; 7] = [
         get: |s, _| s.envelope.stderr_per_s,
         set: |r, v| r.envelope_growth_stderr_per_s = v,
     },
+    // Not a CSV column: the amplitude map draws it, so a sharded sweep's finalize reads it
+    // back (`Cells::from_store`).
+    F64Field {
+        name: "beta_late_amplitude_rad",
+        long_name: "amplitude of beta over the late half of the record window",
+        units: "rad",
+        get: |s, _| Some(s.beta_late_amplitude_rad),
+        set: |_, _| {},
+    },
 ];
 
 const LYAPUNOV_FIELDS: [F64Field; 2] = [
@@ -157,7 +166,7 @@ impl Grid {
         let mut names = vec!["speed_m_s".to_string(), "beta0_rad".to_string()];
         names.extend(p.axes.axes.iter().map(|a| a.key.clone()));
         let shape = p.store_shape();
-        let chunks = chunk_shape(&shape, INSTANCES_PER_CHUNK);
+        let chunks = chunk_shape(&shape, p.config.sweep.chunk_instances);
         Grid { names, shape, chunks }
     }
 
@@ -195,6 +204,9 @@ struct Writer {
     written: Map<String, Value>,
     /// The sampled keys, named (CF's `coordinates`) on every array over `sample`.
     coordinates: Option<String>,
+    /// Whether arrays are written, or only opened (a store that a sharded sweep's first
+    /// shard made: `StoreWriter::open`).
+    writes: bool,
 }
 
 /// What one array is: its dimensions, chunks, type, fill and attributes.
@@ -225,7 +237,9 @@ impl Writer {
             .attributes(attributes)
             .build(self.store.clone(), &format!("/{}", s.name))
             .map_err(|e| store_error(&self.path, format!("array {}: {e}", s.name)))?;
-        array.store_metadata().map_err(|e| store_error(&self.path, format!("array {}: {e}", s.name)))?;
+        if self.writes {
+            array.store_metadata().map_err(|e| store_error(&self.path, format!("array {}: {e}", s.name)))?;
+        }
         let meta = serde_json::to_value(array.metadata()).map_err(|e| store_error(&self.path, e))?;
         self.written.insert(s.name.to_string(), meta);
         Ok(array)
@@ -234,6 +248,9 @@ impl Writer {
     fn put<T: zarrs::array::Element>(&mut self, s: Spec<'_>, data: Vec<T>) -> Result<()> {
         let name = s.name.to_string();
         let array = self.array(s)?;
+        if !self.writes {
+            return Ok(());
+        }
         array
             .store_array_subset(&array.subset_all(), data)
             .map_err(|e| store_error(&self.path, format!("array {name}: {e}")))
@@ -291,11 +308,30 @@ impl StoreWriter {
     /// Makes the store at the new folder `dir`: its coordinates, and every per-instance
     /// array's metadata (their chunks come with the groups).
     pub fn create(plan: &SweepPlan, dir: &Path) -> Result<Self> {
+        Self::new(plan, dir, true)
+    }
+
+    /// The writer of a store that `create` made (a sharded sweep's: its shards and its
+    /// `finalize`): it writes only chunks, and `finish`.
+    pub fn open(plan: &SweepPlan, dir: &Path) -> Result<Self> {
+        open_store(dir)?;
+        Self::new(plan, dir, false)
+    }
+
+    fn new(plan: &SweepPlan, dir: &Path, writes: bool) -> Result<Self> {
         let _hold = crate::output::hold_staging();
         let store = Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?);
         let coordinates =
             plan.axes.sampled().map(|keys| keys.iter().map(|k| k.key.as_str()).collect::<Vec<_>>().join(" "));
-        let mut w = Writer { store, path: dir.to_path_buf(), written: Map::new(), coordinates };
+        if writes {
+            // A bare root group until `finish` gives it its attributes: a sharded sweep's
+            // shards read their chunks back before that.
+            GroupBuilder::new()
+                .build(store.clone(), "/")
+                .and_then(|g| g.store_metadata().map_err(Into::into))
+                .map_err(|e| store_error(dir, e))?;
+        }
+        let mut w = Writer { store, path: dir.to_path_buf(), written: Map::new(), coordinates, writes };
         let grid = Grid::of(plan);
         write_coordinates(&mut w, plan)?;
         let spec = |name, data_type, fill, attributes| Spec {
@@ -412,6 +448,7 @@ impl StoreWriter {
     /// group with `attributes`, and the consolidated metadata.
     pub fn finish(mut self, run: &SweepRun, attributes: Map<String, Value>) -> Result<()> {
         let _hold = crate::output::hold_staging();
+        self.w.writes = true;
         write_density(&mut self.w, run, &self.grid)?;
         write_points(&mut self.w, run, &self.grid)?;
         let mut root = attributes;
@@ -529,6 +566,11 @@ fn class_attributes() -> Value {
     })
 }
 
+/// The f64 fields the store at `dir` holds (layout 1 lacks `beta_late_amplitude_rad`).
+fn stored_fields(dir: &Path) -> Vec<&'static F64Field> {
+    f64_fields(exists(dir, "lyapunov_per_s")).into_iter().filter(|f| exists(dir, f.name)).collect()
+}
+
 /// The f64 fields a store has: the Lyapunov pair only when it was measured.
 fn f64_fields(lyapunov: bool) -> Vec<&'static F64Field> {
     let mut out: Vec<&F64Field> = F64_FIELDS.iter().collect();
@@ -622,6 +664,108 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[us
         }
     }
     out.into_iter().map(|e| e.ok_or_else(|| store_error(dir, "an instance to verify is outside the store"))).collect()
+}
+
+/// Deletes the temporary files of writers killed mid-write (`atomic_store`); none may run.
+pub fn remove_temporaries(dir: &Path) -> Result<usize> {
+    super::atomic_store::remove_temporaries(dir).map_err(|cause| Error::Io {
+        action: "cannot clean the temporary files of",
+        path: dir.to_path_buf(),
+        cause,
+    })
+}
+
+/// The (instance, class) pairs of `chunks`, read from the store at `dir`.
+pub fn classes_of_chunks(dir: &Path, plan: &SweepPlan, chunks: &[layout::Chunk]) -> Result<Vec<(usize, Class)>> {
+    let store = open_store(dir)?;
+    let grid = Grid::of(plan);
+    let array = open_array(&store, dir, "class")?;
+    let mut out = Vec::new();
+    for chunk in chunks {
+        let codes: Vec<u8> = array
+            .retrieve_chunk(&chunk.index(&grid.chunks))
+            .map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        for (j, pos) in chunk.positions.clone().enumerate() {
+            let i = plan.instance_at(pos);
+            let class = *Class::ALL.get(codes[j] as usize).ok_or_else(|| {
+                store_error(
+                    dir,
+                    format!("array class: instance {i} has no class (code {}): its chunk was never written", codes[j]),
+                )
+            })?;
+            out.push((i, class));
+        }
+    }
+    Ok(out)
+}
+
+/// The classes (in instance order) and the figures' cells of the sweep `plan` in the store
+/// at `dir`, read a chunk at a time: what a sharded sweep's `finalize` draws from.
+pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, super::figures::Cells)> {
+    let store = open_store(dir)?;
+    let grid = Grid::of(plan);
+    let mut classes = vec![Class::Unsettled; plan.instance_count()];
+    let mut cells = super::figures::Cells::new(plan);
+    let lyapunov = plan.reducer.lyapunov.is_some();
+    let mut names = vec!["beta_late_amplitude_rad", "envelope_growth_per_s", "envelope_growth_stderr_per_s"];
+    if lyapunov {
+        names.extend(["lyapunov_per_s", "lyapunov_stderr_per_s"]);
+    }
+    let open = |name: &str| open_array(&store, dir, name);
+    let arrays: Vec<Array<Store>> = names.iter().map(|n| open(n)).collect::<Result<_>>()?;
+    let (class_array, beta) = (open("class")?, open("poincare_beta_rad")?);
+    let k = plan.reducer.poincare_capacity;
+    for chunk in grid.chunk_list() {
+        let index = chunk.index(&grid.chunks);
+        let get = |a: &Array<Store>| {
+            a.retrieve_chunk::<Vec<f64>>(&index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
+        };
+        let codes: Vec<u8> =
+            class_array.retrieve_chunk(&index).map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let values: Vec<Vec<f64>> = arrays.iter().map(get).collect::<Result<_>>()?;
+        let points: Vec<f64> = if cells.scatter {
+            let mut pindex = index.clone();
+            pindex.push(0);
+            beta.retrieve_chunk(&pindex).map_err(|e| store_error(dir, format!("array poincare_beta_rad: {e}")))?
+        } else {
+            Vec::new()
+        };
+        for (j, pos) in chunk.positions.clone().enumerate() {
+            let i = plan.instance_at(pos);
+            let class = *Class::ALL.get(codes[j] as usize).ok_or_else(|| {
+                store_error(
+                    dir,
+                    format!("array class: instance {i} has no class (code {}): its chunk was never written", codes[j]),
+                )
+            })?;
+            classes[i] = class;
+            if !cells.draws(plan, i) {
+                continue;
+            }
+            let v = |f: usize| finite(values[f][j]);
+            cells.put(
+                plan,
+                i,
+                super::figures::Cell {
+                    class,
+                    beta_late_amplitude_rad: values[0][j],
+                    envelope: crate::analysis::EnvelopeGrowth {
+                        per_s: v(1),
+                        stderr_per_s: v(2),
+                        early_per_s: None,
+                        late_per_s: None,
+                    },
+                    lyapunov: lyapunov.then(|| crate::analysis::LyapunovExponent { per_s: v(3), stderr_per_s: v(4) }),
+                    poincare_beta_rad: if cells.scatter {
+                        points[j * k..(j + 1) * k].iter().copied().filter(|b| !b.is_nan()).collect()
+                    } else {
+                        Vec::new()
+                    },
+                },
+            );
+        }
+    }
+    Ok((classes, cells))
 }
 
 /// A row of `points.csv`: the point's axis cells and its results.
@@ -743,7 +887,7 @@ struct StoredFields {
 
 impl StoredFields {
     fn read(store: &Arc<Store>, dir: &Path) -> Result<Self> {
-        let fields = f64_fields(exists(dir, "lyapunov_per_s"));
+        let fields = stored_fields(dir);
         Ok(StoredFields {
             class: read(store, dir, "class")?,
             periodicity: read(store, dir, "periodicity")?,
@@ -760,7 +904,7 @@ impl StoredFields {
         fn get<T: zarrs::array::ElementOwned>(a: &Array<Store>, dir: &Path, index: &[u64]) -> Result<Vec<T>> {
             a.retrieve_chunk(index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
         }
-        let fields = f64_fields(exists(dir, "lyapunov_per_s"));
+        let fields = stored_fields(dir);
         let values = fields.iter().map(|f| get(&chunk(f.name)?, dir, index)).collect::<Result<_>>()?;
         Ok(StoredFields {
             class: get(&chunk("class")?, dir, index)?,

@@ -51,12 +51,34 @@ pub struct Progress {
     pub instance_steps: f64,
 }
 
-/// One group's results, in the store's order from `positions.start`.
+/// One group's results, in the store's order from `positions.start`, and what it adds to
+/// the sweep's totals (a sharded sweep records it beside its chunks: `shard::GroupRecord`).
 #[derive(Debug, Clone)]
 pub struct Group {
     pub positions: Range<usize>,
     pub summaries: Vec<TrajectorySummary>,
     pub durations_s: Vec<f64>,
+    /// The plan's density rows of the group's local rows, and their counts.
+    pub density_rows: Vec<u32>,
+    pub density: Option<Vec<u32>>,
+    pub traces: Vec<Vec<TraceSample>>,
+    pub settle: Option<settle::SettleReport>,
+    pub timing: EnsembleTiming,
+}
+
+impl Group {
+    /// Its record for a sharded sweep: its chunks `chunks` (of `store::chunks`) and shard.
+    pub fn record(&self, chunks: Range<usize>, shard: usize) -> super::shard::GroupRecord {
+        let mut r = super::shard::GroupRecord::new(chunks, shard);
+        if let Some(d) = &self.density {
+            let bins = d.len() / self.density_rows.len().max(1);
+            r.density =
+                self.density_rows.iter().zip(d.chunks(bins.max(1))).map(|(&row, c)| (row, c.to_vec())).collect();
+        }
+        r.set_traces(&self.traces);
+        (r.settle, r.timing) = (self.settle.clone(), self.timing);
+        r
+    }
 }
 
 /// What a run keeps of its groups.
@@ -86,7 +108,7 @@ impl Totals {
     }
 
     /// Adds a group's density, whose row `r` is the plan's row `rows[r]`.
-    fn add_density(&mut self, rows: &[u32], d: Option<Vec<u32>>) {
+    pub fn add_density(&mut self, rows: &[u32], d: Option<&[u32]>) {
         let (Some(sum), Some(d)) = (&mut self.density, d) else { return };
         let bins = d.len() / rows.len().max(1);
         for (&row, counts) in rows.iter().zip(d.chunks(bins.max(1))) {
@@ -95,7 +117,7 @@ impl Totals {
         }
     }
 
-    fn add_traces(&mut self, traces: Vec<Vec<TraceSample>>) {
+    pub fn add_traces(&mut self, traces: Vec<Vec<TraceSample>>) {
         if self.traces.len() < traces.len() {
             self.traces.resize(traces.len(), Vec::new());
         }
@@ -139,27 +161,74 @@ impl GroupWork {
     }
 }
 
-/// Marches `plan` group by group (of about `group_instances`: `GROUP_INSTANCES`) on
-/// `engine`, settling each group, and hands each to `sink` in the store's order.
+impl Totals {
+    /// Nothing yet: every class `unsettled`, no cells, a zero density.
+    pub fn empty(plan: &SweepPlan) -> Self {
+        Totals {
+            classes: vec![Class::Unsettled; plan.instance_count()],
+            cells: figures::Cells::new(plan),
+            density: plan.density.map(|d| vec![0; d.rows as usize * d.beta_bins as usize]),
+            traces: Vec::new(),
+            timing: EnsembleTiming::default(),
+            settle: None,
+        }
+    }
+
+    /// A sharded sweep's totals, put back together from the store (`classes`, `cells`)
+    /// and its groups' records (in chunk order, as one process merges its groups).
+    pub fn from_parts(
+        plan: &SweepPlan,
+        classes: Vec<Class>,
+        cells: figures::Cells,
+        records: &[super::shard::GroupRecord],
+    ) -> Self {
+        let mut t = Totals { classes, cells, ..Totals::empty(plan) };
+        for r in records {
+            let rows: Vec<u32> = r.density.iter().map(|d| d.0).collect();
+            let counts: Vec<u32> = r.density.iter().flat_map(|d| d.1.iter().copied()).collect();
+            t.add_density(&rows, Some(&counts).filter(|_| !rows.is_empty()).map(|c| c.as_slice()));
+            let mut traces = Vec::new();
+            for (slot, samples) in r.traces() {
+                traces.resize(traces.len().max(slot + 1), Vec::new());
+                traces[slot] = samples;
+            }
+            t.add_traces(traces);
+            t.add_settle(r.settle.clone());
+            t.timing.add(&r.timing);
+        }
+        t
+    }
+
+    fn add_settle(&mut self, r: Option<settle::SettleReport>) {
+        match (&mut self.settle, r) {
+            (Some(sum), Some(r)) => sum.merge(r),
+            (None, r) => self.settle = r,
+            (Some(_), None) => {}
+        }
+    }
+
+    pub fn timing(&self) -> &EnsembleTiming {
+        &self.timing
+    }
+}
+
+/// Marches the plan's `chunks` (all of `store::chunks`, or a shard's) group by group (of
+/// about `group_instances`: `GROUP_INSTANCES`) on `engine`, settling each group, and hands
+/// each to `sink` in the store's order.
 pub fn run_groups(
     plan: &SweepPlan,
     engine: &dyn Engine,
+    chunks: &[layout::Chunk],
     group_instances: usize,
     sink: &mut dyn FnMut(Group) -> Result<()>,
     progress: &mut (dyn FnMut(&Progress) + Send),
 ) -> Result<Totals> {
-    let groups = layout::groups(&store::chunks(plan), group_instances);
+    let groups = layout::groups(chunks, group_instances);
     let s = &plan.config.sweep;
     let settling = s.settle.max_duration_s > s.duration_s;
-    let mut totals = Totals {
-        classes: vec![Class::Unsettled; plan.instance_count()],
-        cells: figures::Cells::new(plan),
-        density: plan.density.map(|d| vec![0; d.rows as usize * d.beta_bins as usize]),
-        traces: Vec::new(),
-        timing: EnsembleTiming::default(),
-        settle: None,
-    };
-    let total = plan.instance_count() as f64;
+    let mut totals = Totals::empty(plan);
+    let total = groups.iter().map(|g| g.len()).sum::<usize>().max(1) as f64;
+    let mut done_before = 0.0;
     let state = Mutex::new(Progress { groups: groups.len(), ..Default::default() });
     let lock = || state.lock().unwrap_or_else(|e| e.into_inner());
     let extend_s = s.settle.extend_s(s.duration_s - s.transient_s);
@@ -173,9 +242,8 @@ pub fn run_groups(
         *st = (st.0 + st.1, 0.0);
     };
     for (g, positions) in groups.into_iter().enumerate() {
-        let work = GroupWork::new(plan, positions.clone());
+        let mut work = GroupWork::new(plan, positions.clone());
         let spec = work.spec(plan);
-        let done_before = positions.start as f64 / total;
         let share = positions.len() as f64 / total;
         {
             let mut p = lock();
@@ -195,10 +263,11 @@ pub fn run_groups(
         };
         let out = engine.run(&spec, &mut report)?;
         totals.timing.add(&out.timing);
-        totals.add_density(&work.rows, out.density);
-        totals.add_traces(out.traces);
+        totals.add_density(&work.rows, out.density.as_deref());
+        totals.add_traces(out.traces.clone());
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations_s = vec![s.duration_s; summaries.len()];
+        let mut group_settle = None;
         if settling {
             let mut on_pass = |pass: usize, n: usize| {
                 pass_ended();
@@ -215,18 +284,27 @@ pub fn run_groups(
                 &mut report,
                 &mut on_pass,
             )?;
-            match &mut totals.settle {
-                Some(sum) => sum.merge(r),
-                None => totals.settle = Some(r),
-            }
+            group_settle = Some(r);
         }
+        totals.add_settle(group_settle.clone());
         pass_ended();
         for (&i, s) in work.index.iter().zip(&summaries) {
             totals.classes[i] = s.class;
             totals.cells.take(plan, i, s);
         }
+        done_before += share;
+        let (density_rows, density, traces) = (std::mem::take(&mut work.rows), out.density, out.traces);
         drop(work);
-        sink(Group { positions, summaries, durations_s })?;
+        sink(Group {
+            positions,
+            summaries,
+            durations_s,
+            density_rows,
+            density,
+            traces,
+            settle: group_settle,
+            timing: out.timing,
+        })?;
     }
     Ok(totals)
 }
@@ -242,19 +320,36 @@ pub fn run(
     dir: &Path,
     progress: &mut (dyn FnMut(&Progress) + Send),
 ) -> Result<(SweepRun, store::StoreWriter)> {
-    let mut writer = store::StoreWriter::create(&plan, dir)?;
+    let writer = store::StoreWriter::create(&plan, dir)?;
+    let chunks = store::chunks(&plan);
+    let (totals, writer) = run_into(&plan, engine, &chunks, group_instances, writer, &|_| Ok(()), progress)?;
+    Ok((totals.into_run(plan, backend, None), writer))
+}
+
+/// Runs `chunks` of the plan into `writer`'s store, writing each group while the next
+/// marches; `written(g)` runs on the writer's thread once a group's chunks are in the store.
+pub fn run_into(
+    plan: &SweepPlan,
+    engine: &dyn Engine,
+    chunks: &[layout::Chunk],
+    group_instances: usize,
+    mut writer: store::StoreWriter,
+    written: &(dyn Fn(&Group) -> Result<()> + Sync),
+    progress: &mut (dyn FnMut(&Progress) + Send),
+) -> Result<(Totals, store::StoreWriter)> {
     // Handed over as the writer takes it: one group is written while the next marches,
     // and the engine waits on the disk only where the disk is the slower.
     let (tx, rx) = std::sync::mpsc::sync_channel::<Group>(0);
-    let (totals, writer) = std::thread::scope(|scope| {
+    std::thread::scope(|scope| {
         let handle = scope.spawn(move || -> Result<store::StoreWriter> {
             for g in rx {
                 writer.write_group(&g)?;
+                written(&g)?;
             }
             Ok(writer)
         });
         let mut sink = |g: Group| tx.send(g).map_err(|_| Error::Numerical("the store's writer stopped".into()));
-        let totals = run_groups(&plan, engine, group_instances, &mut sink, progress);
+        let totals = run_groups(plan, engine, chunks, group_instances, &mut sink, progress);
         drop(tx);
         let written = handle.join().unwrap_or_else(|_| Err(Error::Numerical("the store's writer panicked".into())));
         // The writer's own error says more than "it stopped".
@@ -263,8 +358,7 @@ pub fn run(
             (Err(e), _) => Err(e),
             (Ok(t), Ok(w)) => Ok((t, w)),
         }
-    })?;
-    Ok((totals.into_run(plan, backend, None), writer))
+    })
 }
 
 #[cfg(test)]

@@ -73,12 +73,24 @@ pub struct Verification {
 /// airspeed, evenly thinned to `boundary_limit` where there are more, then evenly spaced
 /// instances up to `n` more.
 pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
-    pick(&run.classes, run.plan.beta0_rad.len(), run.plan.speeds_m_s.len(), n, boundary_limit)
+    let classes: Vec<Option<Class>> = run.classes.iter().copied().map(Some).collect();
+    select_among(&run.plan, &classes, n, boundary_limit)
+}
+
+/// `select` among the instances whose class is known (a shard's): the boundaries between
+/// two of them, and the evenly spaced instances of the whole sweep that are among them.
+pub fn select_among(
+    plan: &super::SweepPlan,
+    classes: &[Option<Class>],
+    n: usize,
+    boundary_limit: usize,
+) -> (Vec<(usize, bool)>, usize) {
+    pick(classes, plan.beta0_rad.len(), plan.speeds_m_s.len(), n, boundary_limit)
 }
 
 /// `select` on the instances' classes, ordered (point, airspeed, beta0).
 fn pick(
-    classes: &[Class],
+    classes: &[Option<Class>],
     n_beta: usize,
     n_speeds: usize,
     n: usize,
@@ -88,7 +100,11 @@ fn pick(
     for i in 0..classes.len() {
         // The next speed is n_beta on.
         let j = i + n_beta;
-        if (i / n_beta) % n_speeds + 1 < n_speeds && classes[i] != classes[j] {
+        if (i / n_beta) % n_speeds + 1 < n_speeds
+            && classes[i].is_some()
+            && classes[j].is_some()
+            && classes[i] != classes[j]
+        {
             boundary.push(i);
             boundary.push(j);
         }
@@ -108,7 +124,9 @@ fn pick(
     let fill = n.min(total);
     for k in 0..fill {
         let i = ((k * total) / fill + total / (2 * fill)).min(total - 1);
-        chosen.entry(i).or_insert(false);
+        if classes[i].is_some() {
+            chosen.entry(i).or_insert(false);
+        }
     }
     (chosen.into_iter().collect(), candidates)
 }
@@ -175,6 +193,18 @@ pub fn verify(
     sides: impl FnOnce(&[usize]) -> Result<Vec<EngineSide>>,
 ) -> Result<Verification> {
     let (picks, boundary_candidates) = select(run, n, boundary_limit);
+    verify_picks(&run.plan, &picks, boundary_candidates, tol, sides)
+}
+
+/// Recomputes the instances `picks` (each flagged when at a class boundary, of
+/// `boundary_candidates`) of `plan` with the reference and compares; `sides` as `verify`.
+pub fn verify_picks(
+    plan: &super::SweepPlan,
+    picks: &[(usize, bool)],
+    boundary_candidates: usize,
+    tol: &VerifyTolerances,
+    sides: impl FnOnce(&[usize]) -> Result<Vec<EngineSide>>,
+) -> Result<Verification> {
     let index: Vec<usize> = picks.iter().map(|p| p.0).collect();
     let engine = sides(&index)?;
     let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };
@@ -182,18 +212,18 @@ pub fn verify(
         .par_iter()
         .zip(&engine)
         .map(|(&(i, boundary), e)| {
-            let inst = run.plan.instance(i);
-            let m = run.plan.meta(i);
-            let reducer = run.reducer_after(e.duration_s);
+            let inst = plan.instance(i);
+            let m = plan.meta(i);
+            let reducer = plan.reducer_after(e.duration_s);
             let reference = run_reference(
-                &run.plan.coefficients[inst.coefficient_index as usize],
+                &plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
                 &reducer,
                 &dopri,
                 |_, _, _| {},
             )?;
             let long = run_reference(
-                &run.plan.coefficients[inst.coefficient_index as usize],
+                &plan.coefficients[inst.coefficient_index as usize],
                 inst.x0,
                 &doubled_window(&reducer),
                 &dopri,
@@ -520,6 +550,7 @@ mod tests {
         let class = |s: usize| if s < 10 || (s > 30 && s % 2 == 1) { Class::Decay } else { Class::Lco };
         let classes: Vec<Class> = (0..n_speeds * n_beta).map(|i| class(speed_index(i))).collect();
         let boundary_instances = 12 * n_beta;
+        let classes: Vec<Option<Class>> = classes.iter().copied().map(Some).collect();
         let (all, candidates) = pick(&classes, n_beta, n_speeds, 16, usize::MAX);
         assert_eq!(candidates, boundary_instances);
         assert_eq!(all.iter().filter(|c| c.1).count(), boundary_instances);

@@ -1,0 +1,230 @@
+//! `wingsweep sweep --shard I/N` and `wingsweep finalize DIR`: a sweep run as shards that
+//! share one folder (`sweep::shard` describes it), then merged into the result one process
+//! would have written.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::json;
+
+use super::simulate::progress_bar;
+use super::sweep::{progress_message, store_attributes, write_results, RunFacts, SweepJob};
+use crate::analysis::Class;
+use crate::config::WingConfig;
+use crate::error::{Error, Result};
+use crate::output::OutputSet;
+use crate::sweep::shard::{self, Shard, ShardRecord, WorkFolder, WorkRecord};
+use crate::sweep::{self, store, stream, verify};
+
+/// `--shard` and `--resume` of `wingsweep sweep`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShardOptions {
+    pub shard: Shard,
+    /// Skip the chunks already complete (a requeued or resubmitted task).
+    pub resume: bool,
+}
+
+/// The resolved config as TOML: what the folder records and compares.
+fn config_toml(config: &WingConfig) -> Result<String> {
+    toml::to_string(config).map_err(|e| Error::Numerical(format!("cannot write the config as TOML: {e}")))
+}
+
+/// Opens (or makes) the folder for `job`'s sweep split into `shards`.
+pub fn work_folder(job: &SweepJob, shards: usize) -> Result<WorkFolder> {
+    let record = WorkRecord::of(config_toml(&job.plan.config)?, &job.source.describe(), &job.plan, shards);
+    WorkFolder::open_or_create(&job.out_dir, &record, |store_dir| {
+        std::fs::create_dir_all(store_dir).map_err(|cause| Error::Io {
+            action: "cannot create folder",
+            path: store_dir.to_path_buf(),
+            cause,
+        })?;
+        store::StoreWriter::create(&job.plan, store_dir).map(drop)
+    })
+}
+
+/// One shard: its chunks into the shared store, a record per group of chunks, then its
+/// own verification sample and record.
+pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
+    let started = std::time::Instant::now();
+    let s = options.shard;
+    let folder = work_folder(&job, s.count)?;
+    let _lock = folder.lock_shard(s.index)?;
+    let plan = &job.plan;
+    let store_dir = folder.store_dir();
+    let all = store::chunks(plan);
+    let range = s.chunk_range(all.len());
+    let complete = folder.complete_chunks()?;
+    let todo = shard::chunks_to_run(&all, range.clone(), &complete, options.resume);
+    let choice = sweep::backend::choose(job.backend.unwrap_or(plan.config.sweep.backend))?;
+    if let Some(reason) = &choice.fallback {
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
+    }
+    let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason)?;
+    let writer = store::StoreWriter::open(plan, &store_dir)?;
+    let written = |g: &stream::Group| {
+        let first = all.partition_point(|c| c.positions.start < g.positions.start);
+        let end = all.partition_point(|c| c.positions.end <= g.positions.end);
+        folder.write_group_record(&g.record(first..end, s.index))
+    };
+    let pb = progress_bar(1000, "shard");
+    let (totals, writer) =
+        stream::run_into(plan, engine.as_ref(), &todo, stream::group_instances(&used), writer, &written, &mut |p| {
+            pb.set_position((p.fraction * 1000.0) as u64);
+            pb.set_message(progress_message(p, started.elapsed().as_secs_f64()));
+        })?;
+    drop(engine);
+    pb.finish_and_clear();
+    let verification = verify_shard(plan, &store_dir, &all, range.clone(), s.count)?;
+    let computed: usize = todo.iter().map(|c| c.positions.len()).sum();
+    let record = ShardRecord {
+        shard: s,
+        first_chunk: range.start,
+        end_chunk: range.end,
+        computed_chunks: todo.len(),
+        skipped_chunks: range.len() - todo.len(),
+        instances_computed: computed,
+        device: used.device(),
+        backend: used,
+        host: host_name(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        engine: *totals.timing(),
+        store_write_time_s: writer.busy_s(),
+        verification: serde_json::to_value(&verification).unwrap_or_default(),
+    };
+    shard::write_shard_record(&folder.shard_record_path(s.index), &record)?;
+    crate::console::print_stdout(&verification.table())?;
+    let line = format!(
+        "shard {} of {}: chunks {} of {} ({} computed, {} already complete), {computed} instances on {} in {:.1} s; its verification {}; wrote {}",
+        s.index,
+        s.count,
+        if range.is_empty() { "none".to_string() } else { format!("{}-{}", range.start, range.end - 1) },
+        all.len(),
+        record.computed_chunks,
+        record.skipped_chunks,
+        record.device,
+        record.wall_time_s,
+        if verification.passed { "passed" } else { "FAILED" },
+        folder.dir.display()
+    );
+    if job.strict && !verification.passed {
+        return Err(Error::Numerical(format!(
+            "shard {}'s verification exceeded its tolerances (--strict); its chunks are in {}",
+            s.index,
+            folder.dir.display()
+        )));
+    }
+    Ok(line)
+}
+
+/// The shard's own sample, on its own device: the evenly spaced instances of the sweep
+/// that fall in its chunks, and its share of the boundary budget among the class
+/// boundaries inside them.
+fn verify_shard(
+    plan: &sweep::SweepPlan,
+    store_dir: &Path,
+    all: &[sweep::layout::Chunk],
+    range: std::ops::Range<usize>,
+    shards: usize,
+) -> Result<verify::Verification> {
+    let mut classes: Vec<Option<Class>> = vec![None; plan.instance_count()];
+    for (i, c) in store::classes_of_chunks(store_dir, plan, &all[range])? {
+        classes[i] = Some(c);
+    }
+    let s = &plan.config.sweep;
+    let (picks, candidates) =
+        verify::select_among(plan, &classes, s.verify_samples, s.verify_boundary_limit.div_ceil(shards));
+    let known: Vec<Class> = classes.iter().map(|c| c.unwrap_or(Class::Unsettled)).collect();
+    verify::verify_picks(plan, &picks, candidates, &s.verify, |p| store::engine_sides(store_dir, plan, &known, p))
+}
+
+fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_string()).unwrap_or_default()
+}
+
+/// `wingsweep finalize DIR`.
+#[derive(Debug, Clone)]
+pub struct FinalizeJob {
+    pub dir: PathBuf,
+    pub strict: bool,
+}
+
+/// Checks that every shard finished, puts the sweep's totals back together from the
+/// store and the records, completes the store, and writes what one process writes.
+pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
+    let started = std::time::Instant::now();
+    let folder = WorkFolder::open(&job.dir)?;
+    let running = folder.running_shards()?;
+    if !running.is_empty() {
+        return Err(Error::Shards {
+            dir: folder.dir.clone(),
+            reason: format!(
+                "shard{} {} still running; finalize once every shard has ended",
+                if running.len() == 1 { " is" } else { "s are" },
+                shard::list(&running)
+            ),
+        });
+    }
+    let groups = folder.group_records()?;
+    let shards = folder.shard_records()?;
+    let work = &folder.record;
+    let config = WingConfig::from_toml_str(&work.config_toml, &format!("{}/shards/work.json", folder.dir.display()))?;
+    let plan = sweep::plan(&config)?;
+    let store_dir = folder.store_dir();
+    store::remove_temporaries(&store_dir)?;
+    let (classes, cells) = store::classes_and_cells(&store_dir, &plan)?;
+    let totals = stream::Totals::from_parts(&plan, classes, cells, &groups);
+    let run = totals.into_run(plan, shards[0].backend.clone(), None);
+    let out = OutputSet::prepare_into(&folder.dir, &[store::STORE_NAME, shard::SHARDS_DIR])?;
+    let writer = store::StoreWriter::open(&run.plan, &store_dir)?;
+    writer.finish(&run, store_attributes(&config, &run, &work.config_source)?)?;
+    let facts = RunFacts {
+        source: work.config_source.clone(),
+        wall_s: 0.0,
+        started,
+        store_write_s: shards.iter().map(|s| s.store_write_time_s).sum(),
+        out_dir: folder.dir.clone(),
+        strict: job.strict,
+        sharded: Some(shards_summary(&shards, &run, &folder)),
+    };
+    write_results(out, &run, &store_dir, facts)
+}
+
+/// `summary.json`'s `shards`: each shard's device, time, chunks and verification, and the
+/// class boundaries that straddle two shards (only the whole sweep's verification, run
+/// here, can sample those).
+fn shards_summary(shards: &[ShardRecord], run: &sweep::SweepRun, folder: &WorkFolder) -> serde_json::Value {
+    let all = store::chunks(&run.plan);
+    let shard_of = |i: usize| {
+        let pos = run.plan.position_of(i);
+        let c = all.partition_point(|c| c.positions.end <= pos);
+        shards.iter().position(|s| (s.first_chunk..s.end_chunk).contains(&c)).unwrap_or(0)
+    };
+    let nb = run.plan.beta0_rad.len();
+    let ns = run.plan.speeds_m_s.len();
+    let straddling = (0..run.classes.len())
+        .filter(|&i| (i / nb) % ns + 1 < ns && run.classes[i] != run.classes[i + nb] && shard_of(i) != shard_of(i + nb))
+        .count();
+    json!({
+        "count": folder.record.shards,
+        "chunks": folder.record.chunks,
+        "boundaries_across_shards": straddling,
+        "records": shards.iter().map(|s| json!({
+            "shard": s.shard.index,
+            "chunks": [s.first_chunk, s.end_chunk],
+            "computed_chunks": s.computed_chunks,
+            "skipped_chunks": s.skipped_chunks,
+            "instances_computed": s.instances_computed,
+            "device": s.device,
+            "host": s.host,
+            "wall_time_s": s.wall_time_s,
+            "kernel_time_s": s.engine.kernel_s,
+            "store_write_time_s": s.store_write_time_s,
+            "verification": {
+                "samples": s.verification.get("samples"),
+                "boundary_samples": s.verification.get("boundary_samples"),
+                "passed": s.verification.get("passed"),
+                "max_amplitude_rel_err": s.verification.get("max_amplitude_rel_err"),
+                "class_mismatches_off_boundary": s.verification.get("class_mismatches_off_boundary"),
+            },
+        })).collect::<Vec<_>>(),
+    })
+}
