@@ -527,6 +527,7 @@ const KEYS: &[&str] = &[
     "sweep.poincare_capacity",
     "sweep.steps_per_dispatch",
     "sweep.chunk_instances",
+    "sweep.group_instances",
     "sweep.density_beta_bins",
     "sweep.density_beta_limit_rad",
     "sweep.verify_samples",

@@ -66,11 +66,18 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
         folder.write_group_record(&g.record(first..end, s.index))
     };
     let pb = progress_bar(1000, "shard");
-    let (totals, writer) =
-        stream::run_into(plan, engine.as_ref(), &todo, stream::group_instances(&used), writer, &written, &mut |p| {
+    let (totals, writer) = stream::run_into(
+        plan,
+        engine.as_ref(),
+        &todo,
+        stream::group_instances(plan, &used),
+        writer,
+        &written,
+        &mut |p| {
             pb.set_position((p.fraction * 1000.0) as u64);
             pb.set_message(progress_message(p, started.elapsed().as_secs_f64()));
-        })?;
+        },
+    )?;
     drop(engine);
     pb.finish_and_clear();
     let verification = verify_shard(plan, &store_dir, &all, range.clone(), s.count)?;
@@ -157,9 +164,10 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
         return Err(Error::Shards {
             dir: folder.dir.clone(),
             reason: format!(
-                "shard{} {} still running; finalize once every shard has ended",
-                if running.len() == 1 { " is" } else { "s are" },
-                shard::list(&running)
+                "shard{} {} {} still running; finalize once every shard has ended",
+                if running.len() == 1 { "" } else { "s" },
+                shard::list(&running),
+                if running.len() == 1 { "is" } else { "are" }
             ),
         });
     }

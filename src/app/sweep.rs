@@ -114,7 +114,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let started = std::time::Instant::now();
     let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason)?;
     let store_dir = out.add_dir(sweep::store::STORE_NAME)?;
-    let group = sweep::stream::group_instances(&used);
+    let group = sweep::stream::group_instances(&plan, &used);
     let (run, writer) = sweep::stream::run(plan, engine.as_ref(), group, used, &store_dir, &mut |p| {
         pb.set_position((p.fraction * 1000.0) as u64);
         pb.set_message(progress_message(p, started.elapsed().as_secs_f64()));

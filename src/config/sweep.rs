@@ -304,6 +304,10 @@ pub struct SweepConfig {
     /// Instances a chunk of the Zarr store holds at most: the unit the store is written,
     /// read back and split into shards by (`--shard`).
     pub chunk_instances: u64,
+    /// Instances marched at once, in whole chunks (0: one chunk of 65 536 on the CPU engine
+    /// and lavapipe, four on a hardware GPU). Fewer hold less memory, and a sharded sweep
+    /// killed mid-run loses at most one group.
+    pub group_instances: usize,
     /// Bins of the on-GPU bifurcation density along beta (0: off).
     pub density_beta_bins: u32,
     /// The density covers beta in [-limit, limit]; Poincare points outside are not counted.
@@ -356,6 +360,7 @@ impl Default for SweepConfig {
             poincare_capacity: 16,
             steps_per_dispatch: 2000,
             chunk_instances: 1 << 16,
+            group_instances: 0,
             density_beta_bins: 200,
             density_beta_limit_rad: 0.01,
             verify_samples: 16,

@@ -181,7 +181,8 @@ fn check_sizes(config: &WingConfig, axes: &axes::Axes) -> Result<()> {
     }
     let blocks = s.speed_count as f64 * n_parameter;
     // The larger group (a hardware GPU's): the engine is chosen after the plan.
-    let need = HostBytes::of(config, instances, blocks, stream::GROUP_INSTANCES as f64, !axes.axes.is_empty());
+    let group = if s.group_instances > 0 { s.group_instances } else { stream::GROUP_INSTANCES };
+    let need = HostBytes::of(config, instances, blocks, group as f64, !axes.axes.is_empty());
     let per_instance = need.instances + need.groups + need.cells + need.tables;
     let (for_what, advice) = if need.density >= per_instance.max(need.traces) {
         (
@@ -601,7 +602,7 @@ pub fn execute(
         &plan,
         engine.as_ref(),
         &store::chunks(&plan),
-        stream::GROUP_INSTANCES,
+        if plan.config.sweep.group_instances > 0 { plan.config.sweep.group_instances } else { stream::GROUP_INSTANCES },
         &mut |g| {
             parts.push(g);
             Ok(())

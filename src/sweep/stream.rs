@@ -25,8 +25,11 @@ pub const GROUP_INSTANCES: usize = 4 * store::INSTANCES_PER_CHUNK as usize;
 /// marched and written: `docs/performance.md`).
 pub const CPU_GROUP_INSTANCES: usize = store::INSTANCES_PER_CHUNK as usize;
 
-/// The group size for the engine a run uses.
-pub fn group_instances(backend: &BackendUsed) -> usize {
+/// The group size for the engine a run uses, unless `sweep.group_instances` sets one.
+pub fn group_instances(plan: &SweepPlan, backend: &BackendUsed) -> usize {
+    if plan.config.sweep.group_instances > 0 {
+        return plan.config.sweep.group_instances;
+    }
     match backend {
         BackendUsed::Gpu { adapter, .. } if adapter.device_type != "Cpu" => GROUP_INSTANCES,
         _ => CPU_GROUP_INSTANCES,

@@ -116,3 +116,83 @@ pub fn required_tool(name: &str) -> Option<PathBuf> {
     }
     found
 }
+
+/// A sweep of 24 x 6 instances in 8 chunks of 3 x 6, each chunk its own group, with
+/// settling passes, two traced instances and the density: small enough for seconds, split
+/// enough for shards. `duration_s` sets how long each shard runs.
+pub fn sharded_toml(duration_s: f64) -> String {
+    let extra = format!(
+        "verify_samples = 4\nverify_boundary_limit = 8\nbackend = \"cpu\"\nchunk_instances = 18\ngroup_instances = 18\n\
+         record_traces = [5, 100]\nsettle = {{ max_duration_s = {:?}, extend_s = {duration_s:?} }}\n",
+        3.0 * duration_s
+    );
+    let sections =
+        "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n";
+    sweep_toml((1880.0, 1950.0, 24), (0.5, 3.0, 6), duration_s, &extra, sections)
+}
+
+/// `summary.json`'s fields that time the run (they differ run to run), and the shards'
+/// section, which only a sharded sweep has.
+const TIMING_FIELDS: [&str; 9] = [
+    "wall_time_s",
+    "engine_wall_time_s",
+    "store_write_time_s",
+    "kernel_time_s",
+    "instance_steps_per_s",
+    "end_to_end_instance_steps_per_s",
+    "batches",
+    "dispatches",
+    "shards",
+];
+
+fn untimed_summary(path: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    let doc = v.as_object_mut().unwrap();
+    for k in TIMING_FIELDS {
+        doc.remove(k);
+    }
+    if let Some(settle) = doc.get_mut("settle").and_then(|s| s.as_object_mut()) {
+        settle.remove("extension_timing");
+    }
+    v
+}
+
+/// Every file below `dir`, relative, sorted.
+pub fn files_below(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                pending.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A finalized sharded sweep holds what the one-process run holds: the same files, byte
+/// for byte (the store's arrays and metadata, the tables, the figures), and the same
+/// summary apart from its timing; besides them only its `shards` records and the marker.
+pub fn assert_same_result(one: &Path, sharded: &Path) {
+    let marker = ".wingsweep-result.json";
+    let theirs = files_below(sharded);
+    let mine = files_below(one);
+    for f in &theirs {
+        let top = f.components().next().unwrap().as_os_str().to_string_lossy().into_owned();
+        assert!(top == "shards" || top == marker || mine.contains(f), "the sharded sweep has {f:?} besides");
+    }
+    assert!(mine.iter().any(|f| f.starts_with("results.zarr")) && mine.iter().any(|f| f.ends_with("instances.csv")));
+    for f in mine.iter().filter(|f| f.as_os_str() != marker) {
+        assert!(theirs.contains(f), "the sharded sweep lacks {f:?}");
+        if f.as_os_str() == "summary.json" {
+            assert_eq!(untimed_summary(&one.join(f)), untimed_summary(&sharded.join(f)), "summary.json differs");
+        } else {
+            assert!(std::fs::read(one.join(f)).unwrap() == std::fs::read(sharded.join(f)).unwrap(), "{f:?} differs");
+        }
+    }
+}
