@@ -32,6 +32,17 @@ if ! command -v strace >/dev/null 2>&1; then
     fi
 fi
 
+# The cluster tests (tests/slurm.rs) run a real one-node Slurm cluster: Debian's slurm-wlm
+# and munge, started and stopped by the test itself (scripts/slurm-local.sh).
+if ! command -v sbatch >/dev/null 2>&1 || ! command -v slurmctld >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        echo "installing Slurm (slurm-wlm, munge) for the cluster tests" >&2
+        bash scripts/slurm-local.sh install
+    else
+        echo "warning: no Slurm; the cluster test will skip (or fail with CI=true)." >&2
+    fi
+fi
+
 # The store's client test opens a sweep's Zarr store with xarray: a venv with xarray,
 # zarr and SALib from PyPI, made once under target/ (tests/studies.rs; under CI a missing one fails).
 client_venv="${WINGSWEEP_CLIENT_VENV:-target/client-venv}"
