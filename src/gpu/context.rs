@@ -2,6 +2,16 @@
 //! backends searched, `WGPU_ADAPTER_NAME` picks an adapter by a case-insensitive part of
 //! its name; otherwise a discrete GPU is preferred over an integrated one, then a virtual
 //! one, then a software rasteriser such as Mesa lavapipe.
+//!
+//! Under a scheduler that binds GPUs to tasks (Slurm's `--gpus-per-task`, a Kubernetes
+//! device plugin), the Vulkan adapter list follows what the process may open: with
+//! device cgroups (Slurm's `ConstrainDevices=yes`) only the bound GPU is listed, and the
+//! choice above takes it. Without them every GPU of the node is listed, and only the
+//! environment says which is this task's: several equally ranked hardware adapters are
+//! then ordered by PCI bus and the one at the index of `CUDA_VISIBLE_DEVICES`' (else
+//! `ROCR_VISIBLE_DEVICES`', else `GPU_DEVICE_ORDINAL`'s) first entry is taken
+//! (`bound_index`). Slurm numbers those from the node's device files, which follow the PCI
+//! order on the usual one-GPU-per-file nodes; `WGPU_ADAPTER_NAME` overrides all of this.
 
 use serde::Serialize;
 
@@ -66,6 +76,25 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     (by_type, by_backend)
 }
 
+/// The variables through which schedulers name a task's GPUs, in the order trusted.
+pub const BOUND_GPU_VARIABLES: [&str; 3] = ["CUDA_VISIBLE_DEVICES", "ROCR_VISIBLE_DEVICES", "GPU_DEVICE_ORDINAL"];
+
+/// Of `candidates` equally ranked hardware adapters (their PCI bus ids), the index of the
+/// one the scheduler bound this process to, with the variable that said so: the first
+/// entry of the first `BOUND_GPU_VARIABLES` that is set, as an index in PCI bus order.
+/// None with one candidate (the bound GPU when device cgroups hide the rest), or when no
+/// variable gives a usable index (a UUID, out of range).
+pub fn bound_index(pci_bus_ids: &[String], var: impl Fn(&str) -> Option<String>) -> Option<(usize, String)> {
+    if pci_bus_ids.len() < 2 {
+        return None;
+    }
+    let (name, value) = BOUND_GPU_VARIABLES.iter().find_map(|&n| var(n).map(|v| (n, v)))?;
+    let k: usize = value.split(',').next()?.trim().parse().ok()?;
+    let mut order: Vec<usize> = (0..pci_bus_ids.len()).collect();
+    order.sort_by(|&a, &b| pci_bus_ids[a].cmp(&pci_bus_ids[b]));
+    order.get(k).map(|&i| (i, format!("{name}={value}: GPU {k} of {} in PCI order", pci_bus_ids.len())))
+}
+
 /// Every adapter the environment's backends expose.
 pub fn list_adapters() -> Vec<AdapterSummary> {
     let instance = instance();
@@ -93,7 +122,20 @@ impl GpuContext {
                 .into_iter()
                 .find(|a| a.get_info().name.to_lowercase().contains(name.as_str()))
                 .ok_or_else(|| Error::Gpu(format!("no adapter whose name contains WGPU_ADAPTER_NAME = {name:?}")))?,
-            None => adapters.into_iter().min_by_key(|a| rank(&a.get_info())).expect("non-empty"),
+            None => {
+                let best = adapters.iter().map(|a| rank(&a.get_info())).min().expect("non-empty");
+                let mut tied: Vec<wgpu::Adapter> =
+                    adapters.into_iter().filter(|a| rank(&a.get_info()) == best).collect();
+                let hardware = best.0 <= 1;
+                let buses: Vec<String> = tied.iter().map(|a| a.get_info().device_pci_bus_id).collect();
+                match bound_index(&buses, |k| std::env::var(k).ok()).filter(|_| hardware) {
+                    Some((i, why)) => {
+                        log::info!("adapter bound by the scheduler: {why}");
+                        tied.swap_remove(i)
+                    }
+                    None => tied.swap_remove(0),
+                }
+            }
         };
         let info = adapter.get_info();
         let summary = AdapterSummary::from(&info);
@@ -236,6 +278,27 @@ pub fn test_context() -> &'static GpuContext {
             GpuContext::new().err().map(|e| e.to_string()).unwrap_or_default()
         )
     })
+}
+
+#[cfg(test)]
+mod binding_tests {
+    use super::bound_index;
+
+    #[test]
+    fn a_scheduler_s_gpu_index_picks_that_gpu_in_pci_order() {
+        let buses: Vec<String> = ["0000:c1:00.0", "0000:41:00.0", "0000:81:00.0"].map(String::from).to_vec();
+        let env = |pairs: &'static [(&str, &str)]| {
+            move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
+        };
+        // GPU 1 in PCI order is 0000:81, the third listed.
+        assert_eq!(bound_index(&buses, env(&[("CUDA_VISIBLE_DEVICES", "1,2")])).map(|b| b.0), Some(2));
+        assert_eq!(bound_index(&buses, env(&[("GPU_DEVICE_ORDINAL", "0")])).map(|b| b.0), Some(1));
+        assert_eq!(bound_index(&buses, env(&[("CUDA_VISIBLE_DEVICES", "GPU-5f2c")])), None);
+        assert_eq!(bound_index(&buses, env(&[("CUDA_VISIBLE_DEVICES", "3")])), None);
+        assert_eq!(bound_index(&buses, env(&[])), None);
+        // One listed adapter (device cgroups hide the rest): it is the bound one.
+        assert_eq!(bound_index(&buses[..1], env(&[("CUDA_VISIBLE_DEVICES", "2")])), None);
+    }
 }
 
 #[cfg(test)]
