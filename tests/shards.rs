@@ -179,3 +179,46 @@ fn shard_auto_follows_the_scheduler_environment() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_same_result(&d.join("one"), &d.join("sh"));
 }
+
+#[test]
+fn slurm_writes_the_array_and_finalize_jobs_and_refuses_bad_counts_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("c.toml"), sharded_toml(1.0)).unwrap();
+    let args = |extra: &[&'static str]| {
+        let mut a = vec!["slurm", "--config", "c.toml", "--out", "sh", "--gpus-per-task", "1"];
+        a.extend_from_slice(extra);
+        a
+    };
+    let o = wingsweep(d, &args(&["--shards", "4", "--max-running", "2", "--time", "0:30:00", "--partition", "gpu"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let array = std::fs::read_to_string(d.join("sh/shards/array.sbatch")).unwrap();
+    for line in [
+        "#SBATCH --array=0-3%2",
+        "#SBATCH --requeue",
+        "#SBATCH --gpus-per-task=1",
+        "#SBATCH --time=0:30:00",
+        "#SBATCH --partition=gpu",
+        "--shard auto --resume",
+    ] {
+        assert!(array.contains(line), "{line} missing from {array}");
+    }
+    let finalize = std::fs::read_to_string(d.join("sh/shards/finalize.sbatch")).unwrap();
+    assert!(finalize.contains(" finalize '"), "{finalize}");
+    // The folder is made at submission: a shard of it runs as a task would.
+    let o = command(d, &["sweep", "--config", "c.toml", "--shard", "auto", "--out", "sh"])
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .env("SLURM_ARRAY_TASK_COUNT", "4")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("shard 1 of 4"), "{}", stdout(&o));
+    for (extra, needle) in [
+        (&["--shards", "0"][..], "at least one shard"),
+        (&["--shards", "9"][..], "the sweep has 8 chunks"),
+        (&["--shards", "4", "--max-running", "0"][..], "at least one task"),
+        (&["--shards", "3"][..], "split into 4 shards, not 3"),
+    ] {
+        assert_one_line_error(&wingsweep(d, &args(extra)), &[needle]);
+    }
+}

@@ -59,6 +59,15 @@ impl SlurmJob {
             path: out.clone(),
             cause,
         })?;
+        if out.to_string_lossy().chars().any(char::is_whitespace) {
+            return Err(Error::invalid(
+                "--out",
+                format!(
+                    "{} has white space, which Slurm's #SBATCH lines cannot hold: give a folder without",
+                    out.display()
+                ),
+            ));
+        }
         let binary = std::env::current_exe().map_err(|cause| Error::Io {
             action: "cannot find",
             path: "the wingsweep binary".into(),
@@ -90,7 +99,8 @@ impl SlurmJob {
         s += &format!("#SBATCH --job-name=wingsweep-{}\n", job_name(&self.sweep.out_dir));
         let throttle = o.max_running.map_or(String::new(), |k| format!("%{k}"));
         s += &format!("#SBATCH --array=0-{}{throttle}\n", self.shards - 1);
-        s += "#SBATCH --ntasks=1\n#SBATCH --requeue\n";
+        // A requeued task appends to its log.
+        s += "#SBATCH --ntasks=1\n#SBATCH --requeue\n#SBATCH --open-mode=append\n";
         s += &format!("#SBATCH --output={}\n", logs.join("shard-%a.out").display());
         if let Some(p) = &o.partition {
             s += &format!("#SBATCH --partition={p}\n");

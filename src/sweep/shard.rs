@@ -377,7 +377,11 @@ impl WorkFolder {
     /// Marks the group's chunks complete, with what it adds (after its chunks are written).
     pub fn write_group_record(&self, record: &GroupRecord) -> Result<()> {
         let _hold = crate::output::hold_staging();
-        write_json(&self.done_dir().join(format!("{:06}-{:06}.json", record.first, record.end)), record)
+        let path = self.done_dir().join(format!("{:06}-{:06}.json", record.first, record.end));
+        // Compact: a group's density rows are most of it.
+        let bytes =
+            serde_json::to_vec(record).map_err(|e| Error::Output { path: path.clone(), reason: e.to_string() })?;
+        crate::output::write_file_atomically(&path, &bytes)
     }
 
     /// The group records' chunk ranges, sorted (from their names).
