@@ -75,6 +75,23 @@ fn four_shards_run_at_once_then_finalized_equal_the_one_process_run() {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+fn four_shards_on_the_gpu_equal_the_gpu_one_process_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("c.toml"), sharded_toml(3.0).replace("backend = \"cpu\"", "backend = \"gpu\"")).unwrap();
+    let o = wingsweep(d, &["sweep", "--config", "c.toml", "--out", "one"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for i in 0..SHARDS {
+        let o = shard(d, i, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = wingsweep(d, &["finalize", "sh"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_result(&d.join("one"), &d.join("sh"));
+}
+
+#[test]
 fn a_shard_resumed_after_a_kill_recomputes_only_its_unfinished_chunks() {
     let dir = setup(3.0);
     let d = dir.path();
@@ -147,6 +164,7 @@ fn a_second_copy_of_a_shard_another_config_or_shard_count_is_refused_in_one_line
     // A folder that holds other things is not taken for a sharded sweep's.
     let o = wingsweep(d, &["sweep", "--config", "c.toml", "--shard", "0/4", "--out", "one"]);
     assert_one_line_error(&o, &["is not a sharded sweep's folder"]);
+    assert!(!d.join("one/shards").exists(), "nothing is made in a folder that is refused");
     for (args, needle) in [
         (&["--shard", "4/4"][..], "shards count from 0 to 3"),
         (&["--shard", "two/4"][..], "no whole number before the /"),

@@ -272,6 +272,11 @@ impl WorkFolder {
             return Err(shown("is a file, not a folder".into()));
         }
         let shards = Self::shards_dir(dir);
+        // Refused before anything is made in it, unless a shard is making it now (then
+        // it is checked again under the lock).
+        if !shards.exists() {
+            Self::check_empty(dir)?;
+        }
         std::fs::create_dir_all(&shards).map_err(io("cannot create folder", &shards))?;
         let lock_path = shards.join("create.lock");
         let lock = File::create(&lock_path).map_err(io("cannot create", &lock_path))?;
@@ -279,18 +284,7 @@ impl WorkFolder {
         let dir = dir.canonicalize().map_err(io("cannot resolve folder", dir))?;
         let work_path = shards.join(WORK_RECORD);
         if !work_path.is_file() {
-            let foreign: Vec<String> = std::fs::read_dir(&dir)
-                .map_err(io("cannot read folder", &dir))?
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n != SHARDS_DIR)
-                .collect();
-            if !foreign.is_empty() {
-                return Err(shown(format!(
-                    "holds {} and is not a sharded sweep's folder (no {SHARDS_DIR}/{WORK_RECORD}); give a new or empty folder",
-                    foreign.join(", ")
-                )));
-            }
+            Self::check_empty(&dir)?;
             make_store(&dir.join(store::STORE_NAME))?;
             write_json(&work_path, record)?;
         }
@@ -298,6 +292,29 @@ impl WorkFolder {
         folder.check(record)?;
         std::fs::create_dir_all(folder.done_dir()).map_err(io("cannot create folder", &folder.done_dir()))?;
         Ok(folder)
+    }
+
+    /// A folder that is not a sharded sweep's may be made one only when it is missing or
+    /// empty (or holds only an empty start of `shards/`).
+    fn check_empty(dir: &Path) -> Result<()> {
+        let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+        let mut foreign: Vec<String> = entries
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != SHARDS_DIR)
+            .collect();
+        if foreign.is_empty() {
+            return Ok(());
+        }
+        foreign.sort();
+        let shown =
+            if foreign.len() > 3 { format!("{} and more", foreign[..3].join(", ")) } else { foreign.join(", ") };
+        Err(Error::Shards {
+            dir: dir.to_path_buf(),
+            reason: format!(
+                "holds {shown} and is not a sharded sweep's folder (no {SHARDS_DIR}/{WORK_RECORD}); give a new or empty folder"
+            ),
+        })
     }
 
     /// Opens an existing folder (for `finalize`).
