@@ -139,8 +139,7 @@ fn verify_shard(
     let s = &plan.config.sweep;
     let (picks, candidates) =
         verify::select_among(plan, &classes, s.verify_samples, s.verify_boundary_limit.div_ceil(shards));
-    let known: Vec<Class> = classes.iter().map(|c| c.unwrap_or(Class::Unsettled)).collect();
-    verify::verify_picks(plan, &picks, candidates, &s.verify, |p| store::engine_sides(store_dir, plan, &known, p))
+    verify::verify_picks(plan, &picks, candidates, &s.verify, |p| store::engine_sides(store_dir, plan, p))
 }
 
 fn host_name() -> String {

@@ -148,7 +148,7 @@ pub(super) fn write_results(
     let s = &run.plan.config.sweep;
     let n = run.plan.instance_count();
     let verification = verify::verify(run, s.verify_samples, s.verify_boundary_limit, &s.verify, |picks| {
-        sweep::store::engine_sides(store_dir, &run.plan, &run.classes, picks)
+        sweep::store::engine_sides(store_dir, &run.plan, picks)
     })?;
     let writes = |kind| s.writes(kind, n);
     if writes(OutputKind::Csv) {

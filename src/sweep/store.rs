@@ -617,9 +617,17 @@ fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
     w.put(spec, data)
 }
 
-/// The verification's engine side of the instances `picks` of `plan` (their classes in
-/// `classes`), read back from the store at `dir`: each chunk that holds one is read once.
-pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[usize]) -> Result<Vec<EngineSide>> {
+/// The class a store's `class` array holds for instance `i` (`code`): an unwritten chunk's
+/// fill (255) is an error.
+fn stored_class(dir: &Path, code: u8, i: usize) -> Result<Class> {
+    Class::ALL.get(code as usize).copied().ok_or_else(|| {
+        store_error(dir, format!("array class: instance {i} has no class (code {code}): its chunk was never written"))
+    })
+}
+
+/// The verification's engine side of the instances `picks` of `plan`, read back from the
+/// store at `dir`: each chunk that holds one is read once.
+pub fn engine_sides(dir: &Path, plan: &SweepPlan, picks: &[usize]) -> Result<Vec<EngineSide>> {
     let store = open_store(dir)?;
     let grid = Grid::of(plan);
     let chunks = grid.chunk_list();
@@ -635,7 +643,7 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[us
         names.extend(["lyapunov_per_s", "lyapunov_stderr_per_s"]);
     }
     let arrays: Vec<Array<Store>> = names.iter().map(|n| open(n)).collect::<Result<_>>()?;
-    let beta = open("poincare_beta_rad")?;
+    let (beta, class_array) = (open("poincare_beta_rad")?, open("class")?);
     let k = plan.reducer.poincare_capacity;
     let mut out: Vec<Option<EngineSide>> = vec![None; picks.len()];
     for (c, list) in by_chunk {
@@ -650,11 +658,14 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, classes: &[Class], picks: &[us
         pindex.push(0);
         let points: Vec<f64> =
             beta.retrieve_chunk(&pindex).map_err(|e| store_error(dir, format!("array poincare_beta_rad: {e}")))?;
+        let codes: Vec<u8> =
+            class_array.retrieve_chunk(&index).map_err(|e| store_error(dir, format!("array class: {e}")))?;
         for (slot, pos) in list {
             let j = pos - chunk.positions.start;
             let v = |f: usize| finite(values[f][j]);
+            let class = stored_class(dir, codes[j], picks[slot])?;
             out[slot] = Some(EngineSide {
-                class: classes[picks[slot]],
+                class,
                 duration_s: values[0][j],
                 beta_max_rad: values[1][j],
                 poincare_beta_rad: points[j * k..(j + 1) * k].iter().copied().filter(|b| !b.is_nan()).collect(),
@@ -687,12 +698,7 @@ pub fn classes_of_chunks(dir: &Path, plan: &SweepPlan, chunks: &[layout::Chunk])
             .map_err(|e| store_error(dir, format!("array class: {e}")))?;
         for (j, pos) in chunk.positions.clone().enumerate() {
             let i = plan.instance_at(pos);
-            let class = *Class::ALL.get(codes[j] as usize).ok_or_else(|| {
-                store_error(
-                    dir,
-                    format!("array class: instance {i} has no class (code {}): its chunk was never written", codes[j]),
-                )
-            })?;
+            let class = stored_class(dir, codes[j], i)?;
             out.push((i, class));
         }
     }
@@ -732,12 +738,7 @@ pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, su
         };
         for (j, pos) in chunk.positions.clone().enumerate() {
             let i = plan.instance_at(pos);
-            let class = *Class::ALL.get(codes[j] as usize).ok_or_else(|| {
-                store_error(
-                    dir,
-                    format!("array class: instance {i} has no class (code {}): its chunk was never written", codes[j]),
-                )
-            })?;
+            let class = stored_class(dir, codes[j], i)?;
             classes[i] = class;
             if !cells.draws(plan, i) {
                 continue;

@@ -462,7 +462,7 @@ mod tests {
         assert!(points == t.bifurcation, "bifurcation rows differ");
         // The verification reads the store back as the held summaries say.
         let picks = [0, 1, 65_535, 65_536, 100_000, 149_999];
-        let sides = store::engine_sides(&path, &streamed.plan, &streamed.classes, &picks).unwrap();
+        let sides = store::engine_sides(&path, &streamed.plan, &picks).unwrap();
         for (&i, side) in picks.iter().zip(&sides) {
             let mut expected = EngineSide::of(&held.summaries[i], held.durations_s[i]);
             expected.beta_max_rad = if expected.beta_max_rad.is_finite() { expected.beta_max_rad } else { f64::NAN };
@@ -471,7 +471,7 @@ mod tests {
         // And the whole verification, from the store, is the held run's.
         let (n, limit, tol) = (16, 64, crate::config::VerifyTolerances::default());
         let from_store = crate::sweep::verify::verify(&streamed, n, limit, &tol, |picks| {
-            store::engine_sides(&path, &streamed.plan, &streamed.classes, picks)
+            store::engine_sides(&path, &streamed.plan, picks)
         })
         .unwrap();
         let held_verification = crate::sweep::verify::verify_held(&whole, n, limit, &tol).unwrap();
