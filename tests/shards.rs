@@ -59,6 +59,13 @@ fn four_shards_run_at_once_then_finalized_equal_the_one_process_run() {
     }
     let done = listing(&d.join("sh/shards/done"));
     assert_eq!(done.len(), 8, "one record per chunk-group: {done:?}");
+    // Every record is its own shard's: no chunk was written by two shards.
+    for name in &done {
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join("sh/shards/done").join(name)).unwrap()).unwrap();
+        assert_eq!(r["shard"].as_u64(), Some(r["first"].as_u64().unwrap() / 2), "{name}");
+        assert_eq!(r["end"].as_u64(), Some(r["first"].as_u64().unwrap() + 1), "{name}");
+    }
     let o = wingsweep(d, &["finalize", "sh"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("in 4 shards"), "{}", stdout(&o));
@@ -68,6 +75,11 @@ fn four_shards_run_at_once_then_finalized_equal_the_one_process_run() {
         serde_json::from_slice(&std::fs::read(d.join("sh/summary.json")).unwrap()).unwrap();
     assert_eq!(summary["shards"]["count"], 4);
     assert_eq!(summary["shards"]["records"].as_array().unwrap().len(), 4);
+    // The onset lies between speeds 5 and 6, across the edge of shards 0 and 1: no shard
+    // saw that boundary, so finalize verifies it (8 of its 12 instances, the limit).
+    assert_eq!(summary["shards"]["boundaries_across_shards"], 12);
+    assert_eq!(summary["shards"]["edge_verification"]["samples"], 8);
+    assert_eq!(summary["shards"]["edge_verification"]["passed"], true);
     // Finalizing again gives the same result.
     let o = wingsweep(d, &["finalize", "sh"]);
     assert!(o.status.success(), "{}", stderr(&o));

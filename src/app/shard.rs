@@ -190,30 +190,70 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
         store_write_s: shards.iter().map(|s| s.store_write_time_s).sum(),
         out_dir: folder.dir.clone(),
         strict: job.strict,
-        sharded: Some(shards_summary(&shards, &run, &folder)),
+        sharded: None,
     };
-    write_results(out, &run, &store_dir, facts)
+    let edges = verify_edges(&run, &shards, &store_dir)?;
+    let mut summary = shards_summary(&shards, &folder);
+    summary["boundaries_across_shards"] = json!(edges.boundary_candidates);
+    summary["edge_verification"] = json!({
+        "samples": edges.samples,
+        "class_agreement": edges.class_agreement,
+        "class_mismatches_off_boundary": edges.class_mismatches_off_boundary,
+        "max_amplitude_rel_err": edges.max_amplitude_rel_err,
+        "passed": edges.passed,
+        "rows": edges.rows,
+    });
+    crate::console::print_stdout(&format!(
+        "class boundaries across shard edges: {} instances, {} verified, {} classes agree: {}",
+        edges.boundary_candidates,
+        edges.samples,
+        edges.class_agreement,
+        if edges.passed { "passed" } else { "FAILED" }
+    ))?;
+    let facts = RunFacts { sharded: Some(summary), strict: job.strict, ..facts };
+    let line = write_results(out, &run, &store_dir, facts)?;
+    if job.strict && !edges.passed {
+        return Err(Error::Numerical(format!(
+            "the verification of the class boundaries across shard edges exceeded its tolerances (--strict); results are in {}",
+            folder.dir.display()
+        )));
+    }
+    Ok(line)
 }
 
-/// `summary.json`'s `shards`: each shard's device, time, chunks and verification, and the
-/// class boundaries that straddle two shards (only the whole sweep's verification, run
-/// here, can sample those).
-fn shards_summary(shards: &[ShardRecord], run: &sweep::SweepRun, folder: &WorkFolder) -> serde_json::Value {
+/// The instances beside a class change along airspeed whose neighbour lies in another
+/// shard: no shard could see these boundaries, so finalize verifies them (all up to
+/// `verify_boundary_limit`, else that many spread evenly), beside the whole sweep's sample.
+fn verify_edges(run: &sweep::SweepRun, shards: &[ShardRecord], store_dir: &Path) -> Result<verify::Verification> {
     let all = store::chunks(&run.plan);
     let shard_of = |i: usize| {
         let pos = run.plan.position_of(i);
         let c = all.partition_point(|c| c.positions.end <= pos);
         shards.iter().position(|s| (s.first_chunk..s.end_chunk).contains(&c)).unwrap_or(0)
     };
-    let nb = run.plan.beta0_rad.len();
-    let ns = run.plan.speeds_m_s.len();
-    let straddling = (0..run.classes.len())
-        .filter(|&i| (i / nb) % ns + 1 < ns && run.classes[i] != run.classes[i + nb] && shard_of(i) != shard_of(i + nb))
-        .count();
+    let (nb, ns) = (run.plan.beta0_rad.len(), run.plan.speeds_m_s.len());
+    let mut edge: Vec<usize> = Vec::new();
+    for i in 0..run.classes.len() {
+        let j = i + nb;
+        if (i / nb) % ns + 1 < ns && run.classes[i] != run.classes[j] && shard_of(i) != shard_of(j) {
+            edge.extend([i, j]);
+        }
+    }
+    edge.sort_unstable();
+    edge.dedup();
+    let s = &run.plan.config.sweep;
+    let n = edge.len();
+    let kept: Vec<(usize, bool)> =
+        verify::thin_evenly(edge, s.verify_boundary_limit).into_iter().map(|i| (i, true)).collect();
+    verify::verify_picks(&run.plan, &kept, n, &s.verify, |p| store::engine_sides(store_dir, &run.plan, p))
+}
+
+/// `summary.json`'s `shards`: each shard's device, time, chunks and verification (the
+/// class boundaries across shard edges are added by `run_finalize`).
+fn shards_summary(shards: &[ShardRecord], folder: &WorkFolder) -> serde_json::Value {
     json!({
         "count": folder.record.shards,
         "chunks": folder.record.chunks,
-        "boundaries_across_shards": straddling,
         "records": shards.iter().map(|s| json!({
             "shard": s.shard.index,
             "chunks": [s.first_chunk, s.end_chunk],

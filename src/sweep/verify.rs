@@ -114,11 +114,7 @@ fn pick(
     let candidates = boundary.len();
     // Thinned evenly, so a map with many boundaries (a large sensitivity map) does not make
     // the f64 reference the longest part of the run, nor print thousands of rows.
-    let kept: Vec<usize> = if candidates > boundary_limit {
-        (0..boundary_limit).map(|k| boundary[(k * candidates + candidates / 2) / boundary_limit]).collect()
-    } else {
-        boundary
-    };
+    let kept = thin_evenly(boundary, boundary_limit);
     let mut chosen: std::collections::BTreeMap<usize, bool> = kept.into_iter().map(|i| (i, true)).collect();
     let total = classes.len();
     let fill = n.min(total);
@@ -129,6 +125,15 @@ fn pick(
         }
     }
     (chosen.into_iter().collect(), candidates)
+}
+
+/// `list`, or `limit` of its entries spread evenly over it where it is longer.
+pub fn thin_evenly(list: Vec<usize>, limit: usize) -> Vec<usize> {
+    let n = list.len();
+    if n <= limit {
+        return list;
+    }
+    (0..limit).map(|k| list[(k * n + n / 2) / limit]).collect()
 }
 
 /// What the verification compares of an engine's instance: from its summary

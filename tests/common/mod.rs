@@ -128,7 +128,7 @@ pub fn sharded_toml(duration_s: f64) -> String {
     );
     let sections =
         "[thermal]\nfield = \"spike1\"\n[hinge]\nkind = \"freeplay\"\ndelta_rad = 1e-4\nouter_stiffness_ratio = 2.0\n";
-    sweep_toml((1880.0, 1950.0, 24), (0.5, 3.0, 6), duration_s, &extra, sections)
+    sweep_toml((1868.0, 1938.0, 24), (0.5, 3.0, 6), duration_s, &extra, sections)
 }
 
 /// `summary.json`'s fields that time the run (they differ run to run), and the shards'
