@@ -65,6 +65,7 @@ pub(super) fn store_attributes(
     let attrs = json!({
         "title": "wingsweep sweep",
         "config_source": source,
+        "config_sha256": sweep::shard::sha256_hex(toml.as_bytes()),
         "config_toml": toml,
         "wingsweep_version": env!("CARGO_PKG_VERSION"),
         "device": run.backend.device(),
