@@ -6,8 +6,9 @@
 //! `units` and `long_name`. The kept Poincare points add a trailing `poincare` dimension,
 //! NaN-padded; the density is its own array over airspeed, the further axes and its beta
 //! bins. The class and the periodicity are small integers with CF-style `flag_values` and
-//! `flag_meanings`. The root group's attributes hold the resolved config (TOML), the
-//! version, the device, the step and the durations.
+//! `flag_meanings`. The root group's attributes hold the resolved config (TOML) and its
+//! SHA-256, the version, the device, the step and the durations. Every file is written by
+//! rename (`atomic_store`), so a reader never meets a torn one.
 //!
 //! Arrays are chunked along the grid's dimensions (`sweep.chunk_instances` instances a
 //! chunk, the trailing dimensions whole) and gzip-compressed (a pure-Rust codec that
