@@ -53,7 +53,9 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     let all = store::chunks(plan);
     let range = s.chunk_range(all.len());
     let complete = folder.complete_chunks()?;
-    let todo = shard::chunks_to_run(&all, range.clone(), &complete, options.resume);
+    let todo_index = shard::chunks_to_run(range.clone(), &complete, options.resume);
+    folder.forget_records(&todo_index)?;
+    let todo: Vec<sweep::layout::Chunk> = todo_index.iter().map(|&c| all[c].clone()).collect();
     let choice = sweep::backend::choose(job.backend.unwrap_or(plan.config.sweep.backend))?;
     if let Some(reason) = &choice.fallback {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));

@@ -26,7 +26,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{layout, settle::SettleReport, store, SweepPlan};
+use super::{settle::SettleReport, store, SweepPlan};
 use crate::engine::{EnsembleTiming, TraceSample};
 use crate::error::{Error, Result};
 
@@ -401,6 +401,18 @@ impl WorkFolder {
         crate::output::write_file_atomically(&path, &bytes)
     }
 
+    /// Deletes the group records that cover any of `chunks` (a shard about to compute them
+    /// again, perhaps in groups of another size): so each chunk keeps one record.
+    pub fn forget_records(&self, chunks: &[usize]) -> Result<()> {
+        for r in self.done_ranges()? {
+            if chunks.iter().any(|c| r.contains(c)) {
+                let path = self.done_dir().join(format!("{:06}-{:06}.json", r.start, r.end));
+                std::fs::remove_file(&path).map_err(io("cannot delete", &path))?;
+            }
+        }
+        Ok(())
+    }
+
     /// The group records' chunk ranges, sorted (from their names).
     pub fn done_ranges(&self) -> Result<Vec<Range<usize>>> {
         let dir = self.done_dir();
@@ -517,15 +529,10 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
         .map_err(|e| Error::Output { path: path.to_path_buf(), reason: format!("unreadable record: {e}") })
 }
 
-/// The chunks of `range` (of the store's `chunks`) to compute: all, or with `resume` the
-/// incomplete ones.
-pub fn chunks_to_run(
-    all: &[layout::Chunk],
-    range: Range<usize>,
-    complete: &[bool],
-    resume: bool,
-) -> Vec<layout::Chunk> {
-    range.filter(|&c| !(resume && complete[c])).map(|c| all[c].clone()).collect()
+/// The chunks of `range` (indices into `store::chunks`) to compute: all, or with `resume`
+/// the incomplete ones.
+pub fn chunks_to_run(range: Range<usize>, complete: &[bool], resume: bool) -> Vec<usize> {
+    range.filter(|&c| !(resume && complete[c])).collect()
 }
 
 #[cfg(test)]
@@ -578,6 +585,45 @@ mod tests {
         assert_eq!(config_difference(a, b), "`sweep.speed_count` is 40 there and 60 here");
         let c = "[sweep]\nspeed_count = 40\n[hinge]\nlaw = \"cubic\"\n";
         assert_eq!(config_difference(a, c), "`sweep.beta0_count` is 3 there and absent here");
+    }
+
+    /// A folder's records: chunks covered once each, gaps named, records forgotten when
+    /// their chunks are computed again.
+    #[test]
+    fn group_records_mark_chunks_complete_and_are_forgotten_when_recomputed() {
+        let dir = tempfile::tempdir().unwrap();
+        let record = WorkRecord {
+            tool: "wingsweep".into(),
+            layout: WORK_LAYOUT,
+            version: "test".into(),
+            config_source: "test".into(),
+            config_toml: "a = 1\n".into(),
+            config_sha256: sha256_hex(b"a = 1\n"),
+            shards: 2,
+            chunks: 6,
+            instances: 60,
+        };
+        let folder = WorkFolder::open_or_create(&dir.path().join("w"), &record, |_| Ok(())).unwrap();
+        for (f, e, shard) in [(0, 2, 0), (2, 3, 0), (3, 6, 1)] {
+            folder.write_group_record(&GroupRecord::new(f..e, shard)).unwrap();
+        }
+        assert_eq!(folder.complete_chunks().unwrap(), vec![true; 6]);
+        assert_eq!(folder.group_records().unwrap().len(), 3);
+        // Shard 1 computes chunk 4 again (in groups of another size): its old record goes.
+        folder.forget_records(&[4]).unwrap();
+        assert_eq!(folder.complete_chunks().unwrap(), vec![true, true, true, false, false, false]);
+        let e = folder.group_records().unwrap_err().to_string();
+        assert!(e.contains("shard 1 has not finished (3 of 6 chunks missing: 3-5)"), "{e}");
+        folder.write_group_record(&GroupRecord::new(3..4, 1)).unwrap();
+        folder.write_group_record(&GroupRecord::new(4..6, 1)).unwrap();
+        assert_eq!(
+            folder.group_records().unwrap().iter().map(|r| (r.first, r.end)).collect::<Vec<_>>(),
+            vec![(0, 2), (2, 3), (3, 4), (4, 6)]
+        );
+        // Another config into the same folder is refused, naming the key.
+        let other = WorkRecord { config_toml: "a = 2\n".into(), config_sha256: sha256_hex(b"a = 2\n"), ..record };
+        let e = WorkFolder::open_or_create(&folder.dir, &other, |_| Ok(())).unwrap_err().to_string();
+        assert!(e.contains("`a` is 1 there and 2 here"), "{e}");
     }
 
     #[test]
