@@ -209,6 +209,9 @@ impl OutputSet {
         let (target, created) = resolve_target(dir)?;
         remove_stale_staging(&target);
         let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        // A signal between making the staging folder and registering it would leave it:
+        // the cleanup waits for this hold, then finds it registered.
+        let hold = hold_staging();
         let (staging, lock) = match create_staging(&target, id) {
             Ok(s) => s,
             Err(e) => {
@@ -217,6 +220,7 @@ impl OutputSet {
             }
         };
         lock_active().push(Active { id, staging: staging.clone(), created: created.clone() });
+        drop(hold);
         Ok(OutputSet {
             target,
             staging,
@@ -240,8 +244,10 @@ impl OutputSet {
         let target = dir.canonicalize().map_err(io_error("cannot resolve output folder", dir))?;
         remove_stale_staging(&target);
         let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
+        let hold = hold_staging();
         let (staging, lock) = create_staging(&target, id)?;
         lock_active().push(Active { id, staging: staging.clone(), created: Vec::new() });
+        drop(hold);
         Ok(OutputSet {
             target,
             staging,
