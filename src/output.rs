@@ -73,7 +73,7 @@ pub struct OutputSet {
     into: Option<Vec<String>>,
 }
 
-fn io_error<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
+pub(crate) fn io_error<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
     move |cause| Error::Io { action, path: path.to_path_buf(), cause }
 }
 
@@ -207,6 +207,22 @@ impl OutputSet {
     /// leftovers, and creates the locked staging folder (proof that the place is writable).
     pub fn prepare(dir: &Path) -> Result<Self> {
         let (target, created) = resolve_target(dir)?;
+        Self::staged(target, created, None)
+    }
+
+    /// A set completed inside the existing folder `dir`, beside `kept` (entries `dir`
+    /// already holds, such as a sharded sweep's store): the new files are staged as by
+    /// `prepare`, and `commit` renames each into `dir`, the marker last. So the folder is
+    /// a result (carries `MARKER`) only once every file is in place; a run killed before
+    /// that leaves no marker, and running it again completes the set.
+    pub fn prepare_into(dir: &Path, kept: &[&str]) -> Result<Self> {
+        let target = dir.canonicalize().map_err(io_error("cannot resolve output folder", dir))?;
+        Self::staged(target, Vec::new(), Some(kept.iter().map(|k| k.to_string()).collect()))
+    }
+
+    /// Clears a killed run's leftovers beside `target` and makes the locked staging folder,
+    /// registered for the signal cleanup with the folders `created` for it.
+    fn staged(target: PathBuf, created: Vec<PathBuf>, into: Option<Vec<String>>) -> Result<Self> {
         remove_stale_staging(&target);
         let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
         // A signal between making the staging folder and registering it would leave it:
@@ -231,34 +247,7 @@ impl OutputSet {
             id,
             committed: false,
             dirs: Vec::new(),
-            into: None,
-        })
-    }
-
-    /// A set completed inside the existing folder `dir`, beside `kept` (entries `dir`
-    /// already holds, such as a sharded sweep's store): the new files are staged as by
-    /// `prepare`, and `commit` renames each into `dir`, the marker last. So the folder is
-    /// a result (carries `MARKER`) only once every file is in place; a run killed before
-    /// that leaves no marker, and running it again completes the set.
-    pub fn prepare_into(dir: &Path, kept: &[&str]) -> Result<Self> {
-        let target = dir.canonicalize().map_err(io_error("cannot resolve output folder", dir))?;
-        remove_stale_staging(&target);
-        let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
-        let hold = hold_staging();
-        let (staging, lock) = create_staging(&target, id)?;
-        lock_active().push(Active { id, staging: staging.clone(), created: Vec::new() });
-        drop(hold);
-        Ok(OutputSet {
-            target,
-            staging,
-            _lock: lock,
-            created: Vec::new(),
-            files: Vec::new(),
-            failed: Vec::new(),
-            id,
-            committed: false,
-            dirs: Vec::new(),
-            into: Some(kept.iter().map(|k| k.to_string()).collect()),
+            into,
         })
     }
 

@@ -220,7 +220,10 @@ fn slurm_writes_the_array_and_finalize_jobs_and_refuses_bad_counts_in_one_line()
         a.extend_from_slice(extra);
         a
     };
-    let o = wingsweep(d, &args(&["--shards", "4", "--max-running", "2", "--time", "0:30:00", "--partition", "gpu"]));
+    let o = wingsweep(
+        d,
+        &args(&["--shards", "4", "--max-running", "2", "--time", "0:30:00", "--partition", "gpu", "--backend", "cpu"]),
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let array = std::fs::read_to_string(d.join("sh/shards/array.sbatch")).unwrap();
     for line in [
@@ -230,6 +233,7 @@ fn slurm_writes_the_array_and_finalize_jobs_and_refuses_bad_counts_in_one_line()
         "#SBATCH --time=0:30:00",
         "#SBATCH --partition=gpu",
         "--shard auto --resume",
+        " --backend cpu",
     ] {
         assert!(array.contains(line), "{line} missing from {array}");
     }

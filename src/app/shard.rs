@@ -135,9 +135,7 @@ fn verify_shard(
     shards: usize,
 ) -> Result<verify::Verification> {
     let mut classes: Vec<Option<Class>> = vec![None; plan.instance_count()];
-    for (i, c) in store::classes_of_chunks(store_dir, plan, &all[range])? {
-        classes[i] = Some(c);
-    }
+    store::classes_of_chunks(store_dir, plan, &all[range], |i, c| classes[i] = Some(c))?;
     let s = &plan.config.sweep;
     let (picks, candidates) =
         verify::select_among(plan, &classes, s.verify_samples, s.verify_boundary_limit.div_ceil(shards));
@@ -185,15 +183,6 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
     let out = OutputSet::prepare_into(&folder.dir, &[store::STORE_NAME, shard::SHARDS_DIR])?;
     let writer = store::StoreWriter::open(&run.plan, &store_dir)?;
     writer.finish(&run, store_attributes(&config, &run, &work.config_source)?)?;
-    let facts = RunFacts {
-        source: work.config_source.clone(),
-        wall_s: 0.0,
-        started,
-        store_write_s: shards.iter().map(|s| s.store_write_time_s).sum(),
-        out_dir: folder.dir.clone(),
-        strict: job.strict,
-        sharded: None,
-    };
     let edges = verify_edges(&run, &shards, &store_dir)?;
     let mut summary = shards_summary(&shards, &folder);
     summary["boundaries_across_shards"] = json!(edges.boundary_candidates);
@@ -212,7 +201,15 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
         edges.class_agreement,
         if edges.passed { "passed" } else { "FAILED" }
     ))?;
-    let facts = RunFacts { sharded: Some(summary), strict: job.strict, ..facts };
+    let facts = RunFacts {
+        source: work.config_source.clone(),
+        wall_s: 0.0,
+        started,
+        store_write_s: shards.iter().map(|s| s.store_write_time_s).sum(),
+        out_dir: folder.dir.clone(),
+        strict: job.strict,
+        sharded: Some(summary),
+    };
     let line = write_results(out, &run, &store_dir, facts)?;
     if job.strict && !edges.passed {
         return Err(Error::Numerical(format!(
@@ -234,15 +231,9 @@ fn verify_edges(run: &sweep::SweepRun, shards: &[ShardRecord], store_dir: &Path)
         shards.iter().position(|s| (s.first_chunk..s.end_chunk).contains(&c)).unwrap_or(0)
     };
     let (nb, ns) = (run.plan.beta0_rad.len(), run.plan.speeds_m_s.len());
-    let mut edge: Vec<usize> = Vec::new();
-    for i in 0..run.classes.len() {
-        let j = i + nb;
-        if (i / nb) % ns + 1 < ns && run.classes[i] != run.classes[j] && shard_of(i) != shard_of(j) {
-            edge.extend([i, j]);
-        }
-    }
-    edge.sort_unstable();
-    edge.dedup();
+    let edge = verify::boundary_instances(run.classes.len(), nb, ns, |i, j| {
+        run.classes[i] != run.classes[j] && shard_of(i) != shard_of(j)
+    });
     let s = &run.plan.config.sweep;
     let n = edge.len();
     let kept: Vec<(usize, bool)> =

@@ -29,6 +29,8 @@ pub struct SlurmOptions {
 #[derive(Debug)]
 pub struct SlurmJob {
     sweep: SweepJob,
+    /// The config's absolute path, which the tasks read.
+    config: PathBuf,
     shards: usize,
     options: SlurmOptions,
     submit: bool,
@@ -73,7 +75,7 @@ impl SlurmJob {
             path: "the wingsweep binary".into(),
             cause,
         })?;
-        let sweep = SweepJob::new(ConfigSource::File(config), None, options.backend, false, out)?;
+        let sweep = SweepJob::new(ConfigSource::File(config.clone()), None, options.backend, false, out)?;
         let chunks = crate::sweep::store::chunks(&sweep.plan).len();
         if shards > chunks {
             return Err(Error::invalid(
@@ -84,7 +86,7 @@ impl SlurmJob {
                 ),
             ));
         }
-        Ok(SlurmJob { sweep, shards, options, submit, binary })
+        Ok(SlurmJob { sweep, config, shards, options, submit, binary })
     }
 
     fn shards_dir(&self) -> PathBuf {
@@ -114,11 +116,14 @@ impl SlurmJob {
         s += "set -euo pipefail\n";
         s += "# Each task is one shard (SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT); --resume\n";
         s += "# skips the chunks a requeued or resubmitted task already wrote.\n";
-        let backend = o.backend.map_or(String::new(), |b| format!(" --backend {}", backend_name(b)));
+        let backend = o
+            .backend
+            .and_then(|b| clap::ValueEnum::to_possible_value(&b))
+            .map_or(String::new(), |v| format!(" --backend {}", v.get_name()));
         s += &format!(
             "exec {} sweep --config {} --shard auto --resume --out {}{backend}\n",
             quote(&self.binary),
-            quote(&self.sweep.source_path()),
+            quote(&self.config),
             quote(&self.sweep.out_dir)
         );
         s
@@ -138,23 +143,6 @@ impl SlurmJob {
         s += "set -euo pipefail\n";
         s += &format!("exec {} finalize {}\n", quote(&self.binary), quote(&self.sweep.out_dir));
         s
-    }
-}
-
-impl SweepJob {
-    fn source_path(&self) -> PathBuf {
-        match &self.source {
-            ConfigSource::File(p) => p.clone(),
-            _ => PathBuf::new(),
-        }
-    }
-}
-
-fn backend_name(b: Backend) -> &'static str {
-    match b {
-        Backend::Auto => "auto",
-        Backend::Gpu => "gpu",
-        Backend::Cpu => "cpu",
     }
 }
 

@@ -115,29 +115,21 @@ impl Cells {
 
     /// Keeps instance `i`'s cell if a figure draws it.
     pub fn take(&mut self, p: &super::SweepPlan, i: usize, s: &crate::analysis::TrajectorySummary) {
-        if self.draws(p, i) {
-            let cell = Cell {
-                class: s.class,
-                beta_late_amplitude_rad: s.beta_late_amplitude_rad,
-                envelope: s.envelope,
-                lyapunov: s.lyapunov,
-                poincare_beta_rad: if self.scatter { s.poincare.iter().map(|q| q.beta_rad).collect() } else { vec![] },
-            };
-            self.put(p, i, cell);
-        }
+        let scatter = self.scatter;
+        self.put_with(p, i, || Cell {
+            class: s.class,
+            beta_late_amplitude_rad: s.beta_late_amplitude_rad,
+            envelope: s.envelope,
+            lyapunov: s.lyapunov,
+            poincare_beta_rad: if scatter { s.poincare.iter().map(|q| q.beta_rad).collect() } else { vec![] },
+        });
     }
 
-    /// Whether a figure draws instance `i`.
-    pub fn draws(&self, p: &super::SweepPlan, i: usize) -> bool {
-        let m = p.meta(i);
-        self.slot(m.point_index, m.speed_index, m.beta_index).is_some()
-    }
-
-    /// Keeps `cell` as instance `i`'s, if a figure draws it.
-    pub fn put(&mut self, p: &super::SweepPlan, i: usize, cell: Cell) {
+    /// Keeps `cell()` as instance `i`'s, if a figure draws it (else `cell` is not called).
+    pub fn put_with(&mut self, p: &super::SweepPlan, i: usize, cell: impl FnOnce() -> Cell) {
         let m = p.meta(i);
         if let Some(slot) = self.slot(m.point_index, m.speed_index, m.beta_index) {
-            self.cells[slot] = Some(cell);
+            self.cells[slot] = Some(cell());
         }
     }
 

@@ -29,6 +29,7 @@ use sha2::{Digest, Sha256};
 use super::{settle::SettleReport, store, SweepPlan};
 use crate::engine::{EnsembleTiming, TraceSample};
 use crate::error::{Error, Result};
+use crate::output::io_error as io;
 
 /// The folder of shard records inside a sharded sweep's folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -242,10 +243,6 @@ pub struct WorkFolder {
     pub record: WorkRecord,
 }
 
-fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Error + 'a {
-    move |cause| Error::Io { action, path: path.to_path_buf(), cause }
-}
-
 impl WorkFolder {
     fn shards_dir(dir: &Path) -> PathBuf {
         dir.join(SHARDS_DIR)
@@ -435,18 +432,23 @@ impl WorkFolder {
 
     /// Which of the sweep's chunks are complete.
     pub fn complete_chunks(&self) -> Result<Vec<bool>> {
+        Ok(self.covered(&self.done_ranges()?))
+    }
+
+    /// The chunks that `ranges` cover.
+    fn covered(&self, ranges: &[Range<usize>]) -> Vec<bool> {
         let mut done = vec![false; self.record.chunks];
-        for r in self.done_ranges()? {
+        for r in ranges {
             done.iter_mut().take(r.end).skip(r.start).for_each(|d| *d = true);
         }
-        Ok(done)
+        done
     }
 
     /// Every group record, in chunk order, once each chunk is covered exactly once;
     /// else the error names the shards and chunks missing.
     pub fn group_records(&self) -> Result<Vec<GroupRecord>> {
         let ranges = self.done_ranges()?;
-        let done = self.complete_chunks()?;
+        let done = self.covered(&ranges);
         let missing: Vec<usize> = (0..done.len()).filter(|&c| !done[c]).collect();
         if !missing.is_empty() {
             let n = self.record.shards;

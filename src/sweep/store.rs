@@ -687,23 +687,27 @@ pub fn remove_temporaries(dir: &Path) -> Result<usize> {
     })
 }
 
-/// The (instance, class) pairs of `chunks`, read from the store at `dir`.
-pub fn classes_of_chunks(dir: &Path, plan: &SweepPlan, chunks: &[layout::Chunk]) -> Result<Vec<(usize, Class)>> {
+/// Each instance of `chunks` with its class, read from the store at `dir` a chunk at a
+/// time: `each(instance, class)`.
+pub fn classes_of_chunks(
+    dir: &Path,
+    plan: &SweepPlan,
+    chunks: &[layout::Chunk],
+    mut each: impl FnMut(usize, Class),
+) -> Result<()> {
     let store = open_store(dir)?;
     let grid = Grid::of(plan);
     let array = open_array(&store, dir, "class")?;
-    let mut out = Vec::new();
     for chunk in chunks {
         let codes: Vec<u8> = array
             .retrieve_chunk(&chunk.index(&grid.chunks))
             .map_err(|e| store_error(dir, format!("array class: {e}")))?;
         for (j, pos) in chunk.positions.clone().enumerate() {
             let i = plan.instance_at(pos);
-            let class = stored_class(dir, codes[j], i)?;
-            out.push((i, class));
+            each(i, stored_class(dir, codes[j], i)?);
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The classes (in instance order) and the figures' cells of the sweep `plan` in the store
@@ -711,7 +715,9 @@ pub fn classes_of_chunks(dir: &Path, plan: &SweepPlan, chunks: &[layout::Chunk])
 pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, super::figures::Cells)> {
     let store = open_store(dir)?;
     let grid = Grid::of(plan);
+    let chunks = grid.chunk_list();
     let mut classes = vec![Class::Unsettled; plan.instance_count()];
+    classes_of_chunks(dir, plan, &chunks, |i, c| classes[i] = c)?;
     let mut cells = super::figures::Cells::new(plan);
     let lyapunov = plan.reducer.lyapunov.is_some();
     let mut names = vec!["beta_late_amplitude_rad", "envelope_growth_per_s", "envelope_growth_stderr_per_s"];
@@ -720,15 +726,13 @@ pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, su
     }
     let open = |name: &str| open_array(&store, dir, name);
     let arrays: Vec<Array<Store>> = names.iter().map(|n| open(n)).collect::<Result<_>>()?;
-    let (class_array, beta) = (open("class")?, open("poincare_beta_rad")?);
+    let beta = open("poincare_beta_rad")?;
     let k = plan.reducer.poincare_capacity;
-    for chunk in grid.chunk_list() {
+    for chunk in chunks {
         let index = chunk.index(&grid.chunks);
         let get = |a: &Array<Store>| {
             a.retrieve_chunk::<Vec<f64>>(&index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
         };
-        let codes: Vec<u8> =
-            class_array.retrieve_chunk(&index).map_err(|e| store_error(dir, format!("array class: {e}")))?;
         let values: Vec<Vec<f64>> = arrays.iter().map(get).collect::<Result<_>>()?;
         let points: Vec<f64> = if cells.scatter {
             let mut pindex = index.clone();
@@ -737,34 +741,26 @@ pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, su
         } else {
             Vec::new()
         };
+        let scatter = cells.scatter;
         for (j, pos) in chunk.positions.clone().enumerate() {
             let i = plan.instance_at(pos);
-            let class = stored_class(dir, codes[j], i)?;
-            classes[i] = class;
-            if !cells.draws(plan, i) {
-                continue;
-            }
             let v = |f: usize| finite(values[f][j]);
-            cells.put(
-                plan,
-                i,
-                super::figures::Cell {
-                    class,
-                    beta_late_amplitude_rad: values[0][j],
-                    envelope: crate::analysis::EnvelopeGrowth {
-                        per_s: v(1),
-                        stderr_per_s: v(2),
-                        early_per_s: None,
-                        late_per_s: None,
-                    },
-                    lyapunov: lyapunov.then(|| crate::analysis::LyapunovExponent { per_s: v(3), stderr_per_s: v(4) }),
-                    poincare_beta_rad: if cells.scatter {
-                        points[j * k..(j + 1) * k].iter().copied().filter(|b| !b.is_nan()).collect()
-                    } else {
-                        Vec::new()
-                    },
+            cells.put_with(plan, i, || super::figures::Cell {
+                class: classes[i],
+                beta_late_amplitude_rad: values[0][j],
+                envelope: crate::analysis::EnvelopeGrowth {
+                    per_s: v(1),
+                    stderr_per_s: v(2),
+                    early_per_s: None,
+                    late_per_s: None,
                 },
-            );
+                lyapunov: lyapunov.then(|| crate::analysis::LyapunovExponent { per_s: v(3), stderr_per_s: v(4) }),
+                poincare_beta_rad: if scatter {
+                    points[j * k..(j + 1) * k].iter().copied().filter(|b| !b.is_nan()).collect()
+                } else {
+                    Vec::new()
+                },
+            });
         }
     }
     Ok((classes, cells))

@@ -189,7 +189,7 @@ impl Totals {
         for r in records {
             let rows: Vec<u32> = r.density.iter().map(|d| d.0).collect();
             let counts: Vec<u32> = r.density.iter().flat_map(|d| d.1.iter().copied()).collect();
-            t.add_density(&rows, Some(&counts).filter(|_| !rows.is_empty()).map(|c| c.as_slice()));
+            t.add_density(&rows, Some(&counts));
             let mut traces = Vec::new();
             for (slot, samples) in r.traces() {
                 traces.resize(traces.len().max(slot + 1), Vec::new());

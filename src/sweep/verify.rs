@@ -73,8 +73,8 @@ pub struct Verification {
 /// airspeed, evenly thinned to `boundary_limit` where there are more, then evenly spaced
 /// instances up to `n` more.
 pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, bool)>, usize) {
-    let classes: Vec<Option<Class>> = run.classes.iter().copied().map(Some).collect();
-    select_among(&run.plan, &classes, n, boundary_limit)
+    let p = &run.plan;
+    pick(run.classes.len(), |i| Some(run.classes[i]), p.beta0_rad.len(), p.speeds_m_s.len(), n, boundary_limit)
 }
 
 /// `select` among the instances whose class is known (a shard's): the boundaries between
@@ -85,42 +85,55 @@ pub fn select_among(
     n: usize,
     boundary_limit: usize,
 ) -> (Vec<(usize, bool)>, usize) {
-    pick(classes, plan.beta0_rad.len(), plan.speeds_m_s.len(), n, boundary_limit)
+    let (nb, ns) = (plan.beta0_rad.len(), plan.speeds_m_s.len());
+    pick(classes.len(), |i| classes[i], nb, ns, n, boundary_limit)
 }
 
-/// `select` on the instances' classes, ordered (point, airspeed, beta0).
-fn pick(
-    classes: &[Option<Class>],
+/// The instances (sorted, no repeats) on either side of a pair `(i, j)` of neighbours along
+/// airspeed (`j` the next airspeed's, `n_beta` on, at the same point and beta0) for which
+/// `differ(i, j)`, of `total` instances ordered (point, airspeed, beta0).
+pub fn boundary_instances(
+    total: usize,
     n_beta: usize,
     n_speeds: usize,
-    n: usize,
-    boundary_limit: usize,
-) -> (Vec<(usize, bool)>, usize) {
+    differ: impl Fn(usize, usize) -> bool,
+) -> Vec<usize> {
     let mut boundary = Vec::new();
-    for i in 0..classes.len() {
-        // The next speed is n_beta on.
+    for i in 0..total {
         let j = i + n_beta;
-        if (i / n_beta) % n_speeds + 1 < n_speeds
-            && classes[i].is_some()
-            && classes[j].is_some()
-            && classes[i] != classes[j]
-        {
+        if (i / n_beta) % n_speeds + 1 < n_speeds && differ(i, j) {
             boundary.push(i);
             boundary.push(j);
         }
     }
     boundary.sort_unstable();
     boundary.dedup();
+    boundary
+}
+
+/// `select` on the `total` instances' classes (`class_of`, None where unknown), ordered
+/// (point, airspeed, beta0).
+fn pick(
+    total: usize,
+    class_of: impl Fn(usize) -> Option<Class>,
+    n_beta: usize,
+    n_speeds: usize,
+    n: usize,
+    boundary_limit: usize,
+) -> (Vec<(usize, bool)>, usize) {
+    let boundary = boundary_instances(total, n_beta, n_speeds, |i, j| {
+        let (a, b) = (class_of(i), class_of(j));
+        a.is_some() && b.is_some() && a != b
+    });
     let candidates = boundary.len();
     // Thinned evenly, so a map with many boundaries (a large sensitivity map) does not make
     // the f64 reference the longest part of the run, nor print thousands of rows.
     let kept = thin_evenly(boundary, boundary_limit);
     let mut chosen: std::collections::BTreeMap<usize, bool> = kept.into_iter().map(|i| (i, true)).collect();
-    let total = classes.len();
     let fill = n.min(total);
     for k in 0..fill {
         let i = ((k * total) / fill + total / (2 * fill)).min(total - 1);
-        if classes[i].is_some() {
+        if class_of(i).is_some() {
             chosen.entry(i).or_insert(false);
         }
     }
@@ -555,8 +568,8 @@ mod tests {
         let class = |s: usize| if s < 10 || (s > 30 && s % 2 == 1) { Class::Decay } else { Class::Lco };
         let classes: Vec<Class> = (0..n_speeds * n_beta).map(|i| class(speed_index(i))).collect();
         let boundary_instances = 12 * n_beta;
-        let classes: Vec<Option<Class>> = classes.iter().copied().map(Some).collect();
-        let (all, candidates) = pick(&classes, n_beta, n_speeds, 16, usize::MAX);
+        let class_of = |i: usize| Some(classes[i]);
+        let (all, candidates) = pick(classes.len(), class_of, n_beta, n_speeds, 16, usize::MAX);
         assert_eq!(candidates, boundary_instances);
         assert_eq!(all.iter().filter(|c| c.1).count(), boundary_instances);
         assert!(all.windows(2).all(|w| w[0].0 < w[1].0), "sorted, no repeats");
@@ -565,7 +578,7 @@ mod tests {
             let beside = |t: usize| t < n_speeds && class(t) != class(s);
             assert_eq!(b, beside(s + 1) || (s > 0 && beside(s - 1)), "instance {i}");
         }
-        let (thin, candidates) = pick(&classes, n_beta, n_speeds, 16, 100);
+        let (thin, candidates) = pick(classes.len(), class_of, n_beta, n_speeds, 16, 100);
         assert_eq!(candidates, boundary_instances);
         let kept: Vec<usize> = thin.iter().filter(|c| c.1).map(|c| c.0).collect();
         assert_eq!(kept.len(), 100);
