@@ -313,6 +313,18 @@ fn region_sign(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
     lanes(|l| (i32::from(beta[l] > c.delta[l]) - i32::from(beta[l] < -c.delta[l])) as f32)
 }
 
+/// Whether `f` holds in any lane: every lane is tested (a short-circuit scan is a chain of
+/// branches the compiler cannot turn into one vector test; `Iterator::fold` was left out
+/// of line, in baseline code).
+#[inline(always)]
+fn any_lane(f: impl Fn(usize) -> bool) -> bool {
+    let mut any = false;
+    for l in 0..LANES {
+        any |= f(l);
+    }
+    any
+}
+
 /// `if mask { new } else { old }` for the whole state.
 #[inline(always)]
 fn select_state(mask: &[bool; LANES], new: &[Lanes; 6], old: &[Lanes; 6]) -> [Lanes; 6] {
@@ -342,7 +354,7 @@ fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) 
         for l in 0..LANES {
             open[l] &= !done[l];
         }
-        if !open.iter().any(|&o| o) {
+        if !any_lane(|l| open[l]) {
             return out;
         }
         // Out of the gap through the boundary on y's side, or from outside into the gap.
@@ -375,6 +387,37 @@ fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) 
     select_state(&open, &last, &out)
 }
 
+/// One bit per lane (bit `l` for lane `l`).
+type LaneBits = u16;
+
+const _: () = assert!(LaneBits::BITS as usize == LANES);
+
+/// Every lane's bit set.
+const ALL_LANES: LaneBits = LaneBits::MAX;
+
+/// The lanes' flags from their bits; all set when `ALL` (then a constant the compiler
+/// folds into the operations that read it).
+#[inline(always)]
+fn lane_flags<const ALL: bool>(bits: LaneBits) -> [bool; LANES] {
+    let mut out = [true; LANES];
+    if !ALL {
+        for (l, o) in out.iter_mut().enumerate() {
+            *o = (bits >> l) & 1 != 0;
+        }
+    }
+    out
+}
+
+/// A (low, high) window's update by `beta` in the lanes `take`.
+#[inline(always)]
+fn widen(window: &mut (Lanes, Lanes), beta: &Lanes, take: &[bool; LANES]) {
+    for l in 0..LANES {
+        let (lo, hi) = (window.0[l].min(beta[l]), window.1[l].max(beta[l]));
+        window.0[l] = if take[l] { lo } else { window.0[l] };
+        window.1[l] = if take[l] { hi } else { window.1[l] };
+    }
+}
+
 /// The per-step accumulators of `Reducer`, one lane each.
 struct LaneReducer {
     prev: [Lanes; 6],
@@ -388,7 +431,10 @@ struct LaneReducer {
     count_at_end: [u64; LANES],
     early: (Lanes, Lanes),
     late: (Lanes, Lanes),
-    alive: [bool; LANES],
+    /// The live lanes' bits. (As a bit mask, not a `[bool; LANES]`: the compiler kept
+    /// such an array as sixteen scalars and rebuilt a vector mask from them bit by bit at
+    /// every use, the reducer's hottest lines in a profile; docs/performance.md.)
+    alive: LaneBits,
     diverged_at_step: [Option<u64>; LANES],
 }
 
@@ -405,44 +451,104 @@ impl LaneReducer {
             count_at_end: [0; LANES],
             early: ([inf; LANES], [-inf; LANES]),
             late: ([inf; LANES], [-inf; LANES]),
-            alive: [true; LANES],
+            alive: ALL_LANES,
             diverged_at_step: [None; LANES],
         }
     }
 
+    fn is_alive(&self, l: usize) -> bool {
+        (self.alive >> l) & 1 != 0
+    }
+
+    /// `if alive { new } else { old }` for the whole state, lane by lane.
+    #[inline(always)]
+    fn keep(&self, new: &[Lanes; 6], old: &[Lanes; 6]) -> [Lanes; 6] {
+        if self.alive == ALL_LANES {
+            *new
+        } else {
+            select_state(&lane_flags::<false>(self.alive), new, old)
+        }
+    }
+
     /// `Reducer::push` of step `n` in each live lane: false once no lane is live. The
-    /// common case (no lane diverges, no turning point, no crossing) takes no branch per
-    /// lane: masks are computed for all lanes, and only a lane whose mask is set is
-    /// visited.
+    /// common case (every lane live, none diverges, no turning point, no crossing) takes
+    /// no branch per lane and no mask: masks are computed for all lanes, and only a lane
+    /// whose mask is set is visited.
     #[inline(always)]
     fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, x: &[Lanes; 6]) -> bool {
-        let bound = opts.thresholds.divergence_bound_rad as f32;
-        let mut bad = [false; LANES];
-        for l in 0..LANES {
-            let sum = x[0][l] + x[1][l] + x[2][l] + x[3][l] + x[4][l] + x[5][l];
-            bad[l] = self.alive[l] & (!sum.is_finite() | (x[2][l].abs() > bound));
+        if self.alive == ALL_LANES {
+            self.push_with::<true>(opts, events, n, x)
+        } else {
+            self.push_with::<false>(opts, events, n, x)
         }
-        if bad.iter().any(|&b| b) {
-            for l in (0..LANES).filter(|&l| bad[l]) {
-                self.alive[l] = false;
-                self.diverged_at_step[l] = Some(n);
-                self.count_at_end[l] = self.count;
-            }
-            if !self.alive.iter().any(|&a| a) {
+    }
+
+    /// `push`, every lane live when `ALL`.
+    #[inline(always)]
+    fn push_with<const ALL: bool>(
+        &mut self,
+        opts: &ReducerOptions,
+        events: &mut [Events<'_, f32>],
+        n: u64,
+        x: &[Lanes; 6],
+    ) -> bool {
+        let bound = opts.thresholds.divergence_bound_rad as f32;
+        let alive = lane_flags::<ALL>(self.alive);
+        if any_lane(|l| alive[l] & diverges(x, l, bound)) {
+            self.diverged(n, x, bound);
+            if self.alive == 0 {
                 return false;
             }
+            // The live lanes changed: this step takes the masked path.
+            self.record_and_keep::<false>(opts, events, n, x);
+        } else {
+            self.record_and_keep::<ALL>(opts, events, n, x);
         }
-        if n > opts.transient_steps {
-            self.record(opts, events, n - opts.transient_steps, n, x);
-        }
-        self.prev = select_state(&self.alive, x, &self.prev);
         true
     }
 
-    /// `Reducer::record` in each live lane.
+    /// The live lanes that diverge at step `n`, marked. (Out of line, as are the other
+    /// per-lane events: the hot path only asks whether any lane has one, and a lane
+    /// visited by index there would make the compiler keep its arrays as scalars.)
+    #[cold]
+    #[inline(never)]
+    fn diverged(&mut self, n: u64, x: &[Lanes; 6], bound: f32) {
+        for l in 0..LANES {
+            if self.is_alive(l) && diverges(x, l, bound) {
+                self.alive &= !(1 << l);
+                self.diverged_at_step[l] = Some(n);
+                self.count_at_end[l] = self.count;
+            }
+        }
+    }
+
+    /// The record of step `n` (past the transient) and the step kept as the previous one,
+    /// in the live lanes (all when `ALL`).
     #[inline(always)]
-    fn record(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], k: u64, n: u64, x: &[Lanes; 6]) {
-        let alive = self.alive;
+    fn record_and_keep<const ALL: bool>(
+        &mut self,
+        opts: &ReducerOptions,
+        events: &mut [Events<'_, f32>],
+        n: u64,
+        x: &[Lanes; 6],
+    ) {
+        if n > opts.transient_steps {
+            self.record::<ALL>(opts, events, n - opts.transient_steps, n, x);
+        }
+        self.prev = if ALL { *x } else { select_state(&lane_flags::<false>(self.alive), x, &self.prev) };
+    }
+
+    /// `Reducer::record` in each live lane (all when `ALL`).
+    #[inline(always)]
+    fn record<const ALL: bool>(
+        &mut self,
+        opts: &ReducerOptions,
+        events: &mut [Events<'_, f32>],
+        k: u64,
+        n: u64,
+        x: &[Lanes; 6],
+    ) {
+        let alive = lane_flags::<ALL>(self.alive);
         for i in 0..3 {
             let (mn, mx, sq) = (&mut self.min[i], &mut self.max[i], &mut self.sumsq_block[i]);
             let v = &x[i];
@@ -467,36 +573,81 @@ impl LaneReducer {
         self.count += 1;
         let beta = &x[2];
         let early = k <= opts.record_steps / 2;
-        let window = if early { &mut self.early } else { &mut self.late };
-        for l in 0..LANES {
-            let (lo, hi) = (window.0[l].min(beta[l]), window.1[l].max(beta[l]));
-            window.0[l] = if alive[l] { lo } else { window.0[l] };
-            window.1[l] = if alive[l] { hi } else { window.1[l] };
+        if early {
+            widen(&mut self.early, beta, &alive);
+        } else {
+            widen(&mut self.late, beta, &alive);
         }
         let (b0, v0, v1) = (&self.prev[2], &self.prev[5], &x[5]);
-        let mut turned = [false; LANES];
-        for l in 0..LANES {
-            let down = (v0[l] > 0.0) & (v1[l] <= 0.0);
-            let up = (v0[l] < 0.0) & (v1[l] >= 0.0);
-            turned[l] = alive[l] & (down | up);
-        }
-        if turned.iter().any(|&t| t) {
-            for l in (0..LANES).filter(|&l| turned[l]) {
-                events[l].turned(opts, k, n, b0[l], v0[l], beta[l], v1[l], early);
-            }
+        if any_lane(|l| alive[l] & turns(v0[l], v1[l])) {
+            turned(opts, events, self.alive, (k, n, early), &self.prev, x);
         }
         if !early {
-            let mut crossed = [false; LANES];
-            let mut level = [0.0; LANES];
-            for l in 0..LANES {
-                level[l] = (self.early.0[l] + self.early.1[l]) / 2.0;
-                crossed[l] = alive[l] & (b0[l] < level[l]) & (beta[l] >= level[l]);
+            let level = lanes(|l| (self.early.0[l] + self.early.1[l]) / 2.0);
+            if any_lane(|l| alive[l] & crosses(level[l], b0[l], beta[l])) {
+                crossed(opts, events, self.alive, n, &level, b0, beta);
             }
-            if crossed.iter().any(|&c| c) {
-                for l in (0..LANES).filter(|&l| crossed[l]) {
-                    events[l].crossed(opts, n, level[l], b0[l], beta[l]);
-                }
-            }
+        }
+    }
+}
+
+/// Whether lane `l` of the step `x` diverges (`Reducer::push`'s test).
+#[inline(always)]
+fn diverges(x: &[Lanes; 6], l: usize, bound: f32) -> bool {
+    let sum = x[0][l] + x[1][l] + x[2][l] + x[3][l] + x[4][l] + x[5][l];
+    !sum.is_finite() | (x[2][l].abs() > bound)
+}
+
+/// Whether beta_dot turned between `v0` and `v1` (`Reducer::record`'s test).
+#[inline(always)]
+fn turns(v0: f32, v1: f32) -> bool {
+    let down = (v0 > 0.0) & (v1 <= 0.0);
+    let up = (v0 < 0.0) & (v1 >= 0.0);
+    down | up
+}
+
+/// Whether beta crossed `level` upwards between `b0` and `b1`.
+#[inline(always)]
+fn crosses(level: f32, b0: f32, b1: f32) -> bool {
+    (b0 < level) & (b1 >= level)
+}
+
+/// The turning points of the live lanes (bits `alive`) of record step `k` (step `n`,
+/// in the early half when `early`), between the states `prev` and `x`, to their events.
+#[cold]
+#[inline(never)]
+fn turned(
+    opts: &ReducerOptions,
+    events: &mut [Events<'_, f32>],
+    alive: LaneBits,
+    (k, n, early): (u64, u64, bool),
+    prev: &[Lanes; 6],
+    x: &[Lanes; 6],
+) {
+    let (b0, v0, b1, v1) = (&prev[2], &prev[5], &x[2], &x[5]);
+    for (l, e) in events.iter_mut().enumerate() {
+        if (alive >> l) & 1 != 0 && turns(v0[l], v1[l]) {
+            e.turned(opts, k, n, b0[l], v0[l], b1[l], v1[l], early);
+        }
+    }
+}
+
+/// The upward crossings of `level` by beta (from `b0` to `b1`) in the live lanes (bits
+/// `alive`) at step `n`, to their events.
+#[cold]
+#[inline(never)]
+fn crossed(
+    opts: &ReducerOptions,
+    events: &mut [Events<'_, f32>],
+    alive: LaneBits,
+    n: u64,
+    level: &Lanes,
+    b0: &Lanes,
+    b1: &Lanes,
+) {
+    for (l, e) in events.iter_mut().enumerate() {
+        if (alive >> l) & 1 != 0 && crosses(level[l], b0[l], b1[l]) {
+            e.crossed(opts, n, level[l], b0[l], b1[l]);
         }
     }
 }
@@ -564,12 +715,12 @@ fn march_law<const KIND: u32, const O3: bool>(
             break;
         }
         // A lane that diverged keeps its last state (the mirror's `last`).
-        x = select_state(&red.alive, &y, &x);
+        x = red.keep(&y, &x);
         if let Some((per_lane, s)) = shadows.as_mut() {
             let moved = step(s);
-            *s = select_state(&red.alive, &moved, s);
+            *s = red.keep(&moved, s);
             if per_lane[0].due(n) {
-                for l in (0..LANES).filter(|&l| red.alive[l]) {
+                for l in (0..LANES).filter(|&l| red.is_alive(l)) {
                     per_lane[l].shadow = std::array::from_fn(|i| s[i][l]);
                     per_lane[l].renormalise(n, &std::array::from_fn(|i| x[i][l]));
                     for (i, row) in s.iter_mut().enumerate() {
@@ -595,7 +746,7 @@ fn march_law<const KIND: u32, const O3: bool>(
                 max: pick(&red.max),
                 sumsq: pick(&red.sumsq),
                 sumsq_block: pick(&red.sumsq_block),
-                count: if red.alive[l] { red.count } else { red.count_at_end[l] },
+                count: if red.is_alive(l) { red.count } else { red.count_at_end[l] },
                 early: (red.early.0[l], red.early.1[l]),
                 late: (red.late.0[l], red.late.1[l]),
             };
