@@ -95,41 +95,6 @@ pub struct Totals {
     settle: Option<settle::SettleReport>,
 }
 
-impl Totals {
-    pub fn into_run(self, plan: SweepPlan, backend: BackendUsed, held: Option<super::Held>) -> SweepRun {
-        SweepRun {
-            plan,
-            classes: self.classes,
-            held,
-            cells: self.cells,
-            density: self.density,
-            traces: self.traces,
-            timing: self.timing,
-            backend,
-            settle: self.settle,
-        }
-    }
-
-    /// Adds a group's density, whose row `r` is the plan's row `rows[r]`.
-    pub fn add_density(&mut self, rows: &[u32], d: Option<&[u32]>) {
-        let (Some(sum), Some(d)) = (&mut self.density, d) else { return };
-        let bins = d.len() / rows.len().max(1);
-        for (&row, counts) in rows.iter().zip(d.chunks(bins.max(1))) {
-            let at = row as usize * bins;
-            sum[at..at + bins].iter_mut().zip(counts).for_each(|(a, b)| *a += b);
-        }
-    }
-
-    pub fn add_traces(&mut self, traces: Vec<Vec<TraceSample>>) {
-        if self.traces.len() < traces.len() {
-            self.traces.resize(traces.len(), Vec::new());
-        }
-        for (slot, t) in traces.into_iter().enumerate().filter(|(_, t)| !t.is_empty()) {
-            self.traces[slot] = t;
-        }
-    }
-}
-
 /// One group's work: its instances, over only the coefficient blocks they use (renumbered
 /// in the group), so a group's cost does not grow with the sweep's number of blocks.
 struct GroupWork {
@@ -165,6 +130,39 @@ impl GroupWork {
 }
 
 impl Totals {
+    pub fn into_run(self, plan: SweepPlan, backend: BackendUsed, held: Option<super::Held>) -> SweepRun {
+        SweepRun {
+            plan,
+            classes: self.classes,
+            held,
+            cells: self.cells,
+            density: self.density,
+            traces: self.traces,
+            timing: self.timing,
+            backend,
+            settle: self.settle,
+        }
+    }
+
+    /// Adds a group's density, whose row `r` is the plan's row `rows[r]`.
+    pub fn add_density(&mut self, rows: &[u32], d: Option<&[u32]>) {
+        let (Some(sum), Some(d)) = (&mut self.density, d) else { return };
+        let bins = d.len() / rows.len().max(1);
+        for (&row, counts) in rows.iter().zip(d.chunks(bins.max(1))) {
+            let at = row as usize * bins;
+            sum[at..at + bins].iter_mut().zip(counts).for_each(|(a, b)| *a += b);
+        }
+    }
+
+    pub fn add_traces(&mut self, traces: Vec<Vec<TraceSample>>) {
+        if self.traces.len() < traces.len() {
+            self.traces.resize(traces.len(), Vec::new());
+        }
+        for (slot, t) in traces.into_iter().enumerate().filter(|(_, t)| !t.is_empty()) {
+            self.traces[slot] = t;
+        }
+    }
+
     /// Nothing yet: every class `unsettled`, no cells, a zero density.
     pub fn empty(plan: &SweepPlan) -> Self {
         Totals {
