@@ -535,7 +535,7 @@ impl LaneReducer {
         if n > opts.transient_steps {
             self.record::<ALL>(opts, events, n - opts.transient_steps, n, x);
         }
-        self.prev = if ALL { *x } else { select_state(&lane_flags::<false>(self.alive), x, &self.prev) };
+        self.prev = if ALL { *x } else { self.keep(x, &self.prev) };
     }
 
     /// `Reducer::record` in each live lane (all when `ALL`).
