@@ -165,8 +165,11 @@ pub struct CaseResult {
     pub cpu_single_instance_steps_per_s: f64,
     pub cpu_rayon_instance_steps_per_s: f64,
     /// The CPU engine (`engine::CpuMirrorEngine`: the vector kernel) on
-    /// all cores, the fastest of `repeats` runs (see `cpu_engine_rate`).
+    /// all cores, the fastest of `repeats` runs (see `cpu_engine_rates`).
     pub cpu_engine_instance_steps_per_s: f64,
+    /// Its fast-math variant (`engine::CpuFusedEngine`, `backend = "cpu-fast"`), timed in
+    /// the same runs, alternating with it; None where this CPU has no fused step.
+    pub cpu_engine_fused_instance_steps_per_s: Option<f64>,
     pub reference_instance_steps_per_s: f64,
     /// At the largest instance count.
     pub gpu_over_cpu_single: f64,
@@ -195,6 +198,7 @@ pub struct BenchReport {
     pub cpu_single_instance_steps_per_s: f64,
     pub cpu_rayon_instance_steps_per_s: f64,
     pub cpu_engine_instance_steps_per_s: f64,
+    pub cpu_engine_fused_instance_steps_per_s: Option<f64>,
     pub kernel_flop_per_step: f64,
     pub kernel_fraction_of_fma_peak: f64,
     /// Third-order over first-order kernel time per step: the fastest third-order run of
@@ -654,7 +658,7 @@ fn run_case(
         ));
     });
     let cpu_rayon = many.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
-    let cpu_engine = cpu_engine_rate(&blocks, &reducer, opts)?;
+    let (cpu_engine, cpu_fused) = cpu_engine_rates(&blocks, &reducer, opts)?;
     let refs = instances(opts.reference_instances, blocks.len());
     let t = Instant::now();
     for i in &refs {
@@ -667,7 +671,7 @@ fn run_case(
         )?);
     }
     let reference = refs.len() as f64 * reducer.total_steps() as f64 / t.elapsed().as_secs_f64();
-    log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); CPU engine {cpu_engine:.3e} (all cores); f64 reference {reference:.3e} instance-steps/s"));
+    log(&format!("  order {order}: CPU mirror {cpu_single:.3e} (1 thread), {cpu_rayon:.3e} (all cores); CPU engine {cpu_engine:.3e} (all cores), its fused variant {}; f64 reference {reference:.3e} instance-steps/s", fused_rate(cpu_fused)));
     let top = gpu.last().map(|r| r.gpu_instance_steps_per_s).unwrap_or(f64::NAN);
     Ok(CaseResult {
         case: if order == 3 { "third_order_aero_freeplay".into() } else { "first_order_aero_freeplay".into() },
@@ -676,6 +680,7 @@ fn run_case(
         cpu_single_instance_steps_per_s: cpu_single,
         cpu_rayon_instance_steps_per_s: cpu_rayon,
         cpu_engine_instance_steps_per_s: cpu_engine,
+        cpu_engine_fused_instance_steps_per_s: cpu_fused,
         reference_instance_steps_per_s: reference,
         gpu_over_cpu_single: top / cpu_single,
         gpu_over_cpu_rayon: top / cpu_rayon,
@@ -685,19 +690,34 @@ fn run_case(
     })
 }
 
-/// The CPU engine's rate: the fastest of `repeats` whole runs through the `Engine` trait,
-/// as `--backend cpu` runs a sweep, at the largest instance count.
-fn cpu_engine_rate(blocks: &[RhsCoefficients<f64>], reducer: &ReducerOptions, opts: &BenchOptions) -> Result<f64> {
+/// The CPU engine's rates, exact and fused (where this CPU has the fused step): the
+/// fastest of `repeats` whole runs of each through the `Engine` trait, as `--backend cpu`
+/// and `cpu-fast` run a sweep, at the largest instance count, the two alternating.
+fn cpu_engine_rates(
+    blocks: &[RhsCoefficients<f64>],
+    reducer: &ReducerOptions,
+    opts: &BenchOptions,
+) -> Result<(f64, Option<f64>)> {
+    use crate::engine::{CpuFusedEngine, CpuMirrorEngine, Engine};
     let n = opts.largest_instances()?;
     let inst = instances(n, blocks.len());
     let spec = ensemble_spec(blocks, &inst, *reducer);
-    let mut best = f64::INFINITY;
-    for _ in 0..opts.repeats {
+    let fused = crate::engine::lanes::fused_instruction_set().is_some();
+    let (mut exact_s, mut fused_s) = (f64::INFINITY, f64::INFINITY);
+    let time = |engine: &dyn Engine, best: &mut f64| -> Result<()> {
         let t = Instant::now();
-        std::hint::black_box(crate::engine::Engine::run(&crate::engine::CpuMirrorEngine, &spec, &mut |_, _| {})?);
-        best = best.min(t.elapsed().as_secs_f64());
+        std::hint::black_box(engine.run(&spec, &mut |_, _| {})?);
+        *best = best.min(t.elapsed().as_secs_f64());
+        Ok(())
+    };
+    for _ in 0..opts.repeats {
+        time(&CpuMirrorEngine, &mut exact_s)?;
+        if fused {
+            time(&CpuFusedEngine, &mut fused_s)?;
+        }
     }
-    Ok(n as f64 * reducer.total_steps() as f64 / best)
+    let work = n as f64 * reducer.total_steps() as f64;
+    Ok((work / exact_s, fused.then(|| work / fused_s)))
 }
 
 /// The cost-ratio runs stop at this many instances (enough to fill any adapter, and
@@ -822,6 +842,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         cpu_single_instance_steps_per_s: first.cpu_single_instance_steps_per_s,
         cpu_rayon_instance_steps_per_s: first.cpu_rayon_instance_steps_per_s,
         cpu_engine_instance_steps_per_s: first.cpu_engine_instance_steps_per_s,
+        cpu_engine_fused_instance_steps_per_s: first.cpu_engine_fused_instance_steps_per_s,
         kernel_flop_per_step: first.kernel_flop_per_step,
         kernel_fraction_of_fma_peak: first.kernel_fraction_of_fma_peak,
         third_order_cost_ratio: ratio,
@@ -837,6 +858,11 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         tuning_error,
         cases: vec![first, third],
     })
+}
+
+/// A fused rate in words ("none" where this CPU has no fused step).
+fn fused_rate(rate: Option<f64>) -> String {
+    rate.map_or("none".into(), |r| format!("{r:.3e}"))
 }
 
 impl BenchReport {
@@ -884,13 +910,15 @@ impl BenchReport {
                 );
             }
         }
-        s += "\n| case | CPU mirror 1 thread | CPU mirror all cores | f64 reference | GPU / CPU 1 thread | GPU / CPU all cores | GPU / reference |\n|---|---|---|---|---|---|---|\n";
+        s += "\n| case | CPU mirror 1 thread | CPU mirror all cores | CPU engine all cores | CPU engine, fused | f64 reference | GPU / CPU 1 thread | GPU / CPU all cores | GPU / reference |\n|---|---|---|---|---|---|---|---|---|\n";
         for c in &self.cases {
             s += &format!(
-                "| {} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.1} | {:.1} |\n",
+                "| {} | {:.3e} | {:.3e} | {:.3e} | {} | {:.3e} | {:.1} | {:.1} | {:.1} |\n",
                 c.case,
                 c.cpu_single_instance_steps_per_s,
                 c.cpu_rayon_instance_steps_per_s,
+                c.cpu_engine_instance_steps_per_s,
+                fused_rate(c.cpu_engine_fused_instance_steps_per_s),
                 c.reference_instance_steps_per_s,
                 c.gpu_over_cpu_single,
                 c.gpu_over_cpu_rayon,

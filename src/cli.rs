@@ -33,7 +33,7 @@ enum Command {
         /// Temperature field; overrides `thermal.field`.
         #[arg(long, value_enum)]
         thermal: Option<FieldName>,
-        /// auto, gpu or cpu; overrides `sweep.backend`.
+        /// auto, gpu, cpu or cpu-fast; overrides `sweep.backend`.
         #[arg(long, value_enum)]
         backend: Option<Backend>,
         /// Exit non-zero when the verification exceeds its tolerances.
@@ -91,7 +91,7 @@ enum Command {
         /// At most this many tasks at once (`--array=0-(N-1)%K`).
         #[arg(long)]
         max_running: Option<usize>,
-        /// auto, gpu or cpu for every task; overrides `sweep.backend`.
+        /// auto, gpu, cpu or cpu-fast for every task; overrides `sweep.backend`.
         #[arg(long, value_enum)]
         backend: Option<Backend>,
         /// Submit the jobs with sbatch.

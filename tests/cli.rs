@@ -427,6 +427,16 @@ fn sweep_writes_every_file_with_valid_contents() {
         csv::Reader::from_path(p).unwrap().records().map(|r| r.unwrap()[class_col].to_string()).collect()
     };
     assert_eq!(classes(&out.join("instances.csv")), classes(&dir.path().join("cpu/instances.csv")));
+
+    // So does the CPU engine's fast-math variant, and summary.json says how it rounded.
+    let o = sweep_in(dir.path(), TINY_SWEEP, &["--backend", "cpu-fast", "--strict", "--out", "fast"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(classes(&out.join("instances.csv")), classes(&dir.path().join("fast/instances.csv")));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("fast/summary.json")).unwrap()).unwrap();
+    let arithmetic = j["backend"]["arithmetic"].as_str().unwrap_or_default();
+    assert!(arithmetic == "fused (AVX-512)" || arithmetic.starts_with("exact (cpu-fast asked"), "{}", j["backend"]);
+    assert_eq!(j["backend"]["reason"], "backend = cpu-fast", "{}", j["backend"]);
 }
 
 #[test]
@@ -609,7 +619,9 @@ fn accuracy_reports_every_case_and_step() {
     assert!(o.status.success(), "{}", stderr(&o));
     let rows: Vec<csv::StringRecord> =
         csv::Reader::from_path(dir.path().join("a/accuracy.csv")).unwrap().records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), 5 * 5 * 2);
+    // f32 and f64, and the fused variant where this CPU has it.
+    let precisions = 2 + usize::from(wingsweep::engine::lanes::fused_instruction_set().is_some());
+    assert_eq!(rows.len(), 5 * 5 * precisions);
     assert_eq!(&std::fs::read(dir.path().join("a/accuracy.png")).unwrap()[1..4], b"PNG");
 }
 

@@ -228,7 +228,7 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
     let rows = crate::accuracy::run(&cases, transient_s, record_s)?;
     let mut series = Vec::new();
     for (k, case) in cases.iter().enumerate() {
-        for (precision, mark) in [("f32", Mark::Line), ("f64", Mark::Dashed)] {
+        for (precision, mark) in [("f32", Mark::Line), ("f64", Mark::Dashed), (crate::accuracy::FUSED, Mark::Dots)] {
             let points: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.case == case.name && r.precision == precision && r.beta_max_rel_err > 0.0)
@@ -240,7 +240,7 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
     let png = crate::plot::render_panels(
         "RK4 mirror against f64 Dormand-Prince: error of the beta bound versus step",
         &[Panel {
-            title: "f32 (solid) and f64 (dashed)".into(),
+            title: "f32 (solid), f64 (dashed), f32-fused where this CPU has it (dots)".into(),
             x_label: "log10 dt (s)".into(),
             y_label: "log10 relative error of max beta".into(),
             series,
@@ -250,10 +250,10 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
         1100,
         600,
     );
-    let mut table = String::from("case                 dt_s      prec  class  ref    beta_max_err  beta_min_err  fundamental_err  inst-steps/s\n");
+    let mut table = String::from("case                 dt_s      prec       class  ref    beta_max_err  beta_min_err  fundamental_err  inst-steps/s\n");
     for r in &rows {
         table += &format!(
-            "{:<20} {:<9.2e} {}   {:<6} {:<6} {:>12.2e}  {:>12.2e}  {:>15}  {:.3e}\n",
+            "{:<20} {:<9.2e} {:<10} {:<6} {:<6} {:>12.2e}  {:>12.2e}  {:>15}  {:.3e}\n",
             r.case,
             r.dt_s,
             r.precision,

@@ -113,7 +113,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     }
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
-    let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason)?;
+    let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason, choice.arithmetic)?;
     let store_dir = out.add_dir(sweep::store::STORE_NAME)?;
     let group = sweep::stream::group_instances(&plan, &used);
     let (run, writer) = sweep::stream::run(plan, engine.as_ref(), group, used, &store_dir, &mut |p| {

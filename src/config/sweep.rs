@@ -16,6 +16,12 @@ pub enum Backend {
     Gpu,
     /// The f32 RK4 mirror of the kernel on all CPU cores (rayon).
     Cpu,
+    /// The CPU engine's `fast-math` variant: every multiply-add of the RK4 step fused (on
+    /// AVX-512; exact elsewhere). Not the mirror to the bit: `wingsweep accuracy` reports
+    /// its error.
+    #[serde(alias = "cpu-fast")]
+    #[value(alias = "cpu_fast")]
+    CpuFast,
 }
 
 /// A model parameter a sweep can vary as a third axis.

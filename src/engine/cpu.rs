@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::lanes::{self, LANES};
+use super::lanes::{self, Arithmetic, LANES};
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
 use crate::analysis::{Events, RawSummary, Reducer, ReducerOptions};
 use crate::error::Result;
@@ -22,6 +22,14 @@ use crate::reference::rk4;
 /// The f32 RK4 mirror of the kernel on the CPU's cores.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuMirrorEngine;
+
+/// The CPU engine's `fast-math` variant (`backend = "cpu-fast"`): the same, but each
+/// multiply-add of the vector blocks' RK4 step is fused (`lanes::Arithmetic::Fused`), so
+/// it is not the mirror to the bit. The traced instances still go through the scalar
+/// mirror. Without a fused multiply-add unit (`lanes::fused_instruction_set`) it runs
+/// exact.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CpuFusedEngine;
 
 /// The density row geometry in f32, as the shader computes it: (beta lo, bins per rad, bins).
 #[derive(Debug, Clone, Copy)]
@@ -73,56 +81,71 @@ fn march_one(
 
 impl Engine for CpuMirrorEngine {
     fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
-        let start = Instant::now();
-        // The same checks as every engine's; the mirror needs no batches.
-        let plan = BatchPlan::new(spec, spec.instances.len())?;
-        let r = spec.reducer;
-        let row = spec.density.map(|d| DensityRow {
-            lo: d.beta_lo_rad as f32,
-            scale: (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32,
-            bins: d.beta_bins as usize,
-        });
-        let blocks: Vec<RhsCoefficients<f32>> = spec.coefficients.iter().map(|c| c.cast::<f32>()).collect();
-        let per_instance = r.total_steps() as f64;
-        let total = spec.instances.len();
-        let done = AtomicUsize::new(0);
-        let progress = Mutex::new(progress);
-        let trace_every = u64::from(spec.trace_every.max(1));
-        let tasks = tasks(spec);
-        let mut marched: Vec<(usize, Marched)> = tasks
-            .par_iter()
-            .flat_map_iter(|task| {
-                let m = match task {
-                    Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row),
-                    &Task::Scalar(i) => {
-                        let inst = &spec.instances[i];
-                        vec![(i, march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every))]
-                    }
-                };
-                let before = done.fetch_add(m.len(), Ordering::Relaxed);
-                let k = before + m.len();
-                if k / 64 > before / 64 || k == total {
-                    if let Ok(mut p) = progress.lock() {
-                        (*p)(k as f64 * per_instance, total as f64 * per_instance);
-                    }
-                }
-                m
-            })
-            .collect();
-        marched.sort_unstable_by_key(|m| m.0);
-        let mut out = gather(spec, marched.into_iter().map(|m| m.1), plan.trace_slots() as usize);
-        let wall = start.elapsed().as_secs_f64();
-        out.timing = EnsembleTiming {
-            wall_s: wall,
-            kernel_s: wall,
-            kernel_time_from_timestamps: false,
-            batches: 1,
-            dispatches: 0,
-            instance_steps: total as f64 * per_instance,
-            ..Default::default()
-        };
-        Ok(out)
+        run_on_cores(spec, progress, Arithmetic::Exact)
     }
+}
+
+impl Engine for CpuFusedEngine {
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+        run_on_cores(spec, progress, Arithmetic::Fused)
+    }
+}
+
+/// Either engine's run: rayon over the tasks, the vector blocks with `arithmetic`.
+fn run_on_cores(
+    spec: &EnsembleSpec<'_>,
+    progress: &mut (dyn FnMut(f64, f64) + Send),
+    arithmetic: Arithmetic,
+) -> Result<EnsembleOutput> {
+    let start = Instant::now();
+    // The same checks as every engine's; the mirror needs no batches.
+    let plan = BatchPlan::new(spec, spec.instances.len())?;
+    let r = spec.reducer;
+    let row = spec.density.map(|d| DensityRow {
+        lo: d.beta_lo_rad as f32,
+        scale: (f64::from(d.beta_bins) / (d.beta_hi_rad - d.beta_lo_rad)) as f32,
+        bins: d.beta_bins as usize,
+    });
+    let blocks: Vec<RhsCoefficients<f32>> = spec.coefficients.iter().map(|c| c.cast::<f32>()).collect();
+    let per_instance = r.total_steps() as f64;
+    let total = spec.instances.len();
+    let done = AtomicUsize::new(0);
+    let progress = Mutex::new(progress);
+    let trace_every = u64::from(spec.trace_every.max(1));
+    let tasks = tasks(spec);
+    let mut marched: Vec<(usize, Marched)> = tasks
+        .par_iter()
+        .flat_map_iter(|task| {
+            let m = match task {
+                Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row, arithmetic),
+                &Task::Scalar(i) => {
+                    let inst = &spec.instances[i];
+                    vec![(i, march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every))]
+                }
+            };
+            let before = done.fetch_add(m.len(), Ordering::Relaxed);
+            let k = before + m.len();
+            if k / 64 > before / 64 || k == total {
+                if let Ok(mut p) = progress.lock() {
+                    (*p)(k as f64 * per_instance, total as f64 * per_instance);
+                }
+            }
+            m
+        })
+        .collect();
+    marched.sort_unstable_by_key(|m| m.0);
+    let mut out = gather(spec, marched.into_iter().map(|m| m.1), plan.trace_slots() as usize);
+    let wall = start.elapsed().as_secs_f64();
+    out.timing = EnsembleTiming {
+        wall_s: wall,
+        kernel_s: wall,
+        kernel_time_from_timestamps: false,
+        batches: 1,
+        dispatches: 0,
+        instance_steps: total as f64 * per_instance,
+        ..Default::default()
+    };
+    Ok(out)
 }
 
 /// A piece of work: up to `LANES` instances of one hinge law and aero order through the
@@ -160,6 +183,7 @@ fn march_lanes(
     spec: &EnsembleSpec<'_>,
     blocks: &[RhsCoefficients<f32>],
     row: Option<DensityRow>,
+    arithmetic: Arithmetic,
 ) -> Vec<(usize, Marched)> {
     let at = |l: usize| &spec.instances[chunk[l.min(chunk.len() - 1)]];
     let lane_blocks: [&RhsCoefficients<f32>; LANES] =
@@ -177,7 +201,7 @@ fn march_lanes(
             }
         })
         .collect();
-    let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events);
+    let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events, arithmetic);
     chunk.iter().zip(results).zip(counts).map(|((&i, (raw, last)), c)| (i, (raw, nonzero(&c), None, last))).collect()
 }
 

@@ -15,11 +15,18 @@
 //! built with default flags therefore still gets the wide vectors. (FMA is enabled for the
 //! target but never used: there is no contraction to use it.)
 //!
+//! The `fast-math` variant (`Arithmetic::Fused`, `backend = "cpu-fast"`) replaces the RK4
+//! step by `fused::step` (AVX-512 intrinsics, every multiply-add fused) in its own kernel,
+//! `march_fused`; the reduction is the same. It is not the mirror to the bit.
+//!
 //! What runs here: both aero orders, every hinge law (the printed free-play law's split
 //! step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
 //! lanes too). Only traced instances go through the scalar mirror, one by one.
 
 use multiversion::multiversion;
+
+#[cfg(target_arch = "x86_64")]
+mod fused;
 
 use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
@@ -30,6 +37,9 @@ use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOM
 pub const LANES: usize = 16;
 
 type Lanes = [f32; LANES];
+
+/// A state of the lanes: `x[i][l]` is component `i` of lane `l`.
+type LaneState = [Lanes; 6];
 
 /// A quantity of every lane (`f` must inline: see `rows`).
 #[inline(always)]
@@ -132,7 +142,7 @@ fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
 #[inline(always)]
 fn acceleration<const O3: bool>(
     c: &LaneCoefficients,
-    x: &[Lanes; 6],
+    x: &LaneState,
     m: &Lanes,
     aero3: &[[Lanes; 3]; 1],
     i: usize,
@@ -170,7 +180,7 @@ fn monomials(c0: Lanes, c1: Lanes) -> [Lanes; 9] {
 /// Row `i` of the cubic forms in each lane (`cubic_aero`), from the regions' monomials. (A
 /// loop: as a closure in `lanes` this body is too large to be inlined.)
 #[inline(always)]
-fn cubic_row(c: &LaneCoefficients, x: &[Lanes; 6], wing: &[Lanes; 9], surface: &[Lanes; 9], i: usize) -> Lanes {
+fn cubic_row(c: &LaneCoefficients, x: &LaneState, wing: &[Lanes; 9], surface: &[Lanes; 9], i: usize) -> Lanes {
     let mut out = [0.0f32; LANES];
     for l in 0..LANES {
         let (w, v, mw, mv) = (wing, surface, &c.moments[0], &c.moments[1]);
@@ -204,7 +214,7 @@ fn cubic_row(c: &LaneCoefficients, x: &[Lanes; 6], wing: &[Lanes; 9], surface: &
 /// `RhsCoefficients::cubic_aero_acceleration` in each lane, in its operation order (zeros
 /// unless `O3`).
 #[inline(always)]
-fn cubic_aero<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [[Lanes; 3]; 1] {
+fn cubic_aero<const O3: bool>(c: &LaneCoefficients, x: &LaneState) -> [[Lanes; 3]; 1] {
     if !O3 {
         return [[[0.0; LANES]; 3]];
     }
@@ -219,7 +229,7 @@ fn cubic_aero<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [[Lanes; 
 /// `RhsCoefficients::derivative` of each lane. (One level of closure only, in `lanes`:
 /// a closure left out of line runs the baseline code, not the vector clone's.)
 #[inline(always)]
-fn derivative<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6]) -> [Lanes; 6] {
+fn derivative<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &LaneState) -> LaneState {
     let m = moment::<KIND>(c, &x[2]);
     let a3 = cubic_aero::<O3>(c, x);
     let a = |i: usize| acceleration::<O3>(c, x, &m, &a3, i);
@@ -234,7 +244,7 @@ fn axpy(x: &Lanes, h: f32, k: &Lanes) -> Lanes {
 
 /// `x + h k` for the whole state.
 #[inline(always)]
-fn stage(x: &[Lanes; 6], h: f32, k: &[Lanes; 6]) -> [Lanes; 6] {
+fn stage(x: &LaneState, h: f32, k: &LaneState) -> LaneState {
     [
         axpy(&x[0], h, &k[0]),
         axpy(&x[1], h, &k[1]),
@@ -253,7 +263,7 @@ fn combined(x: &Lanes, sixth: f32, k1: &Lanes, k2: &Lanes, k3: &Lanes, k4: &Lane
 
 /// `rk4_step` of each lane.
 #[inline(always)]
-fn rk4<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+fn rk4<const KIND: u32, const O3: bool>(c: &LaneCoefficients, x: &LaneState, dt: f32) -> LaneState {
     let half = dt * 0.5;
     let sixth = dt / 6.0;
     let k1 = derivative::<KIND, O3>(c, x);
@@ -280,7 +290,7 @@ fn printed_moment_held(c: &LaneCoefficients, beta: &Lanes, s: &Lanes) -> Lanes {
 
 /// `derivative_in_region` of the printed law, the region held in each lane.
 #[inline(always)]
-fn printed_derivative_held<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], s: &Lanes) -> [Lanes; 6] {
+fn printed_derivative_held<const O3: bool>(c: &LaneCoefficients, x: &LaneState, s: &Lanes) -> LaneState {
     let m = printed_moment_held(c, &x[2], s);
     let a3 = cubic_aero::<O3>(c, x);
     let a = |i: usize| acceleration::<O3>(c, x, &m, &a3, i);
@@ -289,14 +299,14 @@ fn printed_derivative_held<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6],
 
 /// `x + h k` for the whole state, `h` per lane.
 #[inline(always)]
-fn stage_per_lane(x: &[Lanes; 6], h: &Lanes, k: &[Lanes; 6]) -> [Lanes; 6] {
+fn stage_per_lane(x: &LaneState, h: &Lanes, k: &LaneState) -> LaneState {
     let a = |i: usize| lanes(|l| x[i][l] + h[l] * k[i][l]);
     [a(0), a(1), a(2), a(3), a(4), a(5)]
 }
 
 /// `rk4_step_in_region` of the printed law in each lane: step `h` and region `s` per lane.
 #[inline(always)]
-fn printed_rk4_held<const O3: bool>(c: &LaneCoefficients, x: &[Lanes; 6], h: &Lanes, s: &Lanes) -> [Lanes; 6] {
+fn printed_rk4_held<const O3: bool>(c: &LaneCoefficients, x: &LaneState, h: &Lanes, s: &Lanes) -> LaneState {
     let half = lanes(|l| h[l] * 0.5);
     let sixth = lanes(|l| h[l] / 6.0);
     let k1 = printed_derivative_held::<O3>(c, x, s);
@@ -327,7 +337,7 @@ fn any_lane(f: impl Fn(usize) -> bool) -> bool {
 
 /// `if mask { new } else { old }` for the whole state.
 #[inline(always)]
-fn select_state(mask: &[bool; LANES], new: &[Lanes; 6], old: &[Lanes; 6]) -> [Lanes; 6] {
+fn select_state(mask: &[bool; LANES], new: &LaneState, old: &LaneState) -> LaneState {
     let a = |i: usize| lanes(|l| if mask[l] { new[i][l] } else { old[i][l] });
     [a(0), a(1), a(2), a(3), a(4), a(5)]
 }
@@ -336,7 +346,7 @@ fn select_state(mask: &[bool; LANES], new: &[Lanes; 6], old: &[Lanes; 6]) -> [La
 /// step; the lanes that left their region (the few near a jump) are split at it while the
 /// others are done, so a block pays for the splits only when one of its lanes crosses.
 #[inline(always)]
-fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &[Lanes; 6], dt: f32) -> [Lanes; 6] {
+fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &LaneState, dt: f32) -> LaneState {
     let mut x = *x0;
     let mut left = [dt; LANES];
     let mut s = region_sign(c, &x[2]);
@@ -420,7 +430,7 @@ fn widen(window: &mut (Lanes, Lanes), beta: &Lanes, take: &[bool; LANES]) {
 
 /// The per-step accumulators of `Reducer`, one lane each.
 struct LaneReducer {
-    prev: [Lanes; 6],
+    prev: LaneState,
     min: [Lanes; 3],
     max: [Lanes; 3],
     sumsq: [Lanes; 3],
@@ -439,7 +449,7 @@ struct LaneReducer {
 }
 
 impl LaneReducer {
-    fn new(x0: &[Lanes; 6]) -> Self {
+    fn new(x0: &LaneState) -> Self {
         let inf = f32::INFINITY;
         LaneReducer {
             prev: *x0,
@@ -462,7 +472,7 @@ impl LaneReducer {
 
     /// `if alive { new } else { old }` for the whole state, lane by lane.
     #[inline(always)]
-    fn keep(&self, new: &[Lanes; 6], old: &[Lanes; 6]) -> [Lanes; 6] {
+    fn keep(&self, new: &LaneState, old: &LaneState) -> LaneState {
         if self.alive == ALL_LANES {
             *new
         } else {
@@ -475,7 +485,7 @@ impl LaneReducer {
     /// no branch per lane and no mask: masks are computed for all lanes, and only a lane
     /// whose mask is set is visited.
     #[inline(always)]
-    fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, x: &[Lanes; 6]) -> bool {
+    fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, x: &LaneState) -> bool {
         if self.alive == ALL_LANES {
             self.push_with::<true>(opts, events, n, x)
         } else {
@@ -490,7 +500,7 @@ impl LaneReducer {
         opts: &ReducerOptions,
         events: &mut [Events<'_, f32>],
         n: u64,
-        x: &[Lanes; 6],
+        x: &LaneState,
     ) -> bool {
         let bound = opts.thresholds.divergence_bound_rad as f32;
         let alive = lane_flags::<ALL>(self.alive);
@@ -512,7 +522,7 @@ impl LaneReducer {
     /// visited by index there would make the compiler keep its arrays as scalars.)
     #[cold]
     #[inline(never)]
-    fn diverged(&mut self, n: u64, x: &[Lanes; 6], bound: f32) {
+    fn diverged(&mut self, n: u64, x: &LaneState, bound: f32) {
         for l in 0..LANES {
             if self.is_alive(l) && diverges(x, l, bound) {
                 self.alive &= !(1 << l);
@@ -530,7 +540,7 @@ impl LaneReducer {
         opts: &ReducerOptions,
         events: &mut [Events<'_, f32>],
         n: u64,
-        x: &[Lanes; 6],
+        x: &LaneState,
     ) {
         if n > opts.transient_steps {
             self.record::<ALL>(opts, events, n - opts.transient_steps, n, x);
@@ -546,7 +556,7 @@ impl LaneReducer {
         events: &mut [Events<'_, f32>],
         k: u64,
         n: u64,
-        x: &[Lanes; 6],
+        x: &LaneState,
     ) {
         let alive = lane_flags::<ALL>(self.alive);
         for i in 0..3 {
@@ -593,7 +603,7 @@ impl LaneReducer {
 
 /// Whether lane `l` of the step `x` diverges (`Reducer::push`'s test).
 #[inline(always)]
-fn diverges(x: &[Lanes; 6], l: usize, bound: f32) -> bool {
+fn diverges(x: &LaneState, l: usize, bound: f32) -> bool {
     let sum = x[0][l] + x[1][l] + x[2][l] + x[3][l] + x[4][l] + x[5][l];
     !sum.is_finite() | (x[2][l].abs() > bound)
 }
@@ -621,8 +631,8 @@ fn turned(
     events: &mut [Events<'_, f32>],
     alive: LaneBits,
     (k, n, early): (u64, u64, bool),
-    prev: &[Lanes; 6],
-    x: &[Lanes; 6],
+    prev: &LaneState,
+    x: &LaneState,
 ) {
     let (b0, v0, b1, v1) = (&prev[2], &prev[5], &x[2], &x[5]);
     for (l, e) in events.iter_mut().enumerate() {
@@ -655,106 +665,175 @@ fn crossed(
 /// One vector block's results: each lane's raw reduction and final state.
 pub type LaneResults = Vec<(RawSummary, [f32; 6])>;
 
+/// How a block's RK4 step rounds: `Exact` (each operation rounded as the scalar mirror
+/// rounds it: the mirror to the bit) or `Fused` (the `fast-math` variant, `fused`: every
+/// multiply-add one fused operation; the printed free-play law and CPUs without AVX-512
+/// stay exact).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arithmetic {
+    Exact,
+    Fused,
+}
+
+/// The instruction set the fused step runs on, if this CPU has it: "AVX-512" (with FMA),
+/// or None (then `Arithmetic::Fused` runs exact).
+pub fn fused_instruction_set() -> Option<&'static str> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512vl")
+            && is_x86_feature_detected!("avx2")
+            && is_x86_feature_detected!("fma")
+        {
+            return Some("AVX-512");
+        }
+    }
+    None
+}
+
 /// Marches `LANES` instances (the blocks `blocks[l]`, all of hinge law `kind`, from
-/// `x0[l]`) through `opts`, each lane's events into `events[l]`.
+/// `x0[l]`) through `opts` with `arithmetic`, each lane's events into `events[l]`.
 pub fn march(
     kind: u32,
     blocks: &[&RhsCoefficients<f32>; LANES],
     x0: &[[f32; 6]; LANES],
     opts: &ReducerOptions,
     events: Vec<Events<'_, f32>>,
+    arithmetic: Arithmetic,
 ) -> LaneResults {
     let c = LaneCoefficients::new(blocks);
     let third = blocks[0].aero_order == 3;
+    let fused = arithmetic == Arithmetic::Fused && fused_instruction_set().is_some();
+    macro_rules! order {
+        ($kind:expr, $o3:expr) => {
+            match fused {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `fused_instruction_set` found the instructions it is compiled with.
+                true => unsafe { march_fused::<{ $kind }, $o3>(&c, x0, opts, events) },
+                _ => march_law::<{ $kind }, $o3>(&c, x0, opts, events),
+            }
+        };
+    }
     macro_rules! law {
         ($kind:expr) => {
             if third {
-                march_law::<{ $kind }, true>(&c, x0, opts, events)
+                order!($kind, true)
             } else {
-                march_law::<{ $kind }, false>(&c, x0, opts, events)
+                order!($kind, false)
             }
         };
     }
     match kind {
         hinge_code::FREEPLAY_STANDARD => law!(hinge_code::FREEPLAY_STANDARD),
-        hinge_code::FREEPLAY_AS_PRINTED => law!(hinge_code::FREEPLAY_AS_PRINTED),
+        hinge_code::FREEPLAY_AS_PRINTED => {
+            if third {
+                march_law::<{ hinge_code::FREEPLAY_AS_PRINTED }, true>(&c, x0, opts, events)
+            } else {
+                march_law::<{ hinge_code::FREEPLAY_AS_PRINTED }, false>(&c, x0, opts, events)
+            }
+        }
         hinge_code::BILINEAR => law!(hinge_code::BILINEAR),
         hinge_code::CUBIC => law!(hinge_code::CUBIC),
         _ => law!(hinge_code::LINEAR),
     }
 }
 
+/// The march of a block (`$x0`, `$opts`, `$events` as `march` takes them), each
+/// step by `$step(&state)`. A macro, not a function: each kernel below expands it in its
+/// own body, so its closures are that kernel's and compiled with its instruction set (a
+/// closure of a shared `#[inline(always)]` function is compiled without them; the exact
+/// kernel ran 20-35 % slower so).
+macro_rules! march_body {
+    ($x0:ident, $opts:ident, $events:ident, $step:expr) => {{
+        let (x0, opts, mut events, step) = ($x0, $opts, $events, $step);
+        let mut x: LaneState = rows(|i| lanes(|l| x0[l][i]));
+        let mut red = LaneReducer::new(&x);
+        // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
+        // lane by the scalar code when due.
+        let mut shadows: Option<(Vec<Lyapunov<f32>>, LaneState)> = opts.lyapunov.map(|lo| {
+            let per_lane: Vec<Lyapunov<f32>> =
+                (0..LANES).map(|l| Lyapunov::new(&lo, &x0[l], opts.dt_s, opts.transient_steps)).collect();
+            let s = rows(|i| lanes(|l| per_lane[l].shadow[i]));
+            (per_lane, s)
+        });
+        for n in 1..=opts.total_steps() {
+            let y = step(&x);
+            if !red.push(opts, &mut events, n, &y) {
+                break;
+            }
+            // A lane that diverged keeps its last state (the mirror's `last`).
+            x = red.keep(&y, &x);
+            if let Some((per_lane, s)) = shadows.as_mut() {
+                let moved = step(s);
+                *s = red.keep(&moved, s);
+                if per_lane[0].due(n) {
+                    for l in (0..LANES).filter(|&l| red.is_alive(l)) {
+                        per_lane[l].shadow = std::array::from_fn(|i| s[i][l]);
+                        per_lane[l].renormalise(n, &std::array::from_fn(|i| x[i][l]));
+                        for (i, row) in s.iter_mut().enumerate() {
+                            row[l] = per_lane[l].shadow[i];
+                        }
+                    }
+                }
+            }
+        }
+        let fits: Vec<Option<_>> = match &shadows {
+            Some((per_lane, _)) => per_lane.iter().map(|l| Some(l.fit())).collect(),
+            None => vec![None; LANES],
+        };
+        events
+            .into_iter()
+            .zip(fits)
+            .enumerate()
+            .map(|(l, (e, fit))| {
+                let pick = |v: &[Lanes; 3]| [v[0][l], v[1][l], v[2][l]];
+                let acc = Accumulated {
+                    diverged_at_step: red.diverged_at_step[l],
+                    min: pick(&red.min),
+                    max: pick(&red.max),
+                    sumsq: pick(&red.sumsq),
+                    sumsq_block: pick(&red.sumsq_block),
+                    count: if red.is_alive(l) { red.count } else { red.count_at_end[l] },
+                    early: (red.early.0[l], red.early.1[l]),
+                    late: (red.late.0[l], red.late.1[l]),
+                };
+                let mut raw = acc.raw(opts, e);
+                raw.lyapunov = fit;
+                (raw, std::array::from_fn(|i| x[i][l]))
+            })
+            .collect()
+    }};
+}
+
+/// The exact march, compiled for each instruction set (see the module).
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma", "x86_64+avx2+fma", "x86_64+avx"))]
 fn march_law<const KIND: u32, const O3: bool>(
     c: &LaneCoefficients,
     x0: &[[f32; 6]; LANES],
     opts: &ReducerOptions,
-    mut events: Vec<Events<'_, f32>>,
+    events: Vec<Events<'_, f32>>,
 ) -> LaneResults {
     let dt = opts.dt_s as f32;
-    let step = |x: &[Lanes; 6]| {
+    march_body!(x0, opts, events, |x: &LaneState| {
         if KIND == hinge_code::FREEPLAY_AS_PRINTED {
             printed_step::<O3>(c, x, dt)
         } else {
             rk4::<KIND, O3>(c, x, dt)
         }
-    };
-    let mut x: [Lanes; 6] = rows(|i| lanes(|l| x0[l][i]));
-    let mut red = LaneReducer::new(&x);
-    // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
-    // lane by the scalar code when due.
-    let mut shadows: Option<(Vec<Lyapunov<f32>>, [Lanes; 6])> = opts.lyapunov.map(|lo| {
-        let per_lane: Vec<Lyapunov<f32>> =
-            (0..LANES).map(|l| Lyapunov::new(&lo, &x0[l], opts.dt_s, opts.transient_steps)).collect();
-        let s = rows(|i| lanes(|l| per_lane[l].shadow[i]));
-        (per_lane, s)
-    });
-    for n in 1..=opts.total_steps() {
-        let y = step(&x);
-        if !red.push(opts, &mut events, n, &y) {
-            break;
-        }
-        // A lane that diverged keeps its last state (the mirror's `last`).
-        x = red.keep(&y, &x);
-        if let Some((per_lane, s)) = shadows.as_mut() {
-            let moved = step(s);
-            *s = red.keep(&moved, s);
-            if per_lane[0].due(n) {
-                for l in (0..LANES).filter(|&l| red.is_alive(l)) {
-                    per_lane[l].shadow = std::array::from_fn(|i| s[i][l]);
-                    per_lane[l].renormalise(n, &std::array::from_fn(|i| x[i][l]));
-                    for (i, row) in s.iter_mut().enumerate() {
-                        row[l] = per_lane[l].shadow[i];
-                    }
-                }
-            }
-        }
-    }
-    let fits: Vec<Option<_>> = match &shadows {
-        Some((per_lane, _)) => per_lane.iter().map(|l| Some(l.fit())).collect(),
-        None => vec![None; LANES],
-    };
-    events
-        .into_iter()
-        .zip(fits)
-        .enumerate()
-        .map(|(l, (e, fit))| {
-            let pick = |v: &[Lanes; 3]| [v[0][l], v[1][l], v[2][l]];
-            let acc = Accumulated {
-                diverged_at_step: red.diverged_at_step[l],
-                min: pick(&red.min),
-                max: pick(&red.max),
-                sumsq: pick(&red.sumsq),
-                sumsq_block: pick(&red.sumsq_block),
-                count: if red.is_alive(l) { red.count } else { red.count_at_end[l] },
-                early: (red.early.0[l], red.early.1[l]),
-                late: (red.late.0[l], red.late.1[l]),
-            };
-            let mut raw = acc.raw(opts, e);
-            raw.lyapunov = fit;
-            (raw, std::array::from_fn(|i| x[i][l]))
-        })
-        .collect()
+    })
+}
+
+/// The fused march (`fused::step`), on AVX-512.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+fn march_fused<const KIND: u32, const O3: bool>(
+    c: &LaneCoefficients,
+    x0: &[[f32; 6]; LANES],
+    opts: &ReducerOptions,
+    events: Vec<Events<'_, f32>>,
+) -> LaneResults {
+    let dt = opts.dt_s as f32;
+    march_body!(x0, opts, events, |x: &LaneState| fused::step::<KIND, O3>(c, x, dt))
 }
 
 #[cfg(test)]
@@ -794,6 +873,48 @@ mod tests {
         out
     }
 
+    /// How far the fused step's beta bounds may lie from the exact step's over the test's
+    /// 0.4 s, relative to the larger bound: a few thousand steps' rounding (both are f32).
+    const FUSED_BETA_BOUND_REL_TOL: f64 = 1e-3;
+
+    #[test]
+    fn the_fused_step_stays_within_rounding_of_the_exact_one() {
+        let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
+        let r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
+        let run = |law: usize, arithmetic: Arithmetic| {
+            let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
+            let x0: [[f32; 6]; LANES] =
+                std::array::from_fn(|l| [0.0, 0.002 * (l as f32 - 3.0), 0.02 + 0.01 * (l / 4) as f32, 0.0, 0.0, 0.0]);
+            let events = (0..LANES).map(|_| Events::new(&r)).collect();
+            march(b32[law * 4].hinge.kind, &lane_blocks, &x0, &r, events, arithmetic)
+        };
+        let mut differing = 0;
+        for law in 0..10 {
+            let printed = b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED;
+            let (exact, fused) = (run(law, Arithmetic::Exact), run(law, Arithmetic::Fused));
+            for (l, ((e, xe), (f, xf))) in exact.iter().zip(&fused).enumerate() {
+                let same = xe.map(f32::to_bits) == xf.map(f32::to_bits);
+                if printed || fused_instruction_set().is_none() {
+                    assert!(same && format!("{e:?}") == format!("{f:?}"), "law {law} lane {l}: exact expected");
+                    continue;
+                }
+                differing += usize::from(!same);
+                assert_eq!(e.diverged_at_s.is_some(), f.diverged_at_s.is_some(), "law {law} lane {l}");
+                if e.diverged_at_s.is_some() {
+                    continue;
+                }
+                let scale = e.q_max_rad[2].abs().max(e.q_min_rad[2].abs());
+                for (a, b) in [(e.q_max_rad[2], f.q_max_rad[2]), (e.q_min_rad[2], f.q_min_rad[2])] {
+                    assert!((a - b).abs() <= FUSED_BETA_BOUND_REL_TOL * scale, "law {law} lane {l}: {a} vs {b}");
+                }
+            }
+        }
+        // Where the fused step runs, it is not the exact one: the multiply-adds are fused.
+        if fused_instruction_set().is_some() {
+            assert!(differing >= 64, "only {differing} lanes differ from the exact step");
+        }
+    }
+
     #[test]
     fn every_lane_is_the_scalar_mirror_to_the_bit() {
         let blocks = blocks();
@@ -825,7 +946,7 @@ mod tests {
             let mut counts = vec![vec![0u32; 20]; LANES];
             let events =
                 counts.iter_mut().map(|c| Events::new(&r).with_density((lo, scale, c.as_mut_slice()))).collect();
-            let out = march(b32[ids[0].0].hinge.kind, &lane_blocks, &x0, &r, events);
+            let out = march(b32[ids[0].0].hinge.kind, &lane_blocks, &x0, &r, events, Arithmetic::Exact);
             for (l, (raw, last)) in out.iter().enumerate() {
                 let mut want_counts = vec![0u32; 20];
                 let (want_last, want) =

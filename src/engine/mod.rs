@@ -12,7 +12,8 @@ use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 
-pub use cpu::CpuMirrorEngine;
+pub use cpu::{CpuFusedEngine, CpuMirrorEngine};
+pub use lanes::Arithmetic;
 pub use plan::{BatchPlan, KernelVariant};
 
 /// Runs ensembles: every instance of a spec marched and reduced, in the instances' order.

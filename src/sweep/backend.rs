@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use crate::analysis::ReducerOptions;
 use crate::config::{Backend, FreeplayLaw};
+use crate::engine::Arithmetic;
 use crate::engine::{CpuMirrorEngine, Engine, EnsembleInstance, EnsembleSpec};
 use crate::error::Result;
 use crate::gpu::ensemble::GpuEngine;
@@ -29,30 +30,45 @@ pub struct BackendChoice {
     pub reason: String,
     /// Set when `auto` found no adapter: the reason, for a loud warning.
     pub fallback: Option<String>,
+    /// How the CPU engine's step rounds (`cpu-fast`: fused; else exact).
+    pub arithmetic: Arithmetic,
+}
+
+impl BackendChoice {
+    /// The CPU engine with `arithmetic`, for `reason`.
+    fn cpu(reason: &str, arithmetic: Arithmetic) -> Self {
+        BackendChoice { ctx: None, reason: reason.into(), fallback: None, arithmetic }
+    }
 }
 
 /// Chooses the engine `backend` asks for (see the module).
 pub fn choose(backend: Backend) -> Result<BackendChoice> {
     match backend {
-        Backend::Cpu => Ok(BackendChoice { ctx: None, reason: "backend = cpu".into(), fallback: None }),
-        Backend::Gpu => {
-            Ok(BackendChoice { ctx: Some(GpuContext::new()?), reason: "backend = gpu".into(), fallback: None })
-        }
+        Backend::Cpu => Ok(BackendChoice::cpu("backend = cpu", Arithmetic::Exact)),
+        Backend::CpuFast => Ok(BackendChoice::cpu("backend = cpu-fast", Arithmetic::Fused)),
+        Backend::Gpu => Ok(BackendChoice {
+            ctx: Some(GpuContext::new()?),
+            reason: "backend = gpu".into(),
+            fallback: None,
+            arithmetic: Arithmetic::Exact,
+        }),
         Backend::Auto => match GpuContext::new() {
             Err(e) => Ok(BackendChoice {
                 ctx: None,
                 reason: format!("auto: no GPU adapter ({e})"),
                 fallback: Some(e.to_string()),
+                arithmetic: Arithmetic::Exact,
             }),
             Ok(ctx) if ctx.summary.device_type != "Cpu" => Ok(BackendChoice {
                 reason: format!("auto: a hardware adapter ({})", ctx.summary.device_type),
                 ctx: Some(ctx),
                 fallback: None,
+                arithmetic: Arithmetic::Exact,
             }),
             Ok(ctx) => {
                 let (rates, source) = rates_for(&ctx)?;
                 let (gpu, reason) = decide(&rates, &source);
-                Ok(BackendChoice { ctx: gpu.then_some(ctx), reason, fallback: None })
+                Ok(BackendChoice { ctx: gpu.then_some(ctx), reason, fallback: None, arithmetic: Arithmetic::Exact })
             }
         },
     }
@@ -153,6 +169,20 @@ mod tests {
             cpu_engine_instance_steps_per_s: c,
             cpu_threads: 2,
             measured_by: "bench".into(),
+        }
+    }
+
+    #[test]
+    fn cpu_fast_is_the_cpu_engine_with_the_fused_step() {
+        let c = choose(Backend::CpuFast).unwrap();
+        assert!(c.ctx.is_none() && c.fallback.is_none(), "{}", c.reason);
+        assert_eq!((c.arithmetic, c.reason.as_str()), (Arithmetic::Fused, "backend = cpu-fast"));
+        assert_eq!(choose(Backend::Cpu).unwrap().arithmetic, Arithmetic::Exact);
+        // Both spellings, in a config and on the command line.
+        for name in ["cpu_fast", "cpu-fast"] {
+            let b: Backend = toml::Value::String(name.into()).try_into().unwrap();
+            assert_eq!(b, Backend::CpuFast);
+            assert_eq!(<Backend as clap::ValueEnum>::from_str(name, false), Ok(Backend::CpuFast));
         }
     }
 

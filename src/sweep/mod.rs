@@ -22,7 +22,8 @@ use serde::Serialize;
 use crate::analysis::{Class, LyapunovOptions, ReducerOptions, TrajectorySummary};
 use crate::config::WingConfig;
 use crate::engine::{
-    CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample,
+    Arithmetic, CpuFusedEngine, CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming,
+    TraceSample,
 };
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::GpuEngine;
@@ -441,7 +442,25 @@ pub enum BackendUsed {
         threads: usize,
         fallback_reason: Option<String>,
         reason: String,
+        /// How the vector blocks' step rounds: "exact" (the scalar mirror to the bit), or
+        /// "fused (AVX-512)" for `cpu-fast` (`engine::lanes::Arithmetic`).
+        #[serde(default = "exact_arithmetic")]
+        arithmetic: String,
     },
+}
+
+/// What a CPU run recorded before `arithmetic` existed ran.
+fn exact_arithmetic() -> String {
+    "exact".into()
+}
+
+/// How the CPU engine with `arithmetic` rounds on this machine, in words.
+pub fn arithmetic_used(arithmetic: Arithmetic) -> String {
+    match (arithmetic, crate::engine::lanes::fused_instruction_set()) {
+        (Arithmetic::Exact, _) => exact_arithmetic(),
+        (Arithmetic::Fused, Some(set)) => format!("fused ({set})"),
+        (Arithmetic::Fused, None) => "exact (cpu-fast asked, but this CPU has no AVX-512)".into(),
+    }
 }
 
 impl BackendUsed {
@@ -566,6 +585,7 @@ pub fn engine_for(
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
     reason: String,
+    arithmetic: Arithmetic,
 ) -> Result<(Box<dyn Engine + '_>, BackendUsed)> {
     Ok(match ctx {
         Some(ctx) => {
@@ -578,10 +598,14 @@ pub fn engine_for(
             };
             (Box::new(gpu), backend)
         }
-        None => (
-            Box::new(CpuMirrorEngine),
-            BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason, reason },
-        ),
+        None => {
+            let engine: Box<dyn Engine> = match arithmetic {
+                Arithmetic::Exact => Box::new(CpuMirrorEngine),
+                Arithmetic::Fused => Box::new(CpuFusedEngine),
+            };
+            let arithmetic = arithmetic_used(arithmetic);
+            (engine, BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason, reason, arithmetic })
+        }
     })
 }
 
@@ -595,7 +619,7 @@ pub fn execute(
     reason: String,
     mut progress: impl FnMut(&stream::Progress) + Send,
 ) -> Result<SweepRun> {
-    let (engine, backend) = engine_for(ctx, fallback_reason, reason)?;
+    let (engine, backend) = engine_for(ctx, fallback_reason, reason, Arithmetic::Exact)?;
     let n = plan.instance_count();
     let mut parts: Vec<stream::Group> = Vec::new();
     let totals = stream::run_groups(

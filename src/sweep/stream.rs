@@ -383,7 +383,7 @@ mod tests {
     }
 
     fn cpu() -> BackendUsed {
-        BackendUsed::Cpu { threads: 1, fallback_reason: None, reason: "test".into() }
+        BackendUsed::Cpu { threads: 1, fallback_reason: None, reason: "test".into(), arithmetic: "exact".into() }
     }
 
     #[test]
