@@ -26,8 +26,7 @@ pub struct CpuMirrorEngine;
 /// The CPU engine's `fast-math` variant (`backend = "cpu-fast"`): the same, but each
 /// multiply-add of the vector blocks' RK4 step is fused (`lanes::Arithmetic::Fused`), so
 /// it is not the mirror to the bit. The traced instances still go through the scalar
-/// mirror. Without a fused multiply-add unit (`lanes::fused_instruction_set`) it runs
-/// exact.
+/// mirror. On a CPU without AVX-512 (`lanes::fused_instruction_set`) it runs exact.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuFusedEngine;
 
