@@ -304,7 +304,15 @@ fn a_second_run_with_fewer_files_leaves_none_of_the_first_run_s_and_empty_tables
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(listing(&d.join("R")).contains(&"traces.csv".to_string()));
     // Every instance decays inside a tiny density range: no density row, no Poincare point.
-    let plain = sweep_toml((1850.0, 1860.0, 2), (0.01, 0.01, 1), 0.3, "density_beta_limit_rad = 1e-9", "");
+    // (Settling off: run on, they would decay far enough for their last windows' turning
+    // points to fall inside it.)
+    let plain = sweep_toml(
+        (1850.0, 1860.0, 2),
+        (0.01, 0.01, 1),
+        0.3,
+        "density_beta_limit_rad = 1e-9",
+        "[sweep.settle]\nmax_duration_s = 0.0",
+    );
     let o = sweep_run(d, &plain, "cpu", "R");
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!listing(&d.join("R")).contains(&"traces.csv".to_string()), "the first run's traces.csv stayed");

@@ -83,8 +83,9 @@ pub(super) fn store_attributes(
 pub(super) fn progress_message(p: &sweep::stream::Progress, elapsed_s: f64) -> String {
     let group = if p.groups > 1 { format!("group {} of {}, ", p.group, p.groups) } else { String::new() };
     format!(
-        "{group}pass {}: {} instances, t = {:.2} of {:.2} s, {:.3e} instance-steps/s",
+        "{group}pass {}{}: {} instances, t = {:.2} of {:.2} s, {:.3e} instance-steps/s",
         p.pass,
+        if p.recount { " (the density's recount)" } else { "" },
         p.pass_instances,
         p.pass_fraction * p.pass_duration_s,
         p.pass_duration_s,

@@ -7,8 +7,11 @@
 //! The state goes on exactly: the engines integrate in f32, and the next pass starts from
 //! the f32 state the last one ended on. The reduction starts afresh for each pass's
 //! window, which lies wholly inside that pass (`extend_s` is at least the record window).
-//! The bifurcation density (`density.csv`) is the first pass's: the further passes count
-//! theirs too, into their own buffer, and drop it.
+//! The bifurcation density (`density.csv`) counts each instance's last window too
+//! (`last_windows_density`): the first pass's counts, less those of the instances that went
+//! on, plus the counts of those instances' last passes. Both are counted by running those
+//! instances again: their first pass, and their last pass from the state it started from.
+//! The engines are deterministic per instance, so these are the counts the passes made.
 
 use serde::Serialize;
 
@@ -46,8 +49,23 @@ pub struct SettleReport {
     pub unsettled_left: usize,
     /// Every instance by the duration at which its last window ended.
     pub settling_time_histogram: Vec<SettleBin>,
-    /// Engine time of the passes after the first.
+    /// Engine time of the passes after the first (the density's runs included).
     pub extension_timing: EnsembleTiming,
+    /// Instances run again for the density: each extended instance's first pass and its
+    /// last pass, each counted once (0 without a density).
+    #[serde(default)]
+    pub density_rerun_instances: usize,
+}
+
+/// A group's results after its first pass, which the further passes update in place.
+pub struct Outcomes<'a> {
+    pub summaries: &'a mut [TrajectorySummary],
+    pub final_states: &'a mut [[f32; 6]],
+    /// Each instance's simulated time so far (s).
+    pub durations_s: &'a mut [f64],
+    /// The first pass's density counts (the spec's rows x bins), made those of each
+    /// instance's last window.
+    pub density: Option<&'a mut [u32]>,
 }
 
 /// Checks `[sweep.settle]` against the run's windows (`record_s` long, first pass
@@ -77,26 +95,37 @@ fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
     ReducerOptions { transient_steps: steps.saturating_sub(first.record_steps), ..*first }
 }
 
-/// Runs the further passes on `engine`: `summaries`, `final_states` and `durations_s`
-/// (each instance's simulated time so far) are updated in place. `on_pass(pass, n)` hears
-/// each pass's number and instance count before it runs.
-#[allow(clippy::too_many_arguments)]
+/// A run of the engine `run_on` is about to start (its `on_pass` hears it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassStart {
+    /// The group's pass (the first is 1; the density's runs number on after the last).
+    pub pass: usize,
+    pub instances: usize,
+    /// Simulated time the run marches (s).
+    pub duration_s: f64,
+    /// A run for the density alone (`last_windows_density`), not a settling pass.
+    pub recount: bool,
+}
+
+/// Runs the further passes on `engine`, updating `outcomes` in place. `on_pass` hears
+/// each run before it starts.
 pub fn run_on(
     engine: &dyn Engine,
     first: &EnsembleSpec<'_>,
     settle: &SettleConfig,
-    summaries: &mut [TrajectorySummary],
-    final_states: &mut [[f32; 6]],
-    durations_s: &mut [f64],
+    outcomes: Outcomes<'_>,
     progress: &mut (dyn FnMut(f64, f64) + Send),
-    on_pass: &mut dyn FnMut(usize, usize),
+    on_pass: &mut dyn FnMut(PassStart),
 ) -> Result<SettleReport> {
+    let Outcomes { summaries, final_states, durations_s, density } = outcomes;
     let record_s = first.reducer.record_steps as f64 * first.reducer.dt_s;
     let extend_s = settle.extend_s(record_s);
     let reducer = pass_reducer(&first.reducer, extend_s);
     let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
     let mut passes = 1;
     let mut extended = vec![false; summaries.len()];
+    // The state each extended instance's latest pass started from.
+    let mut pass_starts = vec![[0.0f32; 6]; summaries.len()];
     let mut timing = EnsembleTiming::default();
     loop {
         // (A hair of slack: durations are sums of the pass lengths.)
@@ -109,7 +138,7 @@ pub fn run_on(
             break;
         }
         passes += 1;
-        on_pass(passes, pending.len());
+        on_pass(PassStart { pass: passes, instances: pending.len(), duration_s: pass_s, recount: false });
         let instances: Vec<EnsembleInstance> = pending
             .iter()
             .map(|&i| EnsembleInstance { x0: final_states[i].map(f64::from), trace_slot: None, ..first.instances[i] })
@@ -119,6 +148,7 @@ pub fn run_on(
         let spec = EnsembleSpec { instances: &instances, reducer, keep_raw: false, ..first.clone() };
         let out = engine.run(&spec, progress)?;
         for ((&i, mut s), state) in pending.iter().zip(out.summaries).zip(out.final_states) {
+            pass_starts[i] = final_states[i];
             if let Some(t) = s.diverged_at_s.as_mut() {
                 *t += durations_s[i];
             }
@@ -129,6 +159,13 @@ pub fn run_on(
         }
         timing.add(&out.timing);
     }
+    let went_on: Vec<usize> = (0..summaries.len()).filter(|&i| extended[i]).collect();
+    let mut density_rerun_instances = 0;
+    if let Some(d) = density.filter(|_| first.density.is_some() && !went_on.is_empty()) {
+        let last = LastPasses { reducer, went_on: &went_on, starts: &pass_starts, after_pass: passes };
+        timing.add(&last_windows_density(engine, first, &last, d, progress, on_pass)?);
+        density_rerun_instances = went_on.len();
+    }
     Ok(SettleReport {
         max_duration_s: settle.max_duration_s,
         extend_s,
@@ -137,7 +174,55 @@ pub fn run_on(
         unsettled_left: summaries.iter().filter(|s| needs_more(s.class)).count(),
         settling_time_histogram: histogram(summaries, durations_s),
         extension_timing: timing,
+        density_rerun_instances,
     })
+}
+
+/// The instances that went on past the first pass, and how their last passes ran.
+struct LastPasses<'a> {
+    reducer: ReducerOptions,
+    went_on: &'a [usize],
+    /// By instance: the state its last pass started from.
+    starts: &'a [[f32; 6]],
+    /// The number of the last settling pass.
+    after_pass: usize,
+}
+
+/// Makes `density` (the first pass's counts) count each instance's last window: the
+/// first-pass counts of the instances that went on are taken out, and the counts of their
+/// last passes put in, both from runs of those instances again (an engine gives an
+/// instance the same counts whatever it runs beside).
+fn last_windows_density(
+    engine: &dyn Engine,
+    first: &EnsembleSpec<'_>,
+    last: &LastPasses<'_>,
+    density: &mut [u32],
+    progress: &mut (dyn FnMut(f64, f64) + Send),
+    on_pass: &mut dyn FnMut(PassStart),
+) -> Result<EnsembleTiming> {
+    let again = |x0: &dyn Fn(usize) -> [f64; 6]| -> Vec<EnsembleInstance> {
+        last.went_on.iter().map(|&i| EnsembleInstance { x0: x0(i), trace_slot: None, ..first.instances[i] }).collect()
+    };
+    let firsts = again(&|i| first.instances[i].x0);
+    let lasts = again(&|i| last.starts[i].map(f64::from));
+    let mut run = |k: usize, instances: &[EnsembleInstance], reducer: ReducerOptions| {
+        let duration_s = reducer.total_steps() as f64 * reducer.dt_s;
+        on_pass(PassStart { pass: last.after_pass + k, instances: instances.len(), duration_s, recount: true });
+        engine.run(&EnsembleSpec { instances, reducer, keep_raw: false, ..first.clone() }, progress)
+    };
+    let first_out = run(1, &firsts, first.reducer)?;
+    let last_out = run(2, &lasts, last.reducer)?;
+    let (Some(taken), Some(put)) = (first_out.density, last_out.density) else {
+        return Err(Error::Numerical("an engine returned no density for a spec with one".into()));
+    };
+    for ((d, t), p) in density.iter_mut().zip(taken).zip(put) {
+        *d = d.checked_sub(t).ok_or_else(|| {
+            Error::Numerical("the first pass ran again counted more turning points than it had".into())
+        })? + p;
+    }
+    let mut timing = first_out.timing;
+    timing.add(&last_out.timing);
+    Ok(timing)
 }
 
 impl SettleReport {
@@ -146,6 +231,7 @@ impl SettleReport {
         self.passes = self.passes.max(other.passes);
         self.extended += other.extended;
         self.unsettled_left += other.unsettled_left;
+        self.density_rerun_instances += other.density_rerun_instances;
         self.extension_timing.add(&other.extension_timing);
         let mut bins = std::mem::take(&mut self.settling_time_histogram);
         bins.extend(other.settling_time_histogram);
@@ -215,11 +301,13 @@ mod tests {
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];
         let mut passes = Vec::new();
-        let report =
-            run_on(engine, &spec, &settle, &mut summaries, &mut states, &mut durations, &mut |_, _| {}, &mut |p, n| {
-                passes.push((p, n))
-            })
-            .unwrap();
+        let outcomes = Outcomes {
+            summaries: &mut summaries,
+            final_states: &mut states,
+            durations_s: &mut durations,
+            density: None,
+        };
+        let report = run_on(engine, &spec, &settle, outcomes, &mut |_, _| {}, &mut |p| passes.push(p)).unwrap();
         assert_eq!(passes.len(), report.passes - 1);
         (summaries.remove(0), durations[0], report)
     }
@@ -237,6 +325,85 @@ mod tests {
         // Stopped short of settling: still unsettled, at the longest duration allowed.
         let (s, duration, report) = settle_run(&c, SettleConfig { max_duration_s: 13.0, extend_s: Some(5.0) });
         assert_eq!((s.class, duration, report.unsettled_left), (Class::Unsettled, 13.0, 1));
+    }
+
+    /// Brute force: each instance run once, as long as it ran in all, its record window
+    /// the last one: the sum of their densities.
+    fn one_run_each_density(
+        engine: &dyn Engine,
+        spec: &EnsembleSpec<'_>,
+        durations_s: &[f64],
+        pass_steps: u64,
+    ) -> Vec<u32> {
+        let first_steps = spec.reducer.total_steps();
+        let mut sum = vec![0u32; spec.density.map_or(0, |d| (d.rows * d.beta_bins) as usize)];
+        for (x, &d) in spec.instances.iter().zip(durations_s) {
+            let further = ((d - spec.reducer.total_steps() as f64 * spec.reducer.dt_s)
+                / (pass_steps as f64 * spec.reducer.dt_s))
+                .round() as u64;
+            let total = first_steps + further * pass_steps;
+            let reducer = ReducerOptions { transient_steps: total - spec.reducer.record_steps, ..spec.reducer };
+            let one = [EnsembleInstance { trace_slot: None, ..*x }];
+            let out = engine.run(&EnsembleSpec { instances: &one, reducer, ..spec.clone() }, &mut |_, _| {});
+            for (s, c) in sum.iter_mut().zip(out.unwrap().density.unwrap()) {
+                *s += c;
+            }
+        }
+        sum
+    }
+
+    /// Settles a few speeds of the levelling wing on `engine` and checks the density against
+    /// `one_run_each_density`.
+    fn density_is_the_last_windows_on(engine: &dyn Engine) {
+        let mut c = levelling();
+        let s = &mut c.sweep;
+        // 1880 m/s decays in the first pass; 1898 and 1902 m/s go on.
+        (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1880.0, 1904.0, 7);
+        (s.density_beta_bins, s.density_beta_limit_rad) = (40, 0.1);
+        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
+        let plan = super::super::plan(&c).unwrap();
+        let instances = plan.instances();
+        let spec = plan.ensemble_spec(&instances);
+        let out = engine.run(&spec, &mut |_, _| {}).unwrap();
+        let first_density = out.density.clone().unwrap();
+        let (mut summaries, mut states, mut density) = (out.summaries, out.final_states, out.density);
+        let mut durations = vec![c.sweep.duration_s; summaries.len()];
+        let outcomes = Outcomes {
+            summaries: &mut summaries,
+            final_states: &mut states,
+            durations_s: &mut durations,
+            density: density.as_deref_mut(),
+        };
+        let mut recounts = Vec::new();
+        let report = run_on(engine, &spec, &settle, outcomes, &mut |_, _| {}, &mut |p| {
+            if p.recount {
+                recounts.push((p.pass, p.instances));
+            }
+        })
+        .unwrap();
+        let n = summaries.len();
+        assert!(report.extended > 0 && report.extended < n, "{report:?}");
+        assert_eq!(report.density_rerun_instances, report.extended);
+        let n_on = report.extended;
+        assert_eq!(recounts, vec![(report.passes + 1, n_on), (report.passes + 2, n_on)], "the recounts are announced");
+        let pass_steps = pass_reducer(&spec.reducer, 5.0).total_steps();
+        let expected = one_run_each_density(engine, &spec, &durations, pass_steps);
+        let density = density.unwrap();
+        assert_eq!(density, expected, "the density is the instances' last windows'");
+        assert_ne!(first_density, expected, "the first pass's density alone is not");
+        assert!(expected.iter().sum::<u32>() > 100, "the windows have turning points in range");
+    }
+
+    #[test]
+    fn the_density_counts_each_instance_s_last_window() {
+        density_is_the_last_windows_on(&CpuMirrorEngine);
+    }
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn the_gpu_density_counts_each_instance_s_last_window() {
+        let ctx = crate::gpu::GpuContext::new().expect("a GPU adapter");
+        density_is_the_last_windows_on(&crate::gpu::ensemble::GpuEngine::new(&ctx).unwrap());
     }
 
     #[test]

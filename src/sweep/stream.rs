@@ -50,6 +50,8 @@ pub struct Progress {
     pub pass_duration_s: f64,
     /// Of the pass (0..1).
     pub pass_fraction: f64,
+    /// The pass runs for the density alone (`settle::last_windows_density`).
+    pub recount: bool,
     /// Instance-steps marched so far, every pass included.
     pub instance_steps: f64,
 }
@@ -232,7 +234,6 @@ pub fn run_groups(
     let mut done_before = 0.0;
     let state = Mutex::new(Progress { groups: groups.len(), ..Default::default() });
     let lock = || state.lock().unwrap_or_else(|e| e.into_inner());
-    let extend_s = s.settle.extend_s(s.duration_s - s.transient_s);
     // Instance-steps of the passes before the one marching, and the total of that one
     // (as its progress reports give it): a pass's total joins the first when the next
     // pass begins or the group ends.
@@ -249,6 +250,7 @@ pub fn run_groups(
         {
             let mut p = lock();
             (p.group, p.pass, p.pass_instances, p.pass_duration_s) = (g + 1, 1, work.index.len(), s.duration_s);
+            p.recount = false;
         }
         let mut report = |done: f64, all: f64| {
             let f = (done / all.max(1e-300)).clamp(0.0, 1.0);
@@ -264,29 +266,27 @@ pub fn run_groups(
         };
         let out = engine.run(&spec, &mut report)?;
         totals.timing.add(&out.timing);
-        totals.add_density(&work.rows, out.density.as_deref());
         totals.add_traces(out.traces.clone());
-        let (mut summaries, mut states) = (out.summaries, out.final_states);
+        let (mut summaries, mut states, mut density) = (out.summaries, out.final_states, out.density);
         let mut durations_s = vec![s.duration_s; summaries.len()];
         let mut group_settle = None;
         if settling {
-            let mut on_pass = |pass: usize, n: usize| {
+            let mut on_pass = |start: settle::PassStart| {
                 pass_ended();
                 let mut p = lock();
-                (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) = (pass, n, extend_s, 0.0);
+                (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) =
+                    (start.pass, start.instances, start.duration_s, 0.0);
+                p.recount = start.recount;
             };
-            let r = settle::run_on(
-                engine,
-                &spec,
-                &s.settle,
-                &mut summaries,
-                &mut states,
-                &mut durations_s,
-                &mut report,
-                &mut on_pass,
-            )?;
-            group_settle = Some(r);
+            let outcomes = settle::Outcomes {
+                summaries: &mut summaries,
+                final_states: &mut states,
+                durations_s: &mut durations_s,
+                density: density.as_deref_mut(),
+            };
+            group_settle = Some(settle::run_on(engine, &spec, &s.settle, outcomes, &mut report, &mut on_pass)?);
         }
+        totals.add_density(&work.rows, density.as_deref());
         totals.add_settle(group_settle.clone());
         pass_ended();
         for (&i, s) in work.index.iter().zip(&summaries) {
@@ -294,7 +294,7 @@ pub fn run_groups(
             totals.cells.take(plan, i, s);
         }
         done_before += share;
-        let (density_rows, density, traces) = (std::mem::take(&mut work.rows), out.density, out.traces);
+        let (density_rows, traces) = (std::mem::take(&mut work.rows), out.traces);
         drop(work);
         sink(Group {
             positions,
