@@ -328,11 +328,11 @@ fn region_sign(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
 /// of line, in baseline code).
 #[inline(always)]
 fn any_lane(f: impl Fn(usize) -> bool) -> bool {
-    let mut any = false;
+    let mut bits: u32 = 0;
     for l in 0..LANES {
-        any |= f(l);
+        bits |= u32::from(f(l)) << l;
     }
-    any
+    bits != 0
 }
 
 /// `if mask { new } else { old }` for the whole state.
@@ -428,15 +428,20 @@ fn widen(window: &mut (Lanes, Lanes), beta: &Lanes, take: &[bool; LANES]) {
     }
 }
 
+/// A step's states: the one it started from, and the one it reached.
+type Steps<'a> = (&'a LaneState, &'a LaneState);
+
 /// The per-step accumulators of `Reducer`, one lane each.
 struct LaneReducer {
-    prev: LaneState,
     min: [Lanes; 3],
     max: [Lanes; 3],
     sumsq: [Lanes; 3],
     sumsq_block: [Lanes; 3],
     /// Record steps of the live lanes...
     count: u64,
+    /// Record steps to the next flush of `sumsq_block` (a countdown: `k % flush_interval`
+    /// is an integer division each step).
+    until_flush: u64,
     /// ...and of each lane where it diverged.
     count_at_end: [u64; LANES],
     early: (Lanes, Lanes),
@@ -449,15 +454,15 @@ struct LaneReducer {
 }
 
 impl LaneReducer {
-    fn new(x0: &LaneState) -> Self {
+    fn new(opts: &ReducerOptions) -> Self {
         let inf = f32::INFINITY;
         LaneReducer {
-            prev: *x0,
             min: [[inf; LANES]; 3],
             max: [[-inf; LANES]; 3],
             sumsq: [[0.0; LANES]; 3],
             sumsq_block: [[0.0; LANES]; 3],
             count: 0,
+            until_flush: opts.flush_interval,
             count_at_end: [0; LANES],
             early: ([inf; LANES], [-inf; LANES]),
             late: ([inf; LANES], [-inf; LANES]),
@@ -485,11 +490,11 @@ impl LaneReducer {
     /// no branch per lane and no mask: masks are computed for all lanes, and only a lane
     /// whose mask is set is visited.
     #[inline(always)]
-    fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, x: &LaneState) -> bool {
+    fn push(&mut self, opts: &ReducerOptions, events: &mut [Events<'_, f32>], n: u64, steps: Steps<'_>) -> bool {
         if self.alive == ALL_LANES {
-            self.push_with::<true>(opts, events, n, x)
+            self.push_with::<true>(opts, events, n, steps)
         } else {
-            self.push_with::<false>(opts, events, n, x)
+            self.push_with::<false>(opts, events, n, steps)
         }
     }
 
@@ -500,8 +505,9 @@ impl LaneReducer {
         opts: &ReducerOptions,
         events: &mut [Events<'_, f32>],
         n: u64,
-        x: &LaneState,
+        steps: Steps<'_>,
     ) -> bool {
+        let x = steps.1;
         let bound = opts.thresholds.divergence_bound_rad as f32;
         let alive = lane_flags::<ALL>(self.alive);
         if any_lane(|l| alive[l] & diverges(x, l, bound)) {
@@ -510,9 +516,9 @@ impl LaneReducer {
                 return false;
             }
             // The live lanes changed: this step takes the masked path.
-            self.record_and_keep::<false>(opts, events, n, x);
+            self.record_step::<false>(opts, events, n, steps);
         } else {
-            self.record_and_keep::<ALL>(opts, events, n, x);
+            self.record_step::<ALL>(opts, events, n, steps);
         }
         true
     }
@@ -532,20 +538,18 @@ impl LaneReducer {
         }
     }
 
-    /// The record of step `n` (past the transient) and the step kept as the previous one,
-    /// in the live lanes (all when `ALL`).
+    /// The record of step `n` in the live lanes (all when `ALL`), once past the transient.
     #[inline(always)]
-    fn record_and_keep<const ALL: bool>(
+    fn record_step<const ALL: bool>(
         &mut self,
         opts: &ReducerOptions,
         events: &mut [Events<'_, f32>],
         n: u64,
-        x: &LaneState,
+        steps: Steps<'_>,
     ) {
         if n > opts.transient_steps {
-            self.record::<ALL>(opts, events, n - opts.transient_steps, n, x);
+            self.record::<ALL>(opts, events, n - opts.transient_steps, n, steps);
         }
-        self.prev = if ALL { *x } else { self.keep(x, &self.prev) };
     }
 
     /// `Reducer::record` in each live lane (all when `ALL`).
@@ -556,7 +560,7 @@ impl LaneReducer {
         events: &mut [Events<'_, f32>],
         k: u64,
         n: u64,
-        x: &LaneState,
+        (prev, x): Steps<'_>,
     ) {
         let alive = lane_flags::<ALL>(self.alive);
         for i in 0..3 {
@@ -569,7 +573,9 @@ impl LaneReducer {
                 sq[l] = if alive[l] { c } else { sq[l] };
             }
         }
-        if k.is_multiple_of(opts.flush_interval) {
+        self.until_flush = self.until_flush.wrapping_sub(1);
+        if self.until_flush == 0 {
+            self.until_flush = opts.flush_interval;
             for i in 0..3 {
                 let (s, b) = (&mut self.sumsq[i], &mut self.sumsq_block[i]);
                 for l in 0..LANES {
@@ -588,9 +594,9 @@ impl LaneReducer {
         } else {
             widen(&mut self.late, beta, &alive);
         }
-        let (b0, v0, v1) = (&self.prev[2], &self.prev[5], &x[5]);
+        let (b0, v0, v1) = (&prev[2], &prev[5], &x[5]);
         if any_lane(|l| alive[l] & turns(v0[l], v1[l])) {
-            turned(opts, events, self.alive, (k, n, early), &self.prev, x);
+            turned(opts, events, self.alive, (k, n, early), prev, x);
         }
         if !early {
             let level = lanes(|l| (self.early.0[l] + self.early.1[l]) / 2.0);
@@ -746,8 +752,11 @@ pub fn march(
 macro_rules! march_body {
     ($x0:ident, $opts:ident, $events:ident, $step:expr) => {{
         let (x0, opts, mut events, step) = ($x0, $opts, $events, $step);
-        let mut x: LaneState = rows(|i| lanes(|l| x0[l][i]));
-        let mut red = LaneReducer::new(&x);
+        // The state and the next one, in two buffers that change roles each step; the
+        // reducer reads the state a step started from here (it kept a copy of its own).
+        let (mut a, mut b): (LaneState, LaneState) = (rows(|i| lanes(|l| x0[l][i])), [[0.0; LANES]; 6]);
+        let (mut x, mut y) = (&mut a, &mut b);
+        let mut red = LaneReducer::new(opts);
         // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
         // lane by the scalar code when due.
         let mut shadows: Option<(Vec<Lyapunov<f32>>, LaneState)> = opts.lyapunov.map(|lo| {
@@ -757,12 +766,15 @@ macro_rules! march_body {
             (per_lane, s)
         });
         for n in 1..=opts.total_steps() {
-            let y = step(&x);
-            if !red.push(opts, &mut events, n, &y) {
+            *y = step(x);
+            if !red.push(opts, &mut events, n, (x, y)) {
                 break;
             }
             // A lane that diverged keeps its last state (the mirror's `last`).
-            x = red.keep(&y, &x);
+            if red.alive != ALL_LANES {
+                *y = red.keep(y, x);
+            }
+            std::mem::swap(&mut x, &mut y);
             if let Some((per_lane, s)) = shadows.as_mut() {
                 let moved = step(s);
                 *s = red.keep(&moved, s);
