@@ -1,12 +1,15 @@
 //! Labels that do not depend on the window: for every hinge law and both aerodynamic
 //! orders, the instances whose envelope growth rate is clear of the class thresholds keep
 //! their class when the record window doubles. Runs the f32 RK4 mirror (the engines'
-//! twin) on the paper's configs over a few airspeeds.
+//! twin) on the paper's configs over a few airspeeds. And the periodicity of a motion
+//! known in closed form: the undamped linear wing's free motion, through the real binary.
+
+mod common;
 
 use wingsweep::analysis::{Class, ClassifyThresholds, ReducerOptions, TrajectorySummary};
 use wingsweep::config::WingConfig;
 use wingsweep::model::rhs::RhsCoefficients;
-use wingsweep::model::Model;
+use wingsweep::model::{generalized_modes, Model};
 use wingsweep::reference::rk4;
 
 /// One hinge law each: free-play (standard and as printed), bilinear, cubic hardening and
@@ -88,4 +91,56 @@ fn clear_instances_keep_their_class_when_the_window_doubles() {
         assert!(seen.get(class).is_some_and(|&n| n > 0), "no clear {class}: {seen:?}");
     }
     assert!(seen.get("growing").or(seen.get("divergent")).is_some_and(|&n| n > 0), "{seen:?}");
+}
+
+/// How far from 0 the exponent of the undamped linear wing may come out over its window
+/// (1/s): its motion neither grows nor decays, and a finite window's estimate wanders with
+/// the beating of the modes (both cases below came out within 0.006).
+const NEUTRAL_LAMBDA_TOLERANCE_PER_S: f64 = 0.02;
+
+/// Runs the real binary on the undamped wing without aerodynamics from `q0` (rad, at rest)
+/// with the Lyapunov exponent and a ring long enough to tell a period from none; returns
+/// its instance's class, periodicity and exponent from `instances.csv`.
+fn free_motion(q0: [f64; 3]) -> (String, String, f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let toml = format!(
+        "[aero]\nenabled = false\n\n[sweep]\nspeed_from_m_s = 1900.0\nspeed_to_m_s = 1900.0\nspeed_count = 1\n\
+         beta0_from_deg = {b:?}\nbeta0_to_deg = {b:?}\nbeta0_count = 1\ninitial_state = [{:?}, {:?}, 0.0, 0.0, 0.0, 0.0]\n\
+         transient_s = 2.0\nduration_s = 8.0\nlyapunov = true\npoincare_capacity = 64\noutputs = [\"csv\"]\n",
+        q0[0],
+        q0[1],
+        b = q0[2].to_degrees(),
+    );
+    std::fs::write(dir.path().join("free.toml"), toml).unwrap();
+    let o = common::wingsweep(dir.path(), &["sweep", "--config", "free.toml", "--backend", "cpu", "--out", "R"]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let mut rows = csv::Reader::from_path(dir.path().join("R/instances.csv")).unwrap();
+    let head = rows.headers().unwrap().clone();
+    let row = rows.records().next().unwrap().unwrap();
+    let field = |name: &str| row[head.iter().position(|h| h == name).unwrap()].to_string();
+    (field("class"), field("periodicity"), field("lyapunov_per_s").parse().unwrap())
+}
+
+#[test]
+fn an_undamped_linear_wing_is_period_1_from_one_mode_and_quasi_periodic_from_two() {
+    let mut cfg = WingConfig::default();
+    cfg.aero.enabled = false;
+    let m = Model::from_config(&cfg).unwrap();
+    assert!(m.damping.iter().all(|&b| b == 0.0), "the default wing is undamped");
+    let (w2, modes) = generalized_modes(&m.stiffness, &m.inertia).unwrap();
+    let (f0, f1) = (w2[0].sqrt(), w2[1].sqrt());
+    assert!((f1 / f0 - (f1 / f0).round()).abs() > 0.05, "the two modes' frequencies are far from commensurate");
+    // Each mode scaled to 0.01 rad at its largest.
+    let mode = |k: usize| {
+        let v = modes.column(k);
+        let s = 0.01 / v.amax();
+        [v[0] * s, v[1] * s, v[2] * s]
+    };
+    let (one, two) = (mode(0), mode(1));
+    let (class, periodicity, lambda) = free_motion(one);
+    assert_eq!((class.as_str(), periodicity.as_str()), ("lco", "period-1"), "one mode");
+    assert!(lambda.abs() < NEUTRAL_LAMBDA_TOLERANCE_PER_S, "one mode: lambda {lambda} 1/s");
+    let (class, periodicity, lambda) = free_motion([0, 1, 2].map(|i| one[i] + two[i]));
+    assert_eq!((class.as_str(), periodicity.as_str()), ("lco", "quasi-periodic"), "two modes");
+    assert!(lambda.abs() < NEUTRAL_LAMBDA_TOLERANCE_PER_S, "two modes: lambda {lambda} 1/s");
 }
