@@ -435,7 +435,11 @@ fn sweep_writes_every_file_with_valid_contents() {
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("fast/summary.json")).unwrap()).unwrap();
     let arithmetic = j["backend"]["arithmetic"].as_str().unwrap_or_default();
-    assert!(arithmetic == "fused (AVX-512)" || arithmetic.starts_with("exact (cpu-fast asked"), "{}", j["backend"]);
+    let expected = match wingsweep::engine::lanes::fused_instruction_set() {
+        Some(set) => format!("fused ({set})"),
+        None => "exact (cpu-fast asked, but this CPU has neither AVX-512 nor AVX2 with FMA)".into(),
+    };
+    assert_eq!(arithmetic, expected, "{}", j["backend"]);
     assert_eq!(j["backend"]["reason"], "backend = cpu-fast", "{}", j["backend"]);
 }
 

@@ -17,7 +17,7 @@ pub enum Backend {
     /// The f32 RK4 mirror of the kernel on all CPU cores (rayon).
     Cpu,
     /// The CPU engine's `fast-math` variant: every multiply-add of the RK4 step fused (on
-    /// AVX-512; exact elsewhere). Not the mirror to the bit: `wingsweep accuracy` reports
+    /// AVX-512 or AVX2 with FMA; exact elsewhere). Not the mirror to the bit: `wingsweep accuracy` reports
     /// its error.
     #[serde(alias = "cpu-fast")]
     #[value(alias = "cpu_fast")]

@@ -26,7 +26,8 @@ pub struct CpuMirrorEngine;
 /// The CPU engine's `fast-math` variant (`backend = "cpu-fast"`): the same, but each
 /// multiply-add of the vector blocks' RK4 step is fused (`lanes::Arithmetic::Fused`), so
 /// it is not the mirror to the bit. The traced instances still go through the scalar
-/// mirror. On a CPU without AVX-512 (`lanes::fused_instruction_set`) it runs exact.
+/// mirror. On a CPU with neither AVX-512 nor AVX2 with FMA (`lanes::fused_set`) it runs
+/// exact.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuFusedEngine;
 

@@ -16,8 +16,8 @@
 //! target but never used: there is no contraction to use it.)
 //!
 //! The `fast-math` variant (`Arithmetic::Fused`, `backend = "cpu-fast"`) replaces the RK4
-//! step by `fused::step` (AVX-512 intrinsics, every multiply-add fused) in its own kernel,
-//! `march_fused`; the reduction is the same. It is not the mirror to the bit.
+//! step by `fused`'s (intrinsics, every multiply-add fused; for AVX-512 or for AVX2 with
+//! FMA) in its own kernel, `march_fused` or `march_fused_avx2`; the reduction is the same. It is not the mirror to the bit.
 //!
 //! What runs here: both aero orders, every hinge law (the printed free-play law's split
 //! step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
@@ -673,28 +673,55 @@ pub type LaneResults = Vec<(RawSummary, [f32; 6])>;
 
 /// How a block's RK4 step rounds: `Exact` (each operation rounded as the scalar mirror
 /// rounds it: the mirror to the bit) or `Fused` (the `fast-math` variant, `fused`: every
-/// multiply-add one fused operation; the printed free-play law and CPUs without AVX-512
-/// stay exact).
+/// multiply-add one fused operation; the printed free-play law and CPUs with neither
+/// AVX-512 nor AVX2 with FMA stay exact).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Arithmetic {
     Exact,
     Fused,
 }
 
-/// The instruction set the fused step runs on, if this CPU has it: "AVX-512" (with FMA),
-/// or None (then `Arithmetic::Fused` runs exact).
-pub fn fused_instruction_set() -> Option<&'static str> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512vl")
-            && is_x86_feature_detected!("avx2")
-            && is_x86_feature_detected!("fma")
-        {
-            return Some("AVX-512");
+/// The instruction sets the fused step is written for (`fused`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FusedSet {
+    /// AVX-512 (F, VL) with FMA: a quantity's 16 lanes in one register.
+    Avx512,
+    /// AVX2 with FMA: in two.
+    Avx2,
+}
+
+impl FusedSet {
+    pub fn name(self) -> &'static str {
+        match self {
+            FusedSet::Avx512 => "AVX-512",
+            FusedSet::Avx2 => "AVX2",
         }
     }
-    None
+
+    /// Whether this CPU has the set.
+    pub fn available(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let fma = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+            match self {
+                FusedSet::Avx512 => fma && is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512vl"),
+                FusedSet::Avx2 => fma,
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+}
+
+/// The widest set of the fused step this CPU has, or None (then `Arithmetic::Fused` runs
+/// exact).
+pub fn fused_set() -> Option<FusedSet> {
+    [FusedSet::Avx512, FusedSet::Avx2].into_iter().find(|s| s.available())
+}
+
+/// The name of `fused_set`'s set, if any: "AVX-512" or "AVX2".
+pub fn fused_instruction_set() -> Option<&'static str> {
+    fused_set().map(FusedSet::name)
 }
 
 /// Marches `LANES` instances (the blocks `blocks[l]`, all of hinge law `kind`, from
@@ -707,15 +734,31 @@ pub fn march(
     events: Vec<Events<'_, f32>>,
     arithmetic: Arithmetic,
 ) -> LaneResults {
+    let set = if arithmetic == Arithmetic::Fused { fused_set() } else { None };
+    march_on(kind, blocks, x0, opts, events, set)
+}
+
+/// `march`, fused on `set` (exact without one). `set` must be available.
+fn march_on(
+    kind: u32,
+    blocks: &[&RhsCoefficients<f32>; LANES],
+    x0: &[[f32; 6]; LANES],
+    opts: &ReducerOptions,
+    events: Vec<Events<'_, f32>>,
+    set: Option<FusedSet>,
+) -> LaneResults {
+    assert!(set.is_none_or(FusedSet::available), "the fused step's set must be this CPU's");
     let c = LaneCoefficients::new(blocks);
     let third = blocks[0].aero_order == 3;
-    let fused = arithmetic == Arithmetic::Fused && fused_instruction_set().is_some();
     macro_rules! order {
         ($kind:expr, $o3:expr) => {
-            match fused {
+            match set {
+                // SAFETY (both): the set is available (asserted above), and each kernel is
+                // compiled with exactly its set's instructions.
                 #[cfg(target_arch = "x86_64")]
-                // SAFETY: `fused_instruction_set` found the instructions it is compiled with.
-                true => unsafe { march_fused::<{ $kind }, $o3>(&c, x0, opts, events) },
+                Some(FusedSet::Avx512) => unsafe { march_fused::<{ $kind }, $o3>(&c, x0, opts, events) },
+                #[cfg(target_arch = "x86_64")]
+                Some(FusedSet::Avx2) => unsafe { march_fused_avx2::<{ $kind }, $o3>(&c, x0, opts, events) },
                 _ => march_law::<{ $kind }, $o3>(&c, x0, opts, events),
             }
         };
@@ -835,7 +878,7 @@ fn march_law<const KIND: u32, const O3: bool>(
     })
 }
 
-/// The fused march (`fused::step`), on AVX-512.
+/// The fused march (`fused::avx512::step`), on AVX-512.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
 fn march_fused<const KIND: u32, const O3: bool>(
@@ -845,7 +888,20 @@ fn march_fused<const KIND: u32, const O3: bool>(
     events: Vec<Events<'_, f32>>,
 ) -> LaneResults {
     let dt = opts.dt_s as f32;
-    march_body!(x0, opts, events, |x: &LaneState| fused::step::<KIND, O3>(c, x, dt))
+    march_body!(x0, opts, events, |x: &LaneState| fused::avx512::step::<KIND, O3>(c, x, dt))
+}
+
+/// The fused march (`fused::avx2::step`), on AVX2 with FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn march_fused_avx2<const KIND: u32, const O3: bool>(
+    c: &LaneCoefficients,
+    x0: &[[f32; 6]; LANES],
+    opts: &ReducerOptions,
+    events: Vec<Events<'_, f32>>,
+) -> LaneResults {
+    let dt = opts.dt_s as f32;
+    march_body!(x0, opts, events, |x: &LaneState| fused::avx2::step::<KIND, O3>(c, x, dt))
 }
 
 #[cfg(test)]
@@ -893,37 +949,48 @@ mod tests {
     fn the_fused_step_stays_within_rounding_of_the_exact_one() {
         let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
         let r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
-        let run = |law: usize, arithmetic: Arithmetic| {
+        let run = |law: usize, set: Option<FusedSet>| {
             let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
             let x0: [[f32; 6]; LANES] =
                 std::array::from_fn(|l| [0.0, 0.002 * (l as f32 - 3.0), 0.02 + 0.01 * (l / 4) as f32, 0.0, 0.0, 0.0]);
             let events = (0..LANES).map(|_| Events::new(&r)).collect();
-            march(b32[law * 4].hinge.kind, &lane_blocks, &x0, &r, events, arithmetic)
+            march_on(b32[law * 4].hinge.kind, &lane_blocks, &x0, &r, events, set)
         };
-        let mut differing = 0;
-        for law in 0..10 {
+        let sets: Vec<FusedSet> = [FusedSet::Avx512, FusedSet::Avx2].into_iter().filter(|s| s.available()).collect();
+        let mut differing = vec![0; sets.len()];
+        for (law, (k, &set)) in (0..10).flat_map(|law| sets.iter().enumerate().map(move |s| (law, s))) {
             let printed = b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED;
-            let (exact, fused) = (run(law, Arithmetic::Exact), run(law, Arithmetic::Fused));
+            let (exact, fused) = (run(law, None), run(law, Some(set)));
             for (l, ((e, xe), (f, xf))) in exact.iter().zip(&fused).enumerate() {
                 let same = xe.map(f32::to_bits) == xf.map(f32::to_bits);
-                if printed || fused_instruction_set().is_none() {
+                if printed {
                     assert!(same && format!("{e:?}") == format!("{f:?}"), "law {law} lane {l}: exact expected");
                     continue;
                 }
-                differing += usize::from(!same);
-                assert_eq!(e.diverged_at_s.is_some(), f.diverged_at_s.is_some(), "law {law} lane {l}");
+                differing[k] += usize::from(!same);
+                assert_eq!(e.diverged_at_s.is_some(), f.diverged_at_s.is_some(), "{set:?} law {law} lane {l}");
                 if e.diverged_at_s.is_some() {
                     continue;
                 }
                 let scale = e.q_max_rad[2].abs().max(e.q_min_rad[2].abs());
                 for (a, b) in [(e.q_max_rad[2], f.q_max_rad[2]), (e.q_min_rad[2], f.q_min_rad[2])] {
-                    assert!((a - b).abs() <= FUSED_BETA_BOUND_REL_TOL * scale, "law {law} lane {l}: {a} vs {b}");
+                    assert!(
+                        (a - b).abs() <= FUSED_BETA_BOUND_REL_TOL * scale,
+                        "{set:?} law {law} lane {l}: {a} vs {b}"
+                    );
                 }
             }
         }
+        // The two sets are the same arithmetic, to the bit.
+        if sets.len() == 2 {
+            for law in 0..10 {
+                let (a, b) = (run(law, Some(sets[0])), run(law, Some(sets[1])));
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "law {law}: AVX-512 and AVX2 differ");
+            }
+        }
         // Where the fused step runs, it is not the exact one: the multiply-adds are fused.
-        if fused_instruction_set().is_some() {
-            assert!(differing >= 64, "only {differing} lanes differ from the exact step");
+        for (set, n) in sets.iter().zip(differing) {
+            assert!(n >= 64, "{set:?}: only {n} lanes differ from the exact step");
         }
     }
 

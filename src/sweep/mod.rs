@@ -443,7 +443,7 @@ pub enum BackendUsed {
         fallback_reason: Option<String>,
         reason: String,
         /// How the vector blocks' step rounds: "exact" (the scalar mirror to the bit), or
-        /// "fused (AVX-512)" for `cpu-fast` (`engine::lanes::Arithmetic`).
+        /// "fused (AVX-512)" or "fused (AVX2)" for `cpu-fast` (`engine::lanes::Arithmetic`).
         #[serde(default = "exact_arithmetic")]
         arithmetic: String,
     },
@@ -459,7 +459,9 @@ pub fn arithmetic_used(arithmetic: Arithmetic) -> String {
     match (arithmetic, crate::engine::lanes::fused_instruction_set()) {
         (Arithmetic::Exact, _) => exact_arithmetic(),
         (Arithmetic::Fused, Some(set)) => format!("fused ({set})"),
-        (Arithmetic::Fused, None) => "exact (cpu-fast asked, but this CPU has no AVX-512)".into(),
+        (Arithmetic::Fused, None) => {
+            "exact (cpu-fast asked, but this CPU has neither AVX-512 nor AVX2 with FMA)".into()
+        }
     }
 }
 
