@@ -16,8 +16,9 @@
 //! target but never used: there is no contraction to use it.)
 //!
 //! The `fast-math` variant (`Arithmetic::Fused`, `backend = "cpu-fast"`) replaces the RK4
-//! step by `fused`'s (intrinsics, every multiply-add fused; for AVX-512 or for AVX2 with
-//! FMA) in its own kernel, `march_fused` or `march_fused_avx2`; the reduction is the same. It is not the mirror to the bit.
+//! step by `fused::avx512::step` or `fused::avx2::step` (intrinsics, every multiply-add
+//! fused) in its own kernel, `march_fused` or `march_fused_avx2`; the reduction is the
+//! same. It is not the mirror to the bit.
 //!
 //! What runs here: both aero orders, every hinge law (the printed free-play law's split
 //! step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
