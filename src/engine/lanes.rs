@@ -879,31 +879,37 @@ fn march_law<const KIND: u32, const O3: bool>(
     })
 }
 
-/// The fused march (`fused::avx512::step`), on AVX-512.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-fn march_fused<const KIND: u32, const O3: bool>(
-    c: &LaneCoefficients,
-    x0: &[[f32; 6]; LANES],
-    opts: &ReducerOptions,
-    events: Vec<Events<'_, f32>>,
-) -> LaneResults {
-    let dt = opts.dt_s as f32;
-    march_body!(x0, opts, events, |x: &LaneState| fused::avx512::step::<KIND, O3>(c, x, dt))
+/// A fused march, `$name`: each block stepped by `fused::$set::step`, the whole march
+/// compiled with `$features` (the set's, so that its step inlines).
+macro_rules! fused_march {
+    ($(#[$doc:meta])* $name:ident, $features:literal, $set:ident) => {
+        $(#[$doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        fn $name<const KIND: u32, const O3: bool>(
+            c: &LaneCoefficients,
+            x0: &[[f32; 6]; LANES],
+            opts: &ReducerOptions,
+            events: Vec<Events<'_, f32>>,
+        ) -> LaneResults {
+            let dt = opts.dt_s as f32;
+            march_body!(x0, opts, events, |x: &LaneState| fused::$set::step::<KIND, O3>(c, x, dt))
+        }
+    };
 }
 
-/// The fused march (`fused::avx2::step`), on AVX2 with FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn march_fused_avx2<const KIND: u32, const O3: bool>(
-    c: &LaneCoefficients,
-    x0: &[[f32; 6]; LANES],
-    opts: &ReducerOptions,
-    events: Vec<Events<'_, f32>>,
-) -> LaneResults {
-    let dt = opts.dt_s as f32;
-    march_body!(x0, opts, events, |x: &LaneState| fused::avx2::step::<KIND, O3>(c, x, dt))
-}
+fused_march!(
+    /// The fused march on AVX-512.
+    march_fused,
+    "avx512f,avx512vl,avx2,fma",
+    avx512
+);
+fused_march!(
+    /// The fused march on AVX2 with FMA.
+    march_fused_avx2,
+    "avx2,fma",
+    avx2
+);
 
 #[cfg(test)]
 mod tests {
