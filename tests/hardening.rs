@@ -609,6 +609,39 @@ fn perturbed(changes: &[(usize, usize)]) -> String {
     toml::to_string(&doc).unwrap()
 }
 
+/// The files a successful sweep of `toml` must leave: `SWEEP_FILES` less what its
+/// `outputs` list leaves out (`summary.json` is always written) and less `density.csv`
+/// when no density is asked.
+fn expected_sweep_files(toml: &str) -> Vec<&'static str> {
+    let doc: toml::Table = toml::from_str(toml).unwrap();
+    let sweep = doc.get("sweep").and_then(|s| s.as_table());
+    let outputs: Option<Vec<&str>> = sweep
+        .and_then(|s| s.get("outputs"))
+        .map(|o| o.as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect());
+    let density_off = sweep.and_then(|s| s.get("density_beta_bins")).and_then(|b| b.as_integer()) == Some(0);
+    let asked = |f: &str| match &outputs {
+        None => true,
+        Some(list) if f.ends_with(".csv") => list.contains(&"csv"),
+        Some(list) if f.ends_with(".png") => list.contains(&"figures"),
+        Some(_) => true,
+    };
+    SWEEP_FILES.into_iter().filter(|f| asked(f) && !(density_off && *f == "density.csv")).collect()
+}
+
+#[test]
+fn a_sweep_that_asks_for_no_outputs_writes_its_summary_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml = perturbed(&[(
+        KEYS.iter().position(|k| *k == "sweep.outputs").unwrap(),
+        VALUES.iter().position(|v| *v == "[]").unwrap(),
+    )]);
+    assert_eq!(expected_sweep_files(&toml), ["summary.json"]);
+    std::fs::write(dir.path().join("c.toml"), &toml).unwrap();
+    let o = run_bounded(command(dir.path(), &["sweep", "--config", "c.toml", "--backend", "cpu", "--out", "o"]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(listing(&dir.path().join("o")), [".wingsweep-result.json", "summary.json"]);
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
     #[test]
@@ -624,10 +657,8 @@ proptest::proptest! {
         match o.status.code() {
             Some(0) => {
                 let names = listing(&dir.path().join("o"));
-                // (No density asked, no density.csv.)
-                let density_off = toml.contains("density_beta_bins = 0\n");
-                let expected = SWEEP_FILES.iter().filter(|f| !(density_off && **f == "density.csv"));
-                proptest::prop_assert!(expected.clone().all(|f| names.iter().any(|n| n == f)), "{toml}\nincomplete result {names:?}");
+                let expected = expected_sweep_files(&toml);
+                proptest::prop_assert!(expected.iter().all(|f| names.iter().any(|n| n == f)), "{toml}\nincomplete result {names:?}, expected {expected:?}");
             }
             Some(1) => {
                 let e = stderr(&o);
