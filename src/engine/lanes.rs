@@ -735,7 +735,10 @@ pub fn march(
     events: Vec<Events<'_, f32>>,
     arithmetic: Arithmetic,
 ) -> LaneResults {
-    let set = if arithmetic == Arithmetic::Fused { fused_set() } else { None };
+    let mut set = if arithmetic == Arithmetic::Fused { fused_set() } else { None };
+    if set.is_some() && std::env::var("WS_SET").as_deref() == Ok("avx2") {
+        set = Some(FusedSet::Avx2);
+    }
     march_on(kind, blocks, x0, opts, events, set)
 }
 
@@ -789,13 +792,14 @@ fn march_on(
 }
 
 /// The march of a block (`$x0`, `$opts`, `$events` as `march` takes them), each
-/// step by `$step(&state)`. A macro, not a function: each kernel below expands it in its
+/// step by `$step(&state)` and the Lyapunov shadow's by `$shadow_step(&shadow)` (the same
+/// arithmetic; see `fused`'s `step` for why it may be a second copy). A macro, not a function: each kernel below expands it in its
 /// own body, so its closures are that kernel's and compiled with its instruction set (a
 /// closure of a shared `#[inline(always)]` function is compiled without them; the exact
 /// kernel ran 20-35 % slower so).
 macro_rules! march_body {
-    ($x0:ident, $opts:ident, $events:ident, $step:expr) => {{
-        let (x0, opts, mut events, step) = ($x0, $opts, $events, $step);
+    ($x0:ident, $opts:ident, $events:ident, $step:expr, $shadow_step:expr) => {{
+        let (x0, opts, mut events, step, shadow_step) = ($x0, $opts, $events, $step, $shadow_step);
         // The state and the next one, in two buffers that change roles each step; the
         // reducer reads the state a step started from here (it kept a copy of its own).
         let (mut a, mut b): (LaneState, LaneState) = (rows(|i| lanes(|l| x0[l][i])), [[0.0; LANES]; 6]);
@@ -820,7 +824,7 @@ macro_rules! march_body {
             }
             std::mem::swap(&mut x, &mut y);
             if let Some((per_lane, s)) = shadows.as_mut() {
-                let moved = step(s);
+                let moved = shadow_step(s);
                 *s = red.keep(&moved, s);
                 if per_lane[0].due(n) {
                     for l in (0..LANES).filter(|&l| red.is_alive(l)) {
@@ -870,13 +874,14 @@ fn march_law<const KIND: u32, const O3: bool>(
     events: Vec<Events<'_, f32>>,
 ) -> LaneResults {
     let dt = opts.dt_s as f32;
-    march_body!(x0, opts, events, |x: &LaneState| {
+    let step = |x: &LaneState| {
         if KIND == hinge_code::FREEPLAY_AS_PRINTED {
             printed_step::<O3>(c, x, dt)
         } else {
             rk4::<KIND, O3>(c, x, dt)
         }
-    })
+    };
+    march_body!(x0, opts, events, step, step)
 }
 
 /// A fused march, `$name`: each block stepped by `fused::$set::step`, the whole march
@@ -893,7 +898,13 @@ macro_rules! fused_march {
             events: Vec<Events<'_, f32>>,
         ) -> LaneResults {
             let dt = opts.dt_s as f32;
-            march_body!(x0, opts, events, |x: &LaneState| fused::$set::step::<KIND, O3>(c, x, dt))
+            march_body!(
+                x0,
+                opts,
+                events,
+                |x: &LaneState| fused::$set::step::<KIND, O3, 0>(c, x, dt),
+                |x: &LaneState| fused::$set::step::<KIND, O3, 1>(c, x, dt)
+            )
         }
     };
 }
@@ -956,13 +967,16 @@ mod tests {
     fn the_fused_step_stays_within_rounding_of_the_exact_one() {
         let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
         let r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
-        let run = |law: usize, set: Option<FusedSet>| {
+        let shadow = crate::analysis::LyapunovOptions { renorm_steps: 50, separation: 1e-5, rate_weight_s: 2e-3 };
+        let with_shadow = ReducerOptions { lyapunov: Some(shadow), ..r };
+        let run_with = |r: &ReducerOptions, law: usize, set: Option<FusedSet>| {
             let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
             let x0: [[f32; 6]; LANES] =
                 std::array::from_fn(|l| [0.0, 0.002 * (l as f32 - 3.0), 0.02 + 0.01 * (l / 4) as f32, 0.0, 0.0, 0.0]);
-            let events = (0..LANES).map(|_| Events::new(&r)).collect();
-            march_on(b32[law * 4].hinge.kind, &lane_blocks, &x0, &r, events, set)
+            let events = (0..LANES).map(|_| Events::new(r)).collect();
+            march_on(b32[law * 4].hinge.kind, &lane_blocks, &x0, r, events, set)
         };
+        let run = |law: usize, set: Option<FusedSet>| run_with(&r, law, set);
         let sets: Vec<FusedSet> = [FusedSet::Avx512, FusedSet::Avx2].into_iter().filter(|s| s.available()).collect();
         let mut differing = vec![0; sets.len()];
         for (law, (k, &set)) in (0..10).flat_map(|law| sets.iter().enumerate().map(move |s| (law, s))) {
@@ -988,11 +1002,21 @@ mod tests {
                 }
             }
         }
-        // The two sets are the same arithmetic, to the bit.
+        // The two sets are the same arithmetic, to the bit, the Lyapunov shadow's too.
         if sets.len() == 2 {
-            for law in 0..10 {
-                let (a, b) = (run(law, Some(sets[0])), run(law, Some(sets[1])));
+            for (law, r) in (0..10).flat_map(|law| [(law, r), (law, with_shadow)]) {
+                let (a, b) = (run_with(&r, law, Some(sets[0])), run_with(&r, law, Some(sets[1])));
                 assert_eq!(format!("{a:?}"), format!("{b:?}"), "law {law}: AVX-512 and AVX2 differ");
+            }
+        }
+        // The fused shadow (stepped by its own copy of the step) leaves the trajectory as it
+        // was and gives each lane a fit.
+        for (law, &set) in (0..10).flat_map(|law| sets.iter().map(move |s| (law, s))) {
+            let (plain, shadowed) = (run(law, Some(set)), run_with(&with_shadow, law, Some(set)));
+            for (l, ((p, xp), (s, xs))) in plain.iter().zip(&shadowed).enumerate() {
+                assert_eq!(xp.map(f32::to_bits), xs.map(f32::to_bits), "{set:?} law {law} lane {l}: final state");
+                assert_eq!(format!("{:?}", p.poincare), format!("{:?}", s.poincare), "{set:?} law {law} lane {l}");
+                assert!(p.lyapunov.is_none() && s.lyapunov.is_some(), "{set:?} law {law} lane {l}: the shadow's fit");
             }
         }
         // Where the fused step runs, it is not the exact one: the multiply-adds are fused.

@@ -130,9 +130,14 @@ macro_rules! fused_kernel {
         }
 
         /// One RK4 step of every lane of law `KIND` (not the printed free-play law).
+        /// `SITE` tells the march's two callers apart (the state's step, the Lyapunov
+        /// shadow's): each is then a function with one caller, which the compiler inlines
+        /// whatever its size, so the state stays in registers between the step and the
+        /// reducer. (One function with two callers stayed out of line: 1.04-1.16x slower,
+        /// docs/performance.md.)
         #[target_feature(enable = $features)]
         #[inline]
-        pub(in crate::engine::lanes) fn step<const KIND: u32, const O3: bool>(
+        pub(in crate::engine::lanes) fn step<const KIND: u32, const O3: bool, const SITE: u8>(
             c: &LaneCoefficients,
             x: &LaneState,
             dt: f32,
