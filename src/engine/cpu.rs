@@ -13,6 +13,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::lanes::{self, Arithmetic, LANES};
+use super::subnormals::FlushSubnormals;
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
 use crate::analysis::{Events, RawSummary, Reducer, ReducerOptions};
 use crate::error::Result;
@@ -116,6 +117,7 @@ fn run_on_cores(
     let mut marched: Vec<(usize, Marched)> = tasks
         .par_iter()
         .flat_map_iter(|task| {
+            let flush = FlushSubnormals::new();
             let m = match task {
                 Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row, arithmetic),
                 &Task::Scalar(i) => {
@@ -123,6 +125,7 @@ fn run_on_cores(
                     vec![(i, march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every))]
                 }
             };
+            drop(flush);
             let before = done.fetch_add(m.len(), Ordering::Relaxed);
             let k = before + m.len();
             if k / 64 > before / 64 || k == total {
@@ -244,4 +247,52 @@ fn gather(
     out.traces = traces;
     out.density = density;
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::WingConfig;
+    use crate::model::Model;
+
+    /// Whether a subnormal product survives on this thread (IEEE arithmetic, no flushing).
+    fn subnormals_survive() -> bool {
+        std::hint::black_box(f32::MIN_POSITIVE) * std::hint::black_box(0.5f32) != 0.0
+    }
+
+    /// The default wing far below its flutter speed decays by about 5/s, past the smallest
+    /// normal f32 (1.2e-38) after about 17 s. In IEEE arithmetic its f32 state then sticks
+    /// at subnormal values (a step of `x + dt k x` rounds back to `x`), each step some
+    /// hundred times slower. Both CPU engines flush subnormals to zero: every final state
+    /// is zero or normal, the scalar mirror (the traced instance) and the vector blocks
+    /// still agree to the bit, and the rayon threads get IEEE arithmetic back afterwards.
+    #[test]
+    fn a_decay_past_the_smallest_normal_f32_ends_at_zero_and_the_paths_agree() {
+        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let blocks = vec![RhsCoefficients::from_model(&m, 1000.0).unwrap()];
+        let r = ReducerOptions::from_durations(1e-4, 28.0, 2.0, 16);
+        let x0 = |i: usize| [0.0, 0.0, 0.01 * (1 + i % LANES) as f64, 0.0, 0.0, 0.0];
+        // One block of lanes, and the first instance again, traced (the scalar mirror).
+        let mut inst: Vec<EnsembleInstance> = (0..LANES)
+            .map(|i| EnsembleInstance { coefficient_index: 0, x0: x0(i), density_row: 0, trace_slot: None })
+            .collect();
+        inst.push(EnsembleInstance { coefficient_index: 0, x0: x0(0), density_row: 0, trace_slot: Some(0) });
+        let mut spec = EnsembleSpec::plain(&blocks, &inst, r);
+        spec.trace_every = 10_000;
+        for (engine, exact) in [(&CpuMirrorEngine as &dyn Engine, true), (&CpuFusedEngine, false)] {
+            let out = engine.run(&spec, &mut |_, _| {}).unwrap();
+            for (i, x) in out.final_states.iter().enumerate() {
+                assert!(x.iter().all(|v| *v == 0.0 || v.is_normal()), "instance {i}: {x:?}");
+            }
+            assert!(out.summaries.iter().all(|s| s.class == crate::analysis::Class::Decay));
+            let (lanes, scalar) = (&out.final_states[0], &out.final_states[LANES]);
+            // (The fused blocks are not the scalar mirror to the bit, by design.)
+            if exact {
+                assert_eq!(lanes.map(f32::to_bits), scalar.map(f32::to_bits));
+                assert_eq!(format!("{:?}", out.summaries[0]), format!("{:?}", out.summaries[LANES]));
+            }
+        }
+        assert!(subnormals_survive(), "the calling thread flushes subnormals after the run");
+        assert!(rayon::broadcast(|_| subnormals_survive()).into_iter().all(|s| s), "a rayon thread flushes them");
+    }
 }

@@ -7,6 +7,7 @@
 pub mod cpu;
 pub mod lanes;
 pub mod plan;
+pub mod subnormals;
 
 use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
