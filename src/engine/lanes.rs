@@ -1025,6 +1025,41 @@ mod tests {
         }
     }
 
+    /// The fused step's standard free-play moment (a clamp) is the exact law's (its
+    /// regions) to the bit for any finite beta: at and next to the gap's edges, at zero of
+    /// either sign, tiny and large.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_fused_free_play_moment_is_the_exact_law_s_to_the_bit() {
+        let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
+        let law = (0..10).find(|&k| b32[k * 4].hinge.kind == hinge_code::FREEPLAY_STANDARD).unwrap();
+        let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
+        let c = LaneCoefficients::new(&lane_blocks);
+        let d = c.delta[0];
+        let next = |v: f32, up: bool| f32::from_bits(if up == (v >= 0.0) { v.to_bits() + 1 } else { v.to_bits() - 1 });
+        let mut betas = vec![0.0, -0.0, 1e-30, -1e-30, 0.5 * d, 3.0, -3.0, 1e30, -1e30, f32::MAX, f32::MIN];
+        for e in [d, -d] {
+            betas.extend([e, next(e, true), next(e, false)]);
+        }
+        let sets: Vec<FusedSet> = [FusedSet::Avx512, FusedSet::Avx2].into_iter().filter(|s| s.available()).collect();
+        assert!(!sets.is_empty(), "this test needs AVX2 with FMA at least");
+        for chunk in betas.chunks(4) {
+            // Each beta in the four lanes of every coefficient block.
+            let beta: Lanes = lanes(|l| chunk[(l / 4) % chunk.len()]);
+            let exact = moment::<{ hinge_code::FREEPLAY_STANDARD }>(&c, &beta);
+            for &set in &sets {
+                // SAFETY: the set is available (filtered above).
+                let fused = unsafe {
+                    match set {
+                        FusedSet::Avx512 => fused::avx512::moment_of::<{ hinge_code::FREEPLAY_STANDARD }>(&c, &beta),
+                        FusedSet::Avx2 => fused::avx2::moment_of::<{ hinge_code::FREEPLAY_STANDARD }>(&c, &beta),
+                    }
+                };
+                assert_eq!(fused.map(f32::to_bits), exact.map(f32::to_bits), "{set:?}: beta {beta:?}");
+            }
+        }
+    }
+
     #[test]
     fn every_lane_is_the_scalar_mirror_to_the_bit() {
         let blocks = blocks();

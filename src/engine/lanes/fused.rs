@@ -2,7 +2,9 @@
 //! registers, and every multiply-add fused (one rounding). The accelerations are one chain
 //! of fused multiply-subtracts, `a3 - h m - K x - C v`, in that order (the exact step sums
 //! the stiffness and damping terms first). The hinge laws are the exact step's, with masks
-//! for the regions. The printed free-play law is not here: its split steps stay exact.
+//! for the regions, but for the standard free-play law: `outer (beta - clamp(beta, -delta,
+//! delta))`, the same value for any finite beta in half the operations. The printed
+//! free-play law is not here: its split steps stay exact.
 //!
 //! The step is written once (`fused_kernel!`) over a few vector primitives and expanded
 //! for two instruction sets: `avx512` (one `zmm` register per quantity, `k` masks) and
@@ -12,7 +14,8 @@
 //! `FusedSet::available` found its set.
 
 /// The step's functions over the primitives `Z` (16 lanes), `M` (a mask of them), `ld`,
-/// `st`, `zero`, `set1`, `add`, `sub`, `mul`, `fmadd` (a b + c), `fnmadd` (c - a b), `lt`,
+/// `st`, `zero`, `set1`, `add`, `sub`, `mul`, `min`, `max` (x86's: the second operand where
+/// either is NaN), `fmadd` (a b + c), `fnmadd` (c - a b), `lt`,
 /// `or`, `blend` (`b` where the mask is set, else `a`) and `maskz` (`v` where set, else 0),
 /// each compiled with `$features`.
 macro_rules! fused_kernel {
@@ -24,13 +27,18 @@ macro_rules! fused_kernel {
         fn moment<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
             let d = ld(&c.delta);
             let zero = zero();
+            if KIND == hinge_code::FREEPLAY_STANDARD {
+                // outer (b - clamp(b, -d, d)): b - d above the gap, b + d below it, and
+                // b - b = 0 inside, each the exact law's value for any finite beta, in
+                // four operations instead of the regions' eight.
+                return mul(ld(&c.outer), sub(b, min(max(b, sub(zero, d)), d)));
+            }
             let above = lt(d, b);
             let below = lt(b, sub(zero, d));
             // s d: d above the gap, -d below it, 0 inside.
             let sd = blend(above, maskz(below, sub(zero, d)), d);
             let outside = or(above, below);
             match KIND {
-                hinge_code::FREEPLAY_STANDARD => maskz(outside, mul(ld(&c.outer), sub(b, sd))),
                 hinge_code::BILINEAR => {
                     let (outer, inner) = (ld(&c.outer), ld(&c.inner));
                     let v = fmadd(sd, sub(inner, outer), mul(outer, b));
@@ -42,6 +50,13 @@ macro_rules! fused_kernel {
                 }
                 _ => mul(ld(&c.linear), b),
             }
+        }
+
+        /// `moment` of the lanes `b` in memory (for the tests).
+        #[cfg(test)]
+        #[target_feature(enable = $features)]
+        pub(in crate::engine::lanes) fn moment_of<const KIND: u32>(c: &LaneCoefficients, b: &Lanes) -> Lanes {
+            st(moment::<KIND>(c, ld(b)))
         }
 
         /// Row `i` of the accelerations: `a3 - h m - K x - C v`, one fused chain.
@@ -203,6 +218,8 @@ pub(super) mod avx512 {
         add(a: Z, b: Z) -> Z = _mm512_add_ps(a, b);
         sub(a: Z, b: Z) -> Z = _mm512_sub_ps(a, b);
         mul(a: Z, b: Z) -> Z = _mm512_mul_ps(a, b);
+        min(a: Z, b: Z) -> Z = _mm512_min_ps(a, b);
+        max(a: Z, b: Z) -> Z = _mm512_max_ps(a, b);
         fmadd(a: Z, b: Z, c: Z) -> Z = _mm512_fmadd_ps(a, b, c);
         fnmadd(a: Z, b: Z, c: Z) -> Z = _mm512_fnmadd_ps(a, b, c);
         lt(a: Z, b: Z) -> M = _mm512_cmplt_ps_mask(a, b);
@@ -294,6 +311,8 @@ pub(super) mod avx2 {
         add(a: Z, b: Z) = _mm256_add_ps(a, b);
         sub(a: Z, b: Z) = _mm256_sub_ps(a, b);
         mul(a: Z, b: Z) = _mm256_mul_ps(a, b);
+        min(a: Z, b: Z) = _mm256_min_ps(a, b);
+        max(a: Z, b: Z) = _mm256_max_ps(a, b);
         fmadd(a: Z, b: Z, c: Z) = _mm256_fmadd_ps(a, b, c);
         fnmadd(a: Z, b: Z, c: Z) = _mm256_fnmadd_ps(a, b, c);
         lt(a: Z, b: Z) = _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
