@@ -148,8 +148,8 @@ macro_rules! fused_kernel {
         /// `SITE` tells the march's two callers apart (the state's step, the Lyapunov
         /// shadow's): each is then a function with one caller, which the compiler inlines
         /// whatever its size, so the state stays in registers between the step and the
-        /// reducer. (One function with two callers stayed out of line: 1.04-1.16x slower,
-        /// docs/performance.md.)
+        /// reducer. (One function with two callers stayed out of line: about 5 % slower,
+        /// inside this machine's noise; docs/performance.md.)
         #[target_feature(enable = $features)]
         #[inline]
         pub(in crate::engine::lanes) fn step<const KIND: u32, const O3: bool, const SITE: u8>(
