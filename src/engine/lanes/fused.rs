@@ -3,7 +3,7 @@
 //! of fused multiply-subtracts, `a3 - h m - K x - C v`, in that order (the exact step sums
 //! the stiffness and damping terms first). The hinge laws are the exact step's, with masks
 //! for the regions, but for the standard free-play law: `outer (beta - clamp(beta, -delta,
-//! delta))`, the same value for any finite beta in half the operations. The printed
+//! delta))`, the same value for any finite beta in fewer operations. The printed
 //! free-play law is not here: its split steps stay exact.
 //!
 //! The step is written once (`fused_kernel!`) over a few vector primitives and expanded
@@ -30,7 +30,7 @@ macro_rules! fused_kernel {
             if KIND == hinge_code::FREEPLAY_STANDARD {
                 // outer (b - clamp(b, -d, d)): b - d above the gap, b + d below it, and
                 // b - b = 0 inside, each the exact law's value for any finite beta, in
-                // four operations instead of the regions' eight.
+                // five operations (the negated gap included) instead of the regions' eight.
                 return mul(ld(&c.outer), sub(b, min(max(b, sub(zero, d)), d)));
             }
             let above = lt(d, b);
