@@ -735,10 +735,7 @@ pub fn march(
     events: Vec<Events<'_, f32>>,
     arithmetic: Arithmetic,
 ) -> LaneResults {
-    let mut set = if arithmetic == Arithmetic::Fused { fused_set() } else { None };
-    if set.is_some() && std::env::var("WS_SET").as_deref() == Ok("avx2") {
-        set = Some(FusedSet::Avx2);
-    }
+    let set = if arithmetic == Arithmetic::Fused { fused_set() } else { None };
     march_on(kind, blocks, x0, opts, events, set)
 }
 
@@ -793,10 +790,11 @@ fn march_on(
 
 /// The march of a block (`$x0`, `$opts`, `$events` as `march` takes them), each
 /// step by `$step(&state)` and the Lyapunov shadow's by `$shadow_step(&shadow)` (the same
-/// arithmetic; see `fused`'s `step` for why it may be a second copy). A macro, not a function: each kernel below expands it in its
-/// own body, so its closures are that kernel's and compiled with its instruction set (a
-/// closure of a shared `#[inline(always)]` function is compiled without them; the exact
-/// kernel ran 20-35 % slower so).
+/// arithmetic; see `fused`'s `step` for why it may be a second copy). A macro, not a
+/// function: each kernel below expands it in its own body, so its closures are that
+/// kernel's and compiled with its instruction set (a closure of a shared
+/// `#[inline(always)]` function is compiled without them; the exact kernel ran 20-35 %
+/// slower so).
 macro_rules! march_body {
     ($x0:ident, $opts:ident, $events:ident, $step:expr, $shadow_step:expr) => {{
         let (x0, opts, mut events, step, shadow_step) = ($x0, $opts, $events, $step, $shadow_step);
