@@ -692,6 +692,9 @@ pub enum FusedSet {
 }
 
 impl FusedSet {
+    /// Every set, the widest first.
+    pub const ALL: [FusedSet; 2] = [FusedSet::Avx512, FusedSet::Avx2];
+
     pub fn name(self) -> &'static str {
         match self {
             FusedSet::Avx512 => "AVX-512",
@@ -717,7 +720,7 @@ impl FusedSet {
 /// The widest set of the fused step this CPU has, or None (then `Arithmetic::Fused` runs
 /// exact).
 pub fn fused_set() -> Option<FusedSet> {
-    [FusedSet::Avx512, FusedSet::Avx2].into_iter().find(|s| s.available())
+    FusedSet::ALL.into_iter().find(|s| s.available())
 }
 
 /// The name of `fused_set`'s set, if any: "AVX-512" or "AVX2".
@@ -975,7 +978,7 @@ mod tests {
             march_on(b32[law * 4].hinge.kind, &lane_blocks, &x0, r, events, set)
         };
         let run = |law: usize, set: Option<FusedSet>| run_with(&r, law, set);
-        let sets: Vec<FusedSet> = [FusedSet::Avx512, FusedSet::Avx2].into_iter().filter(|s| s.available()).collect();
+        let sets: Vec<FusedSet> = FusedSet::ALL.into_iter().filter(|s| s.available()).collect();
         let mut differing = vec![0; sets.len()];
         for (law, (k, &set)) in (0..10).flat_map(|law| sets.iter().enumerate().map(move |s| (law, s))) {
             let printed = b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED;
@@ -1039,7 +1042,7 @@ mod tests {
         for e in [d, -d] {
             betas.extend([e, next(e, true), next(e, false)]);
         }
-        let sets: Vec<FusedSet> = [FusedSet::Avx512, FusedSet::Avx2].into_iter().filter(|s| s.available()).collect();
+        let sets: Vec<FusedSet> = FusedSet::ALL.into_iter().filter(|s| s.available()).collect();
         assert!(!sets.is_empty(), "this test needs AVX2 with FMA at least");
         for chunk in betas.chunks(4) {
             // Each beta in the four lanes of every coefficient block.

@@ -20,26 +20,24 @@
 /// each compiled with `$features`.
 macro_rules! fused_kernel {
     ($features:literal) => {
-        /// `HingeLaw::moment` of each lane for law `KIND`: the region by masks, each region's
-        /// formula computed and blended.
+        /// `HingeLaw::moment` of each lane for law `KIND`: the standard free-play law as a
+        /// clamp; the bilinear law's region by masks, each region's formula computed and
+        /// blended.
         #[target_feature(enable = $features)]
         #[inline]
         fn moment<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
             let d = ld(&c.delta);
-            let zero = zero();
-            if KIND == hinge_code::FREEPLAY_STANDARD {
+            let minus_d = sub(zero(), d);
+            match KIND {
                 // outer (b - clamp(b, -d, d)): b - d above the gap, b + d below it, and
                 // b - b = 0 inside, each the exact law's value for any finite beta, in
                 // five operations (the negated gap included) instead of the regions' eight.
-                return mul(ld(&c.outer), sub(b, min(max(b, sub(zero, d)), d)));
-            }
-            let above = lt(d, b);
-            let below = lt(b, sub(zero, d));
-            // s d: d above the gap, -d below it, 0 inside.
-            let sd = blend(above, maskz(below, sub(zero, d)), d);
-            let outside = or(above, below);
-            match KIND {
+                hinge_code::FREEPLAY_STANDARD => mul(ld(&c.outer), sub(b, min(max(b, minus_d), d))),
                 hinge_code::BILINEAR => {
+                    let (above, below) = (lt(d, b), lt(b, minus_d));
+                    // s d: d above the gap, -d below it, 0 inside.
+                    let sd = blend(above, maskz(below, minus_d), d);
+                    let outside = or(above, below);
                     let (outer, inner) = (ld(&c.outer), ld(&c.inner));
                     let v = fmadd(sd, sub(inner, outer), mul(outer, b));
                     blend(outside, mul(inner, b), v)
