@@ -276,6 +276,16 @@ impl<'d, T: Float> Events<'d, T> {
         self.last_turn = Some((t_record, value));
     }
 
+    /// The ring's points, oldest first; the ring is left empty.
+    pub fn take_points(&mut self, opts: &ReducerOptions) -> Vec<PoincarePoint> {
+        let mut points = std::mem::take(&mut self.ring);
+        if points.len() == opts.poincare_capacity && opts.poincare_capacity > 0 {
+            points.rotate_left(self.ring_next);
+        }
+        self.ring_next = 0;
+        points
+    }
+
     fn push_poincare(&mut self, opts: &ReducerOptions, p: PoincarePoint) {
         self.poincare_count += 1;
         let cap = opts.poincare_capacity;
@@ -305,15 +315,16 @@ pub struct Accumulated<T> {
 
 impl<T: Float> Accumulated<T> {
     /// The raw reduction of these accumulators and `events`.
-    pub fn raw(self, opts: &ReducerOptions, events: Events<'_, T>) -> RawSummary {
+    pub fn raw(self, opts: &ReducerOptions, mut events: Events<'_, T>) -> RawSummary {
+        // The ring itself becomes the summary's block (no copy).
+        let poincare = events.take_points(opts).into();
+        self.raw_with(opts, &events, poincare)
+    }
+
+    /// `raw`, with the Poincare points taken from `events` already (`Events::take_points`).
+    pub fn raw_with(self, opts: &ReducerOptions, events: &Events<'_, T>, poincare: PoincarePoints) -> RawSummary {
         let f = |v: T| v.to_f64().unwrap();
         let sumsq: [T; 3] = std::array::from_fn(|i| self.sumsq[i] + self.sumsq_block[i]);
-        let wrapped = events.ring.len() == opts.poincare_capacity && opts.poincare_capacity > 0;
-        // The ring itself becomes the summary's block (no copy).
-        let mut poincare = events.ring;
-        if wrapped {
-            poincare.rotate_left(events.ring_next);
-        }
         RawSummary {
             diverged_at_s: self.diverged_at_step.map(|n| n as f64 * opts.dt_s),
             q_min_rad: self.min.map(f),
@@ -321,7 +332,7 @@ impl<T: Float> Accumulated<T> {
             q_rms_rad: sumsq.map(|s| if self.count > 0 { (f(s) / self.count as f64).sqrt() } else { f64::NAN }),
             early: (f(self.early.0), f(self.early.1)),
             late: (f(self.late.0), f(self.late.1)),
-            poincare: poincare.into(),
+            poincare,
             poincare_count: events.poincare_count,
             crossings: events.crossings,
             envelope: (events.envelope.0.to_f64(), events.envelope.1.to_f64()),

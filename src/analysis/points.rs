@@ -122,6 +122,21 @@ impl From<Vec<PoincarePoint>> for PoincarePoints {
     }
 }
 
+impl PoincarePoints {
+    /// The points of several summaries (`parts`, each oldest first) in one block, one
+    /// allocation for them all: each summary's points, in the order of `parts`.
+    pub fn in_one_block(parts: &[Vec<PoincarePoint>]) -> Vec<PoincarePoints> {
+        let mut points = Vec::with_capacity(parts.iter().map(Vec::len).sum());
+        let mut ranges = Vec::with_capacity(parts.len());
+        for part in parts {
+            ranges.push(points.len()..points.len() + part.len());
+            points.extend_from_slice(part);
+        }
+        let block = Arc::new(Block::Points(points));
+        ranges.into_iter().map(|range| PoincarePoints { block: Arc::clone(&block), range }).collect()
+    }
+}
+
 /// The points of a `PoincarePoints`, by value.
 #[derive(Clone)]
 pub struct Iter<'a>(Slots<'a>);
@@ -217,6 +232,21 @@ mod tests {
         assert!(PoincarePoints::of_ring_block(&block, 10..10).is_empty() && PoincarePoints::default().is_empty());
         assert_eq!((&mid).into_iter().len(), 4);
         assert_eq!(own.iter().len(), 4);
+    }
+
+    #[test]
+    fn summaries_sharing_one_block_each_read_their_own_points() {
+        let parts: Vec<Vec<PoincarePoint>> = vec![(0..3).map(point).collect(), Vec::new(), (3..7).map(point).collect()];
+        let shared = PoincarePoints::in_one_block(&parts);
+        assert_eq!(shared.len(), 3);
+        for (points, part) in shared.iter().zip(&parts) {
+            assert_eq!(points.to_vec(), *part);
+            assert_eq!(*points, PoincarePoints::from(part.clone()));
+        }
+        assert!(shared[1].is_empty());
+        assert_eq!(shared[2].get(0), Some(point(3)));
+        assert!(Arc::ptr_eq(&shared[0].block, &shared[2].block), "one block for all");
+        assert!(PoincarePoints::in_one_block(&[]).is_empty());
     }
 
     #[test]

@@ -30,7 +30,7 @@ use multiversion::multiversion;
 mod fused;
 
 use crate::analysis::lyapunov::Lyapunov;
-use crate::analysis::{Accumulated, Events, RawSummary, ReducerOptions};
+use crate::analysis::{Accumulated, Events, PoincarePoints, RawSummary, ReducerOptions};
 use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
 /// Instances per vector block: 16 ran twice as fast as 8 here (AVX-512), 32 spilled
@@ -842,11 +842,15 @@ macro_rules! march_body {
             Some((per_lane, _)) => per_lane.iter().map(|l| Some(l.fit())).collect(),
             None => vec![None; LANES],
         };
+        // The lanes' points in one block: one allocation (and one to free) for the block,
+        // not one per lane.
+        let points: Vec<Vec<_>> = events.iter_mut().map(|e| e.take_points(opts)).collect();
         events
             .into_iter()
             .zip(fits)
+            .zip(PoincarePoints::in_one_block(&points))
             .enumerate()
-            .map(|(l, (e, fit))| {
+            .map(|(l, ((e, fit), poincare))| {
                 let pick = |v: &[Lanes; 3]| [v[0][l], v[1][l], v[2][l]];
                 let acc = Accumulated {
                     diverged_at_step: red.diverged_at_step[l],
@@ -858,7 +862,7 @@ macro_rules! march_body {
                     early: (red.early.0[l], red.early.1[l]),
                     late: (red.late.0[l], red.late.1[l]),
                 };
-                let mut raw = acc.raw(opts, e);
+                let mut raw = acc.raw_with(opts, &e, poincare);
                 raw.lyapunov = fit;
                 (raw, std::array::from_fn(|i| x[i][l]))
             })
