@@ -87,7 +87,7 @@ struct Params {
     lyapunov_renorm_steps: u32,
     lyapunov_separation: f32,
     lyapunov_rate_weight_s: f32,
-    _pad0: u32,
+    lyapunov_relative_separation: f32,
 }
 
 // Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of the log half swing at the

@@ -129,9 +129,17 @@ fn shadow_distance() -> f32 {
     return sqrt(a + rate_weight * rate_weight * b);
 }
 
+// `lyapunov::target`: the separation for the instance's shadow, the smallest one or the
+// relative one times the instance's weighted norm, whichever is more.
+fn shadow_target() -> f32 {
+    let a = q.x * q.x + q.y * q.y + q.z * q.z;
+    let b = v.x * v.x + v.y * v.y + v.z * v.z;
+    return max(params.lyapunov_separation, params.lyapunov_relative_separation * sqrt(a + rate_weight * rate_weight * b));
+}
+
 // `lyapunov::initial`: the shadow the separation away along (1, 1, 1, 1/w, 1/w, 1/w) / sqrt(6).
 fn shadow_started() {
-    let a = params.lyapunov_separation * 0.408248290463863;
+    let a = shadow_target() * 0.408248290463863;
     let b = a / rate_weight;
     sq = q + vec3<f32>(a);
     sv = v + vec3<f32>(b);
@@ -148,7 +156,7 @@ fn shadow_renormalised(n: u32) {
             let t = f32(n - params.transient_steps) * dt;
             lyapunov = fit_pushed(lyapunov, t, log_sum);
         }
-        let scale = params.lyapunov_separation / norm;
+        let scale = shadow_target() / norm;
         sq = q + (sq - q) * scale;
         sv = v + (sv - v) * scale;
     } else {

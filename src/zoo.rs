@@ -40,6 +40,20 @@ pub fn spike1_freeplay_wing(law: FreeplayLaw) -> WingConfig {
     c
 }
 
+/// The speed (m/s) and initial beta (rad) at which `large_lco_wing` settles onto its LCO.
+pub const LARGE_LCO: (f64, f64) = (2010.0, 0.061086523819801536);
+
+/// The spike 1 wing with third-order aero and a free-play gap of 1e-3 rad (outer stiffness
+/// the linear one): at `LARGE_LCO` a stable period-1 LCO of 0.254 rad in beta at 52.8 Hz
+/// (the f64 reference over 20-30 s: sigma 1.5e-12 +- 1.3e-11/s, lambda 4.4e-5 +- 3e-4/s).
+pub fn large_lco_wing() -> WingConfig {
+    let mut c = WingConfig::default();
+    c.thermal.field = FieldName::Spike1;
+    c.aero.order = 3;
+    c.hinge = HingeConfig::freeplay(1e-3, 1.0, FreeplayLaw::Standard);
+    c
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

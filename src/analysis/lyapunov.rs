@@ -15,10 +15,13 @@
 //! mirror and the f64 reference need no second model.
 //!
 //! What it costs: a shadow step per step (about twice the plain kernel), and f32 rounding.
-//! Both trajectories round independently, about `ulp(|x|)` a step; measured against a
-//! separation `separation` that noise sets the floor of what the f32 engines resolve
-//! (docs/analysis.md gives the measurement). The separation is measured in the weighted
-//! norm sqrt(|dq|^2 + w^2 |dv|^2), w = `rate_weight_s`, so angles and rates count alike.
+//! Both trajectories round independently, about `ulp(|x|)` a step, and that noise, against
+//! the separation, sets the floor of what the f32 engines resolve: its square biases
+//! lambda upwards. So the separation is `separation` or `relative_separation` times the
+//! instance's own size, whichever is larger (`target`): a fixed 1e-5 against a 0.25 rad
+//! motion gave the f32 engines lambda = +0.08/s on a stable LCO (docs/analysis.md). The
+//! separation is measured in the weighted norm sqrt(|dq|^2 + w^2 |dv|^2), w =
+//! `rate_weight_s`, so angles and rates count alike.
 //!
 //! One definition for every integrator: `Lyapunov::renormalise` and `Lyapunov::initial`
 //! are what the shader (`shadow_renormalised`, `shadow_started` in shaders/reduce.wgsl)
@@ -35,8 +38,10 @@ use crate::model::rhs::RhsCoefficients;
 pub struct LyapunovOptions {
     /// Steps between renormalisations.
     pub renorm_steps: u64,
-    /// The separation the shadow is pulled back to (weighted norm: rad).
+    /// The smallest separation the shadow is pulled back to (weighted norm: rad)...
     pub separation: f64,
+    /// ...and the separation relative to the instance's weighted norm, where that is more.
+    pub relative_separation: f64,
     /// Weight of the rates in the norm (s): 1 / the structure's mean natural frequency.
     pub rate_weight_s: f64,
 }
@@ -45,10 +50,16 @@ pub struct LyapunovOptions {
 /// tens per second) changes the separation by well under e over it, so it stays small.
 pub const RENORM_S: f64 = 0.01;
 
-/// The separation the shadow starts at and is pulled back to (weighted norm: rad): small
-/// against the smallest free-play gap of the calibrated cases (1e-4 rad), large against
-/// f32's rounding of the states (docs/analysis.md).
+/// The smallest separation the shadow starts at and is pulled back to (weighted norm: rad):
+/// small against the smallest free-play gap of the calibrated cases (1e-4 rad), large
+/// against f32's rounding of states of that size (docs/analysis.md).
 pub const SEPARATION: f64 = 1e-5;
+
+/// The separation relative to the instance's size (weighted norm), where that is larger
+/// than `SEPARATION`: f32 rounds a state to about 6e-8 of its size, so the rounding noise
+/// of a renormalisation interval stays near 1e-3 of the separation, and its bias of lambda
+/// near 1e-4/s; and small against the motion, as the separation must be.
+pub const RELATIVE_SEPARATION: f64 = 1e-3;
 
 impl LyapunovOptions {
     /// The defaults for step `dt_s` and the structure of the block `c`.
@@ -56,6 +67,7 @@ impl LyapunovOptions {
         LyapunovOptions {
             renorm_steps: ((RENORM_S / dt_s).round() as u64).max(1),
             separation: SEPARATION,
+            relative_separation: RELATIVE_SEPARATION,
             rate_weight_s: rate_weight_s(c),
         }
     }
@@ -110,6 +122,14 @@ pub fn distance<T: Float>(x: &[T; 6], s: &[T; 6], w: T) -> T {
     (q + w * w * v).sqrt()
 }
 
+/// The separation for a shadow of `x`: `separation`, or `relative` times the weighted norm
+/// of `x` where that is more.
+pub fn target<T: Float>(x: &[T; 6], separation: T, relative: T, w: T) -> T {
+    let q = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+    let v = x[3] * x[3] + x[4] * x[4] + x[5] * x[5];
+    separation.max(relative * (q + w * w * v).sqrt())
+}
+
 /// The shadow of `x`: `separation` away along (1, 1, 1, 1/w, 1/w, 1/w) / sqrt(6).
 pub fn initial<T: Float>(x: &[T; 6], separation: T, w: T) -> [T; 6] {
     let a = separation * T::from(1.0 / 6f64.sqrt()).unwrap();
@@ -120,8 +140,8 @@ pub fn initial<T: Float>(x: &[T; 6], separation: T, w: T) -> [T; 6] {
 impl<T: Float> Lyapunov<T> {
     /// The shadow of `x0`, for a run whose record window starts after `transient_steps`.
     pub fn new(opts: &LyapunovOptions, x0: &[T; 6], dt_s: f64, transient_steps: u64) -> Self {
-        let (d0, w) = (T::from(opts.separation).unwrap(), T::from(opts.rate_weight_s).unwrap());
-        let shadow = initial(x0, d0, w);
+        let w = T::from(opts.rate_weight_s).unwrap();
+        let shadow = initial(x0, Self::target_of(opts, x0), w);
         Lyapunov {
             shadow,
             log_sum: T::zero(),
@@ -157,7 +177,7 @@ impl<T: Float> Lyapunov<T> {
     /// and the shadow pulled back to the separation. A shadow gone non-finite (or onto the
     /// instance) starts afresh from `x` and adds nothing.
     pub fn renormalise(&mut self, n: u64, x: &[T; 6]) {
-        let (d0, w) = (T::from(self.opts.separation).unwrap(), T::from(self.opts.rate_weight_s).unwrap());
+        let (d0, w) = (Self::target_of(&self.opts, x), T::from(self.opts.rate_weight_s).unwrap());
         let norm = distance(x, &self.shadow, w);
         if norm.is_finite() && norm > T::zero() {
             self.log_sum = self.log_sum + (norm / self.separation).ln();
@@ -171,6 +191,12 @@ impl<T: Float> Lyapunov<T> {
             self.shadow = initial(x, d0, w);
         }
         self.separation = distance(x, &self.shadow, w);
+    }
+
+    /// `target` of `x` with `opts`.
+    fn target_of(opts: &LyapunovOptions, x: &[T; 6]) -> T {
+        let f = |v: f64| T::from(v).unwrap();
+        target(x, f(opts.separation), f(opts.relative_separation), f(opts.rate_weight_s))
     }
 
     /// The fit of the cumulative growth, in f64.
@@ -192,7 +218,8 @@ mod tests {
         // x' = a x in each component: the separation grows exactly as e^(a t).
         for a in [-2.0, 0.0, 0.7] {
             for renorm_steps in [1, 10, 100] {
-                let opts = LyapunovOptions { renorm_steps, separation: 1e-6, rate_weight_s: 0.1 };
+                let opts =
+                    LyapunovOptions { renorm_steps, separation: 1e-6, relative_separation: 0.0, rate_weight_s: 0.1 };
                 let dt = 1e-3;
                 let mut l = Lyapunov::<f64>::new(&opts, &[1.0; 6], dt, 500);
                 let decay = (a * dt).exp();
@@ -256,9 +283,30 @@ mod tests {
         assert!((a - b).abs() < 1e-3, "mirror {a} vs reference {b} 1/s");
     }
 
+    /// A stable period-1 LCO of large amplitude (`zoo::large_lco_wing`, 0.254 rad). With
+    /// the shadow always pulled back to 1e-5, the f32 rounding of states this large against
+    /// so small a separation gave the f32 engines lambda = +0.098 +- 0.0009/s here (the
+    /// reference 4e-5/s): twenty times the margin that names a motion `chaotic`.
+    #[test]
+    fn a_large_lco_has_an_exponent_near_zero_in_f32_too() {
+        let (u, beta0) = crate::zoo::LARGE_LCO;
+        let c = RhsCoefficients::from_model(&Model::from_config(&crate::zoo::large_lco_wing()).unwrap(), u).unwrap();
+        let mut r = ReducerOptions::from_durations(1e-4, 20.0, 10.0, 64);
+        r.lyapunov = Some(LyapunovOptions::for_block(1e-4, &c));
+        let x0 = [0.0, 0.0, beta0, 0.0, 0.0, 0.0];
+        let mirror = rk4::simulate_instance(&c.cast::<f32>(), x0.map(|v| v as f32), &r);
+        let reference = run_reference(&c, x0, &r, &DopriOptions::default(), |_, _, _| {}).unwrap().summary;
+        for (what, s) in [("f32 mirror", &mirror), ("f64 reference", &reference)] {
+            assert_eq!((s.class, s.periodicity), (Class::Lco, Some(Periodicity::Period(1))), "{what}");
+            assert!(s.beta_late_amplitude_rad > 0.25, "{what}: {}", s.beta_late_amplitude_rad);
+            let lambda = s.lyapunov.unwrap().per_s.unwrap();
+            assert!(lambda.abs() < LCO_LAMBDA_TOLERANCE_PER_S, "{what}: lambda {lambda} 1/s");
+        }
+    }
+
     #[test]
     fn a_shadow_gone_non_finite_starts_again_without_a_point() {
-        let opts = LyapunovOptions { renorm_steps: 1, separation: 1e-6, rate_weight_s: 1.0 };
+        let opts = LyapunovOptions { renorm_steps: 1, separation: 1e-6, relative_separation: 1e-3, rate_weight_s: 1.0 };
         let mut l = Lyapunov::<f32>::new(&opts, &[0.0; 6], 1e-3, 0);
         l.after_step(1, &[0.0; 6], |_| [f32::NAN; 6]);
         assert!(l.shadow.iter().all(|v| v.is_finite()));

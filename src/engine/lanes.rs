@@ -972,7 +972,12 @@ mod tests {
     fn the_fused_step_stays_within_rounding_of_the_exact_one() {
         let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
         let r = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
-        let shadow = crate::analysis::LyapunovOptions { renorm_steps: 50, separation: 1e-5, rate_weight_s: 2e-3 };
+        let shadow = crate::analysis::LyapunovOptions {
+            renorm_steps: 50,
+            separation: 1e-5,
+            relative_separation: 1e-3,
+            rate_weight_s: 2e-3,
+        };
         let with_shadow = ReducerOptions { lyapunov: Some(shadow), ..r };
         let run_with = |r: &ReducerOptions, law: usize, set: Option<FusedSet>| {
             let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
@@ -1072,7 +1077,12 @@ mod tests {
         let mut plain = ReducerOptions::from_durations(1e-4, 0.1, 0.3, 8);
         plain.flush_interval = 64;
         // And with the Lyapunov shadow, renormalised every 50 steps.
-        let shadow = crate::analysis::LyapunovOptions { renorm_steps: 50, separation: 1e-5, rate_weight_s: 2e-3 };
+        let shadow = crate::analysis::LyapunovOptions {
+            renorm_steps: 50,
+            separation: 1e-5,
+            relative_separation: 1e-3,
+            rate_weight_s: 2e-3,
+        };
         let with_shadow = ReducerOptions { lyapunov: Some(shadow), ..plain };
         let (lo, scale) = (-0.05f32, 20.0f32 / 0.1);
         let mut diverged = 0;

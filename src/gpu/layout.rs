@@ -131,11 +131,12 @@ pub struct GpuParams {
     pub trace_len: u32,
     /// Steps between the Lyapunov shadow's renormalisations (`analysis::lyapunov`).
     pub lyapunov_renorm_steps: u32,
-    /// The separation the shadow is pulled back to (weighted norm).
+    /// The smallest separation the shadow is pulled back to (weighted norm)...
     pub lyapunov_separation: f32,
     /// The weight of the rates in that norm (s).
     pub lyapunov_rate_weight_s: f32,
-    pub _pad0: u32,
+    /// ...and the separation relative to the instance's norm, where that is more.
+    pub lyapunov_relative_separation: f32,
 }
 
 impl GpuParams {
@@ -165,7 +166,7 @@ impl GpuParams {
             },
             lyapunov_separation: f32_of(r.lyapunov.map_or(0.0, |l| l.separation)),
             lyapunov_rate_weight_s: f32_of(r.lyapunov.map_or(1.0, |l| l.rate_weight_s)),
-            _pad0: 0,
+            lyapunov_relative_separation: f32_of(r.lyapunov.map_or(0.0, |l| l.relative_separation)),
         })
     }
 }
@@ -351,7 +352,7 @@ mod tests {
                 lyapunov_renorm_steps,
                 lyapunov_separation,
                 lyapunov_rate_weight_s,
-                _pad0
+                lyapunov_relative_separation
             ]
         );
         check_layout!(
