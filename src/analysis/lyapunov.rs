@@ -23,9 +23,9 @@
 //! separation is measured in the weighted norm sqrt(|dq|^2 + w^2 |dv|^2), w =
 //! `rate_weight_s`, so angles and rates count alike.
 //!
-//! One definition for every integrator: `Lyapunov::renormalise` and `Lyapunov::initial`
-//! are what the shader (`shadow_renormalised`, `shadow_started` in shaders/reduce.wgsl)
-//! does, in this operation order.
+//! One definition for every integrator: `Lyapunov::renormalise`, `initial` and `target`
+//! are what the shader (`shadow_renormalised`, `shadow_started`, `shadow_target` in
+//! shaders/reduce.wgsl) does, in this operation order.
 
 use num_traits::Float;
 use serde::Serialize;
@@ -56,9 +56,9 @@ pub const RENORM_S: f64 = 0.01;
 pub const SEPARATION: f64 = 1e-5;
 
 /// The separation relative to the instance's size (weighted norm), where that is larger
-/// than `SEPARATION`: f32 rounds a state to about 6e-8 of its size, so the rounding noise
-/// of a renormalisation interval stays near 1e-3 of the separation, and its bias of lambda
-/// near 1e-4/s; and small against the motion, as the separation must be.
+/// than `SEPARATION`: f32 rounds a state to about 6e-8 of its size, so a renormalisation
+/// interval's rounding noise stays far below the separation (measured: docs/analysis.md);
+/// and small against the motion, as the separation must be.
 pub const RELATIVE_SEPARATION: f64 = 1e-3;
 
 impl LyapunovOptions {
