@@ -120,21 +120,22 @@ fn trace(n: u32) {
     }
 }
 
-// `lyapunov::distance` (src/analysis/lyapunov.rs): the weighted distance of the shadow.
-fn shadow_distance() -> f32 {
-    let dq = sq - q;
-    let dv = sv - v;
+// `lyapunov::norm` (src/analysis/lyapunov.rs): the weighted norm of a state (dq, dv).
+fn weighted_norm(dq: vec3<f32>, dv: vec3<f32>) -> f32 {
     let a = dq.x * dq.x + dq.y * dq.y + dq.z * dq.z;
     let b = dv.x * dv.x + dv.y * dv.y + dv.z * dv.z;
     return sqrt(a + rate_weight * rate_weight * b);
 }
 
+// `lyapunov::distance`: the weighted distance of the shadow.
+fn shadow_distance() -> f32 {
+    return weighted_norm(sq - q, sv - v);
+}
+
 // `lyapunov::target`: the separation for the instance's shadow, the smallest one or the
 // relative one times the instance's weighted norm, whichever is more.
 fn shadow_target() -> f32 {
-    let a = q.x * q.x + q.y * q.y + q.z * q.z;
-    let b = v.x * v.x + v.y * v.y + v.z * v.z;
-    return max(params.lyapunov_separation, params.lyapunov_relative_separation * sqrt(a + rate_weight * rate_weight * b));
+    return max(params.lyapunov_separation, params.lyapunov_relative_separation * weighted_norm(q, v));
 }
 
 // `lyapunov::initial`: the shadow the separation away along (1, 1, 1, 1/w, 1/w, 1/w) / sqrt(6).

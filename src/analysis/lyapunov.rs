@@ -114,20 +114,22 @@ pub struct Lyapunov<T> {
     dt: T,
 }
 
-/// The weighted distance of two states.
-pub fn distance<T: Float>(x: &[T; 6], s: &[T; 6], w: T) -> T {
-    let d: [T; 6] = std::array::from_fn(|i| s[i] - x[i]);
+/// The weighted norm sqrt(|q|^2 + w^2 |v|^2) of a state (or of a difference of two).
+fn norm<T: Float>(d: &[T; 6], w: T) -> T {
     let q = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
     let v = d[3] * d[3] + d[4] * d[4] + d[5] * d[5];
     (q + w * w * v).sqrt()
 }
 
+/// The weighted distance of two states.
+pub fn distance<T: Float>(x: &[T; 6], s: &[T; 6], w: T) -> T {
+    norm(&std::array::from_fn(|i| s[i] - x[i]), w)
+}
+
 /// The separation for a shadow of `x`: `separation`, or `relative` times the weighted norm
 /// of `x` where that is more.
 pub fn target<T: Float>(x: &[T; 6], separation: T, relative: T, w: T) -> T {
-    let q = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-    let v = x[3] * x[3] + x[4] * x[4] + x[5] * x[5];
-    separation.max(relative * (q + w * w * v).sqrt())
+    separation.max(relative * norm(x, w))
 }
 
 /// The shadow of `x`: `separation` away along (1, 1, 1, 1/w, 1/w, 1/w) / sqrt(6).

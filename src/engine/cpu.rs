@@ -253,12 +253,8 @@ fn gather(
 mod tests {
     use super::*;
     use crate::config::WingConfig;
+    use crate::engine::subnormals::subnormals_survive;
     use crate::model::Model;
-
-    /// Whether a subnormal product survives on this thread (IEEE arithmetic, no flushing).
-    fn subnormals_survive() -> bool {
-        std::hint::black_box(f32::MIN_POSITIVE) * std::hint::black_box(0.5f32) != 0.0
-    }
 
     /// The default wing far below its flutter speed decays by about 5/s, past the smallest
     /// normal f32 (1.2e-38) after about 17 s. In IEEE arithmetic its f32 state then sticks

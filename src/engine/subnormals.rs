@@ -3,11 +3,12 @@
 //! A decaying motion passes the smallest normal f32 (1.2e-38) after a few tens of seconds
 //! far below the flutter speed. In IEEE arithmetic its f32 state then sticks at subnormal
 //! values (a step `x + dt k x` rounds back to `x`), and on x86 every operation on a
-//! subnormal takes a microcode assist: a 60 s sweep of such decays ran 32 times
-//! slower (docs/performance.md). Physically these values are zero: the classification's amplitude
-//! floor is 1e-8 rad by default, thirty orders of magnitude above. So the CPU engine marches with the SSE control
-//! register's flush-to-zero (results) and denormals-are-zero (inputs) bits set, the way
-//! GPUs commonly run f32 shaders, and restores the register afterwards.
+//! subnormal takes a microcode assist: a 60 s sweep of such decays ran 32 times slower
+//! (docs/performance.md). Physically these values are zero: the classification's
+//! amplitude floor is 1e-8 rad by default, thirty orders of magnitude above. So the CPU
+//! engine marches with the SSE control register's flush-to-zero (results) and
+//! denormals-are-zero (inputs) bits set, the way GPUs commonly run f32 shaders, and
+//! restores the register afterwards.
 //!
 //! The register is set and restored with `stmxcsr`/`ldmxcsr` in inline assembly. The
 //! compiler assumes IEEE arithmetic when it folds constants; the march only computes with
@@ -71,17 +72,25 @@ fn write_mxcsr(v: u32) {
     unsafe { std::arch::asm!("ldmxcsr [{}]", in(reg) &v, options(nostack, preserves_flags, readonly)) };
 }
 
+/// Half the smallest normal f32, computed at run time: 0 while subnormals are flushed.
+#[cfg(test)]
+fn half_of_smallest_normal() -> f32 {
+    std::hint::black_box(f32::MIN_POSITIVE) * std::hint::black_box(0.5f32)
+}
+
+/// Whether a subnormal result survives on this thread (IEEE arithmetic, no flushing).
+#[cfg(test)]
+pub(crate) fn subnormals_survive() -> bool {
+    half_of_smallest_normal() != 0.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn half_of_smallest_normal() -> f32 {
-        std::hint::black_box(f32::MIN_POSITIVE) * std::hint::black_box(0.5f32)
-    }
-
     #[test]
     fn subnormals_are_zero_while_the_guard_lives_and_back_after() {
-        assert!(half_of_smallest_normal() > 0.0, "IEEE arithmetic before");
+        assert!(subnormals_survive(), "IEEE arithmetic before");
         {
             let _flush = FlushSubnormals::new();
             #[cfg(target_arch = "x86_64")]
@@ -95,6 +104,6 @@ mod tests {
                 assert_eq!(half_of_smallest_normal(), 0.0);
             }
         }
-        assert!(half_of_smallest_normal() > 0.0, "IEEE arithmetic after");
+        assert!(subnormals_survive(), "IEEE arithmetic after");
     }
 }
