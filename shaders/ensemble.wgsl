@@ -90,54 +90,8 @@ struct Params {
     lyapunov_relative_separation: f32,
 }
 
-// Mirrors `GpuEnvelope` (src/gpu/layout.rs): the on-line fit of the log half swing at the
-// turning points of one half of the record window (`EnvelopeFit`, src/analysis/envelope.rs).
-struct Envelope {
-    n: f32,
-    mean_t: f32,
-    mean_y: f32,
-    c_tt: f32,
-    c_ty: f32,
-    c_yy: f32,
-    _pad0: f32,
-    _pad1: f32,
-}
-
-// Mirrors `GpuInstance` (src/gpu/layout.rs).
-struct Instance {
-    q: vec4<f32>,
-    v: vec4<f32>,
-    q_min: vec4<f32>,
-    q_max: vec4<f32>,
-    sumsq: vec4<f32>,
-    sumsq_block: vec4<f32>,
-    // early min, early max, late min, late max of beta
-    windows: vec4<f32>,
-    // first and last level-crossing time (s), unused, unused
-    crossing: vec4<f32>,
-    coefficient_index: u32,
-    // 0 = not diverged
-    diverged_step: u32,
-    poincare_count: u32,
-    crossing_count: u32,
-    // airspeed bin of the density map
-    density_row: u32,
-    // trace slot + 1 (0 = no trace)
-    trace_slot: u32,
-    _pad0: u32,
-    _pad1: u32,
-    envelope_early: Envelope,
-    envelope_late: Envelope,
-    // The record window's latest turning point: time from the record start, beta, and 1
-    // once there is one (`Reducer::last_turn`).
-    last_turn: vec4<f32>,
-    // The Lyapunov shadow (`Lyapunov`, src/analysis/lyapunov.rs): angles and the sum of
-    // the logs of its growth; rates and the separation after the last renormalisation; the
-    // fit of that sum over the record window.
-    shadow_q: vec4<f32>,
-    shadow_v: vec4<f32>,
-    lyapunov: Envelope,
-}
+// `Envelope` and `Instance`, the state each invocation reads and writes, are in
+// instance.wgsl (shared with resume.wgsl).
 
 @group(0) @binding(0) var<storage, read> coefficients: array<Coefficients>;
 @group(0) @binding(1) var<storage, read_write> instances: array<Instance>;

@@ -224,6 +224,7 @@ fn gather(
         summaries: Vec::with_capacity(marched.len()),
         raw: Vec::new(),
         final_states: Vec::with_capacity(marched.len()),
+        kept: None,
         density: None,
         traces: Vec::new(),
         timing: EnsembleTiming::default(),

@@ -9,6 +9,9 @@ pub mod lanes;
 pub mod plan;
 pub mod subnormals;
 
+use std::any::Any;
+use std::sync::Arc;
+
 use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
@@ -83,6 +86,14 @@ pub struct EnsembleSpec<'a> {
     /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is the host's,
     /// from the first submission to the mapped results.
     pub kernel_timestamps: bool,
+    /// Keep the final states where the engine ran them (`EnsembleOutput::kept`), for a
+    /// later run to start from (`resume`).
+    pub keep_states: bool,
+    /// Start each instance where an earlier run of this engine left it, without the state
+    /// leaving that engine. The instances' `x0` must be those final states all the same:
+    /// an engine that keeps nothing (`kept: None`) starts from `x0`. Resumed instances are
+    /// not traced.
+    pub resume: Option<Resume<'a>>,
 }
 
 impl<'a> EnsembleSpec<'a> {
@@ -104,8 +115,41 @@ impl<'a> EnsembleSpec<'a> {
             trace_every: 1,
             keep_raw: false,
             kernel_timestamps: false,
+            keep_states: false,
+            resume: None,
         }
     }
+}
+
+/// Final states an engine kept where it ran them (the GPU engine: in its instance
+/// buffers), for a later run of the same engine to start from. Only that engine reads
+/// them.
+#[derive(Clone)]
+pub struct KeptStates(Arc<dyn Any + Send + Sync>);
+
+impl KeptStates {
+    pub fn new<T: Any + Send + Sync>(states: T) -> Self {
+        KeptStates(Arc::new(states))
+    }
+
+    /// The engine's own form of them, if they are of type `T`.
+    pub fn get<T: Any>(&self) -> Option<&T> {
+        self.0.downcast_ref()
+    }
+}
+
+impl std::fmt::Debug for KeptStates {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("KeptStates(..)")
+    }
+}
+
+/// Where a run's instances start: the states an earlier run kept (`from`), instance `j`
+/// from that run's instance `sources[j]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Resume<'a> {
+    pub from: &'a KeptStates,
+    pub sources: &'a [usize],
 }
 
 /// One sample of a trace: time and state.
@@ -163,6 +207,9 @@ pub struct EnsembleOutput {
     pub raw: Vec<RawSummary>,
     /// The final states (for checks against the CPU mirror).
     pub final_states: Vec<[f32; 6]>,
+    /// The same, kept where the engine ran them, where the spec asked and the engine keeps
+    /// states (the GPU engine does; the CPU engines start from `x0`).
+    pub kept: Option<KeptStates>,
     pub density: Option<Vec<u32>>,
     /// Decimated trajectories, by trace slot (the initial state first).
     pub traces: Vec<Vec<TraceSample>>,

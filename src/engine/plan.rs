@@ -145,6 +145,8 @@ mod tests {
             trace_every: 1,
             keep_raw: false,
             kernel_timestamps: false,
+            keep_states: false,
+            resume: None,
         }
     }
 

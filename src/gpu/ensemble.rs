@@ -24,6 +24,7 @@ use rayon::prelude::*;
 
 use super::layout::{binding, BindingKind, GpuCoefficients, GpuInstance, GpuParams, KernelBinding, KERNEL_BINDINGS};
 use super::narrow::f32s_of;
+use super::resume::{GpuKept, ResumeKernel};
 use super::shaders::ENSEMBLE_WGSL;
 use super::tuning::WorkgroupSource;
 use super::GpuContext;
@@ -58,6 +59,8 @@ pub struct EnsembleEngine {
     pipeline_layout: wgpu::PipelineLayout,
     layout: wgpu::BindGroupLayout,
     pipelines: Mutex<HashMap<KernelVariant, wgpu::ComputePipeline>>,
+    /// The packing kernel of resumed runs, compiled on first use.
+    resume: std::sync::OnceLock<ResumeKernel>,
     /// States and rings live in buffers the CPU maps directly (unified memory), instead
     /// of going through staging copies.
     direct_mapping: bool,
@@ -202,6 +205,7 @@ impl EnsembleEngine {
             pipeline_layout,
             layout,
             pipelines: Mutex::new(HashMap::new()),
+            resume: std::sync::OnceLock::new(),
             direct_mapping: ctx.unified_memory,
         })
     }
@@ -228,6 +232,15 @@ impl EnsembleEngine {
         }
         cache.insert(variant, pipeline.clone());
         Ok(pipeline)
+    }
+
+    /// The packing kernel of resumed runs (`gpu::resume`), compiled on first use.
+    fn resume_kernel(&self, ctx: &GpuContext) -> Result<&ResumeKernel> {
+        if let Some(k) = self.resume.get() {
+            return Ok(k);
+        }
+        let kernel = ResumeKernel::new(ctx)?;
+        Ok(self.resume.get_or_init(|| kernel))
     }
 
     /// Invocations per workgroup of this engine's pipelines.
@@ -471,6 +484,8 @@ mod tests {
             trace_every: 1,
             keep_raw: true,
             kernel_timestamps: false,
+            keep_states: false,
+            resume: None,
         }
     }
 
@@ -614,6 +629,51 @@ mod tests {
             let allowed = LYAPUNOV_GPU_MIRROR.0 + LYAPUNOV_GPU_MIRROR.1 * m.stderr_per_s.unwrap();
             assert!((a - b).abs() <= allowed, "instance {i}: lambda {a} vs {b} 1/s (stderr {:?})", m.stderr_per_s);
         }
+    }
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn a_run_resumed_from_kept_states_has_the_bits_of_one_from_read_back_states() {
+        let (ctx, eng) = engine();
+        let gpu = GpuEngine { ctx, ensemble: eng };
+        let c = blocks();
+        let inst = instances(300, c.len());
+        let mut r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 4);
+        r.lyapunov = Some(crate::analysis::LyapunovOptions::for_block(1e-4, &c[0]));
+        // Several batches of several variants (hinge laws, aero orders) kept...
+        let first = EnsembleSpec { keep_states: true, max_batch_instances: Some(64), ..spec(&c, &inst, r) };
+        let out = gpu.run(&first, &mut |_, _| {}).unwrap();
+        let kept = out.kept.expect("the GPU engine keeps its states when asked");
+        assert!(out.timing.batches > 4, "{} batches", out.timing.batches);
+        // ...and two thirds of them resumed in another order and other batches.
+        let sources: Vec<usize> = (0..inst.len()).rev().filter(|i| i % 3 != 1).collect();
+        let again: Vec<EnsembleInstance> =
+            sources.iter().map(|&i| EnsembleInstance { x0: out.final_states[i].map(f64::from), ..inst[i] }).collect();
+        let base = EnsembleSpec { keep_raw: true, max_batch_instances: Some(50), ..spec(&c, &again, r) };
+        let resume = Some(crate::engine::Resume { from: &kept, sources: &sources });
+        let resumed = gpu.run(&EnsembleSpec { resume, ..base.clone() }, &mut |_, _| {}).unwrap();
+        let uploaded = gpu.run(&base, &mut |_, _| {}).unwrap();
+        let bits = |x: &[[f32; 6]]| x.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&resumed.final_states), bits(&uploaded.final_states));
+        for (i, (a, b)) in resumed.raw.iter().zip(&uploaded.raw).enumerate() {
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "instance {i}'s reduction");
+        }
+        assert_eq!(resumed.density, uploaded.density);
+        // A source the run did not have, a traced instance, and states another engine kept
+        // are refused.
+        let none = [usize::MAX];
+        let one = [again[0]];
+        let bad = crate::engine::Resume { from: &kept, sources: &none };
+        let e = gpu.run(&EnsembleSpec { resume: Some(bad), ..spec(&c, &one, r) }, &mut |_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("no kept state"), "{e}");
+        let traced = [EnsembleInstance { trace_slot: Some(0), ..again[0] }];
+        let ok = crate::engine::Resume { from: &kept, sources: &sources[..1] };
+        let e = gpu.run(&EnsembleSpec { resume: Some(ok), ..spec(&c, &traced, r) }, &mut |_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("not traced"), "{e}");
+        let foreign = crate::engine::KeptStates::new(0u8);
+        let bad = crate::engine::Resume { from: &foreign, sources: &sources[..1] };
+        let e = gpu.run(&EnsembleSpec { resume: Some(bad), ..spec(&c, &one, r) }, &mut |_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("not kept by the GPU engine"), "{e}");
     }
 
     #[test]

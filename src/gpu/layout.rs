@@ -171,7 +171,7 @@ impl GpuParams {
     }
 }
 
-/// Matches WGSL `struct Envelope` in `shaders/ensemble.wgsl`: `analysis::EnvelopeFit` in f32.
+/// Matches WGSL `struct Envelope` in `shaders/instance.wgsl`: `analysis::EnvelopeFit` in f32.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, Pod, Zeroable)]
 pub struct GpuEnvelope {
@@ -200,7 +200,7 @@ impl GpuEnvelope {
     }
 }
 
-/// Matches WGSL `struct Instance` in `shaders/ensemble.wgsl`: one wing's state and its
+/// Matches WGSL `struct Instance` in `shaders/instance.wgsl`: one wing's state and its
 /// running reduction.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
@@ -244,7 +244,8 @@ pub struct GpuInstance {
 }
 
 impl GpuInstance {
-    /// A fresh instance at `x0` using coefficient block `coefficient_index`.
+    /// A fresh instance at `x0` using coefficient block `coefficient_index` (its WGSL twin
+    /// is `fresh_instance` in `shaders/instance.wgsl`).
     pub fn new(x0: [f32; 6], coefficient_index: u32, density_row: u32, trace_slot: Option<u32>) -> Self {
         let inf = f32::INFINITY;
         GpuInstance {

@@ -10,6 +10,7 @@ pub mod context;
 pub mod ensemble;
 pub mod layout;
 pub mod narrow;
+pub mod resume;
 pub mod shaders;
 pub mod smoke;
 pub mod tuning;

@@ -5,21 +5,31 @@ pub const SMOKE_WGSL: &str = include_str!("../../shaders/smoke.wgsl");
 /// Must equal `WORKGROUP_SIZE` in `shaders/smoke.wgsl` (a test checks it against naga).
 pub const SMOKE_WORKGROUP_SIZE: u32 = 64;
 
-/// The ensemble kernel, one WGSL module from four files, each beside its Rust twin:
-/// `ensemble.wgsl` (the entry point, bindings and layouts: src/gpu/ensemble.rs and
-/// src/gpu/layout.rs), `model.wgsl` (the equations of motion: src/model/rhs.rs), `rk4.wgsl`
+/// The ensemble kernel, one WGSL module from five files, each beside its Rust twin:
+/// `ensemble.wgsl` (the entry point and bindings: src/gpu/ensemble.rs and
+/// src/gpu/layout.rs), `instance.wgsl` (the instance state: src/gpu/layout.rs), `model.wgsl` (the equations of motion: src/model/rhs.rs), `rk4.wgsl`
 /// (the step: src/reference/rk4.rs) and `reduce.wgsl` (the reduction: src/analysis/mod.rs).
 /// WGSL declarations may come in any order, so the files are simply joined.
 pub const ENSEMBLE_WGSL: &str = concat!(
     include_str!("../../shaders/ensemble.wgsl"),
+    include_str!("../../shaders/instance.wgsl"),
     include_str!("../../shaders/model.wgsl"),
     include_str!("../../shaders/rk4.wgsl"),
     include_str!("../../shaders/reduce.wgsl"),
 );
 
+/// The packing kernel of run-until-settled (`resume.wgsl`: src/gpu/resume.rs) with the
+/// instance state it packs (`instance.wgsl`).
+pub const RESUME_WGSL: &str =
+    concat!(include_str!("../../shaders/resume.wgsl"), include_str!("../../shaders/instance.wgsl"));
+/// Must equal `WORKGROUP_SIZE` in `shaders/resume.wgsl` (a test checks it against naga).
+pub const RESUME_WORKGROUP_SIZE: u32 = 64;
+
 /// Each shader file and its Rust twin.
-pub const SHADER_TWINS: [(&str, &str); 6] = [
+pub const SHADER_TWINS: [(&str, &str); 8] = [
     ("shaders/ensemble.wgsl", "src/gpu/ensemble.rs"),
+    ("shaders/instance.wgsl", "src/gpu/layout.rs"),
+    ("shaders/resume.wgsl", "src/gpu/resume.rs"),
     ("shaders/model.wgsl", "src/model/rhs.rs"),
     ("shaders/rk4.wgsl", "src/reference/rk4.rs"),
     ("shaders/reduce.wgsl", "src/analysis/mod.rs"),
@@ -90,6 +100,28 @@ mod tests {
         let (module, _) = validate_wgsl(SMOKE_WGSL).expect("smoke.wgsl is valid");
         let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
         assert_eq!(ep.workgroup_size, [SMOKE_WORKGROUP_SIZE, 1, 1]);
+    }
+
+    #[test]
+    fn resume_shader_validates_and_packs_with_the_ensembles_instance() {
+        let (module, _) = validate_wgsl(RESUME_WGSL).expect("the resume module is valid");
+        assert_eq!(module_u32(&module, "WORKGROUP_SIZE"), Some(RESUME_WORKGROUP_SIZE));
+        let ep = module.entry_points.iter().find(|e| e.name == "main").expect("entry point main");
+        assert_eq!(ep.workgroup_size, [RESUME_WORKGROUP_SIZE, 1, 1]);
+        assert!(module.functions.iter().any(|(_, f)| f.name.as_deref() == Some("fresh_instance")));
+        // The same `Instance` as the ensemble kernel's, member by member.
+        let (ensemble, _) = validate_wgsl(ENSEMBLE_WGSL).expect("the ensemble module is valid");
+        let layout = |m: &naga::Module| {
+            m.types.iter().find(|(_, t)| t.name.as_deref() == Some("Instance")).map(|(_, t)| t.inner.clone())
+        };
+        assert!(layout(&module).is_some());
+        let names = |m: &naga::Module| match layout(m) {
+            Some(naga::TypeInner::Struct { members, span }) => {
+                (span, members.iter().map(|x| (x.name.clone(), x.offset)).collect::<Vec<_>>())
+            }
+            _ => panic!("Instance is not a struct"),
+        };
+        assert_eq!(names(&module), names(&ensemble));
     }
 
     #[test]

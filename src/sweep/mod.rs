@@ -572,6 +572,8 @@ impl SweepPlan {
             keep_raw: false,
             // A sweep does not pay for the instrument; `bench` times the kernel alone.
             kernel_timestamps: false,
+            keep_states: false,
+            resume: None,
         }
     }
 

@@ -5,7 +5,9 @@
 //! window: its class, bounds and Poincare points are that window's.
 //!
 //! The state goes on exactly: the engines integrate in f32, and the next pass starts from
-//! the f32 state the last one ended on. The reduction starts afresh for each pass's
+//! the f32 state the last one ended on. An engine that keeps its states (the GPU engine,
+//! `EnsembleSpec::keep_states`) starts the next pass from them where they are
+//! (`EnsembleSpec::resume`); the others from the read-back states, the same values. The reduction starts afresh for each pass's
 //! window, which lies wholly inside that pass (`extend_s` is at least the record window).
 //! The bifurcation density (`density.csv`) counts each instance's last window too
 //! (`last_windows_density`): the first pass's counts, less those of the instances that went
@@ -17,7 +19,7 @@ use serde::Serialize;
 
 use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
 use crate::config::SettleConfig;
-use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
+use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, KeptStates, Resume};
 use crate::error::{Error, Result};
 
 /// Whether a class asks for more time.
@@ -66,6 +68,9 @@ pub struct Outcomes<'a> {
     /// The first pass's density counts (the spec's rows x bins), made those of each
     /// instance's last window.
     pub density: Option<&'a mut [u32]>,
+    /// The final states as the engine kept them, where it does (the GPU engine: then the
+    /// states never leave it between passes).
+    pub kept: Option<KeptStates>,
 }
 
 /// Checks `[sweep.settle]` against the run's windows (`record_s` long, first pass
@@ -117,7 +122,9 @@ pub fn run_on(
     progress: &mut (dyn FnMut(f64, f64) + Send),
     on_pass: &mut dyn FnMut(PassStart),
 ) -> Result<SettleReport> {
-    let Outcomes { summaries, final_states, durations_s, density } = outcomes;
+    let Outcomes { summaries, final_states, durations_s, density, mut kept } = outcomes;
+    // Each instance's place in the run that left `kept` (the first pass: all, in order).
+    let mut kept_at: Vec<Option<usize>> = (0..summaries.len()).map(Some).collect();
     let record_s = first.reducer.record_steps as f64 * first.reducer.dt_s;
     let extend_s = settle.extend_s(record_s);
     let reducer = pass_reducer(&first.reducer, extend_s);
@@ -145,8 +152,23 @@ pub fn run_on(
             .collect();
         // The density stays on (and its counts are dropped): the passes then run the first
         // pass's pipeline, where one without it would be compiled anew (0.3-0.8 s on lavapipe).
-        let spec = EnsembleSpec { instances: &instances, reducer, keep_raw: false, ..first.clone() };
+        // From the kept states where the engine kept them (the same f32 states as `x0`).
+        let sources: Option<Vec<usize>> = pending.iter().map(|&i| kept_at[i]).collect();
+        let resume = kept.as_ref().zip(sources.as_deref()).map(|(from, sources)| Resume { from, sources });
+        let spec = EnsembleSpec {
+            instances: &instances,
+            reducer,
+            keep_raw: false,
+            keep_states: true,
+            resume,
+            ..first.clone()
+        };
         let out = engine.run(&spec, progress)?;
+        kept = out.kept;
+        kept_at.fill(None);
+        for (k, &i) in pending.iter().enumerate() {
+            kept_at[i] = Some(k);
+        }
         for ((&i, mut s), state) in pending.iter().zip(out.summaries).zip(out.final_states) {
             pass_starts[i] = final_states[i];
             if let Some(t) = s.diverged_at_s.as_mut() {
@@ -208,7 +230,9 @@ fn last_windows_density(
     let mut run = |k: usize, instances: &[EnsembleInstance], reducer: ReducerOptions| {
         let duration_s = reducer.total_steps() as f64 * reducer.dt_s;
         on_pass(PassStart { pass: last.after_pass + k, instances: instances.len(), duration_s, recount: true });
-        engine.run(&EnsembleSpec { instances, reducer, keep_raw: false, ..first.clone() }, progress)
+        let spec =
+            EnsembleSpec { instances, reducer, keep_raw: false, keep_states: false, resume: None, ..first.clone() };
+        engine.run(&spec, progress)
     };
     let first_out = run(1, &firsts, first.reducer)?;
     let last_out = run(2, &lasts, last.reducer)?;
@@ -294,9 +318,21 @@ mod tests {
     }
 
     fn settle_on(engine: &dyn Engine, c: &WingConfig, settle: SettleConfig) -> (TrajectorySummary, f64, SettleReport) {
+        let (mut summaries, _, durations, report) = settle_all(engine, c, settle, true);
+        (summaries.remove(0), durations[0], report)
+    }
+
+    /// Every instance of `c` settled on `engine`, the passes from the states it kept if
+    /// `keep`, else from the read-back ones: summaries, final states, durations (s).
+    fn settle_all(
+        engine: &dyn Engine,
+        c: &WingConfig,
+        settle: SettleConfig,
+        keep: bool,
+    ) -> (Vec<TrajectorySummary>, Vec<[f32; 6]>, Vec<f64>, SettleReport) {
         let plan = super::super::plan(c).unwrap();
         let instances = plan.instances();
-        let spec = plan.ensemble_spec(&instances);
+        let spec = EnsembleSpec { keep_states: keep, ..plan.ensemble_spec(&instances) };
         let out = engine.run(&spec, &mut |_, _| {}).unwrap();
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];
@@ -306,10 +342,11 @@ mod tests {
             final_states: &mut states,
             durations_s: &mut durations,
             density: None,
+            kept: out.kept,
         };
         let report = run_on(engine, &spec, &settle, outcomes, &mut |_, _| {}, &mut |p| passes.push(p)).unwrap();
         assert_eq!(passes.len(), report.passes - 1);
-        (summaries.remove(0), durations[0], report)
+        (summaries, states, durations, report)
     }
 
     #[test]
@@ -363,7 +400,7 @@ mod tests {
         let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
         let plan = super::super::plan(&c).unwrap();
         let instances = plan.instances();
-        let spec = plan.ensemble_spec(&instances);
+        let spec = EnsembleSpec { keep_states: true, ..plan.ensemble_spec(&instances) };
         let out = engine.run(&spec, &mut |_, _| {}).unwrap();
         let first_density = out.density.clone().unwrap();
         let (mut summaries, mut states, mut density) = (out.summaries, out.final_states, out.density);
@@ -373,6 +410,7 @@ mod tests {
             final_states: &mut states,
             durations_s: &mut durations,
             density: density.as_deref_mut(),
+            kept: out.kept,
         };
         let mut recounts = Vec::new();
         let report = run_on(engine, &spec, &settle, outcomes, &mut |_, _| {}, &mut |p| {
@@ -436,6 +474,30 @@ mod tests {
         assert_eq!((g.class, dg, rg.passes), (m.class, dm, rm.passes));
         let rel = (g.q_max_rad[2] - m.q_max_rad[2]).abs() / m.q_max_rad[2];
         assert!(rel < 1e-4, "beta max {} vs {}", g.q_max_rad[2], m.q_max_rad[2]);
+    }
+
+    #[test]
+    #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
+    fn the_gpu_settles_from_the_states_it_kept_as_from_the_read_back_ones() {
+        let ctx = crate::gpu::GpuContext::new().expect("a GPU adapter");
+        let gpu = crate::gpu::ensemble::GpuEngine::new(&ctx).unwrap();
+        let mut c = levelling();
+        let s = &mut c.sweep;
+        // 1880 m/s decays in the first pass; 33 of the 42 go on, in 5 passes in all.
+        (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1880.0, 1906.0, 14);
+        (s.beta0_from_deg, s.beta0_to_deg, s.beta0_count) = (0.25, 1.0, 3);
+        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
+        let (sk, xk, dk, rk) = settle_all(&gpu, &c, settle.clone(), true);
+        let (sr, xr, dr, rr) = settle_all(&gpu, &c, settle, false);
+        assert!(rk.passes >= 3 && rk.extended > 0 && rk.extended < sk.len(), "{rk:?}");
+        assert_eq!((rk.passes, rk.extended, rk.unsettled_left), (rr.passes, rr.extended, rr.unsettled_left));
+        assert_eq!(dk, dr);
+        // (Debug forms: a summary may hold a NaN, which equals nothing.)
+        for (i, (a, b)) in sk.iter().zip(&sr).enumerate() {
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "instance {i}'s summary");
+        }
+        let bits = |x: &[[f32; 6]]| x.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&xk), bits(&xr), "the same final states, bit for bit");
     }
 
     #[test]

@@ -12,7 +12,7 @@ use std::sync::Mutex;
 
 use super::{figures, layout, settle, store, BackendUsed, SweepPlan, SweepRun};
 use crate::analysis::{Class, TrajectorySummary};
-use crate::engine::{Engine, EnsembleInstance, EnsembleTiming, TraceSample};
+use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample};
 use crate::error::{Error, Result};
 
 /// Instances a group holds at most on a hardware GPU (whole chunks; a chunk larger than
@@ -245,7 +245,8 @@ pub fn run_groups(
     };
     for (g, positions) in groups.into_iter().enumerate() {
         let mut work = GroupWork::new(plan, positions.clone());
-        let spec = work.spec(plan);
+        // Settling passes start from the states the engine kept.
+        let spec = EnsembleSpec { keep_states: settling, ..work.spec(plan) };
         let share = positions.len() as f64 / total;
         {
             let mut p = lock();
@@ -267,7 +268,7 @@ pub fn run_groups(
         let out = engine.run(&spec, &mut report)?;
         totals.timing.add(&out.timing);
         totals.add_traces(out.traces.clone());
-        let (mut summaries, mut states, mut density) = (out.summaries, out.final_states, out.density);
+        let (mut summaries, mut states, mut density, kept) = (out.summaries, out.final_states, out.density, out.kept);
         let mut durations_s = vec![s.duration_s; summaries.len()];
         let mut group_settle = None;
         if settling {
@@ -283,6 +284,7 @@ pub fn run_groups(
                 final_states: &mut states,
                 durations_s: &mut durations_s,
                 density: density.as_deref_mut(),
+                kept,
             };
             group_settle = Some(settle::run_on(engine, &spec, &s.settle, outcomes, &mut report, &mut on_pass)?);
         }

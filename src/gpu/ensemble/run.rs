@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::*;
+use crate::engine::KeptStates;
 use crate::gpu::narrow::{f32s_of, u32_of, usize_of};
 
 /// How the host's time went, batch by batch (see `EnsembleTiming`).
@@ -173,6 +174,7 @@ impl Collector {
             summaries: Vec::new(),
             raw: Vec::new(),
             final_states: Vec::new(),
+            kept: None,
             density: None,
             traces: Vec::new(),
             timing: EnsembleTiming::default(),
@@ -282,11 +284,16 @@ impl EnsembleEngine {
             total_work: spec.instances.len() as f64 * spec.reducer.total_steps() as f64,
         };
         let mut collector = Collector::new(spec, &plan);
+        let mut kept = spec.keep_states.then(|| GpuKept::new(spec.instances.len()));
         for (variant, chunk) in plan.batches() {
             let bufs = self.batch_buffers(ctx, spec, &shared, chunk, timestamps)?;
             self.run_batch(ctx, spec, variant, chunk, &bufs, &mut clock, &mut collector, &mut progress)?;
+            if let Some(k) = kept.as_mut() {
+                k.keep(&bufs.states, chunk)?;
+            }
         }
         let mut out = collector.finish();
+        out.kept = kept.map(KeptStates::new);
         if spec.density.is_some() {
             out.density = Some(shared.read_density(ctx)?);
         }
@@ -329,16 +336,25 @@ impl EnsembleEngine {
             usage: wgpu::BufferUsages::STORAGE
                 | mappable
                 | if direct { wgpu::BufferUsages::MAP_WRITE } else { wgpu::BufferUsages::empty() },
-            mapped_at_creation: true,
+            // A resumed run's states are filled on the GPU, from those kept.
+            mapped_at_creation: spec.resume.is_none(),
         });
-        {
+        if let Some(resume) = &spec.resume {
+            if let Some(j) = chunk.iter().find(|&&j| spec.instances[j].trace_slot.is_some()) {
+                return Err(Error::Gpu(format!(
+                    "resumed instance {j} asks for a trace (resumed instances are not traced)"
+                )));
+            }
+            self.resume_kernel(ctx)?.pack(ctx, resume, chunk, &states)?;
+        } else {
             let mut view = states
                 .slice(..)
                 .get_mapped_range_mut()
                 .map_err(|e| Error::Gpu(format!("cannot map the instance buffer: {e}")))?;
             write_states(view.slice(..), chunk, spec.instances);
+            drop(view);
+            states.unmap();
         }
-        states.unmap();
         let ring_bytes = u64::from(n) * (r.poincare_capacity.max(1) as u64) * 8;
         let rings = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("ensemble.poincare"),
