@@ -63,7 +63,14 @@ fn rows<const N: usize>(mut f: impl FnMut(usize) -> Lanes) -> [Lanes; N] {
     out
 }
 
-/// The coefficient blocks of a vector block's lanes, structure of arrays.
+/// A value on a cache line of its own: every row of lanes in it (64 bytes) then sits on
+/// one line, and a vector load or store of it is never split across two.
+#[repr(C, align(64))]
+struct Aligned<T>(T);
+
+/// The coefficient blocks of a vector block's lanes, structure of arrays (each row of
+/// lanes on one cache line: see `Aligned`).
+#[repr(C, align(64))]
 struct LaneCoefficients {
     /// `minv_stiffness[i][j]` of each lane.
     k: [[Lanes; 3]; 3],
@@ -432,12 +439,16 @@ fn widen(window: &mut (Lanes, Lanes), beta: &Lanes, take: &[bool; LANES]) {
 /// A step's states: the one it started from, and the one it reached.
 type Steps<'a> = (&'a LaneState, &'a LaneState);
 
-/// The per-step accumulators of `Reducer`, one lane each.
+/// The per-step accumulators of `Reducer`, one lane each (the rows of lanes first, each
+/// on one cache line: see `Aligned`).
+#[repr(C, align(64))]
 struct LaneReducer {
     min: [Lanes; 3],
     max: [Lanes; 3],
     sumsq: [Lanes; 3],
     sumsq_block: [Lanes; 3],
+    early: (Lanes, Lanes),
+    late: (Lanes, Lanes),
     /// Record steps of the live lanes...
     count: u64,
     /// Record steps to the next flush of `sumsq_block` (a countdown: `k % flush_interval`
@@ -445,8 +456,6 @@ struct LaneReducer {
     until_flush: u64,
     /// ...and of each lane where it diverged.
     count_at_end: [u64; LANES],
-    early: (Lanes, Lanes),
-    late: (Lanes, Lanes),
     /// The live lanes' bits. (As a bit mask, not a `[bool; LANES]`: the compiler kept
     /// such an array as sixteen scalars and rebuilt a vector mask from them bit by bit at
     /// every use, the reducer's hottest lines in a profile; docs/performance.md.)
@@ -803,16 +812,16 @@ macro_rules! march_body {
         let (x0, opts, mut events, step, shadow_step) = ($x0, $opts, $events, $step, $shadow_step);
         // The state and the next one, in two buffers that change roles each step; the
         // reducer reads the state a step started from here (it kept a copy of its own).
-        let (mut a, mut b): (LaneState, LaneState) = (rows(|i| lanes(|l| x0[l][i])), [[0.0; LANES]; 6]);
-        let (mut x, mut y) = (&mut a, &mut b);
+        let (mut a, mut b) = (Aligned::<LaneState>(rows(|i| lanes(|l| x0[l][i]))), Aligned([[0.0; LANES]; 6]));
+        let (mut x, mut y) = (&mut a.0, &mut b.0);
         let mut red = LaneReducer::new(opts);
         // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
         // lane by the scalar code when due.
-        let mut shadows: Option<(Vec<Lyapunov<f32>>, LaneState)> = opts.lyapunov.map(|lo| {
+        let mut shadows: Option<(Vec<Lyapunov<f32>>, Aligned<LaneState>)> = opts.lyapunov.map(|lo| {
             let per_lane: Vec<Lyapunov<f32>> =
                 (0..LANES).map(|l| Lyapunov::new(&lo, &x0[l], opts.dt_s, opts.transient_steps)).collect();
             let s = rows(|i| lanes(|l| per_lane[l].shadow[i]));
-            (per_lane, s)
+            (per_lane, Aligned(s))
         });
         for n in 1..=opts.total_steps() {
             *y = step(x);
@@ -824,7 +833,7 @@ macro_rules! march_body {
                 *y = red.keep(y, x);
             }
             std::mem::swap(&mut x, &mut y);
-            if let Some((per_lane, s)) = shadows.as_mut() {
+            if let Some((per_lane, Aligned(s))) = shadows.as_mut() {
                 let moved = shadow_step(s);
                 *s = red.keep(&moved, s);
                 if per_lane[0].due(n) {
