@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use super::lanes::{self, Arithmetic, LANES};
 use super::subnormals::FlushSubnormals;
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
-use crate::analysis::{Events, RawSummary, Reducer, ReducerOptions};
+use crate::analysis::{ClassifyThresholds, Events, RawSummary, Reducer, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 use crate::reference::rk4;
@@ -43,6 +43,37 @@ struct DensityRow {
 /// One instance's results: raw accumulators, density counts (its non-zero bins only: a
 /// million instances' full rows would take gigabytes), trace and final state.
 type Marched = (RawSummary, Vec<(u32, u32)>, Option<Vec<TraceSample>>, [f32; 6]);
+
+/// One instance's results, classified: summary, raw accumulators (only where the spec
+/// keeps them), density counts, trace and final state.
+struct Done {
+    summary: TrajectorySummary,
+    raw: Option<RawSummary>,
+    counts: Vec<(u32, u32)>,
+    trace: Option<Vec<TraceSample>>,
+    last: [f32; 6],
+}
+
+impl Done {
+    fn new((raw, counts, trace, last): Marched, th: &ClassifyThresholds, keep_raw: bool) -> Self {
+        let kept = keep_raw.then(|| raw.clone());
+        Done { summary: raw.classify(th), raw: kept, counts, trace, last }
+    }
+}
+
+/// Whether the tasks' results come in the instances' order.
+fn in_instance_order(per_task: &[Vec<(usize, Done)>]) -> bool {
+    per_task.iter().flatten().map(|(i, _)| *i).eq(0..per_task.iter().map(Vec::len).sum())
+}
+
+/// The tasks' results, each in its instance's place.
+fn placed(per_task: Vec<Vec<(usize, Done)>>, total: usize) -> Vec<Done> {
+    let mut slots: Vec<Option<Done>> = (0..total).map(|_| None).collect();
+    for (i, d) in per_task.into_iter().flatten() {
+        slots[i] = Some(d);
+    }
+    slots.into_iter().map(|d| d.expect("every instance is in one task")).collect()
+}
 
 /// The non-zero bins of a density row, as (bin, count).
 fn nonzero(counts: &[u32]) -> Vec<(u32, u32)> {
@@ -114,15 +145,19 @@ fn run_on_cores(
     let progress = Mutex::new(progress);
     let trace_every = u64::from(spec.trace_every.max(1));
     let tasks = tasks(spec);
-    let mut marched: Vec<(usize, Marched)> = tasks
+    let th = r.thresholds;
+    // Each task's instances classified where they were marched (on all cores), one vector
+    // per task (an indexed collect: no pieces joined after).
+    let per_task: Vec<Vec<(usize, Done)>> = tasks
         .par_iter()
-        .flat_map_iter(|task| {
+        .map(|task| {
             let flush = FlushSubnormals::new();
+            let finish = |m: Marched| Done::new(m, &th, spec.keep_raw);
             let m = match task {
-                Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row, arithmetic),
+                Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row, arithmetic, finish),
                 &Task::Scalar(i) => {
                     let inst = &spec.instances[i];
-                    vec![(i, march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every))]
+                    vec![(i, finish(march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every)))]
                 }
             };
             drop(flush);
@@ -136,8 +171,14 @@ fn run_on_cores(
             m
         })
         .collect();
-    marched.sort_unstable_by_key(|m| m.0);
-    let mut out = gather(spec, marched.into_iter().map(|m| m.1), plan.trace_slots() as usize);
+    // Straight from the tasks where they hold the instances in order (one hinge law and
+    // aero order, nothing traced: a sweep's usual case), else each put in its place.
+    let slots = plan.trace_slots() as usize;
+    let mut out = if in_instance_order(&per_task) {
+        gather(spec, per_task.into_iter().flatten().map(|(_, d)| d), slots)
+    } else {
+        gather(spec, placed(per_task, total).into_iter(), slots)
+    };
     let wall = start.elapsed().as_secs_f64();
     out.timing = EnsembleTiming {
         wall_s: wall,
@@ -178,8 +219,8 @@ fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
 }
 
 /// The instances `chunk` (at most `LANES`, all of hinge law `kind` and one aero order) through the vector
-/// kernel; a short chunk fills its spare lanes with its last instance, whose copies are
-/// dropped.
+/// kernel, each one's results through `finish`; a short chunk fills its spare lanes with
+/// its last instance, whose copies are dropped.
 fn march_lanes(
     kind: u32,
     chunk: &[usize],
@@ -187,7 +228,8 @@ fn march_lanes(
     blocks: &[RhsCoefficients<f32>],
     row: Option<DensityRow>,
     arithmetic: Arithmetic,
-) -> Vec<(usize, Marched)> {
+    finish: impl Fn(Marched) -> Done,
+) -> Vec<(usize, Done)> {
     let at = |l: usize| &spec.instances[chunk[l.min(chunk.len() - 1)]];
     let lane_blocks: [&RhsCoefficients<f32>; LANES] =
         std::array::from_fn(|l| &blocks[at(l).coefficient_index as usize]);
@@ -205,31 +247,31 @@ fn march_lanes(
         })
         .collect();
     let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events, arithmetic);
-    chunk.iter().zip(results).zip(counts).map(|((&i, (raw, last)), c)| (i, (raw, nonzero(&c), None, last))).collect()
+    chunk
+        .iter()
+        .zip(results)
+        .zip(counts)
+        .map(|((&i, (raw, last)), c)| (i, finish((raw, nonzero(&c), None, last))))
+        .collect()
 }
 
 /// The instances' results in their order: summaries classified, density rows summed,
 /// traces by slot (`trace_slots` of them, as the GPU engine returns them; a slot no
 /// instance uses stays empty).
-fn gather(
-    spec: &EnsembleSpec<'_>,
-    marched: impl ExactSizeIterator<Item = Marched>,
-    trace_slots: usize,
-) -> EnsembleOutput {
-    let th = spec.reducer.thresholds;
+fn gather(spec: &EnsembleSpec<'_>, marched: impl Iterator<Item = Done>, trace_slots: usize) -> EnsembleOutput {
     let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
     let mut density = spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]);
     let mut traces: Vec<Vec<TraceSample>> = vec![Vec::new(); trace_slots];
     let mut out = EnsembleOutput {
-        summaries: Vec::with_capacity(marched.len()),
+        summaries: Vec::with_capacity(spec.instances.len()),
         raw: Vec::new(),
-        final_states: Vec::with_capacity(marched.len()),
+        final_states: Vec::with_capacity(spec.instances.len()),
         kept: None,
         density: None,
         traces: Vec::new(),
         timing: EnsembleTiming::default(),
     };
-    for (inst, (raw, counts, trace, last)) in spec.instances.iter().zip(marched) {
+    for (inst, Done { summary, raw, counts, trace, last }) in spec.instances.iter().zip(marched) {
         if let Some(d) = density.as_mut() {
             let row = &mut d[inst.density_row as usize * bins..][..bins];
             for &(b, c) in &counts {
@@ -239,10 +281,8 @@ fn gather(
         if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
             traces[slot as usize] = t;
         }
-        if spec.keep_raw {
-            out.raw.push(raw.clone());
-        }
-        out.summaries.push(raw.classify(&th));
+        out.raw.extend(raw);
+        out.summaries.push(summary);
         out.final_states.push(last);
     }
     out.traces = traces;
