@@ -318,8 +318,27 @@ mod tests {
     }
 
     fn settle_on(engine: &dyn Engine, c: &WingConfig, settle: SettleConfig) -> (TrajectorySummary, f64, SettleReport) {
-        let (mut summaries, _, durations, report) = settle_all(engine, c, settle, true);
+        let (mut summaries, _, durations, report, _) = settle_all(engine, c, settle, true);
         (summaries.remove(0), durations[0], report)
+    }
+
+    /// `engine`, keeping states only if `keep` (else every pass starts from the read-back
+    /// ones), counting the runs resumed from kept states.
+    struct Watched<'a> {
+        engine: &'a dyn Engine,
+        keep: bool,
+        resumed: std::cell::Cell<usize>,
+    }
+
+    impl Engine for Watched<'_> {
+        fn run(
+            &self,
+            spec: &EnsembleSpec<'_>,
+            progress: &mut (dyn FnMut(f64, f64) + Send),
+        ) -> crate::error::Result<crate::engine::EnsembleOutput> {
+            self.resumed.set(self.resumed.get() + usize::from(spec.resume.is_some()));
+            self.engine.run(&EnsembleSpec { keep_states: self.keep && spec.keep_states, ..spec.clone() }, progress)
+        }
     }
 
     /// Every instance of `c` settled on `engine`, the passes from the states it kept if
@@ -329,10 +348,12 @@ mod tests {
         c: &WingConfig,
         settle: SettleConfig,
         keep: bool,
-    ) -> (Vec<TrajectorySummary>, Vec<[f32; 6]>, Vec<f64>, SettleReport) {
+    ) -> (Vec<TrajectorySummary>, Vec<[f32; 6]>, Vec<f64>, SettleReport, usize) {
+        let watched = Watched { engine, keep, resumed: std::cell::Cell::new(0) };
+        let engine: &dyn Engine = &watched;
         let plan = super::super::plan(c).unwrap();
         let instances = plan.instances();
-        let spec = EnsembleSpec { keep_states: keep, ..plan.ensemble_spec(&instances) };
+        let spec = EnsembleSpec { keep_states: true, ..plan.ensemble_spec(&instances) };
         let out = engine.run(&spec, &mut |_, _| {}).unwrap();
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];
@@ -346,7 +367,7 @@ mod tests {
         };
         let report = run_on(engine, &spec, &settle, outcomes, &mut |_, _| {}, &mut |p| passes.push(p)).unwrap();
         assert_eq!(passes.len(), report.passes - 1);
-        (summaries, states, durations, report)
+        (summaries, states, durations, report, watched.resumed.get())
     }
 
     #[test]
@@ -487,9 +508,10 @@ mod tests {
         (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1880.0, 1906.0, 14);
         (s.beta0_from_deg, s.beta0_to_deg, s.beta0_count) = (0.25, 1.0, 3);
         let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
-        let (sk, xk, dk, rk) = settle_all(&gpu, &c, settle.clone(), true);
-        let (sr, xr, dr, rr) = settle_all(&gpu, &c, settle, false);
+        let (sk, xk, dk, rk, resumed) = settle_all(&gpu, &c, settle.clone(), true);
+        let (sr, xr, dr, rr, uploaded) = settle_all(&gpu, &c, settle, false);
         assert!(rk.passes >= 3 && rk.extended > 0 && rk.extended < sk.len(), "{rk:?}");
+        assert_eq!((resumed, uploaded), (rk.passes - 1, 0), "every further pass from kept states, or none");
         assert_eq!((rk.passes, rk.extended, rk.unsettled_left), (rr.passes, rr.extended, rr.unsettled_left));
         assert_eq!(dk, dr);
         // (Debug forms: a summary may hold a NaN, which equals nothing.)
