@@ -255,8 +255,8 @@ fn march_lanes(
         .collect()
 }
 
-/// The instances' results in their order: summaries classified, density rows summed,
-/// traces by slot (`trace_slots` of them, as the GPU engine returns them; a slot no
+/// The instances' classified results, in their order, into the output: density rows
+/// summed, traces by slot (`trace_slots` of them, as the GPU engine returns them; a slot no
 /// instance uses stays empty).
 fn gather(spec: &EnsembleSpec<'_>, marched: impl Iterator<Item = Done>, trace_slots: usize) -> EnsembleOutput {
     let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
