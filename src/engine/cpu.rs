@@ -61,9 +61,84 @@ impl Done {
     }
 }
 
-/// Whether the tasks' results come in the instances' order.
-fn in_instance_order(per_task: &[Vec<(usize, Done)>]) -> bool {
-    per_task.iter().flatten().map(|(i, _)| *i).eq(0..per_task.iter().map(Vec::len).sum())
+/// Whether the tasks hold the instances in order, each a vector block of `LANES` but the
+/// last (one hinge law and aero order, nothing traced: a sweep's usual case).
+fn in_instance_order(tasks: &[Task], total: usize) -> bool {
+    let mut next = 0;
+    let ordered = tasks.iter().enumerate().all(|(t, task)| match task {
+        Task::Lanes(_, chunk) => {
+            let full = chunk.len() == LANES || t + 1 == tasks.len();
+            let consecutive = chunk.iter().all(|&i| {
+                next += 1;
+                i == next - 1
+            });
+            full && consecutive
+        }
+        Task::Scalar(_) => false,
+    });
+    ordered && next == total
+}
+
+/// A task marched, each of its instances' results handed to the sink.
+type MarchTask<'a> = dyn Fn(&Task, &mut dyn FnMut(usize, Done)) + Sync + 'a;
+
+/// What `in_place` keeps of a result besides its summary and state: instance, raw
+/// accumulators (where the spec keeps them) and density counts.
+type Rest = (usize, Option<RawSummary>, Vec<(u32, u32)>);
+
+/// The tasks (in the instances' order: `in_instance_order`) marched, each writing its
+/// instances' summaries and final states straight into their places in the output (each
+/// summary is moved once, and no core waits for a serial gather).
+fn in_place(spec: &EnsembleSpec<'_>, tasks: &[Task], march_task: &MarchTask<'_>, trace_slots: usize) -> EnsembleOutput {
+    let n = spec.instances.len();
+    let mut summaries: Vec<TrajectorySummary> = Vec::with_capacity(n);
+    let mut states: Vec<[f32; 6]> = Vec::with_capacity(n);
+    // The rest of each result (raw accumulators, density counts), where there is any.
+    let rest: Vec<Vec<Rest>> = summaries.spare_capacity_mut()[..n]
+        .par_chunks_mut(LANES)
+        .zip(states.spare_capacity_mut()[..n].par_chunks_mut(LANES))
+        .zip(tasks.par_iter())
+        .map(|((summary_slots, state_slots), task)| {
+            let mut rest = Vec::new();
+            let mut k = 0;
+            march_task(task, &mut |i, Done { summary, raw, counts, last, .. }| {
+                summary_slots[k].write(summary);
+                state_slots[k].write(last);
+                k += 1;
+                if raw.is_some() || !counts.is_empty() {
+                    rest.push((i, raw, counts));
+                }
+            });
+            assert_eq!(k, summary_slots.len(), "a task writes each of its slots once");
+            rest
+        })
+        .collect();
+    // SAFETY: the tasks hold the instances 0..n in order, `LANES` each but the last
+    // (`in_instance_order`), so the chunks above are exactly their instances' slots, and
+    // each task wrote every one of its slots (asserted, and a panic never gets here).
+    unsafe {
+        summaries.set_len(n);
+        states.set_len(n);
+    }
+    let mut out = empty_output(spec, trace_slots);
+    let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
+    for (i, raw, counts) in rest.into_iter().flatten() {
+        if let Some(density) = out.density.as_mut() {
+            add_counts(density, bins, &spec.instances[i], &counts);
+        }
+        out.raw.extend(raw);
+    }
+    out.summaries = summaries;
+    out.final_states = states;
+    out
+}
+
+/// An instance's density counts into its row.
+fn add_counts(density: &mut [u32], bins: usize, inst: &EnsembleInstance, counts: &[(u32, u32)]) {
+    let row = &mut density[inst.density_row as usize * bins..][..bins];
+    for &(b, c) in counts {
+        row[b as usize] += c;
+    }
 }
 
 /// The tasks' results, each in its instance's place.
@@ -146,37 +221,44 @@ fn run_on_cores(
     let trace_every = u64::from(spec.trace_every.max(1));
     let tasks = tasks(spec);
     let th = r.thresholds;
-    // Each task's instances classified where they were marched (on all cores), one vector
-    // per task (an indexed collect: no pieces joined after).
-    let per_task: Vec<Vec<(usize, Done)>> = tasks
-        .par_iter()
-        .map(|task| {
-            let flush = FlushSubnormals::new();
-            let finish = |m: Marched| Done::new(m, &th, spec.keep_raw);
-            let m = match task {
-                Task::Lanes(kind, chunk) => march_lanes(*kind, chunk, spec, &blocks, row, arithmetic, finish),
-                &Task::Scalar(i) => {
-                    let inst = &spec.instances[i];
-                    vec![(i, finish(march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every)))]
-                }
-            };
-            drop(flush);
-            let before = done.fetch_add(m.len(), Ordering::Relaxed);
-            let k = before + m.len();
-            if k / 64 > before / 64 || k == total {
-                if let Ok(mut p) = progress.lock() {
-                    (*p)(k as f64 * per_instance, total as f64 * per_instance);
-                }
+    // One task marched on its core, each of its instances' results classified there and
+    // handed to `sink`, the progress reported.
+    let march_task = |task: &Task, sink: &mut dyn FnMut(usize, Done)| {
+        let flush = FlushSubnormals::new();
+        let finish = |m: Marched| Done::new(m, &th, spec.keep_raw);
+        let marched = match task {
+            Task::Lanes(kind, chunk) => {
+                march_lanes(*kind, chunk, spec, &blocks, row, arithmetic, &mut |i, m| sink(i, finish(m)));
+                chunk.len()
             }
-            m
-        })
-        .collect();
-    // Straight from the tasks where they hold the instances in order (one hinge law and
-    // aero order, nothing traced: a sweep's usual case), else each put in its place.
+            &Task::Scalar(i) => {
+                let inst = &spec.instances[i];
+                sink(i, finish(march_one(inst, &blocks[inst.coefficient_index as usize], &r, row, trace_every)));
+                1
+            }
+        };
+        drop(flush);
+        let before = done.fetch_add(marched, Ordering::Relaxed);
+        let k = before + marched;
+        if k / 64 > before / 64 || k == total {
+            if let Ok(mut p) = progress.lock() {
+                (*p)(k as f64 * per_instance, total as f64 * per_instance);
+            }
+        }
+    };
     let slots = plan.trace_slots() as usize;
-    let mut out = if in_instance_order(&per_task) {
-        gather(spec, per_task.into_iter().flatten().map(|(_, d)| d), slots)
+    let mut out = if in_instance_order(&tasks, total) {
+        in_place(spec, &tasks, &march_task, slots)
     } else {
+        // One vector per task (an indexed collect), then each result put in its place.
+        let per_task: Vec<Vec<(usize, Done)>> = tasks
+            .par_iter()
+            .map(|task| {
+                let mut v = Vec::new();
+                march_task(task, &mut |i, d| v.push((i, d)));
+                v
+            })
+            .collect();
         gather(spec, placed(per_task, total).into_iter(), slots)
     };
     let wall = start.elapsed().as_secs_f64();
@@ -219,7 +301,7 @@ fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
 }
 
 /// The instances `chunk` (at most `LANES`, all of hinge law `kind` and one aero order) through the vector
-/// kernel, each one's results through `finish`; a short chunk fills its spare lanes with
+/// kernel, each one's results to `sink`; a short chunk fills its spare lanes with
 /// its last instance, whose copies are dropped.
 fn march_lanes(
     kind: u32,
@@ -228,8 +310,8 @@ fn march_lanes(
     blocks: &[RhsCoefficients<f32>],
     row: Option<DensityRow>,
     arithmetic: Arithmetic,
-    finish: impl Fn(Marched) -> Done,
-) -> Vec<(usize, Done)> {
+    sink: &mut dyn FnMut(usize, Marched),
+) {
     let at = |l: usize| &spec.instances[chunk[l.min(chunk.len() - 1)]];
     let lane_blocks: [&RhsCoefficients<f32>; LANES] =
         std::array::from_fn(|l| &blocks[at(l).coefficient_index as usize]);
@@ -247,12 +329,9 @@ fn march_lanes(
         })
         .collect();
     let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events, arithmetic);
-    chunk
-        .iter()
-        .zip(results)
-        .zip(counts)
-        .map(|((&i, (raw, last)), c)| (i, finish((raw, nonzero(&c), None, last))))
-        .collect()
+    for ((&i, (raw, last)), c) in chunk.iter().zip(results).zip(counts) {
+        sink(i, (raw, nonzero(&c), None, last));
+    }
 }
 
 /// The instances' classified results, in their order, into the output: density rows
@@ -260,34 +339,35 @@ fn march_lanes(
 /// instance uses stays empty).
 fn gather(spec: &EnsembleSpec<'_>, marched: impl Iterator<Item = Done>, trace_slots: usize) -> EnsembleOutput {
     let bins = spec.density.map_or(0, |d| d.beta_bins as usize);
-    let mut density = spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]);
-    let mut traces: Vec<Vec<TraceSample>> = vec![Vec::new(); trace_slots];
-    let mut out = EnsembleOutput {
-        summaries: Vec::with_capacity(spec.instances.len()),
-        raw: Vec::new(),
-        final_states: Vec::with_capacity(spec.instances.len()),
-        kept: None,
-        density: None,
-        traces: Vec::new(),
-        timing: EnsembleTiming::default(),
-    };
+    let mut out = empty_output(spec, trace_slots);
+    out.summaries.reserve(spec.instances.len());
+    out.final_states.reserve(spec.instances.len());
     for (inst, Done { summary, raw, counts, trace, last }) in spec.instances.iter().zip(marched) {
-        if let Some(d) = density.as_mut() {
-            let row = &mut d[inst.density_row as usize * bins..][..bins];
-            for &(b, c) in &counts {
-                row[b as usize] += c;
-            }
+        if let Some(d) = out.density.as_mut() {
+            add_counts(d, bins, inst, &counts);
         }
         if let (Some(slot), Some(t)) = (inst.trace_slot, trace) {
-            traces[slot as usize] = t;
+            out.traces[slot as usize] = t;
         }
         out.raw.extend(raw);
         out.summaries.push(summary);
         out.final_states.push(last);
     }
-    out.traces = traces;
-    out.density = density;
     out
+}
+
+/// An output with no instance in it yet: the density's rows zero, `trace_slots` empty
+/// traces.
+fn empty_output(spec: &EnsembleSpec<'_>, trace_slots: usize) -> EnsembleOutput {
+    EnsembleOutput {
+        summaries: Vec::new(),
+        raw: Vec::new(),
+        final_states: Vec::new(),
+        kept: None,
+        density: spec.density.map(|d| vec![0u32; d.rows as usize * d.beta_bins as usize]),
+        traces: vec![Vec::new(); trace_slots],
+        timing: EnsembleTiming::default(),
+    }
 }
 
 #[cfg(test)]
@@ -295,7 +375,57 @@ mod tests {
     use super::*;
     use crate::config::WingConfig;
     use crate::engine::subnormals::subnormals_survive;
+    use crate::engine::DensitySpec;
     use crate::model::Model;
+
+    /// A sweep's usual run (one law, nothing traced: results written in place) and the
+    /// same with a traced instance after it (each result put in its place) give every
+    /// instance its own scalar-mirror result: summary, raw accumulators, final state and
+    /// density counts.
+    #[test]
+    fn results_written_in_place_and_placed_are_each_instance_s_own() {
+        let m =
+            Model::from_config(&crate::zoo::scaled_hot_freeplay_wing(crate::config::FreeplayLaw::Standard)).unwrap();
+        let blocks: Vec<_> = [1880.0, 1950.0, 2050.0].map(|u| RhsCoefficients::from_model(&m, u).unwrap()).into();
+        let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 8);
+        // 2 full blocks and a part one; instance i in density row i % 2.
+        let plain: Vec<EnsembleInstance> = (0..2 * LANES + 5)
+            .map(|i| EnsembleInstance {
+                coefficient_index: (i % 3) as u32,
+                x0: [0.0, 0.0, 0.004 * (1 + i % 11) as f64, 0.0, 0.0, 0.0],
+                density_row: (i % 2) as u32,
+                trace_slot: None,
+            })
+            .collect();
+        let mut traced = plain.clone();
+        traced.push(EnsembleInstance { trace_slot: Some(0), density_row: 2, ..plain[0] });
+        let density = DensitySpec { rows: 3, beta_bins: 32, beta_lo_rad: -0.05, beta_hi_rad: 0.05 };
+        for (inst, in_order) in [(&plain, true), (&traced, false)] {
+            let spec = EnsembleSpec { density: Some(density), keep_raw: true, ..EnsembleSpec::plain(&blocks, inst, r) };
+            assert_eq!(in_instance_order(&tasks(&spec), inst.len()), in_order);
+            let out = CpuMirrorEngine.run(&spec, &mut |_, _| {}).unwrap();
+            let (lo, scale) = (-0.05f32, (32.0 / 0.1) as f32);
+            let mut want_density = vec![0u32; 3 * 32];
+            for (i, x) in inst.iter().enumerate() {
+                let block = blocks[x.coefficient_index as usize].cast::<f32>();
+                let mut counts = vec![0u32; 32];
+                let (last, raw) =
+                    rk4::simulate_instance_raw(&block, x.x0.map(|v| v as f32), &r, Some((lo, scale, &mut counts)));
+                for (d, c) in want_density[x.density_row as usize * 32..][..32].iter_mut().zip(counts) {
+                    *d += c;
+                }
+                assert_eq!(format!("{:?}", out.raw[i]), format!("{raw:?}"), "instance {i} raw");
+                let summary = raw.classify(&r.thresholds);
+                assert_eq!(format!("{:?}", out.summaries[i]), format!("{summary:?}"), "instance {i}");
+                assert_eq!(out.final_states[i].map(f32::to_bits), last.map(f32::to_bits), "instance {i}");
+            }
+            assert_eq!(out.density.as_deref(), Some(&want_density[..]));
+            assert_eq!(
+                (out.summaries.len(), out.raw.len(), out.final_states.len()),
+                (inst.len(), inst.len(), inst.len())
+            );
+        }
+    }
 
     /// The default wing far below its flutter speed decays by about 5/s, past the smallest
     /// normal f32 (1.2e-38) after about 17 s. In IEEE arithmetic its f32 state then sticks
