@@ -426,11 +426,34 @@ fn lane_flags<const ALL: bool>(bits: LaneBits) -> [bool; LANES] {
     out
 }
 
+/// `lo.min(v)` where `lo` is not NaN (the reducer's extremes: they start at -+infinity
+/// and take only the values of live lanes, which are finite), in the same bits: `v` where
+/// `v < lo`, else `lo` (ties and a NaN `v` keep `lo`), as `f32::min` compiles. Written so,
+/// it is one vector instruction; `f32::min` adds two for a NaN `lo`.
+#[inline(always)]
+fn lower(lo: f32, v: f32) -> f32 {
+    if v < lo {
+        v
+    } else {
+        lo
+    }
+}
+
+/// `hi.max(v)` where `hi` is not NaN, in the same bits (see `lower`).
+#[inline(always)]
+fn higher(hi: f32, v: f32) -> f32 {
+    if v > hi {
+        v
+    } else {
+        hi
+    }
+}
+
 /// A (low, high) window's update by `beta` in the lanes `take`.
 #[inline(always)]
 fn widen(window: &mut (Lanes, Lanes), beta: &Lanes, take: &[bool; LANES]) {
     for l in 0..LANES {
-        let (lo, hi) = (window.0[l].min(beta[l]), window.1[l].max(beta[l]));
+        let (lo, hi) = (lower(window.0[l], beta[l]), higher(window.1[l], beta[l]));
         window.0[l] = if take[l] { lo } else { window.0[l] };
         window.1[l] = if take[l] { hi } else { window.1[l] };
     }
@@ -577,7 +600,7 @@ impl LaneReducer {
             let (mn, mx, sq) = (&mut self.min[i], &mut self.max[i], &mut self.sumsq_block[i]);
             let v = &x[i];
             for l in 0..LANES {
-                let (a, b, c) = (mn[l].min(v[l]), mx[l].max(v[l]), sq[l] + v[l] * v[l]);
+                let (a, b, c) = (lower(mn[l], v[l]), higher(mx[l], v[l]), sq[l] + v[l] * v[l]);
                 mn[l] = if alive[l] { a } else { mn[l] };
                 mx[l] = if alive[l] { b } else { mx[l] };
                 sq[l] = if alive[l] { c } else { sq[l] };
