@@ -114,8 +114,9 @@ fn in_place(spec: &EnsembleSpec<'_>, tasks: &[Task], march_task: &MarchTask<'_>,
         })
         .collect();
     // SAFETY: the tasks hold the instances 0..n in order, `LANES` each but the last
-    // (`in_instance_order`), so the chunks above are exactly their instances' slots, and
-    // each task wrote every one of its slots (asserted, and a panic never gets here).
+    // (`in_instance_order`), so there are as many chunks as tasks, the zip pairs each
+    // chunk with its task and leaves none out, and each task wrote every one of its slots
+    // (asserted; a panic in a task never gets here).
     unsafe {
         summaries.set_len(n);
         states.set_len(n);
