@@ -167,6 +167,16 @@ impl GpuContext {
         Ok(GpuContext { adapter, device, queue, summary, unified_memory })
     }
 
+    /// The (x, y) workgroup grid of a dispatch of `invocations` in groups of
+    /// `workgroup_size`: a row as long as the adapter allows, as many rows as needed (a
+    /// shader takes its index as `gid.x + gid.y * groups.x * WORKGROUP_SIZE` and skips
+    /// those past the end).
+    pub fn workgroup_grid(&self, invocations: u32, workgroup_size: u32) -> (u32, u32) {
+        let groups = invocations.div_ceil(workgroup_size);
+        let gx = groups.min(self.device.limits().max_compute_workgroups_per_dimension).max(1);
+        (gx, groups.div_ceil(gx))
+    }
+
     /// A buffer the CPU can map to read results back.
     pub fn readback_buffer(&self, size: u64) -> wgpu::Buffer {
         self.device.create_buffer(&wgpu::BufferDescriptor {

@@ -16,20 +16,20 @@ use crate::error::{Error, Result};
 /// instances is in them (batch, slot).
 pub struct GpuKept {
     batches: Vec<wgpu::Buffer>,
-    at: Vec<(u32, u32)>,
+    at: Vec<Option<(u32, u32)>>,
 }
 
 impl GpuKept {
     /// Room for a run of `instances`.
     pub fn new(instances: usize) -> Self {
-        GpuKept { batches: Vec::new(), at: vec![(u32::MAX, u32::MAX); instances] }
+        GpuKept { batches: Vec::new(), at: vec![None; instances] }
     }
 
     /// Keeps one batch's instance buffer, whose slot `k` holds instance `chunk[k]`.
     pub fn keep(&mut self, states: &wgpu::Buffer, chunk: &[usize]) -> Result<()> {
         let batch = u32_of(self.batches.len(), "kept batches")?;
         for (k, &i) in chunk.iter().enumerate() {
-            self.at[i] = (batch, u32_of(k, "batch slot")?);
+            self.at[i] = Some((batch, u32_of(k, "batch slot")?));
         }
         self.batches.push(states.clone());
         Ok(())
@@ -43,10 +43,9 @@ impl GpuKept {
             let (batch, slot) = resume
                 .sources
                 .get(j)
-                .and_then(|&i| self.at.get(i))
-                .filter(|(b, _)| *b != u32::MAX)
+                .and_then(|&i| self.at.get(i).copied().flatten())
                 .ok_or_else(|| Error::Gpu(format!("resumed instance {j} has no kept state")))?;
-            by_batch[*batch as usize].push([*slot, u32_of(k, "batch slot")?]);
+            by_batch[batch as usize].push([slot, u32_of(k, "batch slot")?]);
         }
         Ok(by_batch)
     }
@@ -141,12 +140,10 @@ impl ResumeKernel {
                 timestamp_writes: None,
             });
             pass.set_pipeline(&self.pipeline);
-            let max_x = device.limits().max_compute_workgroups_per_dimension;
             for (bind, n) in &binds {
-                let groups = n.div_ceil(RESUME_WORKGROUP_SIZE);
-                let gx = groups.min(max_x);
+                let (gx, gy) = ctx.workgroup_grid(*n, RESUME_WORKGROUP_SIZE);
                 pass.set_bind_group(0, bind, &[]);
-                pass.dispatch_workgroups(gx, groups.div_ceil(gx), 1);
+                pass.dispatch_workgroups(gx, gy, 1);
             }
         }
         ctx.queue.submit([encoder.finish()]);

@@ -7,8 +7,9 @@
 //! The state goes on exactly: the engines integrate in f32, and the next pass starts from
 //! the f32 state the last one ended on. An engine that keeps its states (the GPU engine,
 //! `EnsembleSpec::keep_states`) starts the next pass from them where they are
-//! (`EnsembleSpec::resume`); the others from the read-back states, the same values. The reduction starts afresh for each pass's
-//! window, which lies wholly inside that pass (`extend_s` is at least the record window).
+//! (`EnsembleSpec::resume`); the others from the read-back states, the same values. The
+//! reduction starts afresh for each pass's window, which lies wholly inside that pass
+//! (`extend_s` is at least the record window).
 //! The bifurcation density (`density.csv`) counts each instance's last window too
 //! (`last_windows_density`): the first pass's counts, less those of the instances that went
 //! on, plus the counts of those instances' last passes. Both are counted by running those

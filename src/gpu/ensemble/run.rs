@@ -554,9 +554,7 @@ impl EnsembleEngine {
     ) -> Result<(wgpu::SubmissionIndex, f64)> {
         let total_steps = spec.reducer.total_steps();
         let per = u64::from(spec.steps_per_dispatch);
-        let groups = n.div_ceil(self.workgroup_size);
-        let gx = groups.min(ctx.device.limits().max_compute_workgroups_per_dimension);
-        let gy = groups.div_ceil(gx);
+        let (gx, gy) = ctx.workgroup_grid(n, self.workgroup_size);
         let per_submission = bufs.dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
         let mut pending: Option<(wgpu::SubmissionIndex, f64)> = None;
         for s in 0..bufs.submissions {
