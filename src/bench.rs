@@ -367,23 +367,9 @@ impl FmaProbe {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("fma_probe"),
-            source: wgpu::ShaderSource::Wgsl(FMA_PROBE_WGSL.into()),
-        });
-        let pipelines = FMA_PROBE_ENTRY_POINTS
-            .iter()
-            .map(|(entry, _)| {
-                device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(entry),
-                    layout: None,
-                    module: &module,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    cache: None,
-                })
-            })
-            .collect();
+        let module = ctx.wgsl_module("fma_probe", FMA_PROBE_WGSL);
+        let pipelines =
+            FMA_PROBE_ENTRY_POINTS.iter().map(|(entry, _)| ctx.compute_pipeline(entry, None, &module, entry)).collect();
         let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let invocations = if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
             PROBE_INVOCATIONS_CPU

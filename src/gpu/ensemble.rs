@@ -22,6 +22,7 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
+use super::context::storage_entry;
 use super::layout::{binding, BindingKind, GpuCoefficients, GpuInstance, GpuParams, KernelBinding, KERNEL_BINDINGS};
 use super::narrow::f32s_of;
 use super::resume::{GpuKept, ResumeKernel};
@@ -68,19 +69,21 @@ pub struct EnsembleEngine {
 
 /// The bind group layout entry of one row of the binding table.
 fn layout_entry(b: &KernelBinding) -> wgpu::BindGroupLayoutEntry {
-    let ty = match b.kind {
-        BindingKind::StorageRead | BindingKind::StorageReadWrite => wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only: b.kind == BindingKind::StorageRead },
-            has_dynamic_offset: false,
-            min_binding_size: None,
+    match b.kind {
+        BindingKind::StorageRead | BindingKind::StorageReadWrite => {
+            storage_entry(b.binding, b.kind == BindingKind::StorageRead)
+        }
+        BindingKind::ParamsUniform => wgpu::BindGroupLayoutEntry {
+            binding: b.binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: true,
+                min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
+            },
+            count: None,
         },
-        BindingKind::ParamsUniform => wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: true,
-            min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuParams>() as u64),
-        },
-    };
-    wgpu::BindGroupLayoutEntry { binding: b.binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None }
+    }
 }
 
 /// The GPU engine of a context: an `EnsembleEngine` run through the `Engine` trait.

@@ -6,6 +6,7 @@
 
 use wgpu::util::DeviceExt;
 
+use super::context::storage_entry;
 use super::narrow::u32_of;
 use super::shaders::{RESUME_WGSL, RESUME_WORKGROUP_SIZE};
 use super::GpuContext;
@@ -57,27 +58,11 @@ pub struct ResumeKernel {
     layout: wgpu::BindGroupLayout,
 }
 
-fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
 impl ResumeKernel {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("resume.module"),
-            source: wgpu::ShaderSource::Wgsl(RESUME_WGSL.into()),
-        });
+        let module = ctx.wgsl_module("resume.module", RESUME_WGSL);
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("resume.bind_group_layout"),
             entries: &[storage_entry(0, true), storage_entry(1, true), storage_entry(2, false)],
@@ -87,14 +72,7 @@ impl ResumeKernel {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("resume.pipeline"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = ctx.compute_pipeline("resume.pipeline", Some(&pipeline_layout), &module, "main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!("resume shader rejected: {e}")));
         }

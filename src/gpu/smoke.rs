@@ -11,18 +11,8 @@ pub fn run_smoke(ctx: &GpuContext, n: u32) -> Result<u32> {
     let input: Vec<f32> = (0..n).map(|i| i as f32 * 0.25 - 3.0).collect();
     let device = &ctx.device;
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("smoke.module"),
-        source: wgpu::ShaderSource::Wgsl(SMOKE_WGSL.into()),
-    });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("smoke.pipeline"),
-        layout: None,
-        module: &module,
-        entry_point: Some("main"),
-        compilation_options: Default::default(),
-        cache: None,
-    });
+    let module = ctx.wgsl_module("smoke.module", SMOKE_WGSL);
+    let pipeline = ctx.compute_pipeline("smoke.pipeline", None, &module, "main");
     let bytes = (n as u64) * 4;
     let input_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("smoke.input"),
