@@ -935,12 +935,13 @@ macro_rules! fused_march {
             events: Vec<Events<'_, f32>>,
         ) -> LaneResults {
             let dt = opts.dt_s as f32;
+            let s = &fused::ScaledMatrices::new(c, opts.dt_s);
             march_body!(
                 x0,
                 opts,
                 events,
-                |x: &LaneState| fused::$set::step::<KIND, O3, 0>(c, x, dt),
-                |x: &LaneState| fused::$set::step::<KIND, O3, 1>(c, x, dt)
+                |x: &LaneState| fused::$set::step::<KIND, O3, 0>(c, s, x, dt),
+                |x: &LaneState| fused::$set::step::<KIND, O3, 1>(c, s, x, dt)
             )
         }
     };
@@ -1064,6 +1065,48 @@ mod tests {
         // Where the fused step runs, it is not the exact one: the multiply-adds are fused.
         for (set, n) in sets.iter().zip(differing) {
             assert!(n >= 64, "{set:?}: only {n} lanes differ from the exact step");
+        }
+    }
+
+    /// How far one fused step may lie from the f64 RK4 step, relative to the largest
+    /// component of the same kind (angle or rate) of the step's start: f32 rounding of a
+    /// handful of operations per term. A wrong term of the written-out stages would
+    /// miss by about 1 at the test's step, where (omega dt) is of order one.
+    const FUSED_ONE_STEP_REL_TOL: f64 = 1e-5;
+
+    /// One fused step (`fused::ScaledMatrices`, the first-order step written in the
+    /// accelerations) is classical RK4: each lane's step equals the f64 `rk4_step` of its
+    /// block, for every law the step takes, on both sides of the free-play gap and inside
+    /// it, at a step large enough that every stage's term counts.
+    #[test]
+    fn one_fused_first_order_step_is_the_f64_rk4_step() {
+        let b64 = blocks();
+        let b32: Vec<RhsCoefficients<f32>> = b64.iter().map(|c| c.cast()).collect();
+        let dt_s = 2e-3;
+        let one_step =
+            ReducerOptions { transient_steps: 1, record_steps: 0, ..ReducerOptions::from_durations(dt_s, 0.0, 0.0, 0) };
+        let x0: [[f32; 6]; LANES] = std::array::from_fn(|l| {
+            let s = l as f32 - 7.5;
+            [1e-3 * s, -4e-4 * s, 4e-4 * s, 0.3 * s, -0.5, 2.0 * s]
+        });
+        let sets: Vec<FusedSet> = FusedSet::ALL.into_iter().filter(|s| s.available()).collect();
+        for (law, &set) in (0..5).flat_map(|law| sets.iter().map(move |s| (law, s))) {
+            if b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED {
+                continue;
+            }
+            let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
+            let events = (0..LANES).map(|_| Events::new(&one_step)).collect();
+            let fused = march_on(b32[law * 4].hinge.kind, &lane_blocks, &x0, &one_step, events, Some(set));
+            for (l, (_, x)) in fused.iter().enumerate() {
+                let start = x0[l].map(f64::from);
+                let want = rk4::rk4_step(&b64[law * 4 + l % 4], &start, dt_s);
+                for (i, (&got, want)) in x.iter().zip(want).enumerate() {
+                    let kind = if i < 3 { 0..3 } else { 3..6 };
+                    let scale = start[kind].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let err = (f64::from(got) - want).abs();
+                    assert!(err <= FUSED_ONE_STEP_REL_TOL * scale, "{set:?} law {law} lane {l} [{i}]: {got} vs {want}");
+                }
+            }
         }
     }
 
