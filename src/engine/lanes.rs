@@ -343,6 +343,72 @@ fn any_lane(f: impl Fn(usize) -> bool) -> bool {
     bits != 0
 }
 
+/// The reducer's tests of a step in every lane, as bits (bit `l` for lane `l`): whether
+/// beta_dot turned (`turns`) and whether beta crossed the level upwards (`crosses`).
+/// `ScalarTests` writes them per lane, for the compiler to vectorise; `Avx512Tests` as
+/// AVX-512 compares (the compiler split the per-lane form into 8-, 4- and 2-lane pieces
+/// and scalar branches; docs/performance.md).
+trait LaneTests: Copy {
+    fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits;
+    fn crossing(self, level: &Lanes, b0: &Lanes, b1: &Lanes) -> LaneBits;
+}
+
+/// `LaneTests` lane by lane.
+#[derive(Clone, Copy)]
+struct ScalarTests;
+
+/// The bits of `f` in every lane.
+#[inline(always)]
+fn lane_bits(f: impl Fn(usize) -> bool) -> LaneBits {
+    let mut bits: LaneBits = 0;
+    for l in 0..LANES {
+        bits |= LaneBits::from(f(l)) << l;
+    }
+    bits
+}
+
+impl LaneTests for ScalarTests {
+    #[inline(always)]
+    fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits {
+        lane_bits(|l| turns(v0[l], v1[l]))
+    }
+
+    #[inline(always)]
+    fn crossing(self, level: &Lanes, b0: &Lanes, b1: &Lanes) -> LaneBits {
+        lane_bits(|l| crosses(level[l], b0[l], b1[l]))
+    }
+}
+
+/// `LaneTests` as AVX-512 compares (the same bits: ordered compares, false for NaN, as
+/// Rust's). Made only where AVX-512 is available (`new`).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Avx512Tests(());
+
+#[cfg(target_arch = "x86_64")]
+impl Avx512Tests {
+    /// # Safety
+    /// The CPU has AVX-512 F (`FusedSet::Avx512` is available).
+    unsafe fn new() -> Self {
+        Avx512Tests(())
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl LaneTests for Avx512Tests {
+    #[inline(always)]
+    fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits {
+        // SAFETY: an `Avx512Tests` exists only where AVX-512 F is available.
+        unsafe { fused::avx512::turning_bits(v0, v1) }
+    }
+
+    #[inline(always)]
+    fn crossing(self, level: &Lanes, b0: &Lanes, b1: &Lanes) -> LaneBits {
+        // SAFETY: as for `turning`.
+        unsafe { fused::avx512::crossing_bits(level, b0, b1) }
+    }
+}
+
 /// `if mask { new } else { old }` for the whole state.
 #[inline(always)]
 fn select_state(mask: &[bool; LANES], new: &LaneState, old: &LaneState) -> LaneState {
@@ -465,7 +531,7 @@ type Steps<'a> = (&'a LaneState, &'a LaneState);
 /// The per-step accumulators of `Reducer`, one lane each (the rows of lanes first, each
 /// on one cache line: see `Aligned`).
 #[repr(C, align(64))]
-struct LaneReducer {
+struct LaneReducer<T> {
     min: [Lanes; 3],
     max: [Lanes; 3],
     sumsq: [Lanes; 3],
@@ -484,10 +550,11 @@ struct LaneReducer {
     /// every use, the reducer's hottest lines in a profile; docs/performance.md.)
     alive: LaneBits,
     diverged_at_step: [Option<u64>; LANES],
+    tests: T,
 }
 
-impl LaneReducer {
-    fn new(opts: &ReducerOptions) -> Self {
+impl<T: LaneTests> LaneReducer<T> {
+    fn new(opts: &ReducerOptions, tests: T) -> Self {
         let inf = f32::INFINITY;
         LaneReducer {
             min: [[inf; LANES]; 3],
@@ -501,6 +568,7 @@ impl LaneReducer {
             late: ([inf; LANES], [-inf; LANES]),
             alive: ALL_LANES,
             diverged_at_step: [None; LANES],
+            tests,
         }
     }
 
@@ -628,12 +696,12 @@ impl LaneReducer {
             widen(&mut self.late, beta, &alive);
         }
         let (b0, v0, v1) = (&prev[2], &prev[5], &x[5]);
-        if any_lane(|l| alive[l] & turns(v0[l], v1[l])) {
+        if self.tests.turning(v0, v1) & self.alive != 0 {
             turned(opts, events, self.alive, (k, n, early), prev, x);
         }
         if !early {
             let level = lanes(|l| (self.early.0[l] + self.early.1[l]) / 2.0);
-            if any_lane(|l| alive[l] & crosses(level[l], b0[l], beta[l])) {
+            if self.tests.crossing(&level, b0, beta) & self.alive != 0 {
                 crossed(opts, events, self.alive, n, &level, b0, beta);
             }
         }
@@ -831,13 +899,13 @@ fn march_on(
 /// `#[inline(always)]` function is compiled without them; the exact kernel ran 20-35 %
 /// slower so).
 macro_rules! march_body {
-    ($x0:ident, $opts:ident, $events:ident, $step:expr, $shadow_step:expr) => {{
+    ($x0:ident, $opts:ident, $events:ident, $tests:expr, $step:expr, $shadow_step:expr) => {{
         let (x0, opts, mut events, step, shadow_step) = ($x0, $opts, $events, $step, $shadow_step);
         // The state and the next one, in two buffers that change roles each step; the
         // reducer reads the state a step started from here (it kept a copy of its own).
         let (mut a, mut b) = (Aligned::<LaneState>(rows(|i| lanes(|l| x0[l][i]))), Aligned([[0.0; LANES]; 6]));
         let (mut x, mut y) = (&mut a.0, &mut b.0);
-        let mut red = LaneReducer::new(opts);
+        let mut red = LaneReducer::new(opts, $tests);
         // The Lyapunov shadows (`Lyapunov::after_step`): marched as lanes, renormalised lane by
         // lane by the scalar code when due.
         let mut shadows: Option<(Vec<Lyapunov<f32>>, Aligned<LaneState>)> = opts.lyapunov.map(|lo| {
@@ -918,13 +986,13 @@ fn march_law<const KIND: u32, const O3: bool>(
             rk4::<KIND, O3>(c, x, dt)
         }
     };
-    march_body!(x0, opts, events, step, step)
+    march_body!(x0, opts, events, ScalarTests, step, step)
 }
 
 /// A fused march, `$name`: each block stepped by `fused::$set::step`, the whole march
 /// compiled with `$features` (the set's, so that its step inlines).
 macro_rules! fused_march {
-    ($(#[$doc:meta])* $name:ident, $features:literal, $set:ident) => {
+    ($(#[$doc:meta])* $name:ident, $features:literal, $set:ident, $tests:expr) => {
         $(#[$doc])*
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
@@ -940,6 +1008,7 @@ macro_rules! fused_march {
                 x0,
                 opts,
                 events,
+                $tests,
                 |x: &LaneState| fused::$set::step::<KIND, O3, 0>(c, s, x, dt),
                 |x: &LaneState| fused::$set::step::<KIND, O3, 1>(c, s, x, dt)
             )
@@ -951,13 +1020,16 @@ fused_march!(
     /// The fused march on AVX-512.
     march_fused,
     "avx512f,avx512vl,avx2,fma",
-    avx512
+    avx512,
+    // SAFETY: this march runs only where its set, AVX-512 F included, is available.
+    unsafe { Avx512Tests::new() }
 );
 fused_march!(
     /// The fused march on AVX2 with FMA.
     march_fused_avx2,
     "avx2,fma",
-    avx2
+    avx2,
+    ScalarTests
 );
 
 #[cfg(test)]
@@ -1142,6 +1214,32 @@ mod tests {
                 };
                 assert_eq!(fused.map(f32::to_bits), exact.map(f32::to_bits), "{set:?}: beta {beta:?}");
             }
+        }
+    }
+
+    /// The AVX-512 compares of the turning and crossing tests give the per-lane tests'
+    /// bits for every pair and triple of signed zeros, subnormals, ones, infinities and
+    /// NaN. (On a CPU without AVX-512 the fused march takes `ScalarTests`, and this test
+    /// says it skipped; under CI it fails.)
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::print_stderr, reason = "libtest has no runtime skip: the skip is said, never silent")]
+    fn the_avx512_lane_tests_are_the_per_lane_ones() {
+        if !FusedSet::Avx512.available() {
+            assert!(std::env::var("CI").is_err(), "the CI machine has AVX-512");
+            eprintln!("SKIPPED: this CPU has no AVX-512");
+            return;
+        }
+        let tiny = f32::from_bits(1);
+        let values = [0.0, -0.0, tiny, -tiny, 1.0, -1.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN];
+        let n = values.len();
+        // SAFETY: AVX-512 is available (checked above).
+        let tests = unsafe { Avx512Tests::new() };
+        let pick = |first: usize, stride: usize| lanes(|l| values[((first + l) / stride) % n]);
+        for first in (0..n * n * n).step_by(LANES) {
+            let (a, b, c) = (pick(first, n * n), pick(first, n), pick(first, 1));
+            assert_eq!(tests.turning(&a, &b), ScalarTests.turning(&a, &b), "{a:?} -> {b:?}");
+            assert_eq!(tests.crossing(&a, &b, &c), ScalarTests.crossing(&a, &b, &c), "{a:?} {b:?} {c:?}");
         }
     }
 

@@ -371,6 +371,25 @@ pub(super) mod avx512 {
     }
 
     fused_kernel!("avx512f,avx512vl,avx2,fma");
+
+    /// `LaneTests::turning` (`turns` in each lane): beta_dot from above 0 to at most 0, or
+    /// from below 0 to at least 0.
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    #[inline]
+    pub(in crate::engine::lanes) fn turning_bits(v0: &Lanes, v1: &Lanes) -> u16 {
+        let (a, b, z) = (ld(v0), ld(v1), zero());
+        let down = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(a, z) & _mm512_cmp_ps_mask::<_CMP_LE_OQ>(b, z);
+        let up = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(a, z) & _mm512_cmp_ps_mask::<_CMP_GE_OQ>(b, z);
+        down | up
+    }
+
+    /// `LaneTests::crossing` (`crosses` in each lane): `b0 < level <= b1`.
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    #[inline]
+    pub(in crate::engine::lanes) fn crossing_bits(level: &Lanes, b0: &Lanes, b1: &Lanes) -> u16 {
+        let level = ld(level);
+        _mm512_cmp_ps_mask::<_CMP_LT_OQ>(ld(b0), level) & _mm512_cmp_ps_mask::<_CMP_GE_OQ>(ld(b1), level)
+    }
 }
 
 /// AVX2 with FMA: a quantity's 16 lanes in two `ymm` registers, masks as vectors.
