@@ -297,7 +297,8 @@ impl<'d, T: Float> Events<'d, T> {
         } else {
             self.ring[self.ring_next] = p;
         }
-        self.ring_next = (self.ring_next + 1) % cap;
+        // The next slot, wrapped at the capacity (a compare, not an integer division).
+        self.ring_next = if self.ring_next + 1 == cap { 0 } else { self.ring_next + 1 };
     }
 }
 

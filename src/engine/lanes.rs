@@ -344,11 +344,13 @@ fn any_lane(f: impl Fn(usize) -> bool) -> bool {
 }
 
 /// The reducer's tests of a step in every lane, as bits (bit `l` for lane `l`): whether
-/// beta_dot turned (`turns`) and whether beta crossed the level upwards (`crosses`).
+/// the state diverged (`diverges`), whether beta_dot turned (`turns`) and whether beta
+/// crossed the level upwards (`crosses`).
 /// `ScalarTests` writes them per lane, for the compiler to vectorise; `Avx512Tests` as
 /// AVX-512 compares (the compiler split the per-lane form into 8-, 4- and 2-lane pieces
 /// and scalar branches; docs/performance.md).
 trait LaneTests: Copy {
+    fn diverging(self, x: &LaneState, bound: f32) -> LaneBits;
     fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits;
     fn crossing(self, level: &Lanes, b0: &Lanes, b1: &Lanes) -> LaneBits;
 }
@@ -368,6 +370,11 @@ fn lane_bits(f: impl Fn(usize) -> bool) -> LaneBits {
 }
 
 impl LaneTests for ScalarTests {
+    #[inline(always)]
+    fn diverging(self, x: &LaneState, bound: f32) -> LaneBits {
+        lane_bits(|l| diverges(x, l, bound))
+    }
+
     #[inline(always)]
     fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits {
         lane_bits(|l| turns(v0[l], v1[l]))
@@ -396,6 +403,12 @@ impl Avx512Tests {
 
 #[cfg(target_arch = "x86_64")]
 impl LaneTests for Avx512Tests {
+    #[inline(always)]
+    fn diverging(self, x: &LaneState, bound: f32) -> LaneBits {
+        // SAFETY: an `Avx512Tests` exists only where AVX-512 F is available.
+        unsafe { fused::avx512::diverging_bits(x, bound) }
+    }
+
     #[inline(always)]
     fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits {
         // SAFETY: an `Avx512Tests` exists only where AVX-512 F is available.
@@ -610,8 +623,7 @@ impl<T: LaneTests> LaneReducer<T> {
     ) -> bool {
         let x = steps.1;
         let bound = opts.thresholds.divergence_bound_rad as f32;
-        let alive = lane_flags::<ALL>(self.alive);
-        if any_lane(|l| alive[l] & diverges(x, l, bound)) {
+        if self.tests.diverging(x, bound) & self.alive != 0 {
             self.diverged(n, x, bound);
             if self.alive == 0 {
                 return false;
@@ -1217,9 +1229,9 @@ mod tests {
         }
     }
 
-    /// The AVX-512 compares of the turning and crossing tests give the per-lane tests'
-    /// bits for every pair and triple of signed zeros, subnormals, ones, infinities and
-    /// NaN. (On a CPU without AVX-512 the fused march takes `ScalarTests`, and this test
+    /// The AVX-512 compares of the divergence, turning and crossing tests give the
+    /// per-lane tests' bits for every pair and triple of signed zeros, subnormals, ones,
+    /// the largest float, infinities and NaN. (On a CPU without AVX-512 the fused march takes `ScalarTests`, and this test
     /// says it skipped; under CI it fails.)
     #[test]
     #[cfg(target_arch = "x86_64")]
@@ -1231,7 +1243,7 @@ mod tests {
             return;
         }
         let tiny = f32::from_bits(1);
-        let values = [0.0, -0.0, tiny, -tiny, 1.0, -1.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN];
+        let values = [0.0, -0.0, tiny, -tiny, 1.0, -1.0, f32::MAX, f32::INFINITY, f32::NEG_INFINITY, f32::NAN];
         let n = values.len();
         // SAFETY: AVX-512 is available (checked above).
         let tests = unsafe { Avx512Tests::new() };
@@ -1240,6 +1252,9 @@ mod tests {
             let (a, b, c) = (pick(first, n * n), pick(first, n), pick(first, 1));
             assert_eq!(tests.turning(&a, &b), ScalarTests.turning(&a, &b), "{a:?} -> {b:?}");
             assert_eq!(tests.crossing(&a, &b, &c), ScalarTests.crossing(&a, &b, &c), "{a:?} {b:?} {c:?}");
+            // A state whose sum overflows (MAX + MAX) or is NaN, beta beyond the bound or not.
+            let x = [a, b, c, c, b, a];
+            assert_eq!(tests.diverging(&x, 1.0), ScalarTests.diverging(&x, 1.0), "{x:?}");
         }
     }
 

@@ -372,6 +372,16 @@ pub(super) mod avx512 {
 
     fused_kernel!("avx512f,avx512vl,avx2,fma");
 
+    /// `LaneTests::diverging` (`diverges` in each lane): the state's sum, in the same order,
+    /// not finite, or |beta| above `bound`.
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    #[inline]
+    pub(in crate::engine::lanes) fn diverging_bits(x: &LaneState, bound: f32) -> u16 {
+        let sum = add(add(add(add(add(ld(&x[0]), ld(&x[1])), ld(&x[2])), ld(&x[3])), ld(&x[4])), ld(&x[5]));
+        let not_finite = _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(_mm512_abs_ps(sum), set1(f32::INFINITY));
+        not_finite | _mm512_cmp_ps_mask::<_CMP_GT_OQ>(_mm512_abs_ps(ld(&x[2])), set1(bound))
+    }
+
     /// `LaneTests::turning` (`turns` in each lane): beta_dot from above 0 to at most 0, or
     /// from below 0 to at least 0.
     #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
