@@ -17,8 +17,9 @@
 //!
 //! The `fast-math` variant (`Arithmetic::Fused`, `backend = "cpu-fast"`) replaces the RK4
 //! step by `fused::avx512::step` or `fused::avx2::step` (intrinsics, every multiply-add
-//! fused) in its own kernel, `march_fused` or `march_fused_avx2`; the reduction is the
-//! same. It is not the mirror to the bit.
+//! fused; with first-order aero on AVX-512 written in the accelerations) in its own kernel,
+//! `march_fused` or `march_fused_avx2`; the reduction is the same, its tests on AVX-512 as
+//! that set's compares (`LaneTests`, the same bits). It is not the mirror to the bit.
 //!
 //! What runs here: both aero orders, every hinge law (the printed free-play law's split
 //! step with masks, `printed_step`), with the Lyapunov shadow where asked (marched as
@@ -1129,9 +1130,11 @@ mod tests {
                 }
             }
         }
-        // The two sets are the same arithmetic, to the bit, the Lyapunov shadow's too.
+        // The two sets are the same arithmetic, to the bit, the Lyapunov shadow's too, where
+        // both take the stages: third-order aero (first-order aero takes the accelerations
+        // on AVX-512 only; both are checked against the exact step above).
         if sets.len() == 2 {
-            for (law, r) in (0..10).flat_map(|law| [(law, r), (law, with_shadow)]) {
+            for (law, r) in (5..10).flat_map(|law| [(law, r), (law, with_shadow)]) {
                 let (a, b) = (run_with(&r, law, Some(sets[0])), run_with(&r, law, Some(sets[1])));
                 assert_eq!(format!("{a:?}"), format!("{b:?}"), "law {law}: AVX-512 and AVX2 differ");
             }

@@ -1,8 +1,10 @@
 //! The `fast-math` RK4 step of a vector block (`Arithmetic::Fused`): the lanes in
-//! registers, and every multiply-add fused (one rounding). With first-order aero the step
-//! is written in the accelerations (`ScaledMatrices`): the stages' states are never
-//! formed, and each stage waits only on the last stage's accelerations. With third-order
-//! aero it takes the stages as the exact step does, and the accelerations are one chain
+//! registers, and every multiply-add fused (one rounding). With first-order aero on
+//! AVX-512 the step is written in the accelerations (`ScaledMatrices`): the stages' states
+//! are never formed, and each stage waits only on the last stage's accelerations. With
+//! third-order aero, and on AVX2, it takes the stages as the exact step does (so the two
+//! sets agree to the bit there, and within rounding with first-order aero), and the
+//! accelerations are one chain
 //! of fused multiply-subtracts, `a3 - h m - K x - C v`, in that order (the exact step sums
 //! the stiffness and damping terms first). The hinge laws are the exact step's, with masks
 //! for the regions, but for the standard free-play law: `outer (beta - clamp(beta, -delta,
@@ -40,8 +42,8 @@ pub(super) struct ScaledMatrices {
     half_full_k: [[Lanes; 3]; 3],
     /// dt C.
     full_c: [[Lanes; 3]; 3],
-    /// h outer: the standard free-play law's moment per unit of beta outside the gap,
-    /// already multiplied into the accelerations.
+    /// h times the standard free-play law's outer stiffness: the acceleration per unit of
+    /// beta's excess over the gap.
     h_outer: [Lanes; 3],
     /// dt^2/4, dt^2/2 and dt^2/6.
     half_squared: f32,
@@ -52,27 +54,129 @@ pub(super) struct ScaledMatrices {
 impl ScaledMatrices {
     pub(super) fn new(c: &LaneCoefficients, dt_s: f64) -> Self {
         let scaled = |m: &[[Lanes; 3]; 3], f: f64| m.map(|row| row.map(|v| v.map(|x| (f64::from(x) * f) as f32)));
-        let h = dt_s / 2.0;
+        let half = dt_s / 2.0;
         ScaledMatrices {
-            half_c: scaled(&c.c, h),
-            quarter_k: scaled(&c.k, h * h),
-            half_full_k: scaled(&c.k, dt_s * h),
+            half_c: scaled(&c.c, half),
+            quarter_k: scaled(&c.k, half * half),
+            half_full_k: scaled(&c.k, dt_s * half),
             full_c: scaled(&c.c, dt_s),
             h_outer: c.h.map(|h| std::array::from_fn(|l| (f64::from(h[l]) * f64::from(c.outer[l])) as f32)),
-            half_squared: (h * h) as f32,
-            half_full: (dt_s * h) as f32,
+            half_squared: (half * half) as f32,
+            half_full: (dt_s * half) as f32,
             sixth_squared: (dt_s * dt_s / 6.0) as f32,
         }
     }
+}
+
+/// The first-order step written in its accelerations (`ScaledMatrices`), over the same
+/// primitives as `fused_kernel!` and compiled with `$features`. Expanded for AVX-512 only:
+/// with AVX2's two registers per quantity (16 `ymm` in all) its live values spilled, and
+/// it ran 0.70x the stage form there (docs/performance.md).
+macro_rules! first_order_kernel {
+    ($features:literal) => {
+        /// One row of `K x`: `k` the row (three entries, each a row of lanes).
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn row(k: &[Lanes; 3], x: [Z; 3]) -> Z {
+            fmadd(ld(&k[2]), x[2], fmadd(ld(&k[1]), x[1], mul(ld(&k[0]), x[0])))
+        }
+
+        /// `acc - K a` for one row `k` of a scaled matrix (`ScaledMatrices`), one fused chain.
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn minus_row(acc: Z, k: &[Lanes; 3], a: &[Z; 3]) -> Z {
+            fnmadd(ld(&k[2]), a[2], fnmadd(ld(&k[1]), a[1], fnmadd(ld(&k[0]), a[0], acc)))
+        }
+
+        /// `-base - K a` for one row `k`, one fused chain.
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn negated_row(base: Z, k: &[Lanes; 3], a: &[Z; 3]) -> Z {
+            fnmadd(ld(&k[2]), a[2], fnmadd(ld(&k[1]), a[1], fnmsub(ld(&k[0]), a[0], base)))
+        }
+
+        /// What the first-order step multiplies by its hinge row (`h`, or `h outer` for the
+        /// standard free-play law): the moment, or for that law beta's excess over the gap
+        /// (one multiply fewer on each stage's path).
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn hinge_factor<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
+            if KIND == hinge_code::FREEPLAY_STANDARD {
+                let d = ld(&c.delta);
+                sub(b, min(max(b, sub(zero(), d)), d))
+            } else {
+                moment::<KIND>(c, b)
+            }
+        }
+
+        /// One RK4 step of every lane of law `KIND` with first-order aero, written in the
+        /// accelerations (`ScaledMatrices`): each stage's state is the step's start plus
+        /// the earlier accelerations, so a stage waits only on the last one's
+        /// accelerations (three fused operations per row), not on a stage state and a
+        /// whole derivative. Each chain takes the terms that are ready first: those of the
+        /// older accelerations, then the hinge's, then the last stage's. The same RK4 step,
+        /// rounded otherwise. (`SITE` as for `step`: one caller each, so that it inlines.)
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn first_order_step<const KIND: u32, const SITE: u8>(
+            c: &LaneCoefficients,
+            s: &ScaledMatrices,
+            x: &LaneState,
+            dt: f32,
+        ) -> LaneState {
+            let q = [ld(&x[0]), ld(&x[1]), ld(&x[2])];
+            let v = [ld(&x[3]), ld(&x[4]), ld(&x[5])];
+            let (half, full) = (set1(dt * 0.5), set1(dt));
+            // Row i of K q + C v, and of K v.
+            let kqcv: [Z; 3] = std::array::from_fn(|i| add(row(&c.k[i], q), row(&c.c[i], v)));
+            let kv: [Z; 3] = std::array::from_fn(|i| row(&c.k[i], v));
+            let h = |i: usize| ld(if KIND == hinge_code::FREEPLAY_STANDARD { &s.h_outer[i] } else { &c.h[i] });
+            let moment = |b: Z| hinge_factor::<KIND>(c, b);
+            // Stage 1 at x; stage 2 at (q + dt/2 v, v + dt/2 a1).
+            let m1 = moment(q[2]);
+            let a1: [Z; 3] = std::array::from_fn(|i| fnmsub(h(i), m1, kqcv[i]));
+            let kqcv2: [Z; 3] = std::array::from_fn(|i| fmadd(half, kv[i], kqcv[i]));
+            let m2 = moment(fmadd(half, v[2], q[2]));
+            let a2: [Z; 3] = std::array::from_fn(|i| minus_row(fnmsub(h(i), m2, kqcv2[i]), &s.half_c[i], &a1));
+            // Stage 3 at (q + dt/2 v + dt^2/4 a1, v + dt/2 a2).
+            let m3 = moment(fmadd(set1(s.half_squared), a1[2], fmadd(half, v[2], q[2])));
+            let a3: [Z; 3] = std::array::from_fn(|i| {
+                let acc = fnmadd(h(i), m3, negated_row(kqcv2[i], &s.quarter_k[i], &a1));
+                minus_row(acc, &s.half_c[i], &a2)
+            });
+            // Stage 4 at (q + dt v + dt^2/2 a2, v + dt a3).
+            let kqcv4: [Z; 3] = std::array::from_fn(|i| fmadd(full, kv[i], kqcv[i]));
+            let m4 = moment(fmadd(set1(s.half_full), a2[2], fmadd(full, v[2], q[2])));
+            let a4: [Z; 3] = std::array::from_fn(|i| {
+                let acc = fnmadd(h(i), m4, negated_row(kqcv4[i], &s.half_full_k[i], &a2));
+                minus_row(acc, &s.full_c[i], &a3)
+            });
+            // q + dt v + dt^2/6 (a1 + a2 + a3), and v + dt/6 (a1 + 2 (a2 + a3) + a4).
+            let (two, sixth, sixth_squared) = (set1(2.0), set1(dt / 6.0), set1(s.sixth_squared));
+            let qn = |i: usize| st(fmadd(sixth_squared, add(add(a1[i], a2[i]), a3[i]), fmadd(full, v[i], q[i])));
+            let vn = |i: usize| st(fmadd(sixth, add(fmadd(two, add(a2[i], a3[i]), a1[i]), a4[i]), v[i]));
+            [qn(0), qn(1), qn(2), vn(0), vn(1), vn(2)]
+        }
+    };
 }
 
 /// The step's functions over the primitives `Z` (16 lanes), `M` (a mask of them), `ld`,
 /// `st`, `zero`, `set1`, `add`, `sub`, `mul`, `min`, `max` (x86's: the second operand where
 /// either is NaN), `fmadd` (a b + c), `fnmadd` (c - a b), `fnmsub` (-a b - c), `lt`,
 /// `or`, `blend` (`b` where the mask is set, else `a`) and `maskz` (`v` where set, else 0),
-/// each compiled with `$features`.
+/// each compiled with `$features`. `$first_order` is `accelerations` (first-order aero by
+/// `first_order_kernel!`'s step, which the module expands too) or `stages` (every step in
+/// stages).
 macro_rules! fused_kernel {
-    ($features:literal) => {
+    (@first_order accelerations, $c:ident, $s:ident, $x:ident, $dt:ident) => {
+        if !O3 {
+            return first_order_step::<KIND, SITE>($c, $s, $x, $dt);
+        }
+    };
+    (@first_order stages, $c:ident, $s:ident, $x:ident, $dt:ident) => {
+        let _ = $s;
+    };
+    ($features:literal, $first_order:ident) => {
         /// `HingeLaw::moment` of each lane for law `KIND`: the standard free-play law as a
         /// clamp; the bilinear law's region by masks, each region's formula computed and
         /// blended.
@@ -195,91 +299,6 @@ macro_rules! fused_kernel {
             [a(0), a(1), a(2), a(3), a(4), a(5)]
         }
 
-        /// `K x` of row `i` for the matrix `k` (three lanes' rows) and the vector `x`.
-        #[target_feature(enable = $features)]
-        #[inline]
-        fn row(k: &[Lanes; 3], x: [Z; 3]) -> Z {
-            fmadd(ld(&k[2]), x[2], fmadd(ld(&k[1]), x[1], mul(ld(&k[0]), x[0])))
-        }
-
-        /// `acc - K a`, row `i`, one fused chain (`k`: a scaled matrix of `ScaledMatrices`).
-        #[target_feature(enable = $features)]
-        #[inline]
-        fn minus_row(acc: Z, k: &[Lanes; 3], a: &[Z; 3]) -> Z {
-            fnmadd(ld(&k[2]), a[2], fnmadd(ld(&k[1]), a[1], fnmadd(ld(&k[0]), a[0], acc)))
-        }
-
-        /// `-base - K a`, row `i`, one fused chain.
-        #[target_feature(enable = $features)]
-        #[inline]
-        fn negated_row(base: Z, k: &[Lanes; 3], a: &[Z; 3]) -> Z {
-            fnmadd(ld(&k[2]), a[2], fnmadd(ld(&k[1]), a[1], fnmsub(ld(&k[0]), a[0], base)))
-        }
-
-        /// What the first-order step multiplies by its hinge row (`h`, or `h outer` for the
-        /// standard free-play law): the moment, or for that law beta's excess over the gap
-        /// (one multiply fewer on each stage's path).
-        #[target_feature(enable = $features)]
-        #[inline]
-        fn hinge_factor<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
-            if KIND == hinge_code::FREEPLAY_STANDARD {
-                let d = ld(&c.delta);
-                sub(b, min(max(b, sub(zero(), d)), d))
-            } else {
-                moment::<KIND>(c, b)
-            }
-        }
-
-        /// One RK4 step of every lane of law `KIND` with first-order aero, written in the
-        /// accelerations (`ScaledMatrices`): each stage's state is the step's start plus
-        /// the earlier accelerations, so a stage waits only on the last one's
-        /// accelerations (three fused operations per row), not on a stage state and a
-        /// whole derivative. Each chain takes the terms that are ready first: those of the
-        /// older accelerations, then the hinge's, then the last stage's. The same RK4 step,
-        /// rounded otherwise. (`SITE` as for `step`:
-        /// one caller each, so that it inlines.)
-        #[target_feature(enable = $features)]
-        #[inline]
-        fn first_order_step<const KIND: u32, const SITE: u8>(
-            c: &LaneCoefficients,
-            s: &ScaledMatrices,
-            x: &LaneState,
-            dt: f32,
-        ) -> LaneState {
-            let q = [ld(&x[0]), ld(&x[1]), ld(&x[2])];
-            let v = [ld(&x[3]), ld(&x[4]), ld(&x[5])];
-            let (half, full) = (set1(dt * 0.5), set1(dt));
-            // Row i of K q + C v, and of K v.
-            let kqcv: [Z; 3] = std::array::from_fn(|i| add(row(&c.k[i], q), row(&c.c[i], v)));
-            let kv: [Z; 3] = std::array::from_fn(|i| row(&c.k[i], v));
-            let h = |i: usize| ld(if KIND == hinge_code::FREEPLAY_STANDARD { &s.h_outer[i] } else { &c.h[i] });
-            let moment = |b: Z| hinge_factor::<KIND>(c, b);
-            // Stage 1 at x; stage 2 at (q + dt/2 v, v + dt/2 a1).
-            let m1 = moment(q[2]);
-            let a1: [Z; 3] = std::array::from_fn(|i| fnmsub(h(i), m1, kqcv[i]));
-            let kqcv2: [Z; 3] = std::array::from_fn(|i| fmadd(half, kv[i], kqcv[i]));
-            let m2 = moment(fmadd(half, v[2], q[2]));
-            let a2: [Z; 3] = std::array::from_fn(|i| minus_row(fnmsub(h(i), m2, kqcv2[i]), &s.half_c[i], &a1));
-            // Stage 3 at (q + dt/2 v + dt^2/4 a1, v + dt/2 a2).
-            let m3 = moment(fmadd(set1(s.half_squared), a1[2], fmadd(half, v[2], q[2])));
-            let a3: [Z; 3] = std::array::from_fn(|i| {
-                let acc = fnmadd(h(i), m3, negated_row(kqcv2[i], &s.quarter_k[i], &a1));
-                minus_row(acc, &s.half_c[i], &a2)
-            });
-            // Stage 4 at (q + dt v + dt^2/2 a2, v + dt a3).
-            let kqcv4: [Z; 3] = std::array::from_fn(|i| fmadd(full, kv[i], kqcv[i]));
-            let m4 = moment(fmadd(set1(s.half_full), a2[2], fmadd(full, v[2], q[2])));
-            let a4: [Z; 3] = std::array::from_fn(|i| {
-                let acc = fnmadd(h(i), m4, negated_row(kqcv4[i], &s.half_full_k[i], &a2));
-                minus_row(acc, &s.full_c[i], &a3)
-            });
-            // q + dt v + dt^2/6 (a1 + a2 + a3), and v + dt/6 (a1 + 2 (a2 + a3) + a4).
-            let (two, sixth, sixth_squared) = (set1(2.0), set1(dt / 6.0), set1(s.sixth_squared));
-            let qn = |i: usize| st(fmadd(sixth_squared, add(add(a1[i], a2[i]), a3[i]), fmadd(full, v[i], q[i])));
-            let vn = |i: usize| st(fmadd(sixth, add(fmadd(two, add(a2[i], a3[i]), a1[i]), a4[i]), v[i]));
-            [qn(0), qn(1), qn(2), vn(0), vn(1), vn(2)]
-        }
-
         /// One RK4 step of every lane of law `KIND` (not the printed free-play law).
         /// `SITE` tells the march's two callers apart (the state's step, the Lyapunov
         /// shadow's): each is then a function with one caller, which the compiler inlines
@@ -294,9 +313,7 @@ macro_rules! fused_kernel {
             x: &LaneState,
             dt: f32,
         ) -> LaneState {
-            if !O3 {
-                return first_order_step::<KIND, SITE>(c, s, x, dt);
-            }
+            fused_kernel!(@first_order $first_order, c, s, x, dt);
             let x = [ld(&x[0]), ld(&x[1]), ld(&x[2]), ld(&x[3]), ld(&x[4]), ld(&x[5])];
             let (half, full) = (set1(dt * 0.5), set1(dt));
             let k1 = derivative::<KIND, O3>(c, &x);
@@ -370,7 +387,8 @@ pub(super) mod avx512 {
         maskz(m: M, v: Z) -> Z = _mm512_maskz_mov_ps(m, v);
     }
 
-    fused_kernel!("avx512f,avx512vl,avx2,fma");
+    fused_kernel!("avx512f,avx512vl,avx2,fma", accelerations);
+    first_order_kernel!("avx512f,avx512vl,avx2,fma");
 
     /// `LaneTests::diverging` (`diverges` in each lane): the state's sum, in the same order,
     /// not finite, or |beta| above `bound`.
@@ -487,7 +505,6 @@ pub(super) mod avx2 {
         max(a: Z, b: Z) = _mm256_max_ps(a, b);
         fmadd(a: Z, b: Z, c: Z) = _mm256_fmadd_ps(a, b, c);
         fnmadd(a: Z, b: Z, c: Z) = _mm256_fnmadd_ps(a, b, c);
-        fnmsub(a: Z, b: Z, c: Z) = _mm256_fnmsub_ps(a, b, c);
         lt(a: Z, b: Z) = _mm256_cmp_ps::<_CMP_LT_OQ>(a, b);
         or(a: M, b: M) = _mm256_or_ps(a, b);
         blend(m: M, a: Z, b: Z) = _mm256_blendv_ps(a, b, m);
@@ -500,5 +517,5 @@ pub(super) mod avx2 {
         [_mm256_setzero_ps(); 2]
     }
 
-    fused_kernel!("avx2,fma");
+    fused_kernel!("avx2,fma", stages);
 }
