@@ -332,16 +332,16 @@ fn region_sign(c: &LaneCoefficients, beta: &Lanes) -> Lanes {
     lanes(|l| (i32::from(beta[l] > c.delta[l]) - i32::from(beta[l] < -c.delta[l])) as f32)
 }
 
-/// Whether `f` holds in any lane: every lane is tested (a short-circuit scan is a chain of
-/// branches the compiler cannot turn into one vector test; `Iterator::fold` was left out
-/// of line, in baseline code).
+/// The bits of `f` in every lane (bit `l` for lane `l`): every lane is tested (a
+/// short-circuit scan is a chain of branches the compiler cannot turn into one vector
+/// test; `Iterator::fold` was left out of line, in baseline code).
 #[inline(always)]
-fn any_lane(f: impl Fn(usize) -> bool) -> bool {
-    let mut bits: u32 = 0;
+fn lane_bits(f: impl Fn(usize) -> bool) -> LaneBits {
+    let mut bits: LaneBits = 0;
     for l in 0..LANES {
-        bits |= u32::from(f(l)) << l;
+        bits |= LaneBits::from(f(l)) << l;
     }
-    bits != 0
+    bits
 }
 
 /// The reducer's tests of a step in every lane, as bits (bit `l` for lane `l`): whether
@@ -359,16 +359,6 @@ trait LaneTests: Copy {
 /// `LaneTests` lane by lane.
 #[derive(Clone, Copy)]
 struct ScalarTests;
-
-/// The bits of `f` in every lane.
-#[inline(always)]
-fn lane_bits(f: impl Fn(usize) -> bool) -> LaneBits {
-    let mut bits: LaneBits = 0;
-    for l in 0..LANES {
-        bits |= LaneBits::from(f(l)) << l;
-    }
-    bits
-}
 
 impl LaneTests for ScalarTests {
     #[inline(always)]
@@ -452,7 +442,7 @@ fn printed_step<const O3: bool>(c: &LaneCoefficients, x0: &LaneState, dt: f32) -
         for l in 0..LANES {
             open[l] &= !done[l];
         }
-        if !any_lane(|l| open[l]) {
+        if lane_bits(|l| open[l]) == 0 {
             return out;
         }
         // Out of the gap through the boundary on y's side, or from outside into the gap.
@@ -1234,8 +1224,8 @@ mod tests {
 
     /// The AVX-512 compares of the divergence, turning and crossing tests give the
     /// per-lane tests' bits for every pair and triple of signed zeros, subnormals, ones,
-    /// the largest float, infinities and NaN. (On a CPU without AVX-512 the fused march takes `ScalarTests`, and this test
-    /// says it skipped; under CI it fails.)
+    /// the largest float, infinities and NaN. (On a CPU without AVX-512 the fused march
+    /// takes `ScalarTests`, and this test says it skipped; under CI it fails.)
     #[test]
     #[cfg(target_arch = "x86_64")]
     #[allow(clippy::print_stderr, reason = "libtest has no runtime skip: the skip is said, never silent")]

@@ -102,8 +102,7 @@ macro_rules! first_order_kernel {
         #[inline]
         fn hinge_factor<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
             if KIND == hinge_code::FREEPLAY_STANDARD {
-                let d = ld(&c.delta);
-                sub(b, min(max(b, sub(zero(), d)), d))
+                gap_excess(c, b)
             } else {
                 moment::<KIND>(c, b)
             }
@@ -189,7 +188,7 @@ macro_rules! fused_kernel {
                 // outer (b - clamp(b, -d, d)): b - d above the gap, b + d below it, and
                 // b - b = 0 inside, each the exact law's value for any finite beta, in
                 // five operations (the negated gap included) instead of the regions' eight.
-                hinge_code::FREEPLAY_STANDARD => mul(ld(&c.outer), sub(b, min(max(b, minus_d), d))),
+                hinge_code::FREEPLAY_STANDARD => mul(ld(&c.outer), gap_excess(c, b)),
                 hinge_code::BILINEAR => {
                     let (above, below) = (lt(d, b), lt(b, minus_d));
                     // s d: d above the gap, -d below it, 0 inside.
@@ -205,6 +204,14 @@ macro_rules! fused_kernel {
                 }
                 _ => mul(ld(&c.linear), b),
             }
+        }
+
+        /// beta's excess over the free-play gap, `b - clamp(b, -delta, delta)`.
+        #[target_feature(enable = $features)]
+        #[inline]
+        fn gap_excess(c: &LaneCoefficients, b: Z) -> Z {
+            let d = ld(&c.delta);
+            sub(b, min(max(b, sub(zero(), d)), d))
         }
 
         /// `moment` of the lanes `b` in memory (for the tests).
