@@ -1,9 +1,9 @@
 //! Accuracy against cost: LCO and decay cases marched by the RK4 mirror (f32, the GPU's
 //! arithmetic, and f64) at several steps, compared with the f64 Dormand-Prince reference:
 //! error of the LCO bounds and fundamental, class agreement, and the mirror's speed at
-//! each step. Where this CPU has the fused step (`engine::lanes::fused_instruction_set`),
-//! the CPU engine's `fast-math` variant (`backend = "cpu-fast"`) is measured too, as
-//! precision `f32-fused`: one vector block of copies of the case.
+//! each step. Where the CPU engine's vector path has the fused step
+//! (`engine::VectorPath::fused_set`), its `fast-math` variant (`backend = "cpu-fast"`) is
+//! measured too, as precision `f32-fused`: one vector block of copies of the case.
 
 use std::time::Instant;
 
@@ -11,8 +11,8 @@ use serde::Serialize;
 
 use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
 use crate::config::{FreeplayLaw, HingeConfig, WingConfig};
-use crate::engine::lanes::{fused_instruction_set, LANES};
-use crate::engine::{CpuFusedEngine, Engine, EnsembleInstance, EnsembleSpec};
+use crate::engine::lanes::LANES;
+use crate::engine::{Arithmetic, CpuEngineOn, Engine, EnsembleInstance, EnsembleSpec, VectorPath};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 use crate::model::Model;
@@ -126,20 +126,22 @@ fn compare(
 /// The precision of the CPU engine's fused variant.
 pub const FUSED: &str = "f32-fused";
 
-/// `case` through the CPU engine's fused variant, and its rate: one vector block of
-/// `LANES` copies of the case (on one core).
-fn fused_run(case: &Case, red: &ReducerOptions) -> Result<(TrajectorySummary, f64)> {
+/// `case` through the CPU engine's fused variant on `path`, and its rate: one vector block
+/// of `LANES` copies of the case (on one core).
+fn fused_run(case: &Case, red: &ReducerOptions, path: VectorPath) -> Result<(TrajectorySummary, f64)> {
+    let engine = CpuEngineOn::new(path, Arithmetic::Fused)?;
     let coefficients = [case.coefficients];
     let one = EnsembleInstance { coefficient_index: 0, x0: case.x0, density_row: 0, trace_slot: None };
     let instances = vec![one; LANES];
     let t = Instant::now();
-    let out = CpuFusedEngine.run(&EnsembleSpec::plain(&coefficients, &instances, *red), &mut |_, _| {})?;
+    let out = engine.run(&EnsembleSpec::plain(&coefficients, &instances, *red), &mut |_, _| {})?;
     let rate = (LANES as u64 * red.total_steps()) as f64 / t.elapsed().as_secs_f64();
     Ok((out.summaries[0].clone(), rate))
 }
 
-/// Runs the study: transient and record in seconds.
-pub fn run(cases: &[Case], transient_s: f64, record_s: f64) -> Result<Vec<AccuracyRow>> {
+/// Runs the study: transient and record in seconds; the fused variant on `path` (the CPU
+/// engine's, `VectorPath::chosen`, in `wingsweep accuracy`), where it has the fused step.
+pub fn run(cases: &[Case], transient_s: f64, record_s: f64, path: VectorPath) -> Result<Vec<AccuracyRow>> {
     let mut rows = Vec::new();
     for case in cases {
         for &dt in &STEPS_S {
@@ -162,8 +164,8 @@ pub fn run(cases: &[Case], transient_s: f64, record_s: f64) -> Result<Vec<Accura
             let r64 = work / t.elapsed().as_secs_f64();
             rows.push(compare(&case.name, dt, "f32", &s32, &reference, r32));
             rows.push(compare(&case.name, dt, "f64", &s64, &reference, r64));
-            if fused_instruction_set().is_some() {
-                let (fused, rate) = fused_run(case, &red)?;
+            if path.fused_set().is_some() {
+                let (fused, rate) = fused_run(case, &red, path)?;
                 rows.push(compare(&case.name, dt, FUSED, &fused, &reference, rate));
             }
         }
@@ -178,20 +180,42 @@ mod tests {
     #[test]
     fn lco_bounds_converge_with_dt_and_classes_agree() {
         let cases = default_cases(&WingConfig::default()).unwrap();
-        let rows = run(&cases[1..2], 2.0, 0.5).unwrap();
+        let path = VectorPath::detected();
+        let rows = run(&cases[1..2], 2.0, 0.5, path).unwrap();
         let f64_rows: Vec<&AccuracyRow> = rows.iter().filter(|r| r.precision == "f64").collect();
         assert!(f64_rows.iter().all(|r| r.class == r.reference_class && r.class == Class::Lco));
         // The error at the finest step is well below the coarsest one's.
         assert!(f64_rows.last().unwrap().beta_max_rel_err < 0.1 * f64_rows[0].beta_max_rel_err, "{f64_rows:?}");
         assert!(f64_rows[2].beta_max_rel_err < 1e-3, "default dt error {}", f64_rows[2].beta_max_rel_err);
-        // The fused variant, where it runs: the same classes, and at the default step an
-        // error of the f32 mirror's order (both are f32; neither is the other's bound).
-        let of = |p: &str| rows.iter().filter(|r| r.precision == p).collect::<Vec<_>>();
+        let of = |p: &str| rows.iter().filter(|r| r.precision == p).cloned().collect::<Vec<_>>();
         let (fused, f32_rows) = (of(FUSED), of("f32"));
-        assert_eq!(fused.len(), if fused_instruction_set().is_some() { STEPS_S.len() } else { 0 });
-        for (f, e) in fused.iter().zip(&f32_rows) {
-            assert_eq!(f.class, f.reference_class, "{f:?}");
-            assert!(f.beta_max_rel_err < 1e-3 && f.beta_max_rel_err < 10.0 * e.beta_max_rel_err + 1e-5, "{f:?} {e:?}");
+        assert_eq!(fused.len(), if path.fused_set().is_some() { STEPS_S.len() } else { 0 });
+        assert_fused_rows_hold(&fused, &f32_rows, path);
+        // The narrower paths with a fused step (AVX2 on a CPU with AVX-512: what a CPU
+        // without it runs), against the same reference.
+        for narrower in VectorPath::available_paths().into_iter().skip(1).filter(|p| p.fused_set().is_some()) {
+            let case = &cases[1];
+            let narrow: Vec<AccuracyRow> = STEPS_S
+                .iter()
+                .map(|&dt| {
+                    let red = ReducerOptions::from_durations(dt, 2.0, 0.5, 256);
+                    let dopri = DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() };
+                    let reference = run_reference(&case.coefficients, case.x0, &red, &dopri, |_, _, _| {}).unwrap();
+                    let (s, rate) = fused_run(case, &red, narrower).unwrap();
+                    compare(&case.name, dt, FUSED, &s, &reference.summary, rate)
+                })
+                .collect();
+            assert_fused_rows_hold(&narrow, &f32_rows, narrower);
+        }
+    }
+
+    /// The fused variant's rows on `path`: the reference's classes, and at every step an
+    /// error of the f32 mirror's order (both are f32; neither is the other's bound).
+    fn assert_fused_rows_hold(fused: &[AccuracyRow], f32_rows: &[AccuracyRow], path: VectorPath) {
+        for (f, e) in fused.iter().zip(f32_rows) {
+            assert_eq!(f.class, f.reference_class, "{}: {f:?}", path.name());
+            let err = f.beta_max_rel_err;
+            assert!(err < 1e-3 && err < 10.0 * e.beta_max_rel_err + 1e-5, "{}: {f:?} {e:?}", path.name());
         }
     }
 }

@@ -184,6 +184,8 @@ pub struct BenchReport {
     pub adapter: String,
     pub driver: String,
     pub cpu_threads: usize,
+    /// The CPU engine's vector path (`engine::VectorPath::chosen`: "AVX-512", "AVX2 + FMA", ...).
+    pub cpu_vector_path: String,
     pub kernel_time_from_timestamps: bool,
     /// Instance states and results mapped directly (unified memory) instead of staged.
     pub direct_mapping: bool,
@@ -688,7 +690,7 @@ fn cpu_engine_rates(
     let n = opts.largest_instances()?;
     let inst = instances(n, blocks.len());
     let spec = ensemble_spec(blocks, &inst, *reducer);
-    let fused = crate::engine::lanes::fused_instruction_set().is_some();
+    let fused = crate::engine::VectorPath::chosen()?.fused_set().is_some();
     let (mut exact_s, mut fused_s) = (f64::INFINITY, f64::INFINITY);
     let time = |engine: &dyn Engine, best: &mut f64| -> Result<()> {
         let t = Instant::now();
@@ -818,6 +820,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&str)) -> 
         adapter: ctx.summary.name.clone(),
         driver: format!("{} {}", ctx.summary.driver, ctx.summary.driver_info),
         cpu_threads: rayon::current_num_threads(),
+        cpu_vector_path: crate::engine::VectorPath::chosen()?.name().into(),
         kernel_time_from_timestamps: ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
         direct_mapping: engine.direct_mapping(),
         options: opts.clone(),
@@ -855,10 +858,11 @@ impl BenchReport {
     /// The markdown table of the report.
     pub fn markdown(&self) -> String {
         let mut s = format!(
-            "Device: {} (driver {}), {} CPU threads; FMA probe {:.3e} FLOP/s ({}); kernel time from {}; end to end timed on runs without timestamp queries, as a sweep runs, each paired with a kernel run; states and results {}.\n\n",
+            "Device: {} (driver {}), {} CPU threads (vector path {}); FMA probe {:.3e} FLOP/s ({}); kernel time from {}; end to end timed on runs without timestamp queries, as a sweep runs, each paired with a kernel run; states and results {}.\n\n",
             self.adapter,
             self.driver,
             self.cpu_threads,
+            self.cpu_vector_path,
             self.fma_probe_flop_per_s,
             self.fma_probe.iter().map(|r| format!("{} chains {:.3e}", r.chains, r.flop_per_s)).collect::<Vec<_>>().join(", "),
             if self.kernel_time_from_timestamps { "timestamp queries" } else { "submit/wait wall time" },

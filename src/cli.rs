@@ -296,6 +296,8 @@ impl Cli {
             // The kernel's workgroup size, read from the environment: refused before any work.
             wingsweep::gpu::tuning::workgroup_size_from_environment()?;
         }
+        // The CPU engine's vector path, capped from the environment: refused before any work.
+        wingsweep::engine::VectorPath::chosen()?;
         Ok(match self.command {
             Command::Flutter { config, from, to, step, thermal, out } => {
                 let range = ScanRange { from_m_s: from, to_m_s: to, step_m_s: step };

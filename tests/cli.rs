@@ -9,6 +9,8 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use common::*;
+use wingsweep::engine::lanes::CPU_PATH_VAR;
+use wingsweep::engine::VectorPath;
 
 #[test]
 fn flutter_with_no_arguments_reports_the_default_set_and_writes_three_files() {
@@ -125,6 +127,10 @@ fn info_finds_an_adapter_and_checks_the_smoke_dispatch() {
     assert!(o.status.success(), "this GPU test needs an adapter (lavapipe where there is no GPU): {}", stderr(&o));
     let s = stdout(&o);
     assert!(s.contains("chosen: ") && s.contains("values computed and checked on the GPU"), "{s}");
+    // And the CPU engine's vector path, among the paths this CPU has.
+    let paths: Vec<&str> = VectorPath::available_paths().iter().map(|p| p.name()).collect();
+    assert!(s.contains(&format!("vector paths {}", paths.join(", "))), "{s}");
+    assert!(s.contains(&format!("cpu engine: {} (fused step: ", VectorPath::detected().name())), "{s}");
     // A run that succeeds says nothing that reads as an error (Mesa's device-select layer
     // printed one for the missing XDG_RUNTIME_DIR).
     assert!(!stderr(&o).lines().any(|l| l.to_lowercase().starts_with("error")), "{}", stderr(&o));
@@ -435,12 +441,68 @@ fn sweep_writes_every_file_with_valid_contents() {
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("fast/summary.json")).unwrap()).unwrap();
     let arithmetic = j["backend"]["arithmetic"].as_str().unwrap_or_default();
-    let expected = match wingsweep::engine::lanes::fused_instruction_set() {
-        Some(set) => format!("fused ({set})"),
+    let widest = VectorPath::detected();
+    let expected = match widest.fused_set() {
+        Some(set) => format!("fused ({})", set.name()),
         None => "exact (cpu-fast asked, but this CPU has neither AVX-512 nor AVX2 with FMA)".into(),
     };
     assert_eq!(arithmetic, expected, "{}", j["backend"]);
     assert_eq!(j["backend"]["reason"], "backend = cpu-fast", "{}", j["backend"]);
+    assert_eq!(j["backend"]["vector_path"], widest.name(), "{}", j["backend"]);
+}
+
+/// `WINGSWEEP_CPU_PATH` runs the CPU engine on each vector path this CPU has (a machine
+/// with AVX-512 runs the AVX2 path of a CPU without it): the same classes on every one,
+/// and `summary.json` names the path and how it rounded.
+#[test]
+fn every_vector_path_of_this_cpu_sweeps_alike_and_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("sweep.toml"), TINY_SWEEP).unwrap();
+    let class_of = |p: &Path| -> Vec<String> {
+        let mut r = csv::Reader::from_path(p).unwrap();
+        let col = r.headers().unwrap().iter().position(|h| h == "class").unwrap();
+        r.records().map(|x| x.unwrap()[col].to_string()).collect()
+    };
+    let mut classes = Vec::new();
+    for path in VectorPath::available_paths() {
+        let out = format!("p-{}", path.key());
+        let o = command(
+            dir.path(),
+            &["sweep", "--config", "sweep.toml", "--backend", "cpu-fast", "--strict", "--out", &out],
+        )
+        .env(CPU_PATH_VAR, path.key())
+        .output()
+        .unwrap();
+        assert!(o.status.success(), "{}: {}", path.name(), stderr(&o));
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(&out).join("summary.json")).unwrap()).unwrap();
+        assert_eq!(j["backend"]["vector_path"], path.name(), "{}", j["backend"]);
+        let expected = match path.fused_set() {
+            Some(set) => format!("fused ({})", set.name()),
+            None if path == VectorPath::detected() => {
+                "exact (cpu-fast asked, but this CPU has neither AVX-512 nor AVX2 with FMA)".into()
+            }
+            None => format!("exact (cpu-fast asked, but {CPU_PATH_VAR} = {})", path.key()),
+        };
+        assert_eq!(j["backend"]["arithmetic"], expected.as_str(), "{}", j["backend"]);
+        classes.push((path, class_of(&dir.path().join(&out).join("instances.csv"))));
+    }
+    for (path, c) in &classes[1..] {
+        assert_eq!(c, &classes[0].1, "{} against {}", path.name(), classes[0].0.name());
+    }
+}
+
+/// A vector path that is none, or that this CPU lacks, is refused in one line before any work.
+#[test]
+fn a_vector_path_this_cpu_lacks_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let refused =
+        |value: &str| command(dir.path(), &["sweep", "--out", "x"]).env(CPU_PATH_VAR, value).output().unwrap();
+    assert_one_line_error(&refused("sse9"), &[CPU_PATH_VAR, "'sse9' is not one of avx512, avx2, avx, baseline"]);
+    for path in VectorPath::ALL.into_iter().filter(|p| !p.available()) {
+        assert_one_line_error(&refused(path.key()), &[CPU_PATH_VAR, &format!("this CPU has no {}", path.name())]);
+    }
+    assert!(!dir.path().join("x").exists());
 }
 
 #[test]
@@ -624,7 +686,7 @@ fn accuracy_reports_every_case_and_step() {
     let rows: Vec<csv::StringRecord> =
         csv::Reader::from_path(dir.path().join("a/accuracy.csv")).unwrap().records().map(|r| r.unwrap()).collect();
     // f32 and f64, and the fused variant where this CPU has it.
-    let precisions = 2 + usize::from(wingsweep::engine::lanes::fused_instruction_set().is_some());
+    let precisions = 2 + usize::from(VectorPath::detected().fused_set().is_some());
     assert_eq!(rows.len(), 5 * 5 * precisions);
     assert_eq!(&std::fs::read(dir.path().join("a/accuracy.png")).unwrap()[1..4], b"PNG");
 }

@@ -156,7 +156,8 @@ pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: boo
 
 /// `wingsweep info`: the adapters found, and the checked smoke dispatch on the chosen one.
 pub fn run_info() -> Result<String> {
-    let mut s = String::from("adapters:\n");
+    let mut s = cpu_info()?;
+    s += "adapters:\n";
     let all = gpu::context::list_adapters();
     if all.is_empty() {
         s += "  (none)\n";
@@ -174,6 +175,21 @@ pub fn run_info() -> Result<String> {
     };
     s += &format!("smoke test: {n} values computed and checked on the GPU");
     Ok(s)
+}
+
+/// The CPU engine's lines of `wingsweep info`: its threads, the vector paths this CPU has,
+/// the one it runs (`VectorPath::chosen`) and whether that one has the fused step.
+fn cpu_info() -> Result<String> {
+    use crate::engine::VectorPath;
+    let path = VectorPath::chosen()?;
+    let has: Vec<&str> = VectorPath::available_paths().iter().map(|p| p.name()).collect();
+    let fused = path.fused_set().map_or("none (cpu-fast runs exact)".to_string(), |set| set.name().to_string());
+    Ok(format!(
+        "cpu: {} threads; vector paths {}\ncpu engine: {} (fused step: {fused})\n",
+        rayon::current_num_threads(),
+        has.join(", "),
+        path.name()
+    ))
 }
 
 /// `wingsweep bench`: writes `bench.json` and `bench.md`, prints the table.
@@ -225,7 +241,8 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
     let config = source.load()?;
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
     let cases = crate::accuracy::default_cases(&config)?;
-    let rows = crate::accuracy::run(&cases, transient_s, record_s)?;
+    let path = crate::engine::VectorPath::chosen()?;
+    let rows = crate::accuracy::run(&cases, transient_s, record_s, path)?;
     let mut series = Vec::new();
     for (k, case) in cases.iter().enumerate() {
         for (precision, mark) in [("f32", Mark::Line), ("f64", Mark::Dashed), (crate::accuracy::FUSED, Mark::Dots)] {
@@ -268,7 +285,11 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
     out.add_csv::<crate::accuracy::AccuracyRow>("accuracy.csv", rows.iter())?;
     out.add_late("accuracy.png", png)?;
     out.commit()?;
-    Ok(format!("{table}wrote {}", out_dir.display()))
+    let fused = match path.fused_set() {
+        Some(set) => format!("f32-fused: the CPU engine's fused step on {}", set.name()),
+        None => format!("no f32-fused rows: the CPU engine's vector path ({}) has no fused step", path.name()),
+    };
+    Ok(format!("{table}{fused}\nwrote {}", out_dir.display()))
 }
 
 /// `wingsweep reproduce`: every paper result into `REPRODUCTION.md` and its figures.

@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::lanes::{self, Arithmetic, LANES};
+use super::lanes::{self, Arithmetic, VectorPath, LANES};
 use super::subnormals::FlushSubnormals;
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
 use crate::analysis::{ClassifyThresholds, Events, RawSummary, Reducer, ReducerOptions, TrajectorySummary};
@@ -27,7 +27,8 @@ pub struct CpuMirrorEngine;
 /// The CPU engine's `fast-math` variant (`backend = "cpu-fast"`): the same, but each
 /// multiply-add of the vector blocks' RK4 step is fused (`lanes::Arithmetic::Fused`), so
 /// it is not the mirror to the bit. The traced instances still go through the scalar
-/// mirror. On a CPU with neither AVX-512 nor AVX2 with FMA (`lanes::fused_set`) it runs
+/// mirror. On a vector path without the fused step (`lanes::VectorPath::fused_set`: a CPU
+/// with neither AVX-512 nor AVX2 with FMA, or `WINGSWEEP_CPU_PATH` below them) it runs
 /// exact.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CpuFusedEngine;
@@ -189,20 +190,44 @@ fn march_one(
 
 impl Engine for CpuMirrorEngine {
     fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
-        run_on_cores(spec, progress, Arithmetic::Exact)
+        run_on_cores(spec, progress, VectorPath::chosen()?, Arithmetic::Exact)
     }
 }
 
 impl Engine for CpuFusedEngine {
     fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
-        run_on_cores(spec, progress, Arithmetic::Fused)
+        run_on_cores(spec, progress, VectorPath::chosen()?, Arithmetic::Fused)
     }
 }
 
-/// Either engine's run: rayon over the tasks, the vector blocks with `arithmetic`.
+/// The CPU engine on a vector path of this CPU's choosing by its caller, not
+/// `VectorPath::chosen`: to run, test and measure a narrower path than the widest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuEngineOn {
+    path: VectorPath,
+    arithmetic: Arithmetic,
+}
+
+impl CpuEngineOn {
+    /// The engine with `arithmetic` on `path`, if this CPU has it.
+    pub fn new(path: VectorPath, arithmetic: Arithmetic) -> Result<Self> {
+        VectorPath::parse_available(path.key())?;
+        Ok(CpuEngineOn { path, arithmetic })
+    }
+}
+
+impl Engine for CpuEngineOn {
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+        run_on_cores(spec, progress, self.path, self.arithmetic)
+    }
+}
+
+/// Every CPU engine's run: rayon over the tasks, the vector blocks with `arithmetic` on
+/// `path` (one of this CPU's).
 fn run_on_cores(
     spec: &EnsembleSpec<'_>,
     progress: &mut (dyn FnMut(f64, f64) + Send),
+    path: VectorPath,
     arithmetic: Arithmetic,
 ) -> Result<EnsembleOutput> {
     let start = Instant::now();
@@ -229,7 +254,7 @@ fn run_on_cores(
         let finish = |m: Marched| Done::new(m, &th, spec.keep_raw);
         let marched = match task {
             Task::Lanes(kind, chunk) => {
-                march_lanes(*kind, chunk, spec, &blocks, row, arithmetic, &mut |i, m| sink(i, finish(m)));
+                march_lanes(*kind, chunk, spec, &blocks, row, (path, arithmetic), &mut |i, m| sink(i, finish(m)));
                 chunk.len()
             }
             &Task::Scalar(i) => {
@@ -310,7 +335,7 @@ fn march_lanes(
     spec: &EnsembleSpec<'_>,
     blocks: &[RhsCoefficients<f32>],
     row: Option<DensityRow>,
-    arithmetic: Arithmetic,
+    (path, arithmetic): (VectorPath, Arithmetic),
     sink: &mut dyn FnMut(usize, Marched),
 ) {
     let at = |l: usize| &spec.instances[chunk[l.min(chunk.len() - 1)]];
@@ -329,7 +354,7 @@ fn march_lanes(
             }
         })
         .collect();
-    let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events, arithmetic);
+    let results = lanes::march(kind, &lane_blocks, &x0, &spec.reducer, events, path, arithmetic);
     for ((&i, (raw, last)), c) in chunk.iter().zip(results).zip(counts) {
         sink(i, (raw, nonzero(&c), None, last));
     }

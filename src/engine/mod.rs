@@ -16,8 +16,8 @@ use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
 
-pub use cpu::{CpuFusedEngine, CpuMirrorEngine};
-pub use lanes::Arithmetic;
+pub use cpu::{CpuEngineOn, CpuFusedEngine, CpuMirrorEngine};
+pub use lanes::{Arithmetic, VectorPath};
 pub use plan::{BatchPlan, KernelVariant};
 
 /// Runs ensembles: every instance of a spec marched and reduced, in the instances' order.

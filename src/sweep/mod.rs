@@ -21,6 +21,7 @@ use serde::Serialize;
 
 use crate::analysis::{Class, LyapunovOptions, ReducerOptions, TrajectorySummary};
 use crate::config::WingConfig;
+use crate::engine::lanes::{VectorPath, CPU_PATH_VAR};
 use crate::engine::{
     Arithmetic, CpuFusedEngine, CpuMirrorEngine, DensitySpec, Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming,
     TraceSample,
@@ -446,6 +447,10 @@ pub enum BackendUsed {
         /// "fused (AVX-512)" or "fused (AVX2)" for `cpu-fast` (`engine::lanes::Arithmetic`).
         #[serde(default = "exact_arithmetic")]
         arithmetic: String,
+        /// The vector path the blocks ran on ("AVX-512", "AVX2 + FMA", "AVX", "baseline":
+        /// `engine::lanes::VectorPath`); empty in a record from before it was kept.
+        #[serde(default)]
+        vector_path: String,
     },
 }
 
@@ -454,14 +459,15 @@ fn exact_arithmetic() -> String {
     "exact".into()
 }
 
-/// How the CPU engine with `arithmetic` rounds on this machine, in words.
-pub fn arithmetic_used(arithmetic: Arithmetic) -> String {
-    match (arithmetic, crate::engine::lanes::fused_instruction_set()) {
+/// How the CPU engine with `arithmetic` rounds on `path`, in words.
+pub fn arithmetic_used(arithmetic: Arithmetic, path: VectorPath) -> String {
+    match (arithmetic, path.fused_set()) {
         (Arithmetic::Exact, _) => exact_arithmetic(),
-        (Arithmetic::Fused, Some(set)) => format!("fused ({set})"),
-        (Arithmetic::Fused, None) => {
+        (Arithmetic::Fused, Some(set)) => format!("fused ({})", set.name()),
+        (Arithmetic::Fused, None) if path == VectorPath::detected() => {
             "exact (cpu-fast asked, but this CPU has neither AVX-512 nor AVX2 with FMA)".into()
         }
+        (Arithmetic::Fused, None) => format!("exact (cpu-fast asked, but {CPU_PATH_VAR} = {})", path.key()),
     }
 }
 
@@ -607,8 +613,10 @@ pub fn engine_for(
                 Arithmetic::Exact => Box::new(CpuMirrorEngine),
                 Arithmetic::Fused => Box::new(CpuFusedEngine),
             };
-            let arithmetic = arithmetic_used(arithmetic);
-            (engine, BackendUsed::Cpu { threads: rayon::current_num_threads(), fallback_reason, reason, arithmetic })
+            let path = VectorPath::chosen()?;
+            let (arithmetic, vector_path) = (arithmetic_used(arithmetic, path), path.name().to_string());
+            let threads = rayon::current_num_threads();
+            (engine, BackendUsed::Cpu { threads, fallback_reason, reason, arithmetic, vector_path })
         }
     })
 }

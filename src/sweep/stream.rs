@@ -385,7 +385,13 @@ mod tests {
     }
 
     fn cpu() -> BackendUsed {
-        BackendUsed::Cpu { threads: 1, fallback_reason: None, reason: "test".into(), arithmetic: "exact".into() }
+        BackendUsed::Cpu {
+            threads: 1,
+            fallback_reason: None,
+            reason: "test".into(),
+            arithmetic: "exact".into(),
+            vector_path: "baseline".into(),
+        }
     }
 
     #[test]
