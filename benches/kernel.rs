@@ -1,6 +1,7 @@
 //! Criterion micro-benchmarks of the integrators on the `bench` command's work (the hot
 //! free-play wing, first- and third-order aero): one RK4 step of the f32 mirror, a short
-//! f64 Dormand-Prince run, and the GPU ensemble end to end on a small batch. The `bench`
+//! f64 Dormand-Prince run, the CPU engine on each vector path this CPU has (exact and
+//! fused), and the GPU ensemble end to end on a small batch. The `bench`
 //! command is the full benchmark (instance counts up to 1e6, kernel-only time, the FMA
 //! ceiling); this one gives criterion's statistics on the pieces. `cargo test` runs each
 //! benchmark once, untimed.
@@ -8,6 +9,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use wingsweep::analysis::ReducerOptions;
 use wingsweep::bench::{case_blocks, ensemble_spec, instances};
+use wingsweep::engine::{Arithmetic, CpuEngineOn, Engine, VectorPath};
 use wingsweep::gpu::ensemble::EnsembleEngine;
 use wingsweep::gpu::GpuContext;
 use wingsweep::reference::{rk4, run_reference, DopriOptions};
@@ -37,6 +39,30 @@ fn cpu(c: &mut Criterion) {
                     .expect("reference runs")
             })
         });
+        g.finish();
+    }
+}
+
+/// The CPU engine on every vector path this CPU has, exact and (where the path has it)
+/// fused: the paths a CPU without AVX-512 runs are measured on one with it too.
+fn cpu_engine(c: &mut Criterion) {
+    let r = reducer();
+    let n = 1024;
+    for order in [1u8, 3] {
+        let blocks = case_blocks(order).expect("benchmark model");
+        let inst = instances(n, blocks.len());
+        let spec = ensemble_spec(&blocks, &inst, r);
+        let mut g = c.benchmark_group(format!("order{order}"));
+        g.sample_size(10);
+        g.throughput(Throughput::Elements(n as u64 * STEPS));
+        for path in VectorPath::available_paths() {
+            let fused = path.fused_set().map(|_| Arithmetic::Fused);
+            for arithmetic in std::iter::once(Arithmetic::Exact).chain(fused) {
+                let engine = CpuEngineOn::new(path, arithmetic).expect("a path this CPU has");
+                let name = format!("cpu_engine_{}_{arithmetic:?}_{n}x2000", path.key()).to_lowercase();
+                g.bench_function(name, |b| b.iter(|| engine.run(&spec, &mut |_, _| {}).expect("engine runs")));
+            }
+        }
         g.finish();
     }
 }
@@ -77,5 +103,5 @@ fn gpu(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, cpu, gpu);
+criterion_group!(benches, cpu, cpu_engine, gpu);
 criterion_main!(benches);

@@ -76,6 +76,31 @@ if [ -n "$free_mib" ]; then
     fi
 fi
 
+# Which vector paths of the CPU engine this CPU runs, so that every log says what its tests
+# covered: each path this CPU has is tested (src/engine/lanes.rs); the tests of a path it
+# lacks say SKIPPED in the log. The names and flags are VectorPath's
+# (src/engine/lanes/path.rs).
+cpu_flags=" $(grep -m1 '^flags' /proc/cpuinfo 2>/dev/null | cut -d: -f2) "
+has_flags() {
+    local f
+    for f in "$@"; do
+        [[ "$cpu_flags" == *" $f "* ]] || return 1
+    done
+}
+paths=() lacking=()
+if [ "$(uname -m)" = x86_64 ]; then
+    if has_flags avx512f avx512vl avx512bw avx512dq avx2 fma; then paths+=("AVX-512"); else lacking+=("AVX-512"); fi
+    if has_flags avx2 fma; then paths+=("AVX2 + FMA"); else lacking+=("AVX2 + FMA"); fi
+    if has_flags avx; then paths+=("AVX"); else lacking+=("AVX"); fi
+fi
+paths+=("baseline")
+cpu_model=$(grep -m1 '^model name' /proc/cpuinfo 2>/dev/null | cut -d: -f2 | sed 's/^ *//')
+joined() { local IFS=,; echo "$*" | sed 's/,/, /g'; }
+echo "vector paths on this CPU (${cpu_model:-$(uname -m)}): $(joined "${paths[@]}"); all of them are tested" >&2
+if [ ${#lacking[@]} -gt 0 ]; then
+    echo "not on this CPU: $(joined "${lacking[@]}"); the tests of those paths skip, each saying SKIPPED" >&2
+fi
+
 # Formatting first: it takes a second, and a failure names the file.
 # Under CI a missing gate is an error, never a skip.
 missing_gate() {
