@@ -38,8 +38,8 @@ use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, PoincarePoints, RawSummary, ReducerOptions};
 use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
-/// Instances per vector block: 16 ran twice as fast as 8 here (AVX-512), 32 spilled
-/// (docs/performance.md).
+/// Instances per vector block: 16 ran twice as fast as 8 on AVX-512, 32 spilled; on AVX2
+/// (two `ymm` per quantity) 8 is not measured (docs/performance.md).
 pub const LANES: usize = 16;
 
 type Lanes = [f32; LANES];
