@@ -264,6 +264,12 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Checks a sweep's Zarr store whole: reads every chunk (checksums) and compares the
+    /// store with its manifest. Exit 0 only for a whole store.
+    CheckStore {
+        /// The store (out/results.zarr), or the result folder that holds it.
+        dir: PathBuf,
+    },
     /// List GPU adapters and run a checked compute smoke test on the chosen one.
     Info,
 }
@@ -283,6 +289,7 @@ pub enum Job {
     Accuracy(app::AccuracyJob),
     Reproduce { quick: bool, out: PathBuf },
     Export(app::ExportJob),
+    CheckStore(PathBuf),
     Info,
 }
 
@@ -364,6 +371,7 @@ impl Cli {
             }
             Command::Reproduce { quick, out } => Job::Reproduce { quick, out },
             Command::Export { store, csv, out } => Job::Export(app::ExportJob::new(store, csv, out)?),
+            Command::CheckStore { dir } => Job::CheckStore(dir),
             Command::Info => Job::Info,
         })
     }
@@ -384,6 +392,7 @@ impl Job {
             Job::Accuracy(job) => app::run_accuracy(&job)?,
             Job::Reproduce { quick, out } => app::run_reproduce(quick, &out)?,
             Job::Export(job) => app::run_export(&job)?,
+            Job::CheckStore(dir) => app::run_check_store(&dir)?,
             Job::Info => app::run_info()?,
         })
     }

@@ -24,6 +24,11 @@ pub enum Error {
     #[error("cannot write {path}: {reason}")]
     Output { path: PathBuf, reason: String },
 
+    /// An input could not be read, or what was read cannot be vouched for (a store's
+    /// missing or corrupt chunk).
+    #[error("cannot read {path}: {reason}")]
+    Input { path: PathBuf, reason: String },
+
     /// The output folder cannot take a result (a file, foreign files, no name).
     #[error("output folder {path} {reason}")]
     OutputFolder { path: PathBuf, reason: String },

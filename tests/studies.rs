@@ -304,3 +304,80 @@ fn a_store_with_the_lyapunov_fields_and_no_density_exports_its_tables_byte_for_b
     assert!(!dir.path().join("exported/density.csv").exists());
     check_with_xarray(&out);
 }
+
+/// A kind of damage to a store: its name, what does it, and what the error line says.
+type Damage = (&'static str, fn(&Path), &'static [&'static str]);
+
+/// A store that travelled badly is refused by `check-store` and `export`, each in one
+/// `cannot read` line naming the array and the chunk: a deleted chunk, a truncated one,
+/// one with a flipped bit that still decompresses, a removed manifest, a changed
+/// `zarr.json`. A whole one checks whole.
+#[test]
+fn a_damaged_store_is_refused_by_check_store_and_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let toml = "[sweep]\nspeed_from_m_s = 1860.0\nspeed_to_m_s = 2000.0\nspeed_count = 8\nbeta0_count = 3\ntransient_s = 0.02\nduration_s = 0.05\nverify_samples = 2\nchunk_instances = 3\n[sweep.settle]\nmax_duration_s = 0.0\n";
+    std::fs::write(dir.path().join("s.toml"), toml).unwrap();
+    let o = wingsweep(dir.path(), &["sweep", "--config", "s.toml", "--backend", "cpu", "--out", "whole"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = wingsweep(dir.path(), &["check-store", "whole"]);
+    assert!(o.status.success() && stdout(&o).contains("is whole: "), "{}{}", stdout(&o), stderr(&o));
+    let damage: [Damage; 5] = [
+        ("deleted", |z| std::fs::remove_file(z.join("class/c.3.0")).unwrap(), &["array class chunk c.3.0", "missing"]),
+        (
+            "truncated",
+            |z| {
+                let p = z.join("beta_max_rad/c.3.0");
+                let b = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &b[..b.len() / 2]).unwrap();
+            },
+            &["array beta_max_rad chunk c.3.0", "checksum"],
+        ),
+        (
+            "flipped",
+            |z| {
+                // The gzip header's time stamp: it still decompresses to the same values.
+                let p = z.join("beta_max_rad/c.3.0");
+                let mut b = std::fs::read(&p).unwrap();
+                b[4] ^= 1;
+                std::fs::write(&p, b).unwrap();
+            },
+            &["array beta_max_rad chunk c.3.0", "checksum"],
+        ),
+        (
+            "unmanifested",
+            |z| {
+                let p = z.join("zarr.json");
+                let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+                v["attributes"].as_object_mut().unwrap().remove("wingsweep_manifest");
+                std::fs::write(&p, serde_json::to_vec(&v).unwrap()).unwrap();
+            },
+            &["no manifest", "incomplete"],
+        ),
+        (
+            "relabelled",
+            |z| {
+                let p = z.join("beta_max_rad/zarr.json");
+                let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+                v["attributes"]["units"] = "deg".into();
+                std::fs::write(&p, serde_json::to_vec(&v).unwrap()).unwrap();
+            },
+            &["array beta_max_rad", "zarr.json changed"],
+        ),
+    ];
+    for (how, damage, needles) in damage {
+        let copy = dir.path().join(how);
+        let status = Command::new("cp").arg("-r").arg(dir.path().join("whole")).arg(&copy).status().unwrap();
+        assert!(status.success());
+        damage(&copy.join("results.zarr"));
+        let store = format!("{how}/results.zarr");
+        let mut all = vec!["cannot read", store.as_str()];
+        all.extend_from_slice(needles);
+        let o = wingsweep(dir.path(), &["check-store", how]);
+        assert_eq!(o.status.code(), Some(1), "{how}: {}", stdout(&o));
+        assert!(stdout(&o).contains("problem"), "{how}: the damage table: {}", stdout(&o));
+        assert_one_line_error(&o, &all);
+        let o = wingsweep(dir.path(), &["export", &store, "--csv", "--out", &format!("{how}-csv")]);
+        assert_one_line_error(&o, &all);
+        assert!(!dir.path().join(format!("{how}-csv")).exists(), "{how}: nothing exported");
+    }
+}

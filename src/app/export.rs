@@ -46,6 +46,8 @@ pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
 /// at a time (`store::ChunkRows`), any other whole. Returns how many instances and
 /// Poincare points the tables have.
 pub fn add_store_tables(out: &mut OutputSet, dir: &Path) -> Result<(usize, usize)> {
+    // Nothing from a store its manifest does not vouch for (`integrity`).
+    crate::sweep::integrity::verify(dir)?;
     let Some(rows) = store::ChunkRows::open(dir)? else {
         let t = store::read_tables(dir)?;
         add_tables(out, &t)?;
@@ -74,6 +76,19 @@ pub fn add_store_tables(out: &mut OutputSet, dir: &Path) -> Result<(usize, usize
         out.add_table("density.csv", &columns::<SpeedAt, DensityRow>(&keys), d)?;
     }
     Ok(counted)
+}
+
+/// `wingsweep check-store DIR`: the store (DIR, or DIR's `results.zarr`) checked whole; its
+/// damage printed as a table and refused in one error line.
+pub fn run_check_store(dir: &Path) -> Result<String> {
+    let inner = dir.join(store::STORE_NAME);
+    let dir = if inner.join("zarr.json").is_file() { inner } else { dir.to_path_buf() };
+    let report = crate::sweep::integrity::check(&dir)?;
+    if report.damage.is_empty() {
+        return Ok(report.verdict());
+    }
+    crate::console::print_stdout(&report.table())?;
+    Err(crate::sweep::integrity::damage_error(&dir, &report.damage))
 }
 
 /// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with

@@ -19,7 +19,7 @@ use crate::error::Result;
 use crate::gpu::{self, GpuContext};
 use crate::model::Model;
 
-pub use export::{run_export, ExportJob};
+pub use export::{run_check_store, run_export, ExportJob};
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
 pub use shard::{run_finalize, FinalizeJob, ShardOptions};
 pub use simulate::{run_simulate, SimulateJob, Start};

@@ -177,6 +177,10 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
     let plan = sweep::plan(&config)?;
     let store_dir = folder.store_dir();
     store::remove_temporaries(&store_dir)?;
+    // An already finalized store is read again only where its manifest vouches for it.
+    if crate::sweep::integrity::has_manifest(&store_dir)? {
+        crate::sweep::integrity::verify(&store_dir)?;
+    }
     let (classes, cells) = store::classes_and_cells(&store_dir, &plan)?;
     let totals = stream::Totals::from_parts(&plan, classes, cells, &groups);
     let run = totals.into_run(plan, shards[0].backend.clone(), None);

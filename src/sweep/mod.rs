@@ -6,6 +6,7 @@ pub mod atomic_store;
 pub mod axes;
 pub mod backend;
 pub mod figures;
+pub mod integrity;
 pub mod layout;
 pub mod sample;
 pub mod settle;

@@ -16,6 +16,10 @@
 //! metadata consolidated inline, as zarr-python writes it, so `xarray.open_zarr` needs no
 //! listing of the store.
 //!
+//! Every chunk is checksummed and written, and the store's last write is its manifest
+//! (`integrity`); the readers here read chunks through `integrity`, which refuses a
+//! missing or corrupt one.
+//!
 //! `read_tables` reads a store back into the rows of `tables`, for `wingsweep export`.
 
 use std::path::Path;
@@ -26,6 +30,7 @@ use zarrs::array::{data_type, Array, ArrayBuilder, DataType, FillValue};
 use zarrs::group::GroupBuilder;
 
 use super::axes::SAMPLE_DIM;
+use super::integrity::{self, read_error};
 use super::layout::{self, chunk_shape};
 use super::stream::Group;
 use super::tables::{self, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
@@ -46,10 +51,17 @@ pub const INSTANCES_PER_CHUNK: u64 = 1 << 16;
 const GZIP_LEVEL: u32 = 5;
 
 /// The store's version of its own layout, in the root attributes.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// Every write whole or absent (`atomic_store`).
 pub type Store = super::atomic_store::AtomicStore;
+
+/// The codec options of every write: each chunk is written, fill-valued ones too, so a
+/// missing chunk is damage that readers refuse (`integrity`), never one that Zarr reads as
+/// fill values.
+fn every_chunk() -> zarrs::array::CodecOptions {
+    zarrs::array::CodecOptions::default().with_store_empty_chunks(true)
+}
 
 fn store_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Output { path: path.to_path_buf(), reason: e.to_string() }
@@ -224,6 +236,9 @@ struct Spec<'a> {
 impl Writer {
     fn array(&mut self, s: Spec<'_>) -> Result<Array<Store>> {
         let gzip = zarrs::array::codec::GzipCodec::new(GZIP_LEVEL).map_err(|e| store_error(&self.path, e))?;
+        // Each chunk's CRC-32C after its compressed bytes: a reader refuses a chunk whose
+        // bytes changed, even one that still decompresses (`integrity`).
+        let crc = zarrs::array::codec::Crc32cCodec::new();
         let mut attributes = s.attributes.as_object().cloned().unwrap_or_default();
         if let Some(c) =
             self.coordinates.as_ref().filter(|_| s.dims.len() > 1 && s.dims.iter().any(|d| d == SAMPLE_DIM))
@@ -231,7 +246,7 @@ impl Writer {
             attributes.insert("coordinates".into(), json!(c));
         }
         let array = ArrayBuilder::new(s.shape.to_vec(), s.chunks.to_vec(), s.data_type, s.fill)
-            .bytes_to_bytes_codecs(vec![Arc::new(gzip)])
+            .bytes_to_bytes_codecs(vec![Arc::new(gzip), Arc::new(crc)])
             // Chunk keys `c.0.1` in the array's folder: no folder per chunk index.
             .chunk_key_encoding_default_separator(zarrs::array::ChunkKeySeparator::Dot)
             .dimension_names(Some(s.dims.to_vec()))
@@ -253,7 +268,7 @@ impl Writer {
             return Ok(());
         }
         array
-            .store_array_subset(&array.subset_all(), data)
+            .store_array_subset_opt(&array.subset_all(), data, &every_chunk())
             .map_err(|e| store_error(&self.path, format!("array {name}: {e}")))
     }
 
@@ -438,7 +453,7 @@ impl StoreWriter {
     ) -> Result<()> {
         let full: u64 = self.grid.chunks.iter().product();
         data.resize((full * per) as usize, fill);
-        array.store_chunk(index, data).map_err(|e| self.error(array, e))
+        array.store_chunk_opt(index, data, &every_chunk()).map_err(|e| self.error(array, e))
     }
 
     fn error(&self, array: &Array<Store>, e: impl std::fmt::Display) -> Error {
@@ -486,12 +501,15 @@ fn poincare_arrays(w: &mut Writer, grid: &Grid, capacity: usize) -> Result<(Arra
     Ok((beta, maximum))
 }
 
-/// Adds the arrays' metadata to the root's `zarr.json`, inline, as zarr-python consolidates.
+/// Adds the arrays' metadata to the root's `zarr.json`, inline, as zarr-python consolidates,
+/// and the manifest of every array's chunks (`integrity`): the store's last write, so a
+/// store without a manifest is visibly incomplete.
 fn consolidate(dir: &Path, arrays: Map<String, Value>) -> Result<()> {
     let path = dir.join("zarr.json");
     let text = std::fs::read(&path).map_err(|e| store_error(&path, e))?;
     let mut root: Value = serde_json::from_slice(&text).map_err(|e| store_error(&path, e))?;
     root["consolidated_metadata"] = json!({"kind": "inline", "must_understand": false, "metadata": arrays});
+    root["attributes"][integrity::MANIFEST_KEY] = integrity::manifest(dir)?;
     let bytes = serde_json::to_vec_pretty(&root).map_err(|e| store_error(&path, e))?;
     std::fs::write(&path, bytes).map_err(|e| store_error(&path, e))
 }
@@ -622,7 +640,7 @@ fn write_density(w: &mut Writer, run: &SweepRun, g: &Grid) -> Result<()> {
 /// fill (255) is an error.
 fn stored_class(dir: &Path, code: u8, i: usize) -> Result<Class> {
     Class::ALL.get(code as usize).copied().ok_or_else(|| {
-        store_error(dir, format!("array class: instance {i} has no class (code {code}): its chunk was never written"))
+        read_error(dir, format!("array class: instance {i} has no class (code {code}): its chunk was never written"))
     })
 }
 
@@ -650,17 +668,12 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, picks: &[usize]) -> Result<Vec
     for (c, list) in by_chunk {
         let chunk = &chunks[c];
         let index = chunk.index(&grid.chunks);
-        let values: Vec<Vec<f64>> = arrays
-            .iter()
-            .zip(&names)
-            .map(|(a, n)| a.retrieve_chunk::<Vec<f64>>(&index).map_err(|e| store_error(dir, format!("array {n}: {e}"))))
-            .collect::<Result<_>>()?;
+        let values: Vec<Vec<f64>> =
+            arrays.iter().map(|a| integrity::chunk::<f64>(a, dir, &index)).collect::<Result<_>>()?;
         let mut pindex = index.clone();
         pindex.push(0);
-        let points: Vec<f64> =
-            beta.retrieve_chunk(&pindex).map_err(|e| store_error(dir, format!("array poincare_beta_rad: {e}")))?;
-        let codes: Vec<u8> =
-            class_array.retrieve_chunk(&index).map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let points: Vec<f64> = integrity::chunk(&beta, dir, &pindex)?;
+        let codes: Vec<u8> = integrity::chunk(&class_array, dir, &index)?;
         for (slot, pos) in list {
             let j = pos - chunk.positions.start;
             let v = |f: usize| finite(values[f][j]);
@@ -675,7 +688,7 @@ pub fn engine_sides(dir: &Path, plan: &SweepPlan, picks: &[usize]) -> Result<Vec
             });
         }
     }
-    out.into_iter().map(|e| e.ok_or_else(|| store_error(dir, "an instance to verify is outside the store"))).collect()
+    out.into_iter().map(|e| e.ok_or_else(|| read_error(dir, "an instance to verify is outside the store"))).collect()
 }
 
 /// Deletes the temporary files of writers killed mid-write (`atomic_store`); none may run.
@@ -699,9 +712,7 @@ pub fn classes_of_chunks(
     let grid = Grid::of(plan);
     let array = open_array(&store, dir, "class")?;
     for chunk in chunks {
-        let codes: Vec<u8> = array
-            .retrieve_chunk(&chunk.index(&grid.chunks))
-            .map_err(|e| store_error(dir, format!("array class: {e}")))?;
+        let codes: Vec<u8> = integrity::chunk(&array, dir, &chunk.index(&grid.chunks))?;
         for (j, pos) in chunk.positions.clone().enumerate() {
             let i = plan.instance_at(pos);
             each(i, stored_class(dir, codes[j], i)?);
@@ -730,14 +741,12 @@ pub fn classes_and_cells(dir: &Path, plan: &SweepPlan) -> Result<(Vec<Class>, su
     let k = plan.reducer.poincare_capacity;
     for chunk in chunks {
         let index = chunk.index(&grid.chunks);
-        let get = |a: &Array<Store>| {
-            a.retrieve_chunk::<Vec<f64>>(&index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
-        };
+        let get = |a: &Array<Store>| integrity::chunk::<f64>(a, dir, &index);
         let values: Vec<Vec<f64>> = arrays.iter().map(get).collect::<Result<_>>()?;
         let points: Vec<f64> = if cells.scatter {
             let mut pindex = index.clone();
             pindex.push(0);
-            beta.retrieve_chunk(&pindex).map_err(|e| store_error(dir, format!("array poincare_beta_rad: {e}")))?
+            integrity::chunk(&beta, dir, &pindex)?
         } else {
             Vec::new()
         };
@@ -787,7 +796,7 @@ pub struct StoredTables {
 
 /// Opens the array `name` of the store at `dir`.
 fn open_array(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Array<Store>> {
-    Array::open(store.clone(), &format!("/{name}")).map_err(|e| store_error(dir, format!("array {name}: {e}")))
+    Array::open(store.clone(), &format!("/{name}")).map_err(|e| read_error(dir, format!("array {name}: {e}")))
 }
 
 /// Opens the store at `dir`, refusing a folder that is not one.
@@ -795,15 +804,12 @@ pub fn open_store(dir: &Path) -> Result<Arc<Store>> {
     if !dir.join("zarr.json").is_file() {
         return Err(Error::invalid("STORE", format!("{} is not a Zarr store (no zarr.json)", dir.display())));
     }
-    Ok(Arc::new(Store::new(dir).map_err(|e| store_error(dir, e))?))
+    Ok(Arc::new(Store::new(dir).map_err(|e| read_error(dir, e))?))
 }
 
-/// Reads one array whole.
+/// Reads one array whole, each chunk checked (`integrity::whole`).
 fn read<T: zarrs::array::ElementOwned>(store: &Arc<Store>, dir: &Path, name: &str) -> Result<Vec<T>> {
-    let array = open_array(store, dir, name)?;
-    array
-        .retrieve_array_subset::<Vec<T>>(&array.subset_all())
-        .map_err(|e| store_error(dir, format!("array {name}: {e}")))
+    integrity::whole(&open_array(store, dir, name)?, dir)
 }
 
 fn exists(dir: &Path, name: &str) -> bool {
@@ -838,7 +844,7 @@ impl StoredGrid {
         let dims: Vec<String> =
             class.dimension_names().clone().unwrap_or_default().into_iter().map(|d| d.unwrap_or_default()).collect();
         if dims.len() < 2 || dims[0] != "speed_m_s" || dims[1] != "beta0_rad" {
-            return Err(store_error(dir, "array class has no speed_m_s x beta0_rad dimensions: not a wingsweep store"));
+            return Err(read_error(dir, "array class has no speed_m_s x beta0_rad dimensions: not a wingsweep store"));
         }
         let coords: Vec<Vec<AxisValue>> = dims.iter().map(|d| read_coordinate(store, dir, d)).collect::<Result<_>>()?;
         let number = |v: &AxisValue| if let AxisValue::Number(x) = v { *x } else { f64::NAN };
@@ -900,7 +906,7 @@ impl StoredFields {
     fn read_chunk(store: &Arc<Store>, dir: &Path, index: &[u64]) -> Result<Self> {
         let chunk = |name: &str| open_array(store, dir, name);
         fn get<T: zarrs::array::ElementOwned>(a: &Array<Store>, dir: &Path, index: &[u64]) -> Result<Vec<T>> {
-            a.retrieve_chunk(index).map_err(|e| store_error(dir, format!("array {}: {e}", a.path())))
+            integrity::chunk(a, dir, index)
         }
         let fields = stored_fields(dir);
         let values = fields.iter().map(|f| get(&chunk(f.name)?, dir, index)).collect::<Result<_>>()?;
@@ -955,7 +961,7 @@ impl ChunkRows {
         let class = open_array(&store, dir, "class")?;
         let chunk_shape: Vec<u64> = class
             .chunk_shape(&[0, 0])
-            .map_err(|e| store_error(dir, format!("array class: {e}")))?
+            .map_err(|e| read_error(dir, format!("array class: {e}")))?
             .iter()
             .map(|n| n.get())
             .collect();
@@ -999,9 +1005,8 @@ impl ChunkRows {
         index.push(0);
         let get = |name: &str| open_array(&self.store, &self.dir, name);
         let (beta_array, max_array) = (get("poincare_beta_rad")?, get("poincare_maximum")?);
-        let error = |e: zarrs::array::ArrayError| store_error(&self.dir, format!("array poincare: {e}"));
-        let beta: Vec<f64> = beta_array.retrieve_chunk(&index).map_err(error)?;
-        let maximum: Vec<u8> = max_array.retrieve_chunk(&index).map_err(error)?;
+        let beta: Vec<f64> = integrity::chunk(&beta_array, &self.dir, &index)?;
+        let maximum: Vec<u8> = integrity::chunk(&max_array, &self.dir, &index)?;
         let k = *beta_array.shape().last().unwrap_or(&0) as usize;
         let mut rows = Vec::new();
         for (j, i) in self.chunks[c].positions.clone().enumerate() {
@@ -1076,12 +1081,12 @@ fn read_density(
             .attributes()
             .get(key)
             .and_then(Value::as_f64)
-            .ok_or_else(|| store_error(dir, format!("array density has no {key}")))
+            .ok_or_else(|| read_error(dir, format!("array density has no {key}")))
     };
     let bins = *array.shape().last().unwrap_or(&0);
     let d = crate::engine::DensitySpec {
         rows: 0,
-        beta_bins: u32::try_from(bins).map_err(|e| store_error(dir, format!("array density: {e}")))?,
+        beta_bins: u32::try_from(bins).map_err(|e| read_error(dir, format!("array density: {e}")))?,
         beta_lo_rad: bound("beta_lo_rad")?,
         beta_hi_rad: bound("beta_hi_rad")?,
     };
