@@ -140,12 +140,17 @@ pub fn manifest(dir: &Path) -> Result<Value> {
     Ok(json!({"version": 1, "arrays": arrays}))
 }
 
-/// The manifest recorded in the root group of the store at `dir`, if any.
-fn recorded_manifest(dir: &Path) -> Result<Option<Value>> {
+/// The root group's attributes of the store at `dir`.
+fn root_attributes(dir: &Path) -> Result<Value> {
     let path = dir.join("zarr.json");
     let text = std::fs::read(&path).map_err(|e| read_error(&path, e))?;
     let root: Value = serde_json::from_slice(&text).map_err(|e| read_error(&path, e))?;
-    Ok(root["attributes"].get(MANIFEST_KEY).cloned())
+    Ok(root["attributes"].clone())
+}
+
+/// The manifest recorded in the root group of the store at `dir`, if any.
+fn recorded_manifest(dir: &Path) -> Result<Option<Value>> {
+    Ok(root_attributes(dir)?.get(MANIFEST_KEY).cloned())
 }
 
 /// What is wrong with the store at `dir` against its manifest (nothing is read but the
@@ -154,6 +159,12 @@ fn recorded_manifest(dir: &Path) -> Result<Option<Value>> {
 pub fn manifest_damage(dir: &Path) -> Result<Vec<Damage>> {
     let root = |problem: &str| Damage { array: "/".into(), chunk: None, region: None, problem: problem.into() };
     let Some(recorded) = recorded_manifest(dir)? else {
+        let layout = root_attributes(dir)?["wingsweep_store_layout"].as_u64();
+        if layout.is_some_and(|v| v < 3) {
+            return Ok(vec![root(
+                "the store has no manifest: an earlier wingsweep wrote it (store layout 2 or older, without checksums)",
+            )]);
+        }
         return Ok(vec![root("the store has no manifest: it is incomplete (its writer did not finish)")]);
     };
     let Some(arrays) = recorded["arrays"].as_object() else {

@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import xarray as xr
+import zarr
 
 
 def fail(message):
@@ -26,6 +27,12 @@ def same(a, b):
 
 
 def main(store, table):
+    # Every array's chunks are checksummed: zarr-python itself checks the crc32c.
+    group = zarr.open_group(store, mode="r")
+    for name, array in group.arrays():
+        codecs = [type(c).__name__ for c in array.metadata.codecs]
+        if not codecs or codecs[-1] != "Crc32cCodec":
+            fail(f"array {name}: its codecs {codecs} do not end in crc32c")
     ds = xr.open_zarr(store)
     with open(table, newline="") as f:
         rows = list(csv.DictReader(f))
