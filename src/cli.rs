@@ -263,6 +263,10 @@ enum Command {
         /// Output folder; a `csv` folder beside the store when absent.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Export a damaged store all the same: the rows of its damaged chunks get class
+        /// `damaged` and empty values (counts 0), and each problem is said on stderr.
+        #[arg(long)]
+        allow_damaged: bool,
     },
     /// Checks a sweep's Zarr store whole: reads every chunk (checksums) and compares the
     /// store with its manifest. Exit 0 only for a whole store.
@@ -370,7 +374,9 @@ impl Cli {
                 Job::Accuracy(app::AccuracyJob::new(source(config), transient_s, record_s, out)?)
             }
             Command::Reproduce { quick, out } => Job::Reproduce { quick, out },
-            Command::Export { store, csv, out } => Job::Export(app::ExportJob::new(store, csv, out)?),
+            Command::Export { store, csv, out, allow_damaged } => {
+                Job::Export(app::ExportJob::new(store, csv, out, allow_damaged)?)
+            }
             Command::CheckStore { dir } => Job::CheckStore(dir),
             Command::Info => Job::Info,
         })

@@ -705,5 +705,7 @@ fn a_full_disk_is_a_one_line_error_that_leaves_nothing_in_the_folder() {
     assert_eq!(out.lines().count(), 1, "the full disk kept {out}");
     let err = std::fs::read_to_string(dir.path().join("disk.err")).unwrap();
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.starts_with("error: ") && err.contains("No space left on device"), "{err}");
+    // A write failure says "cannot write", with the path (a read failure says "cannot read":
+    // tests/studies.rs, a damaged store).
+    assert!(err.starts_with("error: cannot write ") && err.contains("No space left on device"), "{err}");
 }

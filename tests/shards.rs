@@ -84,6 +84,13 @@ fn four_shards_run_at_once_then_finalized_equal_the_one_process_run() {
     let o = wingsweep(d, &["finalize", "sh"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_same_result(&d.join("one"), &d.join("sh"));
+    // The finalized store checks whole; one of its chunks lost, finalizing it again is
+    // refused in one line naming the chunk.
+    let o = wingsweep(d, &["check-store", "sh"]);
+    assert!(o.status.success() && stdout(&o).contains("is whole"), "{}{}", stdout(&o), stderr(&o));
+    std::fs::remove_file(d.join("sh/results.zarr/class/c.2.0")).unwrap();
+    let o = wingsweep(d, &["finalize", "sh"]);
+    assert_one_line_error(&o, &["cannot read", "array class chunk c.2.0", "missing", "--resume"]);
 }
 
 #[test]

@@ -379,5 +379,26 @@ fn a_damaged_store_is_refused_by_check_store_and_export() {
         let o = wingsweep(dir.path(), &["export", &store, "--csv", "--out", &format!("{how}-csv")]);
         assert_one_line_error(&o, &all);
         assert!(!dir.path().join(format!("{how}-csv")).exists(), "{how}: nothing exported");
+        // Asked for, the export goes on: each problem said, the damaged chunk's three
+        // instances (speed index 3) marked, every other row as the whole store's.
+        let o = wingsweep(dir.path(), &["export", &store, "--csv", "--allow-damaged", "--out", &format!("{how}-csv")]);
+        assert!(o.status.success(), "{how}: {}", stderr(&o));
+        assert!(stderr(&o).lines().all(|l| l.starts_with("warning: ")) && !stderr(&o).is_empty(), "{}", stderr(&o));
+        let rows = |csv: &Path| -> Vec<Vec<String>> {
+            let mut r = csv::Reader::from_path(csv).unwrap();
+            r.records().map(|x| x.unwrap().iter().map(String::from).collect()).collect()
+        };
+        let (got, want) =
+            (rows(&dir.path().join(format!("{how}-csv/instances.csv"))), rows(&dir.path().join("whole/instances.csv")));
+        let marked = matches!(how, "deleted" | "truncated" | "flipped");
+        assert_eq!(got.len(), want.len());
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            if marked && (9..12).contains(&k) {
+                assert_eq!(g[2], "damaged", "{how} row {k}: {g:?}");
+                assert!(g[3..].iter().all(|c| c.is_empty() || c == "NaN" || c == "0"), "{how} row {k}: {g:?}");
+            } else {
+                assert_eq!(g, w, "{how} row {k}");
+            }
+        }
     }
 }

@@ -13,17 +13,19 @@ use crate::sweep::tables::{columns, At, BifurcationRow, DensityRow, InstanceRow,
 pub struct ExportJob {
     pub store: PathBuf,
     pub out: PathBuf,
+    /// Export a damaged store, its damaged chunks' rows marked (class `damaged`).
+    pub allow_damaged: bool,
 }
 
 impl ExportJob {
     /// `out` left out: a `csv` folder beside the store.
-    pub fn new(store: PathBuf, csv: bool, out: Option<PathBuf>) -> Result<Self> {
+    pub fn new(store: PathBuf, csv: bool, out: Option<PathBuf>, allow_damaged: bool) -> Result<Self> {
         if !csv {
             return Err(Error::invalid("export", "name the format to write: --csv"));
         }
         store::open_store(&store)?;
         let out = out.unwrap_or_else(|| store.parent().unwrap_or(Path::new(".")).join("csv"));
-        Ok(ExportJob { store, out })
+        Ok(ExportJob { store, out, allow_damaged })
     }
 }
 
@@ -44,12 +46,14 @@ pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
 
 /// Adds the tables of the store at `dir` to `out`: a store without further axes a chunk
 /// at a time (`store::ChunkRows`), any other whole. Returns how many instances and
-/// Poincare points the tables have.
-pub fn add_store_tables(out: &mut OutputSet, dir: &Path) -> Result<(usize, usize)> {
-    // Nothing from a store its manifest does not vouch for (`integrity`).
-    crate::sweep::integrity::verify(dir)?;
-    let Some(rows) = store::ChunkRows::open(dir)? else {
-        let t = store::read_tables(dir)?;
+/// Poincare points the tables have. Nothing comes from a store that its manifest does not
+/// vouch for (`integrity`), unless `allow_damaged`: then a damaged chunk's rows are marked.
+pub fn add_store_tables(out: &mut OutputSet, dir: &Path, allow_damaged: bool) -> Result<(usize, usize)> {
+    if !allow_damaged {
+        crate::sweep::integrity::verify(dir)?;
+    }
+    let Some(rows) = store::ChunkRows::open(dir, allow_damaged)? else {
+        let t = store::read_tables(dir, allow_damaged)?;
         add_tables(out, &t)?;
         return Ok((t.instances.len(), t.bifurcation.len()));
     };
@@ -94,11 +98,25 @@ pub fn run_check_store(dir: &Path) -> Result<String> {
 /// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
 /// further axes `points.csv`.
 pub fn run_export(job: &ExportJob) -> Result<String> {
+    // With --allow-damaged, the damage is said before anything is written.
+    let damage = if job.allow_damaged { crate::sweep::integrity::check(&job.store)?.damage } else { Vec::new() };
+    for d in &damage {
+        crate::console::note(&format!("warning: {}: {d}", job.store.display()));
+    }
     let mut out = OutputSet::prepare(&job.out)?;
-    let (instances, points) = add_store_tables(&mut out, &job.store)?;
+    let (instances, points) = add_store_tables(&mut out, &job.store, job.allow_damaged)?;
     out.commit()?;
+    let marked = if damage.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " ({} problems in the store; the rows of its damaged chunks have class `{}`)",
+            damage.len(),
+            store::DAMAGED_CLASS
+        )
+    };
     Ok(format!(
-        "exported {instances} instances and {points} Poincare points from {} to {}",
+        "exported {instances} instances and {points} Poincare points from {} to {}{marked}",
         job.store.display(),
         job.out.display()
     ))

@@ -154,7 +154,7 @@ pub(super) fn write_results(
     })?;
     let writes = |kind| s.writes(kind, n);
     if writes(OutputKind::Csv) {
-        super::export::add_store_tables(&mut out, store_dir)?;
+        super::export::add_store_tables(&mut out, store_dir, false)?;
     }
     // A sharded sweep keeps its store: it is where the shards met.
     if !writes(OutputKind::Zarr) && facts.sharded.is_none() {

@@ -501,7 +501,7 @@ mod tests {
                 ),
                 Ok(()) => assert!(matches!(how, "truncated" | "flipped"), "{how}: the manifest check passed"),
             }
-            let e = store::read_tables(&path).map(|_| ()).map_err(line);
+            let e = store::read_tables(&path, false).map(|_| ()).map_err(line);
             if chunk_damage {
                 let e = e.unwrap_err();
                 assert!(e.starts_with("cannot read ") && e.contains(problem), "{how}: {e}");

@@ -528,7 +528,7 @@ pub fn write_shard_record(path: &Path, record: &ShardRecord) -> Result<()> {
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(io("cannot read", path))?;
     serde_json::from_str(&text)
-        .map_err(|e| Error::Output { path: path.to_path_buf(), reason: format!("unreadable record: {e}") })
+        .map_err(|e| Error::Input { path: path.to_path_buf(), reason: format!("unreadable record: {e}") })
 }
 
 /// The chunks of `range` (indices into `store::chunks`) to compute: all, or with `resume`

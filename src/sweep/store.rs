@@ -890,18 +890,6 @@ struct StoredFields {
 }
 
 impl StoredFields {
-    fn read(store: &Arc<Store>, dir: &Path) -> Result<Self> {
-        let fields = stored_fields(dir);
-        Ok(StoredFields {
-            class: read(store, dir, "class")?,
-            periodicity: read(store, dir, "periodicity")?,
-            counts: read(store, dir, "poincare_count")?,
-            distinct: read(store, dir, "poincare_distinct")?,
-            values: fields.iter().map(|f| read(store, dir, f.name)).collect::<Result<_>>()?,
-            fields,
-        })
-    }
-
     /// One chunk of each array (edge chunks padded: their positions come first).
     fn read_chunk(store: &Arc<Store>, dir: &Path, index: &[u64]) -> Result<Self> {
         let chunk = |name: &str| open_array(store, dir, name);
@@ -918,6 +906,12 @@ impl StoredFields {
             values,
             fields,
         })
+    }
+
+    /// The row of an instance whose chunk is damaged (`--allow-damaged`): class
+    /// `damaged`, every field empty.
+    fn damaged_row() -> InstanceRow {
+        InstanceRow { class: DAMAGED_CLASS, duration_s: f64::NAN, ..Default::default() }
     }
 
     /// The row at store position `k`.
@@ -948,26 +942,39 @@ pub struct ChunkRows {
     chunk_shape: Vec<u64>,
     chunks: Vec<layout::Chunk>,
     names: Vec<String>,
+    /// A damaged chunk's rows marked (`damaged`) instead of refused.
+    allow_damaged: bool,
+}
+
+/// The class an exported row of a damaged chunk has (`export --allow-damaged`).
+pub const DAMAGED_CLASS: &str = "damaged";
+
+/// The chunk shape and the chunks of the store's per-instance arrays (those of `class`).
+fn instance_chunks(store: &Arc<Store>, dir: &Path) -> Result<(Vec<u64>, Vec<layout::Chunk>)> {
+    let class = open_array(store, dir, "class")?;
+    let origin = vec![0; class.dimensionality()];
+    let chunk_shape: Vec<u64> = class
+        .chunk_shape(&origin)
+        .map_err(|e| read_error(dir, format!("array class: {e}")))?
+        .iter()
+        .map(|n| n.get())
+        .collect();
+    let chunks = layout::chunks(class.shape(), &chunk_shape);
+    Ok((chunk_shape, chunks))
 }
 
 impl ChunkRows {
-    /// None for a store with further axes.
-    pub fn open(dir: &Path) -> Result<Option<Self>> {
+    /// None for a store with further axes. With `allow_damaged`, a chunk that cannot be
+    /// read gives rows of class `damaged` and no Poincare points.
+    pub fn open(dir: &Path, allow_damaged: bool) -> Result<Option<Self>> {
         let store = open_store(dir)?;
         let grid = StoredGrid::read(&store, dir)?;
         if !grid.axes.axes.is_empty() {
             return Ok(None);
         }
-        let class = open_array(&store, dir, "class")?;
-        let chunk_shape: Vec<u64> = class
-            .chunk_shape(&[0, 0])
-            .map_err(|e| read_error(dir, format!("array class: {e}")))?
-            .iter()
-            .map(|n| n.get())
-            .collect();
-        let chunks = layout::chunks(class.shape(), &chunk_shape);
+        let (chunk_shape, chunks) = instance_chunks(&store, dir)?;
         let names = tables::periodicity_names();
-        Ok(Some(ChunkRows { store, dir: dir.to_path_buf(), grid, chunk_shape, chunks, names }))
+        Ok(Some(ChunkRows { store, dir: dir.to_path_buf(), grid, chunk_shape, chunks, names, allow_damaged }))
     }
 
     /// The chunks, in the store's order (the instances').
@@ -981,7 +988,7 @@ impl ChunkRows {
 
     /// Chunk `c`'s rows of `instances.csv`.
     pub fn instances(&self, c: usize) -> Result<Vec<Row<At, InstanceRow>>> {
-        let fields = StoredFields::read_chunk(&self.store, &self.dir, &self.index(c))?;
+        let fields = tolerated(StoredFields::read_chunk(&self.store, &self.dir, &self.index(c)), self.allow_damaged)?;
         let chunk = &self.chunks[c];
         Ok(chunk
             .positions
@@ -989,7 +996,8 @@ impl ChunkRows {
             .enumerate()
             .map(|(j, i)| {
                 let (at, values) = self.grid.at(i);
-                (at, values, fields.row(j, &self.names))
+                let row = fields.as_ref().map_or_else(StoredFields::damaged_row, |f| f.row(j, &self.names));
+                (at, values, row)
             })
             .collect())
     }
@@ -1005,8 +1013,11 @@ impl ChunkRows {
         index.push(0);
         let get = |name: &str| open_array(&self.store, &self.dir, name);
         let (beta_array, max_array) = (get("poincare_beta_rad")?, get("poincare_maximum")?);
-        let beta: Vec<f64> = integrity::chunk(&beta_array, &self.dir, &index)?;
-        let maximum: Vec<u8> = integrity::chunk(&max_array, &self.dir, &index)?;
+        let read = integrity::chunk::<f64>(&beta_array, &self.dir, &index)
+            .and_then(|b| Ok((b, integrity::chunk::<u8>(&max_array, &self.dir, &index)?)));
+        let Some((beta, maximum)) = tolerated(read, self.allow_damaged)? else {
+            return Ok(Vec::new());
+        };
         let k = *beta_array.shape().last().unwrap_or(&0) as usize;
         let mut rows = Vec::new();
         for (j, i) in self.chunks[c].positions.clone().enumerate() {
@@ -1021,30 +1032,56 @@ impl ChunkRows {
     }
 }
 
-/// Reads a store `write` made back into its tables' rows.
-pub fn read_tables(dir: &Path) -> Result<StoredTables> {
+/// `r`'s value, or None for a failed read that `allow_damaged` lets pass.
+fn tolerated<T>(r: Result<T>, allow_damaged: bool) -> Result<Option<T>> {
+    match r {
+        Ok(v) => Ok(Some(v)),
+        Err(_) if allow_damaged => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// Reads a store `write` made back into its tables' rows, a chunk at a time into their
+/// places. With `allow_damaged`, a chunk that cannot be read gives rows of class
+/// `damaged` and no Poincare points, and a damaged density or per-point array is left out.
+pub fn read_tables(dir: &Path, allow_damaged: bool) -> Result<StoredTables> {
     let store = open_store(dir)?;
     let grid = StoredGrid::read(&store, dir)?;
-    let fields = StoredFields::read(&store, dir)?;
     let names = tables::periodicity_names();
-    let beta: Vec<f64> = read(&store, dir, "poincare_beta_rad")?;
-    let maximum: Vec<u8> = read(&store, dir, "poincare_maximum")?;
+    let (chunk_shape, chunks) = instance_chunks(&store, dir)?;
+    let (beta_array, max_array) =
+        (open_array(&store, dir, "poincare_beta_rad")?, open_array(&store, dir, "poincare_maximum")?);
+    let k = *beta_array.shape().last().unwrap_or(&0) as usize;
     let n = grid.len();
-    let k = beta.len().checked_div(n).unwrap_or(0);
+    let mut rows: Vec<InstanceRow> = vec![InstanceRow::default(); n];
+    let mut points: Vec<Vec<BifurcationRow>> = vec![Vec::new(); n];
+    for chunk in &chunks {
+        let index = chunk.index(&chunk_shape);
+        let fields = tolerated(StoredFields::read_chunk(&store, dir, &index), allow_damaged)?;
+        let mut pindex = index.clone();
+        pindex.push(0);
+        let read_points = integrity::chunk::<f64>(&beta_array, dir, &pindex)
+            .and_then(|b| Ok((b, integrity::chunk::<u8>(&max_array, dir, &pindex)?)));
+        let poincare = tolerated(read_points, allow_damaged)?;
+        for (j, pos) in chunk.positions.clone().enumerate() {
+            rows[pos] = fields.as_ref().map_or_else(StoredFields::damaged_row, |f| f.row(j, &names));
+            if let (Some((beta, maximum)), Some(_)) = (&poincare, &fields) {
+                points[pos] = (j * k..(j + 1) * k)
+                    .filter(|&p| !beta[p].is_nan())
+                    .map(|p| BifurcationRow { beta_rad: beta[p], maximum: maximum[p] == 1 })
+                    .collect();
+            }
+        }
+    }
     let mut instances = Vec::with_capacity(n);
     let mut bifurcation = Vec::new();
     for i in 0..n {
         let (pos, (at, values)) = (grid.position(i), grid.at(i));
-        for j in pos * k..(pos + 1) * k {
-            if !beta[j].is_nan() {
-                let point = BifurcationRow { beta_rad: beta[j], maximum: maximum[j] == 1 };
-                bifurcation.push((at, values.clone(), point));
-            }
-        }
-        instances.push((at, values, fields.row(pos, &names)));
+        bifurcation.extend(points[pos].iter().map(|&p| (at, values.clone(), p)));
+        instances.push((at, values, std::mem::take(&mut rows[pos])));
     }
-    let density = read_density(&store, dir, &grid.speeds, &grid.axes)?;
-    let points = read_points(&store, dir, &grid.axes)?;
+    let density = tolerated(read_density(&store, dir, &grid.speeds, &grid.axes), allow_damaged)?.flatten();
+    let points = tolerated(read_points(&store, dir, &grid.axes), allow_damaged)?.flatten();
     let keys = grid.axes.column_keys().into_iter().map(String::from).collect();
     Ok(StoredTables { keys, instances, bifurcation, density, points })
 }

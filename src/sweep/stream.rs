@@ -452,7 +452,7 @@ mod tests {
         assert_eq!(streamed.lco_ranges(), whole.lco_ranges());
         assert!(streamed.cells.all().eq(whole.cells.all()));
         // The store holds every instance's row, as the whole run's summaries give it.
-        let t = store::read_tables(&path).unwrap();
+        let t = store::read_tables(&path, false).unwrap();
         assert_eq!(t.instances.len(), held.summaries.len());
         for (i, (_, _, row)) in t.instances.iter().enumerate() {
             assert_eq!(row, &InstanceRow::of(&held.summaries[i], held.durations_s[i]), "instance {i}");
@@ -460,7 +460,7 @@ mod tests {
         let points: usize = held.summaries.iter().map(|s| s.poincare.len()).sum();
         assert_eq!(t.bifurcation.len(), points);
         // Read a chunk at a time (the store has no further axes), the rows are the same.
-        let chunked = store::ChunkRows::open(&path).unwrap().expect("a store without further axes");
+        let chunked = store::ChunkRows::open(&path, false).unwrap().expect("a store without further axes");
         assert_eq!(chunked.chunk_count(), 3);
         let rows: Vec<_> = (0..3).flat_map(|c| chunked.instances(c).unwrap()).collect();
         assert!(rows == t.instances, "instance rows differ");
