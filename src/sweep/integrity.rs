@@ -352,7 +352,12 @@ pub fn check(dir: &Path) -> Result<CheckReport> {
         for index in chunk_indices(&array) {
             let present = array.retrieve_encoded_chunk(&index).map_err(|e| read_error(dir, e))?.is_some();
             if !present {
-                // Said by the manifest's check already.
+                // Once, whether the manifest's check said it or not (no manifest, changed
+                // metadata).
+                let missing = chunk_damage(&array, name, &index, "missing".into());
+                if !damage.contains(&missing) {
+                    damage.push(missing);
+                }
                 continue;
             }
             chunks += 1;
@@ -511,5 +516,10 @@ mod tests {
                 assert!(e.starts_with("cannot read ") && e.contains(problem), "{how}: {e}");
             }
         }
+        // Without a manifest (the copy above), the check still lists a missing chunk, once.
+        let path = whole.with_file_name("unmanifested.zarr");
+        std::fs::remove_file(path.join("class").join("c.5.0")).unwrap();
+        let listed = check(&path).unwrap().damage.iter().filter(|d| d.chunk.as_deref() == Some("c.5.0")).count();
+        assert_eq!(listed, 1);
     }
 }
