@@ -44,6 +44,13 @@ pub struct Damage {
     pub problem: String,
 }
 
+impl Damage {
+    /// Damage of array `array` as a whole (or of the root group, "/").
+    fn of_array(array: &str, problem: impl Into<String>) -> Self {
+        Damage { array: array.to_string(), chunk: None, region: None, problem: problem.into() }
+    }
+}
+
 impl std::fmt::Display for Damage {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.array == "/" {
@@ -157,7 +164,7 @@ fn recorded_manifest(dir: &Path) -> Result<Option<Value>> {
 /// metadata and the chunk listing): a missing manifest, arrays or chunks missing or added,
 /// metadata changed. Empty for a whole store.
 pub fn manifest_damage(dir: &Path) -> Result<Vec<Damage>> {
-    let root = |problem: &str| Damage { array: "/".into(), chunk: None, region: None, problem: problem.into() };
+    let root = |problem: &str| Damage::of_array("/", problem);
     let Some(recorded) = recorded_manifest(dir)? else {
         let layout = root_attributes(dir)?["wingsweep_store_layout"].as_u64();
         if layout.is_some_and(|v| v < 3) {
@@ -173,10 +180,10 @@ pub fn manifest_damage(dir: &Path) -> Result<Vec<Damage>> {
     let mut damage = Vec::new();
     let on_disk = arrays_on_disk(dir)?;
     for name in on_disk.iter().filter(|n| !arrays.contains_key(*n)) {
-        damage.push(Damage { array: name.clone(), chunk: None, region: None, problem: "not in the manifest".into() });
+        damage.push(Damage::of_array(name, "not in the manifest"));
     }
     for (name, want) in arrays {
-        let damaged = |problem: String| Damage { array: name.clone(), chunk: None, region: None, problem };
+        let damaged = |problem: String| Damage::of_array(name, problem);
         if !on_disk.contains(name) {
             damage.push(damaged("missing (in the manifest, not in the store)".into()));
             continue;
@@ -187,7 +194,8 @@ pub fn manifest_damage(dir: &Path) -> Result<Vec<Damage>> {
             continue;
         }
         let before = damage.len();
-        damage.extend(missing_chunks(dir, name)?);
+        let store = std::sync::Arc::new(Store::new(dir).map_err(|e| read_error(dir, e))?);
+        damage.extend(missing(&open(&store, dir, name)?, dir));
         if damage.len() == before && got != *want {
             damage.push(damaged(format!(
                 "its chunks are not the manifest's ({} on disk, {} recorded)",
@@ -259,24 +267,22 @@ fn region(array: &Array<Store>, index: &[u64]) -> String {
     }
 }
 
-fn chunk_damage(array: &Array<Store>, name: &str, index: &[u64], problem: String) -> Damage {
-    Damage {
-        array: name.to_string(),
-        chunk: Some(chunk_name(array, index)),
-        region: Some(region(array, index)),
-        problem,
-    }
+fn chunk_damage(array: &Array<Store>, index: &[u64], problem: String) -> Damage {
+    Damage { array: name_of(array), chunk: Some(chunk_name(array, index)), region: Some(region(array, index)), problem }
 }
 
-/// The chunks of array `name` whose files are missing.
-fn missing_chunks(dir: &Path, name: &str) -> Result<Vec<Damage>> {
-    let store = std::sync::Arc::new(Store::new(dir).map_err(|e| read_error(dir, e))?);
-    let array = open(&store, dir, name)?;
-    Ok(chunk_indices(&array)
+/// Whether chunk `index` of `array` has its file in the store at `dir`.
+fn present(array: &Array<Store>, dir: &Path, index: &[u64]) -> bool {
+    dir.join(array.chunk_key(index).as_str()).is_file()
+}
+
+/// The chunks of `array` whose files are missing from the store at `dir`.
+fn missing(array: &Array<Store>, dir: &Path) -> Vec<Damage> {
+    chunk_indices(array)
         .into_iter()
-        .filter(|index| !dir.join(array.chunk_key(index).as_str()).is_file())
-        .map(|index| chunk_damage(&array, name, &index, "missing".into()))
-        .collect())
+        .filter(|index| !present(array, dir, index))
+        .map(|index| chunk_damage(array, &index, "missing".into()))
+        .collect()
 }
 
 /// The name of `array` (its path without the leading slash).
@@ -288,37 +294,25 @@ fn name_of(array: &Array<Store>) -> String {
 /// Zarr would read as fill values) or one that fails its checksum or its decoding is an
 /// error naming the array, the chunk and the instances it holds.
 pub fn chunk<T: ElementOwned>(array: &Array<Store>, dir: &Path, index: &[u64]) -> Result<Vec<T>> {
-    let name = name_of(array);
-    if !dir.join(array.chunk_key(index).as_str()).is_file() {
-        return Err(damage_error(dir, &[chunk_damage(array, &name, index, "missing".into())]));
+    if !present(array, dir, index) {
+        return Err(damage_error(dir, &[chunk_damage(array, index, "missing".into())]));
     }
-    array
-        .retrieve_chunk::<Vec<T>>(index)
-        .map_err(|e| damage_error(dir, &[chunk_damage(array, &name, index, e.to_string())]))
+    array.retrieve_chunk::<Vec<T>>(index).map_err(|e| damage_error(dir, &[chunk_damage(array, index, e.to_string())]))
 }
 
 /// The whole of `array` in the store at `dir`, every chunk checked as `chunk` checks one.
 pub fn whole<T: ElementOwned>(array: &Array<Store>, dir: &Path) -> Result<Vec<T>> {
-    let name = name_of(array);
-    let indices = chunk_indices(array);
-    let missing: Vec<Damage> = indices
-        .iter()
-        .filter(|index| !dir.join(array.chunk_key(index).as_str()).is_file())
-        .map(|index| chunk_damage(array, &name, index, "missing".into()))
-        .collect();
-    if !missing.is_empty() {
-        return Err(damage_error(dir, &missing));
+    let lost = missing(array, dir);
+    if !lost.is_empty() {
+        return Err(damage_error(dir, &lost));
     }
     array.retrieve_array_subset::<Vec<T>>(&array.subset_all()).map_err(|e| {
         // Which chunk: the first that does not decode on its own.
-        let bad = indices.iter().find_map(|index| {
-            array.retrieve_encoded_chunk(index).ok().flatten()?;
-            let decoded = array.retrieve_chunk::<Vec<T>>(index);
-            decoded.err().map(|e| chunk_damage(array, &name, index, e.to_string()))
+        let bad = chunk_indices(array).into_iter().find_map(|index| {
+            let decoded = array.retrieve_chunk::<Vec<T>>(&index);
+            decoded.err().map(|e| chunk_damage(array, &index, e.to_string()))
         });
-        let bad =
-            bad.unwrap_or_else(|| Damage { array: name.clone(), chunk: None, region: None, problem: e.to_string() });
-        damage_error(dir, &[bad])
+        damage_error(dir, &[bad.unwrap_or_else(|| Damage::of_array(&name_of(array), e.to_string()))])
     })
 }
 
@@ -345,24 +339,21 @@ pub fn check(dir: &Path) -> Result<CheckReport> {
         let array = match open(&store, dir, name) {
             Ok(a) => a,
             Err(e) => {
-                damage.push(Damage { array: name.clone(), chunk: None, region: None, problem: e.to_string() });
+                damage.push(Damage::of_array(name, e.to_string()));
                 continue;
             }
         };
-        for index in chunk_indices(&array) {
-            let present = array.retrieve_encoded_chunk(&index).map_err(|e| read_error(dir, e))?.is_some();
-            if !present {
-                // Once, whether the manifest's check said it or not (no manifest, changed
-                // metadata).
-                let missing = chunk_damage(&array, name, &index, "missing".into());
-                if !damage.contains(&missing) {
-                    damage.push(missing);
-                }
-                continue;
+        // Each missing chunk once, whether the manifest's check listed it or stopped
+        // before it (no manifest, changed metadata).
+        for lost in missing(&array, dir) {
+            if !damage.contains(&lost) {
+                damage.push(lost);
             }
+        }
+        for index in chunk_indices(&array).into_iter().filter(|index| present(&array, dir, index)) {
             chunks += 1;
             if let Err(e) = array.retrieve_chunk::<zarrs::array::ArrayBytes<'static>>(&index) {
-                damage.push(chunk_damage(&array, name, &index, e.to_string()));
+                damage.push(chunk_damage(&array, &index, e.to_string()));
             }
         }
     }
