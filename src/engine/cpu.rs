@@ -211,8 +211,7 @@ pub struct CpuEngineOn {
 impl CpuEngineOn {
     /// The engine with `arithmetic` on `path`, if this CPU has it.
     pub fn new(path: VectorPath, arithmetic: Arithmetic) -> Result<Self> {
-        VectorPath::parse_available(path.key())?;
-        Ok(CpuEngineOn { path, arithmetic })
+        Ok(CpuEngineOn { path: path.require()?, arithmetic })
     }
 }
 

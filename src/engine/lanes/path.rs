@@ -108,14 +108,19 @@ impl VectorPath {
             .into_iter()
             .find(|p| p.key().eq_ignore_ascii_case(key))
             .ok_or_else(|| Error::invalid(CPU_PATH_VAR, format!("'{key}' is not one of {}", keys.join(", "))))?;
-        if !path.available() {
+        path.require()
+    }
+
+    /// The path, if this CPU has it.
+    pub fn require(self) -> Result<VectorPath> {
+        if !self.available() {
             let has: Vec<&str> = VectorPath::available_paths().iter().map(|p| p.key()).collect();
             return Err(Error::invalid(
                 CPU_PATH_VAR,
-                format!("this CPU has no {} (it has {})", path.name(), has.join(", ")),
+                format!("this CPU has no {} (it has {})", self.name(), has.join(", ")),
             ));
         }
-        Ok(path)
+        Ok(self)
     }
 
     /// The fused step's set on this path, if it has one.
