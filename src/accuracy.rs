@@ -194,17 +194,9 @@ mod tests {
         // The narrower paths with a fused step (AVX2 on a CPU with AVX-512: what a CPU
         // without it runs), against the same reference.
         for narrower in VectorPath::available_paths().into_iter().skip(1).filter(|p| p.fused_set().is_some()) {
-            let case = &cases[1];
-            let narrow: Vec<AccuracyRow> = STEPS_S
-                .iter()
-                .map(|&dt| {
-                    let red = ReducerOptions::from_durations(dt, 2.0, 0.5, 256);
-                    let dopri = DopriOptions { rtol: 1e-11, atol: 1e-16, ..Default::default() };
-                    let reference = run_reference(&case.coefficients, case.x0, &red, &dopri, |_, _, _| {}).unwrap();
-                    let (s, rate) = fused_run(case, &red, narrower).unwrap();
-                    compare(&case.name, dt, FUSED, &s, &reference.summary, rate)
-                })
-                .collect();
+            let rows = run(&cases[1..2], 2.0, 0.5, narrower).unwrap();
+            let narrow: Vec<AccuracyRow> = rows.into_iter().filter(|r| r.precision == FUSED).collect();
+            assert_eq!(narrow.len(), STEPS_S.len(), "{}", narrower.name());
             assert_fused_rows_hold(&narrow, &f32_rows, narrower);
         }
     }
