@@ -131,17 +131,61 @@ pub fn design(c: &SampleConfig) -> Result<Design> {
     Ok(Design { keys: c.ranges.keys().cloned().collect(), rows, method: c.method })
 }
 
-/// First-order and total Sobol indices of one output, per key.
+/// First-order and total Sobol indices of one output, per key, each with the half-width of
+/// its bootstrap 95 % interval (SALib's `S1_conf`, `ST_conf`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SobolIndices {
     pub first_order: Vec<f64>,
     pub total: Vec<f64>,
+    pub first_order_conf: Vec<f64>,
+    pub total_conf: Vec<f64>,
+}
+
+/// Bootstrap resamples of the design's base rows behind each interval.
+pub const SOBOL_RESAMPLES: usize = 200;
+
+/// The seed of the resampling (fixed, so a report is reproducible).
+const SOBOL_RESAMPLE_SEED: u64 = 0x5a17_e111;
+
+/// z of a two-sided 95 % normal interval.
+const Z_95: f64 = 1.959_963_984_540_054;
+
+/// The standardised output of a Saltelli design, split as the estimators read it.
+struct Saltelli<'a> {
+    z: &'a [f64],
+    step: usize,
+}
+
+impl Saltelli<'_> {
+    fn a(&self, j: usize) -> f64 {
+        self.z[j * self.step]
+    }
+
+    fn b(&self, j: usize) -> f64 {
+        self.z[j * self.step + self.step - 1]
+    }
+
+    fn ab(&self, j: usize, i: usize) -> f64 {
+        self.z[j * self.step + 1 + i]
+    }
+
+    /// (S1, ST) of key `i` over the base rows `rows` (with repeats, for a resample).
+    fn indices(&self, rows: &[usize], i: usize) -> (f64, f64) {
+        let n = rows.len() as f64;
+        let m = rows.iter().map(|&j| self.a(j) + self.b(j)).sum::<f64>() / (2.0 * n);
+        let var = rows.iter().map(|&j| (self.a(j) - m).powi(2) + (self.b(j) - m).powi(2)).sum::<f64>() / (2.0 * n);
+        let s1 = rows.iter().map(|&j| self.b(j) * (self.ab(j, i) - self.a(j))).sum::<f64>() / n / var;
+        let st = 0.5 * rows.iter().map(|&j| (self.a(j) - self.ab(j, i)).powi(2)).sum::<f64>() / n / var;
+        (s1, st)
+    }
 }
 
 /// The indices of output `y` on a Saltelli design of `d` keys (`y` in the design's order),
 /// by Saltelli et al. (2010) for S1 and Jansen's estimator for ST, on `y` standardised
-/// first, as SALib computes them. `None` when `y` has a non-finite value or is not a
-/// Saltelli design's length; zeros when `y` is constant.
+/// first, as SALib computes them; each interval is 1.96 standard deviations (n - 1) of the
+/// index over `SOBOL_RESAMPLES` resamples of the base rows with replacement, as SALib's.
+/// `None` when `y` has a non-finite value or is not a Saltelli design's length; zeros when
+/// `y` is constant.
 pub fn sobol_indices(y: &[f64], d: usize) -> Option<SobolIndices> {
     let step = d + 2;
     if y.is_empty() || !y.len().is_multiple_of(step) || y.iter().any(|v| !v.is_finite()) {
@@ -151,21 +195,37 @@ pub fn sobol_indices(y: &[f64], d: usize) -> Option<SobolIndices> {
     let mean = y.iter().sum::<f64>() / y.len() as f64;
     let sd = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / y.len() as f64).sqrt();
     let z: Vec<f64> = y.iter().map(|v| (v - mean) / sd).collect();
-    let a: Vec<f64> = (0..n).map(|j| z[j * step]).collect();
-    let b: Vec<f64> = (0..n).map(|j| z[j * step + step - 1]).collect();
-    let both: Vec<f64> = a.iter().chain(&b).copied().collect();
-    let (lo, hi) = both.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    let design = Saltelli { z: &z, step };
+    let (lo, hi) = (0..n)
+        .flat_map(|j| [design.a(j), design.b(j)])
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
     if sd.is_nan() || sd <= 0.0 || hi - lo <= f64::EPSILON {
-        return Some(SobolIndices { first_order: vec![0.0; d], total: vec![0.0; d] });
+        let zeros = vec![0.0; d];
+        return Some(SobolIndices {
+            first_order: zeros.clone(),
+            total: zeros.clone(),
+            first_order_conf: zeros.clone(),
+            total_conf: zeros,
+        });
     }
-    let m = both.iter().sum::<f64>() / both.len() as f64;
-    let var = both.iter().map(|v| (v - m).powi(2)).sum::<f64>() / both.len() as f64;
-    let ab = |j: usize, i: usize| z[j * step + 1 + i];
-    let mean_of = |f: &dyn Fn(usize) -> f64| (0..n).map(f).sum::<f64>() / n as f64;
-    Some(SobolIndices {
-        first_order: (0..d).map(|i| mean_of(&|j| b[j] * (ab(j, i) - a[j])) / var).collect(),
-        total: (0..d).map(|i| 0.5 * mean_of(&|j| (a[j] - ab(j, i)).powi(2)) / var).collect(),
-    })
+    let all: Vec<usize> = (0..n).collect();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(SOBOL_RESAMPLE_SEED);
+    let resamples: Vec<Vec<usize>> =
+        (0..SOBOL_RESAMPLES).map(|_| (0..n).map(|_| rng.random_range(0..n)).collect()).collect();
+    let spread = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        Z_95 * (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    };
+    let mut out = SobolIndices { first_order: vec![], total: vec![], first_order_conf: vec![], total_conf: vec![] };
+    for i in 0..d {
+        let (s1, st) = design.indices(&all, i);
+        let (boot_s1, boot_st): (Vec<f64>, Vec<f64>) = resamples.iter().map(|r| design.indices(r, i)).unzip();
+        out.first_order.push(s1);
+        out.total.push(st);
+        out.first_order_conf.push(spread(&boot_s1));
+        out.total_conf.push(spread(&boot_st));
+    }
+    Some(out)
 }
 
 /// Spearman's rank correlation of `x` and `y` (ties given their mean rank); `None` for
@@ -268,6 +328,36 @@ mod tests {
             assert!((got - want).abs() < 0.02, "ST {:?}", s.total);
         }
         assert!(sobol_indices(&y[..y.len() - 1], 3).is_none());
+    }
+
+    #[test]
+    fn the_bootstrap_intervals_cover_the_ishigami_indices_and_shrink_as_one_over_root_n() {
+        let pi = std::f64::consts::PI;
+        let r = uniform(-pi, pi);
+        let at = |count: usize| {
+            let ranges = [("x1", r.clone()), ("x2", r.clone()), ("x3", r.clone())];
+            let d = design(&config(SampleMethod::Saltelli, count, &ranges)).unwrap();
+            let y: Vec<f64> = d
+                .rows
+                .iter()
+                .map(|x| x[0].sin() + 7.0 * x[1].sin().powi(2) + 0.1 * x[2].powi(4) * x[0].sin())
+                .collect();
+            sobol_indices(&y, 3).unwrap()
+        };
+        let (small, large) = (at(1024), at(16384));
+        for s in [&small, &large] {
+            for ((got, conf), want) in s.first_order.iter().zip(&s.first_order_conf).zip([0.3139, 0.4424, 0.0]) {
+                assert!((got - want).abs() <= conf * 1.5, "S1 {got} +- {conf}, analytic {want}");
+            }
+            for ((got, conf), want) in s.total.iter().zip(&s.total_conf).zip([0.5576, 0.4424, 0.2437]) {
+                assert!((got - want).abs() <= conf * 1.5, "ST {got} +- {conf}, analytic {want}");
+            }
+        }
+        // 16 times the rows: intervals about 4 times narrower.
+        for (a, b) in small.first_order_conf.iter().zip(&large.first_order_conf) {
+            let ratio = a / b;
+            assert!((2.5..6.0).contains(&ratio), "S1 interval ratio {ratio}");
+        }
     }
 
     #[test]
