@@ -14,7 +14,7 @@ use crate::model::Model;
 use crate::paper;
 use crate::plot::{self, Mark, Panel, Series};
 use crate::reference::{run_reference, DopriOptions};
-use crate::sweep::{self, SweepRun};
+use crate::sweep::{self, figures, SweepRun};
 
 /// The configs, embedded so the reproduction runs from any folder.
 pub const PAPER_CONFIGS: [(&str, &str); 13] = [
@@ -229,8 +229,10 @@ fn lco_amplitude_ratio(name: &str, u: f64) -> Result<f64> {
     Ok(amps[1] / amps[0])
 }
 
+/// The Poincare points of the `lco` instances, one series per beta0, and the instances with
+/// no attractor marked along the top (`sweep::figures::shown_apart`).
 fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
-    let series = run
+    let mut series: Vec<Series> = run
         .plan
         .beta0_rad
         .iter()
@@ -239,13 +241,15 @@ fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
             label: format!("beta0 = {:.3} deg", b.to_degrees()),
             points: run
                 .held_summaries()
-                .filter(|(m, _)| m.beta_index == bi)
+                .filter(|(m, s)| m.beta_index == bi && figures::drawn_on_branch(s.class))
                 .flat_map(|(m, s)| s.poincare.iter().map(move |p| (m.speed_m_s, p.beta_rad)))
                 .collect(),
             mark: Mark::Dots,
             colour: None,
         })
         .collect();
+    let apart = run.held_summaries().filter(|(_, s)| figures::shown_apart(s.class)).map(|(m, _)| m.speed_m_s).collect();
+    series.extend(figures::no_attractor_strip(&series, apart));
     Panel {
         title: title.into(),
         x_label: "Airspeed (m/s)".into(),
@@ -572,7 +576,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         paper::says::BILINEAR_LCO_ONSET,
         format!("{} ({})", opt(on_b, "m/s"), bil.census()),
         diff(on_b, paper::BILINEAR_LCO_ONSET_M_S, "m/s"),
-        "from beta0 = 0.5 deg, classes after settling (8 s, then passes up to 300 s): below ~1900 m/s the envelope levels off slowly (unsettled over 8 s; at 1898 m/s an LCO after ~30 s), above the hot linear flutter speed it grows (sigma = +0.09/s at 1902 m/s) until it diverges; the earlier 8 s window-ratio rule called those growing motions LCOs up to 1906 m/s",
+        "from beta0 = 0.5 deg, classes after settling (8 s, then passes up to 300 s): below ~1900 m/s the envelope levels off slowly (unsettled over 8 s; at 1898 m/s an LCO of 3.39e-3 rad after ~30 s), above the hot linear flutter speed it grows (sigma = +0.09/s at 1902 m/s) until it diverges; the earlier 8 s window-ratio rule called those growing motions LCOs up to 1906 m/s; 1899 and 1900 m/s, `decay` before a decay needed rest to be certain, fall onto LCOs",
     ));
     rows.push(row(
         "13",
@@ -589,7 +593,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         peak.map(|(a, d)| format!("{a:.2e} rad, {d} distinct Poincare values")).unwrap_or_else(|| "no LCO".into()),
         peak.map(|p| format!("{:+.0} %", (p.0 / paper::BILINEAR_PEAK_AMPLITUDE_RAD - 1.0) * 100.0))
             .unwrap_or_else(|| "-".into()),
-        "more than 2 distinct values means not a single loop",
+        "more than 2 distinct values means not a single loop; the peak is the cycle at 1901 m/s, 0.6 m/s below the hot linear flutter speed, which an LCO still drifting faster than 1e-3/s no longer stops short of (2.02e-2 rad before)",
     ));
     if let Some((u_peak, _)) = bil
         .held_summaries()
@@ -848,7 +852,10 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         let pockets: usize = ranges.iter().map(|r| r.decay_pockets).sum();
         let (paper, why) = match fig {
             "23" => (paper::says::SENSITIVITY_CUBIC, "the hardening transient forgets beta0"),
-            "25" => (paper::says::SENSITIVITY_BILINEAR, "onset from the smallest and the largest |beta0|"),
+            "25" => (
+                paper::says::SENSITIVITY_BILINEAR,
+                "onset from the smallest and the largest |beta0|; the 10 decay pockets of the earlier rule, between 1896 and 1901 m/s, were falls onto LCOs of a few 1e-3 rad (120 s f64 runs agree), and are LCOs now that a decay needs rest to be certain",
+            ),
             _ => (
                 paper::says::SENSITIVITY_FREEPLAY,
                 "onsets at -5, 0(ish), +5 deg; pockets = decaying speeds inside the LCO range",

@@ -1,7 +1,7 @@
 //! The test problems, one definition each, with what is known of them: shared by the unit
 //! tests, the end-to-end tests, `bench` and the criterion benches.
 
-use crate::config::{FieldName, FreeplayLaw, HingeConfig, WingConfig};
+use crate::config::{CubicSign, FieldName, FreeplayLaw, HingeConfig, HingeKind, WingConfig};
 use crate::paper;
 
 /// All springs scaled by this make the cold structure flutter at the paper's hot speed
@@ -37,6 +37,35 @@ pub fn spike1_freeplay_wing(law: FreeplayLaw) -> WingConfig {
     let mut c = WingConfig::default();
     c.thermal.field = FieldName::Spike1;
     c.hinge = paper_freeplay(law);
+    c
+}
+
+/// The hot bilinear wing of the paper's Figs 13-14 (`configs/paper/fig13_14_bilinear.toml`):
+/// the spike 1 field, K_h1 = K_beta outside +-1e-4 rad and K_h2 = 2 K_beta inside.
+pub fn spike1_bilinear_wing() -> WingConfig {
+    let mut c = WingConfig::default();
+    c.thermal.field = FieldName::Spike1;
+    c.hinge = HingeConfig {
+        kind: HingeKind::Bilinear,
+        delta_rad: Some(1e-4),
+        outer_stiffness_ratio: Some(1.0),
+        inner_stiffness_ratio: Some(2.0),
+        ..Default::default()
+    };
+    c
+}
+
+/// The spike 1 wing with a cubic hinge added to its linear spring, `sign` and
+/// `cubic_stiffness_n_m_rad3`.
+pub fn spike1_cubic_wing(cubic_stiffness_n_m_rad3: f64, sign: CubicSign) -> WingConfig {
+    let mut c = WingConfig::default();
+    c.thermal.field = FieldName::Spike1;
+    c.hinge = HingeConfig {
+        kind: HingeKind::Cubic,
+        cubic_stiffness_n_m_rad3: Some(cubic_stiffness_n_m_rad3),
+        cubic_sign: Some(sign),
+        ..Default::default()
+    };
     c
 }
 

@@ -716,12 +716,16 @@ fn a_class_that_changes_with_a_doubled_window_is_window_sensitive_and_fails_stri
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     let s = stdout(&o);
     assert!(s.contains("unsettled  unsettled  lco") && s.contains("window-sensitive 1 (allowed 0)"), "{s}");
+    // Run on to its settled end, the reference is an LCO: a class the engine's end missed.
+    assert!(s.contains("unsettled at the settled end 1 (allowed 0"), "{s}");
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("ws/summary.json")).unwrap()).unwrap();
     assert_eq!(j["verification"]["window_sensitive"], 1);
     assert_eq!(j["verification"]["rows"][0]["reference_long_class"], "lco");
-    // Allowed one, the same run passes.
-    let allowed = format!("{LEVELLING_BILINEAR}[sweep.verify]\nwindow_sensitive = 1\n");
+    assert_eq!(j["verification"]["unsettled_at_end"], 1);
+    assert_eq!(j["verification"]["rows"][0]["settled_class"], "lco");
+    // Allowed one of each, the same run passes.
+    let allowed = format!("{LEVELLING_BILINEAR}[sweep.verify]\nwindow_sensitive = 1\nunsettled_at_end = 1\n");
     // (Settling off above: run on, the instance settles, and nothing is window-sensitive.)
     let o = sweep_in(dir.path(), &allowed, &["--backend", "cpu", "--strict", "--out", "ws2"]);
     assert!(o.status.success(), "{}", stdout(&o));

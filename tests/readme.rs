@@ -89,6 +89,46 @@ fn the_readme_configuration_tables_state_the_code_s_defaults() {
     assert!(model_keys >= 25 && sweep_keys >= 15, "checked {model_keys} model and {sweep_keys} sweep keys");
 }
 
+/// The keys whose value a `[sweep]` table that leaves them out gets differs from the
+/// embedded default sweep's: the grid's size and the density's range. The README's table
+/// says so under its heading; every other key, the window included, is the same.
+const LEAVE_OUT_DIFFERS: [&str; 3] = ["speed_count", "beta0_count", "density_beta_limit_rad"];
+
+#[test]
+fn a_sweep_table_that_leaves_a_key_out_gets_the_embedded_default_but_the_grid_size() {
+    let embedded = toml::Table::try_from(WingConfig::embedded_sweep_default().sweep).unwrap();
+    let left_out = toml::Table::try_from(wingsweep::config::SweepConfig::default()).unwrap();
+    let mut differ: Vec<&str> = embedded
+        .keys()
+        .chain(left_out.keys())
+        .filter(|k| match (embedded.get(*k), left_out.get(*k)) {
+            (Some(a), Some(b)) => !same(a, b) && a.as_table().is_none(),
+            _ => true,
+        })
+        .map(String::as_str)
+        .collect();
+    differ.sort_unstable();
+    differ.dedup();
+    let mut expected = LEAVE_OUT_DIFFERS.to_vec();
+    expected.sort_unstable();
+    assert_eq!(differ, expected);
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let section = readme.split("### `[sweep]`").nth(1).unwrap();
+    let intro: String = section.lines().take_while(|l| !l.starts_with('|')).collect();
+    for key in LEAVE_OUT_DIFFERS {
+        let value = lookup(&left_out, key).unwrap();
+        assert!(
+            intro.contains(&format!("`{key} = {value}`")),
+            "the README's [sweep] heading does not say that a left-out {key} is {value}"
+        );
+    }
+    // One default window: the embedded file's, stated in the table.
+    assert_eq!(
+        (lookup(&left_out, "transient_s"), lookup(&left_out, "duration_s")),
+        (lookup(&embedded, "transient_s"), lookup(&embedded, "duration_s"))
+    );
+}
+
 #[test]
 fn a_drifted_default_is_caught() {
     let model = toml::Table::try_from(WingConfig::default()).unwrap();

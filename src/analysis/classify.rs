@@ -7,7 +7,10 @@
 //!    out); or the envelope falls at a steady exponential rate: sigma is below
 //!    -`stationary_per_s` by more than `significance_stderrs` standard errors, and the late
 //!    half still falls at least `decay_straightness` times as fast as the early half (a
-//!    straight log-envelope, not one levelling off towards a cycle).
+//!    straight log-envelope, not one levelling off towards a cycle). That is the window's
+//!    verdict only: `rest::confirm` then keeps `decay` for a motion at the floor or certain
+//!    to come to rest from its final state, and makes any other fall `unsettled` (it may be
+//!    landing on a cycle below it).
 //! 3. `lco`: a stationary envelope: |sigma| and the late half's |sigma| both at most
 //!    `stationary_per_s`.
 //! 4. `growing`: sigma above `stationary_per_s` by more than `significance_stderrs`

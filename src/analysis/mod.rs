@@ -13,6 +13,7 @@ pub mod classify;
 pub mod envelope;
 pub mod lyapunov;
 mod points;
+pub mod rest;
 pub mod spectrum;
 
 pub use classify::Periodicity;

@@ -310,5 +310,21 @@ fn summary(run: &sweep::SweepRun, f: &RunFacts, verification: &verify::Verificat
     if let Some(shards) = &f.sharded {
         doc["shards"] = shards.clone();
     }
+    if p.density.is_some() {
+        doc["density"] = density_census(run);
+    }
     doc
+}
+
+/// Which instances the density counts (`sweep::settle::counted_in_density`) and which it
+/// leaves out, by class.
+fn density_census(run: &sweep::SweepRun) -> serde_json::Value {
+    let (counted, left_out): (Vec<_>, Vec<_>) =
+        run.class_counts().into_iter().partition(|(c, _)| sweep::settle::counted_in_density(*c));
+    let total = |v: &[(crate::analysis::Class, usize)]| v.iter().map(|(_, k)| k).sum::<usize>();
+    json!({
+        "counted_instances": total(&counted),
+        "left_out_instances": total(&left_out),
+        "left_out_by_class": left_out.iter().map(|(c, k)| (c.as_str().to_string(), json!(k))).collect::<serde_json::Map<_, _>>(),
+    })
 }

@@ -191,6 +191,9 @@ pub struct VerifyTolerances {
     pub envelope_growth_stderrs: f64,
     /// Samples whose reference class changes when its record window doubles, allowed.
     pub window_sensitive: usize,
+    /// Samples whose class at the reference's settled end (the reference run on past the
+    /// engine's end until it settles, or `max_duration_s`) is not the engine's, allowed.
+    pub unsettled_at_end: usize,
     /// The Lyapunov exponents of engine and reference may differ by this (1/s)...
     pub lyapunov_atol_per_s: f64,
     /// ...plus this many of the reference fit's standard errors.
@@ -206,6 +209,7 @@ impl Default for VerifyTolerances {
             envelope_growth_atol_per_s: 1e-3,
             envelope_growth_stderrs: 3.0,
             window_sensitive: 0,
+            unsettled_at_end: 0,
             lyapunov_atol_per_s: 1e-2,
             lyapunov_stderrs: 3.0,
         }
@@ -252,13 +256,21 @@ pub struct SettleConfig {
     /// window is the instance's new window. Left out: the longer of 10 s and the record
     /// window.
     pub extend_s: Option<f64>,
+    /// An `lco` whose envelope still drifts faster than this (1/s, significantly) runs on
+    /// too, so that its amplitude is the cycle's and not that of a motion still landing on
+    /// it: the amplitude is then within about this rate over the cycle's own convergence
+    /// rate of the cycle's.
+    pub lco_drift_per_s: f64,
 }
 
 impl Default for SettleConfig {
     fn default() -> Self {
-        SettleConfig { max_duration_s: 300.0, extend_s: None }
+        SettleConfig { max_duration_s: 300.0, extend_s: None, lco_drift_per_s: DEFAULT_LCO_DRIFT_PER_S }
     }
 }
+
+/// The default `lco_drift_per_s` (1/s).
+pub const DEFAULT_LCO_DRIFT_PER_S: f64 = 1e-3;
 
 /// The default length of a settling pass when `extend_s` is left out (s).
 pub const DEFAULT_EXTEND_S: f64 = 10.0;
@@ -361,8 +373,10 @@ impl Default for SweepConfig {
             sample: None,
             outputs: None,
             dt_s: crate::config::DEFAULT_DT_S,
-            transient_s: 3.0,
-            duration_s: 4.0,
+            // The embedded default sweep's window (configs/sweep_default.toml): one default
+            // window, whether the [sweep] table is the embedded one or a user's.
+            transient_s: 6.0,
+            duration_s: 8.0,
             poincare_capacity: 16,
             steps_per_dispatch: 2000,
             chunk_instances: 1 << 16,

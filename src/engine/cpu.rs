@@ -189,13 +189,13 @@ fn march_one(
 }
 
 impl Engine for CpuMirrorEngine {
-    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+    fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
         run_on_cores(spec, progress, VectorPath::chosen()?, Arithmetic::Exact)
     }
 }
 
 impl Engine for CpuFusedEngine {
-    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+    fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
         run_on_cores(spec, progress, VectorPath::chosen()?, Arithmetic::Fused)
     }
 }
@@ -216,7 +216,7 @@ impl CpuEngineOn {
 }
 
 impl Engine for CpuEngineOn {
-    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+    fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
         run_on_cores(spec, progress, self.path, self.arithmetic)
     }
 }
@@ -398,6 +398,7 @@ fn empty_output(spec: &EnsembleSpec<'_>, trace_slots: usize) -> EnsembleOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::rest::{self, RestCertificate};
     use crate::config::WingConfig;
     use crate::engine::subnormals::subnormals_survive;
     use crate::engine::DensitySpec;
@@ -440,7 +441,10 @@ mod tests {
                     *d += c;
                 }
                 assert_eq!(format!("{:?}", out.raw[i]), format!("{raw:?}"), "instance {i} raw");
-                let summary = raw.classify(&r.thresholds);
+                // The engine's class is confirmed against the rest certificate, as `run` does.
+                let mut summary = raw.classify(&r.thresholds);
+                let certificate = RestCertificate::of_block(&blocks[x.coefficient_index as usize], &r.thresholds);
+                rest::confirm(&mut summary, &certificate, &last.map(f64::from), &r.thresholds);
                 assert_eq!(format!("{:?}", out.summaries[i]), format!("{summary:?}"), "instance {i}");
                 assert_eq!(out.final_states[i].map(f32::to_bits), last.map(f32::to_bits), "instance {i}");
             }

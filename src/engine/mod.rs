@@ -12,6 +12,7 @@ pub mod subnormals;
 use std::any::Any;
 use std::sync::Arc;
 
+use crate::analysis::rest::{self, RestCertificate};
 use crate::analysis::{RawSummary, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
@@ -22,9 +23,40 @@ pub use plan::{BatchPlan, KernelVariant};
 
 /// Runs ensembles: every instance of a spec marched and reduced, in the instances' order.
 pub trait Engine {
-    /// Runs `spec`; `progress(instance_steps_done, instance_steps_total)` is called as the
-    /// work advances.
-    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput>;
+    /// Marches and reduces `spec`, each summary classified by its window alone;
+    /// `progress(instance_steps_done, instance_steps_total)` is called as the work advances.
+    fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput>;
+
+    /// Runs `spec`: `march`, then each class confirmed against the rest certificate of its
+    /// block from its final state (`confirm_rest`).
+    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+        let mut out = self.march(spec, progress)?;
+        confirm_rest(spec, &mut out);
+        Ok(out)
+    }
+}
+
+/// Makes each summary's `decay` mean rest (`analysis::rest::confirm`), from its final
+/// state and the certificate of its block (computed once per block the run uses).
+pub fn confirm_rest(spec: &EnsembleSpec<'_>, out: &mut EnsembleOutput) {
+    use rayon::prelude::*;
+    if out.final_states.len() != out.summaries.len() || out.summaries.len() != spec.instances.len() {
+        return;
+    }
+    let th = spec.reducer.thresholds;
+    let mut used = vec![false; spec.coefficients.len()];
+    for inst in spec.instances {
+        used[inst.coefficient_index as usize] = true;
+    }
+    let certificates: Vec<Option<RestCertificate>> = (0..spec.coefficients.len())
+        .into_par_iter()
+        .map(|b| used[b].then(|| RestCertificate::of_block(&spec.coefficients[b], &th)))
+        .collect();
+    out.summaries.par_iter_mut().zip(&out.final_states).zip(spec.instances).for_each(|((s, x), inst)| {
+        if let Some(cert) = &certificates[inst.coefficient_index as usize] {
+            rest::confirm(s, cert, &x.map(f64::from), &th);
+        }
+    });
 }
 
 /// One instance to march.

@@ -100,7 +100,7 @@ impl<'c> GpuEngine<'c> {
 }
 
 impl Engine for GpuEngine<'_> {
-    fn run(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
+    fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
         self.ensemble.run(self.ctx, spec, progress)
     }
 }

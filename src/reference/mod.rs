@@ -6,6 +6,7 @@ pub mod dopri;
 pub mod rk4;
 
 use crate::analysis::lyapunov::Lyapunov;
+use crate::analysis::rest::{self, RestCertificate};
 use crate::analysis::{Reducer, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
 use crate::model::rhs::RhsCoefficients;
@@ -14,7 +15,11 @@ pub use dopri::{DopriOptions, DopriStats, State};
 /// A reference run: the reduction and the integrator's counters.
 #[derive(Debug, Clone)]
 pub struct ReferenceRun {
+    /// The window's summary, its class confirmed against the rest certificate
+    /// (`analysis::rest::confirm`).
     pub summary: TrajectorySummary,
+    /// The state at the run's last grid time (the last before it diverged).
+    pub final_state: [f64; 6],
     pub stats: DopriStats,
 }
 
@@ -36,12 +41,14 @@ pub fn run_reference(
     let total = reducer.total_steps();
     let t_end = total as f64 * dt;
     let mut n: u64 = 1;
+    let mut last = x0;
     let result = dopri::integrate(c, State::from(x0), t_end, dopri, |d| {
         // The last step ends on t_end up to rounding; allow that much.
         while n <= total && n as f64 * dt <= d.t1() + 1e-9 * dt {
             let t = n as f64 * dt;
             let x: [f64; 6] = d.eval(t).into();
             on_sample(n, t, &x);
+            last = x;
             if !red.push(n, &x) {
                 return dopri::Flow::Stop;
             }
@@ -70,7 +77,10 @@ pub fn run_reference(
     };
     let mut raw = red.finish_raw();
     raw.lyapunov = shadow.map(|l| l.fit());
-    Ok(ReferenceRun { summary: raw.classify(&reducer.thresholds), stats })
+    let th = reducer.thresholds;
+    let mut summary = raw.classify(&th);
+    rest::confirm(&mut summary, &RestCertificate::of_block(c, &th), &last, &th);
+    Ok(ReferenceRun { summary, final_state: last, stats })
 }
 
 /// The shadow of the Lyapunov exponent marched `span_s` on by the reference; one that

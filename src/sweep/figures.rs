@@ -177,6 +177,38 @@ fn figure_title(run: &SweepRun, head: &str, what: &str) -> String {
 }
 
 /// `bifurcation.png`.
+/// Bifurcation diagrams draw attractors: the Poincare points of `lco` instances only.
+pub fn drawn_on_branch(class: Class) -> bool {
+    class == Class::Lco
+}
+
+/// Instances with no attractor to draw, shown apart along the top of a bifurcation panel:
+/// `growing`, `unsettled` and `divergent` ones (a `decay` is at rest, drawn as nothing).
+pub fn shown_apart(class: Class) -> bool {
+    match class {
+        Class::Growing | Class::Unsettled | Class::Divergent => true,
+        Class::Decay | Class::Lco => false,
+    }
+}
+
+/// The mark row of the instances at `speeds_m_s` shown apart, above the branch points of
+/// `branches` (10 % above the largest |beta|); None without any.
+pub fn no_attractor_strip(branches: &[Series], mut speeds_m_s: Vec<f64>) -> Option<Series> {
+    if speeds_m_s.is_empty() {
+        return None;
+    }
+    speeds_m_s.sort_by(f64::total_cmp);
+    speeds_m_s.dedup();
+    let top = branches.iter().flat_map(|s| s.points.iter().map(|p| p.1.abs())).fold(0.0, f64::max);
+    let y = if top > 0.0 { 1.1 * top } else { 1e-3 };
+    Some(Series {
+        label: "growing, unsettled or divergent: no attractor (marked at the top)".into(),
+        points: speeds_m_s.into_iter().map(|u| (u, y)).collect(),
+        mark: Mark::Dots,
+        colour: None,
+    })
+}
+
 pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let p = &run.plan;
     let scatter = run.cells.scatter;
@@ -188,20 +220,27 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
         let panels: Vec<Panel> = panel_points(run)
             .into_iter()
             .map(|pi| {
-                let series = p
+                let cells = |bi: usize| {
+                    (0..p.speeds_m_s.len()).filter_map(move |si| Some((p.speeds_m_s[si], run.cells.get(pi, si, bi)?)))
+                };
+                let mut series: Vec<Series> = p
                     .beta0_rad
                     .iter()
                     .enumerate()
                     .map(|(bi, b)| Series {
                         label: format!("beta0 = {:.2} deg", b.to_degrees()),
-                        points: (0..p.speeds_m_s.len())
-                            .filter_map(|si| Some((p.speeds_m_s[si], run.cells.get(pi, si, bi)?)))
+                        points: cells(bi)
+                            .filter(|(_, c)| drawn_on_branch(c.class))
                             .flat_map(|(u, c)| c.poincare_beta_rad.iter().map(move |&b| (u, b)))
                             .collect(),
                         mark: Mark::Dots,
                         colour: None,
                     })
                     .collect();
+                let apart: Vec<f64> = (0..p.beta0_rad.len())
+                    .flat_map(|bi| cells(bi).filter(|(_, c)| shown_apart(c.class)).map(|(u, _)| u))
+                    .collect();
+                series.extend(no_attractor_strip(&series, apart));
                 Panel {
                     title: panel_title(run, pi, "Poincare points"),
                     x_label: "Airspeed (m/s)".into(),

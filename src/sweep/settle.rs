@@ -10,15 +10,16 @@
 //! (`EnsembleSpec::resume`); the others from the read-back states, the same values. The
 //! reduction starts afresh for each pass's window, which lies wholly inside that pass
 //! (`extend_s` is at least the record window).
-//! The bifurcation density (`density.csv`) counts each instance's last window too
-//! (`last_windows_density`): the first pass's counts, less those of the instances that went
-//! on, plus the counts of those instances' last passes. Both are counted by running those
+//! The bifurcation density (`density.csv`) counts each settled instance's last window and
+//! nothing of the others (`settled_density`): the first pass's counts, less those of the
+//! instances that went on or ended `growing`, `unsettled` or `divergent`, plus the counts
+//! of the last passes of the settled ones that went on. Both are counted by running those
 //! instances again: their first pass, and their last pass from the state it started from.
 //! The engines are deterministic per instance, so these are the counts the passes made.
 
 use serde::Serialize;
 
-use crate::analysis::{Class, ReducerOptions, TrajectorySummary};
+use crate::analysis::{Class, ClassifyThresholds, ReducerOptions, TrajectorySummary};
 use crate::config::SettleConfig;
 use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, KeptStates, Resume};
 use crate::error::{Error, Result};
@@ -26,6 +27,23 @@ use crate::error::{Error, Result};
 /// Whether a class asks for more time.
 pub fn needs_more(class: Class) -> bool {
     matches!(class, Class::Growing | Class::Unsettled)
+}
+
+/// Whether an instance runs on: a class that asks for more time, or an `lco` whose
+/// envelope still drifts, over its window or either half, faster than `lco_drift_per_s` by
+/// more than `significance_stderrs` standard errors (`SettleConfig::lco_drift_per_s`).
+pub fn runs_on(s: &TrajectorySummary, settle: &SettleConfig, th: &ClassifyThresholds) -> bool {
+    needs_more(s.class) || (s.class == Class::Lco && drifting(s, settle, th))
+}
+
+/// An `lco` whose envelope still drifts (see `runs_on`).
+fn drifting(s: &TrajectorySummary, settle: &SettleConfig, th: &ClassifyThresholds) -> bool {
+    let g = &s.envelope;
+    let se = g.stderr_per_s.unwrap_or(0.0);
+    [g.per_s, g.early_per_s, g.late_per_s]
+        .iter()
+        .flatten()
+        .any(|r| r.abs() > settle.lco_drift_per_s + th.significance_stderrs * se)
 }
 
 /// Instances whose window ended at one duration.
@@ -54,8 +72,8 @@ pub struct SettleReport {
     pub settling_time_histogram: Vec<SettleBin>,
     /// Engine time of the passes after the first (the density's runs included).
     pub extension_timing: EnsembleTiming,
-    /// Instances run again for the density: each extended instance's first pass and its
-    /// last pass, each counted once (0 without a density).
+    /// Instance runs made again for the density (`settled_density`): the first passes taken
+    /// out and the last passes put in (0 without a density).
     #[serde(default)]
     pub density_rerun_instances: usize,
 }
@@ -96,7 +114,7 @@ pub fn check(s: &SettleConfig, duration_s: f64, record_s: f64) -> Result<()> {
 }
 
 /// The reducer of a further pass: `extend_s` long, its record window as long as `first`'s.
-fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
+pub fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
     let steps = (extend_s / first.dt_s).round() as u64;
     ReducerOptions { transient_steps: steps.saturating_sub(first.record_steps), ..*first }
 }
@@ -139,7 +157,8 @@ pub fn run_on(
         // (A hair of slack: durations are sums of the pass lengths.)
         let pending: Vec<usize> = (0..summaries.len())
             .filter(|&i| {
-                needs_more(summaries[i].class) && durations_s[i] + pass_s <= settle.max_duration_s * (1.0 + 1e-12)
+                runs_on(&summaries[i], settle, &first.reducer.thresholds)
+                    && durations_s[i] + pass_s <= settle.max_duration_s * (1.0 + 1e-12)
             })
             .collect();
         if pending.is_empty() {
@@ -182,12 +201,12 @@ pub fn run_on(
         }
         timing.add(&out.timing);
     }
-    let went_on: Vec<usize> = (0..summaries.len()).filter(|&i| extended[i]).collect();
     let mut density_rerun_instances = 0;
-    if let Some(d) = density.filter(|_| first.density.is_some() && !went_on.is_empty()) {
-        let last = LastPasses { reducer, went_on: &went_on, starts: &pass_starts, after_pass: passes };
-        timing.add(&last_windows_density(engine, first, &last, d, progress, on_pass)?);
-        density_rerun_instances = went_on.len();
+    if let Some(d) = density.filter(|_| first.density.is_some()) {
+        let last = LastPasses { reducer, extended: &extended, starts: &pass_starts, after_pass: passes };
+        let (t, reruns) = settled_density(engine, first, summaries, &last, d, progress, on_pass)?;
+        timing.add(&t);
+        density_rerun_instances = reruns;
     }
     Ok(SettleReport {
         max_duration_s: settle.max_duration_s,
@@ -201,53 +220,70 @@ pub fn run_on(
     })
 }
 
-/// The instances that went on past the first pass, and how their last passes ran.
-struct LastPasses<'a> {
-    reducer: ReducerOptions,
-    went_on: &'a [usize],
-    /// By instance: the state its last pass started from.
-    starts: &'a [[f32; 6]],
-    /// The number of the last settling pass.
-    after_pass: usize,
+/// Whether the density counts an instance's Poincare points: only a settled one's
+/// (`lco`, `decay`); a `growing`, `unsettled` or `divergent` instance is no attractor.
+pub fn counted_in_density(class: Class) -> bool {
+    matches!(class, Class::Lco | Class::Decay)
 }
 
-/// Makes `density` (the first pass's counts) count each instance's last window: the
-/// first-pass counts of the instances that went on are taken out, and the counts of their
-/// last passes put in, both from runs of those instances again (an engine gives an
-/// instance the same counts whatever it runs beside).
-fn last_windows_density(
+/// Which instances went on past the first pass, and how their last passes ran.
+pub struct LastPasses<'a> {
+    pub reducer: ReducerOptions,
+    /// By instance: whether it went on.
+    pub extended: &'a [bool],
+    /// By instance: the state its last pass started from.
+    pub starts: &'a [[f32; 6]],
+    /// The number of the last settling pass.
+    pub after_pass: usize,
+}
+
+/// Makes `density` (the first pass's counts) count each settled instance's last window
+/// and nothing of the others (`counted_in_density`): the first-pass counts of the
+/// instances that went on, or that are not settled and have Poincare points in their
+/// window, are taken out, and the counts of the last passes of the settled ones that went
+/// on put in, both from runs of those instances again (an engine gives an instance the
+/// same counts whatever it runs beside). Returns the runs' timing and how many instances
+/// they ran.
+pub fn settled_density(
     engine: &dyn Engine,
     first: &EnsembleSpec<'_>,
+    summaries: &[TrajectorySummary],
     last: &LastPasses<'_>,
     density: &mut [u32],
     progress: &mut (dyn FnMut(f64, f64) + Send),
     on_pass: &mut dyn FnMut(PassStart),
-) -> Result<EnsembleTiming> {
-    let again = |x0: &dyn Fn(usize) -> [f64; 6]| -> Vec<EnsembleInstance> {
-        last.went_on.iter().map(|&i| EnsembleInstance { x0: x0(i), trace_slot: None, ..first.instances[i] }).collect()
+) -> Result<(EnsembleTiming, usize)> {
+    let counted = |i: usize| counted_in_density(summaries[i].class);
+    let taken: Vec<usize> = (0..summaries.len())
+        .filter(|&i| last.extended[i] || (!counted(i) && summaries[i].poincare_count > 0))
+        .collect();
+    let put: Vec<usize> = (0..summaries.len()).filter(|&i| last.extended[i] && counted(i)).collect();
+    let again = |which: &[usize], x0: &dyn Fn(usize) -> [f64; 6]| -> Vec<EnsembleInstance> {
+        which.iter().map(|&i| EnsembleInstance { x0: x0(i), trace_slot: None, ..first.instances[i] }).collect()
     };
-    let firsts = again(&|i| first.instances[i].x0);
-    let lasts = again(&|i| last.starts[i].map(f64::from));
-    let mut run = |k: usize, instances: &[EnsembleInstance], reducer: ReducerOptions| {
+    let firsts = again(&taken, &|i| first.instances[i].x0);
+    let lasts = again(&put, &|i| last.starts[i].map(f64::from));
+    let mut timing = EnsembleTiming::default();
+    let mut run = |k: usize, instances: &[EnsembleInstance], reducer: ReducerOptions| -> Result<Vec<u32>> {
+        if instances.is_empty() {
+            return Ok(vec![0; density.len()]);
+        }
         let duration_s = reducer.total_steps() as f64 * reducer.dt_s;
         on_pass(PassStart { pass: last.after_pass + k, instances: instances.len(), duration_s, recount: true });
         let spec =
             EnsembleSpec { instances, reducer, keep_raw: false, keep_states: false, resume: None, ..first.clone() };
-        engine.run(&spec, progress)
+        let out = engine.run(&spec, progress)?;
+        timing.add(&out.timing);
+        out.density.ok_or_else(|| Error::Numerical("an engine returned no density for a spec with one".into()))
     };
-    let first_out = run(1, &firsts, first.reducer)?;
-    let last_out = run(2, &lasts, last.reducer)?;
-    let (Some(taken), Some(put)) = (first_out.density, last_out.density) else {
-        return Err(Error::Numerical("an engine returned no density for a spec with one".into()));
-    };
-    for ((d, t), p) in density.iter_mut().zip(taken).zip(put) {
+    let taken_counts = run(1, &firsts, first.reducer)?;
+    let put_counts = run(2, &lasts, last.reducer)?;
+    for ((d, t), p) in density.iter_mut().zip(taken_counts).zip(put_counts) {
         *d = d.checked_sub(t).ok_or_else(|| {
             Error::Numerical("the first pass ran again counted more turning points than it had".into())
         })? + p;
     }
-    let mut timing = first_out.timing;
-    timing.add(&last_out.timing);
-    Ok(timing)
+    Ok((timing, firsts.len() + lasts.len()))
 }
 
 impl SettleReport {
@@ -332,7 +368,7 @@ mod tests {
     }
 
     impl Engine for Watched<'_> {
-        fn run(
+        fn march(
             &self,
             spec: &EnsembleSpec<'_>,
             progress: &mut (dyn FnMut(f64, f64) + Send),
@@ -374,29 +410,33 @@ mod tests {
     #[test]
     fn a_levelling_instance_runs_on_until_its_envelope_is_stationary() {
         let c = levelling();
-        let (first, _, _) = settle_run(&c, SettleConfig { max_duration_s: 0.0, extend_s: None });
+        let (first, _, _) = settle_run(&c, SettleConfig { max_duration_s: 0.0, extend_s: None, ..Default::default() });
         assert_eq!(first.class, Class::Unsettled);
-        let (s, duration, report) = settle_run(&c, SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0) });
+        let (s, duration, report) =
+            settle_run(&c, SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0), ..Default::default() });
         assert_eq!(s.class, Class::Lco, "{:?}", s.envelope);
         assert!(duration > 8.0 && duration <= 60.0, "{duration}");
         assert_eq!((report.extended, report.unsettled_left), (1, 0));
         assert_eq!(report.settling_time_histogram, vec![SettleBin { duration_s: duration, settled: 1, unsettled: 0 }]);
         // Stopped short of settling: still unsettled, at the longest duration allowed.
-        let (s, duration, report) = settle_run(&c, SettleConfig { max_duration_s: 13.0, extend_s: Some(5.0) });
+        let (s, duration, report) =
+            settle_run(&c, SettleConfig { max_duration_s: 13.0, extend_s: Some(5.0), ..Default::default() });
         assert_eq!((s.class, duration, report.unsettled_left), (Class::Unsettled, 13.0, 1));
     }
 
-    /// Brute force: each instance run once, as long as it ran in all, its record window
-    /// the last one: the sum of their densities.
+    /// Brute force: each settled instance (`classes`) run once, as long as it ran in all,
+    /// its record window the last one: the sum of their densities.
     fn one_run_each_density(
         engine: &dyn Engine,
         spec: &EnsembleSpec<'_>,
         durations_s: &[f64],
+        classes: &[Class],
         pass_steps: u64,
     ) -> Vec<u32> {
         let first_steps = spec.reducer.total_steps();
         let mut sum = vec![0u32; spec.density.map_or(0, |d| (d.rows * d.beta_bins) as usize)];
-        for (x, &d) in spec.instances.iter().zip(durations_s) {
+        for ((x, &d), _) in spec.instances.iter().zip(durations_s).zip(classes).filter(|(_, &c)| counted_in_density(c))
+        {
             let further = ((d - spec.reducer.total_steps() as f64 * spec.reducer.dt_s)
                 / (pass_steps as f64 * spec.reducer.dt_s))
                 .round() as u64;
@@ -419,7 +459,7 @@ mod tests {
         // 1880 m/s decays in the first pass; 1898 and 1902 m/s go on.
         (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1880.0, 1904.0, 7);
         (s.density_beta_bins, s.density_beta_limit_rad) = (40, 0.1);
-        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
+        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0), ..Default::default() };
         let plan = super::super::plan(&c).unwrap();
         let instances = plan.instances();
         let spec = EnsembleSpec { keep_states: true, ..plan.ensemble_spec(&instances) };
@@ -443,11 +483,16 @@ mod tests {
         .unwrap();
         let n = summaries.len();
         assert!(report.extended > 0 && report.extended < n, "{report:?}");
-        assert_eq!(report.density_rerun_instances, report.extended);
-        let n_on = report.extended;
-        assert_eq!(recounts, vec![(report.passes + 1, n_on), (report.passes + 2, n_on)], "the recounts are announced");
+        let went_on = |i: usize| durations[i] > c.sweep.duration_s + 1e-9;
+        let counted = |i: usize| counted_in_density(summaries[i].class);
+        let taken = (0..n).filter(|&i| went_on(i) || (!counted(i) && summaries[i].poincare_count > 0)).count();
+        let put = (0..n).filter(|&i| went_on(i) && counted(i)).count();
+        assert!(put > 0 && taken > put, "some settle, some are left out: {taken} taken out, {put} put in");
+        assert_eq!(report.density_rerun_instances, taken + put);
+        assert_eq!(recounts, vec![(report.passes + 1, taken), (report.passes + 2, put)], "the recounts are announced");
         let pass_steps = pass_reducer(&spec.reducer, 5.0).total_steps();
-        let expected = one_run_each_density(engine, &spec, &durations, pass_steps);
+        let classes: Vec<Class> = summaries.iter().map(|s| s.class).collect();
+        let expected = one_run_each_density(engine, &spec, &durations, &classes, pass_steps);
         let density = density.unwrap();
         assert_eq!(density, expected, "the density is the instances' last windows'");
         assert_ne!(first_density, expected, "the first pass's density alone is not");
@@ -490,7 +535,7 @@ mod tests {
     fn the_gpu_settles_as_the_mirror_does() {
         let ctx = crate::gpu::GpuContext::new().expect("a GPU adapter");
         let gpu = crate::gpu::ensemble::GpuEngine::new(&ctx).unwrap();
-        let settle = SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0) };
+        let settle = SettleConfig { max_duration_s: 60.0, extend_s: Some(5.0), ..Default::default() };
         let (g, dg, rg) = settle_on(&gpu, &levelling(), settle.clone());
         let (m, dm, rm) = settle_run(&levelling(), settle);
         assert_eq!((g.class, dg, rg.passes), (m.class, dm, rm.passes));
@@ -508,7 +553,7 @@ mod tests {
         // 1880 m/s decays in the first pass; 33 of the 42 go on, in 5 passes in all.
         (s.speed_from_m_s, s.speed_to_m_s, s.speed_count) = (1880.0, 1906.0, 14);
         (s.beta0_from_deg, s.beta0_to_deg, s.beta0_count) = (0.25, 1.0, 3);
-        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0) };
+        let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0), ..Default::default() };
         let (sk, xk, dk, rk, resumed) = settle_all(&gpu, &c, settle.clone(), true);
         let (sr, xr, dr, rr, uploaded) = settle_all(&gpu, &c, settle, false);
         assert!(rk.passes >= 3 && rk.extended > 0 && rk.extended < sk.len(), "{rk:?}");
@@ -525,10 +570,17 @@ mod tests {
 
     #[test]
     fn extension_passes_must_hold_their_window() {
-        let e = check(&SettleConfig { max_duration_s: 30.0, extend_s: Some(1.0) }, 8.0, 2.0).unwrap_err().to_string();
+        let e = check(&SettleConfig { max_duration_s: 30.0, extend_s: Some(1.0), ..Default::default() }, 8.0, 2.0)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sweep.settle.extend_s") && e.contains("record window"), "{e}");
-        assert!(check(&SettleConfig { max_duration_s: 8.0, extend_s: Some(1.0) }, 8.0, 2.0).is_ok(), "off");
-        assert!(check(&SettleConfig { max_duration_s: f64::NAN, extend_s: None }, 8.0, 2.0).is_err());
+        assert!(
+            check(&SettleConfig { max_duration_s: 8.0, extend_s: Some(1.0), ..Default::default() }, 8.0, 2.0).is_ok(),
+            "off"
+        );
+        assert!(
+            check(&SettleConfig { max_duration_s: f64::NAN, extend_s: None, ..Default::default() }, 8.0, 2.0).is_err()
+        );
         // Left out, a pass is 10 s, or the record window where that is longer.
         assert_eq!((SettleConfig::default().extend_s(2.0), SettleConfig::default().extend_s(20.0)), (10.0, 20.0));
         assert!(check(&SettleConfig::default(), 30.0, 20.0).is_ok());

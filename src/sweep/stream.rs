@@ -271,14 +271,14 @@ pub fn run_groups(
         let (mut summaries, mut states, mut density, kept) = (out.summaries, out.final_states, out.density, out.kept);
         let mut durations_s = vec![s.duration_s; summaries.len()];
         let mut group_settle = None;
+        let mut on_pass = |start: settle::PassStart| {
+            pass_ended();
+            let mut p = lock();
+            (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) =
+                (start.pass, start.instances, start.duration_s, 0.0);
+            p.recount = start.recount;
+        };
         if settling {
-            let mut on_pass = |start: settle::PassStart| {
-                pass_ended();
-                let mut p = lock();
-                (p.pass, p.pass_instances, p.pass_duration_s, p.pass_fraction) =
-                    (start.pass, start.instances, start.duration_s, 0.0);
-                p.recount = start.recount;
-            };
             let outcomes = settle::Outcomes {
                 summaries: &mut summaries,
                 final_states: &mut states,
@@ -287,6 +287,12 @@ pub fn run_groups(
                 kept,
             };
             group_settle = Some(settle::run_on(engine, &spec, &s.settle, outcomes, &mut report, &mut on_pass)?);
+        } else if let Some(d) = density.as_deref_mut() {
+            // No passes: the density still counts only the settled instances.
+            let none = vec![false; summaries.len()];
+            let last = settle::LastPasses { reducer: spec.reducer, extended: &none, starts: &[], after_pass: 1 };
+            let (t, _) = settle::settled_density(engine, &spec, &summaries, &last, d, &mut report, &mut on_pass)?;
+            totals.timing.add(&t);
         }
         totals.add_density(&work.rows, density.as_deref());
         totals.add_settle(group_settle.clone());
@@ -378,7 +384,7 @@ mod tests {
         let s = &mut c.sweep;
         (s.speed_count, s.beta0_count) = (300, 500);
         (s.duration_s, s.transient_s) = (0.02, 0.01);
-        s.settle = SettleConfig { max_duration_s: 0.04, extend_s: Some(0.01) };
+        s.settle = SettleConfig { max_duration_s: 0.04, extend_s: Some(0.01), ..Default::default() };
         s.record_traces = vec![7, 149_999];
         s.density_beta_bins = 40;
         c

@@ -26,6 +26,10 @@ pub struct VerifyRow {
     pub reference_class: Class,
     /// The reference's class over a record window twice as long.
     pub reference_long_class: Class,
+    /// The reference run on past the engine's end to its settled end (`settled_end`)...
+    pub settled_class: Class,
+    /// ...and the simulated time it ended at (s).
+    pub settled_at_s: f64,
     pub engine_beta_max_rad: f64,
     pub reference_beta_max_rad: f64,
     /// Where both are LCOs.
@@ -54,6 +58,10 @@ pub struct Verification {
     pub class_mismatches_off_boundary: usize,
     /// Samples whose reference class changes when the record window doubles.
     pub window_sensitive: usize,
+    /// Samples whose class at the reference's settled end is not the engine's final class.
+    pub unsettled_at_end: usize,
+    /// Simulated time the long runs added past the engine's ends, all samples (s).
+    pub settled_run_s: f64,
     pub max_amplitude_rel_err: Option<f64>,
     pub max_poincare_rel_err: Option<f64>,
     pub max_envelope_growth_err_per_s: Option<f64>,
@@ -247,19 +255,32 @@ pub fn verify_picks(
                 &dopri,
                 |_, _, _| {},
             )?;
+            let end = settled_end(
+                &plan.coefficients[inst.coefficient_index as usize],
+                &reference,
+                e.duration_s,
+                &plan.reducer,
+                &plan.config.sweep.settle,
+                &dopri,
+            )?;
             let r = &reference.summary;
             let both_lco = e.class == Class::Lco && r.class == Class::Lco;
             let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+            // Each rate is a fit with its own standard error; where the two motions part
+            // (f32 against f64, over thousands of kink crossings) so do the fits' points,
+            // and their difference has both standard errors.
+            let both = |r: Option<f64>, e: Option<f64>| r.map(|r| e.map_or(r, |e| r.hypot(e)));
             let sigma = compared(
                 (e.class, e.envelope_per_s.0),
-                (r.class, r.envelope.per_s, r.envelope.stderr_per_s),
+                (r.class, r.envelope.per_s, both(r.envelope.stderr_per_s, e.envelope_per_s.1)),
                 tol.envelope_growth_atol_per_s,
                 tol.envelope_growth_stderrs,
             );
+            // The two shadows part from their own rounding: likewise.
             let r_lambda = r.lyapunov.map_or((None, None), |l| (l.per_s, l.stderr_per_s));
             let lambda = compared(
                 (e.class, e.lyapunov_per_s.0),
-                (r.class, r_lambda.0, r_lambda.1),
+                (r.class, r_lambda.0, both(r_lambda.1, e.lyapunov_per_s.1)),
                 tol.lyapunov_atol_per_s,
                 tol.lyapunov_stderrs,
             );
@@ -272,6 +293,8 @@ pub fn verify_picks(
                 engine_class: e.class,
                 reference_class: r.class,
                 reference_long_class: long.summary.class,
+                settled_class: end.class,
+                settled_at_s: end.at_s,
                 engine_beta_max_rad: e.beta_max_rad,
                 reference_beta_max_rad: r.q_max_rad[2],
                 amplitude_rel_err: both_lco.then(|| rel(e.beta_max_rad, r.q_max_rad[2])),
@@ -303,8 +326,11 @@ pub fn verify_picks(
     let class_mismatches_off_boundary =
         rows.iter().filter(|r| r.engine_class != r.reference_class && !r.boundary).count();
     let window_sensitive = rows.iter().filter(|r| r.reference_long_class != r.reference_class).count();
+    let unsettled_at_end = rows.iter().filter(|r| r.settled_class != r.engine_class).count();
+    let settled_run_s = rows.iter().zip(&engine).map(|(r, e)| r.settled_at_s - e.duration_s).sum();
     let passed = class_mismatches_off_boundary <= tol.class_mismatches
         && window_sensitive <= tol.window_sensitive
+        && unsettled_at_end <= tol.unsettled_at_end
         && max_amplitude_rel_err.is_none_or(|e| e <= tol.amplitude_rtol)
         && max_poincare_rel_err.is_none_or(|e| e <= tol.poincare_rtol)
         && envelope_growth_failures == 0
@@ -316,6 +342,8 @@ pub fn verify_picks(
         class_agreement,
         class_mismatches_off_boundary,
         window_sensitive,
+        unsettled_at_end,
+        settled_run_s,
         max_amplitude_rel_err,
         max_poincare_rel_err,
         max_envelope_growth_err_per_s,
@@ -329,9 +357,52 @@ pub fn verify_picks(
     })
 }
 
+/// Where the reference's long run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SettledEnd {
+    pub class: Class,
+    /// Simulated time from the instance's start (s).
+    pub at_s: f64,
+}
+
+/// The reference run on from `reference` (which ended at the engine's end, `end_s`) to its
+/// settled end: rest (`decay`, certified or at the floor), divergence, or an LCO whose
+/// envelope stays stationary (and stops drifting, `settle::runs_on`) over one more pass; passes of `[sweep.settle] extend_s`, each
+/// with the first pass's record window, as the engine's settling passes. It stops at
+/// `max_duration_s`, but runs at least two passes past the engine's end where settling is
+/// off, so that the check never shares the engine's window.
+pub fn settled_end(
+    c: &crate::model::rhs::RhsCoefficients<f64>,
+    reference: &crate::reference::ReferenceRun,
+    end_s: f64,
+    first: &crate::analysis::ReducerOptions,
+    settle: &crate::config::SettleConfig,
+    dopri: &DopriOptions,
+) -> Result<SettledEnd> {
+    let record_s = first.record_steps as f64 * first.dt_s;
+    let extend_s = settle.extend_s(record_s);
+    let reducer = super::settle::pass_reducer(first, extend_s);
+    let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
+    let horizon_s = settle.max_duration_s.max(end_s + 2.0 * pass_s);
+    let th = &first.thresholds;
+    let (mut summary, mut x, mut at_s) = (reference.summary.clone(), reference.final_state, end_s);
+    // An LCO is settled once it stays one (and stops drifting) over a pass of its own.
+    let mut settled_lco = false;
+    while (super::settle::runs_on(&summary, settle, th) || (summary.class == Class::Lco && !settled_lco))
+        && at_s + pass_s <= horizon_s * (1.0 + 1e-12)
+    {
+        let was_lco = summary.class == Class::Lco;
+        let run = run_reference(c, x, &reducer, dopri, |_, _, _| {})?;
+        (summary, x, at_s) = (run.summary, run.final_state, at_s + pass_s);
+        settled_lco = was_lco && summary.class == Class::Lco;
+    }
+    Ok(SettledEnd { class: summary.class, at_s })
+}
+
 /// A rate (1/s) of engine `e` and reference `r` compared: |difference| where both have it
-/// and neither diverged, and what `atol + stderrs * (the reference's standard error)` allows.
-/// `e` is the engine's (class, rate), `r` the reference's (class, rate, standard error).
+/// and neither diverged, and what `atol + stderrs * (the standard error)` allows. `e` is the
+/// engine's (class, rate), `r` the reference's (class, rate, standard error of the
+/// difference).
 fn compared(
     e: (Class, Option<f64>),
     r: (Class, Option<f64>, Option<f64>),
@@ -376,18 +447,19 @@ impl Verification {
             "verification against f64 Dormand-Prince (rtol {:.0e}): {} samples ({} at class boundaries{of})\n",
             self.reference_rtol, self.samples, self.boundary_samples
         );
-        s += "  instance  speed_m_s  beta0_deg  engine     reference  ref_2x_win  amp_rel_err  poincare_rel_err  sigma_err_1_s  lambda_err_1_s\n";
+        s += "  instance  speed_m_s  beta0_deg  engine     reference  ref_2x_win  settled_end  amp_rel_err  poincare_rel_err  sigma_err_1_s  lambda_err_1_s\n";
         let shown = self.shown_rows();
         for r in shown.iter().map(|&i| &self.rows[i]) {
             let f = |v: Option<f64>| v.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into());
             s += &format!(
-                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:<10}  {:>11}  {:>16}  {:>13}  {:>14}{}\n",
+                "  {:>8}  {:>9.2}  {:>9.3}  {:<9}  {:<9}  {:<10}  {:<11}  {:>11}  {:>16}  {:>13}  {:>14}{}\n",
                 r.instance,
                 r.speed_m_s,
                 r.beta0_rad.to_degrees(),
                 r.engine_class.as_str(),
                 r.reference_class.as_str(),
                 r.reference_long_class.as_str(),
+                r.settled_class.as_str(),
                 f(r.amplitude_rel_err),
                 f(r.poincare_rel_err),
                 f(r.envelope_growth_err_per_s),
@@ -403,13 +475,16 @@ impl Verification {
             );
         }
         s += &format!(
-            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}), window-sensitive {} (allowed {}); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr{}: {}",
+            "  classes agree {}/{}, off-boundary mismatches {} (allowed {}), window-sensitive {} (allowed {}), unsettled at the settled end {} (allowed {}; {:.0} s run on); max amplitude error {} (tol {:.0e}); max Poincare error {} (tol {:.0e}); max sigma error {} 1/s, {} beyond {:.0e} 1/s + {} stderr{}: {}",
             self.class_agreement,
             self.samples,
             self.class_mismatches_off_boundary,
             self.tolerances.class_mismatches,
             self.window_sensitive,
             self.tolerances.window_sensitive,
+            self.unsettled_at_end,
+            self.tolerances.unsettled_at_end,
+            self.settled_run_s,
             self.max_amplitude_rel_err.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
             self.tolerances.amplitude_rtol,
             self.max_poincare_rel_err.map(|v| format!("{v:.2e}")).unwrap_or_else(|| "-".into()),
@@ -454,6 +529,7 @@ impl Verification {
             let r = &self.rows[i];
             r.engine_class != r.reference_class
                 || r.reference_long_class != r.reference_class
+                || r.settled_class != r.engine_class
                 || score(r) > 1.0
                 || r.envelope_growth_over()
                 || r.lyapunov_over()
@@ -481,6 +557,8 @@ mod tests {
             class_agreement: rows.iter().filter(|r| r.engine_class == r.reference_class).count(),
             class_mismatches_off_boundary: 0,
             window_sensitive: 0,
+            unsettled_at_end: 0,
+            settled_run_s: 0.0,
             max_amplitude_rel_err: None,
             max_poincare_rel_err: None,
             max_envelope_growth_err_per_s: None,
@@ -504,6 +582,8 @@ mod tests {
             engine_class: Class::Lco,
             reference_class: Class::Lco,
             reference_long_class: Class::Lco,
+            settled_class: Class::Lco,
+            settled_at_s: 18.0,
             engine_beta_max_rad: 0.1,
             reference_beta_max_rad: 0.1,
             amplitude_rel_err: Some(amplitude_rel_err),
@@ -526,20 +606,21 @@ mod tests {
         rows[12].amplitude_rel_err = Some(5e-3);
         rows[20].envelope_growth_err_per_s = Some(0.1);
         rows[25].reference_long_class = Class::Unsettled;
+        rows[44].settled_class = Class::Decay;
         (rows[33].lyapunov_err_per_s, rows[33].lyapunov_allowed_per_s) = (Some(0.2), Some(0.01));
         assert!(rows[20].envelope_growth_over() && !rows[21].envelope_growth_over());
         assert!(rows[33].lyapunov_over() && !rows[34].lyapunov_over());
         let v = verification(rows);
         let shown = v.shown_rows();
         assert_eq!(shown.len(), TABLE_ROWS);
-        for i in [7, 12, 20, 25, 30, 33, 41] {
+        for i in [7, 12, 20, 25, 30, 33, 41, 44] {
             assert!(shown.contains(&i), "row {i} in {shown:?}");
         }
         assert!(shown.windows(2).all(|w| w[0] < w[1]), "instance order");
         // Past the failures and row 12, the largest small errors (i % 7 == 6, then 5, ...).
         let smallest_shown = shown
             .iter()
-            .filter(|&&i| ![7, 12, 20, 25, 30, 33, 41].contains(&i))
+            .filter(|&&i| ![7, 12, 20, 25, 30, 33, 41, 44].contains(&i))
             .map(|&i| v.rows[i].amplitude_rel_err.unwrap())
             .fold(f64::INFINITY, f64::min);
         let largest_hidden =
@@ -548,6 +629,7 @@ mod tests {
         let table = v.table();
         assert_eq!(table.lines().count(), 2 + TABLE_ROWS + 2, "{table}");
         assert!(table.contains("... 30 more rows") && table.contains("all 50 rows: summary.json"), "{table}");
+        assert!(table.contains("settled_end"), "{table}");
         // Failures beyond the limit are all printed.
         let mut bad: Vec<VerifyRow> = (0..30).map(|i| row(i, 1.0)).collect();
         bad.extend((30..60).map(|i| row(i, 1e-6)));
@@ -556,6 +638,37 @@ mod tests {
         let short = verification((0..TABLE_ROWS).map(|i| row(i, 1e-6)).collect());
         assert_eq!(short.shown_rows().len(), TABLE_ROWS);
         assert!(!short.table().contains("more rows"));
+    }
+
+    #[test]
+    fn the_settled_end_of_a_fall_onto_a_cycle_is_the_cycle() {
+        // The hot bilinear wing at 1898 m/s from beta0 = 0.5 deg falls at 0.12/s through
+        // 6e-3 rad over its first 4 s, far above the floor and not certified (`unsettled`),
+        // and settles onto an LCO of 3.39e-3 rad; at 1884 m/s from 5 deg the fall comes to
+        // rest, later; at 1850 m/s from 0.5 deg it is certain to within the 4 s.
+        let cfg = crate::zoo::spike1_bilinear_wing();
+        let model = crate::model::Model::from_config(&cfg).unwrap();
+        let first = crate::analysis::ReducerOptions::from_durations(1e-4, 3.0, 1.0, 16);
+        let settle = crate::config::SettleConfig::default();
+        let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };
+        let cases = [
+            (1898.0, 0.5, Class::Unsettled, Class::Lco),
+            (1884.0, 5.0, Class::Unsettled, Class::Decay),
+            (1850.0, 0.5, Class::Decay, Class::Decay),
+        ];
+        for (u, beta0_deg, at_4_s, settled) in cases {
+            let c = crate::model::rhs::RhsCoefficients::from_model(&model, u).unwrap();
+            let x0 = [0.0, 0.0, f64::to_radians(beta0_deg), 0.0, 0.0, 0.0];
+            let reference = run_reference(&c, x0, &first, &dopri, |_, _, _| {}).unwrap();
+            assert_eq!(reference.summary.class, at_4_s, "{u} m/s over 4 s");
+            let end = settled_end(&c, &reference, 4.0, &first, &settle, &dopri).unwrap();
+            assert_eq!(end.class, settled, "{u} m/s: {end:?}");
+            let ran_on = at_4_s != settled;
+            assert!(
+                if ran_on { end.at_s > 4.0 && end.at_s <= settle.max_duration_s } else { end.at_s == 4.0 },
+                "{end:?}"
+            );
+        }
     }
 
     #[test]
