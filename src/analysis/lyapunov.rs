@@ -237,27 +237,52 @@ mod tests {
         }
     }
 
-    /// A decaying linear wing: the largest real part of the state matrix's eigenvalues.
+    /// The linear decays of three spectra: the hot wing without structural damping, whose
+    /// modes all decay at the same rate (piston theory's damping is proportional to the
+    /// plate's mass), and modal damping of 0.2 % (rates 5.18, 5.77, 6.17/s) and 1 %
+    /// (5.99, 8.95, 10.9/s).
+    fn decay_spectra() -> Vec<(&'static str, crate::config::WingConfig, f64)> {
+        let modal = |ratio: f64| {
+            let mut c = crate::zoo::cold_linear_wing();
+            c.damping.kind = crate::config::DampingKind::Modal;
+            c.damping.modal_ratio = Some(ratio);
+            c
+        };
+        vec![
+            ("equal rates", crate::zoo::scaled_hot_wing(), 1850.0),
+            ("close rates", modal(0.002), 2000.0),
+            ("separated rates", modal(0.01), 2000.0),
+        ]
+    }
+
+    /// A decaying linear wing: the largest real part of the state matrix's eigenvalues,
+    /// to 1 % over a record window of 4 s or more (docs/analysis.md); over the default 2 s
+    /// window within three of its own standard errors (measured: 4.1 % where every mode
+    /// decays at the same rate, where the separation beats between modes of different
+    /// frequency; 0.05 % and 0.5 % on the others).
     #[test]
     fn a_decaying_linear_wing_gives_the_largest_real_part_of_its_eigenvalues() {
-        for (cfg, u) in [(crate::zoo::cold_linear_wing(), 2000.0), (crate::zoo::scaled_hot_wing(), 1850.0)] {
+        for (name, cfg, u) in decay_spectra() {
             let m = Model::from_config(&cfg).unwrap();
             let c = RhsCoefficients::from_model(&m, u).unwrap();
             let eig = m.state_matrix(u).unwrap().complex_eigenvalues();
             let largest = eig.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max);
-            assert!(largest < 0.0, "{u} m/s is below flutter");
-            let mut r = ReducerOptions::from_durations(1e-4, 2.0, 4.0, 16);
-            r.lyapunov = Some(LyapunovOptions::for_block(1e-4, &c));
-            let x0 = [0.0, 0.0, 0.0087, 0.0, 0.0, 0.0];
-            let mirror = rk4::simulate_instance(&c.cast::<f32>(), x0.map(|v| v as f32), &r).lyapunov.unwrap();
-            let reference = run_reference(&c, x0, &r, &DopriOptions::default(), |_, _, _| {}).unwrap();
-            let reference = reference.summary.lyapunov.unwrap();
-            for (what, e) in [("f32 mirror", mirror), ("f64 reference", reference)] {
-                let lambda = e.per_s.unwrap();
-                assert!(
-                    (lambda - largest).abs() <= 0.01 * largest.abs(),
-                    "{u} m/s, {what}: lambda {lambda} 1/s, largest real part {largest} 1/s"
-                );
+            assert!(largest < 0.0, "{name}: {u} m/s is below flutter");
+            for record_s in [2.0, 4.0, 8.0] {
+                let mut r = ReducerOptions::from_durations(1e-4, 6.0, record_s, 16);
+                r.lyapunov = Some(LyapunovOptions::for_block(1e-4, &c));
+                let x0 = [0.0, 0.0, 0.0087, 0.0, 0.0, 0.0];
+                let mirror = rk4::simulate_instance(&c.cast::<f32>(), x0.map(|v| v as f32), &r).lyapunov.unwrap();
+                let reference = run_reference(&c, x0, &r, &DopriOptions::default(), |_, _, _| {}).unwrap();
+                let reference = reference.summary.lyapunov.unwrap();
+                for (what, e) in [("f32 mirror", mirror), ("f64 reference", reference)] {
+                    let (lambda, se) = (e.per_s.unwrap(), e.stderr_per_s.unwrap());
+                    let allowed = if record_s >= 4.0 { 0.01 * largest.abs() } else { 3.0 * se };
+                    assert!(
+                        (lambda - largest).abs() <= allowed,
+                        "{name}, {record_s} s, {what}: lambda {lambda} +- {se} 1/s, largest real part {largest} 1/s"
+                    );
+                }
             }
         }
     }
