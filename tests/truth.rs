@@ -45,7 +45,8 @@ enum Approach {
     /// law has no slower decay on this wing: its jump clips the motion into the dead zone,
     /// where it decays at about 4.9/s.
     SlowDecay,
-    /// Growing until it diverges, after the default window's first pass.
+    /// Growing, past the default window's first pass (8 s), until it diverges or reaches a
+    /// cycle from far below (beta0 under a tenth of its amplitude).
     SlowGrowth,
 }
 
@@ -86,10 +87,13 @@ const CASES: &[Case] = &[
     case(CUBIC, 1, 1900.0, 5.0, SlowDecay),
     case(CUBIC, 3, 1904.0, 0.01, FromBelow),
     case(CUBIC, 3, 1896.0, 1.258, SlowDecay),
+    case(CUBIC, 1, 1904.0, 0.002, SlowGrowth),
+    case(CUBIC, 3, 1904.0, 0.002, SlowGrowth),
     case(LINEAR, 1, 1890.0, 1.0, SlowDecay),
     case(LINEAR, 1, 1904.0, 0.1, SlowGrowth),
     case(LINEAR, 3, 1896.0, 1.0, SlowDecay),
     case(LINEAR, 3, 1904.0, 0.1, FromBelow),
+    case(LINEAR, 3, 1904.0, 0.002, SlowGrowth),
 ];
 
 fn config(c: &Case, window: Option<(f64, f64)>) -> WingConfig {
@@ -114,6 +118,8 @@ struct Truth {
     amplitude_rad: f64,
     /// When the motion diverged, or when |beta| last exceeded 1.01 x the final amplitude.
     at_s: f64,
+    /// When |beta| first reached 0.99 x the final amplitude (a cycle reached from below).
+    reached_s: f64,
 }
 
 fn truth(c: &Case) -> Truth {
@@ -137,7 +143,7 @@ fn truth(c: &Case) -> Truth {
     })
     .unwrap();
     if let Some(at_s) = run.summary.diverged_at_s {
-        return Truth { class: Class::Divergent, amplitude_rad: f64::NAN, at_s };
+        return Truth { class: Class::Divergent, amplitude_rad: f64::NAN, at_s, reached_s: at_s };
     }
     let [a1, a2] = halves.map(|(lo, hi)| 0.5 * (hi - lo));
     let class = if a2 < REST_RAD {
@@ -148,7 +154,8 @@ fn truth(c: &Case) -> Truth {
         panic!("{}: the truth does not settle in {TRUTH_S} s ({a1:.4e}, {a2:.4e} rad)", name(c))
     };
     let at_s = trace.iter().rev().find(|p| p.1 > 1.01 * a2.max(REST_RAD)).map_or(0.0, |p| p.0);
-    Truth { class, amplitude_rad: a2, at_s }
+    let reached_s = trace.iter().find(|p| p.1 >= 0.99 * a2).map_or(0.0, |p| p.0);
+    Truth { class, amplitude_rad: a2, at_s, reached_s }
 }
 
 fn name(c: &Case) -> String {
@@ -163,7 +170,10 @@ fn check_approach(c: &Case, t: &Truth) {
         FromAbove => t.class == Class::Lco && beta0 > 2.0 * t.amplitude_rad,
         FromBelow => t.class == Class::Lco && beta0 < 0.5 * t.amplitude_rad,
         SlowDecay => t.class == Class::Decay && t.at_s > 3.0,
-        SlowGrowth => t.class == Class::Divergent && t.at_s > 8.0,
+        SlowGrowth => {
+            (t.class == Class::Divergent && t.at_s > 8.0)
+                || (t.class == Class::Lco && beta0 < 0.1 * t.amplitude_rad && t.reached_s > 8.0)
+        }
     };
     assert!(ok, "{}: the truth is {t:?}", name(c));
 }
