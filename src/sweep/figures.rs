@@ -177,6 +177,10 @@ fn figure_title(run: &SweepRun, head: &str, what: &str) -> String {
 }
 
 /// `bifurcation.png`.
+/// What the density map shows.
+const DENSITY_WHAT: &str =
+    "Poincare-point density of the lco instances (all beta0; grey strip at the top: growing, unsettled or divergent ones)";
+
 /// Bifurcation diagrams draw attractors: the Poincare points of `lco` instances only.
 pub fn drawn_on_branch(class: Class) -> bool {
     class == Class::Lco
@@ -256,19 +260,23 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
     let d = p.density.expect("density on");
     let counts = run.density.as_ref().expect("density read back");
     let bins = d.beta_bins as usize;
-    let y_edges: Vec<f64> = (0..=bins).map(|k| d.edge_rad(k)).collect();
+    // The bins, then a strip above them (a twentieth of the range) that marks in grey the
+    // airspeeds with instances left out of the density (`shown_apart`).
+    let mut y_edges: Vec<f64> = (0..=bins).map(|k| d.edge_rad(k)).collect();
+    y_edges.push(d.beta_hi_rad + 0.05 * (d.beta_hi_rad - d.beta_lo_rad));
     let x_edges = plot::edges_from_centres(&p.speeds_m_s);
     let n_s = p.speeds_m_s.len();
     let maps: Vec<HeatMap> = panel_points(run)
         .into_iter()
-        .map(|pi| HeatMap {
-            title: panel_title(run, pi, "Poincare-point density (all beta0)"),
-            x_label: "Airspeed (m/s)".into(),
-            y_label: "beta (rad)".into(),
-            x_edges: x_edges.clone(),
-            y_edges: y_edges.clone(),
-            greyed: Vec::new(),
-            values: (0..bins)
+        .map(|pi| {
+            let apart: Vec<bool> = (0..n_s)
+                .map(|si| {
+                    (0..p.beta0_rad.len()).any(|bi| run.cells.get(pi, si, bi).is_some_and(|c| shown_apart(c.class)))
+                })
+                .collect();
+            let mut greyed = vec![vec![false; n_s]; bins];
+            greyed.push(apart);
+            let mut values: Vec<Vec<f64>> = (0..bins)
                 .map(|b| {
                     (0..n_s)
                         .map(|s| {
@@ -281,10 +289,20 @@ pub fn bifurcation(run: &SweepRun) -> Result<Vec<u8>> {
                         })
                         .collect()
                 })
-                .collect(),
+                .collect();
+            values.push(vec![f64::NAN; n_s]);
+            HeatMap {
+                title: panel_title(run, pi, DENSITY_WHAT),
+                x_label: "Airspeed (m/s)".into(),
+                y_label: "beta (rad)".into(),
+                x_edges: x_edges.clone(),
+                y_edges: y_edges.clone(),
+                greyed,
+                values,
+            }
         })
         .collect();
-    let head = figure_title(run, &head, "Poincare-point density (all beta0)");
+    let head = figure_title(run, &head, DENSITY_WHAT);
     plot::render_heatmaps(&head, &maps, &CellColours::Continuous { label: "log10 count".into() }, 1200, 600)
 }
 

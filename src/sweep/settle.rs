@@ -10,10 +10,10 @@
 //! (`EnsembleSpec::resume`); the others from the read-back states, the same values. The
 //! reduction starts afresh for each pass's window, which lies wholly inside that pass
 //! (`extend_s` is at least the record window).
-//! The bifurcation density (`density.csv`) counts each settled instance's last window and
+//! The bifurcation density (`density.csv`) counts each `lco` instance's last window and
 //! nothing of the others (`settled_density`): the first pass's counts, less those of the
-//! instances that went on or ended `growing`, `unsettled` or `divergent`, plus the counts
-//! of the last passes of the settled ones that went on. Both are counted by running those
+//! instances that went on or did not end `lco`, plus the counts of the last passes of the
+//! `lco` ones that went on. Both are counted by running those
 //! instances again: their first pass, and their last pass from the state it started from.
 //! The engines are deterministic per instance, so these are the counts the passes made.
 
@@ -220,10 +220,15 @@ pub fn run_on(
     })
 }
 
-/// Whether the density counts an instance's Poincare points: only a settled one's
-/// (`lco`, `decay`); a `growing`, `unsettled` or `divergent` instance is no attractor.
+/// Whether the density counts an instance's Poincare points: only an `lco`'s, whose
+/// points lie on its attractor. A `decay`'s attractor is its rest point, and the turning
+/// points of its window are on the way there; a `growing`, `unsettled` or `divergent`
+/// instance has none.
 pub fn counted_in_density(class: Class) -> bool {
-    matches!(class, Class::Lco | Class::Decay)
+    match class {
+        Class::Lco => true,
+        Class::Decay | Class::Growing | Class::Unsettled | Class::Divergent => false,
+    }
 }
 
 /// Which instances went on past the first pass, and how their last passes ran.
@@ -237,11 +242,10 @@ pub struct LastPasses<'a> {
     pub after_pass: usize,
 }
 
-/// Makes `density` (the first pass's counts) count each settled instance's last window
-/// and nothing of the others (`counted_in_density`): the first-pass counts of the
-/// instances that went on, or that are not settled and have Poincare points in their
-/// window, are taken out, and the counts of the last passes of the settled ones that went
-/// on put in, both from runs of those instances again (an engine gives an instance the
+/// Makes `density` (the first pass's counts) count each `lco` instance's last window and
+/// nothing of the others (`counted_in_density`): the first-pass counts of the instances
+/// that went on, or that are not counted and have Poincare points in their window, are
+/// taken out, and the counts of the last passes of the counted ones that went on put in, both from runs of those instances again (an engine gives an instance the
 /// same counts whatever it runs beside). Returns the runs' timing and how many instances
 /// they ran.
 pub fn settled_density(

@@ -288,7 +288,7 @@ pub fn run_groups(
             };
             group_settle = Some(settle::run_on(engine, &spec, &s.settle, outcomes, &mut report, &mut on_pass)?);
         } else if let Some(d) = density.as_deref_mut() {
-            // No passes: the density still counts only the settled instances.
+            // No passes: the density still counts only the lco instances.
             let none = vec![false; summaries.len()];
             let last = settle::LastPasses { reducer: spec.reducer, extended: &none, starts: &[], after_pass: 1 };
             let (t, _) = settle::settled_density(engine, &spec, &summaries, &last, d, &mut report, &mut on_pass)?;
