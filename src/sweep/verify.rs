@@ -369,8 +369,8 @@ pub struct SettledEnd {
 /// settled end: rest (`decay`, certified or at the floor), divergence, or an LCO whose
 /// envelope stays stationary (and stops drifting, `settle::runs_on`) over one more pass; passes of `[sweep.settle] extend_s`, each
 /// with the first pass's record window, as the engine's settling passes. It stops at
-/// `max_duration_s`, but runs at least two passes past the engine's end where settling is
-/// off, so that the check never shares the engine's window.
+/// `max_duration_s`, as the engine does; where settling is off it runs two passes past the
+/// engine's end, so that the check does not share the engine's window.
 pub fn settled_end(
     c: &crate::model::rhs::RhsCoefficients<f64>,
     reference: &crate::reference::ReferenceRun,
@@ -383,7 +383,8 @@ pub fn settled_end(
     let extend_s = settle.extend_s(record_s);
     let reducer = super::settle::pass_reducer(first, extend_s);
     let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
-    let horizon_s = settle.max_duration_s.max(end_s + 2.0 * pass_s);
+    let first_s = first.total_steps() as f64 * first.dt_s;
+    let horizon_s = if settle.max_duration_s > first_s { settle.max_duration_s } else { end_s + 2.0 * pass_s };
     let th = &first.thresholds;
     let (mut summary, mut x, mut at_s) = (reference.summary.clone(), reference.final_state, end_s);
     // An LCO is settled once it stays one (and stops drifting) over a pass of its own.
