@@ -266,7 +266,9 @@ pub fn run_groups(
             progress(&p);
         };
         let out = engine.run(&spec, &mut report)?;
-        totals.timing.add(&out.timing);
+        // The group's engine time: its first pass, and the density's reruns where nothing
+        // settles (a settling group's reruns are its `settle` report's).
+        let mut group_timing = out.timing;
         totals.add_traces(out.traces.clone());
         let (mut summaries, mut states, mut density, kept) = (out.summaries, out.final_states, out.density, out.kept);
         let mut durations_s = vec![s.duration_s; summaries.len()];
@@ -292,8 +294,9 @@ pub fn run_groups(
             let none = vec![false; summaries.len()];
             let last = settle::LastPasses { reducer: spec.reducer, extended: &none, starts: &[], after_pass: 1 };
             let (t, _) = settle::settled_density(engine, &spec, &summaries, &last, d, &mut report, &mut on_pass)?;
-            totals.timing.add(&t);
+            group_timing.add(&t);
         }
+        totals.timing.add(&group_timing);
         totals.add_density(&work.rows, density.as_deref());
         totals.add_settle(group_settle.clone());
         pass_ended();
@@ -312,7 +315,7 @@ pub fn run_groups(
             density,
             traces,
             settle: group_settle,
-            timing: out.timing,
+            timing: group_timing,
         })?;
     }
     Ok(totals)
