@@ -35,13 +35,11 @@ use super::{Class, ClassifyThresholds, EnvelopeGrowth, LyapunovExponent};
 pub const MAX_PERIOD: usize = 8;
 
 /// The class from what the reduction measured (see the module's rules).
-// `!(a >= b)` is meant: a NaN amplitude counts as below the floor.
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn class_of(diverged: bool, amp_late_rad: f64, g: &EnvelopeGrowth, th: &ClassifyThresholds) -> Class {
     if diverged {
         return Class::Divergent;
     }
-    if !(amp_late_rad >= th.amplitude_floor_rad) {
+    if th.below_floor(amp_late_rad) {
         return Class::Decay;
     }
     let (Some(sigma), Some(se)) = (g.per_s, g.stderr_per_s) else {

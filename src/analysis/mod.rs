@@ -56,6 +56,12 @@ impl Default for ClassifyThresholds {
 }
 
 impl ClassifyThresholds {
+    /// Whether a late-half amplitude is below the amplitude floor (a NaN one counts as
+    /// below: the motion has nothing left to measure).
+    pub fn below_floor(&self, amplitude_rad: f64) -> bool {
+        amplitude_rad.is_nan() || amplitude_rad < self.amplitude_floor_rad
+    }
+
     /// An initial control rotation at or past the divergence bound makes a run that counts
     /// as divergent before its first step: rejected as input, naming `key`.
     pub fn check_initial_beta(&self, key: &str, beta_rad: f64) -> crate::error::Result<()> {

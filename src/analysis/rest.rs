@@ -248,14 +248,11 @@ fn cubic_bound(c: &RhsCoefficients<f64>, scale: &[f64; 6]) -> [f64; 6] {
 /// `x` is `decay` whatever its window's envelope did (unless it diverged); a `decay` of
 /// the window's envelope that is neither below the amplitude floor nor certified is
 /// `unsettled`, so that it runs on.
-// `!(a < b)` is meant: a NaN amplitude counts as below the floor, as in `class_of`.
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn confirm(summary: &mut TrajectorySummary, certificate: &RestCertificate, x: &[f64; 6], th: &ClassifyThresholds) {
     if summary.class == Class::Divergent {
         return;
     }
-    let at_floor = !(summary.beta_late_amplitude_rad >= th.amplitude_floor_rad);
-    if certificate.certifies(x) || at_floor {
+    if certificate.certifies(x) || th.below_floor(summary.beta_late_amplitude_rad) {
         summary.class = Class::Decay;
         summary.periodicity = None;
     } else if summary.class == Class::Decay {

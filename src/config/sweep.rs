@@ -276,6 +276,12 @@ pub const DEFAULT_LCO_DRIFT_PER_S: f64 = 1e-3;
 pub const DEFAULT_EXTEND_S: f64 = 10.0;
 
 impl SettleConfig {
+    /// Whether instances run on past a first pass of `duration_s` (`max_duration_s`
+    /// beyond it).
+    pub fn settles(&self, duration_s: f64) -> bool {
+        self.max_duration_s > duration_s
+    }
+
     /// The length of each further pass for a record window of `record_s`.
     pub fn extend_s(&self, record_s: f64) -> f64 {
         self.extend_s.unwrap_or(DEFAULT_EXTEND_S.max(record_s))

@@ -102,7 +102,7 @@ pub fn check(s: &SettleConfig, duration_s: f64, record_s: f64) -> Result<()> {
         ));
     }
     let extend_s = s.extend_s(record_s);
-    if s.max_duration_s > duration_s && !(extend_s.is_finite() && extend_s >= record_s) {
+    if s.settles(duration_s) && !(extend_s.is_finite() && extend_s >= record_s) {
         return Err(Error::invalid(
             "sweep.settle.extend_s",
             format!(
@@ -114,9 +114,17 @@ pub fn check(s: &SettleConfig, duration_s: f64, record_s: f64) -> Result<()> {
 }
 
 /// The reducer of a further pass: `extend_s` long, its record window as long as `first`'s.
-pub fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
+fn pass_reducer(first: &ReducerOptions, extend_s: f64) -> ReducerOptions {
     let steps = (extend_s / first.dt_s).round() as u64;
     ReducerOptions { transient_steps: steps.saturating_sub(first.record_steps), ..*first }
+}
+
+/// The further passes of `settle` after a first pass reduced by `first`: their `extend_s`,
+/// their reducer and their simulated length (s).
+pub fn further_passes(first: &ReducerOptions, settle: &SettleConfig) -> (f64, ReducerOptions, f64) {
+    let extend_s = settle.extend_s(first.record_steps as f64 * first.dt_s);
+    let reducer = pass_reducer(first, extend_s);
+    (extend_s, reducer, reducer.total_steps() as f64 * reducer.dt_s)
 }
 
 /// A run of the engine `run_on` is about to start (its `on_pass` hears it).
@@ -144,10 +152,7 @@ pub fn run_on(
     let Outcomes { summaries, final_states, durations_s, density, mut kept } = outcomes;
     // Each instance's place in the run that left `kept` (the first pass: all, in order).
     let mut kept_at: Vec<Option<usize>> = (0..summaries.len()).map(Some).collect();
-    let record_s = first.reducer.record_steps as f64 * first.reducer.dt_s;
-    let extend_s = settle.extend_s(record_s);
-    let reducer = pass_reducer(&first.reducer, extend_s);
-    let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
+    let (extend_s, reducer, pass_s) = further_passes(&first.reducer, settle);
     let mut passes = 1;
     let mut extended = vec![false; summaries.len()];
     // The state each extended instance's latest pass started from.

@@ -228,7 +228,7 @@ pub fn run_groups(
 ) -> Result<Totals> {
     let groups = layout::groups(chunks, group_instances);
     let s = &plan.config.sweep;
-    let settling = s.settle.max_duration_s > s.duration_s;
+    let settling = s.settle.settles(s.duration_s);
     let mut totals = Totals::empty(plan);
     let total = groups.iter().map(|g| g.len()).sum::<usize>().max(1) as f64;
     let mut done_before = 0.0;

@@ -367,8 +367,9 @@ pub struct SettledEnd {
 
 /// The reference run on from `reference` (which ended at the engine's end, `end_s`) to its
 /// settled end: rest (`decay`, certified or at the floor), divergence, or an LCO whose
-/// envelope stays stationary (and stops drifting, `settle::runs_on`) over one more pass; passes of `[sweep.settle] extend_s`, each
-/// with the first pass's record window, as the engine's settling passes. It stops at
+/// envelope stays stationary (and stops drifting, `settle::runs_on`) over one more pass;
+/// in passes of `[sweep.settle] extend_s`, each with the first pass's record window, as
+/// the engine's settling passes. It stops at
 /// `max_duration_s`, as the engine does; where settling is off it runs two passes past the
 /// engine's end, so that the check does not share the engine's window.
 pub fn settled_end(
@@ -379,12 +380,9 @@ pub fn settled_end(
     settle: &crate::config::SettleConfig,
     dopri: &DopriOptions,
 ) -> Result<SettledEnd> {
-    let record_s = first.record_steps as f64 * first.dt_s;
-    let extend_s = settle.extend_s(record_s);
-    let reducer = super::settle::pass_reducer(first, extend_s);
-    let pass_s = reducer.total_steps() as f64 * reducer.dt_s;
+    let (_, reducer, pass_s) = super::settle::further_passes(first, settle);
     let first_s = first.total_steps() as f64 * first.dt_s;
-    let horizon_s = if settle.max_duration_s > first_s { settle.max_duration_s } else { end_s + 2.0 * pass_s };
+    let horizon_s = if settle.settles(first_s) { settle.max_duration_s } else { end_s + 2.0 * pass_s };
     let th = &first.thresholds;
     let (mut summary, mut x, mut at_s) = (reference.summary.clone(), reference.final_state, end_s);
     // An LCO is settled once it stays one (and stops drifting) over a pass of its own.
