@@ -1,4 +1,5 @@
-//! The README's configuration tables against the code's defaults: every default the tables
+//! The configuration reference's tables (docs/configuration.md, which the README points
+//! to) against the code's defaults: every default the tables
 //! state in plain values (numbers, quoted strings, booleans, `-` for "unset", `[]`) must be
 //! the value a config that leaves the key out gets. The model table is checked against
 //! `WingConfig::default()`, the `[sweep]` table against the embedded `sweep_default.toml`.
@@ -43,9 +44,9 @@ fn same(a: &toml::Value, b: &toml::Value) -> bool {
     }
 }
 
-/// Checks the rows of the README table under `heading`; returns how many keys it checked.
+/// Checks the rows of the table under `heading`; returns how many keys it checked.
 fn check_table(readme: &str, heading: &str, prefix: &str, defaults: &toml::Table, wrong: &mut Vec<String>) -> usize {
-    let section = readme.split(heading).nth(1).unwrap_or_else(|| panic!("the README has no {heading}"));
+    let section = readme.split(heading).nth(1).unwrap_or_else(|| panic!("docs/configuration.md has no {heading}"));
     let mut checked = 0;
     for line in section.lines().skip_while(|l| !l.starts_with('|')).take_while(|l| l.starts_with('|') || l.is_empty()) {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
@@ -68,7 +69,7 @@ fn check_table(readme: &str, heading: &str, prefix: &str, defaults: &toml::Table
                 _ => false,
             };
             if !ok {
-                wrong.push(format!("{full}: the README says {value}, the code {actual:?}"));
+                wrong.push(format!("{full}: docs/configuration.md says {value}, the code {actual:?}"));
             }
             checked += 1;
         }
@@ -78,7 +79,7 @@ fn check_table(readme: &str, heading: &str, prefix: &str, defaults: &toml::Table
 
 #[test]
 fn the_readme_configuration_tables_state_the_code_s_defaults() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/configuration.md")).unwrap();
     let model = toml::Table::try_from(WingConfig::default()).unwrap();
     let sweep = toml::Table::try_from(WingConfig::embedded_sweep_default()).unwrap();
     let mut wrong = Vec::new();
@@ -90,7 +91,7 @@ fn the_readme_configuration_tables_state_the_code_s_defaults() {
 }
 
 /// The keys whose value a `[sweep]` table that leaves them out gets differs from the
-/// embedded default sweep's: the grid's size and the density's range. The README's table
+/// embedded default sweep's: the grid's size and the density's range. The reference table
 /// says so under its heading; every other key, the window included, is the same.
 const LEAVE_OUT_DIFFERS: [&str; 3] = ["speed_count", "beta0_count", "density_beta_limit_rad"];
 
@@ -112,14 +113,14 @@ fn a_sweep_table_that_leaves_a_key_out_gets_the_embedded_default_but_the_grid_si
     let mut expected = LEAVE_OUT_DIFFERS.to_vec();
     expected.sort_unstable();
     assert_eq!(differ, expected);
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/configuration.md")).unwrap();
     let section = readme.split("### `[sweep]`").nth(1).unwrap();
     let intro: String = section.lines().take_while(|l| !l.starts_with('|')).collect();
     for key in LEAVE_OUT_DIFFERS {
         let value = lookup(&left_out, key).unwrap();
         assert!(
             intro.contains(&format!("`{key} = {value}`")),
-            "the README's [sweep] heading does not say that a left-out {key} is {value}"
+            "docs/configuration.md's [sweep] heading does not say that a left-out {key} is {value}"
         );
     }
     // One default window: the embedded file's, stated in the table.
