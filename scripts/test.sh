@@ -77,7 +77,7 @@ if [ -n "$free_mib" ]; then
 fi
 
 # Which vector paths of the CPU engine this CPU runs, so that every log says what its tests
-# covered: each path this CPU has is tested (src/engine/lanes.rs); the tests of a path it
+# covered: each path this CPU has is tested (src/engine/lanes/); the tests of a path it
 # lacks say SKIPPED in the log. The names and flags are VectorPath's
 # (src/engine/lanes/path.rs).
 cpu_flags=" $(grep -m1 '^flags' /proc/cpuinfo 2>/dev/null | cut -d: -f2) "

@@ -4,6 +4,8 @@
 //! aero with free-play and for third-order aero with free-play; over instance counts. An
 //! FMA-chain probe measures the adapter's attainable f32 rate so the kernel's rate can be
 //! stated as a fraction of it.
+//!
+//! Twin of `shaders/fma_probe.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
 use std::time::Instant;
 

@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use wingsweep::app::{self, ConfigSource, FlutterJob};
 use wingsweep::config::{Backend, FieldName};
 use wingsweep::linear::ScanRange;
-use wingsweep::sweep::shard::Shard;
+use wingsweep::shard::Shard;
 
 #[derive(Debug, Parser)]
 #[command(

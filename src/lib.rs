@@ -25,8 +25,12 @@ pub mod output;
 pub mod paper;
 pub mod plot;
 pub mod reference;
+pub mod report;
 pub mod reproduce;
+pub mod shard;
+pub mod store;
 pub mod sweep;
+pub mod verify;
 pub mod zoo;
 
 pub use error::{Error, Result};

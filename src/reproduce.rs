@@ -14,7 +14,8 @@ use crate::model::Model;
 use crate::paper;
 use crate::plot::{self, Mark, Panel, Series};
 use crate::reference::{run_reference, DopriOptions};
-use crate::sweep::{self, figures, SweepRun};
+use crate::report::figures;
+use crate::sweep::{self, SweepRun};
 
 /// The configs, embedded so the reproduction runs from any folder.
 pub const PAPER_CONFIGS: [(&str, &str); 13] = [
@@ -230,7 +231,7 @@ fn lco_amplitude_ratio(name: &str, u: f64) -> Result<f64> {
 }
 
 /// The Poincare points of the `lco` instances, one series per beta0, and the instances with
-/// no attractor marked along the top (`sweep::figures::shown_apart`).
+/// no attractor marked along the top (`crate::report::figures::shown_apart`).
 fn bifurcation_panel(run: &SweepRun, title: &str) -> Panel {
     let mut series: Vec<Series> = run
         .plan
@@ -875,7 +876,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             "-".into(),
             why,
         ));
-        maps.push((name, crate::sweep::figures::sensitivity(&run)));
+        maps.push((name, crate::report::figures::sensitivity(&run)));
     }
     for (name, png) in maps {
         figures.push((format!("{name}.png"), png));

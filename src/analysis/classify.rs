@@ -29,7 +29,8 @@
 
 use serde::Serialize;
 
-use super::{Class, ClassifyThresholds, EnvelopeGrowth, LyapunovExponent};
+use super::class::{Class, ClassifyThresholds};
+use super::{EnvelopeGrowth, LyapunovExponent};
 
 /// Most distinct Poincare maxima an LCO's period is named for (`period-n`).
 pub const MAX_PERIOD: usize = 8;

@@ -8,7 +8,10 @@
 //! and evaluated on the cubic Hermite interpolant of beta); the fundamental frequency
 //! from upward crossings, in the late half, of the early half's mid-level of beta; the
 //! envelope growth rate from the turning points (`envelope`).
+//!
+//! Twin of `shaders/reduce.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
+pub mod class;
 pub mod classify;
 pub mod envelope;
 pub mod lyapunov;
@@ -16,6 +19,7 @@ mod points;
 pub mod rest;
 pub mod spectrum;
 
+pub use class::{Class, ClassifyThresholds};
 pub use classify::Periodicity;
 pub use envelope::{EnvelopeFit, EnvelopeGrowth};
 pub use lyapunov::{LyapunovExponent, LyapunovOptions};
@@ -23,62 +27,6 @@ pub use points::{PoincarePoints, RingBlock};
 
 use num_traits::Float;
 use serde::Serialize;
-
-/// Classification thresholds (named so every report can quote them).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ClassifyThresholds {
-    /// |beta| above this, or a non-finite state, is divergence.
-    pub divergence_bound_rad: f64,
-    /// A late-half beta amplitude below this is decay; turning points below it are left
-    /// out of the envelope fit.
-    pub amplitude_floor_rad: f64,
-    /// An envelope growth rate within this of 0 is stationary (1/s).
-    pub stationary_per_s: f64,
-    /// A rate beyond `stationary_per_s` by this many standard errors is significant.
-    pub significance_stderrs: f64,
-    /// A decay is steady when the late half falls at least this fraction as fast as the early.
-    pub decay_straightness: f64,
-    /// Poincare values closer than this fraction of the amplitude count as one.
-    pub periodicity_tolerance: f64,
-}
-
-impl Default for ClassifyThresholds {
-    fn default() -> Self {
-        ClassifyThresholds {
-            divergence_bound_rad: 1.5,
-            amplitude_floor_rad: 1e-8,
-            stationary_per_s: 5e-3,
-            significance_stderrs: 3.0,
-            decay_straightness: 0.8,
-            periodicity_tolerance: 1e-3,
-        }
-    }
-}
-
-impl ClassifyThresholds {
-    /// Whether a late-half amplitude is below the amplitude floor (a NaN one counts as
-    /// below: the motion has nothing left to measure).
-    pub fn below_floor(&self, amplitude_rad: f64) -> bool {
-        amplitude_rad.is_nan() || amplitude_rad < self.amplitude_floor_rad
-    }
-
-    /// An initial control rotation at or past the divergence bound makes a run that counts
-    /// as divergent before its first step: rejected as input, naming `key`.
-    pub fn check_initial_beta(&self, key: &str, beta_rad: f64) -> crate::error::Result<()> {
-        let bound = self.divergence_bound_rad;
-        if beta_rad.abs() >= bound {
-            return Err(crate::error::Error::invalid(
-                key,
-                format!(
-                    "initial beta {beta_rad:.4} rad ({:.1} deg) is at or beyond the divergence bound of {bound} rad ({:.1} deg)",
-                    beta_rad.to_degrees(),
-                    bound.to_degrees()
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// Windows and limits of the reduction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -121,32 +69,6 @@ impl ReducerOptions {
     /// The step whose end is at `t_s` (a time the run reached: a multiple of dt).
     pub fn step_at(&self, t_s: f64) -> u64 {
         (t_s / self.dt_s).round() as u64
-    }
-}
-
-/// Response class.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Class {
-    Decay,
-    Lco,
-    Growing,
-    Divergent,
-    Unsettled,
-}
-
-impl Class {
-    /// Every class, in the order the maps and tables list them.
-    pub const ALL: [Class; 5] = [Class::Decay, Class::Lco, Class::Growing, Class::Divergent, Class::Unsettled];
-
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Class::Decay => "decay",
-            Class::Lco => "lco",
-            Class::Growing => "growing",
-            Class::Divergent => "divergent",
-            Class::Unsettled => "unsettled",
-        }
     }
 }
 

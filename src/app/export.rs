@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
-use crate::sweep::store;
-use crate::sweep::tables::{columns, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
+use crate::store;
+use crate::store::tables::{columns, At, BifurcationRow, DensityRow, InstanceRow, SpeedAt};
 
 /// Options of `wingsweep export`.
 #[derive(Debug, Clone)]
@@ -39,7 +39,7 @@ pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
         out.add_table("density.csv", &columns::<SpeedAt, DensityRow>(&keys), d)?;
     }
     if let Some(points) = &t.points {
-        out.add_table("points.csv", &crate::sweep::study::point_columns(&keys), points)?;
+        out.add_table("points.csv", &crate::store::tables::point_columns(&keys), points)?;
     }
     Ok(())
 }
@@ -50,7 +50,7 @@ pub fn add_tables(out: &mut OutputSet, t: &store::StoredTables) -> Result<()> {
 /// vouch for (`integrity`), unless `allow_damaged`: then a damaged chunk's rows are marked.
 pub fn add_store_tables(out: &mut OutputSet, dir: &Path, allow_damaged: bool) -> Result<(usize, usize)> {
     if !allow_damaged {
-        crate::sweep::integrity::verify(dir)?;
+        crate::store::integrity::verify(dir)?;
     }
     let Some(rows) = store::ChunkRows::open(dir, allow_damaged)? else {
         let t = store::read_tables(dir, allow_damaged)?;
@@ -87,19 +87,19 @@ pub fn add_store_tables(out: &mut OutputSet, dir: &Path, allow_damaged: bool) ->
 pub fn run_check_store(dir: &Path) -> Result<String> {
     let inner = dir.join(store::STORE_NAME);
     let dir = if inner.join("zarr.json").is_file() { inner } else { dir.to_path_buf() };
-    let report = crate::sweep::integrity::check(&dir)?;
+    let report = crate::store::integrity::check(&dir)?;
     if report.damage.is_empty() {
         return Ok(report.verdict());
     }
     crate::console::print_stdout(&report.table())?;
-    Err(crate::sweep::integrity::damage_error(&dir, &report.damage))
+    Err(crate::store::integrity::damage_error(&dir, &report.damage))
 }
 
 /// Writes `instances.csv`, `bifurcation.csv`, and with a density `density.csv`, and with
 /// further axes `points.csv`.
 pub fn run_export(job: &ExportJob) -> Result<String> {
     // With --allow-damaged, the damage is said before anything is written.
-    let damage = if job.allow_damaged { crate::sweep::integrity::check(&job.store)?.damage } else { Vec::new() };
+    let damage = if job.allow_damaged { crate::store::integrity::check(&job.store)?.damage } else { Vec::new() };
     for d in &damage {
         crate::console::note(&format!("warning: {}: {d}", job.store.display()));
     }

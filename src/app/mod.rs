@@ -3,6 +3,8 @@
 
 pub mod export;
 pub mod flutter;
+pub mod job;
+pub mod results;
 pub mod shard;
 pub mod simulate;
 pub mod slurm;
@@ -21,9 +23,10 @@ use crate::model::Model;
 
 pub use export::{run_check_store, run_export, ExportJob};
 pub use flutter::{run_flutter, FlutterJob, DEFAULT_SCAN};
-pub use shard::{run_finalize, FinalizeJob, ShardOptions};
+pub use job::{ShardOptions, SweepJob};
+pub use shard::{run_finalize, FinalizeJob};
 pub use simulate::{run_simulate, SimulateJob, Start};
-pub use sweep::{run_sweep, SweepJob};
+pub use sweep::run_sweep;
 pub use thermal::{run_field, run_thermal_scan, FieldJob, ThermalScanJob};
 
 /// Where the model config comes from.

@@ -1,27 +1,22 @@
 //! `wingsweep sweep --shard I/N` and `wingsweep finalize DIR`: a sweep run as shards that
-//! share one folder (`sweep::shard` describes it), then merged into the result one process
+//! share one folder (`crate::shard` describes it), then merged into the result one process
 //! would have written.
 
 use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
+use super::job::{ShardOptions, SweepJob};
+use super::results::{progress_message, store_attributes, write_results, RunFacts};
 use super::simulate::progress_bar;
-use super::sweep::{progress_message, store_attributes, write_results, RunFacts, SweepJob};
 use crate::analysis::Class;
 use crate::config::WingConfig;
 use crate::error::{Error, Result};
 use crate::output::OutputSet;
-use crate::sweep::shard::{self, Shard, ShardRecord, WorkFolder, WorkRecord};
-use crate::sweep::{self, store, stream, verify};
-
-/// `--shard` and `--resume` of `wingsweep sweep`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ShardOptions {
-    pub shard: Shard,
-    /// Skip the chunks already complete (a requeued or resubmitted task).
-    pub resume: bool,
-}
+use crate::shard::{self, ShardRecord, WorkFolder, WorkRecord};
+use crate::store::{self, stream};
+use crate::sweep::{self, groups};
+use crate::verify;
 
 /// The resolved config as TOML: what the folder records and compares.
 fn config_toml(config: &WingConfig) -> Result<String> {
@@ -50,7 +45,7 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     let _lock = folder.lock_shard(s.index)?;
     let plan = &job.plan;
     let store_dir = folder.store_dir();
-    let all = store::chunks(plan);
+    let all = plan.chunks();
     let range = s.chunk_range(all.len());
     let complete = folder.complete_chunks()?;
     let todo_index = shard::chunks_to_run(range.clone(), &complete, options.resume);
@@ -62,17 +57,17 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     }
     let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason, choice.arithmetic)?;
     let writer = store::StoreWriter::open(plan, &store_dir)?;
-    let written = |g: &stream::Group| {
+    let written = |g: &groups::Group| {
         let first = all.partition_point(|c| c.positions.start < g.positions.start);
         let end = all.partition_point(|c| c.positions.end <= g.positions.end);
-        folder.write_group_record(&g.record(first..end, s.index))
+        folder.write_group_record(&shard::GroupRecord::of(g, first..end, s.index))
     };
     let pb = progress_bar(1000, "shard");
     let (totals, writer) = stream::run_into(
         plan,
         engine.as_ref(),
         &todo,
-        stream::group_instances(plan, &used),
+        groups::group_instances(plan, &used),
         writer,
         &written,
         &mut |p| {
@@ -178,11 +173,11 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
     let store_dir = folder.store_dir();
     store::remove_temporaries(&store_dir)?;
     // An already finalized store is read again only where its manifest vouches for it.
-    if crate::sweep::integrity::has_manifest(&store_dir)? {
-        crate::sweep::integrity::verify(&store_dir)?;
+    if crate::store::integrity::has_manifest(&store_dir)? {
+        crate::store::integrity::verify(&store_dir)?;
     }
     let (classes, cells) = store::classes_and_cells(&store_dir, &plan)?;
-    let totals = stream::Totals::from_parts(&plan, classes, cells, &groups);
+    let totals = shard::totals(&plan, classes, cells, &groups);
     let run = totals.into_run(plan, shards[0].backend.clone(), None);
     let out = OutputSet::prepare_into(&folder.dir, &[store::STORE_NAME, shard::SHARDS_DIR])?;
     let writer = store::StoreWriter::open(&run.plan, &store_dir)?;
@@ -228,7 +223,7 @@ pub fn run_finalize(job: &FinalizeJob) -> Result<String> {
 /// shard: no shard could see these boundaries, so finalize verifies them (all up to
 /// `verify_boundary_limit`, else that many spread evenly), beside the whole sweep's sample.
 fn verify_edges(run: &sweep::SweepRun, shards: &[ShardRecord], store_dir: &Path) -> Result<verify::Verification> {
-    let all = store::chunks(&run.plan);
+    let all = run.plan.chunks();
     let shard_of = |i: usize| {
         let pos = run.plan.position_of(i);
         let c = all.partition_point(|c| c.positions.end <= pos);

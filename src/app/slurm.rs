@@ -9,11 +9,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use super::sweep::SweepJob;
+use super::job::SweepJob;
 use super::ConfigSource;
 use crate::config::Backend;
 use crate::error::{Error, Result};
-use crate::sweep::shard::SHARDS_DIR;
+use crate::shard::SHARDS_DIR;
 
 /// What the array tasks ask Slurm for.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -76,7 +76,7 @@ impl SlurmJob {
             cause,
         })?;
         let sweep = SweepJob::new(ConfigSource::File(config.clone()), None, options.backend, false, out)?;
-        let chunks = crate::sweep::store::chunks(&sweep.plan).len();
+        let chunks = sweep.plan.chunks().len();
         if shards > chunks {
             return Err(Error::invalid(
                 "--shards",

@@ -15,6 +15,8 @@
 //! are written into, and the results read from, the storage buffers themselves; the
 //! results are decoded and classified in one pass straight from the mapped memory, the
 //! Poincare points of each block of instances in one allocation (`PoincarePoints`).
+//!
+//! Twin of `shaders/ensemble.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
 use std::collections::HashMap;
 use std::ops::Range;

@@ -1,6 +1,9 @@
 //! Rust mirrors of the GPU memory the ensemble kernel reads and writes. Each is
 //! `#[repr(C)]` + `bytemuck::Pod`, and a test checks its size and member offsets against
 //! naga's layout of the WGSL struct it names.
+//!
+//! Twin of `shaders/ensemble.wgsl` and `shaders/instance.wgsl` (every copy of the physics:
+//! `gpu::shaders::SHADER_TWINS`).
 
 use bytemuck::{Pod, Zeroable};
 

@@ -3,6 +3,8 @@
 //! later run that resumes from them (`EnsembleSpec::resume`) fills its batches' instance
 //! buffers on the GPU (`shaders/resume.wgsl`): each instance gets its final state there
 //! and a reduction that has not begun. Only the picks, two words per instance, go up.
+//!
+//! Twin of `shaders/resume.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
 use wgpu::util::DeviceExt;
 

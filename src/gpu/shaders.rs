@@ -25,16 +25,22 @@ pub const RESUME_WGSL: &str =
 /// Must equal `WORKGROUP_SIZE` in `shaders/resume.wgsl` (a test checks it against naga).
 pub const RESUME_WORKGROUP_SIZE: u32 = 64;
 
-/// Each shader file and its Rust twin.
-pub const SHADER_TWINS: [(&str, &str); 8] = [
-    ("shaders/ensemble.wgsl", "src/gpu/ensemble.rs"),
-    ("shaders/instance.wgsl", "src/gpu/layout.rs"),
-    ("shaders/resume.wgsl", "src/gpu/resume.rs"),
-    ("shaders/model.wgsl", "src/model/rhs.rs"),
-    ("shaders/rk4.wgsl", "src/reference/rk4.rs"),
-    ("shaders/reduce.wgsl", "src/analysis/mod.rs"),
-    ("shaders/smoke.wgsl", "src/gpu/smoke.rs"),
-    ("shaders/fma_probe.wgsl", "src/bench.rs"),
+/// Every copy of the physics and the reduction: each shader file and every Rust file that
+/// does what it does (the f64/f32 scalar mirror, the exact vector lanes, the fused lanes, the
+/// host side and its `Gpu*` layouts). Each listed file's header names its shader, and a
+/// test checks both; `docs/layout.md` draws the same map.
+pub const SHADER_TWINS: [(&str, &[&str]); 8] = [
+    (
+        "shaders/ensemble.wgsl",
+        &["src/gpu/ensemble.rs", "src/gpu/layout.rs", "src/reference/rk4.rs", "src/engine/lanes/march.rs"],
+    ),
+    ("shaders/instance.wgsl", &["src/gpu/layout.rs"]),
+    ("shaders/resume.wgsl", &["src/gpu/resume.rs"]),
+    ("shaders/model.wgsl", &["src/model/rhs.rs", "src/engine/lanes/model.rs", "src/engine/lanes/fused.rs"]),
+    ("shaders/rk4.wgsl", &["src/reference/rk4.rs", "src/engine/lanes/rk4.rs", "src/engine/lanes/fused.rs"]),
+    ("shaders/reduce.wgsl", &["src/analysis/mod.rs", "src/engine/lanes/reduce.rs"]),
+    ("shaders/smoke.wgsl", &["src/gpu/smoke.rs"]),
+    ("shaders/fma_probe.wgsl", &["src/bench.rs"]),
 ];
 /// The default of the override `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked
 /// against naga); `WINGSWEEP_WORKGROUP_SIZE` or `EnsembleEngine::with_workgroup_size`
@@ -77,14 +83,34 @@ pub fn validate_wgsl(source: &str) -> Result<(naga::Module, naga::valid::ModuleI
 #[cfg(test)]
 #[allow(clippy::cast_possible_truncation)]
 mod tests {
+    /// A file's module header: its leading `//!` lines.
+    fn header(path: &std::path::Path) -> String {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        text.lines().take_while(|l| l.starts_with("//!")).collect::<Vec<_>>().join("\n")
+    }
+
     #[test]
-    fn every_shader_file_sits_beside_a_rust_twin_and_the_ensemble_joins_its_parts() {
+    fn every_shader_file_sits_beside_its_rust_twins_and_the_ensemble_joins_its_parts() {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        for (wgsl, twin) in SHADER_TWINS {
-            assert!(root.join(wgsl).is_file() && root.join(twin).is_file(), "{wgsl} / {twin}");
+        for (wgsl, twins) in SHADER_TWINS {
+            assert!(root.join(wgsl).is_file(), "{wgsl} is on the twins map but not in shaders/");
+            assert!(!twins.is_empty(), "{wgsl} has no Rust twin");
+            for twin in twins {
+                assert!(root.join(twin).is_file(), "{twin} (a twin of {wgsl}) does not exist");
+                let head = header(&root.join(twin));
+                assert!(head.contains(&format!("`{wgsl}`")), "{twin}'s header does not name its shader `{wgsl}`");
+            }
         }
         let files: Vec<_> = std::fs::read_dir(root.join("shaders")).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(files.len(), SHADER_TWINS.len(), "a shader without a twin in SHADER_TWINS: {files:?}");
+        // The map in docs/layout.md lists every pair.
+        let layout = std::fs::read_to_string(root.join("docs/layout.md")).unwrap();
+        for (wgsl, twins) in SHADER_TWINS {
+            let row = layout.lines().find(|l| l.starts_with(&format!("| `{wgsl}`"))).unwrap_or_default();
+            for twin in twins {
+                assert!(row.contains(&format!("`{twin}`")), "docs/layout.md's twins map lacks {twin} for {wgsl}");
+            }
+        }
         // Every part's functions are in the joined module.
         let (module, _) = validate_wgsl(ENSEMBLE_WGSL).expect("the joined ensemble module is valid");
         for f in ["acceleration", "kink_split_step", "record_segment", "envelope_pushed"] {

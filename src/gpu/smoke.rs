@@ -1,4 +1,6 @@
 //! A tiny compute dispatch whose result is known, to prove the adapter really computes.
+//!
+//! Twin of `shaders/smoke.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
 use wgpu::util::DeviceExt;
 

@@ -4,6 +4,7 @@
 //! built from this.
 
 pub mod flow;
+pub mod heated;
 pub mod panels;
 pub mod rhs;
 pub mod thermal;
@@ -72,25 +73,6 @@ fn finite_matrix(m: &Matrix3<f64>, what: &str, sections: &str) -> Result<()> {
 }
 
 impl Model {
-    /// Assembles the model of a validated config, heated by `thermal.field` unless that
-    /// is `none`.
-    pub fn from_config(config: &WingConfig) -> Result<Self> {
-        let cold = Self::cold(config)?;
-        if config.thermal.field == crate::config::FieldName::None {
-            return Ok(cold);
-        }
-        Self::heated(config, &cold, config.thermal.field)
-    }
-
-    /// The model heated by `field` (the cold model's springs scaled, its inertia
-    /// recomputed from the expanded panels).
-    pub fn heated(config: &WingConfig, cold: &Model, field: crate::config::FieldName) -> Result<Self> {
-        let h = crate::model::thermal::heat(config, cold, field)?;
-        let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness)?;
-        model.thermal_field = field;
-        Ok(model)
-    }
-
     /// The cold model, whatever `thermal.field` says.
     pub fn cold(config: &WingConfig) -> Result<Self> {
         config.validate()?;

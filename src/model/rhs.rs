@@ -21,6 +21,8 @@
 //! computed here once; the c2^3 moments of the two regions are summed into one, as c2 is
 //! the same on both. That is under half the arithmetic of the 18-point sum per
 //! evaluation; the point sum stays as the definition the moments are tested against.
+//!
+//! Twin of `shaders/model.wgsl` (every copy of the physics: `gpu::shaders::SHADER_TWINS`).
 
 use num_traits::Float;
 

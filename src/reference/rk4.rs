@@ -1,6 +1,9 @@
 //! The fixed-step RK4 CPU mirror of the GPU kernel: generic over the float type (f32 is
 //! the shader's arithmetic, f64 measures what f32 costs), the same RHS block, the same
 //! operation order as `shaders/ensemble.wgsl`, and the same on-line reduction.
+//!
+//! Twin of `shaders/rk4.wgsl` and `shaders/ensemble.wgsl` (every copy of the physics:
+//! `gpu::shaders::SHADER_TWINS`).
 
 use num_traits::Float;
 

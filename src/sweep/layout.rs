@@ -11,6 +11,33 @@
 
 use std::ops::Range;
 
+use serde::Serialize;
+
+/// Instances a chunk holds by default (`sweep.chunk_instances`; its trailing dimensions whole): 0.5 MB of one f64 field,
+/// 8 MB of the Poincare points at 16 per instance, before compression.
+pub const INSTANCES_PER_CHUNK: u64 = 1 << 16;
+
+/// Instances a group holds at most on a hardware GPU (whole chunks; a chunk larger than
+/// this is one group): four chunks of `INSTANCES_PER_CHUNK`, enough to fill a large
+/// GPU (an H100 keeps 270 336 threads resident).
+pub const GROUP_INSTANCES: usize = 4 * INSTANCES_PER_CHUNK as usize;
+
+/// A group on the CPU engine or a CPU rasteriser (lavapipe): one chunk, which keeps every
+/// core busy with a quarter of the results in flight (about 1 KB an instance while it is
+/// marched and written: `docs/performance.md`).
+pub const CPU_GROUP_INSTANCES: usize = INSTANCES_PER_CHUNK as usize;
+
+/// Where one instance sits in the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct InstanceMeta {
+    pub speed_m_s: f64,
+    pub beta0_rad: f64,
+    pub speed_index: usize,
+    pub beta_index: usize,
+    /// The grid point over the further axes (`SweepPlan::axes`; 0 without axes).
+    pub point_index: usize,
+}
+
 /// The chunk shape of a grid `shape`: whole trailing dimensions while they fit in
 /// `per_chunk` elements, then as much of the next as fits, then ones.
 pub fn chunk_shape(shape: &[u64], per_chunk: u64) -> Vec<u64> {

@@ -296,7 +296,7 @@ pub fn settled_density(
 }
 
 impl SettleReport {
-    /// Adds another group's passes (`stream`): the passes are the most any group ran.
+    /// Adds another group's passes (`groups`): the passes are the most any group ran.
     pub fn merge(&mut self, other: SettleReport) {
         self.passes = self.passes.max(other.passes);
         self.extended += other.extended;

@@ -17,8 +17,12 @@
 //! Every function is compiled with its set enabled (`#[target_feature]`), so the
 //! primitives and intrinsics inline into each other; a `step` is only called after
 //! `FusedSet::available` found its set.
+//!
+//! Twin of `shaders/model.wgsl` and `shaders/rk4.wgsl` (every copy of the physics:
+//! `gpu::shaders::SHADER_TWINS`).
 
-use super::{LaneCoefficients, Lanes};
+use super::model::LaneCoefficients;
+use super::Lanes;
 
 /// The first-order step's matrices and factors, scaled by the step size once per block
 /// (in f64, from the block's f32 coefficients, each product rounded once to f32).
@@ -342,7 +346,8 @@ macro_rules! fused_kernel {
 pub(super) mod avx512 {
     use std::arch::x86_64::*;
 
-    use super::super::{LaneCoefficients, LaneState, Lanes};
+    use super::super::model::LaneCoefficients;
+    use super::super::{LaneState, Lanes};
     use super::ScaledMatrices;
     use crate::model::rhs::hinge_code;
 
@@ -432,7 +437,8 @@ pub(super) mod avx512 {
 pub(super) mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::super::{LaneCoefficients, LaneState, Lanes};
+    use super::super::model::LaneCoefficients;
+    use super::super::{LaneState, Lanes};
     use super::ScaledMatrices;
     use crate::model::rhs::hinge_code;
 

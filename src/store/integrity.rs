@@ -18,8 +18,8 @@ use zarrs::array::{Array, ElementOwned};
 
 use crate::error::{Error, Result};
 
-/// The filesystem store the project writes (`atomic_store`).
-type Store = super::atomic_store::AtomicStore;
+/// The filesystem store the project writes (`atomic`).
+type Store = super::atomic::AtomicStore;
 
 /// The root attribute that holds the manifest.
 pub const MANIFEST_KEY: &str = "wingsweep_manifest";
@@ -112,7 +112,7 @@ fn chunk_keys_on_disk(dir: &Path, name: &str) -> Result<Vec<String>> {
     for entry in entries {
         let entry = entry.map_err(|e| read_error(&folder, e))?;
         let file = entry.file_name().to_string_lossy().into_owned();
-        let temporary = file.contains(super::atomic_store::TEMPORARY_MARK);
+        let temporary = file.contains(super::atomic::TEMPORARY_MARK);
         if (file == "c" || file.starts_with("c.")) && !temporary {
             keys.push(file);
         }
@@ -399,7 +399,8 @@ mod tests {
     use super::*;
     use crate::config::WingConfig;
     use crate::engine::CpuMirrorEngine;
-    use crate::sweep::{store, stream, BackendUsed};
+    use crate::store::{self, stream};
+    use crate::sweep::BackendUsed;
 
     /// A finished store of 24 instances in 8 chunks of 3, at `dir/s.zarr`, and its plan.
     fn finished_store(dir: &Path) -> (PathBuf, crate::sweep::SweepPlan) {

@@ -6,11 +6,11 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::SweepRun;
 use crate::analysis::{Class, TrajectorySummary};
 use crate::config::VerifyTolerances;
 use crate::error::{Error, Result};
 use crate::reference::{run_reference, DopriOptions};
+use crate::sweep::SweepRun;
 
 /// One verified instance.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -88,7 +88,7 @@ pub fn select(run: &SweepRun, n: usize, boundary_limit: usize) -> (Vec<(usize, b
 /// `select` among the instances whose class is known (a shard's): the boundaries between
 /// two of them, and the evenly spaced instances of the whole sweep that are among them.
 pub fn select_among(
-    plan: &super::SweepPlan,
+    plan: &crate::sweep::SweepPlan,
     classes: &[Option<Class>],
     n: usize,
     boundary_limit: usize,
@@ -225,7 +225,7 @@ pub fn verify(
 /// Recomputes the instances `picks` (each flagged when at a class boundary, of
 /// `boundary_candidates`) of `plan` with the reference and compares; `sides` as `verify`.
 pub fn verify_picks(
-    plan: &super::SweepPlan,
+    plan: &crate::sweep::SweepPlan,
     picks: &[(usize, bool)],
     boundary_candidates: usize,
     tol: &VerifyTolerances,
@@ -380,14 +380,14 @@ pub fn settled_end(
     settle: &crate::config::SettleConfig,
     dopri: &DopriOptions,
 ) -> Result<SettledEnd> {
-    let (_, reducer, pass_s) = super::settle::further_passes(first, settle);
+    let (_, reducer, pass_s) = crate::sweep::settle::further_passes(first, settle);
     let first_s = first.total_steps() as f64 * first.dt_s;
     let horizon_s = if settle.settles(first_s) { settle.max_duration_s } else { end_s + 2.0 * pass_s };
     let th = &first.thresholds;
     let (mut summary, mut x, mut at_s) = (reference.summary.clone(), reference.final_state, end_s);
     // An LCO is settled once it stays one (and stops drifting) over a pass of its own.
     let mut settled_lco = false;
-    while (super::settle::runs_on(&summary, settle, th) || (summary.class == Class::Lco && !settled_lco))
+    while (crate::sweep::settle::runs_on(&summary, settle, th) || (summary.class == Class::Lco && !settled_lco))
         && at_s + pass_s <= horizon_s * (1.0 + 1e-12)
     {
         let was_lco = summary.class == Class::Lco;

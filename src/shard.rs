@@ -3,7 +3,7 @@
 //!
 //! The folder of a sharded sweep:
 //! - `results.zarr`: the store, made by the first shard to start (under `shards/create.lock`).
-//!   Every write to it is a temporary file renamed into place (`atomic_store`).
+//!   Every write to it is a temporary file renamed into place (`crate::store::atomic`).
 //! - `shards/work.json`: what the folder is for (`WorkRecord`): the resolved config and its
 //!   SHA-256, the shard count, the chunk count. A shard of another config, or another count,
 //!   is refused in one line naming the difference.
@@ -26,10 +26,13 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{settle::SettleReport, store, SweepPlan};
+use crate::analysis::Class;
 use crate::engine::{EnsembleTiming, TraceSample};
 use crate::error::{Error, Result};
 use crate::output::io_error as io;
+use crate::store;
+use crate::sweep::groups::{Group, Totals};
+use crate::sweep::{cells::Cells, settle::SettleReport, SweepPlan};
 
 /// The folder of shard records inside a sharded sweep's folder.
 pub const SHARDS_DIR: &str = "shards";
@@ -101,7 +104,7 @@ impl Shard {
         ))
     }
 
-    /// The chunks (indices into `store::chunks`) this shard computes, of `chunks`.
+    /// The chunks (indices into `SweepPlan::chunks`) this shard computes, of `chunks`.
     pub fn chunk_range(&self, chunks: usize) -> Range<usize> {
         self.index * chunks / self.count..(self.index + 1) * chunks / self.count
     }
@@ -134,7 +137,7 @@ impl WorkRecord {
             config_sha256: sha256_hex(config_toml.as_bytes()),
             config_toml,
             shards,
-            chunks: store::chunks(plan).len(),
+            chunks: plan.chunks().len(),
             instances: plan.instance_count(),
         }
     }
@@ -181,7 +184,7 @@ fn differ(key: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GroupRecord {
-    /// The chunks `first..end` of `store::chunks`.
+    /// The chunks `first..end` of `SweepPlan::chunks`.
     pub first: usize,
     pub end: usize,
     pub shard: usize,
@@ -196,6 +199,18 @@ pub struct GroupRecord {
 impl GroupRecord {
     pub fn new(chunks: Range<usize>, shard: usize) -> Self {
         GroupRecord { first: chunks.start, end: chunks.end, shard, ..Default::default() }
+    }
+
+    /// The record of group `g`, of the chunks `chunks` (of `SweepPlan::chunks`), by `shard`.
+    pub fn of(g: &Group, chunks: Range<usize>, shard: usize) -> Self {
+        let mut r = GroupRecord::new(chunks, shard);
+        if let Some(d) = &g.density {
+            let bins = d.len() / g.density_rows.len().max(1);
+            r.density = g.density_rows.iter().zip(d.chunks(bins.max(1))).map(|(&row, c)| (row, c.to_vec())).collect();
+        }
+        r.set_traces(&g.traces);
+        (r.settle, r.timing) = (g.settle.clone(), g.timing);
+        r
     }
 
     /// Keeps the traces of the slots that have samples.
@@ -226,7 +241,7 @@ pub struct ShardRecord {
     pub computed_chunks: usize,
     pub skipped_chunks: usize,
     pub instances_computed: usize,
-    pub backend: super::BackendUsed,
+    pub backend: crate::sweep::BackendUsed,
     pub device: String,
     pub host: String,
     pub wall_time_s: f64,
@@ -500,6 +515,26 @@ impl WorkFolder {
     }
 }
 
+/// A sharded sweep's totals, put back together from the store (`classes`, `cells`) and
+/// its groups' records (in chunk order, as one process merges its groups).
+pub fn totals(plan: &SweepPlan, classes: Vec<Class>, cells: Cells, records: &[GroupRecord]) -> Totals {
+    let mut t = Totals::from_store(plan, classes, cells);
+    for r in records {
+        let rows: Vec<u32> = r.density.iter().map(|d| d.0).collect();
+        let counts: Vec<u32> = r.density.iter().flat_map(|d| d.1.iter().copied()).collect();
+        t.add_density(&rows, Some(&counts));
+        let mut traces = Vec::new();
+        for (slot, samples) in r.traces() {
+            traces.resize(traces.len().max(slot + 1), Vec::new());
+            traces[slot] = samples;
+        }
+        t.add_traces(traces);
+        t.add_settle(r.settle.clone());
+        t.add_timing(&r.timing);
+    }
+    t
+}
+
 /// `0, 2-5, 9`.
 pub fn list(values: &[usize]) -> String {
     let mut out: Vec<String> = Vec::new();
@@ -531,7 +566,7 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
         .map_err(|e| Error::Input { path: path.to_path_buf(), reason: format!("unreadable record: {e}") })
 }
 
-/// The chunks of `range` (indices into `store::chunks`) to compute: all, or with `resume`
+/// The chunks of `range` (indices into `SweepPlan::chunks`) to compute: all, or with `resume`
 /// the incomplete ones.
 pub fn chunks_to_run(range: Range<usize>, complete: &[bool], resume: bool) -> Vec<usize> {
     range.filter(|&c| !(resume && complete[c])).collect()

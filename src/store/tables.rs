@@ -9,6 +9,7 @@ use serde::Serialize;
 use crate::analysis::classify::MAX_PERIOD;
 use crate::analysis::{Periodicity, TrajectorySummary};
 use crate::config::AxisValue;
+use crate::sweep::points::PointRow;
 
 /// Where a row sits on the airspeed x beta0 grid.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
@@ -127,7 +128,7 @@ pub fn periodicity_names() -> Vec<String> {
 /// bin)` reads the counts wherever they are (the run's rows or the store's array).
 pub fn density_rows(
     speeds_m_s: &[f64],
-    axes: &super::axes::Axes,
+    axes: &crate::sweep::axes::Axes,
     d: &crate::engine::DensitySpec,
     count: impl Fn(usize, usize, usize) -> u32,
 ) -> Vec<(SpeedAt, Vec<AxisValue>, DensityRow)> {
@@ -145,6 +146,13 @@ pub fn density_rows(
         }
     }
     rows
+}
+
+/// `points.csv`'s columns: the axes' cells (`Axes::column_keys`), then the point's results.
+pub fn point_columns(keys: &[&str]) -> Vec<String> {
+    let mut h: Vec<String> = keys.iter().map(|k| k.to_string()).collect();
+    h.extend(header_of::<PointRow>());
+    h
 }
 
 #[cfg(test)]
