@@ -32,7 +32,7 @@
 use nalgebra::{Complex, Matrix6, Vector6};
 
 use super::{Class, ClassifyThresholds, TrajectorySummary};
-use crate::model::rhs::{Region, RhsCoefficients};
+use crate::model::rhs::{AeroOrder, Region, RhsCoefficients};
 
 /// The fraction of a region's room a certified state may use (the rest is margin for the
 /// engines' rounding and the eigenvectors' own).
@@ -86,7 +86,7 @@ impl RestCertificate {
         let bound = th.divergence_bound_rad;
         let law = &c.hinge;
         let regions: &[Region] = if law.is_piecewise() { &[-1, 0, 1] } else { &[0] };
-        let cubic = c.aero_order == 3 || law.cubic_n_m_rad3 != 0.0;
+        let cubic = c.aero_order == AeroOrder::Third || law.cubic_n_m_rad3 != 0.0;
         let certified = regions
             .iter()
             .filter_map(|&r| {
@@ -228,7 +228,7 @@ fn cubic_bound(c: &RhsCoefficients<f64>, scale: &[f64; 6]) -> [f64; 6] {
     for (i, a) in a.iter_mut().enumerate() {
         *a += c.minv_hinge[i].abs() * kc;
     }
-    if c.aero_order == 3 {
+    if c.aero_order == AeroOrder::Third {
         let u = c.airspeed_m_s.abs();
         for p in &c.gauss {
             let w = p.downwash;

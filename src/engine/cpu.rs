@@ -17,7 +17,7 @@ use super::subnormals::FlushSubnormals;
 use super::{BatchPlan, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, TraceSample};
 use crate::analysis::{ClassifyThresholds, Events, RawSummary, Reducer, ReducerOptions, TrajectorySummary};
 use crate::error::Result;
-use crate::model::rhs::RhsCoefficients;
+use crate::model::rhs::{AeroOrder, HingeLawKind, RhsCoefficients};
 use crate::reference::rk4;
 
 /// The f32 RK4 mirror of the kernel on the CPU's cores.
@@ -302,14 +302,14 @@ fn run_on_cores(
 /// A piece of work: up to `LANES` instances of one hinge law and aero order through the
 /// vector kernel, or one (traced) instance through the scalar mirror.
 enum Task {
-    Lanes(u32, Vec<usize>),
+    Lanes(HingeLawKind, Vec<usize>),
     Scalar(usize),
 }
 
 /// The instances cut into tasks: the untraced ones in blocks of `LANES` per hinge law and
 /// aero order, in their order; the traced ones one by one.
 fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
-    let mut by_law: std::collections::BTreeMap<(u32, u32), Vec<usize>> = Default::default();
+    let mut by_law: std::collections::BTreeMap<(HingeLawKind, AeroOrder), Vec<usize>> = Default::default();
     let mut tasks = Vec::new();
     for (i, inst) in spec.instances.iter().enumerate() {
         let c = &spec.coefficients[inst.coefficient_index as usize];
@@ -329,7 +329,7 @@ fn tasks(spec: &EnsembleSpec<'_>) -> Vec<Task> {
 /// kernel, each one's results to `sink`; a short chunk fills its spare lanes with
 /// its last instance, whose copies are dropped.
 fn march_lanes(
-    kind: u32,
+    kind: HingeLawKind,
     chunk: &[usize],
     spec: &EnsembleSpec<'_>,
     blocks: &[RhsCoefficients<f32>],

@@ -3,7 +3,7 @@
 //! batches of at most the engine's batch size.
 
 use crate::error::{Error, Result};
-use crate::model::rhs::RhsCoefficients;
+use crate::model::rhs::{AeroOrder, HingeLawKind, RhsCoefficients};
 
 use super::EnsembleSpec;
 
@@ -11,10 +11,10 @@ use super::EnsembleSpec;
 /// `shaders/ensemble.wgsl`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct KernelVariant {
-    /// `HINGE_KIND`: one of `model::rhs::hinge_code`.
-    pub hinge_kind: u32,
-    /// `AERO_ORDER`: 1 or 3.
-    pub aero_order: u32,
+    /// `HINGE_KIND`: the hinge law (its `code()` is the constant's value).
+    pub hinge_kind: HingeLawKind,
+    /// `AERO_ORDER`: the piston theory's order.
+    pub aero_order: AeroOrder,
     /// `TRACES`: the batch holds traced instances.
     pub traces: bool,
     /// `DENSITY`: the run accumulates the bifurcation density.

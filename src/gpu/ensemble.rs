@@ -44,8 +44,8 @@ impl KernelVariant {
     fn constants(&self, workgroup_size: u32) -> [(&'static str, f64); 6] {
         [
             ("WORKGROUP_SIZE", f64::from(workgroup_size)),
-            ("HINGE_KIND", f64::from(self.hinge_kind)),
-            ("AERO_ORDER", f64::from(self.aero_order)),
+            ("HINGE_KIND", f64::from(self.hinge_kind.code())),
+            ("AERO_ORDER", f64::from(self.aero_order.code())),
             ("TRACES", if self.traces { 1.0 } else { 0.0 }),
             ("DENSITY", if self.density { 1.0 } else { 0.0 }),
             ("LYAPUNOV", if self.lyapunov { 1.0 } else { 0.0 }),

@@ -68,9 +68,9 @@ pub struct GpuCoefficients {
     pub cubic_pressure: f32,
     pub _pad0: f32,
     pub _pad1: f32,
-    /// `model::rhs::hinge_code` of the hinge law.
+    /// `HingeLawKind::code` of the hinge law.
     pub hinge_kind: u32,
-    /// 1 or 3.
+    /// `AeroOrder::code`: 1 or 3.
     pub aero_order: u32,
     pub _pad2: u32,
     pub _pad3: u32,
@@ -96,8 +96,8 @@ impl GpuCoefficients {
             cubic_pressure: c.cubic_pressure,
             _pad0: 0.0,
             _pad1: 0.0,
-            hinge_kind: c.hinge.kind,
-            aero_order: c.aero_order,
+            hinge_kind: c.hinge.kind.code(),
+            aero_order: c.aero_order.code(),
             _pad2: 0,
             _pad3: 0,
             cubic_offsets: [c.cubic[0].offset_m, c.cubic[1].offset_m, 0.0, 0.0],
@@ -436,14 +436,18 @@ mod tests {
         ] {
             assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(value), "{name}");
         }
-        for (name, value) in [
-            ("HINGE_LINEAR", crate::model::rhs::hinge_code::LINEAR),
-            ("HINGE_FREEPLAY_STANDARD", crate::model::rhs::hinge_code::FREEPLAY_STANDARD),
-            ("HINGE_FREEPLAY_AS_PRINTED", crate::model::rhs::hinge_code::FREEPLAY_AS_PRINTED),
-            ("HINGE_BILINEAR", crate::model::rhs::hinge_code::BILINEAR),
-            ("HINGE_CUBIC", crate::model::rhs::hinge_code::CUBIC),
-        ] {
-            assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(value), "{name}");
+        // Every hinge law has its shader constant, with the enum's code (the match is
+        // exhaustive, so a new law fails to compile here until the shader is named).
+        for kind in crate::model::rhs::HingeLawKind::ALL {
+            use crate::model::rhs::HingeLawKind as K;
+            let name = match kind {
+                K::Linear => "HINGE_LINEAR",
+                K::FreeplayStandard => "HINGE_FREEPLAY_STANDARD",
+                K::FreeplayAsPrinted => "HINGE_FREEPLAY_AS_PRINTED",
+                K::Bilinear => "HINGE_BILINEAR",
+                K::Cubic => "HINGE_CUBIC",
+            };
+            assert_eq!(crate::gpu::shaders::module_u32(&module, name), Some(kind.code()), "{name}");
         }
     }
 }

@@ -30,13 +30,71 @@ use crate::config::{CubicMode, CubicSign, FreeplayLaw, HingeSpec};
 use crate::error::Result;
 use crate::model::Model;
 
-/// Hinge-law codes, shared with the shader.
+/// The hinge laws. Every Rust copy of the physics matches on this enum exhaustively, so a
+/// new law fails to compile where it is missing; the shader's `HINGE_*` constants are
+/// checked against `code()` by naga (`gpu::layout`).
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum HingeLawKind {
+    Linear = 0,
+    FreeplayStandard = 1,
+    FreeplayAsPrinted = 2,
+    Bilinear = 3,
+    Cubic = 4,
+}
+
+impl HingeLawKind {
+    /// Every law, in code order.
+    pub const ALL: [HingeLawKind; 5] = [
+        HingeLawKind::Linear,
+        HingeLawKind::FreeplayStandard,
+        HingeLawKind::FreeplayAsPrinted,
+        HingeLawKind::Bilinear,
+        HingeLawKind::Cubic,
+    ];
+
+    /// The code the shader and the lanes' const generics carry.
+    pub const fn code(self) -> u32 {
+        self as u32
+    }
+
+    /// The law of a code; a code that names no law is a programming error (the codes come
+    /// only from `code()`), caught at compile time where the code is a constant.
+    pub const fn from_code(code: u32) -> HingeLawKind {
+        match code {
+            0 => HingeLawKind::Linear,
+            1 => HingeLawKind::FreeplayStandard,
+            2 => HingeLawKind::FreeplayAsPrinted,
+            3 => HingeLawKind::Bilinear,
+            4 => HingeLawKind::Cubic,
+            _ => panic!("not a hinge-law code"),
+        }
+    }
+}
+
+/// The hinge laws' codes as constants, for const generics (which cannot take an enum).
 pub mod hinge_code {
-    pub const LINEAR: u32 = 0;
-    pub const FREEPLAY_STANDARD: u32 = 1;
-    pub const FREEPLAY_AS_PRINTED: u32 = 2;
-    pub const BILINEAR: u32 = 3;
-    pub const CUBIC: u32 = 4;
+    use super::HingeLawKind;
+    pub const LINEAR: u32 = HingeLawKind::Linear.code();
+    pub const FREEPLAY_STANDARD: u32 = HingeLawKind::FreeplayStandard.code();
+    pub const FREEPLAY_AS_PRINTED: u32 = HingeLawKind::FreeplayAsPrinted.code();
+    pub const BILINEAR: u32 = HingeLawKind::Bilinear.code();
+    pub const CUBIC: u32 = HingeLawKind::Cubic.code();
+}
+
+/// The order of the piston theory: first (linear) or third (with the cubic pressure term).
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum AeroOrder {
+    First = 1,
+    Third = 3,
+}
+
+impl AeroOrder {
+    /// The order as the shader's `AERO_ORDER` constant carries it.
+    pub const fn code(self) -> u32 {
+        self as u32
+    }
 }
 
 /// Number of Gauss points of the third-order aerodynamic quadrature (3 x 3 per region).
@@ -69,8 +127,7 @@ pub const CUBIC_EXPONENTS: [(i32, i32, i32, f64); CUBIC_MONOMIALS] = [
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HingeLaw<T> {
-    /// One of `hinge_code`.
-    pub kind: u32,
+    pub kind: HingeLawKind,
     /// Dead-zone half-width / switch angle delta (rad); 0 for smooth laws.
     pub delta_rad: T,
     /// Linear slope (linear law, and the cubic law in `added` mode), N m/rad.
@@ -89,13 +146,16 @@ pub type Region = i8;
 impl<T: Float> HingeLaw<T> {
     /// Whether the law has kinks (switching surfaces at beta = +-delta).
     pub fn is_piecewise(&self) -> bool {
-        matches!(self.kind, hinge_code::FREEPLAY_STANDARD | hinge_code::FREEPLAY_AS_PRINTED | hinge_code::BILINEAR)
+        match self.kind {
+            HingeLawKind::FreeplayStandard | HingeLawKind::FreeplayAsPrinted | HingeLawKind::Bilinear => true,
+            HingeLawKind::Linear | HingeLawKind::Cubic => false,
+        }
     }
 
     /// Whether M(beta) itself jumps at +-delta (the printed free-play law), so that
     /// fixed-step integrators split their steps there (`reference::rk4::kink_split_step`).
     pub fn has_jumps(&self) -> bool {
-        self.kind == hinge_code::FREEPLAY_AS_PRINTED
+        self.kind == HingeLawKind::FreeplayAsPrinted
     }
 
     /// The region a deflection lies in (inside includes the boundaries).
@@ -117,29 +177,29 @@ impl<T: Float> HingeLaw<T> {
         let d = self.delta_rad;
         let s = T::from(region).expect("small integer");
         match self.kind {
-            hinge_code::FREEPLAY_STANDARD => {
+            HingeLawKind::FreeplayStandard => {
                 if region == 0 {
                     T::zero()
                 } else {
                     self.outer_n_m_rad * (beta - s * d)
                 }
             }
-            hinge_code::FREEPLAY_AS_PRINTED => {
+            HingeLawKind::FreeplayAsPrinted => {
                 if region == 0 {
                     T::zero()
                 } else {
                     self.outer_n_m_rad * (beta + s * d)
                 }
             }
-            hinge_code::BILINEAR => {
+            HingeLawKind::Bilinear => {
                 if region == 0 {
                     self.inner_n_m_rad * beta
                 } else {
                     self.outer_n_m_rad * beta + s * (self.inner_n_m_rad - self.outer_n_m_rad) * d
                 }
             }
-            hinge_code::CUBIC => self.linear_n_m_rad * beta + self.cubic_n_m_rad3 * beta * beta * beta,
-            _ => self.linear_n_m_rad * beta,
+            HingeLawKind::Cubic => self.linear_n_m_rad * beta + self.cubic_n_m_rad3 * beta * beta * beta,
+            HingeLawKind::Linear => self.linear_n_m_rad * beta,
         }
     }
 
@@ -153,12 +213,12 @@ impl<T: Float> HingeLaw<T> {
         let half = T::from(0.5).unwrap();
         let d = self.delta_rad;
         Some(match self.kind {
-            hinge_code::LINEAR => half * self.linear_n_m_rad * beta * beta,
-            hinge_code::FREEPLAY_STANDARD => {
+            HingeLawKind::Linear => half * self.linear_n_m_rad * beta * beta,
+            HingeLawKind::FreeplayStandard => {
                 let e = (beta.abs() - d).max(T::zero());
                 half * self.outer_n_m_rad * e * e
             }
-            hinge_code::BILINEAR => {
+            HingeLawKind::Bilinear => {
                 let a = beta.abs();
                 if a <= d {
                     half * self.inner_n_m_rad * a * a
@@ -168,10 +228,10 @@ impl<T: Float> HingeLaw<T> {
                         + (self.inner_n_m_rad - self.outer_n_m_rad) * d * (a - d)
                 }
             }
-            hinge_code::CUBIC => {
+            HingeLawKind::Cubic => {
                 half * self.linear_n_m_rad * beta * beta + T::from(0.25).unwrap() * self.cubic_n_m_rad3 * beta.powi(4)
             }
-            _ => return None,
+            HingeLawKind::FreeplayAsPrinted => return None,
         })
     }
 }
@@ -211,8 +271,7 @@ pub struct RhsCoefficients<T> {
     /// A^-1 e_beta: the acceleration per N m of hinge moment.
     pub minv_hinge: [T; 3],
     pub hinge: HingeLaw<T>,
-    /// 1 or 3.
-    pub aero_order: u32,
+    pub aero_order: AeroOrder,
     /// The quadrature points (the definition of the cubic term; `cubic` is evaluated).
     pub gauss: [GaussPoint<T>; GAUSS_POINTS],
     /// The cubic term as two cubic forms (zero moments for order 1)...
@@ -230,7 +289,7 @@ pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
     let h = &model.hinge;
     let k_beta = model.stiffness[(2, 2)];
     let mut law = HingeLaw {
-        kind: hinge_code::LINEAR,
+        kind: HingeLawKind::Linear,
         delta_rad: 0.0,
         linear_n_m_rad: k_beta,
         outer_n_m_rad: 0.0,
@@ -241,22 +300,22 @@ pub fn hinge_law(model: &Model) -> HingeLaw<f64> {
         HingeSpec::Linear => {}
         HingeSpec::Freeplay { delta_rad, outer_stiffness_ratio, law: printed } => {
             law.kind = match printed {
-                FreeplayLaw::Standard => hinge_code::FREEPLAY_STANDARD,
-                FreeplayLaw::AsPrinted => hinge_code::FREEPLAY_AS_PRINTED,
+                FreeplayLaw::Standard => HingeLawKind::FreeplayStandard,
+                FreeplayLaw::AsPrinted => HingeLawKind::FreeplayAsPrinted,
             };
             law.delta_rad = delta_rad;
             law.outer_n_m_rad = outer_stiffness_ratio * k_beta;
             law.linear_n_m_rad = 0.0;
         }
         HingeSpec::Bilinear { delta_rad, outer_stiffness_ratio, inner_stiffness_ratio } => {
-            law.kind = hinge_code::BILINEAR;
+            law.kind = HingeLawKind::Bilinear;
             law.delta_rad = delta_rad;
             law.outer_n_m_rad = outer_stiffness_ratio * k_beta;
             law.inner_n_m_rad = inner_stiffness_ratio * k_beta;
             law.linear_n_m_rad = 0.0;
         }
         HingeSpec::Cubic { cubic_stiffness_n_m_rad3: k_c, sign, mode } => {
-            law.kind = hinge_code::CUBIC;
+            law.kind = HingeLawKind::Cubic;
             law.cubic_n_m_rad3 = match sign {
                 CubicSign::Hardening => k_c,
                 CubicSign::Softening => -k_c,
@@ -322,7 +381,7 @@ impl RhsCoefficients<f64> {
             minv_damping: rows(&mc),
             minv_hinge: [minv[(0, 2)], minv[(1, 2)], minv[(2, 2)]],
             hinge: hinge_law(model),
-            aero_order: if model.aero_enabled { u32::from(model.aero_order) } else { 1 },
+            aero_order: if model.aero_enabled && model.aero_order == 3 { AeroOrder::Third } else { AeroOrder::First },
             gauss,
             cubic,
             cubic_c2_cubed,
@@ -399,7 +458,7 @@ impl<T: Float> RhsCoefficients<T> {
     /// evaluated as the two cubic forms (the shader follows this operation by operation).
     pub fn cubic_aero_acceleration(&self, x: &[T; 6]) -> [T; 3] {
         let mut a = [T::zero(); 3];
-        if self.aero_order != 3 {
+        if self.aero_order != AeroOrder::Third {
             return a;
         }
         let u = self.airspeed_m_s;
@@ -444,7 +503,7 @@ impl<T: Float> RhsCoefficients<T> {
     /// The same term as the Gauss-point sum it is defined by (for tests and checks).
     pub fn cubic_aero_acceleration_by_quadrature(&self, x: &[T; 6]) -> [T; 3] {
         let mut a = [T::zero(); 3];
-        if self.aero_order != 3 {
+        if self.aero_order != AeroOrder::Third {
             return a;
         }
         let u = self.airspeed_m_s;
@@ -607,14 +666,14 @@ mod tests {
             inner_n_m_rad: inner,
             cubic_n_m_rad3: 0.0,
         };
-        let std = law(hinge_code::FREEPLAY_STANDARD, 0.0);
+        let std = law(HingeLawKind::FreeplayStandard, 0.0);
         assert_eq!(std.moment(0.005), 0.0);
         assert!((std.moment(0.03) - 2.0 * k * 0.02).abs() < 1e-12);
         assert!((std.moment(-0.03) + 2.0 * k * 0.02).abs() < 1e-12);
-        let printed = law(hinge_code::FREEPLAY_AS_PRINTED, 0.0);
+        let printed = law(HingeLawKind::FreeplayAsPrinted, 0.0);
         assert!((printed.moment(0.03) - 2.0 * k * 0.04).abs() < 1e-12);
         assert!((printed.moment_in_region(d, 1) - 4.0 * k * d).abs() < 1e-12, "jump of 2 K_h delta at the kink");
-        let bil = law(hinge_code::BILINEAR, 2.0 * k);
+        let bil = law(HingeLawKind::Bilinear, 2.0 * k);
         assert!((bil.moment(0.005) - 2.0 * k * 0.005).abs() < 1e-12);
         for b in [d, -d] {
             let gap = bil.moment_in_region(b, 0) - bil.moment_in_region(b, if b > 0.0 { 1 } else { -1 });

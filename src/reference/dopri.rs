@@ -310,7 +310,7 @@ pub fn integrate<S: PiecewiseSystem>(
 mod tests {
     use super::*;
     use crate::config::WingConfig;
-    use crate::model::rhs::{hinge_code, HingeLaw};
+    use crate::model::rhs::{HingeLaw, HingeLawKind};
     use crate::model::Model;
 
     fn linear_block(u: f64) -> (Model, RhsCoefficients<f64>) {
@@ -401,7 +401,7 @@ mod tests {
         }
     }
 
-    fn freeplay(kind: u32, delta: f64, k: f64) -> HingeLaw<f64> {
+    fn freeplay(kind: HingeLawKind, delta: f64, k: f64) -> HingeLaw<f64> {
         HingeLaw {
             kind,
             delta_rad: delta,
@@ -415,7 +415,7 @@ mod tests {
     #[test]
     fn kink_crossings_are_located_to_1e_10_s() {
         let (delta, k, inertia) = (1e-3, 400.0, 1.0);
-        let sys = Oscillator { law: freeplay(hinge_code::FREEPLAY_STANDARD, delta, k), inertia };
+        let sys = Oscillator { law: freeplay(HingeLawKind::FreeplayStandard, delta, k), inertia };
         let w = (k / inertia).sqrt();
         // From beta = 2 delta at rest: a quarter period outside, a free flight of 2 delta
         // at speed delta w inside, half a period outside, and again.
@@ -452,7 +452,7 @@ mod tests {
         // so V(beta) = int M is continuous and the energy is still conserved; events keep
         // each step on one side of the jump.
         let (delta, k) = (1e-3, 400.0);
-        let sys = Oscillator { law: freeplay(hinge_code::FREEPLAY_AS_PRINTED, delta, k), inertia: 1.0 };
+        let sys = Oscillator { law: freeplay(HingeLawKind::FreeplayAsPrinted, delta, k), inertia: 1.0 };
         let potential = |b: f64| {
             let a = b.abs();
             if a <= delta {

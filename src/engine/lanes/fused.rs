@@ -188,12 +188,19 @@ macro_rules! fused_kernel {
         fn moment<const KIND: u32>(c: &LaneCoefficients, b: Z) -> Z {
             let d = ld(&c.delta);
             let minus_d = sub(zero(), d);
-            match KIND {
+            match const { HingeLawKind::from_code(KIND) } {
                 // outer (b - clamp(b, -d, d)): b - d above the gap, b + d below it, and
                 // b - b = 0 inside, each the exact law's value for any finite beta, in
                 // five operations (the negated gap included) instead of the regions' eight.
-                hinge_code::FREEPLAY_STANDARD => mul(ld(&c.outer), gap_excess(c, b)),
-                hinge_code::BILINEAR => {
+                HingeLawKind::FreeplayStandard => mul(ld(&c.outer), gap_excess(c, b)),
+                // The printed law is marched exactly (`march::march_on`), never fused; its
+                // value here is the scalar law's, for completeness.
+                HingeLawKind::FreeplayAsPrinted => {
+                    let (above, below) = (lt(d, b), lt(b, minus_d));
+                    let sd = blend(above, maskz(below, minus_d), d);
+                    blend(or(above, below), zero(), mul(ld(&c.outer), add(b, sd)))
+                }
+                HingeLawKind::Bilinear => {
                     let (above, below) = (lt(d, b), lt(b, minus_d));
                     // s d: d above the gap, -d below it, 0 inside.
                     let sd = blend(above, maskz(below, minus_d), d);
@@ -202,11 +209,11 @@ macro_rules! fused_kernel {
                     let v = fmadd(sd, sub(inner, outer), mul(outer, b));
                     blend(outside, mul(inner, b), v)
                 }
-                hinge_code::CUBIC => {
+                HingeLawKind::Cubic => {
                     let cubic_b2 = mul(mul(ld(&c.cubic), b), b);
                     fmadd(cubic_b2, b, mul(ld(&c.linear), b))
                 }
-                _ => mul(ld(&c.linear), b),
+                HingeLawKind::Linear => mul(ld(&c.linear), b),
             }
         }
 
@@ -349,7 +356,7 @@ pub(super) mod avx512 {
     use super::super::model::LaneCoefficients;
     use super::super::{LaneState, Lanes};
     use super::ScaledMatrices;
-    use crate::model::rhs::hinge_code;
+    use crate::model::rhs::{hinge_code, HingeLawKind};
 
     type Z = __m512;
     type M = __mmask16;
@@ -440,7 +447,7 @@ pub(super) mod avx2 {
     use super::super::model::LaneCoefficients;
     use super::super::{LaneState, Lanes};
     use super::ScaledMatrices;
-    use crate::model::rhs::hinge_code;
+    use crate::model::rhs::HingeLawKind;
 
     type Z = [__m256; 2];
     type M = [__m256; 2];

@@ -10,7 +10,7 @@ use super::rk4::*;
 use super::*;
 use crate::analysis::lyapunov::Lyapunov;
 use crate::analysis::{Accumulated, Events, PoincarePoints, RawSummary, ReducerOptions};
-use crate::model::rhs::{hinge_code, RhsCoefficients};
+use crate::model::rhs::{hinge_code, AeroOrder, HingeLawKind, RhsCoefficients};
 
 /// One vector block's results: each lane's raw reduction and final state.
 pub type LaneResults = Vec<(RawSummary, [f32; 6])>;
@@ -38,7 +38,7 @@ pub fn fused_set_on(path: VectorPath, arithmetic: Arithmetic) -> Option<FusedSet
 /// `x0[l]`) through `opts` on `path` with `arithmetic`, each lane's events into
 /// `events[l]`. `path` must be this CPU's (`VectorPath::available`).
 pub fn march(
-    kind: u32,
+    kind: HingeLawKind,
     blocks: &[&RhsCoefficients<f32>; LANES],
     x0: &[[f32; 6]; LANES],
     opts: &ReducerOptions,
@@ -62,7 +62,7 @@ pub(super) enum Kernel {
 
 /// `march` by `kernel`, whose instructions this CPU must have (asserted).
 pub(super) fn march_on(
-    kind: u32,
+    kind: HingeLawKind,
     blocks: &[&RhsCoefficients<f32>; LANES],
     x0: &[[f32; 6]; LANES],
     opts: &ReducerOptions,
@@ -75,7 +75,10 @@ pub(super) fn march_on(
     };
     assert!(path.available(), "the kernel's vector path ({}) must be this CPU's", path.name());
     let c = LaneCoefficients::new(blocks);
-    let third = blocks[0].aero_order == 3;
+    let third = match blocks[0].aero_order {
+        AeroOrder::First => false,
+        AeroOrder::Third => true,
+    };
     // SAFETY (every arm of both): the path is available (asserted above), and each kernel
     // is compiled with exactly its path's instructions.
     macro_rules! exact {
@@ -112,18 +115,18 @@ pub(super) fn march_on(
         };
     }
     match kind {
-        hinge_code::FREEPLAY_STANDARD => law!(hinge_code::FREEPLAY_STANDARD),
+        HingeLawKind::FreeplayStandard => law!(hinge_code::FREEPLAY_STANDARD),
         // The printed law's split steps stay exact, on the kernel's path.
-        hinge_code::FREEPLAY_AS_PRINTED => {
+        HingeLawKind::FreeplayAsPrinted => {
             if third {
                 exact!(hinge_code::FREEPLAY_AS_PRINTED, true)
             } else {
                 exact!(hinge_code::FREEPLAY_AS_PRINTED, false)
             }
         }
-        hinge_code::BILINEAR => law!(hinge_code::BILINEAR),
-        hinge_code::CUBIC => law!(hinge_code::CUBIC),
-        _ => law!(hinge_code::LINEAR),
+        HingeLawKind::Bilinear => law!(hinge_code::BILINEAR),
+        HingeLawKind::Cubic => law!(hinge_code::CUBIC),
+        HingeLawKind::Linear => law!(hinge_code::LINEAR),
     }
 }
 

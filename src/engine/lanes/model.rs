@@ -5,7 +5,7 @@
 //! Every copy of the physics is on one map: `gpu::shaders::SHADER_TWINS`.
 
 use super::*;
-use crate::model::rhs::{hinge_code, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
+use crate::model::rhs::{HingeLawKind, RhsCoefficients, CUBIC_REGIONS, REGION_MONOMIALS};
 
 /// The coefficient blocks of a vector block's lanes, structure of arrays (each row of
 /// lanes on one cache line: see `Aligned`).
@@ -61,8 +61,8 @@ pub(super) fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lan
         let (above, below) = (b > d, b < -d);
         let s = (i32::from(above) - i32::from(below)) as f32;
         let outside = above | below;
-        match KIND {
-            hinge_code::FREEPLAY_STANDARD => {
+        match const { HingeLawKind::from_code(KIND) } {
+            HingeLawKind::FreeplayStandard => {
                 let v = c.outer[l] * (b - s * d);
                 if outside {
                     v
@@ -70,7 +70,17 @@ pub(super) fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lan
                     0.0
                 }
             }
-            hinge_code::BILINEAR => {
+            // The printed law steps by `printed_step` (split at its jumps); its value here is
+            // the scalar law's, for completeness.
+            HingeLawKind::FreeplayAsPrinted => {
+                let v = c.outer[l] * (b + s * d);
+                if outside {
+                    v
+                } else {
+                    0.0
+                }
+            }
+            HingeLawKind::Bilinear => {
                 let v = c.outer[l] * b + s * (c.inner[l] - c.outer[l]) * d;
                 if outside {
                     v
@@ -78,8 +88,8 @@ pub(super) fn moment<const KIND: u32>(c: &LaneCoefficients, beta: &Lanes) -> Lan
                     c.inner[l] * b
                 }
             }
-            hinge_code::CUBIC => c.linear[l] * b + c.cubic[l] * b * b * b,
-            _ => c.linear[l] * b,
+            HingeLawKind::Cubic => c.linear[l] * b + c.cubic[l] * b * b * b,
+            HingeLawKind::Linear => c.linear[l] * b,
         }
     })
 }

@@ -6,7 +6,7 @@ use super::reduce::*;
 use super::*;
 use crate::analysis::{Events, ReducerOptions};
 use crate::config::{FreeplayLaw, HingeConfig, HingeKind, WingConfig};
-use crate::model::rhs::{hinge_code, RhsCoefficients};
+use crate::model::rhs::{hinge_code, HingeLawKind, RhsCoefficients};
 use crate::model::Model;
 use crate::reference::rk4;
 
@@ -84,7 +84,7 @@ fn the_fused_step_stays_within_rounding_of_the_exact_one() {
     let sets = fused_sets_or_skip("the_fused_step_stays_within_rounding_of_the_exact_one");
     let mut differing = vec![0; sets.len()];
     for (law, (k, &set)) in (0..10).flat_map(|law| sets.iter().enumerate().map(move |s| (law, s))) {
-        let printed = b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED;
+        let printed = b32[law * 4].hinge.kind == HingeLawKind::FreeplayAsPrinted;
         let (exact, fused) = (run(law, Kernel::Exact(set.path())), run(law, Kernel::Fused(set)));
         for (l, ((e, xe), (f, xf))) in exact.iter().zip(&fused).enumerate() {
             let same = xe.map(f32::to_bits) == xf.map(f32::to_bits);
@@ -156,7 +156,7 @@ fn one_fused_first_order_step_is_the_f64_rk4_step() {
     });
     let sets = fused_sets_or_skip("one_fused_first_order_step_is_the_f64_rk4_step");
     for (law, &set) in (0..5).flat_map(|law| sets.iter().map(move |s| (law, s))) {
-        if b32[law * 4].hinge.kind == hinge_code::FREEPLAY_AS_PRINTED {
+        if b32[law * 4].hinge.kind == HingeLawKind::FreeplayAsPrinted {
             continue;
         }
         let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
@@ -182,7 +182,7 @@ fn one_fused_first_order_step_is_the_f64_rk4_step() {
 #[cfg(target_arch = "x86_64")]
 fn the_fused_free_play_moment_is_the_exact_law_s_to_the_bit() {
     let b32: Vec<RhsCoefficients<f32>> = blocks().iter().map(|c| c.cast()).collect();
-    let law = (0..10).find(|&k| b32[k * 4].hinge.kind == hinge_code::FREEPLAY_STANDARD).unwrap();
+    let law = (0..10).find(|&k| b32[k * 4].hinge.kind == HingeLawKind::FreeplayStandard).unwrap();
     let lane_blocks: [&RhsCoefficients<f32>; LANES] = std::array::from_fn(|l| &b32[law * 4 + l % 4]);
     let c = LaneCoefficients::new(&lane_blocks);
     let d = c.delta[0];
