@@ -6,6 +6,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# The commit-msg hook of CONTRIBUTING.md, in a git checkout (a tarball has none).
+if hooks=$(git rev-parse --git-path hooks 2>/dev/null); then
+    mkdir -p "$hooks" && cp scripts/commit-msg "$hooks/commit-msg"
+fi
+
 have_vulkan() {
     ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' && ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1
 }

@@ -257,7 +257,8 @@ enum Command {
     Export {
         /// The store, e.g. out/results.zarr.
         store: PathBuf,
-        /// Write instances.csv, bifurcation.csv and density.csv.
+        /// Write instances.csv, bifurcation.csv and density.csv, and points.csv for a sweep
+        /// with further axes.
         #[arg(long)]
         csv: bool,
         /// Output folder; a `csv` folder beside the store when absent.

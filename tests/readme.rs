@@ -140,3 +140,66 @@ fn a_drifted_default_is_caught() {
     assert_eq!(wrong.len(), 1, "{wrong:?}");
     assert!(wrong[0].contains("plate.chordwise_panels"));
 }
+
+fn read(rel: &str) -> String {
+    std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel))
+        .unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
+/// The README is a manual: at most this many lines.
+const README_MAX_LINES: usize = 200;
+/// No line of the README or of a document under `docs/` is longer (a table cell that
+/// needs more is a section).
+const MAX_LINE_CHARS: usize = 400;
+/// `docs/performance.md` holds the current figures and the method; the dated rounds go to
+/// `docs/performance-log.md`.
+const PERFORMANCE_MAX_LINES: usize = 250;
+
+#[test]
+fn the_readme_is_a_short_manual_and_no_document_line_is_a_wall() {
+    let readme = read("README.md");
+    let lines = readme.lines().count();
+    assert!(lines <= README_MAX_LINES, "README.md has {lines} lines; at most {README_MAX_LINES}");
+    let mut docs: Vec<String> = vec!["README.md".into(), "CONTRIBUTING.md".into()];
+    for entry in std::fs::read_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs")).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        if name.ends_with(".md") && name != "performance-log.md" {
+            docs.push(format!("docs/{name}"));
+        }
+    }
+    for doc in docs {
+        for (i, line) in read(&doc).lines().enumerate() {
+            let n = line.chars().count();
+            assert!(n <= MAX_LINE_CHARS, "{doc}:{}: {n} characters; at most {MAX_LINE_CHARS}", i + 1);
+        }
+    }
+    let performance = read("docs/performance.md").lines().count();
+    assert!(performance <= PERFORMANCE_MAX_LINES, "docs/performance.md has {performance} lines");
+}
+
+#[test]
+fn the_readme_starts_with_the_two_commands_and_ci_runs_the_second() {
+    let readme = read("README.md");
+    let block: Vec<&str> = readme.split("```sh\n").nth(1).unwrap().split("```").next().unwrap().lines().collect();
+    let commands: Vec<&str> = block.iter().map(|l| l.split('#').next().unwrap().trim()).collect();
+    assert_eq!(commands, ["cargo run --release -- sweep", "bash scripts/test.sh"]);
+    assert!(read(".ci/run").lines().any(|l| l.trim() == "bash scripts/test.sh"));
+}
+
+#[test]
+fn the_commit_msg_hook_refuses_a_subject_over_100_characters() {
+    let dir = tempfile::tempdir().unwrap();
+    let hook = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/commit-msg");
+    let run = |message: &str| {
+        let file = dir.path().join("COMMIT_EDITMSG");
+        std::fs::write(&file, message).unwrap();
+        std::process::Command::new("bash").arg(&hook).arg(&file).output().unwrap()
+    };
+    let long = format!("docs: {}\n\nbody\n", "x".repeat(95));
+    let out = run(&long);
+    assert!(!out.status.success(), "a 101-character subject passed");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("101 characters"));
+    assert!(run(&format!("docs: {}\n", "x".repeat(94))).status.success(), "a 100-character subject was refused");
+    assert!(run("store: write chunks by rename\n\nwhy\n").status.success());
+    assert!(!run("# only a comment\n\n").status.success(), "an empty subject passed");
+}

@@ -4,7 +4,7 @@
 //! far below the flutter speed. In IEEE arithmetic its f32 state then sticks at subnormal
 //! values (a step `x + dt k x` rounds back to `x`), and on x86 every operation on a
 //! subnormal takes a microcode assist: a 60 s sweep of such decays ran 32 times slower
-//! (docs/performance.md). Physically these values are zero: the classification's
+//! (docs/performance-log.md). Physically these values are zero: the classification's
 //! amplitude floor is 1e-8 rad by default, thirty orders of magnitude above. So the CPU
 //! engine marches with the SSE control register's flush-to-zero (results) and
 //! denormals-are-zero (inputs) bits set, the way GPUs commonly run f32 shaders, and

@@ -24,7 +24,7 @@ pub const GROUP_INSTANCES: usize = 4 * INSTANCES_PER_CHUNK as usize;
 
 /// A group on the CPU engine or a CPU rasteriser (lavapipe): one chunk, which keeps every
 /// core busy with a quarter of the results in flight (about 1 KB an instance while it is
-/// marched and written: `docs/performance.md`).
+/// marched and written: `docs/performance-log.md`).
 pub const CPU_GROUP_INSTANCES: usize = INSTANCES_PER_CHUNK as usize;
 
 /// Where one instance sits in the grid.

@@ -75,7 +75,7 @@ impl ScaledMatrices {
 /// The first-order step written in its accelerations (`ScaledMatrices`), over the same
 /// primitives as `fused_kernel!` and compiled with `$features`. Expanded for AVX-512 only:
 /// with AVX2's two registers per quantity (16 `ymm` in all) its live values spilled, and
-/// it ran 0.70x the stage form there (docs/performance.md).
+/// it ran 0.70x the stage form there (docs/performance-log.md).
 macro_rules! first_order_kernel {
     ($features:literal) => {
         /// One row of `K x`: `k` the row (three entries, each a row of lanes).
@@ -322,7 +322,7 @@ macro_rules! fused_kernel {
         /// shadow's): each is then a function with one caller, which the compiler inlines
         /// whatever its size, so the state stays in registers between the step and the
         /// reducer. (One function with two callers stayed out of line: about 5 % slower,
-        /// inside this machine's noise; docs/performance.md.)
+        /// inside this machine's noise; docs/performance-log.md.)
         #[target_feature(enable = $features)]
         #[inline]
         pub(in crate::engine::lanes) fn step<const KIND: u32, const O3: bool, const SITE: u8>(

@@ -40,7 +40,7 @@ pub use march::{march, Arithmetic, LaneResults};
 pub use path::{FusedSet, VectorPath, CPU_PATH_VAR};
 
 /// Instances per vector block: 16 ran twice as fast as 8 on AVX-512, 32 spilled; on AVX2
-/// (two `ymm` per quantity) 8 is not measured (docs/performance.md).
+/// (two `ymm` per quantity) 8 is not measured (docs/performance-log.md).
 pub const LANES: usize = 16;
 
 pub(super) type Lanes = [f32; LANES];

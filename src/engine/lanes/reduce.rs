@@ -12,7 +12,7 @@ use crate::analysis::{Events, ReducerOptions};
 /// crossed the level upwards (`crosses`).
 /// `ScalarTests` writes them per lane, for the compiler to vectorise; `Avx512Tests` as
 /// AVX-512 compares (the compiler split the per-lane form into 8-, 4- and 2-lane pieces
-/// and scalar branches; docs/performance.md).
+/// and scalar branches; docs/performance-log.md).
 pub(super) trait LaneTests: Copy {
     fn diverging(self, x: &LaneState, bound: f32) -> LaneBits;
     fn turning(self, v0: &Lanes, v1: &Lanes) -> LaneBits;
@@ -131,7 +131,7 @@ pub(super) struct LaneReducer<T> {
     pub(super) count_at_end: [u64; LANES],
     /// The live lanes' bits. (As a bit mask, not a `[bool; LANES]`: the compiler kept
     /// such an array as sixteen scalars and rebuilt a vector mask from them bit by bit at
-    /// every use, the reducer's hottest lines in a profile; docs/performance.md.)
+    /// every use, the reducer's hottest lines in a profile; docs/performance-log.md.)
     pub(super) alive: LaneBits,
     pub(super) diverged_at_step: [Option<u64>; LANES],
     pub(super) tests: T,
