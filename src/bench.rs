@@ -15,6 +15,7 @@ use wgpu::util::DeviceExt;
 
 use crate::analysis::ReducerOptions;
 use crate::config::FreeplayLaw;
+use crate::engine::plan::MAX_STEPS;
 use crate::error::{Error, Result};
 use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
 use crate::gpu::shaders::{
@@ -113,9 +114,6 @@ impl BenchOptions {
         )
     }
 }
-
-/// The most RK4 steps one instance may take (the engine counts them in 32 bits).
-pub const MAX_STEPS: u64 = u32::MAX as u64 - 1;
 
 /// GPU rates at one instance count.
 #[derive(Debug, Clone, Serialize)]

@@ -33,6 +33,20 @@ impl KernelVariant {
 /// The most RK4 steps an instance may take (the engines count them in 32 bits).
 pub const MAX_STEPS: u64 = u32::MAX as u64 - 1;
 
+/// `steps` RK4 steps of `dt_s` within the engine's limit (`MAX_STEPS`), the one step limit: `sweep::spec` checks
+/// a sweep's run and settling passes by it before any work, and a batch plan again.
+pub fn check_steps(key: &str, steps: u64, dt_s: f64) -> Result<()> {
+    if steps <= MAX_STEPS {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        key,
+        format!(
+            "{steps} steps of dt_s = {dt_s} s per instance exceed the engine's {MAX_STEPS} (it counts them in 32 bits); use a shorter run or a larger dt_s"
+        ),
+    ))
+}
+
 /// A run cut into batches: the instances of each kernel variant, in their order, and the
 /// traced instances. One pass over the instances builds it (a million take milliseconds).
 #[derive(Debug, Clone, PartialEq)]
@@ -49,9 +63,7 @@ impl BatchPlan {
     /// Checks the spec and plans it for an engine whose batches hold at most `engine_batch`
     /// instances (the spec's `max_batch_instances` caps that further).
     pub fn new(spec: &EnsembleSpec<'_>, engine_batch: usize) -> Result<Self> {
-        if spec.reducer.total_steps() > MAX_STEPS {
-            return Err(Error::invalid("sweep.duration_s", "more than 4e9 steps per instance"));
-        }
+        check_steps("sweep.duration_s", spec.reducer.total_steps(), spec.reducer.dt_s)?;
         if spec.steps_per_dispatch == 0 {
             return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
         }

@@ -19,11 +19,11 @@ pub mod points;
 pub mod run;
 pub mod sample;
 pub mod settle;
+pub mod spec;
 
 pub use crate::config::DEFAULT_DT_S;
 pub use execute::{engine_for, execute};
 pub use layout::InstanceMeta;
-pub use plan::{
-    classify_thresholds, plan, HostBytes, SweepPlan, GROUP_BYTES_PER_INSTANCE, MAX_INSTANCES, RK4_STABILITY_OMEGA_DT,
-};
+pub use plan::{classify_thresholds, plan, SweepPlan, RK4_STABILITY_OMEGA_DT};
 pub use run::{arithmetic_used, BackendUsed, Held, LcoRange, SweepRun};
+pub use spec::{HostBytes, SweepSpec, GROUP_BYTES_PER_INSTANCE, MAX_INSTANCES};
