@@ -126,10 +126,11 @@ impl Ctx<'_> {
     }
 }
 
+/// The airspeeds of the report's linear flutter scans.
+const FLUTTER_SCAN: ScanRange = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
+
 fn flutter_speed(model: &Model) -> Result<Option<(f64, f64)>> {
-    Ok(linear::scan(model, ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 })?
-        .first_flutter()
-        .map(|c| (c.speed_m_s, c.frequency_hz)))
+    Ok(linear::scan(model, FLUTTER_SCAN)?.first_flutter().map(|c| (c.speed_m_s, c.frequency_hz)))
 }
 
 /// A reference run with the samples of beta kept.
@@ -267,22 +268,66 @@ fn lco_band(run: &SweepRun, beta_index: usize) -> (Option<f64>, Option<f64>) {
     run.lco_ranges().get(beta_index).map_or((None, None), |r| (r.onset_m_s, r.end_m_s))
 }
 
+/// What the report's figures add to as they run, in order: the rows, the trends, the
+/// figures, and the two results a later figure starts from.
+struct Study<'a> {
+    cx: Ctx<'a>,
+    rows: Vec<Row>,
+    trends: Trends,
+    figures: Vec<(String, Result<Vec<u8>>)>,
+    /// Fig 6's hot linear flutter speed, where Fig 7's response is taken.
+    hot_flutter_m_s: Option<f64>,
+    /// Fig 9's hot free-play LCO onset, from which Figs 10-12 take their speed.
+    freeplay_onset_m_s: Option<f64>,
+}
+
+/// One figure (or group of figures) of the paper: what it runs, measures and draws.
+type Figure = fn(&mut Study<'_>) -> Result<()>;
+
+/// The paper's figures in the report's order, each with the line `log` hears.
+const FIGURES: [(&str, Figure); 11] = [
+    ("Fig 6: linear flutter, cold and hot", fig06_flutter),
+    ("Fig 8: temperature fields", fig08_fields),
+    ("Fig 7: linear response at the hot flutter speed", fig07_response),
+    ("Fig 9: free-play bifurcation", fig09_freeplay),
+    ("Figs 10-12: free-play response and spectrum", fig10_12_freeplay_response),
+    ("Figs 13-14: bilinear", fig13_14_bilinear),
+    ("Figs 15-16: cubic hardening", fig15_16_hardening),
+    ("Figs 17-18: cubic softening", fig17_18_softening),
+    ("Figs 20-21: third-order aero", fig20_21_third_order),
+    ("Fig 22: third-order aero with free-play", fig22_third_order_freeplay),
+    ("Figs 23-26: sensitivity to beta0", fig23_26_sensitivity),
+];
+
 /// Runs everything; `log` hears progress.
 pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> Result<Report> {
     let device = gpu
         .map(|g| g.summary.to_string())
         .unwrap_or_else(|| format!("CPU engine ({} threads)", rayon::current_num_threads()));
-    let mut cx = Ctx { quick, gpu, log };
-    let mut rows = Vec::new();
-    let mut trends = Trends::default();
-    let mut figures = Vec::new();
+    let cx = Ctx { quick, gpu, log };
+    let mut st = Study {
+        cx,
+        rows: Vec::new(),
+        trends: Trends::default(),
+        figures: Vec::new(),
+        hot_flutter_m_s: None,
+        freeplay_onset_m_s: None,
+    };
+    for (title, figure) in FIGURES {
+        (st.cx.log)(title);
+        figure(&mut st)?;
+    }
+    let Study { rows, trends, figures, .. } = st;
+    Ok(Report { rows, trends, figures, device, quick })
+}
 
-    // Fig 6: cold and hot flutter.
-    (cx.log)("Fig 6: linear flutter, cold and hot");
+/// Fig 6: cold and hot flutter.
+fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
+    let Study { rows, trends, figures, hot_flutter_m_s, .. } = st;
     let c6 = paper_config("fig06_flutter")?;
     let cold = Model::cold(&c6)?;
     let hot = Model::from_config(&c6)?;
-    let range = ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 };
+    let range = FLUTTER_SCAN;
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
     let uc = cold_scan.first_flutter().map(|c| c.speed_m_s);
     let uh = hot_scan.first_flutter().map(|c| c.speed_m_s);
@@ -319,9 +364,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             "Fig 6: frequency and damping, cold (solid) and spike1 (dashed)",
         ),
     ));
+    *hot_flutter_m_s = uh;
+    Ok(())
+}
 
-    // Fig 8: the four fields and blends between them.
-    (cx.log)("Fig 8: temperature fields");
+/// Fig 8: the four fields and blends between them.
+fn fig08_fields(st: &mut Study<'_>) -> Result<()> {
+    let quick = st.cx.quick;
+    let Study { rows, trends, figures, .. } = st;
     let c8 = paper_config("fig08_blended_fields")?;
     let cold8 = Model::cold(&c8)?;
     let mut speeds = Vec::new();
@@ -349,16 +399,10 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     .into_iter()
     .enumerate()
     {
-        let mut pts = Vec::new();
-        for j in 0..steps {
-            let w = j as f64 / (steps - 1) as f64;
-            let mut c = c8.clone();
-            c.thermal.field = FieldName::Blend;
-            c.thermal.blend = Some(crate::config::BlendConfig { from: a, to: b, weight: w });
-            if let Some((u, _)) = flutter_speed(&Model::heated(&c, &cold8, FieldName::Blend)?)? {
-                pts.push((w, u));
-            }
-        }
+        let pts: Vec<(f64, f64)> = linear::blend_scan(&c8, &cold8, (a, b), steps, FLUTTER_SCAN)?
+            .into_iter()
+            .filter_map(|p| p.flutter.map(|c| (p.weight, c.speed_m_s)))
+            .collect();
         series.push(Series {
             label: format!("{} -> {}", a.as_str(), b.as_str()),
             points: pts,
@@ -382,11 +426,14 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             520,
         ),
     ));
+    Ok(())
+}
 
-    // Fig 7: linear response at the hot flutter speed.
-    (cx.log)("Fig 7: linear response at the hot flutter speed");
+/// Fig 7: linear response at the hot flutter speed.
+fn fig07_response(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, hot_flutter_m_s, .. } = st;
     let c7 = paper_config("fig07_linear_response")?;
-    let u7 = uh.unwrap_or(paper::HOT_FLUTTER_M_S);
+    let u7 = hot_flutter_m_s.unwrap_or(paper::HOT_FLUTTER_M_S);
     let d7 = cx.seconds(10.0);
     let x0 = [0.0, 0.0, 1f64.to_radians(), 0.0, 0.0, 0.0];
     let (hot7, hot_beta) = simulate(&c7, u7, x0, d7, 0.5 * d7)?;
@@ -419,9 +466,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             450,
         ),
     ));
+    Ok(())
+}
 
-    // Fig 9: free-play bifurcation, hot and cold.
-    (cx.log)("Fig 9: free-play bifurcation");
+/// Fig 9: free-play bifurcation, hot and cold.
+fn fig09_freeplay(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, freeplay_onset_m_s, .. } = st;
     let c9 = paper_config("fig09_freeplay_bifurcation")?;
     let (hot9, cold9) = cx.hot_and_cold(&c9, (2140.0, 2400.0))?;
     let (on_h, end_h) = lco_band(&hot9, 0);
@@ -476,11 +526,15 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             420,
         ),
     ));
+    *freeplay_onset_m_s = on_h;
+    Ok(())
+}
 
-    // Figs 10-12: the free-play response at 1920 m/s.
-    (cx.log)("Figs 10-12: free-play response and spectrum");
+/// Figs 10-12: the free-play response at 1920 m/s.
+fn fig10_12_freeplay_response(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, freeplay_onset_m_s, .. } = st;
     let c10 = paper_config("fig10_12_freeplay_1920")?;
-    let u10 = match on_h {
+    let u10 = match *freeplay_onset_m_s {
         Some(o) if o > paper::FREEPLAY_LCO_ONSET_M_S => {
             paper::FREEPLAY_RESPONSE_SPEED_M_S + (o - paper::FREEPLAY_LCO_ONSET_M_S)
         }
@@ -551,9 +605,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             330,
         ),
     ));
+    Ok(())
+}
 
-    // Figs 13-14: bilinear.
-    (cx.log)("Figs 13-14: bilinear");
+/// Figs 13-14: bilinear.
+fn fig13_14_bilinear(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, .. } = st;
     let mut c13 = paper_config("fig13_14_bilinear")?;
     c13.sweep.beta0_from_deg = 0.5;
     c13.sweep.beta0_to_deg = 0.5;
@@ -626,13 +683,23 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             480,
         ),
     ));
+    Ok(())
+}
 
-    // Figs 15-16: cubic hardening, long transient.
-    (cx.log)("Figs 15-16: cubic hardening");
+/// Figs 15-16: cubic hardening, long transient.
+fn fig15_16_hardening(st: &mut Study<'_>) -> Result<()> {
     let c15 = paper_config("fig15_16_cubic_hardening")?;
+    fig15_hardening_response(st, &c15)?;
+    fig16_hardening_bifurcation(st, &c15)
+}
+
+/// Fig 15: the hardening response, against the linear structure's settling.
+fn fig15_hardening_response(st: &mut Study<'_>, c15: &WingConfig) -> Result<()> {
+    let quick = st.cx.quick;
+    let Study { rows, trends, figures, .. } = st;
     let d15 = if quick { 60.0 } else { 300.0 };
     let x15 = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];
-    let (s15, beta15) = simulate(&c15, paper::HARDENING_RESPONSE_SPEED_M_S, x15, d15, 0.8 * d15)?;
+    let (s15, beta15) = simulate(c15, paper::HARDENING_RESPONSE_SPEED_M_S, x15, d15, 0.8 * d15)?;
     let amp15 = s15.q_max_rad[2];
     let t_lco = beta15.iter().find(|(_, b)| b.abs() >= 0.9 * amp15).map(|p| p.0);
     let mut lin15 = c15.clone();
@@ -675,8 +742,13 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             450,
         ),
     ));
+    Ok(())
+}
 
-    // Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
+/// Fig 16: the hardening bifurcation, hot and cold (the long transient excluded).
+fn fig16_hardening_bifurcation(st: &mut Study<'_>, c15: &WingConfig) -> Result<()> {
+    let quick = st.cx.quick;
+    let Study { cx, rows, figures, .. } = st;
     let mut c16 = c15.clone();
     c16.sweep.speed_from_m_s = 1890.0;
     c16.sweep.speed_to_m_s = 2010.0;
@@ -707,9 +779,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             420,
         ),
     ));
+    Ok(())
+}
 
-    // Figs 17-18: cubic softening.
-    (cx.log)("Figs 17-18: cubic softening");
+/// Figs 17-18: cubic softening.
+fn fig17_18_softening(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, trends, figures, .. } = st;
     let soft = cx.sweep(paper_config("fig17_18_cubic_softening")?)?;
     let lco_amps: Vec<(f64, f64, f64)> = soft
         .held_summaries()
@@ -762,9 +837,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "fig18_softening_response.png".into(),
         plot::render_panels("Fig 18: hot cubic softening response", &resp18, 1100, 380),
     ));
+    Ok(())
+}
 
-    // Figs 20-21: third-order aero.
-    (cx.log)("Figs 20-21: third-order aero");
+/// Figs 20-21: third-order aero.
+fn fig20_21_third_order(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, .. } = st;
     let aero3 = cx.sweep(paper_config("fig20_21_third_order_aero")?)?;
     let a3: Vec<(f64, f64)> = aero3
         .held_summaries()
@@ -796,13 +874,17 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
             ),
         ));
     }
+    Ok(())
+}
 
-    // Fig 22: third-order aero with free-play.
-    (cx.log)("Fig 22: third-order aero with free-play");
+/// Fig 22: third-order aero with free-play.
+fn fig22_third_order_freeplay(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, trends, freeplay_onset_m_s, .. } = st;
     let mut c22 = paper_config("fig22_third_order_freeplay")?;
     c22.sweep.speed_to_m_s = 2100.0;
     c22.sweep.speed_count = 111;
     let fp3 = cx.sweep(c22)?;
+    let on_h = *freeplay_onset_m_s;
     let (on_22, _) = lco_band(&fp3, 0);
     rows.push(row(
         "22",
@@ -827,9 +909,12 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
         "-".into(),
         "piecewise-linear and homogeneous with first-order aero",
     ));
+    Ok(())
+}
 
-    // Figs 23-26: sensitivity to the initial deflection.
-    (cx.log)("Figs 23-26: sensitivity to beta0");
+/// Figs 23-26: sensitivity to the initial deflection.
+fn fig23_26_sensitivity(st: &mut Study<'_>) -> Result<()> {
+    let Study { cx, rows, figures, .. } = st;
     let mut maps = Vec::new();
     for (name, fig) in [
         ("fig23_26_sensitivity_cubic", "23"),
@@ -881,7 +966,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
     for (name, png) in maps {
         figures.push((format!("{name}.png"), png));
     }
-    Ok(Report { rows, trends, figures, device, quick })
+    Ok(())
 }
 
 impl Report {

@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use serde_json::json;
 
 use super::ConfigSource;
-use crate::config::{BlendConfig, FieldName};
+use crate::config::FieldName;
 use crate::error::{Error, Result};
 use crate::linear::{self, ScanRange};
 use crate::model::Model;
@@ -89,24 +89,16 @@ pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
     job.range.validate(&cold)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let cold_flutter = linear::scan(&cold, job.range)?.first_flutter().map(|c| c.speed_m_s);
-    let mut rows = Vec::with_capacity(job.steps);
-    for k in 0..job.steps {
-        let weight = k as f64 / (job.steps - 1) as f64;
-        let mut config = base.clone();
-        config.thermal.field = FieldName::Blend;
-        config.thermal.blend = Some(BlendConfig { from: job.from, to: job.to, weight });
-        config.thermal.table_csv = None;
-        config.validate()?;
-        let hot = Model::heated(&config, &cold, FieldName::Blend)?;
-        let f = linear::scan(&hot, job.range)?.first_flutter().cloned();
-        rows.push(ScanRow {
-            weight,
+    let rows: Vec<ScanRow> = linear::blend_scan(&base, &cold, (job.from, job.to), job.steps, job.range)?
+        .into_iter()
+        .map(|p| ScanRow {
+            weight: p.weight,
             from: job.from.as_str(),
             to: job.to.as_str(),
-            flutter_speed_m_s: f.as_ref().map(|c| c.speed_m_s),
-            frequency_hz: f.map(|c| c.frequency_hz),
-        });
-    }
+            flutter_speed_m_s: p.flutter.as_ref().map(|c| c.speed_m_s),
+            frequency_hz: p.flutter.map(|c| c.frequency_hz),
+        })
+        .collect();
     let pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.flutter_speed_m_s.map(|u| (r.weight, u))).collect();
     let mut series = vec![Series {
         label: format!("{} -> {}", job.from.as_str(), job.to.as_str()),

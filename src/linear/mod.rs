@@ -3,6 +3,10 @@
 //! predicted eigenvalue, never re-sorted by frequency), frequency and damping of each mode,
 //! and every stability crossing located by bisection.
 
+mod blend;
+
+pub use blend::{blend_scan, BlendPoint};
+
 use nalgebra::Complex;
 use serde::Serialize;
 
