@@ -8,17 +8,17 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use wingsweep::analysis::ReducerOptions;
-use wingsweep::bench::{case_blocks, ensemble_spec, instances};
 use wingsweep::engine::{Arithmetic, CpuEngineOn, Engine, VectorPath};
 use wingsweep::gpu::ensemble::EnsembleEngine;
 use wingsweep::gpu::GpuContext;
 use wingsweep::reference::{rk4, run_reference, DopriOptions};
+use wingsweep::studies::bench::{case_blocks, ensemble_spec, instances};
 
 const DT_S: f64 = 1e-4;
 const STEPS: u64 = 2000;
 
 fn reducer() -> ReducerOptions {
-    wingsweep::bench::reducer_for(DT_S, STEPS)
+    wingsweep::studies::bench::reducer_for(DT_S, STEPS)
 }
 
 fn cpu(c: &mut Criterion) {

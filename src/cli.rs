@@ -290,7 +290,7 @@ pub enum Job {
     Sweep(app::SweepJob),
     Finalize(app::FinalizeJob),
     Slurm(app::slurm::SlurmJob),
-    Bench { options: wingsweep::bench::BenchOptions, out: PathBuf },
+    Bench { options: wingsweep::studies::bench::BenchOptions, out: PathBuf },
     Accuracy(app::AccuracyJob),
     Reproduce { quick: bool, out: PathBuf },
     Export(app::ExportJob),
@@ -366,8 +366,12 @@ impl Cli {
                 Job::Slurm(app::slurm::SlurmJob::new(config, shards, out, options, submit)?)
             }
             Command::Bench { instances, steps, repeats, out } => {
-                let options =
-                    wingsweep::bench::BenchOptions { instance_counts: instances, steps, repeats, ..Default::default() };
+                let options = wingsweep::studies::bench::BenchOptions {
+                    instance_counts: instances,
+                    steps,
+                    repeats,
+                    ..Default::default()
+                };
                 options.validate()?;
                 Job::Bench { options, out }
             }

@@ -9,10 +9,8 @@
 // coefficient rows) in lockstep, as the shader does; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
 
-pub mod accuracy;
 pub mod analysis;
 pub mod app;
-pub mod bench;
 pub mod budget;
 pub mod config;
 pub mod console;
@@ -26,9 +24,9 @@ pub mod paper;
 pub mod plot;
 pub mod reference;
 pub mod report;
-pub mod reproduce;
 pub mod shard;
 pub mod store;
+pub mod studies;
 pub mod sweep;
 pub mod verify;
 pub mod zoo;

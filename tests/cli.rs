@@ -616,7 +616,7 @@ fn bench_writes_its_report_with_the_required_keys() {
     // was written, so the pairs read back need not give the written ratio exactly.
     approx::assert_relative_eq!(
         j["third_order_cost_ratio"].as_f64().unwrap(),
-        wingsweep::bench::cost_ratio_of(&pairs),
+        wingsweep::studies::bench::cost_ratio_of(&pairs),
         max_relative = 1e-12
     );
     // The Lyapunov shadow's cost, measured alike: a second march per step, so more.
@@ -624,7 +624,7 @@ fn bench_writes_its_report_with_the_required_keys() {
     assert!(pairs.len() >= 7 && pairs.iter().flatten().all(|t| *t > 0.0), "{pairs:?}");
     approx::assert_relative_eq!(
         j["lyapunov_cost_ratio"].as_f64().unwrap(),
-        wingsweep::bench::cost_ratio_of(&pairs),
+        wingsweep::studies::bench::cost_ratio_of(&pairs),
         max_relative = 1e-12
     );
     // Where CPU and GPU share memory (lavapipe in CI) the engine maps buffers directly.

@@ -31,9 +31,7 @@ const LAYERS: &[&str] = &[
     "store",
     "shard",
     "report",
-    "accuracy",
-    "bench",
-    "reproduce",
+    "studies",
     "app",
 ];
 

@@ -196,10 +196,10 @@ fn cpu_info() -> Result<String> {
 }
 
 /// `wingsweep bench`: writes `bench.json` and `bench.md`, prints the table.
-pub fn run_bench(options: &crate::bench::BenchOptions, out_dir: &std::path::Path) -> Result<String> {
+pub fn run_bench(options: &crate::studies::bench::BenchOptions, out_dir: &std::path::Path) -> Result<String> {
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
     let ctx = GpuContext::new()?;
-    let report = crate::bench::run(&ctx, options, crate::console::note)?;
+    let report = crate::studies::bench::run(&ctx, options, crate::console::note)?;
     let md = report.markdown();
     out.add_json("bench.json", &report)?;
     out.add("bench.md", md.clone().into_bytes())?;
@@ -243,12 +243,14 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
     use crate::plot::{Mark, Panel, Series};
     let config = source.load()?;
     let mut out = crate::output::OutputSet::prepare(out_dir)?;
-    let cases = crate::accuracy::default_cases(&config)?;
+    let cases = crate::studies::accuracy::default_cases(&config)?;
     let path = crate::engine::VectorPath::chosen()?;
-    let rows = crate::accuracy::run(&cases, transient_s, record_s, path)?;
+    let rows = crate::studies::accuracy::run(&cases, transient_s, record_s, path)?;
     let mut series = Vec::new();
     for (k, case) in cases.iter().enumerate() {
-        for (precision, mark) in [("f32", Mark::Line), ("f64", Mark::Dashed), (crate::accuracy::FUSED, Mark::Dots)] {
+        for (precision, mark) in
+            [("f32", Mark::Line), ("f64", Mark::Dashed), (crate::studies::accuracy::FUSED, Mark::Dots)]
+        {
             let points: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.case == case.name && r.precision == precision && r.beta_max_rel_err > 0.0)
@@ -285,7 +287,7 @@ pub fn run_accuracy(job: &AccuracyJob) -> Result<String> {
             r.instance_steps_per_s
         );
     }
-    out.add_csv::<crate::accuracy::AccuracyRow>("accuracy.csv", rows.iter())?;
+    out.add_csv::<crate::studies::accuracy::AccuracyRow>("accuracy.csv", rows.iter())?;
     out.add_late("accuracy.png", png)?;
     out.commit()?;
     let fused = match path.fused_set() {
@@ -303,7 +305,7 @@ pub fn run_reproduce(quick: bool, out_dir: &std::path::Path) -> Result<String> {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); sweeps run on the CPU engine"));
     }
     let ctx = choice.ctx;
-    let report = crate::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
+    let report = crate::studies::reproduce::run(quick, ctx.as_ref(), &mut crate::console::note)?;
     let date = report_date();
     out.add("REPRODUCTION.md", report.markdown(&date).into_bytes())?;
     out.add_json(

@@ -40,7 +40,7 @@ pub const SHADER_TWINS: [(&str, &[&str]); 8] = [
     ("shaders/rk4.wgsl", &["src/reference/rk4.rs", "src/engine/lanes/rk4.rs", "src/engine/lanes/fused.rs"]),
     ("shaders/reduce.wgsl", &["src/analysis/mod.rs", "src/engine/lanes/reduce.rs"]),
     ("shaders/smoke.wgsl", &["src/gpu/smoke.rs"]),
-    ("shaders/fma_probe.wgsl", &["src/bench.rs"]),
+    ("shaders/fma_probe.wgsl", &["src/studies/bench/probe.rs"]),
 ];
 /// The default of the override `WORKGROUP_SIZE` in `shaders/ensemble.wgsl` (checked
 /// against naga); `WINGSWEEP_WORKGROUP_SIZE` or `EnsembleEngine::with_workgroup_size`

@@ -19,19 +19,19 @@ use crate::sweep::{self, SweepRun};
 
 /// The configs, embedded so the reproduction runs from any folder.
 pub const PAPER_CONFIGS: [(&str, &str); 13] = [
-    ("fig06_flutter", include_str!("../configs/paper/fig06_flutter.toml")),
-    ("fig07_linear_response", include_str!("../configs/paper/fig07_linear_response.toml")),
-    ("fig08_blended_fields", include_str!("../configs/paper/fig08_blended_fields.toml")),
-    ("fig09_freeplay_bifurcation", include_str!("../configs/paper/fig09_freeplay_bifurcation.toml")),
-    ("fig10_12_freeplay_1920", include_str!("../configs/paper/fig10_12_freeplay_1920.toml")),
-    ("fig13_14_bilinear", include_str!("../configs/paper/fig13_14_bilinear.toml")),
-    ("fig15_16_cubic_hardening", include_str!("../configs/paper/fig15_16_cubic_hardening.toml")),
-    ("fig17_18_cubic_softening", include_str!("../configs/paper/fig17_18_cubic_softening.toml")),
-    ("fig20_21_third_order_aero", include_str!("../configs/paper/fig20_21_third_order_aero.toml")),
-    ("fig22_third_order_freeplay", include_str!("../configs/paper/fig22_third_order_freeplay.toml")),
-    ("fig23_26_sensitivity_cubic", include_str!("../configs/paper/fig23_26_sensitivity_cubic.toml")),
-    ("fig23_26_sensitivity_freeplay", include_str!("../configs/paper/fig23_26_sensitivity_freeplay.toml")),
-    ("fig23_26_sensitivity_bilinear", include_str!("../configs/paper/fig23_26_sensitivity_bilinear.toml")),
+    ("fig06_flutter", include_str!("../../configs/paper/fig06_flutter.toml")),
+    ("fig07_linear_response", include_str!("../../configs/paper/fig07_linear_response.toml")),
+    ("fig08_blended_fields", include_str!("../../configs/paper/fig08_blended_fields.toml")),
+    ("fig09_freeplay_bifurcation", include_str!("../../configs/paper/fig09_freeplay_bifurcation.toml")),
+    ("fig10_12_freeplay_1920", include_str!("../../configs/paper/fig10_12_freeplay_1920.toml")),
+    ("fig13_14_bilinear", include_str!("../../configs/paper/fig13_14_bilinear.toml")),
+    ("fig15_16_cubic_hardening", include_str!("../../configs/paper/fig15_16_cubic_hardening.toml")),
+    ("fig17_18_cubic_softening", include_str!("../../configs/paper/fig17_18_cubic_softening.toml")),
+    ("fig20_21_third_order_aero", include_str!("../../configs/paper/fig20_21_third_order_aero.toml")),
+    ("fig22_third_order_freeplay", include_str!("../../configs/paper/fig22_third_order_freeplay.toml")),
+    ("fig23_26_sensitivity_cubic", include_str!("../../configs/paper/fig23_26_sensitivity_cubic.toml")),
+    ("fig23_26_sensitivity_freeplay", include_str!("../../configs/paper/fig23_26_sensitivity_freeplay.toml")),
+    ("fig23_26_sensitivity_bilinear", include_str!("../../configs/paper/fig23_26_sensitivity_bilinear.toml")),
 ];
 
 /// One config by name.
