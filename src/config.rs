@@ -14,11 +14,13 @@ mod spec;
 mod sweep;
 mod thermal;
 mod validate;
+mod wing;
 
 pub use spec::{DampingSpec, HingeSpec, MachRule, Spring};
 pub use sweep::*;
 pub use thermal::*;
 pub use validate::*;
+pub use wing::WingSpec;
 
 /// Default RK4 step (the `accuracy` command measures what it costs and buys).
 pub const DEFAULT_DT_S: f64 = 1e-4;
@@ -335,25 +337,42 @@ pub(crate) fn toml_error_line(source_name: &str, text: &str, err: &toml::de::Err
 }
 
 impl WingConfig {
-    /// Parses and validates a TOML text; `source_name` is used in error messages.
+    /// Parses and checks a TOML text; `source_name` is used in error messages.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self> {
-        let config: WingConfig = toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))?;
-        config.validate()?;
-        Ok(config)
+        WingSpec::from_toml_str(text, source_name).map(WingSpec::into_config)
     }
 
-    /// Reads, parses and validates a TOML file.
+    /// Reads, parses and checks a TOML file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        WingSpec::from_file(path).map(WingSpec::into_config)
+    }
+
+    /// Parses a TOML text, unchecked (`WingSpec::new` checks it).
+    fn parse(text: &str, source_name: &str) -> Result<Self> {
+        toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))
+    }
+}
+
+impl WingSpec {
+    /// Parses and checks a TOML text; `source_name` is used in error messages.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self> {
+        WingSpec::new(WingConfig::parse(text, source_name)?)
+    }
+
+    /// Reads, parses and checks a TOML file (relative paths in it are taken from its folder).
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|cause| Error::Io {
             action: "cannot read config",
             path: path.to_path_buf(),
             cause,
         })?;
-        let mut config = Self::from_toml_str(&text, &path.display().to_string())?;
+        let mut config = WingConfig::parse(&text, &path.display().to_string())?;
         config.base_dir = path.parent().map(|p| p.to_path_buf());
-        Ok(config)
+        WingSpec::new(config)
     }
+}
 
+impl WingConfig {
     /// The embedded default (calibrated) configuration.
     pub fn embedded_default() -> Self {
         Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)")

@@ -40,7 +40,8 @@ impl SweepJob {
         strict: bool,
         out_dir: PathBuf,
     ) -> Result<Self> {
-        let plan = sweep::plan(&source.load_with_thermal(thermal)?)?;
+        let spec = source.load_with_thermal(thermal)?;
+        let plan = sweep::plan(&spec)?;
         Ok(SweepJob { source, plan, backend, strict, out_dir, shard: None })
     }
 }

@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use nalgebra::Matrix3;
 use serde_json::json;
 
-use crate::config::{FieldName, WingConfig};
+use crate::config::{FieldName, WingConfig, WingSpec};
 use crate::error::Result;
 use crate::gpu::{self, GpuContext};
 use crate::model::Model;
@@ -39,22 +39,25 @@ pub enum ConfigSource {
 }
 
 impl ConfigSource {
-    pub fn load(&self) -> Result<WingConfig> {
+    pub fn load(&self) -> Result<WingSpec> {
         match self {
-            ConfigSource::Embedded => Ok(WingConfig::embedded_default()),
-            ConfigSource::EmbeddedSweep => Ok(WingConfig::embedded_sweep_default()),
-            ConfigSource::File(p) => WingConfig::from_file(p),
+            ConfigSource::Embedded => WingConfig::embedded_default().spec(),
+            ConfigSource::EmbeddedSweep => WingConfig::embedded_sweep_default().spec(),
+            ConfigSource::File(p) => WingSpec::from_file(p),
         }
     }
 
     /// Loads the config with `thermal.field` replaced by a command-line `--thermal`.
-    pub fn load_with_thermal(&self, thermal: Option<FieldName>) -> Result<WingConfig> {
-        let mut config = self.load()?;
-        if let Some(field) = thermal {
-            config.thermal.field = field;
-            config.validate()?;
+    pub fn load_with_thermal(&self, thermal: Option<FieldName>) -> Result<WingSpec> {
+        let spec = self.load()?;
+        match thermal {
+            None => Ok(spec),
+            Some(field) => {
+                let mut config = spec.into_config();
+                config.thermal.field = field;
+                WingSpec::new(config)
+            }
         }
-        Ok(config)
     }
 
     pub fn describe(&self) -> String {

@@ -7,7 +7,7 @@ use super::*;
 
 impl WingConfig {
     /// Checks every value; the error names the first offending key.
-    pub fn validate(&self) -> Result<()> {
+    pub(super) fn validate(&self) -> Result<()> {
         let g = &self.geometry;
         positive("geometry.semi_span_m", g.semi_span_m)?;
         positive("geometry.chord_m", g.chord_m)?;

@@ -3,7 +3,7 @@
 //! `thermal-scan` and the paper's Fig 8 both run.
 
 use super::{scan, Crossing, ScanRange};
-use crate::config::{BlendConfig, FieldName, WingConfig};
+use crate::config::{BlendConfig, FieldName, WingConfig, WingSpec};
 use crate::error::Result;
 use crate::model::Model;
 
@@ -31,8 +31,7 @@ pub fn blend_scan(
         config.thermal.field = FieldName::Blend;
         config.thermal.blend = Some(BlendConfig { from, to, weight });
         config.thermal.table_csv = None;
-        config.validate()?;
-        let hot = Model::heated(&config, cold, FieldName::Blend)?;
+        let hot = Model::heated(&WingSpec::new(config)?, cold, FieldName::Blend)?;
         points.push(BlendPoint { weight, flutter: scan(&hot, range)?.first_flutter().cloned() });
     }
     Ok(points)
@@ -46,11 +45,11 @@ mod tests {
     #[test]
     fn the_blend_s_ends_are_its_two_fields() {
         let base = WingConfig::default();
-        let cold = Model::cold(&base).unwrap();
+        let cold = Model::cold(&base.spec().unwrap()).unwrap();
         let points = blend_scan(&base, &cold, (FieldName::Hot2, FieldName::Hot1), 3, DEFAULT_SCAN).unwrap();
         assert_eq!(points.iter().map(|p| p.weight).collect::<Vec<_>>(), [0.0, 0.5, 1.0]);
         for (field, point) in [(FieldName::Hot2, &points[0]), (FieldName::Hot1, &points[2])] {
-            let alone = scan(&Model::heated(&base, &cold, field).unwrap(), DEFAULT_SCAN).unwrap();
+            let alone = scan(&Model::heated(&base.spec().unwrap(), &cold, field).unwrap(), DEFAULT_SCAN).unwrap();
             let u = alone.first_flutter().map(|c| c.speed_m_s);
             assert_eq!(point.flutter.as_ref().map(|c| c.speed_m_s), u, "{field:?}");
         }
@@ -62,7 +61,7 @@ mod tests {
     #[test]
     fn a_blend_of_an_unblendable_field_is_refused() {
         let base = WingConfig::default();
-        let cold = Model::cold(&base).unwrap();
+        let cold = Model::cold(&base.spec().unwrap()).unwrap();
         let err = blend_scan(&base, &cold, (FieldName::Blend, FieldName::Hot1), 2, DEFAULT_SCAN).unwrap_err();
         assert!(err.to_string().contains("blend"), "{err}");
     }

@@ -2,13 +2,13 @@
 //! (`thermal::heat`) unless that is `none`.
 
 use super::Model;
-use crate::config::{FieldName, WingConfig};
+use crate::config::{FieldName, WingSpec};
 use crate::error::Result;
 
 impl Model {
-    /// Assembles the model of a validated config, heated by `thermal.field` unless that
-    /// is `none`.
-    pub fn from_config(config: &WingConfig) -> Result<Self> {
+    /// Assembles the model of a checked config, heated by `thermal.field` unless that is
+    /// `none`.
+    pub fn from_config(config: &WingSpec) -> Result<Self> {
         let cold = Self::cold(config)?;
         if config.thermal.field == FieldName::None {
             return Ok(cold);
@@ -18,7 +18,7 @@ impl Model {
 
     /// The model heated by `field` (the cold model's springs scaled, its inertia
     /// recomputed from the expanded panels).
-    pub fn heated(config: &WingConfig, cold: &Model, field: FieldName) -> Result<Self> {
+    pub fn heated(config: &WingSpec, cold: &Model, field: FieldName) -> Result<Self> {
         let h = super::thermal::heat(config, cold, field)?;
         let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness)?;
         model.thermal_field = field;

@@ -11,7 +11,7 @@ pub mod thermal;
 
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 
-use crate::config::{DampingSpec, GeometryConfig, HingeSpec, Spring, WingConfig};
+use crate::config::{DampingSpec, GeometryConfig, HingeSpec, Spring, WingConfig, WingSpec};
 use crate::error::{Error, Result};
 pub use flow::Flow;
 pub use panels::{Panel, PanelGrid};
@@ -74,8 +74,7 @@ fn finite_matrix(m: &Matrix3<f64>, what: &str, sections: &str) -> Result<()> {
 
 impl Model {
     /// The cold model, whatever `thermal.field` says.
-    pub fn cold(config: &WingConfig) -> Result<Self> {
-        config.validate()?;
+    pub fn cold(config: &WingSpec) -> Result<Self> {
         let grid = PanelGrid::from_config(&config.geometry, &config.plate)?;
         let inertia = grid.inertia(config.geometry.flexural_axis_m);
         let s = &config.springs;
@@ -183,7 +182,7 @@ mod tests {
 
     #[test]
     fn springs_from_frequencies_use_cold_diagonal_inertia() {
-        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
         for (d, f) in [53.0, 70.0, 25.0].into_iter().enumerate() {
             let k = (2.0 * std::f64::consts::PI * f).powi(2) * m.inertia[(d, d)];
             assert_relative_eq!(m.stiffness[(d, d)], k, max_relative = 1e-14);
@@ -194,7 +193,7 @@ mod tests {
     fn aero_off_eigenfrequencies_are_the_generalized_eigenvalues_of_d_and_a() {
         let mut c = WingConfig::default();
         c.aero.enabled = false;
-        let m = Model::from_config(&c).unwrap();
+        let m = Model::from_config(&c.spec().unwrap()).unwrap();
         // Independent route: roots of det(D - w^2 A) = 0 via the eigenvalues of A^-1 D.
         let ad = m.inertia.try_inverse().unwrap() * m.stiffness;
         let mut w2: Vec<f64> = ad.complex_eigenvalues().iter().map(|l| l.re).collect();
@@ -230,7 +229,7 @@ mod tests {
             ..Default::default()
         };
         c.aero.enabled = false;
-        let m = Model::from_config(&c).unwrap();
+        let m = Model::from_config(&c.spec().unwrap()).unwrap();
         for l in m.state_matrix(1000.0).unwrap().complex_eigenvalues().iter() {
             assert_relative_eq!(-l.re / l.norm(), 0.02, max_relative = 1e-9);
         }
@@ -238,7 +237,7 @@ mod tests {
 
     #[test]
     fn state_matrix_rejects_subsonic_speed() {
-        let m = Model::from_config(&WingConfig::default()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
         let e = m.state_matrix(340.29).unwrap_err().to_string();
         assert!(e.contains("at or below the speed of sound"), "{e}");
         assert!(m.state_matrix(f64::NAN).is_err());

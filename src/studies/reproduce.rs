@@ -141,7 +141,7 @@ fn simulate(
     duration_s: f64,
     transient_s: f64,
 ) -> Result<(TrajectorySummary, Vec<(f64, f64)>)> {
-    let model = Model::from_config(config)?;
+    let model = Model::from_config(&config.spec()?)?;
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 4096);
     let mut beta = Vec::with_capacity(red.total_steps() as usize + 1);
@@ -184,7 +184,7 @@ fn record_states(
     transient_s: f64,
     keep: usize,
 ) -> Result<Vec<[f64; 6]>> {
-    let model = Model::from_config(config)?;
+    let model = Model::from_config(&config.spec()?)?;
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 16);
     let every = (red.record_steps as usize / keep.max(1)).max(1) as u64;
@@ -325,8 +325,8 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
 fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
     let Study { rows, trends, figures, hot_flutter_m_s, .. } = st;
     let c6 = paper_config("fig06_flutter")?;
-    let cold = Model::cold(&c6)?;
-    let hot = Model::from_config(&c6)?;
+    let cold = Model::cold(&c6.spec()?)?;
+    let hot = Model::from_config(&c6.spec()?)?;
     let range = FLUTTER_SCAN;
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
     let uc = cold_scan.first_flutter().map(|c| c.speed_m_s);
@@ -373,10 +373,10 @@ fn fig08_fields(st: &mut Study<'_>) -> Result<()> {
     let quick = st.cx.quick;
     let Study { rows, trends, figures, .. } = st;
     let c8 = paper_config("fig08_blended_fields")?;
-    let cold8 = Model::cold(&c8)?;
+    let cold8 = Model::cold(&c8.spec()?)?;
     let mut speeds = Vec::new();
     for f in [FieldName::Hot1, FieldName::Hot2, FieldName::Spike1, FieldName::Spike2] {
-        speeds.push((f, flutter_speed(&Model::heated(&c8, &cold8, f)?)?.map(|s| s.0)));
+        speeds.push((f, flutter_speed(&Model::heated(&c8.spec()?, &cold8, f)?)?.map(|s| s.0)));
     }
     let worst = speeds.iter().filter_map(|(f, u)| u.map(|u| (*f, u))).min_by(|a, b| a.1.total_cmp(&b.1));
     trends.spike1_worst_field = worst.map(|w| w.0) == Some(FieldName::Spike1);

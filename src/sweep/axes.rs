@@ -11,7 +11,7 @@
 
 use serde::Deserialize;
 
-use crate::config::{AxisConfig, AxisValue, Spacing, SweepConfig, WingConfig};
+use crate::config::{AxisConfig, AxisValue, Spacing, SweepConfig, WingConfig, WingSpec};
 use crate::error::{Error, Result};
 
 /// The config sections whose keys an axis may vary.
@@ -200,8 +200,8 @@ fn set_key(config: &WingConfig, key: &str, value: &AxisValue) -> std::result::Re
 }
 
 /// A config made invalid by a value: the reason in the words of the config's check.
-fn validated(c: WingConfig) -> std::result::Result<WingConfig, String> {
-    c.validate().map(|()| c).map_err(|e| match e {
+fn validated(c: WingConfig) -> std::result::Result<WingSpec, String> {
+    WingSpec::new(c).map_err(|e| match e {
         Error::Invalid { key, reason } => format!("`{key}` {reason}"),
         e => e.to_string(),
     })
@@ -337,7 +337,7 @@ impl Axes {
     }
 
     /// Point `point`'s config (validated) and initial state (`base` with its axes' components).
-    pub fn apply(&self, config: &WingConfig, base: [f64; 6], point: usize) -> Result<(WingConfig, [f64; 6])> {
+    pub fn apply(&self, config: &WingConfig, base: [f64; 6], point: usize) -> Result<(WingSpec, [f64; 6])> {
         let mut c = config.clone();
         let mut x0 = base;
         let values = self.values(point);

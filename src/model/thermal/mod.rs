@@ -298,7 +298,7 @@ mod tests {
     }
 
     fn flutter_speed(c: &WingConfig) -> f64 {
-        let m = Model::from_config(c).unwrap();
+        let m = Model::from_config(&c.spec().unwrap()).unwrap();
         scan(&m, ScanRange { from_m_s: 1500.0, to_m_s: 2400.0, step_m_s: 5.0 })
             .unwrap()
             .first_flutter()
@@ -319,16 +319,16 @@ mod tests {
 
     #[test]
     fn zero_rise_reproduces_the_cold_model_exactly() {
-        let cold = Model::from_config(&WingConfig::default()).unwrap();
+        let cold = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
         for c in [uniform(0.0), with_field(FieldName::None)] {
-            let m = Model::from_config(&c).unwrap();
+            let m = Model::from_config(&c.spec().unwrap()).unwrap();
             assert_eq!(m.inertia, cold.inertia);
             assert_eq!(m.stiffness, cold.stiffness);
         }
         let mut c = with_field(FieldName::Spike1);
         c.thermal.spike_base_rise_k = 0.0;
         c.thermal.spike_peak_rise_k = 0.0;
-        let m = Model::from_config(&c).unwrap();
+        let m = Model::from_config(&c.spec().unwrap()).unwrap();
         assert_eq!(m.inertia, cold.inertia);
         assert_eq!(m.stiffness, cold.stiffness);
     }
@@ -337,8 +337,8 @@ mod tests {
     fn uniform_rise_expands_the_plate_and_scales_the_springs() {
         let rise = 120.0;
         let c = uniform(rise);
-        let cold = Model::cold(&c).unwrap();
-        let hot = Model::from_config(&c).unwrap();
+        let cold = Model::cold(&c.spec().unwrap()).unwrap();
+        let hot = Model::from_config(&c.spec().unwrap()).unwrap();
         let table = ModulusTable::new(&c.material.modulus_table_k_gpa);
         let ratio = table.modulus_gpa(288.0 + rise).unwrap() / table.modulus_gpa(288.0).unwrap();
         for d in 0..3 {
@@ -372,7 +372,7 @@ mod tests {
     fn mass_conserving_density_keeps_the_mass() {
         let mut c = with_field(FieldName::Spike1);
         c.material.density_mode = DensityMode::MassConserving;
-        let cold = Model::cold(&c).unwrap();
+        let cold = Model::cold(&c.spec().unwrap()).unwrap();
         let h = heat(&c, &cold, FieldName::Spike1).unwrap();
         let mass = |g: &PanelGrid| g.panels.iter().map(|p| p.area_m2() * p.thickness_m * p.density_kg_m3).sum::<f64>();
         assert_relative_eq!(mass(&h.expanded_grid), mass(&cold.grid), max_relative = 1e-12);
@@ -420,7 +420,7 @@ mod tests {
     fn blend_is_linear_in_the_panel_temperatures() {
         let mut c = with_field(FieldName::Blend);
         c.thermal.blend = Some(BlendConfig { from: FieldName::Hot1, to: FieldName::Spike1, weight: 0.3 });
-        let cold = Model::cold(&c).unwrap();
+        let cold = Model::cold(&c.spec().unwrap()).unwrap();
         let t = |f| field_temperatures(f, &c.thermal, &cold.grid, 2.0, None).unwrap();
         let (b, h, s) = (t(FieldName::Blend), t(FieldName::Hot1), t(FieldName::Spike1));
         for k in 0..b.len() {
@@ -438,7 +438,10 @@ mod tests {
                 Err(e) => e.to_string(),
                 Ok(mut c) => {
                     c.base_dir = Some(dir.path().to_path_buf());
-                    Model::from_config(&c).map(|_| "ok".to_string()).unwrap_or_else(|e| e.to_string())
+                    c.spec()
+                        .and_then(|s| Model::from_config(&s))
+                        .map(|_| "ok".to_string())
+                        .unwrap_or_else(|e| e.to_string())
                 }
             }
         };

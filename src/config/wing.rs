@@ -1,0 +1,56 @@
+//! `WingSpec`: a wing config that passed every check. `WingSpec::new` is the only caller of
+//! the checks (`WingConfig::validate`), and the model is built only from a `WingSpec`, so a
+//! config is checked once where it is made or changed, and never again downstream.
+
+use std::ops::Deref;
+
+use super::WingConfig;
+use crate::error::Result;
+
+/// A checked wing config. It reads as its config (`Deref`) but cannot be changed in
+/// place: a changed config is a new `WingConfig`, checked again by `WingSpec::new`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WingSpec(WingConfig);
+
+impl WingSpec {
+    /// Checks every value of `config`; the error names the first offending key.
+    pub fn new(config: WingConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(WingSpec(config))
+    }
+
+    /// The config, to change it (and check it again).
+    pub fn into_config(self) -> WingConfig {
+        self.0
+    }
+}
+
+impl Deref for WingSpec {
+    type Target = WingConfig;
+
+    fn deref(&self) -> &WingConfig {
+        &self.0
+    }
+}
+
+impl WingConfig {
+    /// This config checked (a copy of it).
+    pub fn spec(&self) -> Result<WingSpec> {
+        WingSpec::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_spec_is_only_made_from_a_config_that_passes_its_checks() {
+        let mut c = WingConfig::default();
+        assert_eq!(*c.spec().unwrap(), c);
+        c.geometry.chord_m = -1.0;
+        let e = WingSpec::new(c.clone()).unwrap_err().to_string();
+        assert!(e.contains("geometry.chord_m"), "{e}");
+        assert!(c.spec().is_err());
+    }
+}
