@@ -8,7 +8,7 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use wingsweep::analysis::ReducerOptions;
-use wingsweep::engine::{Arithmetic, CpuEngineOn, Engine, VectorPath};
+use wingsweep::engine::{Arithmetic, CpuEngineOn, Engine, GpuRunOptions, VectorPath};
 use wingsweep::gpu::ensemble::EnsembleEngine;
 use wingsweep::gpu::GpuContext;
 use wingsweep::reference::{rk4, run_reference, DopriOptions};
@@ -85,7 +85,15 @@ fn gpu(c: &mut Criterion) {
         let blocks = case_blocks(order).expect("benchmark model");
         let inst = instances(n, blocks.len());
         let spec = ensemble_spec(&blocks, &inst, r);
-        engine.run(&ctx, &spec, |_, _| {}).expect("warm-up run");
+        engine
+            .run(
+                &ctx,
+                &spec,
+                wingsweep::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH,
+                &GpuRunOptions::default(),
+                |_, _| {},
+            )
+            .expect("warm-up run");
         let mut g = c.benchmark_group(format!("order{order}"));
         g.sample_size(10);
         g.throughput(Throughput::Elements(n as u64 * STEPS));
@@ -94,7 +102,17 @@ fn gpu(c: &mut Criterion) {
             |b| {
                 b.iter_batched(
                     || (),
-                    |_| engine.run(&ctx, &spec, |_, _| {}).expect("ensemble runs"),
+                    |_| {
+                        engine
+                            .run(
+                                &ctx,
+                                &spec,
+                                wingsweep::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH,
+                                &GpuRunOptions::default(),
+                                |_, _| {},
+                            )
+                            .expect("ensemble runs")
+                    },
                     BatchSize::PerIteration,
                 )
             },

@@ -55,7 +55,13 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     if let Some(reason) = &choice.fallback {
         crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
     }
-    let (engine, used) = sweep::engine_for(choice.ctx.as_ref(), choice.fallback, choice.reason, choice.arithmetic)?;
+    let (engine, used) = sweep::engine_for(
+        choice.ctx.as_ref(),
+        choice.fallback,
+        choice.reason,
+        choice.arithmetic,
+        plan.config.sweep.steps_per_dispatch,
+    )?;
     let writer = store::StoreWriter::open(plan, &store_dir)?;
     let written = |g: &groups::Group| {
         let first = all.partition_point(|c| c.positions.start < g.positions.start);

@@ -34,6 +34,18 @@ pub trait Engine {
         confirm_rest(spec, &mut out);
         Ok(out)
     }
+
+    /// Runs `spec` as `run` does, with the GPU engine's own options where this is the GPU
+    /// engine. Any other engine never sees them: it keeps no states (`kept: None`), so a
+    /// resumed run starts each instance from its `x0`, which holds the same states.
+    fn run_with(
+        &self,
+        spec: &EnsembleSpec<'_>,
+        _gpu: &GpuRunOptions<'_>,
+        progress: &mut (dyn FnMut(f64, f64) + Send),
+    ) -> Result<EnsembleOutput> {
+        self.run(spec, progress)
+    }
 }
 
 /// Makes each summary's `decay` mean rest (`analysis::rest::confirm`), from its final
@@ -104,19 +116,24 @@ pub struct EnsembleSpec<'a> {
     pub instances: &'a [EnsembleInstance],
     pub reducer: ReducerOptions,
     pub density: Option<DensitySpec>,
-    /// Steps each dispatch advances (bounded so no dispatch runs long).
-    pub steps_per_dispatch: u32,
-    /// Caps the instances per batch (the adapter's limits cap it anyway).
-    pub max_batch_instances: Option<usize>,
     /// Traced instances keep every `trace_every`-th step.
     pub trace_every: u32,
     /// Also return the raw accumulators (to compare them with the CPU mirror's).
     pub keep_raw: bool,
+}
+
+/// The GPU engine's own options for one run, apart from the work (`EnsembleSpec`): the CPU
+/// engines never receive them (`Engine::run_with`). How many steps a dispatch advances is
+/// the GPU engine's own setting (`gpu::ensemble::GpuEngine::dispatching`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GpuRunOptions<'a> {
+    /// Caps the instances per batch (the adapter's limits cap it anyway).
+    pub max_batch_instances: Option<usize>,
     /// Time the compute passes with GPU timestamp queries, where the adapter has them
     /// (`bench`'s kernel runs). They are an instrument, not part of the work, and not free:
     /// on lavapipe the end-of-pass timestamp and its resolve held a 1000 x 2000 batch's
-    /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is the host's,
-    /// from the first submission to the mapped results.
+    /// results back by 0.1-0.3 ms (first order; interleaved runs). Off, the kernel time is
+    /// the host's, from the first submission to the mapped results.
     pub kernel_timestamps: bool,
     /// Keep the final states where the engine ran them (`EnsembleOutput::kept`), for a
     /// later run to start from (`resume`).
@@ -130,26 +147,14 @@ pub struct EnsembleSpec<'a> {
 
 impl<'a> EnsembleSpec<'a> {
     /// `instances` over `coefficients` through `reducer`, as a sweep runs them, with no
-    /// density, no traces, 2000 steps per dispatch and no timestamp queries (`bench` and
-    /// `auto`'s calibration measure this).
+    /// density and no traces (`bench` and `auto`'s calibration measure this, with
+    /// the GPU engine's default options).
     pub fn plain(
         coefficients: &'a [RhsCoefficients<f64>],
         instances: &'a [EnsembleInstance],
         reducer: ReducerOptions,
     ) -> Self {
-        EnsembleSpec {
-            coefficients,
-            instances,
-            reducer,
-            density: None,
-            steps_per_dispatch: 2000,
-            max_batch_instances: None,
-            trace_every: 1,
-            keep_raw: false,
-            kernel_timestamps: false,
-            keep_states: false,
-            resume: None,
-        }
+        EnsembleSpec { coefficients, instances, reducer, density: None, trace_every: 1, keep_raw: false }
     }
 }
 

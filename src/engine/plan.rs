@@ -61,16 +61,13 @@ pub struct BatchPlan {
 
 impl BatchPlan {
     /// Checks the spec and plans it for an engine whose batches hold at most `engine_batch`
-    /// instances (the spec's `max_batch_instances` caps that further).
+    /// instances.
     pub fn new(spec: &EnsembleSpec<'_>, engine_batch: usize) -> Result<Self> {
         check_steps("sweep.duration_s", spec.reducer.total_steps(), spec.reducer.dt_s)?;
-        if spec.steps_per_dispatch == 0 {
-            return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
-        }
         if spec.coefficients.is_empty() || spec.instances.is_empty() {
             return Err(Error::invalid("sweep", "nothing to run: no instances"));
         }
-        let batch_size = spec.max_batch_instances.map_or(engine_batch, |m| engine_batch.min(m.max(1))).max(1);
+        let batch_size = engine_batch.max(1);
         let block_variants: Vec<[KernelVariant; 2]> = spec
             .coefficients
             .iter()
@@ -152,13 +149,8 @@ mod tests {
             instances,
             reducer: ReducerOptions::from_durations(1e-4, 0.01, 0.01, 4),
             density: None,
-            steps_per_dispatch: 100,
-            max_batch_instances: None,
             trace_every: 1,
             keep_raw: false,
-            kernel_timestamps: false,
-            keep_states: false,
-            resume: None,
         }
     }
 
@@ -191,12 +183,10 @@ mod tests {
     }
 
     #[test]
-    fn one_variant_is_one_group_in_order_cut_into_batches_capped_by_the_spec() {
+    fn one_variant_is_one_group_in_order_cut_into_batches_of_the_engine_s_size() {
         let blocks = [block(None)];
         let instances: Vec<EnsembleInstance> = (0..10).map(|_| at(0, None)).collect();
-        let mut s = spec(&blocks, &instances);
-        s.max_batch_instances = Some(4);
-        let plan = BatchPlan::new(&s, 1000).unwrap();
+        let plan = BatchPlan::new(&spec(&blocks, &instances), 4).unwrap();
         assert!(plan.in_order());
         assert_eq!(plan.batches().map(|(_, b)| b.len()).collect::<Vec<_>>(), [4, 4, 2]);
         assert_eq!(plan.trace_slots(), 0);
@@ -212,8 +202,5 @@ mod tests {
         let mut s = spec(&blocks, &one);
         s.reducer = ReducerOptions::from_durations(1e-4, 0.0, 5e5, 4);
         assert!(BatchPlan::new(&s, 8).unwrap_err().to_string().contains("sweep.duration_s"));
-        s.reducer = ReducerOptions::from_durations(1e-4, 0.01, 0.01, 4);
-        s.steps_per_dispatch = 0;
-        assert!(BatchPlan::new(&s, 8).unwrap_err().to_string().contains("steps_per_dispatch"));
     }
 }

@@ -35,8 +35,8 @@ use super::GpuContext;
 mod run;
 use crate::analysis::{ClassifyThresholds, PoincarePoints, RawSummary, ReducerOptions, RingBlock, TrajectorySummary};
 pub use crate::engine::{
-    BatchPlan, DensitySpec, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, KernelVariant,
-    TraceSample,
+    BatchPlan, DensitySpec, Engine, EnsembleInstance, EnsembleOutput, EnsembleSpec, EnsembleTiming, GpuRunOptions,
+    KernelVariant, TraceSample,
 };
 use crate::error::{Error, Result};
 
@@ -88,22 +88,44 @@ fn layout_entry(b: &KernelBinding) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
+/// The steps a dispatch advances unless the engine is told otherwise
+/// (`sweep.steps_per_dispatch`'s default).
+pub const DEFAULT_STEPS_PER_DISPATCH: u32 = 2000;
+
 /// The GPU engine of a context: an `EnsembleEngine` run through the `Engine` trait.
 pub struct GpuEngine<'c> {
     pub ctx: &'c GpuContext,
     pub ensemble: EnsembleEngine,
+    /// Steps each dispatch advances (bounded so no dispatch runs long).
+    pub steps_per_dispatch: u32,
 }
 
 impl<'c> GpuEngine<'c> {
     /// Compiles the kernel for `ctx` (see `EnsembleEngine::new`).
     pub fn new(ctx: &'c GpuContext) -> Result<Self> {
-        Ok(GpuEngine { ctx, ensemble: EnsembleEngine::new(ctx)? })
+        Ok(GpuEngine { ctx, ensemble: EnsembleEngine::new(ctx)?, steps_per_dispatch: DEFAULT_STEPS_PER_DISPATCH })
+    }
+
+    /// The same engine, each dispatch advancing `steps` steps.
+    pub fn dispatching(self, steps: u32) -> Self {
+        GpuEngine { steps_per_dispatch: steps, ..self }
     }
 }
 
 impl Engine for GpuEngine<'_> {
     fn march(&self, spec: &EnsembleSpec<'_>, progress: &mut (dyn FnMut(f64, f64) + Send)) -> Result<EnsembleOutput> {
-        self.ensemble.run(self.ctx, spec, progress)
+        self.ensemble.run(self.ctx, spec, self.steps_per_dispatch, &GpuRunOptions::default(), progress)
+    }
+
+    fn run_with(
+        &self,
+        spec: &EnsembleSpec<'_>,
+        gpu: &GpuRunOptions<'_>,
+        progress: &mut (dyn FnMut(f64, f64) + Send),
+    ) -> Result<EnsembleOutput> {
+        let mut out = self.ensemble.run(self.ctx, spec, self.steps_per_dispatch, gpu, progress)?;
+        crate::engine::confirm_rest(spec, &mut out);
+        Ok(out)
     }
 }
 
@@ -484,15 +506,14 @@ mod tests {
             instances: inst,
             reducer: r,
             density: Some(DensitySpec { rows: c.len() as u32, beta_bins: 64, beta_lo_rad: -0.05, beta_hi_rad: 0.05 }),
-            steps_per_dispatch: 700,
-            max_batch_instances: None,
             trace_every: 1,
             keep_raw: true,
-            kernel_timestamps: false,
-            keep_states: false,
-            resume: None,
         }
     }
+
+    /// The steps per dispatch of these tests' runs (not the default, so that a run's
+    /// dispatches do not line up with its windows).
+    const TEST_STEPS: u32 = 700;
 
     /// How far the GPU's envelope growth rates may be from the mirror's: 1e-4/s, plus
     /// 1e-5 of the rate, plus 1e-3 of the rate's standard error. The shader's `log` and
@@ -578,7 +599,7 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn gpu_matches_the_cpu_f32_mirror_over_a_short_horizon() {
         let (ctx, eng) = engine();
-        let gpu = GpuEngine { ctx, ensemble: eng };
+        let gpu = GpuEngine { ctx, ensemble: eng, steps_per_dispatch: TEST_STEPS };
         let c = blocks();
         // Not a multiple of the workgroup size.
         let inst = instances(100, c.len());
@@ -603,7 +624,7 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn the_gpu_measures_the_lyapunov_exponent_as_the_mirror_does() {
         let (ctx, eng) = engine();
-        let gpu = GpuEngine { ctx, ensemble: eng };
+        let gpu = GpuEngine { ctx, ensemble: eng, steps_per_dispatch: TEST_STEPS };
         let mut c = blocks();
         for hinge in [
             crate::zoo::paper_freeplay(FreeplayLaw::AsPrinted),
@@ -640,24 +661,26 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn a_run_resumed_from_kept_states_has_the_bits_of_one_from_read_back_states() {
         let (ctx, eng) = engine();
-        let gpu = GpuEngine { ctx, ensemble: eng };
+        let gpu = GpuEngine { ctx, ensemble: eng, steps_per_dispatch: TEST_STEPS };
         let c = blocks();
         let inst = instances(300, c.len());
         let mut r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 4);
         r.lyapunov = Some(crate::analysis::LyapunovOptions::for_block(1e-4, &c[0]));
         // Several batches of several variants (hinge laws, aero orders) kept...
-        let first = EnsembleSpec { keep_states: true, max_batch_instances: Some(64), ..spec(&c, &inst, r) };
-        let out = gpu.run(&first, &mut |_, _| {}).unwrap();
+        let first = spec(&c, &inst, r);
+        let keep = GpuRunOptions { keep_states: true, max_batch_instances: Some(64), ..Default::default() };
+        let out = gpu.run_with(&first, &keep, &mut |_, _| {}).unwrap();
         let kept = out.kept.expect("the GPU engine keeps its states when asked");
         assert!(out.timing.batches > 4, "{} batches", out.timing.batches);
         // ...and two thirds of them resumed in another order and other batches.
         let sources: Vec<usize> = (0..inst.len()).rev().filter(|i| i % 3 != 1).collect();
         let again: Vec<EnsembleInstance> =
             sources.iter().map(|&i| EnsembleInstance { x0: out.final_states[i].map(f64::from), ..inst[i] }).collect();
-        let base = EnsembleSpec { keep_raw: true, max_batch_instances: Some(50), ..spec(&c, &again, r) };
+        let base = EnsembleSpec { keep_raw: true, ..spec(&c, &again, r) };
+        let batches = GpuRunOptions { max_batch_instances: Some(50), ..Default::default() };
         let resume = Some(crate::engine::Resume { from: &kept, sources: &sources });
-        let resumed = gpu.run(&EnsembleSpec { resume, ..base.clone() }, &mut |_, _| {}).unwrap();
-        let uploaded = gpu.run(&base, &mut |_, _| {}).unwrap();
+        let resumed = gpu.run_with(&base, &GpuRunOptions { resume, ..batches }, &mut |_, _| {}).unwrap();
+        let uploaded = gpu.run_with(&base, &batches, &mut |_, _| {}).unwrap();
         let bits = |x: &[[f32; 6]]| x.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&resumed.final_states), bits(&uploaded.final_states));
         for (i, (a, b)) in resumed.raw.iter().zip(&uploaded.raw).enumerate() {
@@ -666,18 +689,19 @@ mod tests {
         assert_eq!(resumed.density, uploaded.density);
         // A source the run did not have, a traced instance, and states another engine kept
         // are refused.
+        let from = |resume| GpuRunOptions { resume: Some(resume), ..Default::default() };
         let none = [usize::MAX];
         let one = [again[0]];
         let bad = crate::engine::Resume { from: &kept, sources: &none };
-        let e = gpu.run(&EnsembleSpec { resume: Some(bad), ..spec(&c, &one, r) }, &mut |_, _| {}).unwrap_err();
+        let e = gpu.run_with(&spec(&c, &one, r), &from(bad), &mut |_, _| {}).unwrap_err();
         assert!(e.to_string().contains("no kept state"), "{e}");
         let traced = [EnsembleInstance { trace_slot: Some(0), ..again[0] }];
         let ok = crate::engine::Resume { from: &kept, sources: &sources[..1] };
-        let e = gpu.run(&EnsembleSpec { resume: Some(ok), ..spec(&c, &traced, r) }, &mut |_, _| {}).unwrap_err();
+        let e = gpu.run_with(&spec(&c, &traced, r), &from(ok), &mut |_, _| {}).unwrap_err();
         assert!(e.to_string().contains("not traced"), "{e}");
         let foreign = crate::engine::KeptStates::new(0u8);
         let bad = crate::engine::Resume { from: &foreign, sources: &sources[..1] };
-        let e = gpu.run(&EnsembleSpec { resume: Some(bad), ..spec(&c, &one, r) }, &mut |_, _| {}).unwrap_err();
+        let e = gpu.run_with(&spec(&c, &one, r), &from(bad), &mut |_, _| {}).unwrap_err();
         assert!(e.to_string().contains("not kept by the GPU engine"), "{e}");
     }
 
@@ -691,7 +715,7 @@ mod tests {
         // event blocks (32 steps) meet a second turning point and take a step again.
         let dt = 5e-4;
         let r = ReducerOptions::from_durations(dt, 0.02, 0.3, 64);
-        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let out = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         let mut close_pairs = 0;
         for (i, inst) in inst.iter().enumerate() {
             let block = c[inst.coefficient_index as usize].cast::<f32>();
@@ -714,12 +738,14 @@ mod tests {
         let c = blocks();
         let inst = instances(150, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.02, 0.05, 8);
-        let one = eng.run(ctx, &EnsembleSpec { steps_per_dispatch: 100_000, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let one = eng.run(ctx, &spec(&c, &inst, r), 100_000, &GpuRunOptions::default(), |_, _| {}).unwrap();
         let mut reports: Vec<(f64, f64)> = Vec::new();
         let split = eng
             .run(
                 ctx,
-                &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) },
+                &spec(&c, &inst, r),
+                97,
+                &GpuRunOptions { max_batch_instances: Some(37), ..Default::default() },
                 |done, total| reports.push((done, total)),
             )
             .unwrap();
@@ -733,7 +759,9 @@ mod tests {
         let again = eng
             .run(
                 ctx,
-                &EnsembleSpec { steps_per_dispatch: 97, max_batch_instances: Some(37), ..spec(&c, &inst, r) },
+                &spec(&c, &inst, r),
+                97,
+                &GpuRunOptions { max_batch_instances: Some(37), ..Default::default() },
                 |_, _| {},
             )
             .unwrap();
@@ -742,12 +770,9 @@ mod tests {
         let timed = eng
             .run(
                 ctx,
-                &EnsembleSpec {
-                    steps_per_dispatch: 97,
-                    max_batch_instances: Some(37),
-                    kernel_timestamps: true,
-                    ..spec(&c, &inst, r)
-                },
+                &spec(&c, &inst, r),
+                97,
+                &GpuRunOptions { max_batch_instances: Some(37), kernel_timestamps: true, ..Default::default() },
                 |_, _| {},
             )
             .unwrap();
@@ -843,26 +868,34 @@ mod tests {
             let mut runs = Vec::new();
             for direct in paths {
                 eng.set_direct_mapping(ctx, direct).unwrap();
-                runs.push(eng.run(ctx, &spec(&c, inst, r), |_, _| {}).unwrap());
+                runs.push(eng.run(ctx, &spec(&c, inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap());
             }
             eng.set_direct_mapping(ctx, false).unwrap();
             let small = eng
                 .run(
                     ctx,
-                    &EnsembleSpec { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..spec(&c, inst, r) },
+                    &spec(&c, inst, r),
+                    TEST_STEPS,
+                    &GpuRunOptions { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..Default::default() },
                     |_, _| {},
                 )
                 .unwrap();
             // Without the raw accumulators (as sweeps run) the decode takes its own paths.
-            let lean = eng.run(ctx, &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) }, |_, _| {}).unwrap();
+            let lean = eng
+                .run(
+                    ctx,
+                    &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) },
+                    TEST_STEPS,
+                    &GpuRunOptions::default(),
+                    |_, _| {},
+                )
+                .unwrap();
             let lean_small = eng
                 .run(
                     ctx,
-                    &EnsembleSpec {
-                        keep_raw: false,
-                        max_batch_instances: Some(PARALLEL_DECODE_MIN / 3),
-                        ..spec(&c, inst, r)
-                    },
+                    &EnsembleSpec { keep_raw: false, ..spec(&c, inst, r) },
+                    TEST_STEPS,
+                    &GpuRunOptions { max_batch_instances: Some(PARALLEL_DECODE_MIN / 3), ..Default::default() },
                     |_, _| {},
                 )
                 .unwrap();
@@ -897,7 +930,7 @@ mod tests {
         let c: Vec<_> = [1950.0, 2000.0, 2080.0].iter().map(|&u| RhsCoefficients::from_model(&m, u).unwrap()).collect();
         let inst = instances(60, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
-        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let out = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         let mut split_steps = 0;
         for (i, inst) in inst.iter().enumerate() {
             let block = c[inst.coefficient_index as usize].cast::<f32>();
@@ -930,11 +963,11 @@ mod tests {
         let c = blocks();
         let inst = instances(150, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.01, 0.02, 8);
-        let base = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let base = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         for size in [1, 32, 256] {
             let other = EnsembleEngine::with_workgroup_size(ctx, size).unwrap();
             assert_eq!(other.workgroup_size(), size);
-            let out = other.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+            let out = other.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
             assert_eq!(out.final_states, base.final_states, "workgroup size {size}");
             assert_eq!(out.raw, base.raw, "workgroup size {size}");
             assert_eq!(out.density, base.density, "workgroup size {size}");
@@ -960,12 +993,12 @@ mod tests {
         };
         let inst = vec![mk(0), mk(1), mk(0)];
         let r = ReducerOptions::from_durations(1e-4, 0.5, 1.5, 8);
-        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let out = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         let t = out.raw[1].diverged_at_s.expect("linear flutter at 2600 m/s diverges");
         assert_eq!(out.summaries[1].class, Class::Divergent);
         let mirror = rk4::simulate_instance(&c[1].cast::<f32>(), [0.0, 0.0, 0.01, 0.0, 0.0, 0.0], &r);
         assert_eq!(mirror.diverged_at_s, Some(t), "divergence time matches the mirror");
-        let solo = eng.run(ctx, &spec(&c, &inst[..1], r), |_, _| {}).unwrap();
+        let solo = eng.run(ctx, &spec(&c, &inst[..1], r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         assert_eq!(out.raw[0], solo.raw[0]);
         assert_eq!(out.raw[2], solo.raw[0]);
         assert_eq!(out.summaries[0].class, Class::Decay);
@@ -996,7 +1029,7 @@ mod tests {
         let mut errors = Vec::new();
         for dt in [crate::config::DEFAULT_DT_S * 2.0, crate::config::DEFAULT_DT_S] {
             let r = ReducerOptions::from_durations(dt, 3.0, 1.0, 16);
-            let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+            let out = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
             let reference: Vec<_> = (0..2)
                 .map(|i| {
                     reference::run_reference(
@@ -1032,7 +1065,15 @@ mod tests {
         inst[3].trace_slot = Some(1);
         inst[65].trace_slot = Some(0);
         let r = ReducerOptions::from_durations(1e-4, 0.01, 0.03, 8);
-        let out = eng.run(ctx, &EnsembleSpec { trace_every: 50, ..spec(&c, &inst, r) }, |_, _| {}).unwrap();
+        let out = eng
+            .run(
+                ctx,
+                &EnsembleSpec { trace_every: 50, ..spec(&c, &inst, r) },
+                TEST_STEPS,
+                &GpuRunOptions::default(),
+                |_, _| {},
+            )
+            .unwrap();
         assert_eq!(out.traces.len(), 2);
         for (slot, i) in [(1usize, 3usize), (0, 65)] {
             let block = c[inst[i].coefficient_index as usize].cast::<f32>();
@@ -1070,7 +1111,7 @@ mod tests {
         let inst: Vec<EnsembleInstance> =
             (0..2).map(|k| EnsembleInstance { coefficient_index: k, x0, density_row: k, trace_slot: None }).collect();
         let r = ReducerOptions::from_durations(1e-4, 0.0, 0.02, 8);
-        let out = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap();
+        let out = eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {}).unwrap();
         let (x1, _) = rk4::simulate_instance_raw(&c[1].cast::<f32>(), x0.map(|v| v as f32), &r, None);
         let (x_lin, _) = rk4::simulate_instance_raw(&c[0].cast::<f32>(), x0.map(|v| v as f32), &r, None);
         let d = |a: &[f32; 6], b: &[f32; 6]| a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
@@ -1094,12 +1135,21 @@ mod tests {
         let mut inst = instances(10, c.len());
         inst[7].coefficient_index = c.len() as u32;
         inst[8].coefficient_index = c.len() as u32 + 5;
-        let e = eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).expect_err("refused").to_string();
+        let e = eng
+            .run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {})
+            .expect_err("refused")
+            .to_string();
         assert!(e.contains(&format!("coefficient block {} of {}", c.len(), c.len())), "{e}");
         assert!(!e.contains('\n'), "{e}");
         // The engine is still usable.
         inst[7].coefficient_index = 0;
         inst[8].coefficient_index = 0;
-        assert_eq!(eng.run(ctx, &spec(&c, &inst, r), |_, _| {}).unwrap().summaries.len(), 10);
+        assert_eq!(
+            eng.run(ctx, &spec(&c, &inst, r), TEST_STEPS, &GpuRunOptions::default(), |_, _| {})
+                .unwrap()
+                .summaries
+                .len(),
+            10
+        );
     }
 }

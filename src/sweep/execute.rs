@@ -19,10 +19,11 @@ pub fn engine_for(
     fallback_reason: Option<String>,
     reason: String,
     arithmetic: Arithmetic,
+    steps_per_dispatch: u32,
 ) -> Result<(Box<dyn Engine + '_>, BackendUsed)> {
     Ok(match ctx {
         Some(ctx) => {
-            let gpu = GpuEngine::new(ctx)?;
+            let gpu = GpuEngine::new(ctx)?.dispatching(steps_per_dispatch);
             let backend = BackendUsed::Gpu {
                 adapter: ctx.summary.clone(),
                 workgroup_size: gpu.ensemble.workgroup_size(),
@@ -55,7 +56,8 @@ pub fn execute(
     reason: String,
     mut progress: impl FnMut(&groups::Progress) + Send,
 ) -> Result<SweepRun> {
-    let (engine, backend) = engine_for(ctx, fallback_reason, reason, Arithmetic::Exact)?;
+    let (engine, backend) =
+        engine_for(ctx, fallback_reason, reason, Arithmetic::Exact, plan.config.sweep.steps_per_dispatch)?;
     let n = plan.instance_count();
     let mut parts: Vec<groups::Group> = Vec::new();
     let totals = groups::run_groups(

@@ -11,7 +11,7 @@ use std::sync::Mutex;
 
 use super::{cells, layout, settle, BackendUsed, SweepPlan, SweepRun};
 use crate::analysis::{Class, TrajectorySummary};
-use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, TraceSample};
+use crate::engine::{Engine, EnsembleInstance, EnsembleTiming, GpuRunOptions, TraceSample};
 use crate::error::Result;
 
 /// The group size for the engine a run uses, unless `sweep.group_instances` sets one.
@@ -205,7 +205,8 @@ pub fn run_groups(
     for (g, positions) in groups.into_iter().enumerate() {
         let mut work = GroupWork::new(plan, positions.clone());
         // Settling passes start from the states the engine kept.
-        let spec = EnsembleSpec { keep_states: settling, ..work.spec(plan) };
+        let spec = work.spec(plan);
+        let gpu = GpuRunOptions { keep_states: settling, ..Default::default() };
         let share = positions.len() as f64 / total;
         {
             let mut p = lock();
@@ -224,7 +225,7 @@ pub fn run_groups(
             p.instance_steps = st.0 + done;
             progress(&p);
         };
-        let out = engine.run(&spec, &mut report)?;
+        let out = engine.run_with(&spec, &gpu, &mut report)?;
         // The group's engine time: its first pass, and the density's reruns where nothing
         // settles (a settling group's reruns are its `settle` report's).
         let mut group_timing = out.timing;

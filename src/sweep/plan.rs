@@ -216,14 +216,8 @@ impl SweepPlan {
             instances,
             reducer: self.reducer,
             density: self.density,
-            steps_per_dispatch: self.config.sweep.steps_per_dispatch,
-            max_batch_instances: None,
             trace_every: self.config.sweep.trace_every,
             keep_raw: false,
-            // A sweep does not pay for the instrument; `bench` times the kernel alone.
-            kernel_timestamps: false,
-            keep_states: false,
-            resume: None,
         }
     }
 

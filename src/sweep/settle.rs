@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::analysis::{Class, ClassifyThresholds, ReducerOptions, TrajectorySummary};
 use crate::config::SettleConfig;
-use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, KeptStates, Resume};
+use crate::engine::{Engine, EnsembleInstance, EnsembleSpec, EnsembleTiming, GpuRunOptions, KeptStates, Resume};
 use crate::error::{Error, Result};
 
 /// Whether a class asks for more time.
@@ -180,15 +180,9 @@ pub fn run_on(
         // From the kept states where the engine kept them (the same f32 states as `x0`).
         let sources: Option<Vec<usize>> = pending.iter().map(|&i| kept_at[i]).collect();
         let resume = kept.as_ref().zip(sources.as_deref()).map(|(from, sources)| Resume { from, sources });
-        let spec = EnsembleSpec {
-            instances: &instances,
-            reducer,
-            keep_raw: false,
-            keep_states: true,
-            resume,
-            ..first.clone()
-        };
-        let out = engine.run(&spec, progress)?;
+        let spec = EnsembleSpec { instances: &instances, reducer, keep_raw: false, ..first.clone() };
+        let out =
+            engine.run_with(&spec, &GpuRunOptions { keep_states: true, resume, ..Default::default() }, progress)?;
         kept = out.kept;
         kept_at.fill(None);
         for (k, &i) in pending.iter().enumerate() {
@@ -279,8 +273,7 @@ pub fn settled_density(
         }
         let duration_s = reducer.total_steps() as f64 * reducer.dt_s;
         on_pass(PassStart { pass: last.after_pass + k, instances: instances.len(), duration_s, recount: true });
-        let spec =
-            EnsembleSpec { instances, reducer, keep_raw: false, keep_states: false, resume: None, ..first.clone() };
+        let spec = EnsembleSpec { instances, reducer, keep_raw: false, ..first.clone() };
         let out = engine.run(&spec, progress)?;
         timing.add(&out.timing);
         out.density.ok_or_else(|| Error::Numerical("an engine returned no density for a spec with one".into()))
@@ -382,8 +375,17 @@ mod tests {
             spec: &EnsembleSpec<'_>,
             progress: &mut (dyn FnMut(f64, f64) + Send),
         ) -> crate::error::Result<crate::engine::EnsembleOutput> {
-            self.resumed.set(self.resumed.get() + usize::from(spec.resume.is_some()));
-            self.engine.run(&EnsembleSpec { keep_states: self.keep && spec.keep_states, ..spec.clone() }, progress)
+            self.engine.run(spec, progress)
+        }
+
+        fn run_with(
+            &self,
+            spec: &EnsembleSpec<'_>,
+            gpu: &GpuRunOptions<'_>,
+            progress: &mut (dyn FnMut(f64, f64) + Send),
+        ) -> crate::error::Result<crate::engine::EnsembleOutput> {
+            self.resumed.set(self.resumed.get() + usize::from(gpu.resume.is_some()));
+            self.engine.run_with(spec, &GpuRunOptions { keep_states: self.keep && gpu.keep_states, ..*gpu }, progress)
         }
     }
 
@@ -399,8 +401,9 @@ mod tests {
         let engine: &dyn Engine = &watched;
         let plan = super::super::plan(c).unwrap();
         let instances = plan.instances();
-        let spec = EnsembleSpec { keep_states: true, ..plan.ensemble_spec(&instances) };
-        let out = engine.run(&spec, &mut |_, _| {}).unwrap();
+        let spec = plan.ensemble_spec(&instances);
+        let keep = GpuRunOptions { keep_states: true, ..Default::default() };
+        let out = engine.run_with(&spec, &keep, &mut |_, _| {}).unwrap();
         let (mut summaries, mut states) = (out.summaries, out.final_states);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];
         let mut passes = Vec::new();
@@ -471,8 +474,9 @@ mod tests {
         let settle = SettleConfig { max_duration_s: 28.0, extend_s: Some(5.0), ..Default::default() };
         let plan = super::super::plan(&c).unwrap();
         let instances = plan.instances();
-        let spec = EnsembleSpec { keep_states: true, ..plan.ensemble_spec(&instances) };
-        let out = engine.run(&spec, &mut |_, _| {}).unwrap();
+        let spec = plan.ensemble_spec(&instances);
+        let keep = GpuRunOptions { keep_states: true, ..Default::default() };
+        let out = engine.run_with(&spec, &keep, &mut |_, _| {}).unwrap();
         let first_density = out.density.clone().unwrap();
         let (mut summaries, mut states, mut density) = (out.summaries, out.final_states, out.density);
         let mut durations = vec![c.sweep.duration_s; summaries.len()];

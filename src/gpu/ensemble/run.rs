@@ -247,6 +247,8 @@ struct BatchBuffers {
     /// The uniform stride between dispatches' parameters.
     stride: u64,
     dispatches: u32,
+    /// The steps each dispatch advances (`GpuRunOptions::steps_per_dispatch`).
+    steps_per_dispatch: u32,
     /// The staging path's read-back buffer (none when mapped directly).
     readback: Option<wgpu::Buffer>,
     /// Timestamp queries: the set, its resolve buffer and read-back, and the submissions.
@@ -267,16 +269,22 @@ impl EnsembleEngine {
         &self,
         ctx: &GpuContext,
         spec: &EnsembleSpec<'_>,
+        steps_per_dispatch: u32,
+        gpu: &GpuRunOptions<'_>,
         mut progress: impl FnMut(f64, f64),
     ) -> Result<EnsembleOutput> {
         let start = Instant::now();
+        if steps_per_dispatch == 0 {
+            return Err(Error::invalid("sweep.steps_per_dispatch", "must be at least 1"));
+        }
         let device = &ctx.device;
         // Each instance checked, its trace slot noted, and grouped by variant (results go
         // back to their original positions).
-        let plan = BatchPlan::new(spec, self.max_batch(ctx, spec.reducer.poincare_capacity))?;
+        let most = self.max_batch(ctx, spec.reducer.poincare_capacity);
+        let plan = BatchPlan::new(spec, gpu.max_batch_instances.map_or(most, |m| most.min(m.max(1))))?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let shared = SharedBuffers::new(ctx, spec, &plan)?;
-        let timestamps = spec.kernel_timestamps && device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let timestamps = gpu.kernel_timestamps && device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let mut clock = Clock {
             timing: EnsembleTiming { kernel_time_from_timestamps: timestamps, ..Default::default() },
             phase_end: start,
@@ -284,9 +292,9 @@ impl EnsembleEngine {
             total_work: spec.instances.len() as f64 * spec.reducer.total_steps() as f64,
         };
         let mut collector = Collector::new(spec, &plan);
-        let mut kept = spec.keep_states.then(|| GpuKept::new(spec.instances.len()));
+        let mut kept = gpu.keep_states.then(|| GpuKept::new(spec.instances.len()));
         for (variant, chunk) in plan.batches() {
-            let bufs = self.batch_buffers(ctx, spec, &shared, chunk, timestamps)?;
+            let bufs = self.batch_buffers(ctx, spec, (steps_per_dispatch, gpu), &shared, chunk, timestamps)?;
             self.run_batch(ctx, spec, variant, chunk, &bufs, &mut clock, &mut collector, &mut progress)?;
             if let Some(k) = kept.as_mut() {
                 k.keep(&bufs.states, chunk)?;
@@ -317,6 +325,7 @@ impl EnsembleEngine {
         &self,
         ctx: &GpuContext,
         spec: &EnsembleSpec<'_>,
+        (steps_per_dispatch, gpu): (u32, &GpuRunOptions<'_>),
         shared: &SharedBuffers,
         chunk: &[usize],
         timestamps: bool,
@@ -337,9 +346,9 @@ impl EnsembleEngine {
                 | mappable
                 | if direct { wgpu::BufferUsages::MAP_WRITE } else { wgpu::BufferUsages::empty() },
             // A resumed run's states are filled on the GPU, from those kept.
-            mapped_at_creation: spec.resume.is_none(),
+            mapped_at_creation: gpu.resume.is_none(),
         });
-        if let Some(resume) = &spec.resume {
+        if let Some(resume) = &gpu.resume {
             if let Some(j) = chunk.iter().find(|&&j| spec.instances[j].trace_slot.is_some()) {
                 return Err(Error::Gpu(format!(
                     "resumed instance {j} asks for a trace (resumed instances are not traced)"
@@ -362,7 +371,7 @@ impl EnsembleEngine {
             usage: wgpu::BufferUsages::STORAGE | mappable,
             mapped_at_creation: false,
         });
-        let (params, stride, dispatches) = self.dispatch_params(ctx, spec, shared, n)?;
+        let (params, stride, dispatches) = self.dispatch_params(ctx, spec, steps_per_dispatch, shared, n)?;
         let bind = self.bind_group(ctx, shared, &states, &rings, &params);
         let per_submission = dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
         let submissions = dispatches.div_ceil(per_submission);
@@ -392,6 +401,7 @@ impl EnsembleEngine {
             bind,
             stride,
             dispatches,
+            steps_per_dispatch,
             readback,
             queries,
             submissions,
@@ -403,12 +413,13 @@ impl EnsembleEngine {
         &self,
         ctx: &GpuContext,
         spec: &EnsembleSpec<'_>,
+        steps_per_dispatch: u32,
         shared: &SharedBuffers,
         n: u32,
     ) -> Result<(wgpu::Buffer, u64, u32)> {
         let r = &spec.reducer;
         let total_steps = r.total_steps();
-        let per = u64::from(spec.steps_per_dispatch);
+        let per = u64::from(steps_per_dispatch);
         let dispatches = u32_of(total_steps.div_ceil(per), "dispatches")?;
         let align = u64::from(ctx.device.limits().min_uniform_buffer_offset_alignment);
         let stride = (std::mem::size_of::<GpuParams>() as u64).div_ceil(align) * align;
@@ -553,7 +564,7 @@ impl EnsembleEngine {
         progress: &mut impl FnMut(f64, f64),
     ) -> Result<(wgpu::SubmissionIndex, f64)> {
         let total_steps = spec.reducer.total_steps();
-        let per = u64::from(spec.steps_per_dispatch);
+        let per = u64::from(bufs.steps_per_dispatch);
         let (gx, gy) = ctx.workgroup_grid(n, self.workgroup_size);
         let per_submission = bufs.dispatches.div_ceil(SUBMISSIONS_PER_BATCH).max(1);
         let mut pending: Option<(wgpu::SubmissionIndex, f64)> = None;

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use crate::analysis::ReducerOptions;
 use crate::config::FreeplayLaw;
 use crate::error::Result;
-use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming};
+use crate::gpu::ensemble::{EnsembleEngine, EnsembleInstance, EnsembleSpec, EnsembleTiming, GpuRunOptions};
 use crate::gpu::shaders::ENSEMBLE_WORKGROUP_CANDIDATES;
 use crate::gpu::GpuContext;
 use crate::model::rhs::RhsCoefficients;
@@ -53,11 +53,12 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
     let mut rows = Vec::new();
     for size in ENSEMBLE_WORKGROUP_CANDIDATES.into_iter().filter(|&s| s <= max) {
         let engine = EnsembleEngine::with_workgroup_size(ctx, size)?;
-        let spec = kernel_spec(&blocks, &inst, reducer);
-        engine.run(ctx, &ensemble_spec(&blocks, &inst[..inst.len().min(64)], reducer), |_, _| {})?; // compile
+        let spec = ensemble_spec(&blocks, &inst, reducer);
+        let warm = ensemble_spec(&blocks, &inst[..inst.len().min(64)], reducer);
+        engine.run(ctx, &warm, STEPS_PER_DISPATCH, &UNTIMED, |_, _| {})?; // compile
         let mut kernel_s = f64::INFINITY;
         for _ in 0..opts.repeats.max(1) {
-            kernel_s = kernel_s.min(engine.run(ctx, &spec, |_, _| {})?.timing.kernel_s);
+            kernel_s = kernel_s.min(engine.run(ctx, &spec, STEPS_PER_DISPATCH, &TIMED, |_, _| {})?.timing.kernel_s);
         }
         let rate = n as f64 * reducer.total_steps() as f64 / kernel_s;
         log(&format!(
@@ -100,14 +101,16 @@ pub fn ensemble_spec<'a>(
     EnsembleSpec::plain(blocks, inst, reducer)
 }
 
-/// `ensemble_spec` with the kernel timed by timestamp queries (where the adapter has them).
-pub fn kernel_spec<'a>(
-    blocks: &'a [RhsCoefficients<f64>],
-    inst: &'a [EnsembleInstance],
-    reducer: ReducerOptions,
-) -> EnsembleSpec<'a> {
-    EnsembleSpec { kernel_timestamps: true, ..ensemble_spec(blocks, inst, reducer) }
-}
+/// The bench's runs of the kernel alone: timed by timestamp queries (where the adapter has
+/// them)...
+const TIMED: GpuRunOptions<'static> =
+    GpuRunOptions { max_batch_instances: None, kernel_timestamps: true, keep_states: false, resume: None };
+/// ... and end to end, as a sweep runs (the instrument holds the results back; see
+/// `GpuRunOptions::kernel_timestamps`).
+const UNTIMED: GpuRunOptions<'static> =
+    GpuRunOptions { max_batch_instances: None, kernel_timestamps: false, keep_states: false, resume: None };
+/// The steps per dispatch of every bench run (a sweep's default).
+const STEPS_PER_DISPATCH: u32 = crate::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH;
 
 /// `n` benchmark instances spread over `blocks` coefficient blocks.
 pub fn instances(n: usize, blocks: usize) -> Vec<EnsembleInstance> {
@@ -140,17 +143,23 @@ fn run_case(
     // Warm-up: each case runs its own pipeline variant, which wgpu builds on first use and
     // drivers compile lazily (lavapipe at the first dispatch); a one-time cost, not timed.
     let warm_inst = instances(64, blocks.len());
-    engine.run(ctx, &ensemble_spec(&blocks, &warm_inst, reducer_for(opts.dt_s, 4)), |_, _| {})?;
+    engine.run(
+        ctx,
+        &ensemble_spec(&blocks, &warm_inst, reducer_for(opts.dt_s, 4)),
+        STEPS_PER_DISPATCH,
+        &UNTIMED,
+        |_, _| {},
+    )?;
     let mut gpu = Vec::new();
     for &n in &opts.instance_counts {
         let inst = instances(n, blocks.len());
-        let (timed, untimed) = (kernel_spec(&blocks, &inst, reducer), ensemble_spec(&blocks, &inst, reducer));
+        let spec = ensemble_spec(&blocks, &inst, reducer);
         // The best of the repeats, for the kernel and end to end each: on a shared machine
         // the fastest run is the one least disturbed by other load. A short case repeats
         // until it has run for `SHORT_CASE_S` (a millisecond of scheduler noise is a tenth
         // of a 1000-instance run). Each repeat is a pair: a run timing the kernel with
         // timestamp queries, and a run as a sweep makes it, without them, timed end to end
-        // (the instrument holds the results back; see `EnsembleSpec::kernel_timestamps`).
+        // (the instrument holds the results back; see `GpuRunOptions::kernel_timestamps`).
         // Which of the two goes first alternates, so neither always follows the other.
         let (mut kernel_s, mut end_to_end_s) = (f64::INFINITY, f64::INFINITY);
         let (mut paired, mut same_run) = (Vec::new(), Vec::new());
@@ -159,19 +168,19 @@ fn run_case(
         let mut k = 0;
         while k < runs {
             k += 1;
-            let run = |spec: &EnsembleSpec<'_>| -> Result<(f64, EnsembleTiming)> {
+            let run = |gpu: &GpuRunOptions<'_>| -> Result<(f64, EnsembleTiming)> {
                 let t = Instant::now();
-                let out = engine.run(ctx, spec, |_, _| {})?;
+                let out = engine.run(ctx, &spec, STEPS_PER_DISPATCH, gpu, |_, _| {})?;
                 let wall = t.elapsed().as_secs_f64();
                 std::hint::black_box(&out.summaries);
                 Ok((wall, out.timing))
             };
             let ((timed_wall, tk), (wall, tm)) = if k % 2 == 1 {
-                let kernel = run(&timed)?;
-                (kernel, run(&untimed)?)
+                let kernel = run(&TIMED)?;
+                (kernel, run(&UNTIMED)?)
             } else {
-                let e2e = run(&untimed)?;
-                (run(&timed)?, e2e)
+                let e2e = run(&UNTIMED)?;
+                (run(&TIMED)?, e2e)
             };
             let kernel = tk.kernel_s;
             end_to_end_s = end_to_end_s.min(wall);
@@ -334,8 +343,10 @@ fn cost_ratio_pairs(
     let inst = instances(n, a.0.len());
     let mut pairs = Vec::new();
     for _ in 0..opts.repeats.max(COST_RATIO_MIN_PAIRS) {
-        let ta = engine.run(ctx, &kernel_spec(a.0, &inst, a.1), |_, _| {})?.timing.kernel_s;
-        let tb = engine.run(ctx, &kernel_spec(b.0, &inst, b.1), |_, _| {})?.timing.kernel_s;
+        let ta =
+            engine.run(ctx, &ensemble_spec(a.0, &inst, a.1), STEPS_PER_DISPATCH, &TIMED, |_, _| {})?.timing.kernel_s;
+        let tb =
+            engine.run(ctx, &ensemble_spec(b.0, &inst, b.1), STEPS_PER_DISPATCH, &TIMED, |_, _| {})?.timing.kernel_s;
         pairs.push([ta, tb]);
     }
     Ok(pairs)
