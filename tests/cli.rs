@@ -730,3 +730,62 @@ fn a_class_that_changes_with_a_doubled_window_is_window_sensitive_and_fails_stri
     let o = sweep_in(dir.path(), &allowed, &["--backend", "cpu", "--strict", "--out", "ws2"]);
     assert!(o.status.success(), "{}", stdout(&o));
 }
+
+/// The files of a command's output folder (its marker left out) and the columns of its
+/// CSV tables, each of which `docs/outputs.md` must name in backticks.
+fn named_outputs(folder: &Path, axis_keys: &[&str]) -> Vec<String> {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(folder).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') {
+            continue;
+        }
+        if name.ends_with(".csv") {
+            let mut rdr = csv::Reader::from_path(folder.join(&name)).unwrap();
+            let headers = rdr.headers().unwrap().clone();
+            names.extend(headers.iter().filter(|h| !axis_keys.contains(h)).map(|h| format!("{name}: {h}")));
+        }
+        if name.ends_with(".json") {
+            let j: serde_json::Value = serde_json::from_slice(&std::fs::read(folder.join(&name)).unwrap()).unwrap();
+            names.extend(j.as_object().unwrap().keys().map(|k| format!("{name}: {k}")));
+        }
+        names.push(name);
+    }
+    names
+}
+
+#[test]
+fn docs_outputs_names_every_file_column_and_summary_key_the_commands_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = |args: &[&str]| {
+        let o = wingsweep(d, args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    };
+    run(&["flutter", "--thermal", "spike1", "--from", "1500", "--to", "2500", "--out", "flutter"]);
+    run(&["simulate", "--speed", "1950", "--duration-s", "1", "--transient-s", "0.5", "--out", "simulate"]);
+    run(&["thermal-scan", "--steps", "3", "--out", "thermal"]);
+    run(&["field", "--thermal", "spike1", "--out", "field"]);
+    let study = format!(
+        "{TINY_SWEEP}lyapunov = true\n[[sweep.axes]]\nkey = \"springs.stiffness_scale\"\nvalues = [1.0, 0.98]\n"
+    );
+    let o = sweep_in(d, &study, &["--backend", "cpu", "--out", "sweep"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/outputs.md")).unwrap();
+    let mut missing = Vec::new();
+    for (folder, axes) in [
+        ("flutter", &[][..]),
+        ("simulate", &[]),
+        ("thermal", &[]),
+        ("field", &[]),
+        ("sweep", &["springs.stiffness_scale"]),
+    ] {
+        for name in named_outputs(&d.join(folder), axes) {
+            let word = name.rsplit(": ").next().unwrap();
+            if !doc.contains(&format!("`{word}`")) {
+                missing.push(format!("{folder}/{name}"));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "docs/outputs.md does not name: {missing:?}");
+}
