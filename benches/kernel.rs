@@ -85,37 +85,15 @@ fn gpu(c: &mut Criterion) {
         let blocks = case_blocks(order).expect("benchmark model");
         let inst = instances(n, blocks.len());
         let spec = ensemble_spec(&blocks, &inst, r);
-        engine
-            .run(
-                &ctx,
-                &spec,
-                wingsweep::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH,
-                &GpuRunOptions::default(),
-                |_, _| {},
-            )
-            .expect("warm-up run");
+        let steps = wingsweep::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH;
+        let run = || engine.run(&ctx, &spec, steps, &GpuRunOptions::default(), |_, _| {});
+        run().expect("warm-up run");
         let mut g = c.benchmark_group(format!("order{order}"));
         g.sample_size(10);
         g.throughput(Throughput::Elements(n as u64 * STEPS));
         g.bench_function(
             format!("gpu_ensemble_{n}x2000_on_{}", ctx.summary.name.split_whitespace().next().unwrap_or("gpu")),
-            |b| {
-                b.iter_batched(
-                    || (),
-                    |_| {
-                        engine
-                            .run(
-                                &ctx,
-                                &spec,
-                                wingsweep::gpu::ensemble::DEFAULT_STEPS_PER_DISPATCH,
-                                &GpuRunOptions::default(),
-                                |_, _| {},
-                            )
-                            .expect("ensemble runs")
-                    },
-                    BatchSize::PerIteration,
-                )
-            },
+            |b| b.iter_batched(|| (), |_| run().expect("ensemble runs"), BatchSize::PerIteration),
         );
         g.finish();
     }

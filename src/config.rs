@@ -375,11 +375,23 @@ impl WingSpec {
 impl WingConfig {
     /// The embedded default (calibrated) configuration.
     pub fn embedded_default() -> Self {
+        WingSpec::embedded_default().into_config()
+    }
+
+    /// The embedded default sweep configuration.
+    pub fn embedded_sweep_default() -> Self {
+        WingSpec::embedded_sweep_default().into_config()
+    }
+}
+
+impl WingSpec {
+    /// The embedded default (calibrated) configuration, checked.
+    pub fn embedded_default() -> Self {
         Self::from_toml_str(DEFAULT_TOML, "configs/default.toml (embedded)")
             .expect("the embedded default configuration is valid")
     }
 
-    /// The embedded default sweep configuration.
+    /// The embedded default sweep configuration, checked.
     pub fn embedded_sweep_default() -> Self {
         Self::from_toml_str(SWEEP_DEFAULT_TOML, "configs/sweep_default.toml (embedded)")
             .expect("the embedded sweep configuration is valid")

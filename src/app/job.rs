@@ -4,10 +4,20 @@
 use std::path::PathBuf;
 
 use super::ConfigSource;
-use crate::config::{Backend, FieldName};
+use crate::config::{Backend, FieldName, WingConfig};
 use crate::error::Result;
 use crate::shard::Shard;
 use crate::sweep;
+
+/// The backend a sweep runs on: `requested` (`--backend`), else `[sweep] backend`, chosen,
+/// and a warning on the terminal when no adapter made it fall back to the CPU engine.
+pub fn choose_backend(requested: Option<Backend>, config: &WingConfig) -> Result<sweep::backend::BackendChoice> {
+    let choice = sweep::backend::choose(requested.unwrap_or(config.sweep.backend))?;
+    if let Some(reason) = &choice.fallback {
+        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
+    }
+    Ok(choice)
+}
 
 /// `--shard` and `--resume` of `wingsweep sweep`.
 #[derive(Debug, Clone, PartialEq)]

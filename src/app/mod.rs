@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use nalgebra::Matrix3;
 use serde_json::json;
 
-use crate::config::{FieldName, WingConfig, WingSpec};
+use crate::config::{FieldName, WingSpec};
 use crate::error::Result;
 use crate::gpu::{self, GpuContext};
 use crate::model::Model;
@@ -41,8 +41,8 @@ pub enum ConfigSource {
 impl ConfigSource {
     pub fn load(&self) -> Result<WingSpec> {
         match self {
-            ConfigSource::Embedded => WingConfig::embedded_default().spec(),
-            ConfigSource::EmbeddedSweep => WingConfig::embedded_sweep_default().spec(),
+            ConfigSource::Embedded => Ok(WingSpec::embedded_default()),
+            ConfigSource::EmbeddedSweep => Ok(WingSpec::embedded_sweep_default()),
             ConfigSource::File(p) => WingSpec::from_file(p),
         }
     }

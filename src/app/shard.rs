@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::job::{ShardOptions, SweepJob};
+use super::job::{choose_backend, ShardOptions, SweepJob};
 use super::results::{progress_message, store_attributes, write_results, RunFacts};
 use super::simulate::progress_bar;
 use crate::analysis::Class;
@@ -51,10 +51,7 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     let todo_index = shard::chunks_to_run(range.clone(), &complete, options.resume);
     folder.forget_records(&todo_index)?;
     let todo: Vec<sweep::layout::Chunk> = todo_index.iter().map(|&c| all[c].clone()).collect();
-    let choice = sweep::backend::choose(job.backend.unwrap_or(plan.config.sweep.backend))?;
-    if let Some(reason) = &choice.fallback {
-        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
-    }
+    let choice = choose_backend(job.backend, &plan.config)?;
     let (engine, used) = sweep::engine_for(
         choice.ctx.as_ref(),
         choice.fallback,

@@ -1,7 +1,7 @@
 //! `wingsweep sweep`: the main job. Plans the grid, runs it on the GPU (or the CPU
 //! mirror), verifies a sample against the f64 reference, and writes the tables and maps.
 
-use super::job::SweepJob;
+use super::job::{choose_backend, SweepJob};
 use super::results::{progress_message, store_attributes, write_results, RunFacts};
 use super::simulate::progress_bar;
 use crate::error::Result;
@@ -22,11 +22,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let config = plan.config.clone();
     let source_name = job.source.describe();
     let mut out = OutputSet::prepare(&job.out_dir)?;
-    let backend = job.backend.unwrap_or(config.sweep.backend);
-    let choice = sweep::backend::choose(backend)?;
-    if let Some(reason) = &choice.fallback {
-        crate::console::note(&format!("warning: no GPU adapter ({reason}); running the CPU engine instead"));
-    }
+    let choice = choose_backend(job.backend, &config)?;
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
     let (engine, used) = sweep::engine_for(

@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use crate::analysis::{spectrum, Class, ReducerOptions, TrajectorySummary};
-use crate::config::{FieldName, WingConfig};
+use crate::config::{FieldName, WingConfig, WingSpec};
 use crate::error::Result;
 use crate::gpu::GpuContext;
 use crate::linear::{self, ScanRange};
@@ -36,8 +36,13 @@ pub const PAPER_CONFIGS: [(&str, &str); 13] = [
 
 /// One config by name.
 pub fn paper_config(name: &str) -> Result<WingConfig> {
+    paper_spec(name).map(WingSpec::into_config)
+}
+
+/// One config by name, checked (for a figure that builds its models from it unchanged).
+fn paper_spec(name: &str) -> Result<WingSpec> {
     let (_, text) = PAPER_CONFIGS.iter().find(|(n, _)| *n == name).expect("known paper config");
-    WingConfig::from_toml_str(text, &format!("configs/paper/{name}.toml"))
+    WingSpec::from_toml_str(text, &format!("configs/paper/{name}.toml"))
 }
 
 /// One row of the comparison table.
@@ -324,9 +329,9 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
 /// Fig 6: cold and hot flutter.
 fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
     let Study { rows, trends, figures, hot_flutter_m_s, .. } = st;
-    let c6 = paper_config("fig06_flutter")?;
-    let cold = Model::cold(&c6.spec()?)?;
-    let hot = Model::from_config(&c6.spec()?)?;
+    let c6 = paper_spec("fig06_flutter")?;
+    let cold = Model::cold(&c6)?;
+    let hot = Model::from_config(&c6)?;
     let range = FLUTTER_SCAN;
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
     let uc = cold_scan.first_flutter().map(|c| c.speed_m_s);
@@ -372,11 +377,11 @@ fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
 fn fig08_fields(st: &mut Study<'_>) -> Result<()> {
     let quick = st.cx.quick;
     let Study { rows, trends, figures, .. } = st;
-    let c8 = paper_config("fig08_blended_fields")?;
-    let cold8 = Model::cold(&c8.spec()?)?;
+    let c8 = paper_spec("fig08_blended_fields")?;
+    let cold8 = Model::cold(&c8)?;
     let mut speeds = Vec::new();
     for f in [FieldName::Hot1, FieldName::Hot2, FieldName::Spike1, FieldName::Spike2] {
-        speeds.push((f, flutter_speed(&Model::heated(&c8.spec()?, &cold8, f)?)?.map(|s| s.0)));
+        speeds.push((f, flutter_speed(&Model::heated(&c8, &cold8, f)?)?.map(|s| s.0)));
     }
     let worst = speeds.iter().filter_map(|(f, u)| u.map(|u| (*f, u))).min_by(|a, b| a.1.total_cmp(&b.1));
     trends.spike1_worst_field = worst.map(|w| w.0) == Some(FieldName::Spike1);
