@@ -16,7 +16,7 @@ mod thermal;
 mod validate;
 mod wing;
 
-pub use spec::{DampingSpec, HingeSpec, MachRule, Spring};
+pub use spec::{DampingSpec, HingeSpec, MachRule, Spring, WingLaws};
 pub use sweep::*;
 pub use thermal::*;
 pub use validate::*;

@@ -466,8 +466,14 @@ fn accepted_nonsense_is_refused_naming_the_key() {
         ),
         (sweep("", "[flow]\ngamma_c = 1e300\n"), vec!["flow.gamma_c", "1e300", "(1, 3]"]),
         (sweep("", "[flow]\ndensity_kg_m3 = 1e300\n"), vec!["flow.density_kg_m3", "not a gas"]),
-        (sweep("", "[geometry]\nsemi_span_m = 1e200\n"), vec!["geometry, plate", "non-finite"]),
-        (sweep("", "[springs]\nflap = { frequency_hz = 1e200 }\n"), vec!["springs", "non-finite"]),
+        (
+            sweep("", "[geometry]\nsemi_span_m = 1e200\n"),
+            vec!["geometry.semi_span_m", "1e200 m lies outside [1e-4, 1e4] m"],
+        ),
+        (
+            sweep("", "[springs]\nflap = { frequency_hz = 1e200 }\n"),
+            vec!["springs.flap.frequency_hz", "1e200 exceeds 1e12"],
+        ),
         (sweep("", "[springs]\ncontrol = { stiffness_n_m_rad = 1e36 }\n"), vec!["sweep.dt_s", "in-vacuo mode"]),
         (sweep_toml((1e32, 2e32, 2), (1.0, 2.0, 2), 0.3, "", ""), vec!["f32 engines", "1e30"]),
         (

@@ -57,7 +57,7 @@ fn scan_json(scan: &FlutterScan, model: &Model) -> Result<serde_json::Value> {
 /// `wingsweep flutter`: scan, write `flutter.json`, `modes.csv`, `frequency_damping.png`.
 pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     let config = job.source.load_with_thermal(job.thermal)?;
-    let cold = Model::cold(&config)?;
+    let cold = Model::cold(&config);
     job.range.validate(&cold)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let cold_scan = linear::scan(&cold, job.range)?;

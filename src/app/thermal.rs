@@ -43,7 +43,7 @@ impl ThermalScanJob {
         range: ScanRange,
         out_dir: PathBuf,
     ) -> Result<Self> {
-        let model = Model::cold(&source.load()?)?;
+        let model = Model::cold(&source.load()?);
         range.validate(&model).map_err(|e| match e {
             Error::Invalid { key, reason } => Error::invalid(format!("speed-{key}"), reason),
             e => e,
@@ -85,7 +85,7 @@ pub const THERMAL_SCAN_STEPS_MAX: usize = 10_001;
 pub fn run_thermal_scan(job: &ThermalScanJob) -> Result<String> {
     job.validate()?;
     let base = job.source.load()?;
-    let cold = Model::cold(&base)?;
+    let cold = Model::cold(&base);
     job.range.validate(&cold)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let cold_flutter = linear::scan(&cold, job.range)?.first_flutter().map(|c| c.speed_m_s);
@@ -198,7 +198,7 @@ fn plot_err(e: impl std::fmt::Display) -> Error {
 pub fn run_field(job: &FieldJob) -> Result<String> {
     let config = job.source.load_with_thermal(job.thermal)?;
     let field = config.thermal.field;
-    let cold = Model::cold(&config)?;
+    let cold = Model::cold(&config);
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let h = crate::model::thermal::heat(&config, &cold, field)?;
     let (t_min, t_max) =

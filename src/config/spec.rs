@@ -5,8 +5,11 @@
 
 use serde::Serialize;
 
-use super::{non_negative, positive, CubicMode, CubicSign, DampingConfig, DampingKind, FlowConfig, FreeplayLaw};
+use super::{
+    at_most, non_negative, positive, CubicMode, CubicSign, DampingConfig, DampingKind, FlowConfig, FreeplayLaw,
+};
 use super::{HingeConfig, HingeKind, SpringSpec, SweepMode};
+use super::{DAMPING_MAX_N_M_S_RAD, MODAL_RATIO_MAX, SPRING_FREQUENCY_MAX_HZ, SPRING_STIFFNESS_MAX_N_M_RAD};
 use crate::error::{Error, Result};
 
 /// The control hinge's restoring-moment law, validated.
@@ -39,6 +42,18 @@ pub enum DampingSpec {
 pub enum Spring {
     FrequencyHz(f64),
     StiffnessNmRad(f64),
+}
+
+/// The laws of a checked wing, typed: what its hinge, damping, springs and Mach rule are,
+/// and the chordwise panel edge its hinge line lies on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WingLaws {
+    pub hinge: HingeSpec,
+    pub damping: DampingSpec,
+    /// gamma, theta, beta.
+    pub springs: [Spring; 3],
+    pub mach: MachRule,
+    pub hinge_column: usize,
 }
 
 /// How the Mach number follows airspeed, validated.
@@ -127,7 +142,7 @@ impl DampingConfig {
                     .diagonal_n_m_s_rad
                     .ok_or_else(|| Error::invalid("damping.diagonal_n_m_s_rad", "required by kind = \"diagonal\""))?;
                 for v in b {
-                    non_negative("damping.diagonal_n_m_s_rad", v)?;
+                    at_most("damping.diagonal_n_m_s_rad", v, DAMPING_MAX_N_M_S_RAD)?;
                 }
                 unused("damping.modal_ratio", modal, "diagonal")?;
                 Ok(DampingSpec::Diagonal(b))
@@ -136,7 +151,7 @@ impl DampingConfig {
                 let z = self
                     .modal_ratio
                     .ok_or_else(|| Error::invalid("damping.modal_ratio", "required by kind = \"modal\""))?;
-                non_negative("damping.modal_ratio", z)?;
+                at_most("damping.modal_ratio", z, MODAL_RATIO_MAX)?;
                 unused("damping.diagonal_n_m_s_rad", diagonal, "modal")?;
                 Ok(DampingSpec::Modal { ratio: z })
             }
@@ -148,8 +163,16 @@ impl SpringSpec {
     /// The spring this entry describes (`key` names it in errors: `springs.flap`).
     pub fn spec(&self, key: &str) -> Result<Spring> {
         match (self.frequency_hz, self.stiffness_n_m_rad) {
-            (Some(f), None) => positive(&format!("{key}.frequency_hz"), f).map(|()| Spring::FrequencyHz(f)),
-            (None, Some(k)) => positive(&format!("{key}.stiffness_n_m_rad"), k).map(|()| Spring::StiffnessNmRad(k)),
+            (Some(f), None) => {
+                let key = format!("{key}.frequency_hz");
+                positive(&key, f).and(at_most(&key, f, SPRING_FREQUENCY_MAX_HZ)).map(|()| Spring::FrequencyHz(f))
+            }
+            (None, Some(k)) => {
+                let key = format!("{key}.stiffness_n_m_rad");
+                positive(&key, k)
+                    .and(at_most(&key, k, SPRING_STIFFNESS_MAX_N_M_RAD))
+                    .map(|()| Spring::StiffnessNmRad(k))
+            }
             (Some(_), Some(_)) => Err(Error::invalid(key, "give either frequency_hz or stiffness_n_m_rad, not both")),
             (None, None) => Err(Error::invalid(key, "needs frequency_hz or stiffness_n_m_rad")),
         }

@@ -1,16 +1,18 @@
 //! The validation of a whole config: every value checked, the error naming the first
 //! offending key, with the physical ranges that make the model meaningful. The hinge,
 //! damping, springs and Mach rule are checked by their conversion into typed specs
-//! (`spec`). `[sweep]` is checked where it is planned (`sweep::plan`).
+//! (`spec`), which validation hands back as the wing's `WingLaws`. The ranges (`*_RANGE`)
+//! are what makes the assembled model finite and its inertia invertible, so the model
+//! built from a checked config cannot fail. `[sweep]` is checked by `SweepSpec::new`.
 
 use super::*;
 
 impl WingConfig {
-    /// Checks every value; the error names the first offending key.
-    pub(super) fn validate(&self) -> Result<()> {
+    /// Checks every value and returns the typed laws; the error names the first offending key.
+    pub(super) fn validate(&self) -> Result<WingLaws> {
         let g = &self.geometry;
-        positive("geometry.semi_span_m", g.semi_span_m)?;
-        positive("geometry.chord_m", g.chord_m)?;
+        within("geometry.semi_span_m", g.semi_span_m, LENGTH_RANGE_M, "m")?;
+        within("geometry.chord_m", g.chord_m, LENGTH_RANGE_M, "m")?;
         finite("geometry.flexural_axis_m", g.flexural_axis_m)?;
         finite("geometry.hinge_m", g.hinge_m)?;
         if !(g.flexural_axis_m >= 0.0 && g.flexural_axis_m <= g.chord_m) {
@@ -27,10 +29,10 @@ impl WingConfig {
         }
 
         let p = &self.plate;
-        positive("plate.density_kg_m3", p.density_kg_m3)?;
-        positive("plate.thickness_m", p.thickness_m)?;
+        within("plate.density_kg_m3", p.density_kg_m3, PLATE_DENSITY_RANGE_KG_M3, "kg/m^3")?;
+        within("plate.thickness_m", p.thickness_m, THICKNESS_RANGE_M, "m")?;
         if let Some(t) = p.control_surface_thickness_m {
-            positive("plate.control_surface_thickness_m", t)?;
+            within("plate.control_surface_thickness_m", t, THICKNESS_RANGE_M, "m")?;
         }
         if p.spanwise_panels == 0 {
             return Err(Error::invalid("plate.spanwise_panels", "must be at least 1"));
@@ -55,11 +57,12 @@ impl WingConfig {
                 format!("{} x {} panels exceed {PANELS_MAX} in all", p.spanwise_panels, p.chordwise_panels),
             ));
         }
-        hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
+        let hinge_column = hinge_edge_index(g.chord_m, g.hinge_m, p.chordwise_panels)?;
 
         let s = &self.springs;
-        for (key, spec) in [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)] {
-            spec.spec(key)?;
+        let mut springs = [Spring::FrequencyHz(0.0); 3];
+        for (d, (key, spec)) in SPRING_KEYS.into_iter().zip([&s.flap, &s.pitch, &s.control]).enumerate() {
+            springs[d] = spec.spec(key)?;
         }
         positive("springs.stiffness_scale", s.stiffness_scale)?;
         let (lo, hi) = STIFFNESS_SCALE_RANGE;
@@ -73,7 +76,7 @@ impl WingConfig {
             ));
         }
 
-        self.damping.spec()?;
+        let damping = self.damping.spec()?;
 
         let f = &self.flow;
         positive("flow.density_kg_m3", f.density_kg_m3)?;
@@ -94,14 +97,15 @@ impl WingConfig {
                 ),
             ));
         }
-        f.mach_rule()?;
+        let mach = f.mach_rule()?;
 
         if self.aero.order != 1 && self.aero.order != 3 {
             return Err(Error::invalid("aero.order", format!("{} is not 1 or 3", self.aero.order)));
         }
 
-        self.hinge.spec()?;
-        self.validate_thermal()
+        let hinge = self.hinge.spec()?;
+        self.validate_thermal()?;
+        Ok(WingLaws { hinge, damping, springs, mach, hinge_column })
     }
 
     fn validate_thermal(&self) -> Result<()> {
@@ -205,6 +209,23 @@ impl WingConfig {
     }
 }
 
+/// The three root springs' keys, in the order of the degrees of freedom (gamma, theta, beta).
+pub const SPRING_KEYS: [&str; 3] = ["springs.flap", "springs.pitch", "springs.control"];
+/// The semi-span and the chord lie in this range (a millimetre-scale model to a 10 km wing).
+pub const LENGTH_RANGE_M: (f64, f64) = (1e-4, 1e4);
+/// Plate thicknesses lie in this range.
+pub const THICKNESS_RANGE_M: (f64, f64) = (1e-6, 1e2);
+/// The plate's density lies in this range (aerogel to ten times osmium's, 22,590).
+pub const PLATE_DENSITY_RANGE_KG_M3: (f64, f64) = (1e-2, 1e6);
+/// An uncoupled spring frequency is at most this.
+pub const SPRING_FREQUENCY_MAX_HZ: f64 = 1e12;
+/// A spring stiffness is at most this.
+pub const SPRING_STIFFNESS_MAX_N_M_RAD: f64 = 1e60;
+/// A diagonal damping coefficient is at most this.
+pub const DAMPING_MAX_N_M_S_RAD: f64 = 1e60;
+/// A modal damping ratio is at most this (1 is critical damping).
+pub const MODAL_RATIO_MAX: f64 = 100.0;
+
 /// The ratio of specific heats is at most this (monatomic gases have 5/3).
 pub const GAMMA_C_MAX: f64 = 3.0;
 /// The free stream is a gas: denser than this is not (water is 1000 kg/m^3).
@@ -258,6 +279,26 @@ pub(crate) fn positive(key: &str, v: f64) -> Result<()> {
         Ok(())
     } else {
         Err(Error::invalid(key, format!("{} must be positive", show(v))))
+    }
+}
+
+/// `v` lies in the closed range `(lo, hi)`, in `unit`.
+pub(crate) fn within(key: &str, v: f64, (lo, hi): (f64, f64), unit: &str) -> Result<()> {
+    positive(key, v)?;
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("{} {unit} lies outside [{lo:e}, {hi:e}] {unit}", show(v))))
+    }
+}
+
+/// `v` is finite, not negative and at most `max`.
+pub(crate) fn at_most(key: &str, v: f64, max: f64) -> Result<()> {
+    non_negative(key, v)?;
+    if v <= max {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("{} exceeds {max:e}", show(v))))
     }
 }
 

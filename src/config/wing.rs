@@ -4,24 +4,33 @@
 
 use std::ops::Deref;
 
-use super::WingConfig;
+use super::{WingConfig, WingLaws};
 use crate::error::Result;
 
 /// A checked wing config. It reads as its config (`Deref`) but cannot be changed in
-/// place: a changed config is a new `WingConfig`, checked again by `WingSpec::new`.
+/// place: a changed config is a new `WingConfig`, checked again by `WingSpec::new`. It
+/// carries the typed laws the checks produced, so nothing downstream derives them again.
 #[derive(Debug, Clone, PartialEq)]
-pub struct WingSpec(WingConfig);
+pub struct WingSpec {
+    config: WingConfig,
+    laws: WingLaws,
+}
 
 impl WingSpec {
     /// Checks every value of `config`; the error names the first offending key.
     pub fn new(config: WingConfig) -> Result<Self> {
-        config.validate()?;
-        Ok(WingSpec(config))
+        let laws = config.validate()?;
+        Ok(WingSpec { config, laws })
+    }
+
+    /// The typed hinge, damping, springs and Mach rule.
+    pub fn laws(&self) -> &WingLaws {
+        &self.laws
     }
 
     /// The config, to change it (and check it again).
     pub fn into_config(self) -> WingConfig {
-        self.0
+        self.config
     }
 }
 
@@ -29,7 +38,7 @@ impl Deref for WingSpec {
     type Target = WingConfig;
 
     fn deref(&self) -> &WingConfig {
-        &self.0
+        &self.config
     }
 }
 

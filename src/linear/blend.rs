@@ -45,7 +45,7 @@ mod tests {
     #[test]
     fn the_blend_s_ends_are_its_two_fields() {
         let base = WingConfig::default();
-        let cold = Model::cold(&base.spec().unwrap()).unwrap();
+        let cold = Model::cold(&base.spec().unwrap());
         let points = blend_scan(&base, &cold, (FieldName::Hot2, FieldName::Hot1), 3, DEFAULT_SCAN).unwrap();
         assert_eq!(points.iter().map(|p| p.weight).collect::<Vec<_>>(), [0.0, 0.5, 1.0]);
         for (field, point) in [(FieldName::Hot2, &points[0]), (FieldName::Hot1, &points[2])] {
@@ -61,7 +61,7 @@ mod tests {
     #[test]
     fn a_blend_of_an_unblendable_field_is_refused() {
         let base = WingConfig::default();
-        let cold = Model::cold(&base.spec().unwrap()).unwrap();
+        let cold = Model::cold(&base.spec().unwrap());
         let err = blend_scan(&base, &cold, (FieldName::Blend, FieldName::Hot1), 2, DEFAULT_SCAN).unwrap_err();
         assert!(err.to_string().contains("blend"), "{err}");
     }

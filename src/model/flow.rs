@@ -20,16 +20,16 @@ pub struct Flow {
 }
 
 impl Flow {
-    /// The flow of a `[flow]` table (its Mach rule validated).
-    pub fn new(c: &FlowConfig) -> Result<Self> {
-        Ok(Flow {
+    /// The flow of a `[flow]` table and its validated Mach rule.
+    pub fn new(c: &FlowConfig, mach_rule: MachRule) -> Self {
+        Flow {
             density_kg_m3: c.density_kg_m3,
             speed_of_sound_m_s: c.speed_of_sound_m_s,
             gamma_c: c.gamma_c,
             sweep_mode: c.sweep_mode,
             fixed_mach: c.fixed_mach,
-            mach_rule: c.mach_rule()?,
-        })
+            mach_rule,
+        }
     }
 
     /// Rejects an airspeed piston theory cannot use: non-finite, or not above a_inf.

@@ -9,7 +9,7 @@ impl Model {
     /// Assembles the model of a checked config, heated by `thermal.field` unless that is
     /// `none`.
     pub fn from_config(config: &WingSpec) -> Result<Self> {
-        let cold = Self::cold(config)?;
+        let cold = Self::cold(config);
         if config.thermal.field == FieldName::None {
             return Ok(cold);
         }
@@ -20,7 +20,7 @@ impl Model {
     /// recomputed from the expanded panels).
     pub fn heated(config: &WingSpec, cold: &Model, field: FieldName) -> Result<Self> {
         let h = super::thermal::heat(config, cold, field)?;
-        let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness)?;
+        let mut model = Self::assemble(config, h.expanded_grid, h.inertia, h.stiffness);
         model.thermal_field = field;
         Ok(model)
     }

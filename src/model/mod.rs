@@ -11,7 +11,7 @@ pub mod thermal;
 
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Vector3};
 
-use crate::config::{DampingSpec, GeometryConfig, HingeSpec, Spring, WingConfig, WingSpec};
+use crate::config::{DampingSpec, GeometryConfig, HingeSpec, Spring, WingSpec};
 use crate::error::{Error, Result};
 pub use flow::Flow;
 pub use panels::{Panel, PanelGrid};
@@ -42,6 +42,14 @@ pub struct Model {
     inertia_inverse: Matrix3<f64>,
 }
 
+/// Why a checked wing's inertia factors: its ranges keep it positive definite.
+const CHECKED_INERTIA: &str = "a checked config's inertia is positive definite";
+
+/// A^-1 of a checked wing's inertia.
+fn positive_definite_inverse(inertia: &Matrix3<f64>) -> Matrix3<f64> {
+    inertia.try_inverse().expect(CHECKED_INERTIA)
+}
+
 /// Generalised symmetric eigenproblem `D v = w^2 A v`: returns (w^2 ascending, mass-normalised
 /// modes as columns).
 pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Result<(Vector3<f64>, Matrix3<f64>)> {
@@ -57,85 +65,70 @@ pub fn generalized_modes(stiffness: &Matrix3<f64>, inertia: &Matrix3<f64>) -> Re
     Ok((w2, l_inv.transpose() * v))
 }
 
-/// An assembled matrix must be finite: an extreme but accepted value (a span of 1e200 m)
-/// would otherwise turn the whole run into NaN. The error names the sections it comes from.
-fn finite_matrix(m: &Matrix3<f64>, what: &str, sections: &str) -> Result<()> {
-    match m.iter().position(|v| !v.is_finite()) {
-        None => Ok(()),
-        Some(k) => {
-            let (i, j) = (k % 3, k / 3);
-            Err(Error::invalid(
-                sections,
-                format!("the values make the assembled {what} non-finite ([{i}][{j}] = {})", m[(i, j)]),
-            ))
-        }
-    }
-}
-
 impl Model {
-    /// The cold model, whatever `thermal.field` says.
-    pub fn cold(config: &WingSpec) -> Result<Self> {
-        let grid = PanelGrid::from_config(&config.geometry, &config.plate)?;
+    /// The cold model, whatever `thermal.field` says. A checked config's ranges make every
+    /// assembled matrix finite and the inertia invertible (`extreme_checked_wings_assemble_finite_models`).
+    pub fn cold(config: &WingSpec) -> Self {
+        let laws = config.laws();
+        let grid = PanelGrid::new(&config.geometry, &config.plate, laws.hinge_column);
         let inertia = grid.inertia(config.geometry.flexural_axis_m);
-        let s = &config.springs;
-        let mut k = [0.0; 3];
-        for (d, (key, spec)) in
-            [("springs.flap", &s.flap), ("springs.pitch", &s.pitch), ("springs.control", &s.control)]
-                .into_iter()
-                .enumerate()
-        {
-            k[d] = match spec.spec(key)? {
+        let k = [0, 1, 2].map(|d| {
+            let k = match laws.springs[d] {
                 Spring::FrequencyHz(f) => (2.0 * std::f64::consts::PI * f).powi(2) * inertia[(d, d)],
                 Spring::StiffnessNmRad(k) => k,
-            } * s.stiffness_scale;
-        }
+            };
+            k * config.springs.stiffness_scale
+        });
         let stiffness = Matrix3::from_diagonal(&Vector3::from(k));
         Self::assemble(config, grid, inertia, stiffness)
     }
 
-    /// Assembles a model from an inertia grid and springs computed elsewhere (the heated
-    /// model); flow, aerodynamics and hinge come from the config.
-    pub fn assemble(
-        config: &WingConfig,
-        grid: PanelGrid,
-        inertia: Matrix3<f64>,
-        stiffness: Matrix3<f64>,
-    ) -> Result<Self> {
-        let damping = match config.damping.spec()? {
+    /// Assembles a model from an inertia grid and springs computed from `config` (cold or
+    /// heated); flow, aerodynamics and hinge come from the config.
+    pub(crate) fn assemble(config: &WingSpec, grid: PanelGrid, inertia: Matrix3<f64>, stiffness: Matrix3<f64>) -> Self {
+        let laws = config.laws();
+        let inertia_inverse = positive_definite_inverse(&inertia);
+        let damping = match laws.damping {
             DampingSpec::None => Matrix3::zeros(),
             DampingSpec::Diagonal(b) => Matrix3::from_diagonal(&Vector3::from(b)),
             DampingSpec::Modal { ratio: zeta } => {
-                let (w2, phi) = generalized_modes(&stiffness, &inertia)?;
+                let (w2, phi) = generalized_modes(&stiffness, &inertia).expect(CHECKED_INERTIA);
                 let diag = Matrix3::from_diagonal(&w2.map(|w2| 2.0 * zeta * w2.max(0.0).sqrt()));
                 inertia * phi * diag * phi.transpose() * inertia
             }
         };
         let planform = PanelGrid::planform(&config.geometry);
-        let aero_damping_shape = planform.inertia(config.geometry.flexural_axis_m);
-        let aero_stiffness_shape = panels::aero_stiffness_shape(&config.geometry);
-        finite_matrix(&inertia, "inertia matrix A", "geometry, plate")?;
-        finite_matrix(&stiffness, "stiffness matrix D", "springs")?;
-        finite_matrix(&damping, "damping matrix B", "damping")?;
-        finite_matrix(&aero_damping_shape, "aerodynamic damping shape Ct", "geometry")?;
-        finite_matrix(&aero_stiffness_shape, "aerodynamic stiffness shape Kt", "geometry")?;
-        let inertia_inverse =
-            inertia.try_inverse().ok_or_else(|| Error::Numerical("inertia matrix is singular".into()))?;
-        finite_matrix(&inertia_inverse, "inverse inertia matrix A^-1", "geometry, plate")?;
-        Ok(Model {
+        let model = Model {
             inertia,
             stiffness,
             damping,
-            aero_damping_shape,
-            aero_stiffness_shape,
-            flow: Flow::new(&config.flow)?,
+            aero_damping_shape: planform.inertia(config.geometry.flexural_axis_m),
+            aero_stiffness_shape: panels::aero_stiffness_shape(&config.geometry),
+            flow: Flow::new(&config.flow, laws.mach),
             aero_enabled: config.aero.enabled,
             aero_order: config.aero.order,
-            hinge: config.hinge.spec()?,
+            hinge: laws.hinge,
             grid,
             aero_geometry: config.geometry.clone(),
             thermal_field: crate::config::FieldName::None,
             inertia_inverse,
-        })
+        };
+        debug_assert!(model.is_finite(), "a checked config assembled a non-finite model");
+        model
+    }
+
+    /// Every assembled matrix is finite.
+    pub fn is_finite(&self) -> bool {
+        [
+            &self.inertia,
+            &self.stiffness,
+            &self.damping,
+            &self.aero_damping_shape,
+            &self.aero_stiffness_shape,
+            &self.inertia_inverse,
+        ]
+        .iter()
+        .all(|m| m.iter().all(|v| v.is_finite()))
     }
 
     /// A^-1.
@@ -177,8 +170,55 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::DampingKind;
+    use crate::config::{DampingConfig, DampingKind, SpringSpec, WingConfig};
+    use crate::config::{LENGTH_RANGE_M, PLATE_DENSITY_RANGE_KG_M3, STIFFNESS_SCALE_RANGE, THICKNESS_RANGE_M};
+    use crate::config::{MODAL_RATIO_MAX, SPRING_FREQUENCY_MAX_HZ, SPRING_STIFFNESS_MAX_N_M_RAD};
     use approx::assert_relative_eq;
+
+    /// A wing at one corner of the checked ranges: bit k of `corner` picks the low or high
+    /// end of the k-th range.
+    fn corner_wing(corner: u32) -> WingConfig {
+        let pick = |k: u32, (lo, hi): (f64, f64)| if corner >> k & 1 == 0 { lo } else { hi };
+        let mut c = WingConfig::default();
+        let chord = pick(1, LENGTH_RANGE_M);
+        let n_c = if corner >> 2 & 1 == 0 { 2 } else { crate::config::PANELS_PER_SIDE_MAX };
+        let hinge_edge = if corner >> 3 & 1 == 0 { 1 } else { n_c - 1 };
+        c.geometry.semi_span_m = pick(0, LENGTH_RANGE_M);
+        c.geometry.chord_m = chord;
+        c.geometry.hinge_m = chord * hinge_edge as f64 / n_c as f64;
+        c.geometry.flexural_axis_m = pick(4, (0.0, chord));
+        c.plate.spanwise_panels = 1;
+        c.plate.chordwise_panels = n_c;
+        c.plate.thickness_m = pick(5, THICKNESS_RANGE_M);
+        c.plate.control_surface_thickness_m = Some(pick(6, (THICKNESS_RANGE_M.1, THICKNESS_RANGE_M.0)));
+        c.plate.density_kg_m3 = pick(7, PLATE_DENSITY_RANGE_KG_M3);
+        c.springs.stiffness_scale = pick(8, STIFFNESS_SCALE_RANGE);
+        c.springs.flap = SpringSpec::frequency(pick(9, (1e-300, SPRING_FREQUENCY_MAX_HZ)));
+        c.springs.pitch = SpringSpec { frequency_hz: None, stiffness_n_m_rad: Some(SPRING_STIFFNESS_MAX_N_M_RAD) };
+        c.springs.control = SpringSpec::frequency(SPRING_FREQUENCY_MAX_HZ);
+        c.damping = if corner >> 10 & 1 == 0 {
+            DampingConfig { kind: DampingKind::Modal, diagonal_n_m_s_rad: None, modal_ratio: Some(MODAL_RATIO_MAX) }
+        } else {
+            DampingConfig { kind: DampingKind::Diagonal, diagonal_n_m_s_rad: Some([1e60; 3]), modal_ratio: None }
+        };
+        c
+    }
+
+    #[test]
+    fn extreme_checked_wings_assemble_finite_models() {
+        // Every corner of the ranges a config is checked against, so that `Model::cold`
+        // cannot fail on a checked config: finite matrices and a positive-definite inertia.
+        for corner in 0..1 << 11 {
+            let c = corner_wing(corner);
+            let spec = c.spec().unwrap_or_else(|e| panic!("corner {corner:#b} is refused: {e}"));
+            let m = Model::cold(&spec);
+            assert!(m.is_finite(), "corner {corner:#b}: {m:?}");
+            assert!(m.inertia.cholesky().is_some(), "corner {corner:#b}: {:?}", m.inertia);
+        }
+        let mut beyond = corner_wing(0);
+        beyond.geometry.semi_span_m = 1e200;
+        assert!(beyond.spec().unwrap_err().to_string().contains("geometry.semi_span_m"));
+    }
 
     #[test]
     fn springs_from_frequencies_use_cold_diagonal_inertia() {

@@ -5,8 +5,7 @@
 
 use nalgebra::Matrix3;
 
-use crate::config::{hinge_edge_index, GeometryConfig, PlateConfig};
-use crate::error::Result;
+use crate::config::{GeometryConfig, PlateConfig};
 
 /// One rectangular panel: `x0..x1` along the chord, `y0..y1` along the span.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,12 +52,12 @@ fn cross_moment(a: f64, b: f64, p: f64, r: f64) -> f64 {
 }
 
 impl PanelGrid {
-    /// The uniform grid of the config: equal panels, the wing thickness everywhere except on
-    /// the control surface when `control_surface_thickness_m` is given.
-    pub fn from_config(geometry: &GeometryConfig, plate: &PlateConfig) -> Result<Self> {
+    /// The uniform grid of a checked config: equal panels, the wing thickness everywhere
+    /// except on the control surface when `control_surface_thickness_m` is given.
+    /// `hinge_column` is the chordwise edge on the hinge line (`WingLaws::hinge_column`).
+    pub fn new(geometry: &GeometryConfig, plate: &PlateConfig, hinge_column: usize) -> Self {
         let n_s = plate.spanwise_panels;
         let n_c = plate.chordwise_panels;
-        let hinge_column = hinge_edge_index(geometry.chord_m, geometry.hinge_m, n_c)?;
         let mut x_edges: Vec<f64> = (0..=n_c).map(|j| geometry.chord_m * j as f64 / n_c as f64).collect();
         // The hinge edge is the exact configured value, not its rounded grid multiple.
         x_edges[hinge_column] = geometry.hinge_m;
@@ -80,7 +79,7 @@ impl PanelGrid {
                 });
             }
         }
-        Ok(PanelGrid { n_span: n_s, n_chord: n_c, hinge_column, panels })
+        PanelGrid { n_span: n_s, n_chord: n_c, hinge_column, panels }
     }
 
     /// Unit-weight panels, one for the wing and one for the control surface: integrating
@@ -171,6 +170,7 @@ pub fn aero_stiffness_shape(geometry: &GeometryConfig) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::hinge_edge_index;
     use approx::assert_relative_eq;
 
     fn uniform_closed_form(g: &GeometryConfig, m: f64) -> Matrix3<f64> {
@@ -190,7 +190,8 @@ mod tests {
         let g = GeometryConfig::default();
         for (n_s, n_c) in [(1, 5), (20, 20), (7, 35)] {
             let plate = PlateConfig { spanwise_panels: n_s, chordwise_panels: n_c, ..PlateConfig::default() };
-            let grid = PanelGrid::from_config(&g, &plate).unwrap();
+            let grid =
+                PanelGrid::new(&g, &plate, hinge_edge_index(g.chord_m, g.hinge_m, plate.chordwise_panels).unwrap());
             let a = grid.inertia(g.flexural_axis_m);
             let expected = uniform_closed_form(&g, plate.density_kg_m3 * plate.thickness_m);
             for k in 0..9 {
@@ -210,7 +211,8 @@ mod tests {
             spanwise_panels: 3,
             chordwise_panels: 4,
         };
-        let a = PanelGrid::from_config(&g, &plate).unwrap().inertia(0.4);
+        let a = PanelGrid::new(&g, &plate, hinge_edge_index(g.chord_m, g.hinge_m, plate.chordwise_panels).unwrap())
+            .inertia(0.4);
         // rho t, kg/m^2
         let (m1, m2) = (10.0, 4.0);
         // By hand, region by region (wing [0, 0.75], control [0.75, 1]):

@@ -330,7 +330,7 @@ pub fn run(quick: bool, gpu: Option<&GpuContext>, log: &mut dyn FnMut(&str)) -> 
 fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
     let Study { rows, trends, figures, hot_flutter_m_s, .. } = st;
     let c6 = paper_spec("fig06_flutter")?;
-    let cold = Model::cold(&c6)?;
+    let cold = Model::cold(&c6);
     let hot = Model::from_config(&c6)?;
     let range = FLUTTER_SCAN;
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
@@ -378,7 +378,7 @@ fn fig08_fields(st: &mut Study<'_>) -> Result<()> {
     let quick = st.cx.quick;
     let Study { rows, trends, figures, .. } = st;
     let c8 = paper_spec("fig08_blended_fields")?;
-    let cold8 = Model::cold(&c8)?;
+    let cold8 = Model::cold(&c8);
     let mut speeds = Vec::new();
     for f in [FieldName::Hot1, FieldName::Hot2, FieldName::Spike1, FieldName::Spike2] {
         speeds.push((f, flutter_speed(&Model::heated(&c8, &cold8, f)?)?.map(|s| s.0)));

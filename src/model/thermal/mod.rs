@@ -237,6 +237,22 @@ pub struct HeatedStructure {
     pub stiffness: Matrix3<f64>,
 }
 
+/// A heated structure must be finite, with an invertible inertia: an extreme but accepted
+/// expansion (`expansion_per_k` times the rise) would otherwise turn the run into NaN.
+fn check_heated(inertia: &Matrix3<f64>, stiffness: &Matrix3<f64>) -> Result<()> {
+    let finite = |m: &Matrix3<f64>| m.iter().all(|v| v.is_finite());
+    let what = if !finite(stiffness) {
+        "heated stiffness matrix D is not finite"
+    } else if !finite(inertia) {
+        "heated inertia matrix A is not finite"
+    } else if inertia.cholesky().is_none() || !inertia.try_inverse().is_some_and(|i| finite(&i)) {
+        "heated inertia matrix A is not positive definite"
+    } else {
+        return Ok(());
+    };
+    Err(Error::invalid("thermal, material", format!("the temperature field and the material make the {what}")))
+}
+
 /// Heats the cold model of `config` with `field`.
 pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<HeatedStructure> {
     let t = &config.thermal;
@@ -265,6 +281,7 @@ pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<Heate
     stiffness[(1, 1)] *= wing_modulus_gpa / reference_modulus_gpa;
     stiffness[(2, 2)] *= control_modulus_gpa / reference_modulus_gpa;
     let inertia = expanded_grid.inertia(config.geometry.flexural_axis_m);
+    check_heated(&inertia, &stiffness)?;
     Ok(HeatedStructure {
         field,
         temperatures_k,
@@ -337,7 +354,7 @@ mod tests {
     fn uniform_rise_expands_the_plate_and_scales_the_springs() {
         let rise = 120.0;
         let c = uniform(rise);
-        let cold = Model::cold(&c.spec().unwrap()).unwrap();
+        let cold = Model::cold(&c.spec().unwrap());
         let hot = Model::from_config(&c.spec().unwrap()).unwrap();
         let table = ModulusTable::new(&c.material.modulus_table_k_gpa);
         let ratio = table.modulus_gpa(288.0 + rise).unwrap() / table.modulus_gpa(288.0).unwrap();
@@ -372,7 +389,7 @@ mod tests {
     fn mass_conserving_density_keeps_the_mass() {
         let mut c = with_field(FieldName::Spike1);
         c.material.density_mode = DensityMode::MassConserving;
-        let cold = Model::cold(&c.spec().unwrap()).unwrap();
+        let cold = Model::cold(&c.spec().unwrap());
         let h = heat(&c, &cold, FieldName::Spike1).unwrap();
         let mass = |g: &PanelGrid| g.panels.iter().map(|p| p.area_m2() * p.thickness_m * p.density_kg_m3).sum::<f64>();
         assert_relative_eq!(mass(&h.expanded_grid), mass(&cold.grid), max_relative = 1e-12);
@@ -420,7 +437,7 @@ mod tests {
     fn blend_is_linear_in_the_panel_temperatures() {
         let mut c = with_field(FieldName::Blend);
         c.thermal.blend = Some(BlendConfig { from: FieldName::Hot1, to: FieldName::Spike1, weight: 0.3 });
-        let cold = Model::cold(&c.spec().unwrap()).unwrap();
+        let cold = Model::cold(&c.spec().unwrap());
         let t = |f| field_temperatures(f, &c.thermal, &cold.grid, 2.0, None).unwrap();
         let (b, h, s) = (t(FieldName::Blend), t(FieldName::Hot1), t(FieldName::Spike1));
         for k in 0..b.len() {
