@@ -10,12 +10,14 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 mod exact;
+mod heating;
 mod spec;
 mod sweep;
 mod thermal;
 mod validate;
 mod wing;
 
+pub use heating::{table_byte_limit, FieldLaw, Heating, ModulusTable, GROWTH_RANGE, MODULUS_RATIO_MAX};
 pub use spec::{DampingSpec, HingeSpec, MachRule, Spring, WingLaws};
 pub use sweep::*;
 pub use thermal::*;
@@ -348,7 +350,7 @@ impl WingConfig {
     }
 
     /// Parses a TOML text, unchecked (`WingSpec::new` checks it).
-    fn parse(text: &str, source_name: &str) -> Result<Self> {
+    pub(crate) fn parse(text: &str, source_name: &str) -> Result<Self> {
         toml::from_str(text).map_err(|e| toml_error_line(source_name, text, &e))
     }
 }

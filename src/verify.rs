@@ -646,7 +646,7 @@ mod tests {
         // and settles onto an LCO of 3.39e-3 rad; at 1884 m/s from 5 deg the fall comes to
         // rest, later; at 1850 m/s from 0.5 deg it is certain to within the 4 s.
         let cfg = crate::zoo::spike1_bilinear_wing();
-        let model = crate::model::Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let model = crate::model::Model::from_config(&cfg.spec().unwrap());
         let first = crate::analysis::ReducerOptions::from_durations(1e-4, 3.0, 1.0, 16);
         let settle = crate::config::SettleConfig::default();
         let dopri = DopriOptions { rtol: 1e-9, atol: 1e-14, ..Default::default() };

@@ -62,7 +62,7 @@ fn clear_instances_keep_their_class_when_the_window_doubles() {
         for order in [1u8, 3] {
             let mut cfg = config(name);
             cfg.aero.order = order;
-            let model = Model::from_config(&cfg.spec().unwrap()).unwrap();
+            let model = Model::from_config(&cfg.spec().unwrap());
             for u in SPEEDS_M_S {
                 let c = RhsCoefficients::from_model(&model, u).unwrap().cast::<f32>();
                 let x0 = [0.0, 0.0, 0.5f32.to_radians(), 0.0, 0.0, 0.0];
@@ -125,7 +125,7 @@ fn free_motion(q0: [f64; 3]) -> (String, String, f64) {
 fn an_undamped_linear_wing_is_period_1_from_one_mode_and_quasi_periodic_from_two() {
     let mut cfg = WingConfig::default();
     cfg.aero.enabled = false;
-    let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+    let m = Model::from_config(&cfg.spec().unwrap());
     assert!(m.damping.iter().all(|&b| b == 0.0), "the default wing is undamped");
     let (w2, modes) = generalized_modes(&m.stiffness, &m.inertia).unwrap();
     let (f0, f1) = (w2[0].sqrt(), w2[1].sqrt());

@@ -124,7 +124,7 @@ struct Truth {
 
 fn truth(c: &Case) -> Truth {
     let cfg = config(c, None);
-    let block = RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()).unwrap(), c.speed_m_s).unwrap();
+    let block = RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()), c.speed_m_s).unwrap();
     let red = wingsweep::analysis::ReducerOptions::from_durations(1e-4, TRUTH_S - 1.0, 1.0, 16);
     let dopri = DopriOptions { rtol: 1e-10, atol: 1e-14, ..Default::default() };
     let x0 = [0.0, 0.0, c.beta0_deg.to_radians(), 0.0, 0.0, 0.0];

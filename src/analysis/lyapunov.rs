@@ -263,7 +263,7 @@ mod tests {
     #[test]
     fn a_decaying_linear_wing_gives_the_largest_real_part_of_its_eigenvalues() {
         for (name, cfg, u) in decay_spectra() {
-            let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+            let m = Model::from_config(&cfg.spec().unwrap());
             let c = RhsCoefficients::from_model(&m, u).unwrap();
             let eig = m.state_matrix(u).unwrap().complex_eigenvalues();
             let largest = eig.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max);
@@ -295,7 +295,7 @@ mod tests {
     fn a_stable_period_one_lco_has_an_exponent_near_zero() {
         let mut cfg = crate::zoo::scaled_hot_wing();
         cfg.hinge = HingeConfig::freeplay(1e-4, crate::paper::FREEPLAY_OUTER_STIFFNESS_RATIO, FreeplayLaw::Standard);
-        let c = RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()).unwrap(), 2000.0).unwrap();
+        let c = RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()), 2000.0).unwrap();
         let mut r = ReducerOptions::from_durations(1e-4, 6.0, 4.0, 16);
         r.lyapunov = Some(LyapunovOptions::for_block(1e-4, &c));
         let x0 = [0.0, 0.0, 3e-4, 0.0, 0.0, 0.0];
@@ -318,8 +318,7 @@ mod tests {
     fn a_large_lco_has_an_exponent_near_zero_in_f32_too() {
         let (u, beta0) = crate::zoo::LARGE_LCO;
         let c =
-            RhsCoefficients::from_model(&Model::from_config(&crate::zoo::large_lco_wing().spec().unwrap()).unwrap(), u)
-                .unwrap();
+            RhsCoefficients::from_model(&Model::from_config(&crate::zoo::large_lco_wing().spec().unwrap()), u).unwrap();
         let mut r = ReducerOptions::from_durations(1e-4, 20.0, 10.0, 64);
         r.lyapunov = Some(LyapunovOptions::for_block(1e-4, &c));
         let x0 = [0.0, 0.0, beta0, 0.0, 0.0, 0.0];
@@ -346,7 +345,7 @@ mod tests {
 
     #[test]
     fn the_rate_weight_is_one_over_the_mean_natural_frequency() {
-        let m = Model::from_config(&crate::config::WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&crate::config::WingConfig::default().spec().unwrap());
         let c = RhsCoefficients::from_model(&m, 2000.0).unwrap();
         let w = rate_weight_s(&c);
         let k = c.minv_stiffness;

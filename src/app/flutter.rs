@@ -25,7 +25,7 @@ pub struct FlutterJob {
 impl FlutterJob {
     /// The job, with the scan range checked against the model's flow.
     pub fn new(source: ConfigSource, thermal: Option<FieldName>, range: ScanRange, out_dir: PathBuf) -> Result<Self> {
-        let model = Model::from_config(&source.load_with_thermal(thermal)?)?;
+        let model = Model::from_config(&source.load_with_thermal(thermal)?);
         range.validate(&model)?;
         Ok(FlutterJob { source, thermal, range, out_dir })
     }
@@ -62,7 +62,7 @@ pub fn run_flutter(job: &FlutterJob) -> Result<String> {
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let cold_scan = linear::scan(&cold, job.range)?;
     let field = config.thermal.field;
-    let hot = if field == FieldName::None { None } else { Some(Model::heated(&config, &cold, field)?) };
+    let hot = config.heating().map(|h| Model::heated(&config, &cold, h));
     let hot_scan = hot.as_ref().map(|m| linear::scan(m, job.range)).transpose()?;
     let mut rows = Vec::new();
     for (name, scan) in std::iter::once(("cold", &cold_scan)).chain(hot_scan.as_ref().map(|s| ("hot", s))) {

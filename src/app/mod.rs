@@ -138,7 +138,7 @@ pub fn nonlinearity_json(model: &Model) -> serde_json::Value {
 /// `wingsweep model`: the JSON (when asked) or a readable summary.
 pub fn run_model(source: &ConfigSource, thermal: Option<FieldName>, as_json: bool) -> Result<String> {
     let config = source.load_with_thermal(thermal)?;
-    let model = Model::from_config(&config)?;
+    let model = Model::from_config(&config);
     let value = model_json(&model)?;
     if as_json {
         return Ok(serde_json::to_string_pretty(&value).expect("JSON of numbers"));

@@ -77,7 +77,7 @@ impl SimulateJob {
         dopri: crate::reference::DopriOptions,
         out_dir: PathBuf,
     ) -> Result<Self> {
-        let model = Model::from_config(&source.load()?)?;
+        let model = Model::from_config(&source.load()?);
         let job = SimulateJob {
             source,
             airspeed_m_s,
@@ -164,7 +164,7 @@ pub(crate) fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
 pub fn run_simulate(job: &SimulateJob) -> Result<String> {
     use crate::analysis::{spectrum, LyapunovOptions, ReducerOptions};
     use crate::model::rhs::RhsCoefficients;
-    let model = Model::from_config(&job.source.load()?)?;
+    let model = Model::from_config(&job.source.load()?);
     job.validate(&model)?;
     let mut out = OutputSet::prepare(&job.out_dir)?;
     let coefficients = RhsCoefficients::from_model(&model, job.airspeed_m_s)?;

@@ -200,7 +200,7 @@ pub fn run_field(job: &FieldJob) -> Result<String> {
     let field = config.thermal.field;
     let cold = Model::cold(&config);
     let mut out = OutputSet::prepare(&job.out_dir)?;
-    let h = crate::model::thermal::heat(&config, &cold, field)?;
+    let h = crate::model::thermal::heat(&config, &cold, &config.heating_with(field)?);
     let (t_min, t_max) =
         h.temperatures_k.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
     let span = (t_max - t_min).max(1e-9);

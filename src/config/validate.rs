@@ -148,14 +148,6 @@ impl WingConfig {
                 if !(0.0..=1.0).contains(&b.weight) {
                     return Err(Error::invalid("thermal.blend.weight", format!("{} must lie in [0, 1]", b.weight)));
                 }
-                for (key, f) in [("thermal.blend.from", b.from), ("thermal.blend.to", b.to)] {
-                    if matches!(f, FieldName::Blend | FieldName::Table) {
-                        return Err(Error::invalid(
-                            key,
-                            format!("a blend of \"{}\" is not supported; use a built-in field or uniform", f.as_str()),
-                        ));
-                    }
-                }
             }
             (None, FieldName::Blend) => return Err(Error::invalid("thermal.blend", "required by field = \"blend\"")),
             (Some(_), _) => {

@@ -4,7 +4,7 @@
 
 use std::ops::Deref;
 
-use super::{WingConfig, WingLaws};
+use super::{FieldName, Heating, WingConfig, WingLaws};
 use crate::error::Result;
 
 /// A checked wing config. It reads as its config (`Deref`) but cannot be changed in
@@ -14,18 +14,36 @@ use crate::error::Result;
 pub struct WingSpec {
     config: WingConfig,
     laws: WingLaws,
+    heating: Option<Heating>,
 }
 
 impl WingSpec {
     /// Checks every value of `config`; the error names the first offending key.
     pub fn new(config: WingConfig) -> Result<Self> {
         let laws = config.validate()?;
-        Ok(WingSpec { config, laws })
+        let field = config.thermal.field;
+        let heating = if field == FieldName::None { None } else { Some(config.heating(field)?) };
+        Ok(WingSpec { config, laws, heating })
     }
 
     /// The typed hinge, damping, springs and Mach rule.
     pub fn laws(&self) -> &WingLaws {
         &self.laws
+    }
+
+    /// Its own `thermal.field`, checked (`None` when the field is `none`).
+    pub fn heating(&self) -> Option<&Heating> {
+        self.heating.as_ref()
+    }
+
+    /// Another field on this wing (`flutter --field`, a paper figure's fields), checked:
+    /// its keys present, its temperatures inside the modulus table and its expansion in
+    /// `GROWTH_RANGE`.
+    pub fn heating_with(&self, field: FieldName) -> Result<Heating> {
+        match &self.heating {
+            Some(h) if h.field == field => Ok(h.clone()),
+            _ => self.config.heating(field),
+        }
     }
 
     /// The config, to change it (and check it again).

@@ -412,8 +412,7 @@ mod tests {
     fn results_written_in_place_and_placed_are_each_instance_s_own() {
         let m = Model::from_config(
             &crate::zoo::scaled_hot_freeplay_wing(crate::config::FreeplayLaw::Standard).spec().unwrap(),
-        )
-        .unwrap();
+        );
         let blocks: Vec<_> = [1880.0, 1950.0, 2050.0].map(|u| RhsCoefficients::from_model(&m, u).unwrap()).into();
         let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 8);
         // 2 full blocks and a part one; instance i in density row i % 2.
@@ -466,7 +465,7 @@ mod tests {
     /// still agree to the bit, and the rayon threads get IEEE arithmetic back afterwards.
     #[test]
     fn a_decay_past_the_smallest_normal_f32_ends_at_zero_and_the_paths_agree() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let blocks = vec![RhsCoefficients::from_model(&m, 1000.0).unwrap()];
         let r = ReducerOptions::from_durations(1e-4, 28.0, 2.0, 16);
         let x0 = |i: usize| [0.0, 0.0, 0.01 * (1 + i % LANES) as f64, 0.0, 0.0, 0.0];

@@ -140,7 +140,7 @@ mod tests {
         if let Some(h) = hinge {
             c.hinge = h;
         }
-        RhsCoefficients::from_model(&Model::from_config(&c.spec().unwrap()).unwrap(), 2000.0).unwrap()
+        RhsCoefficients::from_model(&Model::from_config(&c.spec().unwrap()), 2000.0).unwrap()
     }
 
     fn spec<'a>(blocks: &'a [RhsCoefficients<f64>], instances: &'a [EnsembleInstance]) -> EnsembleSpec<'a> {

@@ -466,7 +466,7 @@ mod tests {
         cubic.aero.order = 3;
         cubic.hinge = HingeConfig { kind: HingeKind::Cubic, cubic_stiffness_n_m_rad3: Some(1e6), ..Default::default() };
         for cfg in [WingConfig::default(), hot_freeplay(FreeplayLaw::Standard), cubic] {
-            let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+            let m = Model::from_config(&cfg.spec().unwrap());
             for u in [1900.0, 2000.0, 2150.0] {
                 out.push(RhsCoefficients::from_model(&m, u).unwrap());
             }
@@ -636,7 +636,7 @@ mod tests {
                 ..Default::default()
             },
         ] {
-            let m = Model::from_config(&WingConfig { hinge, ..crate::zoo::scaled_hot_wing() }.spec().unwrap()).unwrap();
+            let m = Model::from_config(&WingConfig { hinge, ..crate::zoo::scaled_hot_wing() }.spec().unwrap());
             c.push(RhsCoefficients::from_model(&m, 1950.0).unwrap());
         }
         let inst = instances(60, c.len());
@@ -926,7 +926,7 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn printed_law_steps_are_split_at_its_jumps_as_in_the_mirror() {
         let (ctx, eng) = engine();
-        let m = Model::from_config(&hot_freeplay(FreeplayLaw::AsPrinted).spec().unwrap()).unwrap();
+        let m = Model::from_config(&hot_freeplay(FreeplayLaw::AsPrinted).spec().unwrap());
         let c: Vec<_> = [1950.0, 2000.0, 2080.0].iter().map(|&u| RhsCoefficients::from_model(&m, u).unwrap()).collect();
         let inst = instances(60, c.len());
         let r = ReducerOptions::from_durations(1e-4, 0.05, 0.1, 16);
@@ -982,7 +982,7 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn a_diverging_instance_is_flagged_and_leaves_its_neighbours_alone() {
         let (ctx, eng) = engine();
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let c =
             vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&m, 2600.0).unwrap()];
         let mk = |k: u32| EnsembleInstance {
@@ -1008,8 +1008,8 @@ mod tests {
     #[ignore = "needs a GPU adapter: scripts/test.sh runs it where a Vulkan driver exists, and always under WINGSWEEP_REQUIRE_GPU"]
     fn gpu_agrees_with_the_f64_reference_on_lco_and_decay_and_converges_with_dt() {
         let (ctx, eng) = engine();
-        let m = Model::from_config(&hot_freeplay(FreeplayLaw::Standard).spec().unwrap()).unwrap();
-        let lin = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&hot_freeplay(FreeplayLaw::Standard).spec().unwrap());
+        let lin = Model::from_config(&WingConfig::default().spec().unwrap());
         let c =
             vec![RhsCoefficients::from_model(&m, 2000.0).unwrap(), RhsCoefficients::from_model(&lin, 2000.0).unwrap()];
         let inst = vec![
@@ -1104,7 +1104,7 @@ mod tests {
         let mk = |order: u8| {
             let mut cfg = WingConfig::default();
             cfg.aero.order = order;
-            RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()).unwrap(), 2500.0).unwrap()
+            RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()), 2500.0).unwrap()
         };
         let c = vec![mk(1), mk(3)];
         let x0 = [0.0, 0.05, 0.3, 0.0, 0.0, 0.0];

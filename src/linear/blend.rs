@@ -31,7 +31,8 @@ pub fn blend_scan(
         config.thermal.field = FieldName::Blend;
         config.thermal.blend = Some(BlendConfig { from, to, weight });
         config.thermal.table_csv = None;
-        let hot = Model::heated(&WingSpec::new(config)?, cold, FieldName::Blend)?;
+        let spec = WingSpec::new(config)?;
+        let hot = Model::heated(&spec, cold, &spec.heating_with(FieldName::Blend)?);
         points.push(BlendPoint { weight, flutter: scan(&hot, range)?.first_flutter().cloned() });
     }
     Ok(points)
@@ -49,7 +50,8 @@ mod tests {
         let points = blend_scan(&base, &cold, (FieldName::Hot2, FieldName::Hot1), 3, DEFAULT_SCAN).unwrap();
         assert_eq!(points.iter().map(|p| p.weight).collect::<Vec<_>>(), [0.0, 0.5, 1.0]);
         for (field, point) in [(FieldName::Hot2, &points[0]), (FieldName::Hot1, &points[2])] {
-            let alone = scan(&Model::heated(&base.spec().unwrap(), &cold, field).unwrap(), DEFAULT_SCAN).unwrap();
+            let spec = base.spec().unwrap();
+            let alone = scan(&Model::heated(&spec, &cold, &spec.heating_with(field).unwrap()), DEFAULT_SCAN).unwrap();
             let u = alone.first_flutter().map(|c| c.speed_m_s);
             assert_eq!(point.flutter.as_ref().map(|c| c.speed_m_s), u, "{field:?}");
         }

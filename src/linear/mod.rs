@@ -301,7 +301,7 @@ mod tests {
     use crate::config::WingConfig;
 
     fn first_flutter(config: &WingConfig, from: f64, to: f64) -> Crossing {
-        let m = Model::from_config(&config.spec().unwrap()).unwrap();
+        let m = Model::from_config(&config.spec().unwrap());
         let s = scan(&m, ScanRange { from_m_s: from, to_m_s: to, step_m_s: 5.0 }).unwrap();
         s.first_flutter().cloned().expect("flutter in range")
     }
@@ -322,7 +322,7 @@ mod tests {
 
     #[test]
     fn hump_mode_restabilises_between_2900_and_3200() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let s = scan(&m, ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 }).unwrap();
         let kinds: Vec<_> = s.crossings.iter().map(|c| c.kind).collect();
         assert_eq!(kinds, [CrossingKind::Flutter, CrossingKind::Restabilisation]);
@@ -332,7 +332,7 @@ mod tests {
 
     #[test]
     fn crossing_is_independent_of_the_scan_step() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let a = scan(&m, ScanRange { from_m_s: 2000.0, to_m_s: 2300.0, step_m_s: 7.0 }).unwrap();
         let b = scan(&m, ScanRange { from_m_s: 2000.0, to_m_s: 2300.0, step_m_s: 0.5 }).unwrap();
         let (a, b) = (a.first_flutter().unwrap(), b.first_flutter().unwrap());
@@ -343,7 +343,7 @@ mod tests {
     fn modes_are_followed_not_resorted() {
         // Above the hump the two coalesced branches separate again; a tracker that re-sorts
         // by frequency would swap labels there, making one mode's frequency jump.
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let s = scan(&m, ScanRange { from_m_s: 400.0, to_m_s: 4000.0, step_m_s: 5.0 }).unwrap();
         let pts = s.mode_points();
         for mode in 1..=3 {
@@ -360,7 +360,7 @@ mod tests {
         let mut cfg = WingConfig::default();
         cfg.geometry.flexural_axis_m = 1.9;
         cfg.springs.pitch = crate::config::SpringSpec { frequency_hz: None, stiffness_n_m_rad: Some(1.0e7) };
-        let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let m = Model::from_config(&cfg.spec().unwrap());
         let s = scan(&m, ScanRange { from_m_s: 400.0, to_m_s: 3000.0, step_m_s: 5.0 }).unwrap();
         let d = s.crossings.iter().find(|c| c.kind == CrossingKind::Divergence).expect("divergence");
         // Static check: det(D + 2 rho a lambda U Kt) changes sign at the located speed.
@@ -371,7 +371,7 @@ mod tests {
 
     #[test]
     fn bad_ranges_are_rejected() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let r = |a, b, c| ScanRange { from_m_s: a, to_m_s: b, step_m_s: c }.validate(&m).unwrap_err().to_string();
         assert!(r(300.0, 1000.0, 5.0).contains("speed of sound"));
         assert!(r(1000.0, 900.0, 5.0).contains("must exceed"));

@@ -221,8 +221,76 @@ mod tests {
     }
 
     #[test]
+    fn extreme_checked_heatings_assemble_finite_models() {
+        // The heated corners: every panel halved or doubled (the ends of GROWTH_RANGE) and
+        // the springs scaled by the largest modulus ratio, so `Model::heated` cannot fail.
+        use crate::config::{FieldName, GROWTH_RANGE, MODULUS_RATIO_MAX};
+        for corner in (0..1 << 11).step_by(5) {
+            for (rise_k, growth) in [(-288.0, GROWTH_RANGE.0), (288.0, GROWTH_RANGE.1)] {
+                let mut c = corner_wing(corner);
+                c.thermal.reference_temperature_k = 288.0;
+                c.thermal.field = FieldName::Uniform;
+                c.thermal.uniform_rise_k = Some(rise_k);
+                c.material.expansion_per_k = (growth - 1.0) / rise_k;
+                c.material.modulus_table_k_gpa =
+                    vec![[0.0, MODULUS_RATIO_MAX], [288.0, 1.0], [576.0, MODULUS_RATIO_MAX]];
+                let spec = c.spec().unwrap_or_else(|e| panic!("corner {corner:#b}, growth {growth}: {e}"));
+                let m = Model::from_config(&spec);
+                assert!(m.is_finite(), "corner {corner:#b}, growth {growth}: {m:?}");
+                assert!(m.inertia.cholesky().is_some(), "corner {corner:#b}, growth {growth}: {:?}", m.inertia);
+                let cold_k = Model::cold(&spec).stiffness[(2, 2)];
+                assert_relative_eq!(m.stiffness[(2, 2)], cold_k * MODULUS_RATIO_MAX, max_relative = 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn a_heating_beyond_its_checks_is_refused_naming_the_key() {
+        use crate::config::FieldName;
+        let mut c = WingConfig::default();
+        c.thermal.field = FieldName::Uniform;
+        c.thermal.uniform_rise_k = Some(200.0);
+        c.material.expansion_per_k = 0.01;
+        let e = c.spec().unwrap_err().to_string();
+        assert!(e.contains("material.expansion_per_k") && e.contains("outside [0.5, 2]"), "{e}");
+        c.material.expansion_per_k = 23e-6;
+        c.material.modulus_table_k_gpa = vec![[0.0, 1e9], [288.0, 1e-9], [1000.0, 1e9]];
+        let e = c.spec().unwrap_err().to_string();
+        assert!(e.contains("material.modulus_table_k_gpa") && e.contains("1e-12"), "{e}");
+        // Another field on a checked wing is checked where it is asked for.
+        let spec = WingConfig::default().spec().unwrap();
+        let mut hot = spec.clone().into_config();
+        hot.material.modulus_table_k_gpa = vec![[273.15, 70.0], [400.0, 60.0]];
+        let e = hot.spec().unwrap().heating_with(FieldName::Spike1).unwrap_err().to_string();
+        assert!(e.contains("outside the modulus table"), "{e}");
+        assert!(spec.heating().is_none() && spec.heating_with(FieldName::Spike1).is_ok());
+    }
+
+    #[test]
+    fn panel_temperatures_lie_within_the_checked_bounds() {
+        use crate::config::{BlendConfig, FieldName};
+        let mut c = WingConfig::default();
+        c.thermal.uniform_rise_k = Some(40.0);
+        c.thermal.field = FieldName::Blend;
+        c.thermal.blend = Some(BlendConfig { from: FieldName::Uniform, to: FieldName::Spike1, weight: 0.3 });
+        let spec = c.spec().unwrap();
+        let cold = Model::cold(&spec);
+        for f in [FieldName::None, FieldName::Hot1, FieldName::Hot2, FieldName::Spike1, FieldName::Spike2] {
+            let h = spec.heating_with(f).unwrap();
+            let (lo, hi) = h.law.bounds_k(&spec.thermal);
+            let t = thermal::field_temperatures(&h.law, &spec.thermal, &cold.grid, spec.geometry.chord_m);
+            let ulp = 1e-12 * hi;
+            assert!(t.iter().all(|&t| t >= lo - ulp && t <= hi + ulp), "{f:?}: [{lo}, {hi}]");
+        }
+        let h = spec.heating().unwrap();
+        let (lo, hi) = h.law.bounds_k(&spec.thermal);
+        let t = thermal::field_temperatures(&h.law, &spec.thermal, &cold.grid, spec.geometry.chord_m);
+        assert!(t.iter().all(|&t| t >= lo - 1e-9 && t <= hi + 1e-9), "blend: [{lo}, {hi}]");
+    }
+
+    #[test]
     fn springs_from_frequencies_use_cold_diagonal_inertia() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         for (d, f) in [53.0, 70.0, 25.0].into_iter().enumerate() {
             let k = (2.0 * std::f64::consts::PI * f).powi(2) * m.inertia[(d, d)];
             assert_relative_eq!(m.stiffness[(d, d)], k, max_relative = 1e-14);
@@ -233,7 +301,7 @@ mod tests {
     fn aero_off_eigenfrequencies_are_the_generalized_eigenvalues_of_d_and_a() {
         let mut c = WingConfig::default();
         c.aero.enabled = false;
-        let m = Model::from_config(&c.spec().unwrap()).unwrap();
+        let m = Model::from_config(&c.spec().unwrap());
         // Independent route: roots of det(D - w^2 A) = 0 via the eigenvalues of A^-1 D.
         let ad = m.inertia.try_inverse().unwrap() * m.stiffness;
         let mut w2: Vec<f64> = ad.complex_eigenvalues().iter().map(|l| l.re).collect();
@@ -269,7 +337,7 @@ mod tests {
             ..Default::default()
         };
         c.aero.enabled = false;
-        let m = Model::from_config(&c.spec().unwrap()).unwrap();
+        let m = Model::from_config(&c.spec().unwrap());
         for l in m.state_matrix(1000.0).unwrap().complex_eigenvalues().iter() {
             assert_relative_eq!(-l.re / l.norm(), 0.02, max_relative = 1e-9);
         }
@@ -277,7 +345,7 @@ mod tests {
 
     #[test]
     fn state_matrix_rejects_subsonic_speed() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let e = m.state_matrix(340.29).unwrap_err().to_string();
         assert!(e.contains("at or below the speed of sound"), "{e}");
         assert!(m.state_matrix(f64::NAN).is_err());

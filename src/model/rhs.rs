@@ -586,7 +586,7 @@ mod tests {
     fn third_order_model() -> Model {
         let mut cfg = WingConfig::default();
         cfg.aero.order = 3;
-        Model::from_config(&cfg.spec().unwrap()).unwrap()
+        Model::from_config(&cfg.spec().unwrap())
     }
 
     proptest! {
@@ -688,7 +688,7 @@ mod tests {
             },
             ..Default::default()
         };
-        let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let m = Model::from_config(&cfg.spec().unwrap());
         let cubic = hinge_law(&m);
         let kb = m.stiffness[(2, 2)];
         assert!((cubic.moment(0.5) - (kb * 0.5 - 5.0 * 0.125)).abs() < 1e-9 * kb);
@@ -696,7 +696,7 @@ mod tests {
 
     #[test]
     fn linear_hinge_block_reproduces_the_state_matrix() {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let c = RhsCoefficients::from_model(&m, 2100.0).unwrap();
         let a = m.state_matrix(2100.0).unwrap();
         for j in 0..6 {

@@ -314,7 +314,7 @@ mod tests {
     use crate::model::Model;
 
     fn linear_block(u: f64) -> (Model, RhsCoefficients<f64>) {
-        let m = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let m = Model::from_config(&WingConfig::default().spec().unwrap());
         let c = RhsCoefficients::from_model(&m, u).unwrap();
         (m, c)
     }
@@ -485,7 +485,7 @@ mod tests {
             outer_stiffness_ratio: Some(2.0),
             ..Default::default()
         };
-        let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let m = Model::from_config(&cfg.spec().unwrap());
         let c = RhsCoefficients::from_model(&m, 2000.0).unwrap();
         let energy = |x: &State| {
             let q = x.fixed_rows::<3>(0);
@@ -514,7 +514,7 @@ mod tests {
         // A flap spring of 4.3 GHz: accepted by the config, far beyond any wing's modes.
         let mut cfg = crate::config::WingConfig::default();
         cfg.springs.flap = crate::config::SpringSpec::frequency(4294967295.0);
-        let model = crate::model::Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let model = crate::model::Model::from_config(&cfg.spec().unwrap());
         let c = RhsCoefficients::from_model(&model, 2000.0).unwrap();
         let r = crate::analysis::ReducerOptions::from_durations(1e-4, 0.05, 0.05, 16);
         let x0 = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0];

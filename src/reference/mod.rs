@@ -104,7 +104,7 @@ mod tests {
     fn freeplay_block(delta: f64, law: FreeplayLaw, u: f64) -> RhsCoefficients<f64> {
         let mut cfg = crate::zoo::scaled_hot_wing();
         cfg.hinge = HingeConfig::freeplay(delta, crate::paper::FREEPLAY_OUTER_STIFFNESS_RATIO, law);
-        RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()).unwrap(), u).unwrap()
+        RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()), u).unwrap()
     }
 
     #[test]

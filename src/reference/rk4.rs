@@ -185,7 +185,7 @@ mod tests {
     fn block(order: u8) -> (Model, RhsCoefficients<f64>) {
         let mut cfg = WingConfig::default();
         cfg.aero.order = order;
-        let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+        let m = Model::from_config(&cfg.spec().unwrap());
         let c = RhsCoefficients::from_model(&m, 2100.0).unwrap();
         (m, c)
     }

@@ -35,11 +35,11 @@ pub fn default_cases(base: &WingConfig) -> Result<Vec<Case>> {
     let mut fp = base.clone();
     fp.thermal.field = crate::config::FieldName::Spike1;
     fp.hinge = crate::zoo::paper_freeplay(FreeplayLaw::Standard);
-    let hot = Model::from_config(&fp.spec()?)?;
+    let hot = Model::from_config(&fp.spec()?);
     let mut lin = base.clone();
     lin.hinge = HingeConfig::default();
     lin.thermal.field = crate::config::FieldName::None;
-    let cold = Model::from_config(&lin.spec()?)?;
+    let cold = Model::from_config(&lin.spec()?);
     let x0 = [0.0, 0.0, 5e-4, 0.0, 0.0, 0.0];
     let mut cases = Vec::new();
     for u in [1920.0, 2000.0, 2080.0] {

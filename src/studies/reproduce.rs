@@ -146,7 +146,7 @@ fn simulate(
     duration_s: f64,
     transient_s: f64,
 ) -> Result<(TrajectorySummary, Vec<(f64, f64)>)> {
-    let model = Model::from_config(&config.spec()?)?;
+    let model = Model::from_config(&config.spec()?);
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 4096);
     let mut beta = Vec::with_capacity(red.total_steps() as usize + 1);
@@ -189,7 +189,7 @@ fn record_states(
     transient_s: f64,
     keep: usize,
 ) -> Result<Vec<[f64; 6]>> {
-    let model = Model::from_config(&config.spec()?)?;
+    let model = Model::from_config(&config.spec()?);
     let c = RhsCoefficients::from_model(&model, u)?;
     let red = ReducerOptions::from_durations(1e-4, transient_s, duration_s - transient_s, 16);
     let every = (red.record_steps as usize / keep.max(1)).max(1) as u64;
@@ -331,7 +331,7 @@ fn fig06_flutter(st: &mut Study<'_>) -> Result<()> {
     let Study { rows, trends, figures, hot_flutter_m_s, .. } = st;
     let c6 = paper_spec("fig06_flutter")?;
     let cold = Model::cold(&c6);
-    let hot = Model::from_config(&c6)?;
+    let hot = Model::from_config(&c6);
     let range = FLUTTER_SCAN;
     let (cold_scan, hot_scan) = (linear::scan(&cold, range)?, linear::scan(&hot, range)?);
     let uc = cold_scan.first_flutter().map(|c| c.speed_m_s);
@@ -381,7 +381,7 @@ fn fig08_fields(st: &mut Study<'_>) -> Result<()> {
     let cold8 = Model::cold(&c8);
     let mut speeds = Vec::new();
     for f in [FieldName::Hot1, FieldName::Hot2, FieldName::Spike1, FieldName::Spike2] {
-        speeds.push((f, flutter_speed(&Model::heated(&c8, &cold8, f)?)?.map(|s| s.0)));
+        speeds.push((f, flutter_speed(&Model::heated(&c8, &cold8, &c8.heating_with(f)?))?.map(|s| s.0)));
     }
     let worst = speeds.iter().filter_map(|(f, u)| u.map(|u| (*f, u))).min_by(|a, b| a.1.total_cmp(&b.1));
     trends.spike1_worst_field = worst.map(|w| w.0) == Some(FieldName::Spike1);

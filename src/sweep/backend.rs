@@ -124,7 +124,7 @@ const CALIBRATION_RUNS: usize = 2;
 /// first-order aero) over four speeds, both engines through the `Engine` trait, whole runs.
 /// The GPU runs once before it is timed (lavapipe compiles its pipeline on first use).
 pub fn calibrate(ctx: &GpuContext) -> Result<BackendRates> {
-    let model = Model::from_config(&crate::zoo::spike1_freeplay_wing(FreeplayLaw::Standard).spec()?)?;
+    let model = Model::from_config(&crate::zoo::spike1_freeplay_wing(FreeplayLaw::Standard).spec()?);
     let blocks: Vec<RhsCoefficients<f64>> = [1850.0, 1900.0, 1950.0, 2000.0]
         .iter()
         .map(|&u| RhsCoefficients::from_model(&model, u))

@@ -67,7 +67,7 @@ impl PointBlocks {
     fn build(config: &WingConfig, axes: &axes::Axes, speeds_m_s: &[f64], point: usize) -> Result<Self> {
         let s = &config.sweep;
         let (c, x0) = axes.apply(config, s.initial_state, point)?;
-        let model = Model::from_config(&c)?;
+        let model = Model::from_config(&c);
         check_step_resolves(&model, s.dt_s)?;
         let coefficients = speeds_m_s.iter().map(|&u| RhsCoefficients::from_model(&model, u)).collect::<Result<_>>()?;
         Ok(PointBlocks { coefficients, x0, flutter_speed_m_s: flutter_speed(&model)? })

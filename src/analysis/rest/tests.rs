@@ -6,7 +6,7 @@ use crate::reference::rk4;
 use crate::zoo;
 
 fn block(cfg: &WingConfig, u: f64) -> RhsCoefficients<f64> {
-    RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()).unwrap(), u).unwrap()
+    RhsCoefficients::from_model(&Model::from_config(&cfg.spec().unwrap()), u).unwrap()
 }
 
 fn certificate(c: &RhsCoefficients<f64>) -> RestCertificate {
@@ -57,7 +57,7 @@ fn a_stable_linear_wing_certifies_its_states_and_one_past_flutter_none() {
     assert!(!below.certifies(&[0.0, 0.0, 1.49, 0.0, 0.0, 0.0]));
     assert!(certificate(&block(&cfg, 2300.0)).is_empty());
     // At the flutter speed itself the flutter mode is neutral: no rest to be certain of.
-    let flutter = crate::linear::scan(&Model::from_config(&cfg.spec().unwrap()).unwrap(), crate::linear::DEFAULT_SCAN)
+    let flutter = crate::linear::scan(&Model::from_config(&cfg.spec().unwrap()), crate::linear::DEFAULT_SCAN)
         .unwrap()
         .first_flutter()
         .unwrap()

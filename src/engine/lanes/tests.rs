@@ -31,7 +31,7 @@ fn blocks() -> Vec<RhsCoefficients<f64>> {
         for hinge in hinges.clone() {
             let mut cfg = WingConfig { hinge, ..crate::zoo::scaled_hot_wing() };
             cfg.aero.order = order;
-            let m = Model::from_config(&cfg.spec().unwrap()).unwrap();
+            let m = Model::from_config(&cfg.spec().unwrap());
             for u in [1850.0, 1950.0, 2150.0, 4000.0] {
                 out.push(RhsCoefficients::from_model(&m, u).unwrap());
             }

@@ -6,172 +6,34 @@
 //! expanded panels; the springs scaled by area-weighted mean moduli. The aerodynamic
 //! geometry stays cold.
 
-use std::path::Path;
-
 use nalgebra::Matrix3;
 
-use crate::config::{DensityMode, FieldName, ThermalConfig, WingConfig};
-use crate::error::{Error, Result};
+use crate::config::{DensityMode, FieldLaw, FieldName, Heating, ModulusTable, ThermalConfig, WingSpec};
 use crate::model::{Model, Panel, PanelGrid};
-
-/// Young's modulus versus temperature, interpolated linearly, never extrapolated.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ModulusTable {
-    rows: Vec<[f64; 2]>,
-}
-
-impl ModulusTable {
-    pub fn new(rows: &[[f64; 2]]) -> Self {
-        ModulusTable { rows: rows.to_vec() }
-    }
-
-    /// E(T) in GPa; an error outside the table.
-    pub fn modulus_gpa(&self, temperature_k: f64) -> Result<f64> {
-        let (lo, hi) = (self.rows[0][0], self.rows[self.rows.len() - 1][0]);
-        if !(temperature_k >= lo && temperature_k <= hi) {
-            return Err(Error::invalid(
-                "material.modulus_table_k_gpa",
-                format!("{temperature_k:.2} K lies outside the modulus table [{lo}, {hi}] K (no extrapolation)"),
-            ));
-        }
-        let k = self.rows.partition_point(|r| r[0] <= temperature_k).clamp(1, self.rows.len() - 1);
-        let ([t0, e0], [t1, e1]) = (self.rows[k - 1], self.rows[k]);
-        Ok(e0 + (e1 - e0) * (temperature_k - t0) / (t1 - t0))
-    }
-}
 
 /// Mean of `exp(-x / l)` over `[x0, x1]`.
 fn mean_exp(x0: f64, x1: f64, l: f64) -> f64 {
     l * ((-x0 / l).exp() - (-x1 / l).exp()) / (x1 - x0)
 }
 
-/// Panel temperatures (K) of a named field on a cold grid, row-major like the panels.
-pub fn field_temperatures(
-    name: FieldName,
-    t: &ThermalConfig,
-    grid: &PanelGrid,
-    chord_m: f64,
-    base_dir: Option<&Path>,
-) -> Result<Vec<f64>> {
+/// Panel temperatures (K) of a field's law on a cold grid, row-major like the panels.
+pub fn field_temperatures(law: &FieldLaw, t: &ThermalConfig, grid: &PanelGrid, chord_m: f64) -> Vec<f64> {
     let t_ref = t.reference_temperature_k;
-    let spike = |k: f64| -> Vec<f64> {
-        let l = t.spike_decay_chord_fraction * chord_m;
-        grid.panels
-            .iter()
-            .map(|p| t_ref + k * (t.spike_base_rise_k + t.spike_peak_rise_k * mean_exp(p.x0_m, p.x1_m, l)))
-            .collect()
-    };
-    let uniform = |rise: f64| vec![t_ref + rise; grid.panels.len()];
-    let values = match name {
-        FieldName::None => uniform(0.0),
-        FieldName::Hot1 => uniform(t.hot_rise_k),
-        FieldName::Hot2 => uniform(0.5 * t.hot_rise_k),
-        FieldName::Spike1 => spike(1.0),
-        FieldName::Spike2 => spike(0.5),
-        FieldName::Uniform => uniform(
-            t.uniform_rise_k
-                .ok_or_else(|| Error::invalid("thermal.uniform_rise_k", "required by field = \"uniform\""))?,
-        ),
-        FieldName::Blend => {
-            let b = t.blend.as_ref().ok_or_else(|| Error::invalid("thermal.blend", "required by field = \"blend\""))?;
-            let from = field_temperatures(b.from, t, grid, chord_m, base_dir)?;
-            let to = field_temperatures(b.to, t, grid, chord_m, base_dir)?;
-            from.iter().zip(&to).map(|(a, c)| (1.0 - b.weight) * a + b.weight * c).collect()
+    match law {
+        FieldLaw::Uniform { rise_k } => vec![t_ref + rise_k; grid.panels.len()],
+        FieldLaw::Spike { scale } => {
+            let l = t.spike_decay_chord_fraction * chord_m;
+            grid.panels
+                .iter()
+                .map(|p| t_ref + scale * (t.spike_base_rise_k + t.spike_peak_rise_k * mean_exp(p.x0_m, p.x1_m, l)))
+                .collect()
         }
-        FieldName::Table => {
-            let path = t
-                .table_csv
-                .as_ref()
-                .ok_or_else(|| Error::invalid("thermal.table_csv", "required by field = \"table\""))?;
-            let path = match base_dir {
-                Some(d) if path.is_relative() => d.join(path),
-                _ => path.clone(),
-            };
-            read_table(&path, grid.n_span, grid.n_chord)?
+        FieldLaw::Blend { from, to, weight } => {
+            let (a, b) = (field_temperatures(from, t, grid, chord_m), field_temperatures(to, t, grid, chord_m));
+            a.iter().zip(&b).map(|(a, c)| (1.0 - weight) * a + weight * c).collect()
         }
-    };
-    for (k, &v) in values.iter().enumerate() {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(Error::invalid(
-                "thermal",
-                format!(
-                    "panel ({}, {}) temperature {v} K is not a finite temperature at or above 0 K",
-                    k / grid.n_chord,
-                    k % grid.n_chord
-                ),
-            ));
-        }
+        FieldLaw::Table(values) => values.clone(),
     }
-    Ok(values)
-}
-
-/// The most bytes a panel-temperature table may have: generous room per value plus 1 MiB of
-/// comments. The read is bounded, so a device such as /dev/zero cannot be read forever.
-pub fn table_byte_limit(n_span: usize, n_chord: usize) -> u64 {
-    (n_span * n_chord) as u64 * 64 + (1 << 20)
-}
-
-fn read_table(path: &Path, n_span: usize, n_chord: usize) -> Result<Vec<f64>> {
-    use std::io::Read;
-    let key = "thermal.table_csv";
-    let limit = table_byte_limit(n_span, n_chord);
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
-    let mut text = Vec::new();
-    file.take(limit + 1)
-        .read_to_end(&mut text)
-        .map_err(|e| Error::invalid(key, format!("cannot read {}: {e}", path.display())))?;
-    if text.len() as u64 > limit {
-        return Err(Error::invalid(
-            key,
-            format!(
-                "{} is longer than {limit} bytes, more than a table of {n_span} x {n_chord} temperatures takes",
-                path.display()
-            ),
-        ));
-    }
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_slice());
-    let mut values = Vec::with_capacity(n_span * n_chord);
-    let mut rows = 0;
-    for (i, rec) in rdr.records().enumerate() {
-        let rec = rec.map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?;
-        if rec.len() != n_chord {
-            return Err(Error::invalid(
-                key,
-                format!("{}: row {} has {} values, expected N_c = {n_chord}", path.display(), i + 1, rec.len()),
-            ));
-        }
-        for (j, f) in rec.iter().enumerate() {
-            let v: f64 = f.parse().map_err(|_| {
-                Error::invalid(
-                    key,
-                    format!("{}: row {}, column {}: {f:?} is not a number", path.display(), i + 1, j + 1),
-                )
-            })?;
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(
-                    key,
-                    format!(
-                        "{}: row {}, column {}: {v} K is not a temperature at or above 0 K",
-                        path.display(),
-                        i + 1,
-                        j + 1
-                    ),
-                ));
-            }
-            values.push(v);
-        }
-        rows += 1;
-    }
-    if rows != n_span {
-        return Err(Error::invalid(key, format!("{}: {rows} rows, expected N_s = {n_span}", path.display())));
-    }
-    Ok(values)
 }
 
 /// Expands every panel by `1 + alpha (T - T_ref)`: positions accumulate along each row
@@ -237,43 +99,19 @@ pub struct HeatedStructure {
     pub stiffness: Matrix3<f64>,
 }
 
-/// A heated structure must be finite, with an invertible inertia: an extreme but accepted
-/// expansion (`expansion_per_k` times the rise) would otherwise turn the run into NaN.
-fn check_heated(inertia: &Matrix3<f64>, stiffness: &Matrix3<f64>) -> Result<()> {
-    let finite = |m: &Matrix3<f64>| m.iter().all(|v| v.is_finite());
-    let what = if !finite(stiffness) {
-        "heated stiffness matrix D is not finite"
-    } else if !finite(inertia) {
-        "heated inertia matrix A is not finite"
-    } else if inertia.cholesky().is_none() || !inertia.try_inverse().is_some_and(|i| finite(&i)) {
-        "heated inertia matrix A is not positive definite"
-    } else {
-        return Ok(());
-    };
-    Err(Error::invalid("thermal, material", format!("the temperature field and the material make the {what}")))
-}
-
-/// Heats the cold model of `config` with `field`.
-pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<HeatedStructure> {
+/// Heats the cold model of `config` with a checked field. The checks (`WingSpec::heating_with`)
+/// keep every temperature inside the modulus table and every panel's growth in
+/// `GROWTH_RANGE`, so this cannot fail.
+pub fn heat(config: &WingSpec, cold: &Model, heating: &Heating) -> HeatedStructure {
     let t = &config.thermal;
     let m = &config.material;
     let table = ModulusTable::new(&m.modulus_table_k_gpa);
-    let temperatures_k = field_temperatures(field, t, &cold.grid, config.geometry.chord_m, config.base_dir.as_deref())?;
+    let temperatures_k = field_temperatures(&heating.law, t, &cold.grid, config.geometry.chord_m);
     let expanded_grid =
         expand(&cold.grid, &temperatures_k, m.expansion_per_k, t.reference_temperature_k, m.density_mode);
-    let reference_modulus_gpa =
-        table.modulus_gpa(t.reference_temperature_k).map_err(|e| e.rekey("thermal.reference_temperature_k"))?;
-    if reference_modulus_gpa <= 0.0 {
-        return Err(Error::invalid(
-            "material.modulus_table_k_gpa",
-            "the modulus at the reference temperature must be positive",
-        ));
-    }
+    let reference_modulus_gpa = table.at(t.reference_temperature_k);
     // Averaged as deviations from E_0, so an unheated wing gives a ratio of exactly 1.
-    let deviation = temperatures_k
-        .iter()
-        .map(|&t| Ok(table.modulus_gpa(t)? - reference_modulus_gpa))
-        .collect::<Result<Vec<f64>>>()?;
+    let deviation: Vec<f64> = temperatures_k.iter().map(|&t| table.at(t) - reference_modulus_gpa).collect();
     let wing_modulus_gpa = reference_modulus_gpa + expanded_grid.area_weighted_mean(&deviation, false);
     let control_modulus_gpa = reference_modulus_gpa + expanded_grid.area_weighted_mean(&deviation, true);
     let mut stiffness = cold.stiffness;
@@ -281,9 +119,8 @@ pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<Heate
     stiffness[(1, 1)] *= wing_modulus_gpa / reference_modulus_gpa;
     stiffness[(2, 2)] *= control_modulus_gpa / reference_modulus_gpa;
     let inertia = expanded_grid.inertia(config.geometry.flexural_axis_m);
-    check_heated(&inertia, &stiffness)?;
-    Ok(HeatedStructure {
-        field,
+    HeatedStructure {
+        field: heating.field,
         temperatures_k,
         cold_grid: cold.grid.clone(),
         expanded_grid,
@@ -292,13 +129,13 @@ pub fn heat(config: &WingConfig, cold: &Model, field: FieldName) -> Result<Heate
         control_modulus_gpa,
         inertia,
         stiffness,
-    })
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{BlendConfig, DensityMode};
+    use crate::config::{BlendConfig, DensityMode, WingConfig};
     use crate::linear::{scan, ScanRange};
     use approx::assert_relative_eq;
 
@@ -315,7 +152,7 @@ mod tests {
     }
 
     fn flutter_speed(c: &WingConfig) -> f64 {
-        let m = Model::from_config(&c.spec().unwrap()).unwrap();
+        let m = Model::from_config(&c.spec().unwrap());
         scan(&m, ScanRange { from_m_s: 1500.0, to_m_s: 2400.0, step_m_s: 5.0 })
             .unwrap()
             .first_flutter()
@@ -336,16 +173,16 @@ mod tests {
 
     #[test]
     fn zero_rise_reproduces_the_cold_model_exactly() {
-        let cold = Model::from_config(&WingConfig::default().spec().unwrap()).unwrap();
+        let cold = Model::from_config(&WingConfig::default().spec().unwrap());
         for c in [uniform(0.0), with_field(FieldName::None)] {
-            let m = Model::from_config(&c.spec().unwrap()).unwrap();
+            let m = Model::from_config(&c.spec().unwrap());
             assert_eq!(m.inertia, cold.inertia);
             assert_eq!(m.stiffness, cold.stiffness);
         }
         let mut c = with_field(FieldName::Spike1);
         c.thermal.spike_base_rise_k = 0.0;
         c.thermal.spike_peak_rise_k = 0.0;
-        let m = Model::from_config(&c.spec().unwrap()).unwrap();
+        let m = Model::from_config(&c.spec().unwrap());
         assert_eq!(m.inertia, cold.inertia);
         assert_eq!(m.stiffness, cold.stiffness);
     }
@@ -355,7 +192,7 @@ mod tests {
         let rise = 120.0;
         let c = uniform(rise);
         let cold = Model::cold(&c.spec().unwrap());
-        let hot = Model::from_config(&c.spec().unwrap()).unwrap();
+        let hot = Model::from_config(&c.spec().unwrap());
         let table = ModulusTable::new(&c.material.modulus_table_k_gpa);
         let ratio = table.modulus_gpa(288.0 + rise).unwrap() / table.modulus_gpa(288.0).unwrap();
         for d in 0..3 {
@@ -389,12 +226,13 @@ mod tests {
     fn mass_conserving_density_keeps_the_mass() {
         let mut c = with_field(FieldName::Spike1);
         c.material.density_mode = DensityMode::MassConserving;
-        let cold = Model::cold(&c.spec().unwrap());
-        let h = heat(&c, &cold, FieldName::Spike1).unwrap();
+        let spec = c.spec().unwrap();
+        let cold = Model::cold(&spec);
+        let h = heat(&spec, &cold, &spec.heating_with(FieldName::Spike1).unwrap());
         let mass = |g: &PanelGrid| g.panels.iter().map(|p| p.area_m2() * p.thickness_m * p.density_kg_m3).sum::<f64>();
         assert_relative_eq!(mass(&h.expanded_grid), mass(&cold.grid), max_relative = 1e-12);
-        let c2 = with_field(FieldName::Spike1);
-        let h2 = heat(&c2, &cold, FieldName::Spike1).unwrap();
+        let c2 = with_field(FieldName::Spike1).spec().unwrap();
+        let h2 = heat(&c2, &cold, &c2.heating_with(FieldName::Spike1).unwrap());
         assert!(mass(&h2.expanded_grid) > mass(&cold.grid) * 1.01, "constant density: expanded panels gain mass");
     }
 
@@ -437,8 +275,9 @@ mod tests {
     fn blend_is_linear_in_the_panel_temperatures() {
         let mut c = with_field(FieldName::Blend);
         c.thermal.blend = Some(BlendConfig { from: FieldName::Hot1, to: FieldName::Spike1, weight: 0.3 });
-        let cold = Model::cold(&c.spec().unwrap());
-        let t = |f| field_temperatures(f, &c.thermal, &cold.grid, 2.0, None).unwrap();
+        let spec = c.spec().unwrap();
+        let cold = Model::cold(&spec);
+        let t = |f| field_temperatures(&spec.heating_with(f).unwrap().law, &c.thermal, &cold.grid, 2.0);
         let (b, h, s) = (t(FieldName::Blend), t(FieldName::Hot1), t(FieldName::Spike1));
         for k in 0..b.len() {
             assert_relative_eq!(b[k], 0.7 * h[k] + 0.3 * s[k], max_relative = 1e-14);
@@ -451,14 +290,11 @@ mod tests {
     fn bad_thermal_input_is_rejected_with_a_clear_message() {
         let dir = tempfile::tempdir().unwrap();
         let run = |toml: &str| -> String {
-            match WingConfig::from_toml_str(toml, "t.toml") {
+            match WingConfig::parse(toml, "t.toml") {
                 Err(e) => e.to_string(),
                 Ok(mut c) => {
                     c.base_dir = Some(dir.path().to_path_buf());
-                    c.spec()
-                        .and_then(|s| Model::from_config(&s))
-                        .map(|_| "ok".to_string())
-                        .unwrap_or_else(|e| e.to_string())
+                    c.spec().map(|s| Model::from_config(&s)).map(|_| "ok".to_string()).unwrap_or_else(|e| e.to_string())
                 }
             }
         };

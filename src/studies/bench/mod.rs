@@ -80,7 +80,7 @@ fn workgroup_scan(ctx: &GpuContext, opts: &BenchOptions, mut log: impl FnMut(&st
 pub fn case_blocks(order: u8) -> Result<Vec<RhsCoefficients<f64>>> {
     let mut c = crate::zoo::spike1_freeplay_wing(FreeplayLaw::Standard);
     c.aero.order = order;
-    let m = Model::from_config(&c.spec()?)?;
+    let m = Model::from_config(&c.spec()?);
     (0..32).map(|k| RhsCoefficients::from_model(&m, 1880.0 + 7.0 * k as f64)).collect()
 }
 
