@@ -19,6 +19,7 @@ pub mod error;
 pub mod gpu;
 pub mod linear;
 pub mod model;
+pub mod orbits;
 pub mod output;
 pub mod paper;
 pub mod plot;

@@ -23,6 +23,7 @@ const LAYERS: &[&str] = &[
     "linear",
     "analysis",
     "reference",
+    "orbits",
     "engine",
     "gpu",
     "plot",
