@@ -4,6 +4,7 @@
 //! eigenvalues). The trivial multiplier, 1 for an exact orbit, measures the orbit's
 //! accuracy (`trivial_multiplier_defect`).
 
+pub mod continuation;
 pub mod monodromy;
 
 use nalgebra::{Complex, Matrix6};
@@ -98,7 +99,7 @@ pub fn shoot(
     Err(Error::Numerical(format!("shooting: no periodic orbit within {} Newton iterations", opts.max_iterations)))
 }
 
-fn orbit(x0: State, period_s: f64, p: Propagated, iterations: usize) -> PeriodicOrbit {
+pub(crate) fn orbit(x0: State, period_s: f64, p: Propagated, iterations: usize) -> PeriodicOrbit {
     let mut multipliers: Vec<Complex<f64>> = p.monodromy.complex_eigenvalues().iter().copied().collect();
     multipliers.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
     let trivial = (0..multipliers.len())
