@@ -52,13 +52,7 @@ pub fn run_shard(job: SweepJob, options: &ShardOptions) -> Result<String> {
     folder.forget_records(&todo_index)?;
     let todo: Vec<sweep::layout::Chunk> = todo_index.iter().map(|&c| all[c].clone()).collect();
     let choice = choose_backend(job.backend, &plan.config)?;
-    let (engine, used) = sweep::engine_for(
-        choice.ctx.as_ref(),
-        choice.fallback,
-        choice.reason,
-        choice.arithmetic,
-        plan.config.sweep.steps_per_dispatch,
-    )?;
+    let (engine, used) = choice.engine(plan.config.sweep.steps_per_dispatch)?;
     let writer = store::StoreWriter::open(plan, &store_dir)?;
     let written = |g: &groups::Group| {
         let first = all.partition_point(|c| c.positions.start < g.positions.start);

@@ -25,13 +25,7 @@ pub fn run_sweep(job: SweepJob) -> Result<String> {
     let choice = choose_backend(job.backend, &config)?;
     let pb = progress_bar(1000, "sweep");
     let started = std::time::Instant::now();
-    let (engine, used) = sweep::engine_for(
-        choice.ctx.as_ref(),
-        choice.fallback,
-        choice.reason,
-        choice.arithmetic,
-        plan.config.sweep.steps_per_dispatch,
-    )?;
+    let (engine, used) = choice.engine(plan.config.sweep.steps_per_dispatch)?;
     let store_dir = out.add_dir(crate::store::STORE_NAME)?;
     let group = sweep::groups::group_instances(&plan, &used);
     let (run, writer) = crate::store::stream::run(plan, engine.as_ref(), group, used, &store_dir, &mut |p| {

@@ -12,9 +12,17 @@ use crate::error::Result;
 use crate::gpu::ensemble::GpuEngine;
 use crate::gpu::GpuContext;
 
+impl super::backend::BackendChoice {
+    /// The engine of this choice (`engine_for`), `steps_per_dispatch` steps a GPU dispatch.
+    pub fn engine(&self, steps_per_dispatch: u32) -> Result<(Box<dyn Engine + '_>, BackendUsed)> {
+        let (fallback, reason) = (self.fallback.clone(), self.reason.clone());
+        engine_for(self.ctx.as_ref(), fallback, reason, self.arithmetic, steps_per_dispatch)
+    }
+}
+
 /// The engine a sweep runs on: the GPU engine (`ctx` given) or the CPU engine, and what
 /// `summary.json` says of it.
-pub fn engine_for(
+fn engine_for(
     ctx: Option<&GpuContext>,
     fallback_reason: Option<String>,
     reason: String,

@@ -22,7 +22,7 @@ pub mod settle;
 pub mod spec;
 
 pub use crate::config::DEFAULT_DT_S;
-pub use execute::{engine_for, execute};
+pub use execute::execute;
 pub use layout::InstanceMeta;
 pub use plan::{classify_thresholds, plan, SweepPlan, RK4_STABILITY_OMEGA_DT};
 pub use run::{arithmetic_used, BackendUsed, Held, LcoRange, SweepRun};
