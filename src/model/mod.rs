@@ -46,7 +46,7 @@ pub struct Model {
 const CHECKED_INERTIA: &str = "a checked config's inertia is positive definite";
 
 /// A^-1 of a checked wing's inertia.
-fn positive_definite_inverse(inertia: &Matrix3<f64>) -> Matrix3<f64> {
+fn checked_inverse(inertia: &Matrix3<f64>) -> Matrix3<f64> {
     inertia.try_inverse().expect(CHECKED_INERTIA)
 }
 
@@ -87,7 +87,7 @@ impl Model {
     /// heated); flow, aerodynamics and hinge come from the config.
     pub(crate) fn assemble(config: &WingSpec, grid: PanelGrid, inertia: Matrix3<f64>, stiffness: Matrix3<f64>) -> Self {
         let laws = config.laws();
-        let inertia_inverse = positive_definite_inverse(&inertia);
+        let inertia_inverse = checked_inverse(&inertia);
         let damping = match laws.damping {
             DampingSpec::None => Matrix3::zeros(),
             DampingSpec::Diagonal(b) => Matrix3::from_diagonal(&Vector3::from(b)),

@@ -249,7 +249,7 @@ pub fn continue_in_speed(
 mod tests {
     use super::*;
     use crate::config::FreeplayLaw;
-    use crate::orbits::{guess_from_transient, shoot};
+    use crate::orbits::{fixtures, guess_from_transient, shoot};
 
     /// The trivial multiplier's defect along a branch: issue 40's bar for the continuous
     /// law; the printed law's jump is located less tightly by the reference (measured up to
@@ -261,21 +261,17 @@ mod tests {
         }
     }
 
-    fn lco_at_1980(law: FreeplayLaw) -> (Model, PeriodicOrbit) {
-        let model = Model::from_config(&crate::zoo::spike1_freeplay_wing(law).spec().unwrap());
-        let c = RhsCoefficients::from_model(&model, 1980.0).unwrap();
-        let opts = ShootingOptions::default();
-        let (guess, period_s) =
-            guess_from_transient(&c, State::from([0.0, 0.0, 3e-4, 0.0, 0.0, 0.0]), 6.0, &opts.dopri).unwrap();
-        let orbit = shoot(&c, guess, period_s, &opts).unwrap();
-        (model, orbit)
+    fn lco_at_fixture_speed(law: FreeplayLaw) -> (Model, PeriodicOrbit) {
+        (fixtures::model(law), fixtures::settled_lco(law))
     }
 
     #[test]
     fn the_free_play_lco_branch_folds_once_onto_an_unstable_branch() {
         for law in [FreeplayLaw::Standard, FreeplayLaw::AsPrinted] {
-            let (model, start) = lco_at_1980(law);
-            let b = continue_in_speed(&model, &start, 1980.0, 1850.0, 0.0, &ContinuationOptions::default()).unwrap();
+            let (model, start) = lco_at_fixture_speed(law);
+            let b =
+                continue_in_speed(&model, &start, fixtures::SPEED_M_S, 1850.0, 0.0, &ContinuationOptions::default())
+                    .unwrap();
             assert_eq!(b.folds_m_s.len(), 1, "{law:?}: folds {:?}", b.folds_m_s);
             let fold = b.folds_m_s[0];
             assert!((1870.0..1900.0).contains(&fold), "{law:?}: fold at {fold} m/s");
@@ -314,8 +310,9 @@ mod tests {
 
     #[test]
     fn the_unstable_lco_divides_the_starts_that_come_to_rest_from_those_that_find_the_stable_one() {
-        let (model, start) = lco_at_1980(FreeplayLaw::Standard);
-        let b = continue_in_speed(&model, &start, 1980.0, 1850.0, 0.0, &ContinuationOptions::default()).unwrap();
+        let (model, start) = lco_at_fixture_speed(FreeplayLaw::Standard);
+        let b = continue_in_speed(&model, &start, fixtures::SPEED_M_S, 1850.0, 0.0, &ContinuationOptions::default())
+            .unwrap();
         let unstable = b
             .points
             .iter()

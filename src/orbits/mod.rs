@@ -151,28 +151,51 @@ pub fn guess_from_transient(
     }
 }
 
+/// The orbit tests' wing: the spike1 free-play wing at 1980 m/s, and its stable LCO.
 #[cfg(test)]
-mod tests {
+pub(crate) mod fixtures {
     use super::*;
     use crate::config::FreeplayLaw;
     use crate::model::Model;
 
+    pub const SPEED_M_S: f64 = 1980.0;
+
+    pub fn model(law: FreeplayLaw) -> Model {
+        Model::from_config(&crate::zoo::spike1_freeplay_wing(law).spec().unwrap())
+    }
+
+    pub fn block(law: FreeplayLaw) -> RhsCoefficients<f64> {
+        RhsCoefficients::from_model(&model(law), SPEED_M_S).unwrap()
+    }
+
+    /// The reference's settings for orbits (the shooting's).
+    pub fn tight() -> DopriOptions {
+        ShootingOptions::default().dopri
+    }
+
+    /// The LCO shot from where 6 s from beta = 3e-4 rad have settled.
+    pub fn settled_lco(law: FreeplayLaw) -> PeriodicOrbit {
+        let (c, opts) = (block(law), ShootingOptions::default());
+        let start = State::from([0.0, 0.0, 3e-4, 0.0, 0.0, 0.0]);
+        let (guess, period_s) = guess_from_transient(&c, start, 6.0, &opts.dopri).unwrap();
+        shoot(&c, guess, period_s, &opts).unwrap()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixtures::{block, settled_lco};
+    use super::*;
+    use crate::config::FreeplayLaw;
+
     /// The trivial multiplier of a converged orbit is 1 within this (issue 40's bar).
     const TRIVIAL_MULTIPLIER_ATOL: f64 = 1e-8;
-
-    fn block(law: FreeplayLaw, speed_m_s: f64) -> RhsCoefficients<f64> {
-        let spec = crate::zoo::spike1_freeplay_wing(law).spec().unwrap();
-        RhsCoefficients::from_model(&Model::from_config(&spec), speed_m_s).unwrap()
-    }
 
     #[test]
     fn a_settled_free_play_lco_converges_to_a_stable_orbit_with_a_trivial_multiplier_of_one() {
         for law in [FreeplayLaw::Standard, FreeplayLaw::AsPrinted] {
-            let c = block(law, 1980.0);
-            let opts = ShootingOptions::default();
-            let start = State::from([0.0, 0.0, 3e-4, 0.0, 0.0, 0.0]);
-            let (guess, period_s) = guess_from_transient(&c, start, 6.0, &opts.dopri).unwrap();
-            let o = shoot(&c, guess, period_s, &opts).unwrap();
+            let (c, opts) = (block(law), ShootingOptions::default());
+            let o = settled_lco(law);
             assert!(
                 o.trivial_multiplier_defect <= TRIVIAL_MULTIPLIER_ATOL,
                 "{law:?}: {:e}",
@@ -195,7 +218,7 @@ mod tests {
             );
             assert!((off.beta_amplitude_rad - o.beta_amplitude_rad).abs() <= 1e-8 * o.beta_amplitude_rad);
         }
-        let rest = shoot(&block(FreeplayLaw::Standard, 1980.0), State::zeros(), 0.02, &ShootingOptions::default());
+        let rest = shoot(&block(FreeplayLaw::Standard), State::zeros(), 0.02, &ShootingOptions::default());
         assert!(rest.unwrap_err().to_string().contains("equilibrium"));
     }
 }

@@ -137,20 +137,12 @@ mod tests {
     use super::*;
     use crate::config::FreeplayLaw;
     use crate::model::Model;
+    use crate::orbits::fixtures::{block, tight, SPEED_M_S};
     use approx::assert_relative_eq;
 
     /// The monodromy from the propagators against central differences of the reference's
     /// flow; the differences carry the reference's own error over their step.
     pub(crate) const FD_MONODROMY_RTOL: f64 = 2e-5;
-
-    fn block(law: FreeplayLaw, speed_m_s: f64) -> RhsCoefficients<f64> {
-        let spec = crate::zoo::spike1_freeplay_wing(law).spec().unwrap();
-        RhsCoefficients::from_model(&Model::from_config(&spec), speed_m_s).unwrap()
-    }
-
-    fn tight() -> DopriOptions {
-        DopriOptions { rtol: 1e-12, atol: 1e-16, ..Default::default() }
-    }
 
     fn finite_difference(c: &RhsCoefficients<f64>, x0: State, span_s: f64) -> Matrix6<f64> {
         let scale = [1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-2];
@@ -183,11 +175,10 @@ mod tests {
     #[test]
     fn the_monodromy_across_kinks_matches_finite_differences_for_every_piecewise_law() {
         let bilinear = crate::zoo::spike1_bilinear_wing().spec().unwrap();
-        let bilinear = RhsCoefficients::from_model(&Model::from_config(&bilinear), 1980.0).unwrap();
-        let laws = [(Some(FreeplayLaw::Standard), block(FreeplayLaw::Standard, 1980.0))];
-        let laws = laws
-            .into_iter()
-            .chain([(Some(FreeplayLaw::AsPrinted), block(FreeplayLaw::AsPrinted, 1980.0)), (None, bilinear)]);
+        let bilinear = RhsCoefficients::from_model(&Model::from_config(&bilinear), SPEED_M_S).unwrap();
+        let laws = [(Some(FreeplayLaw::Standard), block(FreeplayLaw::Standard))];
+        let laws =
+            laws.into_iter().chain([(Some(FreeplayLaw::AsPrinted), block(FreeplayLaw::AsPrinted)), (None, bilinear)]);
         for (law, c) in laws {
             let x0 = State::from([0.0, 0.0, 3e-4, 0.0, 0.0, 0.0]);
             let p = propagate(&c, x0, 0.04, &tight()).unwrap();
